@@ -1,0 +1,368 @@
+"""The supervised control loop: one period at a time, read -> generator -> supervisor -> duty -> record.
+
+The TUI and the CLI drive the same object. It keeps absolute deadlines on its clock (no drift; lateness
+is recorded per sample), protects the wire on the host side (temperature far above T_SET, sensor fault,
+stuck reading, lost link: the run ends as a fault), and on every way out (completion, abort, exception,
+signal) turns every heater off in ``finally`` before the session is closed.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass, field
+from typing import Callable
+
+from ..rig.base import LinkLost, Rig, RigError, RigStatus, Sample
+from .clock import Clock
+from .generators import GeneratorStep, Phase
+from .supervisor import Supervisor
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    channel: int = 0
+    period_s: float = 0.2
+    t_set_c: float | None = None  # None for calibration (no supervisor)
+    overtemp_margin_c: float = 15.0  # fault when the wire reads this far above T_SET
+    hard_limit_c: float = 250.0  # fault above this whatever T_SET is
+    stuck_after_s: float = 10.0  # heating with a reading that never changes for this long is a sensor fault
+    force_saturated_after_s: float = 1.0
+
+
+@dataclass(frozen=True, slots=True)
+class StepRecord:
+    """What one period did; handed to listeners (the TUI's live view) and the session writer."""
+
+    t_s: float
+    temps_c: tuple[float, ...]
+    force_n: float
+    u_hat: float
+    u: float
+    limited: bool
+    cycle: int
+    phase: int
+    lateness_s: float
+    channel_status: tuple[int, ...]
+    status: int
+    seq: int
+
+
+@dataclass(frozen=True)
+class CycleSummary:
+    cycle: int
+    t_start_s: float
+    t_end_s: float
+    max_temp_c: float
+    f_max_n: float
+    t_f_max_s: float
+    window_start_s: float
+    window_end_s: float
+    n_samples: int
+    limited_fraction: float
+
+
+@dataclass
+class RunResult:
+    status: str  # completed, aborted, fault
+    reason: str
+    cycles_completed: int
+    samples: int
+    max_temp_c: float
+    cycles: list[CycleSummary] = field(default_factory=list)
+    events: list[tuple[float, str, str]] = field(default_factory=list)
+    duration_s: float = 0.0
+    lateness_s: list[float] = field(default_factory=list)
+
+
+class _CycleBuffer:
+    """Samples of the current cycle, for its summary (bounded: one cycle at a time)."""
+
+    def __init__(self) -> None:
+        self.t: list[float] = []
+        self.temp: list[float] = []
+        self.force: list[float] = []
+        self.phase: list[int] = []
+        self.limited = 0
+
+    def add(self, t: float, temp: float, force: float, phase: int, limited: bool) -> None:
+        self.t.append(t)
+        self.temp.append(temp)
+        self.force.append(force)
+        self.phase.append(phase)
+        self.limited += limited
+
+
+def paper_window(controller: str, t_set_c: float | None, temps: list[float], phases: list[int]) -> tuple[int, int]:
+    """Index range [start, end) of one cycle's force window, by the paper's rule.
+
+    C2: from the start of heating to the end of the heating period (the generator's HEAT phase).
+    C1: from the first sample with T > T_SET - 8 until T falls below it again, dropping the first half
+    of that window (transients). Empty range (0, 0) when the cycle never got there.
+    """
+    n = len(temps)
+    if controller == "C1" and t_set_c is not None:
+        threshold = t_set_c - 8.0
+        start = next((i for i in range(n) if temps[i] > threshold), None)
+        if start is None:
+            return 0, 0
+        end = next((i for i in range(start, n) if temps[i] < threshold), n)
+        return start + (end - start) // 2, end
+    heat = [i for i in range(n) if phases[i] == Phase.HEAT]
+    if not heat:
+        return 0, 0
+    return heat[0], heat[-1] + 1
+
+
+class ControlLoop:
+    def __init__(
+        self,
+        rig: Rig,
+        clock: Clock,
+        generator,
+        supervisor: Supervisor | None,
+        config: LoopConfig = LoopConfig(),
+        writer=None,
+        on_step: Callable[[StepRecord], None] | None = None,
+        on_cycle: Callable[[CycleSummary], None] | None = None,
+        on_event: Callable[[float, str, str], None] | None = None,
+        keep_lateness: bool = False,
+    ) -> None:
+        self.rig = rig
+        self.clock = clock
+        self.generator = generator
+        self.supervisor = supervisor
+        self.config = config
+        self.writer = writer
+        self.on_step = on_step
+        self.on_cycle = on_cycle
+        self.on_event = on_event
+        self.n_channels = rig.info.n_channels
+        if not 0 <= config.channel < self.n_channels:
+            raise RigError(f"channel {config.channel} does not exist: this rig has channels 0-{self.n_channels - 1}")
+        limit = config.hard_limit_c
+        if config.t_set_c is not None:
+            limit = min(limit, config.t_set_c + config.overtemp_margin_c)
+        self.overtemp_limit_c = limit
+        self._stop = threading.Event()
+        self._stop_reason = "aborted by operator"
+        self._pause_requested = threading.Event()
+        self._paused = False
+        self._result = RunResult("running", "", 0, 0, -math.inf)
+        self._keep_lateness = keep_lateness
+        self._cycle_buf = _CycleBuffer()
+        self._cycle_start_t = 0.0
+        self._stuck_value = math.nan
+        self._stuck_since = 0.0
+        self._saturated_since: float | None = None
+        self._t0 = 0.0
+        self._k = 0
+        self._cycle = 1
+        self._last_u = 0.0
+
+    # --- control from other threads -----------------------------------------------------------------
+    def request_stop(self, reason: str = "aborted by operator") -> None:
+        """End the run at the next period (heaters off). Safe from any thread or a signal handler."""
+        self._stop_reason = reason
+        self._stop.set()
+
+    def request_pause(self) -> None:
+        """Pause at the end of the current cycle (heaters off while paused)."""
+        self._pause_requested.set()
+
+    def resume(self) -> None:
+        self._pause_requested.clear()
+
+    @property
+    def paused(self) -> bool:
+        return self._paused
+
+    @property
+    def result(self) -> RunResult:
+        return self._result
+
+    # --- running ------------------------------------------------------------------------------------
+    def run(self) -> RunResult:
+        status, reason = "fault", "run ended unexpectedly"
+        res = self._result
+        self._t0 = self.clock.now()
+        self._cycle_start_t = 0.0
+        self._event(0.0, "start", f"{getattr(self.generator, 'name', '?')} on channel {self.config.channel}")
+        try:
+            while True:
+                if self._stop.is_set():
+                    status, reason = "aborted", self._stop_reason
+                    break
+                outcome = self._step()
+                if outcome is not None:
+                    status, reason = outcome
+                    break
+        except LinkLost as exc:
+            status, reason = "fault", f"link lost: {exc}"
+            self._event(self._now(), "lost_link", str(exc))
+        except BaseException as exc:  # KeyboardInterrupt included: heaters go off below, then re-raise
+            status, reason = ("aborted", "interrupted (Ctrl+C)") if isinstance(exc, KeyboardInterrupt) else (
+                "fault",
+                f"{type(exc).__name__}: {exc}",
+            )
+            self._finish(status, reason)
+            raise
+        self._finish(status, reason)
+        return res
+
+    def _finish(self, status: str, reason: str) -> None:
+        res = self._result
+        try:
+            self.rig.all_off()
+        finally:
+            res.status, res.reason = status, reason
+            res.duration_s = self._now()
+            duties = getattr(self.rig, "applied_duties", None)
+            self._event(res.duration_s, "heaters_off", "all heaters off" + (f"; duties {list(duties)}" if duties is not None else ""))
+            self._event(res.duration_s, "end", f"{status}: {reason}")
+            if self.writer is not None:
+                self.writer.close(status)
+
+    def _now(self) -> float:
+        return self.clock.now() - self._t0
+
+    def _event(self, t_s: float, kind: str, message: str) -> None:
+        self._result.events.append((t_s, kind, message))
+        if self.writer is not None and not self.writer.closed:
+            self.writer.event(t_s, kind, message)
+        if self.on_event is not None:
+            self.on_event(t_s, kind, message)
+
+    def _step(self) -> tuple[str, str] | None:
+        cfg = self.config
+        ch = cfg.channel
+        self._k += 1
+        deadline = self._t0 + self._k * cfg.period_s
+        self.clock.sleep_until(deadline)
+        now = self.clock.now()
+        lateness = now - deadline
+        t = deadline - self._t0
+        sample = self.rig.read_sample()
+        temp = sample.temps_c[ch]
+
+        fault = self._check_sample(sample, t, temp)
+        if fault is not None:
+            self._safe_off()
+            self._record(sample, t, 0.0, 0.0, False, self._cycle, Phase.IDLE, lateness)
+            self._event(t, fault[0], fault[1])
+            return "fault", fault[1]
+
+        if self._paused and not self._pause_requested.is_set():
+            self._paused = False
+            self._event(t, "resumed", f"cycle {self._cycle}")
+        if self._paused:
+            step = GeneratorStep(0.0, self._cycle, Phase.IDLE)
+        else:
+            step = self.generator.step(t, temp)
+        if step.completed_cycle is not None:
+            self._end_cycle(step.completed_cycle, t)
+            if not step.done and self._pause_requested.is_set():
+                self._paused = True
+                self.generator.restart_cycle()
+                step = GeneratorStep(0.0, step.cycle, Phase.IDLE)
+                self._event(t, "paused", f"after cycle {step.completed_cycle or self._cycle - 1}")
+        self._cycle = step.cycle
+
+        if step.done or step.timeout:
+            self._safe_off()
+            self._record(sample, t, 0.0, 0.0, False, step.cycle, step.phase, lateness)
+            if step.timeout:
+                what = "the setpoint was never reached" if step.timeout == "heat_timeout" else "the wire never cooled down"
+                self._event(t, step.timeout, f"cycle {step.cycle}: {what}; check the heater, thermocouple and airflow")
+                return "fault", f"{step.timeout} in cycle {step.cycle}"
+            return "completed", f"{self._result.cycles_completed} cycles"
+
+        if self.supervisor is not None:
+            sup = self.supervisor.limit(temp, step.u_hat)
+            u, limited = sup.duty, sup.limited
+        else:
+            u, limited = max(0.0, min(1.0, step.u_hat)), False
+        duties = [0.0] * self.n_channels
+        duties[ch] = u
+        self.rig.set_duties(duties)
+        self._record(sample, t, step.u_hat, u, limited, step.cycle, step.phase, lateness)
+        return None
+
+    def _check_sample(self, sample: Sample, t: float, temp: float) -> tuple[str, str] | None:
+        cfg = self.config
+        bits = sample.sensor_fault(cfg.channel)
+        if bits:
+            return "sensor_fault", f"thermocouple on channel {cfg.channel} reports {bits!r}: check its connection, then restart the run"
+        if temp > self.overtemp_limit_c:
+            return "overtemp", f"channel {cfg.channel} at {temp:.1f} degC, above the {self.overtemp_limit_c:.0f} degC limit: heaters off; check the model and the thermocouple bond"
+        # A reading that never changes while heating: a frozen sensor would let the wire run away.
+        if temp != self._stuck_value:
+            self._stuck_value, self._stuck_since = temp, t
+        elif t - self._stuck_since >= cfg.stuck_after_s and self._last_u > 0.05:
+            return "sensor_stuck", f"channel {cfg.channel} has read exactly {temp:.2f} degC for {cfg.stuck_after_s:.0f} s while heating: check the thermocouple amplifier"
+        if sample.status & RigStatus.FORCE_SATURATED:
+            if self._saturated_since is None:
+                self._saturated_since = t
+                self._event(t, "force_saturated", "load cell at full scale: check the foot and the load-cell zero")
+            elif t - self._saturated_since >= cfg.force_saturated_after_s:
+                return "force_fault", "load cell saturated for over a second: check the foot and the load-cell zero, then restart"
+        else:
+            self._saturated_since = None
+        return None
+
+    def _safe_off(self) -> None:
+        self.rig.all_off()
+        self._last_u = 0.0
+
+    def _record(self, sample: Sample, t: float, u_hat: float, u: float, limited: bool, cycle: int, phase, lateness: float) -> None:
+        ch = self.config.channel
+        temp = sample.temps_c[ch]
+        res = self._result
+        res.samples += 1
+        if temp > res.max_temp_c:
+            res.max_temp_c = temp
+        if self._keep_lateness:
+            res.lateness_s.append(lateness)
+        self._last_u = u
+        if not self._paused:
+            self._cycle_buf.add(t, temp, sample.force_n, int(phase), limited)
+        if self.writer is not None:
+            self.writer.append_sample(
+                t, sample.temps_c, sample.force_n, u_hat, u, limited, cycle, int(phase), lateness,
+                sample.channel_status, sample.status, sample.seq,
+            )
+        if self.on_step is not None:
+            self.on_step(
+                StepRecord(t, sample.temps_c, sample.force_n, u_hat, u, limited, cycle, int(phase), lateness,
+                           sample.channel_status, sample.status, sample.seq)
+            )
+
+    def _end_cycle(self, cycle: int, t_end: float) -> None:
+        buf = self._cycle_buf
+        controller = getattr(self.generator, "name", "")
+        start, end = paper_window(controller, self.config.t_set_c, buf.temp, buf.phase)
+        if end > start:
+            i_max = max(range(start, end), key=buf.force.__getitem__)
+            f_max, t_f_max = buf.force[i_max], buf.t[i_max]
+            w0, w1 = buf.t[start], buf.t[end - 1]
+        else:
+            f_max = t_f_max = w0 = w1 = math.nan
+        summary = CycleSummary(
+            cycle=cycle,
+            t_start_s=buf.t[0] if buf.t else t_end,
+            t_end_s=t_end,
+            max_temp_c=max(buf.temp) if buf.temp else math.nan,
+            f_max_n=f_max,
+            t_f_max_s=t_f_max,
+            window_start_s=w0,
+            window_end_s=w1,
+            n_samples=len(buf.t),
+            limited_fraction=buf.limited / len(buf.t) if buf.t else 0.0,
+        )
+        self._result.cycles.append(summary)
+        self._result.cycles_completed += 1
+        if self.writer is not None:
+            self.writer.add_cycle(**summary.__dict__)
+        if self.on_cycle is not None:
+            self.on_cycle(summary)
+        self._cycle_buf = _CycleBuffer()

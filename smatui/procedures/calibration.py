@@ -1,0 +1,85 @@
+"""Calibration run: random PWM on one wire (no supervisor yet, a conservative limit instead), then the fit."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+from typing import Callable
+
+import h5py
+import numpy as np
+
+from .. import __version__
+from ..control.calibration import CalibrationError, CalibrationResult, calibrate
+from ..control.clock import Clock
+from ..control.generators import RandomPWMGenerator, RandomPWMParams
+from ..control.loop import ControlLoop, LoopConfig
+from ..rig.base import Rig
+from ..store.session import SessionWriter, read_session
+
+
+def run_calibration(
+    rig: Rig,
+    clock: Clock,
+    session_path: Path,
+    *,
+    channel: int = 0,
+    params: RandomPWMParams = RandomPWMParams(),
+    seed: int = 0,
+    bundle: str = "unregistered",
+    method: str = "output_error",
+    on_step: Callable | None = None,
+    on_loop: Callable[[ControlLoop], None] | None = None,
+) -> tuple[CalibrationResult | None, str, Path]:
+    """Record a random-PWM run into a session and fit the model on it.
+
+    Returns (result or None when the run did not finish, run status, session path). The fit is also
+    stored in the session's ``calibration`` attribute.
+    """
+    generator = RandomPWMGenerator(params, seed=seed)
+    info = rig.info
+    meta = {
+        "protocol": "calibration",
+        "controller": "RANDOM",
+        "t_set_c": None,
+        "channel": channel,
+        "seed": seed,
+        "bundle_id": bundle,
+        "bundle": {"id": bundle},
+        "generator": generator.to_dict(),
+        "rig": {"backend": info.backend, "port": info.port, "firmware_version": info.firmware_version,
+                "n_channels": info.n_channels, "details": info.details},
+        "firmware_version": info.firmware_version,
+        "smatui_version": __version__,
+    }
+    writer = SessionWriter(session_path, n_channels=info.n_channels, metadata=meta)
+    # The conservative limit lives in the generator; the loop's own overtemperature guard sits above it.
+    loop = ControlLoop(rig, clock, generator, None,
+                       LoopConfig(channel=channel, t_set_c=None, hard_limit_c=params.temp_limit_c + 25.0),
+                       writer=writer, on_step=on_step)
+    if on_loop is not None:
+        on_loop(loop)
+    result = loop.run()
+    if result.status != "completed":
+        return None, result.status, session_path
+    fit = fit_session(session_path, method=method)
+    with h5py.File(session_path, "a") as f:
+        f.attrs["calibration"] = json.dumps(fit.to_json(), sort_keys=True)
+    return fit, result.status, session_path
+
+
+def fit_session(path: Path, method: str = "output_error") -> CalibrationResult:
+    session = read_session(path)
+    channel = int(session.meta("channel", 0))
+    s = session.samples
+    if len(s) < 2:
+        raise CalibrationError(f"{path} holds no samples to calibrate from")
+    temp = s["temp_c"][:, channel].astype(float)
+    duty = s["u"].astype(float)
+    dt = float(np.median(np.diff(s["t_s"])))
+    return calibrate(temp, duty, dt_s=round(dt, 4), method=method)
+
+
+def params_dict(params: RandomPWMParams) -> dict:
+    return asdict(params)

@@ -1,0 +1,164 @@
+"""A fatigue trial (or validation lift) from parameters to a closed session file.
+
+This is where control, rig and store meet: the CLI and the TUI both call ``run_trial``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from .. import __version__
+from ..control.clock import Clock
+from ..control.generators import CONTROLLERS, make_generator
+from ..control.loop import ControlLoop, LoopConfig, RunResult
+from ..control.model import ThermalModel
+from ..control.supervisor import Supervisor
+from ..rig.base import Rig
+from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
+
+DEFAULT_HARD_LIMIT_C = 250.0
+
+
+class TrialError(ValueError):
+    """Parameters a trial cannot run with (exit status 2 on the CLI; nothing is written)."""
+
+
+@dataclass
+class TrialSpec:
+    controller: str
+    t_set_c: float
+    cycles: int
+    bundle: str
+    channel: int = 0
+    gamma: float = 0.15
+    seed: int = 0
+    protocol: str = "fatigue"  # or "lift"
+    hard_limit_c: float = DEFAULT_HARD_LIMIT_C
+    generator_params: dict = field(default_factory=dict)
+
+    def validate(self, n_channels: int | None = None) -> None:
+        if self.controller not in CONTROLLERS:
+            raise TrialError(f"unknown controller '{self.controller}': use C1 or C2")
+        if not math.isfinite(self.t_set_c) or self.t_set_c <= 40.0:
+            raise TrialError(f"T_SET {self.t_set_c} degC is too low: it must be above 40 degC (the cool-down target is 35)")
+        if self.t_set_c > self.hard_limit_c:
+            raise TrialError(
+                f"T_SET {self.t_set_c:g} degC is above the hard limit of {self.hard_limit_c:g} degC: choose a lower setpoint"
+            )
+        if self.cycles < 1:
+            raise TrialError(f"cycles must be a positive whole number (got {self.cycles})")
+        if not 0.0 < self.gamma <= 1.0:
+            raise TrialError(f"gamma {self.gamma} must be in (0, 1]")
+        try:
+            check_plain_name(self.bundle)
+        except SessionError as exc:
+            raise TrialError(str(exc)) from None
+        if n_channels is not None and not 0 <= self.channel < n_channels:
+            raise TrialError(f"channel {self.channel} does not exist: this rig has channels 0-{n_channels - 1}")
+
+
+def resolve_session_path(sessions_dir: Path, name: str | None, spec: TrialSpec) -> Path:
+    """Where the session goes; refuses a session that already exists (nothing is ever overwritten)."""
+    if name is None:
+        name = default_session_name(spec.bundle, f"{spec.protocol}_{spec.controller}", spec.t_set_c)
+    elif name.endswith(".h5"):
+        name = name[:-3]
+    try:
+        check_plain_name(name, "session name")
+    except SessionError as exc:
+        raise TrialError(str(exc)) from None
+    path = Path(sessions_dir) / f"{name}.h5"
+    if path.exists():
+        raise TrialError(f"session {path} already exists: choose another --session name")
+    return path
+
+
+def trial_metadata(spec: TrialSpec, rig: Rig, model: ThermalModel, model_source: str, supervisor: Supervisor,
+                   generator, clock: Clock, bundle_record: dict | None, extra: dict | None = None) -> dict:
+    info = rig.info
+    meta = {
+        "protocol": spec.protocol,
+        "controller": spec.controller,
+        "t_set_c": spec.t_set_c,
+        "cycles_planned": spec.cycles,
+        "channel": spec.channel,
+        "seed": spec.seed,
+        "bundle_id": spec.bundle,
+        "bundle": bundle_record or {"id": spec.bundle},
+        "generator": generator.to_dict(),
+        "model": model.to_dict(),
+        "model_source": model_source,
+        "supervisor": supervisor.to_dict(),
+        "hard_limit_c": spec.hard_limit_c,
+        "rig": {"backend": info.backend, "port": info.port, "firmware_version": info.firmware_version,
+                "n_channels": info.n_channels, "details": info.details},
+        "firmware_version": info.firmware_version,
+        "clock": {"virtual": bool(getattr(clock, "is_virtual", False)), "speed": getattr(clock, "speed", None)},
+        "smatui_version": __version__,
+    }
+    if extra:
+        meta.update(extra)
+    return meta
+
+
+def run_trial(
+    spec: TrialSpec,
+    rig: Rig,
+    clock: Clock,
+    model: ThermalModel,
+    session_path: Path,
+    *,
+    model_source: str = "given",
+    bundle_record: dict | None = None,
+    on_step: Callable | None = None,
+    on_cycle: Callable | None = None,
+    on_event: Callable | None = None,
+    on_loop: Callable[[ControlLoop], None] | None = None,
+    extra_metadata: dict | None = None,
+    extra_series: dict | None = None,
+    keep_lateness: bool = False,
+) -> tuple[RunResult, Path]:
+    """Run one trial to the end and close its session. Heaters are off when this returns or raises."""
+    spec.validate(rig.info.n_channels)
+    generator = make_generator(spec.controller, spec.t_set_c, spec.cycles, **spec.generator_params)
+    supervisor = Supervisor(model, spec.t_set_c, spec.gamma)
+    meta = trial_metadata(spec, rig, model, model_source, supervisor, generator, clock, bundle_record, extra_metadata)
+    try:
+        writer = SessionWriter(session_path, n_channels=rig.info.n_channels, metadata=meta, extra_series=extra_series)
+    except BaseException:
+        rig.all_off()
+        raise
+    loop = ControlLoop(
+        rig, clock, generator, supervisor,
+        LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c),
+        writer=writer, on_step=on_step, on_cycle=on_cycle, on_event=on_event, keep_lateness=keep_lateness,
+    )
+    if on_loop is not None:
+        on_loop(loop)
+    result = loop.run()
+    return result, session_path
+
+
+def result_json(result: RunResult, session_path: Path, spec: TrialSpec) -> dict:
+    """The `smatui run --json` contract."""
+    return {
+        "session": str(session_path),
+        "status": result.status,
+        "reason": result.reason,
+        "controller": spec.controller,
+        "t_set_c": spec.t_set_c,
+        "bundle": spec.bundle,
+        "channel": spec.channel,
+        "cycles_completed": result.cycles_completed,
+        "samples": result.samples,
+        "max_temp_c": None if not math.isfinite(result.max_temp_c) else round(result.max_temp_c, 3),
+        "duration_s": round(result.duration_s, 3),
+        "cycles": [
+            {"cycle": c.cycle, "f_max_n": None if not math.isfinite(c.f_max_n) else round(c.f_max_n, 4),
+             "max_temp_c": round(c.max_temp_c, 3)}
+            for c in result.cycles
+        ],
+    }

@@ -1,0 +1,196 @@
+"""The simulated plant: one SMA wire per channel in a blocked limb, and the load cell.
+
+Deliberately NOT the supervisor's linear model, so the supervisor meets model error as on the bench.
+Every parameter lives in ``PlantParams``; the physics, per wire and per 0.2 s control period:
+
+* Joule heating  q_heat * u * R_m / R(xi): at fixed supply voltage the power is V^2/R, and the wire's
+  resistance falls by ``r_drop`` as it transforms to austenite (it shortens and thickens).
+* Cooling        k_conv*(T - T_room)*(1 + k_nl*(T - T_room)): natural convection grows with the
+  temperature difference, so a linear fit sees an ambient above the real room temperature.
+* Latent heat    the martensite->austenite transformation absorbs ``latent_c`` degrees worth of heat
+  (released again on the way back).
+* Thermocouple   first-order lag ``tc_tau_s`` (epoxy bond), Gaussian noise, MCP9600's 1/16 degC steps.
+* Blocked force  F = F_cap * health * xi, with xi the austenite fraction: rising on heating along a
+  logistic in temperature centred at ``xi_t50_heat_c``, falling on cooling along one centred lower
+  (``xi_t50_cool_c``): hysteresis. The limb's bending stress spreads and raises the transformation
+  relative to the unloaded wire (As 88 / Af 98 degC), so the force keeps rising up to ~140 degC.
+* Functional fatigue: health decays each cycle toward a floor h_inf(T_peak) at a rate set by the time
+  spent hot, with a fast and a slow part (so decays look single- or double-exponential). Up to
+  ``fatigue_knee_c`` the floor is ``h_floor``; above it the floor falls by ``h_slope_per_c`` per degree and
+  scatters from cycle to cycle. Damage never heals: a lower floor later does not restore force.
+* Load cell      Gaussian noise, rare outlier spikes, saturation at ``force_full_scale_n``.
+* Bundle spread  each bundle (seed) draws its own F_cap, transformation temperatures and fatigue floor.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass, field, replace
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    dt_s: float = 0.2
+    substeps: int = 2
+    t_room_c: float = 24.0
+    q_heat_c_per_s: float = 46.0  # heating rate at u = 1 in martensite, degC/s
+    r_drop: float = 0.08  # fractional resistance drop martensite -> austenite
+    k_conv_per_s: float = 0.052
+    k_nl_per_c: float = 0.004
+    latent_c: float = 8.0
+    tc_tau_s: float = 0.35
+    tc_noise_c: float = 0.08
+    tc_step_c: float = 1.0 / 16.0
+    xi_t50_heat_c: float = 101.0
+    xi_width_heat_c: float = 9.0
+    xi_t50_cool_c: float = 78.0
+    xi_width_cool_c: float = 7.0
+    f_cap_n: float = 2.25
+    h_floor: float = 0.70
+    fatigue_knee_c: float = 172.0
+    h_slope_per_c: float = 0.0062
+    h_scatter_per_c: float = 0.0012  # std of the per-cycle floor scatter per degree above the knee
+    fatigue_rate_fast: float = 0.16
+    fatigue_rate_slow: float = 0.030
+    fatigue_fast_share: float = 0.35
+    hot_ref_s: float = 25.0  # time above the transformation at which the rates apply as given
+    force_noise_n: float = 0.012
+    spike_prob: float = 0.0003
+    spike_n: float = 1.2
+    force_full_scale_n: float = 20.0
+    # bundle-to-bundle spread (standard deviations)
+    spread_f_cap: float = 0.04
+    spread_t50_c: float = 2.5
+    spread_h_floor: float = 0.025
+    spread_hot_slope: float = 0.2
+
+
+@dataclass
+class WireState:
+    temp_c: float
+    tc_c: float
+    xi: float = 0.0
+    peak_c: float = -math.inf
+    xi_peak: float = 0.0
+    hot_s: float = 0.0
+    was_hot: bool = False
+
+
+@dataclass
+class Bundle:
+    """The draw of one bundle's properties from the spread."""
+
+    f_cap_n: float
+    t50_shift_c: float
+    h_floor: float
+    hot_spread: float  # relative spread of the fatigue slope above the knee
+
+
+def draw_bundle(params: PlantParams, rng: random.Random) -> Bundle:
+    return Bundle(
+        f_cap_n=params.f_cap_n * (1.0 + rng.gauss(0.0, params.spread_f_cap)),
+        t50_shift_c=rng.gauss(0.0, params.spread_t50_c),
+        h_floor=min(0.95, params.h_floor + rng.gauss(0.0, params.spread_h_floor)),
+        hot_spread=rng.gauss(0.0, params.spread_hot_slope),
+    )
+
+
+def _logistic(x: float) -> float:
+    if x < -40.0:
+        return 0.0
+    if x > 40.0:
+        return 1.0
+    return 1.0 / (1.0 + math.exp(-x))
+
+
+class WirePlant:
+    """One wire: thermal state, transformation, fatigue."""
+
+    def __init__(self, params: PlantParams, bundle: Bundle, rng: random.Random) -> None:
+        self.p = params
+        self.bundle = bundle
+        self.rng = rng
+        self.state = WireState(temp_c=params.t_room_c, tc_c=params.t_room_c)
+        self._h = 1.0  # current health (fraction of fresh force)
+        self._floor = 1.0  # the lowest long-life floor this wire has been driven toward
+        self._loss_fast = 0.0
+        self._loss_slow = 0.0
+        self._cycle_factor = 1.0
+        self.cycles_seen = 0
+
+    @property
+    def health(self) -> float:
+        return self._h
+
+    def advance(self, duty: float, dt_s: float) -> None:
+        p, s = self.p, self.state
+        n = max(1, int(round(p.substeps * dt_s / p.dt_s)))
+        h = dt_s / n
+        t50_h = p.xi_t50_heat_c + self.bundle.t50_shift_c
+        t50_c = p.xi_t50_cool_c + self.bundle.t50_shift_c
+        for _ in range(n):
+            dtr = s.temp_c - p.t_room_c
+            power = p.q_heat_c_per_s * duty / (1.0 - p.r_drop * s.xi)
+            cooling = p.k_conv_per_s * dtr * (1.0 + p.k_nl_per_c * max(dtr, 0.0))
+            temp = s.temp_c + h * (power - cooling)
+            # Transformation with hysteresis: xi only rises along the heating curve, falls along the cooling one.
+            xi_heat = _logistic((temp - t50_h) / p.xi_width_heat_c)
+            xi_cool = _logistic((temp - t50_c) / p.xi_width_cool_c)
+            xi = s.xi
+            if xi_heat > xi:
+                xi = xi_heat
+            elif xi_cool < xi:
+                xi = xi_cool
+            temp -= p.latent_c * (xi - s.xi)
+            s.xi = xi
+            s.temp_c = temp
+            s.tc_c += (temp - s.tc_c) * (1.0 - math.exp(-h / p.tc_tau_s))
+            if temp > s.peak_c:
+                s.peak_c = temp
+            if xi > s.xi_peak:
+                s.xi_peak = xi
+            s.hot_s += xi * h  # time spent transformed, weighted by how much
+            # A cycle ends when the wire has transformed noticeably and gone back to martensite.
+            if xi > 0.15:
+                s.was_hot = True
+            elif s.was_hot and xi < 0.05:
+                self._end_cycle()
+                s.was_hot = False
+
+    def _end_cycle(self) -> None:
+        """Functional fatigue from the cycle just finished (its peak temperature and time spent hot)."""
+        p, s = self.p, self.state
+        excess = max(0.0, s.peak_c - p.fatigue_knee_c)
+        # The loss scales with how much of the wire transformed; above the knee it grows with temperature.
+        floor = 1.0 - (1.0 - self.bundle.h_floor) * s.xi_peak
+        floor -= p.h_slope_per_c * excess * (1.0 + self.bundle.hot_spread)
+        floor = min(max(floor, 0.05), 1.0)
+        if floor < self._floor:
+            # Hotter than before: a new, lower floor opens more loss, split between the fast and slow parts.
+            gap = self._h - floor
+            self._loss_fast = p.fatigue_fast_share * gap
+            self._loss_slow = (1.0 - p.fatigue_fast_share) * gap
+            self._floor = floor
+        drive = math.sqrt(max(s.hot_s, 0.0) / p.hot_ref_s)
+        self._loss_fast *= math.exp(-p.fatigue_rate_fast * drive)
+        self._loss_slow *= math.exp(-p.fatigue_rate_slow * drive)
+        # Damage never heals: a cooler cycle (higher floor) cannot give force back.
+        self._h = min(self._h, self._floor + self._loss_fast + self._loss_slow)
+        # Above the knee the force also scatters from cycle to cycle.
+        self._cycle_factor = 1.0 + self.rng.gauss(0.0, p.h_scatter_per_c * excess) if excess > 0 else 1.0
+        self.cycles_seen += 1
+        s.peak_c = -math.inf
+        s.xi_peak = 0.0
+        s.hot_s = 0.0
+
+    def force_n(self) -> float:
+        return self.bundle.f_cap_n * self._h * self._cycle_factor * self.state.xi
+
+    def fatigue(self, health: float) -> None:
+        """Set the bundle's health directly (to start a lift test from a fatigued bundle)."""
+        self._h = float(health)
+
+
+def with_overrides(params: PlantParams, **overrides) -> PlantParams:
+    return replace(params, **overrides)

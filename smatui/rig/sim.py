@@ -1,0 +1,163 @@
+"""The simulated rig: wires of ``plant.WirePlant`` behind the Rig protocol, following the loop's clock.
+
+It behaves like the board: samples carry the rig's timestamp and status bits, temperatures arrive
+quantised and noisy, and a link watchdog turns every heater off when no duty command has come for
+``watchdog_s`` (as the firmware does). Faults can be injected for tests: open thermocouple, stuck
+reading, load-cell saturation, lost link.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import asdict, dataclass
+from typing import Sequence
+
+from ..control.clock import Clock, VirtualClock
+from ..control.model import ThermalModel
+from .base import ChannelStatus, LinkLost, RigInfo, RigStatus, Sample, clamp_duty
+from .plant import PlantParams, WirePlant, draw_bundle
+
+FAULT_KINDS = ("open_tc", "stuck", "force_saturation", "lost_link")
+
+#: The linear model fitted to the default plant by ``smatui calibrate --rig sim --json`` (10 min, seed 0,
+#: output-error fit: T_amb 32.7 degC, alpha1 -0.0649 /s, alpha2 41.4 degC/s). The supervisor uses it on the
+#: simulated rig until the technician calibrates a bundle; tests/control/test_calibration.py checks it still fits.
+SIM_NOMINAL_MODEL = ThermalModel(a1=0.9870207, a2=8.281221, a3=0.424685, dt_s=0.2)
+
+
+@dataclass(frozen=True)
+class Fault:
+    kind: str
+    channel: int = 0
+    at_s: float = 0.0  # rig time at which the fault starts
+
+    def __post_init__(self) -> None:
+        if self.kind not in FAULT_KINDS:
+            raise ValueError(f"unknown fault '{self.kind}': use one of {', '.join(FAULT_KINDS)}")
+
+
+class SimulatedRig:
+    def __init__(
+        self,
+        clock: Clock | None = None,
+        seed: int = 0,
+        n_channels: int = 4,
+        params: PlantParams | None = None,
+        faults: Sequence[Fault] = (),
+        watchdog_s: float = 0.5,
+    ) -> None:
+        self.clock = clock if clock is not None else VirtualClock()
+        self.params = params or PlantParams()
+        self.seed = seed
+        self._rng = random.Random(seed)
+        bundle_rng = random.Random(f"bundle-{seed}")
+        self.wires = [
+            WirePlant(self.params, draw_bundle(self.params, bundle_rng), random.Random(f"wire-{seed}-{i}"))
+            for i in range(n_channels)
+        ]
+        self._duties = [0.0] * n_channels
+        self._t = self.clock.now()
+        self._last_command_t = self._t
+        self.watchdog_s = watchdog_s
+        self._watchdog_tripped = False
+        self.faults = list(faults)
+        self._stuck: dict[int, float] = {}
+        self._seq = 0
+        self.closed = False
+        self._info = RigInfo(
+            backend="sim",
+            n_channels=n_channels,
+            details={"seed": seed, "plant": asdict(self.params), "watchdog_s": watchdog_s},
+        )
+
+    # --- Rig protocol -------------------------------------------------------------------------------
+    @property
+    def info(self) -> RigInfo:
+        return self._info
+
+    def read_sample(self) -> Sample:
+        self._advance_to(self.clock.now())
+        if self._active("lost_link") is not None:
+            raise LinkLost("simulated link lost: check the USB cable, then reconnect the rig")
+        p = self.params
+        temps, flags = [], []
+        for i, wire in enumerate(self.wires):
+            reading = wire.state.tc_c + self._rng.gauss(0.0, p.tc_noise_c)
+            reading = round(reading / p.tc_step_c) * p.tc_step_c
+            flag = ChannelStatus.OK
+            if self._active("open_tc", i) is not None:
+                reading, flag = math.nan, ChannelStatus.TC_OPEN
+            elif self._active("stuck", i) is not None:
+                reading = self._stuck.setdefault(i, reading)
+            temps.append(reading)
+            flags.append(int(flag))
+        force = sum(w.force_n() for w in self.wires) + self._rng.gauss(0.0, p.force_noise_n)
+        if self._rng.random() < p.spike_prob:
+            force += self._rng.choice((-1.0, 1.0)) * p.spike_n * (0.5 + self._rng.random())
+        status = RigStatus.OK
+        if self._active("force_saturation") is not None or abs(force) >= p.force_full_scale_n:
+            force = math.copysign(p.force_full_scale_n, force if force else 1.0)
+            status |= RigStatus.FORCE_SATURATED
+        if self._watchdog_tripped:
+            status |= RigStatus.WATCHDOG_TRIPPED
+        self._seq += 1
+        return Sample(self._t, tuple(temps), force, tuple(flags), int(status), self._seq)
+
+    def set_duties(self, duties: Sequence[float]) -> None:
+        self._advance_to(self.clock.now())
+        if self._active("lost_link") is not None:
+            raise LinkLost("simulated link lost: check the USB cable, then reconnect the rig")
+        if len(duties) != len(self.wires):
+            raise ValueError(f"expected {len(self.wires)} duties, got {len(duties)}")
+        self._duties = [clamp_duty(d) for d in duties]
+        self._last_command_t = self._t
+        self._watchdog_tripped = False
+
+    def all_off(self) -> None:
+        # The plant's own MOSFETs: always reachable in simulation, even when the "link" is down.
+        self._duties = [0.0] * len(self.wires)
+
+    def close(self) -> None:
+        self.all_off()
+        self.closed = True
+
+    # --- simulation extras ---------------------------------------------------------------------------
+    @property
+    def applied_duties(self) -> tuple[float, ...]:
+        """What the heaters are actually doing (after the watchdog), for tests and the session record."""
+        return tuple(self._duties)
+
+    def inject(self, fault: Fault) -> None:
+        self.faults.append(fault)
+
+    def clear_faults(self) -> None:
+        self.faults.clear()
+        self._stuck.clear()
+
+    def nominal_model(self, channel: int = 0) -> ThermalModel:
+        return SIM_NOMINAL_MODEL
+
+    def _active(self, kind: str, channel: int | None = None) -> Fault | None:
+        for f in self.faults:
+            if f.kind == kind and self._t >= f.at_s and (channel is None or f.channel == channel):
+                return f
+        return None
+
+    def _advance_to(self, t_s: float) -> None:
+        dt = t_s - self._t
+        if dt <= 0:
+            return
+        # The board's link watchdog: no command for watchdog_s -> every heater off.
+        if any(self._duties) and t_s - self._last_command_t > self.watchdog_s:
+            split = self._last_command_t + self.watchdog_s - self._t
+            if split > 0:
+                for w, u in zip(self.wires, self._duties):
+                    w.advance(u, split)
+                self._t += split
+                dt = t_s - self._t
+            self._duties = [0.0] * len(self.wires)
+            self._watchdog_tripped = True
+        for w, u in zip(self.wires, self._duties):
+            w.advance(u, dt)
+        self._t = t_s
