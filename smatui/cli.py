@@ -25,7 +25,7 @@ class UsageError(Exception):
 
 class OneLineParser(argparse.ArgumentParser):
     def error(self, message: str):  # argparse prints usage + message; the lab's scripts want one line
-        raise UsageError(f"{self.prog}: {message} (see '{self.prog} --help')")
+        raise UsageError(f"{message} (see '{self.prog} --help')")
 
 
 def _speed(value: str):
@@ -115,7 +115,7 @@ def make_clock(rig_kind: str, speed):
 
     if rig_kind != "sim":
         if speed not in (None, 1.0):
-            raise UsageError(f"smatui: --speed only applies to the simulated rig; the {rig_kind} rig runs in real time")
+            raise UsageError(f"--speed only applies to the simulated rig; the {rig_kind} rig runs in real time")
         return RealClock()
     if speed in (None, "max"):
         return VirtualClock()
@@ -129,7 +129,7 @@ def open_rig_for(args, clock):
     try:
         return open_rig(args.rig, clock=clock, seed=args.seed, port=args.port)
     except RigError as exc:
-        raise UsageError(f"smatui: {exc}") from None
+        raise UsageError(f"{exc}") from None
 
 
 def load_model(args, rig, registry):
@@ -140,13 +140,13 @@ def load_model(args, rig, registry):
             doc = json.loads(Path(args.model).read_text())
             return ThermalModel.from_dict(doc), f"file:{args.model}"
         except (OSError, ValueError, KeyError) as exc:
-            raise UsageError(f"smatui: cannot use model file {args.model}: {exc}") from None
+            raise UsageError(f"cannot use model file {args.model}: {exc}") from None
     record = registry.get(args.bundle)
     if record is not None and record.model:
         try:
             return ThermalModel.from_dict(record.model), f"bundle:{args.bundle}"
         except ModelError as exc:
-            raise UsageError(f"smatui: bundle {args.bundle}'s stored model is unusable ({exc}): recalibrate it") from None
+            raise UsageError(f"bundle {args.bundle}'s stored model is unusable ({exc}): recalibrate it") from None
     nominal = getattr(rig, "nominal_model", None)
     if nominal is not None:
         return nominal(args.channel), f"nominal:{rig.info.backend}"
@@ -189,7 +189,7 @@ def cmd_run(args) -> int:
         spec.validate()
         path = resolve_session_path(sessions, args.session, spec)
     except TrialError as exc:
-        raise UsageError(f"smatui: {exc}") from None
+        raise UsageError(f"{exc}") from None
     registry = BundleRegistry(sessions)
     if args.protocol == "lift":
         from .procedures.lift import cmd_run_lift
@@ -203,7 +203,7 @@ def cmd_run(args) -> int:
         try:
             spec.validate(rig.info.n_channels)
         except TrialError as exc:
-            raise UsageError(f"smatui: {exc}") from None
+            raise UsageError(f"{exc}") from None
         record = registry.get(args.bundle)
         with stop_on_signals(lambda: holder.get("loop")):
             result, path = run_trial(spec, rig, clock, model, path, model_source=source,
@@ -240,10 +240,10 @@ def cmd_calibrate(args) -> int:
 
             fit = calibrate(temp, duty, dt_s=dt, method=args.method)
         except (CalibrationError, ValueError, OSError) as exc:
-            raise UsageError(f"smatui: {exc}") from None
+            raise UsageError(f"{exc}") from None
         return _report_fit(args, fit, None)
     if not args.minutes > 0:
-        raise UsageError("smatui: --minutes must be positive")
+        raise UsageError("--minutes must be positive")
     try:
         params = RandomPWMParams(duration_s=args.minutes * 60.0, duty_max=args.duty_max, switch_min_s=args.switch_min,
                                  switch_max_s=args.switch_max, temp_limit_c=args.temp_limit)
@@ -254,10 +254,10 @@ def cmd_calibrate(args) -> int:
         name = args.session or default_session_name(args.bundle, "calibration", None)
         check_plain_name(name, "session name")
     except (ValueError, SessionError) as exc:
-        raise UsageError(f"smatui: {exc}") from None
+        raise UsageError(f"{exc}") from None
     path = Path(args.sessions) / f"{name}.h5"
     if path.exists():
-        raise UsageError(f"smatui: session {path} already exists: choose another --session name")
+        raise UsageError(f"session {path} already exists: choose another --session name")
     clock = make_clock(args.rig, args.speed)
     rig = open_rig_for(args, clock)
     holder: dict = {}
@@ -317,10 +317,7 @@ def main(argv: list[str] | None = None) -> int:
         handler = COMMANDS.get(args.command) or args.handler
         return handler(args)
     except UsageError as exc:
-        msg = str(exc)
-        if not msg.startswith("smatui"):
-            msg = f"smatui: {msg}"
-        print(msg.replace("smatui: ", "smatui: error: ", 1) if "error:" not in msg else msg, file=sys.stderr)
+        print(f"smatui: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except BrokenPipeError:
         return EXIT_OK

@@ -38,6 +38,7 @@ class RigStatus(enum.IntFlag):
 
 #: Channel bits that mean the temperature cannot be trusted for control.
 SENSOR_FAULT_BITS = ChannelStatus.TC_OPEN | ChannelStatus.TC_SHORT | ChannelStatus.SENSOR_MISSING | ChannelStatus.STALE
+_SENSOR_FAULT_INT = int(SENSOR_FAULT_BITS)
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,10 +61,10 @@ class Sample:
 
     def sensor_fault(self, channel: int) -> ChannelStatus:
         """Fault bits of ``channel`` that make its temperature unusable (0 when it is fine)."""
-        bits = ChannelStatus(self.channel_status[channel]) & SENSOR_FAULT_BITS
+        bits = self.channel_status[channel] & _SENSOR_FAULT_INT  # plain ints: this runs every period
         if not bits and not math.isfinite(self.temps_c[channel]):
             bits = ChannelStatus.TC_OPEN
-        return bits
+        return ChannelStatus(bits) if bits else ChannelStatus.OK
 
 
 @dataclass(frozen=True, slots=True)

@@ -125,6 +125,8 @@ class WirePlant:
 
     def advance(self, duty: float, dt_s: float) -> None:
         p, s = self.p, self.state
+        if duty == 0.0 and s.xi == 0.0 and abs(s.temp_c - p.t_room_c) < 1e-6 and abs(s.tc_c - s.temp_c) < 1e-6:
+            return  # an idle wire at room temperature stays there (keeps undriven channels cheap)
         n = max(1, int(round(p.substeps * dt_s / p.dt_s)))
         h = dt_s / n
         t50_h = p.xi_t50_heat_c + self.bundle.t50_shift_c

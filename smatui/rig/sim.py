@@ -85,17 +85,17 @@ class SimulatedRig:
         for i, wire in enumerate(self.wires):
             reading = wire.state.tc_c + self._rng.gauss(0.0, p.tc_noise_c)
             reading = round(reading / p.tc_step_c) * p.tc_step_c
-            flag = ChannelStatus.OK
+            flag = 0
             if self._active("open_tc", i) is not None:
-                reading, flag = math.nan, ChannelStatus.TC_OPEN
+                reading, flag = math.nan, int(ChannelStatus.TC_OPEN)
             elif self._active("stuck", i) is not None:
                 reading = self._stuck.setdefault(i, reading)
             temps.append(reading)
-            flags.append(int(flag))
+            flags.append(flag)
         force = sum(w.force_n() for w in self.wires) + self._rng.gauss(0.0, p.force_noise_n)
         if self._rng.random() < p.spike_prob:
             force += self._rng.choice((-1.0, 1.0)) * p.spike_n * (0.5 + self._rng.random())
-        status = RigStatus.OK
+        status = 0
         if self._active("force_saturation") is not None or abs(force) >= p.force_full_scale_n:
             force = math.copysign(p.force_full_scale_n, force if force else 1.0)
             status |= RigStatus.FORCE_SATURATED
@@ -139,6 +139,8 @@ class SimulatedRig:
         return SIM_NOMINAL_MODEL
 
     def _active(self, kind: str, channel: int | None = None) -> Fault | None:
+        if not self.faults:
+            return None
         for f in self.faults:
             if f.kind == kind and self._t >= f.at_s and (channel is None or f.channel == channel):
                 return f

@@ -156,19 +156,7 @@ class SessionWriter:
 
     # --- appending ----------------------------------------------------------------------------------
     def append_sample(self, t_s, temps_c, force_n, u_hat, u, limited, cycle, phase, lateness_s, channel_status, status, seq) -> None:
-        row = self._buf[self._n_buf]
-        row["t_s"] = t_s
-        row["temp_c"] = temps_c
-        row["force_n"] = force_n
-        row["u_hat"] = u_hat
-        row["u"] = u
-        row["limited"] = limited
-        row["cycle"] = cycle
-        row["phase"] = phase
-        row["lateness_s"] = lateness_s
-        row["channel_status"] = channel_status
-        row["status"] = status
-        row["seq"] = seq
+        self._buf[self._n_buf] = (t_s, temps_c, force_n, u_hat, u, limited, cycle, phase, lateness_s, channel_status, status, seq)
         self._n_buf += 1
         if self._n_buf == BLOCK_ROWS or time.monotonic() - self._last_flush >= FLUSH_INTERVAL_S:
             self.flush()

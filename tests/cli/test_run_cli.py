@@ -1,0 +1,127 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from smatui.cli import main
+from smatui.store.session import read_session
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "smatui.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=120)
+
+
+def test_run_json_contract(tmp_path, capsys):
+    rc = main(["run", "--rig", "sim", "--controller", "C2", "--t-set", "140", "--cycles", "3", "--bundle", "B01",
+               "--sessions", str(tmp_path), "--seed", "4", "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    for key in ("session", "status", "controller", "t_set_c", "cycles_completed", "samples", "max_temp_c", "cycles"):
+        assert key in doc
+    assert doc["status"] == "completed" and doc["controller"] == "C2" and doc["t_set_c"] == 140.0
+    assert doc["cycles_completed"] == 3 and len(doc["cycles"]) == 3
+    assert set(doc["cycles"][0]) >= {"cycle", "f_max_n"} and doc["cycles"][0]["cycle"] == 1
+    assert doc["max_temp_c"] <= 143
+    s = read_session(doc["session"])
+    assert len(s.samples) == doc["samples"]
+    assert s.meta("seed") == 4 and s.meta("supervisor")["gamma"] == 0.15
+    assert s.meta("model_source") == "nominal:sim"
+    assert s.meta("bundle_id") == "B01" and s.meta("rig")["backend"] == "sim"
+
+
+def test_same_seed_same_result(tmp_path, capsys):
+    docs = []
+    for name in ("a", "b"):
+        main(["run", "--controller", "C1", "--t-set", "150", "--cycles", "2", "--bundle", "B02", "--sessions",
+              str(tmp_path), "--session", name, "--seed", "9", "--json"])
+        docs.append(json.loads(capsys.readouterr().out))
+    assert docs[0]["cycles"] == docs[1]["cycles"] and docs[0]["samples"] == docs[1]["samples"]
+
+
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["--controller", "C2", "--t-set", "300"], "hard limit"),
+        (["--controller", "C2", "--t-set", "140", "--cycles", "0"], "positive"),
+        (["--controller", "C2", "--t-set", "140", "--cycles", "-3"], "positive"),
+        (["--controller", "C9", "--t-set", "140"], "unknown controller"),
+        (["--controller", "C2", "--t-set", "140", "--bundle", "../evil"], "plain name"),
+        (["--controller", "C2", "--t-set", "abc"], "invalid float"),
+        (["--controller", "C2", "--t-set", "140", "--speed", "-1"], "positive"),
+        (["--controller", "C2", "--t-set", "140", "--channel", "9"], "channel 9"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, args, message):
+    argv = ["run", "--sessions", str(tmp_path / "s"), *args]
+    if "--bundle" not in args:
+        argv += ["--bundle", "B01"]
+    rc = main(argv)
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1 and message in err and "error" in err
+    assert not (tmp_path / "s").exists() or not list((tmp_path / "s").glob("*.h5"))
+
+
+def test_existing_session_is_refused(tmp_path, capsys):
+    argv = ["run", "--controller", "C2", "--t-set", "140", "--cycles", "1", "--bundle", "B01", "--sessions",
+            str(tmp_path), "--session", "same"]
+    assert main(argv) == 0
+    before = (tmp_path / "same.h5").read_bytes()
+    capsys.readouterr()
+    assert main(argv) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert (tmp_path / "same.h5").read_bytes() == before
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signals_stop_the_run_with_heaters_off(tmp_path, sig):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "smatui.cli", "run", "--controller", "C2", "--t-set", "140", "--cycles", "5",
+         "--bundle", "B01", "--sessions", str(tmp_path), "--session", "sig", "--speed", "10", "--json"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    path = tmp_path / "sig.h5"
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:  # wait until it is heating and has flushed some samples
+        if path.exists():
+            try:
+                if len(read_session(path).samples) > 10:
+                    break
+            except Exception:
+                pass
+        time.sleep(0.1)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 1, err
+    doc = json.loads(out)
+    assert doc["status"] == "aborted" and signal.Signals(sig).name in doc["reason"]
+    s = read_session(path)
+    assert s.status == "aborted"
+    off = [e for e in s.events if e["kind"] == "heaters_off"]
+    assert off and "[0.0, 0.0, 0.0, 0.0]" in off[0]["message"]
+    assert s.samples["u"][:10].max() > 0  # it really was heating
+
+
+def test_calibrate_on_the_simulated_rig_prints_the_contract(tmp_path, capsys):
+    rc = main(["calibrate", "--rig", "sim", "--minutes", "3", "--sessions", str(tmp_path), "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    for key in ("t_amb_c", "alpha1", "alpha2", "dt_s", "a1", "a2", "a3", "one_step_rmse_c", "free_run_rmse_c", "samples"):
+        assert key in doc
+    assert doc["samples"] == 901 and doc["dt_s"] == 0.2
+    assert doc["alpha1"] < 0 < doc["alpha2"]
+
+
+def test_calibrated_model_file_feeds_the_run(tmp_path, capsys):
+    model = tmp_path / "m.json"
+    assert main(["calibrate", "--minutes", "3", "--sessions", str(tmp_path), "--save-model", str(model)]) == 0
+    capsys.readouterr()
+    assert main(["run", "--controller", "C2", "--t-set", "130", "--cycles", "1", "--bundle", "B01", "--sessions",
+                 str(tmp_path), "--model", str(model), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert read_session(doc["session"]).meta("model_source") == f"file:{model}"
