@@ -46,6 +46,7 @@ class SimulatedRig:
         params: PlantParams | None = None,
         faults: Sequence[Fault] = (),
         watchdog_s: float = 0.5,
+        heater_map: Sequence[int] | None = None,
     ) -> None:
         self.clock = clock if clock is not None else VirtualClock()
         self.params = params or PlantParams()
@@ -57,6 +58,11 @@ class SimulatedRig:
             for i in range(n_channels)
         ]
         self._duties = [0.0] * n_channels
+        # heater_map[i] is the wire that duty channel i actually heats: a miswired bundle for the hot-swap checks.
+        self.heater_map = list(heater_map) if heater_map is not None else list(range(n_channels))
+        if sorted(self.heater_map) != list(range(n_channels)):
+            raise ValueError("heater_map must be a permutation of the channels")
+        self._identity_map = self.heater_map == list(range(n_channels))
         self._t = self.clock.now()
         self._last_command_t = self._t
         self.watchdog_s = watchdog_s
@@ -154,12 +160,20 @@ class SimulatedRig:
         if any(self._duties) and t_s - self._last_command_t > self.watchdog_s:
             split = self._last_command_t + self.watchdog_s - self._t
             if split > 0:
-                for w, u in zip(self.wires, self._duties):
+                for w, u in zip(self.wires, self._wire_duties()):
                     w.advance(u, split)
                 self._t += split
                 dt = t_s - self._t
             self._duties = [0.0] * len(self.wires)
             self._watchdog_tripped = True
-        for w, u in zip(self.wires, self._duties):
+        for w, u in zip(self.wires, self._wire_duties()):
             w.advance(u, dt)
         self._t = t_s
+
+    def _wire_duties(self) -> list[float]:
+        if self._identity_map:
+            return self._duties
+        wire_duty = [0.0] * len(self.wires)
+        for channel, wire in enumerate(self.heater_map):
+            wire_duty[wire] = self._duties[channel]
+        return wire_duty
