@@ -189,9 +189,52 @@ class WirePlant:
     def force_n(self) -> float:
         return self.bundle.f_cap_n * self._h * self._cycle_factor * self.state.xi
 
-    def fatigue(self, health: float) -> None:
-        """Set the bundle's health directly (to start a lift test from a fatigued bundle)."""
-        self._h = float(health)
+    def export_state(self) -> dict:
+        """The wire's fatigue state, so a bundle keeps its history from one session to the next."""
+        return {"health": self._h, "floor": self._floor, "loss_fast": self._loss_fast, "loss_slow": self._loss_slow,
+                "cycles_seen": self.cycles_seen}
+
+    def restore_state(self, state: dict) -> None:
+        self._h = float(state["health"])
+        self._floor = float(state["floor"])
+        self._loss_fast = float(state["loss_fast"])
+        self._loss_slow = float(state["loss_slow"])
+        self.cycles_seen = int(state["cycles_seen"])
+
+
+@dataclass(frozen=True)
+class LiftParams:
+    """The validation lift: the limb on its side, a 50 g mass at the tip, moving freely.
+
+    The wire's available force (what the blocked test measures) bends the limb against its own
+    stiffness and the mass: tip travel along an arc of the limb's length, proportional to the force
+    beyond what the mass and friction take, reached through a first-order lag.
+    """
+
+    mass_kg: float = 0.050
+    dead_force_n: float = 0.10  # friction and the mass's share that the wire must overcome first
+    stiffness_n_per_mm: float = 0.05
+    limb_length_mm: float = 120.0
+    tau_s: float = 0.4
+
+
+class LiftLoad:
+    """Tip position of the free limb, driven by the wires' available force."""
+
+    def __init__(self, params: LiftParams) -> None:
+        self.p = params
+        self.travel_mm = 0.0
+
+    def advance(self, force_n: float, dt_s: float) -> None:
+        p = self.p
+        target = max(0.0, force_n - p.dead_force_n) / p.stiffness_n_per_mm
+        self.travel_mm += (target - self.travel_mm) * (1.0 - math.exp(-dt_s / p.tau_s))
+
+    def tip_mm(self) -> tuple[float, float]:
+        """(dx, dy) of the tip from its rest position, in the plane the camera sees."""
+        theta = self.travel_mm / self.p.limb_length_mm
+        length = self.p.limb_length_mm
+        return length * math.sin(theta), length * (1.0 - math.cos(theta))
 
 
 def with_overrides(params: PlantParams, **overrides) -> PlantParams:

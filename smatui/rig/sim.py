@@ -16,7 +16,7 @@ from typing import Sequence
 from ..control.clock import Clock, VirtualClock
 from ..control.model import ThermalModel
 from .base import ChannelStatus, LinkLost, RigInfo, RigStatus, Sample, clamp_duty
-from .plant import PlantParams, WirePlant, draw_bundle
+from .plant import LiftLoad, LiftParams, PlantParams, WirePlant, draw_bundle
 
 FAULT_KINDS = ("open_tc", "stuck", "force_saturation", "lost_link")
 
@@ -47,12 +47,15 @@ class SimulatedRig:
         faults: Sequence[Fault] = (),
         watchdog_s: float = 0.5,
         heater_map: Sequence[int] | None = None,
+        bundle_key: str | None = None,
+        lift: LiftParams | None = None,
     ) -> None:
         self.clock = clock if clock is not None else VirtualClock()
         self.params = params or PlantParams()
         self.seed = seed
         self._rng = random.Random(seed)
-        bundle_rng = random.Random(f"bundle-{seed}")
+        # Each physical bundle (bundle_key) draws its own properties from the spread.
+        bundle_rng = random.Random(f"bundle-{bundle_key if bundle_key is not None else seed}")
         self.wires = [
             WirePlant(self.params, draw_bundle(self.params, bundle_rng), random.Random(f"wire-{seed}-{i}"))
             for i in range(n_channels)
@@ -68,13 +71,16 @@ class SimulatedRig:
         self.watchdog_s = watchdog_s
         self._watchdog_tripped = False
         self.faults = list(faults)
+        # In the lift the limb moves freely: no force plate, the tip travels instead.
+        self.lift = LiftLoad(lift) if lift is not None else None
         self._stuck: dict[int, float] = {}
         self._seq = 0
         self.closed = False
         self._info = RigInfo(
             backend="sim",
             n_channels=n_channels,
-            details={"seed": seed, "plant": asdict(self.params), "watchdog_s": watchdog_s},
+            details={"seed": seed, "bundle_key": bundle_key, "plant": asdict(self.params), "watchdog_s": watchdog_s,
+                     "load": "lift" if lift is not None else "blocked", "lift": asdict(lift) if lift is not None else None},
         )
 
     # --- Rig protocol -------------------------------------------------------------------------------
@@ -98,7 +104,8 @@ class SimulatedRig:
                 reading = self._stuck.setdefault(i, reading)
             temps.append(reading)
             flags.append(flag)
-        force = sum(w.force_n() for w in self.wires) + self._rng.gauss(0.0, p.force_noise_n)
+        force = self._wire_force() if self.lift is None else 0.0
+        force += self._rng.gauss(0.0, p.force_noise_n)
         if self._rng.random() < p.spike_prob:
             force += self._rng.choice((-1.0, 1.0)) * p.spike_n * (0.5 + self._rng.random())
         status = 0
@@ -141,6 +148,21 @@ class SimulatedRig:
         self.faults.clear()
         self._stuck.clear()
 
+    def tip_mm(self) -> tuple[float, float]:
+        """Tip displacement (dx, dy) in mm during the lift (what the camera sees); (0, 0) in the blocked test."""
+        self._advance_to(self.clock.now())
+        return self.lift.tip_mm() if self.lift is not None else (0.0, 0.0)
+
+    def export_bundle_state(self) -> list[dict]:
+        return [w.export_state() for w in self.wires]
+
+    def restore_bundle_state(self, state: list[dict]) -> None:
+        for wire, st in zip(self.wires, state):
+            wire.restore_state(st)
+
+    def _wire_force(self) -> float:
+        return sum(w.force_n() for w in self.wires)
+
     def nominal_model(self, channel: int = 0) -> ThermalModel:
         return SIM_NOMINAL_MODEL
 
@@ -168,6 +190,8 @@ class SimulatedRig:
             self._watchdog_tripped = True
         for w, u in zip(self.wires, self._wire_duties()):
             w.advance(u, dt)
+        if self.lift is not None:
+            self.lift.advance(self._wire_force(), dt)
         self._t = t_s
 
     def _wire_duties(self) -> list[float]:
