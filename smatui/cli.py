@@ -122,12 +122,14 @@ def make_clock(rig_kind: str, speed):
     return ScaledClock(speed)
 
 
-def open_rig_for(args, clock):
+def open_rig_for(args, clock, **options):
     from .rig.base import RigError
     from .rig.factory import open_rig
 
+    if args.rig == "sim" and getattr(args, "bundle", None):
+        options.setdefault("bundle_key", args.bundle)  # each simulated bundle is its own physical draw
     try:
-        return open_rig(args.rig, clock=clock, seed=args.seed, port=args.port)
+        return open_rig(args.rig, clock=clock, seed=args.seed, port=args.port, **options)
     except RigError as exc:
         raise UsageError(f"{exc}") from None
 
@@ -151,6 +153,17 @@ def load_model(args, rig, registry):
     if nominal is not None:
         return nominal(args.channel), f"nominal:{rig.info.backend}"
     return ThermalModel.paper(), "paper"
+
+
+def restore_sim_state(rig, record) -> None:
+    """A simulated bundle continues from the fatigue it had at the end of its last session."""
+    if record is not None and record.sim_state and hasattr(rig, "restore_bundle_state"):
+        rig.restore_bundle_state(record.sim_state)
+
+
+def sim_state_of(rig):
+    export = getattr(rig, "export_bundle_state", None)
+    return export() if export is not None else None
 
 
 @contextmanager
@@ -205,6 +218,7 @@ def cmd_run(args) -> int:
         except TrialError as exc:
             raise UsageError(f"{exc}") from None
         record = registry.get(args.bundle)
+        restore_sim_state(rig, record)
         with stop_on_signals(lambda: holder.get("loop")):
             result, path = run_trial(spec, rig, clock, model, path, model_source=source,
                                      bundle_record=record.to_dict() if record else None,
@@ -212,7 +226,8 @@ def cmd_run(args) -> int:
     finally:
         rig.close()
     try:
-        registry.record_session(args.bundle, path, result.cycles_completed, spec.t_set_c, spec.protocol)
+        registry.record_session(args.bundle, path, result.cycles_completed, spec.t_set_c, spec.protocol,
+                                sim_state=sim_state_of(rig))
     except SessionError as exc:
         print(f"smatui: warning: {exc}", file=sys.stderr)
     doc = result_json(result, path, spec)

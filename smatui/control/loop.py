@@ -13,6 +13,9 @@ import threading
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numpy as np
+
+from ..analysis.cycles import window_c1, window_c2
 from ..rig.base import LinkLost, Rig, RigError, RigStatus, Sample
 from .clock import Clock
 from .generators import GeneratorStep, Phase
@@ -94,24 +97,17 @@ class _CycleBuffer:
 
 
 def paper_window(controller: str, t_set_c: float | None, temps: list[float], phases: list[int]) -> tuple[int, int]:
-    """Index range [start, end) of one cycle's force window, by the paper's rule.
+    """Index range [start, end) of one cycle's force window, by the paper's rule (see analysis.cycles).
 
-    C2: from the start of heating to the end of the heating period (the generator's HEAT phase).
-    C1: from the first sample with T > T_SET - 8 until T falls below it again, dropping the first half
-    of that window (transients). Empty range (0, 0) when the cycle never got there.
+    C2: the generator's heating period. C1: the second half of the stretch with T > T_SET - 8 degC.
+    Empty range (0, 0) when the cycle never got there.
     """
     n = len(temps)
     if controller == "C1" and t_set_c is not None:
-        threshold = t_set_c - 8.0
-        start = next((i for i in range(n) if temps[i] > threshold), None)
-        if start is None:
-            return 0, 0
-        end = next((i for i in range(start, n) if temps[i] < threshold), n)
-        return start + (end - start) // 2, end
-    heat = [i for i in range(n) if phases[i] == Phase.HEAT]
-    if not heat:
-        return 0, 0
-    return heat[0], heat[-1] + 1
+        win = window_c1(np.asarray(temps, dtype=float), 0, n, t_set_c)
+    else:
+        win = window_c2(np.asarray(phases, dtype=np.int8), 0, n)
+    return win if win is not None else (0, 0)
 
 
 class ControlLoop:

@@ -39,6 +39,7 @@ class BundleRecord:
     cycles_done: int = 0
     highest_t_set_c: float | None = None
     registered_at: str = ""
+    sim_state: list | None = None  # simulated rig only: the wires' fatigue state, so the bundle ages across sessions
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -76,7 +77,8 @@ class BundleRegistry:
         self.save(record)
         return record
 
-    def record_session(self, bundle_id: str, session_path: Path, cycles: int, t_set_c: float | None, protocol: str) -> None:
+    def record_session(self, bundle_id: str, session_path: Path, cycles: int, t_set_c: float | None, protocol: str,
+                       sim_state: list | None = None) -> None:
         """Add a finished session to the bundle's history (creates a minimal record for unregistered ids)."""
         rec = self.get(bundle_id) or BundleRecord(id=bundle_id, registered_at=datetime.now().isoformat(timespec="seconds"))
         rec.sessions.append(str(session_path))
@@ -86,6 +88,8 @@ class BundleRegistry:
                 rec.highest_t_set_c = max(t_set_c, rec.highest_t_set_c or t_set_c)
             if protocol == "fatigue" and cycles > 0:
                 rec.state = "fatigued"
+        if sim_state is not None:
+            rec.sim_state = sim_state
         self.save(rec)
 
     def _write(self, bundles: dict[str, BundleRecord]) -> None:

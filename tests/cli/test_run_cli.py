@@ -36,11 +36,20 @@ def test_run_json_contract(tmp_path, capsys):
 
 def test_same_seed_same_result(tmp_path, capsys):
     docs = []
-    for name in ("a", "b"):
+    for name in ("a", "b"):  # separate registries: the same fresh bundle twice
         main(["run", "--controller", "C1", "--t-set", "150", "--cycles", "2", "--bundle", "B02", "--sessions",
-              str(tmp_path), "--session", name, "--seed", "9", "--json"])
+              str(tmp_path / name), "--seed", "9", "--json"])
         docs.append(json.loads(capsys.readouterr().out))
     assert docs[0]["cycles"] == docs[1]["cycles"] and docs[0]["samples"] == docs[1]["samples"]
+
+
+def test_a_simulated_bundle_keeps_its_fatigue_across_sessions(tmp_path, capsys):
+    argv = ["run", "--controller", "C2", "--t-set", "200", "--cycles", "15", "--bundle", "B03", "--sessions", str(tmp_path), "--json"]
+    main(argv + ["--session", "one"])
+    first = json.loads(capsys.readouterr().out)["cycles"]
+    main(argv + ["--session", "two"])
+    second = json.loads(capsys.readouterr().out)["cycles"]
+    assert second[0]["f_max_n"] < first[0]["f_max_n"] - 0.2  # no fresh force after the first 15 cycles
 
 
 @pytest.mark.parametrize(
