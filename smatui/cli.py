@@ -67,13 +67,14 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--protocol", choices=("fatigue", "lift"), default="fatigue")
     run.add_argument("--controller", required=True, help="input generator: C1 (setpoint) or C2 (fixed time)")
     run.add_argument("--t-set", type=float, required=True, help="temperature limit T_SET in degC")
-    run.add_argument("--cycles", type=int, default=100, help="heating cycles (default 100)")
+    run.add_argument("--cycles", type=int, default=None, help="heating cycles (default 100; 50 for the lift)")
     run.add_argument("--bundle", required=True, help="bundle id (a plain name such as B01)")
     run.add_argument("--gamma", type=float, default=0.15, help="supervisor discount gamma (default 0.15)")
     run.add_argument("--model", help="thermal model JSON (as printed by 'smatui calibrate --json'); default: the bundle's accepted model, else the rig's nominal model")
     run.add_argument("--hard-limit", type=float, default=250.0, help="highest T_SET accepted, degC (default 250)")
     run.add_argument("--session", help="session name (default: bundle, protocol, T_SET and time)")
     run.add_argument("--camera", help="lift protocol: camera device index or video file (default: synthetic camera on the simulated rig)")
+    run.add_argument("--camera-calib", help="lift protocol: camera calibration file (default intrinsics otherwise, with a warning)")
     run.add_argument("--json", action="store_true", help="print one JSON object with the outcome")
 
     cal = sub.add_parser("calibrate", help="fit the thermal model from a random-PWM run or a CSV log")
@@ -85,6 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--temp-limit", type=float, default=110.0, help="conservative limit during calibration, degC (default 110)")
     cal.add_argument("--method", choices=("output_error", "equation_error"), default="output_error")
     cal.add_argument("--from-csv", help="fit from a CSV log instead (t_s,temp_c,duty or the ezloophw logger format)")
+    cal.add_argument("--wire", help="--from-csv with an ezloophw log that drove several wires: the wire to fit, e.g. limb0_fwd")
     cal.add_argument("--bundle", default="unregistered", help="bundle id; the fit is stored with a registered bundle")
     cal.add_argument("--session", help="session name for the recorded run")
     cal.add_argument("--save-model", help="also write the fitted model as JSON to this file")
@@ -194,6 +196,8 @@ def cmd_run(args) -> int:
     from .store.bundles import BundleRegistry
     from .store.session import SessionError
 
+    if args.cycles is None:
+        args.cycles = 50 if args.protocol == "lift" else 100
     spec = TrialSpec(controller=args.controller, t_set_c=args.t_set, cycles=args.cycles, bundle=args.bundle,
                      channel=args.channel, gamma=args.gamma, seed=args.seed, protocol=args.protocol,
                      hard_limit_c=args.hard_limit)
@@ -247,16 +251,18 @@ def cmd_calibrate(args) -> int:
     from .store.session import SessionError, check_plain_name, default_session_name
 
     if args.from_csv:
-        from .analysis.importers import calibration_series
+        import numpy as np
+
+        from .analysis.importers import ImportFormatError, WireMappingError, read_calibration
+        from .control.calibration import calibrate
 
         try:
-            temp, duty, dt = calibration_series(args.from_csv, channel=None)
-            from .control.calibration import calibrate
-
-            fit = calibrate(temp, duty, dt_s=dt, method=args.method)
-        except (CalibrationError, ValueError, OSError) as exc:
+            data = read_calibration(args.from_csv, wire=args.wire)
+            dt = round(float(np.median(np.diff(data.t_s))), 3)
+            fit = calibrate(data.temp_c, data.duty, dt_s=dt, method=args.method)
+        except (CalibrationError, ImportFormatError, WireMappingError, ValueError, OSError) as exc:
             raise UsageError(f"{exc}") from None
-        return _report_fit(args, fit, None)
+        return _report_fit(args, fit, None, source=data)
     if not args.minutes > 0:
         raise UsageError("--minutes must be positive")
     try:
@@ -298,10 +304,12 @@ def cmd_calibrate(args) -> int:
     return _report_fit(args, fit, path)
 
 
-def _report_fit(args, fit, path) -> int:
+def _report_fit(args, fit, path, source=None) -> int:
     doc = fit.to_json()
     if path is not None:
         doc["session"] = str(path)
+    if source is not None:
+        doc["source"] = {"file": args.from_csv, "format": source.source, "wire": source.wire, "channel": source.channel}
     if args.save_model:
         Path(args.save_model).write_text(json.dumps(doc, indent=2) + "\n")
     if args.json:

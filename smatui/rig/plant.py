@@ -60,9 +60,9 @@ class PlantParams:
     spike_n: float = 1.2
     force_full_scale_n: float = 20.0
     # bundle-to-bundle spread (standard deviations)
-    spread_f_cap: float = 0.04
+    spread_f_cap: float = 0.02
     spread_t50_c: float = 2.5
-    spread_h_floor: float = 0.025
+    spread_h_floor: float = 0.012
     spread_hot_slope: float = 0.2
 
 
