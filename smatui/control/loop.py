@@ -123,6 +123,7 @@ class ControlLoop:
         on_cycle: Callable[[CycleSummary], None] | None = None,
         on_event: Callable[[float, str, str], None] | None = None,
         keep_lateness: bool = False,
+        on_finish: Callable[[], None] | None = None,
     ) -> None:
         self.rig = rig
         self.clock = clock
@@ -133,6 +134,7 @@ class ControlLoop:
         self.on_step = on_step
         self.on_cycle = on_cycle
         self.on_event = on_event
+        self.on_finish = on_finish  # runs after every heater is off, before the session closes
         self.n_channels = rig.info.n_channels
         if not 0 <= config.channel < self.n_channels:
             raise RigError(f"channel {config.channel} does not exist: this rig has channels 0-{self.n_channels - 1}")
@@ -215,9 +217,13 @@ class ControlLoop:
             res.duration_s = self._now()
             duties = getattr(self.rig, "applied_duties", None)
             self._event(res.duration_s, "heaters_off", "all heaters off" + (f"; duties {list(duties)}" if duties is not None else ""))
-            self._event(res.duration_s, "end", f"{status}: {reason}")
-            if self.writer is not None:
-                self.writer.close(status)
+            try:
+                if self.on_finish is not None:
+                    self.on_finish()
+            finally:
+                self._event(res.duration_s, "end", f"{status}: {reason}")
+                if self.writer is not None:
+                    self.writer.close(status)
 
     def _now(self) -> float:
         return self.clock.now() - self._t0

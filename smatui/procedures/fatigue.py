@@ -120,6 +120,7 @@ def run_trial(
     extra_metadata: dict | None = None,
     extra_series: dict | None = None,
     keep_lateness: bool = False,
+    on_finish: Callable[[], None] | None = None,
 ) -> tuple[RunResult, Path]:
     """Run one trial to the end and close its session. Heaters are off when this returns or raises."""
     spec.validate(rig.info.n_channels)
@@ -135,6 +136,7 @@ def run_trial(
         rig, clock, generator, supervisor,
         LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c),
         writer=writer, on_step=on_step, on_cycle=on_cycle, on_event=on_event, keep_lateness=keep_lateness,
+        on_finish=on_finish,
     )
     if on_loop is not None:
         on_loop(loop)
