@@ -1,0 +1,81 @@
+"""Calibration data for the thermal model fit (``smatui calibrate --from-csv FILE``).
+
+Two formats, told apart by the first line:
+
+* a CSV with header ``t_s,temp_c,duty`` (duty 0..1, t_s increasing; an empty temp_c is NaN, the
+  model fit must skip it), or
+* an ezloophw log (``importers.ezloophw``): the wire that was driven is used, with its thermocouple
+  found from the data. A log that drove several wires needs ``wire=`` (and may take ``mapping=``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from smatui.analysis.importers import ezloophw
+from smatui.analysis.importers.common import (ImportFormatError, WireMappingError, csv_rows, header_index,
+                                              parse_float, read_text_lines)
+
+REQUIRED = ("t_s", "temp_c", "duty")
+
+
+@dataclass(eq=False)
+class CalibrationData:
+    t_s: np.ndarray
+    temp_c: np.ndarray
+    duty: np.ndarray
+    source: str  # 'csv' or 'ezloophw'
+    wire: str | None = None  # ezloophw: the wire used, e.g. 'limb0_fwd'
+    channel: str | None = None  # ezloophw: its thermocouple column
+
+
+def read_calibration_csv(path) -> CalibrationData:
+    """Parse a ``t_s,temp_c,duty`` CSV; malformed content raises ImportFormatError naming the line."""
+    lines = read_text_lines(path)
+    rows = csv_rows(path, lines, 1)
+    first = next(rows, None)
+    if first is None:
+        raise ImportFormatError(path, 1, "file is empty; expected a header " + ",".join(REQUIRED))
+    hline, hcells = first
+    idx = header_index(path, hline, hcells, REQUIRED)
+    t, temp, duty = [], [], []
+    for lineno, cells in rows:
+        if len(cells) != len(hcells):
+            raise ImportFormatError(path, lineno, f"{len(cells)} fields, the header has {len(hcells)}")
+        ts = parse_float(path, lineno, "t_s", cells[idx["t_s"]], allow_missing=False)
+        if t and ts <= t[-1]:
+            raise ImportFormatError(path, lineno, f"t_s {ts:g} does not increase (previous {t[-1]:g})")
+        d = parse_float(path, lineno, "duty", cells[idx["duty"]], allow_missing=False)
+        if not 0.0 <= d <= 1.0:
+            raise ImportFormatError(path, lineno, f"duty {d:g} is outside 0..1 (give duty as a fraction)")
+        t.append(ts)
+        temp.append(parse_float(path, lineno, "temp_c", cells[idx["temp_c"]]))
+        duty.append(d)
+    if len(t) < 2:
+        raise ImportFormatError(path, hline, "fewer than two data rows")
+    return CalibrationData(np.array(t), np.array(temp), np.array(duty), "csv")
+
+
+def read_calibration(path, *, wire: str | None = None, mapping: dict | None = None) -> CalibrationData:
+    """Calibration data from either format (sniffed from line 1)."""
+    if not ezloophw.is_ezloophw(path):
+        if wire is not None or mapping:
+            raise WireMappingError(f"{Path(path).name} is a plain CSV: it has one wire, do not name one")
+        return read_calibration_csv(path)
+    log = ezloophw.read_ezloophw(path)
+    driven = log.driven_wires()
+    if not driven:
+        raise ImportFormatError(path, 4, "no wire was driven in this log (every pwm_duty column is 0)")
+    if wire is None:
+        if len(driven) > 1:
+            raise WireMappingError(f"{Path(path).name} drove {len(driven)} wires ({', '.join(driven)}); "
+                                   "choose one, e.g. wire=" + driven[0])
+        wire = driven[0]
+    wire = ezloophw.normalize_wire(log, wire)
+    if wire not in driven:
+        raise WireMappingError(f"wire {wire} was not driven in {Path(path).name}; driven: {', '.join(driven)}")
+    series = {w.wire: w for w in log.wire_series(mapping)}[wire]
+    return CalibrationData(series.t_s, series.temp_c, series.duty, "ezloophw", wire, series.temp_column)

@@ -1,0 +1,83 @@
+"""Shared pieces of the importers: the error types and a strict numeric-CSV reader."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+
+
+class ImportFormatError(ImportError):
+    """A file that cannot be imported. ``str()`` is one line: '<file>: line N: <problem>'."""
+
+    def __init__(self, file, line: int | None, problem: str):
+        self.file = str(file)
+        self.line = line
+        self.problem = problem
+        where = f"line {line}: " if line is not None else ""
+        super().__init__(f"{Path(self.file).name}: {where}{problem}")
+
+
+class WireMappingError(ImportError):
+    """Which thermocouple follows which heater could not be settled (detection failed or bad override)."""
+
+
+def read_text_lines(path) -> list[str]:
+    """The file's lines (BOM stripped, newlines kept off); undecodable bytes name their line."""
+    raw = Path(path).read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise ImportFormatError(path, line, "not a UTF-8 text file (is it a spreadsheet or binary file?)") from None
+    if "\x00" in text:
+        line = text.count("\n", 0, text.index("\x00")) + 1
+        raise ImportFormatError(path, line, "contains NUL bytes: not a CSV text file")
+    return text.splitlines()
+
+
+def parse_float(path, line: int, column: str, cell: str, *, allow_missing: bool = True) -> float:
+    """One number; '' or 'nan' is NaN when ``allow_missing``; anything else names its line and column."""
+    s = cell.strip()
+    if s == "" or s.lower() == "nan":
+        if allow_missing:
+            return math.nan
+        raise ImportFormatError(path, line, f"column '{column}' is empty")
+    try:
+        value = float(s)
+    except ValueError:
+        raise ImportFormatError(path, line, f"column '{column}' is not a number: {s[:30]!r}") from None
+    if math.isinf(value):
+        raise ImportFormatError(path, line, f"column '{column}' is infinite")
+    if math.isnan(value) and not allow_missing:
+        raise ImportFormatError(path, line, f"column '{column}' is missing (NaN)")
+    return value
+
+
+def csv_rows(path, lines: list[str], first_line: int):
+    """Yield (line number, cells) for ``lines`` (which start at file line ``first_line``), skipping blank lines."""
+    reader = csv.reader(io.StringIO("\n".join(lines)))
+    try:
+        for cells in reader:
+            lineno = first_line + reader.line_num - 1
+            if not cells or all(not c.strip() for c in cells):
+                continue
+            yield lineno, cells
+    except csv.Error as exc:
+        raise ImportFormatError(path, first_line + reader.line_num - 1, f"broken CSV quoting: {exc}") from None
+
+
+def header_index(path, line: int, cells: list[str], required: tuple[str, ...], optional: tuple[str, ...] = ()):
+    """{name: column index} from a header row; names compared stripped and lower-case."""
+    names = [c.strip().lower() for c in cells]
+    seen = set()
+    for n in names:
+        if n in seen and n in required + optional:
+            raise ImportFormatError(path, line, f"column '{n}' appears twice in the header")
+        seen.add(n)
+    missing = [r for r in required if r not in names]
+    if missing:
+        raise ImportFormatError(path, line, f"header lacks column(s) {', '.join(missing)}; expected "
+                                f"{','.join(required)}" + (f" (optional {','.join(optional)})" if optional else ""))
+    return {n: names.index(n) for n in required + optional if n in names}
