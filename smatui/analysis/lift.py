@@ -120,7 +120,10 @@ class LiftComparison:
                 ax1.plot(t[ok], d[ok], color=colour, alpha=0.35, lw=1)
                 curves.append(np.interp(grid, t[ok], d[ok], left=np.nan, right=np.nan))
             if curves:
-                ax1.plot(grid, np.nanmean(np.array(curves), axis=0), color=colour, lw=2.4, label=label)
+                stack = np.array(curves)
+                seen = np.isfinite(stack).sum(axis=0)
+                mean = np.where(seen > 0, np.nansum(stack, axis=0) / np.maximum(seen, 1), np.nan)
+                ax1.plot(grid, mean, color=colour, lw=2.4, label=label)
             cyc = [c for c, _ in b.peaks]
             pk = [p for _, p in b.peaks]
             ax2.plot(cyc, pk, "o", ms=3.5, color=colour, label=f"{b.bundle}: mean {b.mean_mm:.1f} mm")

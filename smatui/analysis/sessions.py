@@ -31,6 +31,9 @@ def session_paths(paths) -> list[Path]:
 def trial_record(session: Session, channel: int | None = None) -> TrialRecord:
     """Per-cycle maxima of one fatigue session, recomputed from its samples by the paper's windows."""
     s = session.samples
+    if len(session.cycles):
+        # Only cycles the run completed: an aborted run's last, partly heated cycle has no fair maximum.
+        s = s[s["cycle"] <= int(session.cycles["cycle"].max())]
     ch = int(session.meta("channel", 0) if channel is None else channel)
     return record_from_samples(
         str(session.path), session.meta("bundle_id"), str(session.meta("controller")), float(session.meta("t_set_c")),
