@@ -62,13 +62,15 @@ def _fail(msg: str):
 
 # --- report -------------------------------------------------------------------------------------------
 def cmd_report(args) -> int:
-    from .importers import ImportFormatError, read_percycle_csv
+    from .importers.common import ImportFormatError
     from .report import analyse, render_text, to_json, write_report
     from .sessions import load_trials
 
     skipped, others = [], []
     try:
         if args.csv:
+            from .importers.percycle import read_percycle_csv
+
             trials = read_percycle_csv(args.csv)
         elif args.paths:
             trials, skipped, others = load_trials(args.paths, protocols=("fatigue",))
