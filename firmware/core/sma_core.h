@@ -1,0 +1,114 @@
+/* smatui firmware core: command handling, telemetry and the protection logic, independent of the hardware.
+ *
+ * The sketch feeds it bytes from the serial port, sensor readings and the time (ms); it decides every wire's
+ * duty. Nothing here touches a register, so the host tests run the very same code.
+ */
+#ifndef SMA_CORE_H
+#define SMA_CORE_H
+
+#include "sma_proto.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define SMA_FW_VERSION "smatui-fw 0.1.0"
+#define SMA_MAX_WIRES 4
+
+/* Per-wire status bits (same values as smatui.rig.base.ChannelStatus). */
+#define SMA_CH_TC_OPEN 0x01
+#define SMA_CH_TC_SHORT 0x02
+#define SMA_CH_SENSOR_MISSING 0x04
+#define SMA_CH_STALE 0x08
+#define SMA_CH_OVERTEMP 0x10
+#define SMA_CH_HEATER_DISABLED 0x20
+/* Rig status bits (same values as smatui.rig.base.RigStatus). */
+#define SMA_ST_FORCE_SATURATED 0x01
+#define SMA_ST_FORCE_MISSING 0x02
+#define SMA_ST_WATCHDOG_TRIPPED 0x04
+#define SMA_ST_RESET_SEEN 0x10
+
+/* Bits in the HELLO "sensors found" byte. */
+#define SMA_FOUND_HX711 0x80
+
+/* Limits on what the host may configure (the firmware refuses anything outside). */
+#define SMA_TELEM_MIN_MS 20
+#define SMA_TELEM_MAX_MS 1000
+#define SMA_WATCHDOG_MIN_MS 100
+#define SMA_WATCHDOG_MAX_MS 5000
+#define SMA_CUTOFF_MAX_C16 (300 * 16)
+#define SMA_STALE_MIN_MS 50
+#define SMA_STALE_MAX_MS 5000
+#define SMA_HX_MISSING_MS 500 /* no HX711 conversion for this long: force missing */
+
+typedef struct {
+    uint16_t telem_period_ms;
+    uint16_t watchdog_ms;
+    int16_t cutoff_c16;
+    uint16_t stale_ms;
+    uint8_t n_wires;
+    int32_t hx_tare;          /* counts */
+    float hx_scale_n;         /* newtons per count */
+} sma_config;
+
+typedef void (*sma_tx_fn)(const uint8_t *frame, uint8_t len, void *ctx);
+
+typedef struct {
+    sma_config cfg;
+    uint8_t cfg_dirty;        /* set when the host changed cfg: the sketch saves it to EEPROM */
+    sma_decoder dec;
+    sma_tx_fn tx;
+    void *tx_ctx;
+    uint8_t tx_seq;
+    uint8_t reset_flags;      /* MCUSR at boot, reported in HELLO */
+    uint8_t sensors_found;    /* bit i: MCP9600 of wire i answered at boot; SMA_FOUND_HX711 */
+
+    uint16_t req_duty[SMA_MAX_WIRES];     /* what the host asked for */
+    uint16_t applied_duty[SMA_MAX_WIRES]; /* what the protection allows: drive the PWM with this */
+    uint8_t ch_status[SMA_MAX_WIRES];
+
+    int16_t temp_c16[SMA_MAX_WIRES];
+    uint32_t temp_t_ms[SMA_MAX_WIRES];
+    uint8_t have_temp[SMA_MAX_WIRES];
+    uint8_t sensor_bits[SMA_MAX_WIRES];   /* TC_OPEN / TC_SHORT / SENSOR_MISSING from the driver */
+    uint8_t overtemp_latched[SMA_MAX_WIRES];
+
+    int32_t hx_raw;
+    uint32_t hx_t_ms;
+    uint8_t have_hx;
+
+    uint32_t last_cmd_ms;
+    uint8_t wd_tripped;
+    uint8_t reset_seen;
+    uint32_t next_telem_ms;
+    uint16_t rx_frames;
+    uint8_t status;
+} sma_core;
+
+void sma_config_defaults(sma_config *cfg);
+/* 1 when every field is inside the limits above (used for configs read back from EEPROM). */
+int sma_config_valid(const sma_config *cfg);
+
+/* cfg: settings kept from EEPROM, or NULL for the defaults. Every duty starts at 0. */
+void sma_core_init(sma_core *c, const sma_config *cfg, uint32_t now_ms, sma_tx_fn tx, void *tx_ctx);
+/* Unsolicited HELLO, sent once at boot. */
+void sma_core_send_hello(sma_core *c);
+/* One received byte; handles any command it completes. */
+void sma_core_rx_byte(sma_core *c, uint8_t b, uint32_t now_ms);
+/* A thermocouple reading: sensor_bits from the driver; fresh=1 when temp_c16 is a new conversion. */
+void sma_core_set_temp(sma_core *c, uint8_t wire, uint8_t sensor_bits, uint8_t fresh, int16_t temp_c16, uint32_t now_ms);
+/* A new HX711 conversion (signed 24-bit count). */
+void sma_core_set_force_raw(sma_core *c, int32_t raw, uint32_t now_ms);
+/* Runs the protection and, when due, sends telemetry. Call at least every few ms; then apply applied_duty. */
+void sma_core_update(sma_core *c, uint32_t now_ms);
+/* Protection only (no telemetry): the watchdog, cut-off and sensor checks that decide applied_duty. */
+void sma_core_protect(sma_core *c, uint32_t now_ms);
+/* Force in mN from the last conversion with the stored tare and scale. */
+int32_t sma_core_force_mn(const sma_core *c);
+/* Telemetry payload for now_ms into out (>= 16 + 7*SMA_MAX_WIRES bytes); returns its length. */
+uint8_t sma_core_telemetry_payload(const sma_core *c, uint32_t now_ms, uint8_t *out);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,645 @@
+/* Host tests of the firmware core: shared vectors, a randomized decoder fuzz and the protection logic.
+ * Build and run: make -C firmware test   (compiled with -fsanitize=address,undefined)
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "../core/sma_core.h"
+
+static int failures, checks;
+
+#define CHECK(cond, ...)                                                                                               \
+    do {                                                                                                               \
+        checks++;                                                                                                      \
+        if (!(cond)) {                                                                                                 \
+            failures++;                                                                                                \
+            fprintf(stderr, "FAIL %s:%d: %s: ", __FILE__, __LINE__, #cond);                                            \
+            fprintf(stderr, __VA_ARGS__);                                                                              \
+            fputc('\n', stderr);                                                                                       \
+        }                                                                                                              \
+    } while (0)
+
+/* ---- capture of what the core transmits ---------------------------------------------------------------------- */
+
+typedef struct {
+    uint8_t bytes[4096];
+    size_t n;
+} txbuf;
+
+static void tx_capture(const uint8_t *frame, uint8_t len, void *ctx) {
+    txbuf *t = (txbuf *)ctx;
+    if (t->n + len <= sizeof(t->bytes)) {
+        memcpy(t->bytes + t->n, frame, len);
+        t->n += len;
+    }
+}
+
+/* Decode everything captured so far into frames (returns the count, fills up to max). */
+static int tx_frames(const txbuf *t, sma_frame *out, int max) {
+    sma_decoder d;
+    sma_frame f;
+    int k = 0;
+    sma_decoder_init(&d);
+    for (size_t i = 0; i < t->n; i++) {
+        if (sma_decoder_push(&d, t->bytes[i], &f)) {
+            do {
+                if (k < max)
+                    out[k] = f;
+                k++;
+            } while (sma_decoder_next(&d, &f));
+        }
+    }
+    return k;
+}
+
+static void feed(sma_core *c, const uint8_t *bytes, size_t n, uint32_t now) {
+    for (size_t i = 0; i < n; i++)
+        sma_core_rx_byte(c, bytes[i], now);
+}
+
+static void send_cmd(sma_core *c, uint8_t type, uint8_t seq, const uint8_t *payload, uint8_t len, uint32_t now) {
+    uint8_t fr[SMA_MAX_FRAME];
+    uint8_t n = sma_encode(type, seq, payload, len, fr);
+    feed(c, fr, n, now);
+}
+
+static void send_duty(sma_core *c, uint16_t d0, uint16_t d1, uint16_t d2, uint16_t d3, uint32_t now) {
+    uint8_t p[9] = {4};
+    uint16_t d[4] = {d0, d1, d2, d3};
+    for (int i = 0; i < 4; i++)
+        sma_put_u16(p + 1 + 2 * i, d[i]);
+    send_cmd(c, SMA_T_SET_DUTY, 0, p, 9, now);
+}
+
+static uint8_t last_ack_result(const txbuf *t) {
+    sma_frame f[256];
+    int n = tx_frames(t, f, 256);
+    for (int i = (n < 256 ? n : 256) - 1; i >= 0; i--)
+        if (f[i].type == SMA_T_ACK)
+            return f[i].payload[2];
+    return 0xFF;
+}
+
+/* All four sensors reading temp at now (fresh conversion). */
+static void temps(sma_core *c, int16_t t_c16, uint32_t now) {
+    for (uint8_t w = 0; w < SMA_MAX_WIRES; w++)
+        sma_core_set_temp(c, w, 0, 1, t_c16, now);
+}
+
+/* ---- a minimal reader for test_vectors.json (one vector per line, flat fields) ------------------------------- */
+
+static const char *find_key(const char *line, const char *key) {
+    char pat[64];
+    snprintf(pat, sizeof pat, "\"%s\": ", key);
+    const char *p = strstr(line, pat);
+    return p ? p + strlen(pat) : NULL;
+}
+
+static int has_key(const char *line, const char *key) { return find_key(line, key) != NULL; }
+
+static double num(const char *line, const char *key) {
+    const char *p = find_key(line, key);
+    if (!p) {
+        fprintf(stderr, "vector line lacks key %s: %.80s\n", key, line);
+        failures++;
+        return 0;
+    }
+    return strtod(p, NULL);
+}
+
+static void str(const char *line, const char *key, char *out, size_t max) {
+    const char *p = find_key(line, key);
+    out[0] = 0;
+    if (!p || *p != '"')
+        return;
+    p++;
+    size_t i = 0;
+    while (*p && *p != '"' && i + 1 < max)
+        out[i++] = *p++;
+    out[i] = 0;
+}
+
+static size_t unhex(const char *hex, uint8_t *out, size_t max) {
+    size_t n = 0;
+    while (hex[0] && hex[1] && n < max) {
+        unsigned v;
+        sscanf(hex, "%2x", &v);
+        out[n++] = (uint8_t)v;
+        hex += 2;
+    }
+    return n;
+}
+
+static char *read_file(const char *path) {
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return NULL;
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *s = malloc((size_t)n + 1);
+    if (fread(s, 1, (size_t)n, f) != (size_t)n) {
+        fclose(f);
+        free(s);
+        return NULL;
+    }
+    s[n] = 0;
+    fclose(f);
+    return s;
+}
+
+static int same_bytes(const uint8_t *a, size_t na, const uint8_t *b, size_t nb) { return na == nb && !memcmp(a, b, na); }
+
+static void hexdump(const char *what, const uint8_t *b, size_t n) {
+    fprintf(stderr, "  %s:", what);
+    for (size_t i = 0; i < n; i++)
+        fprintf(stderr, "%02x", b[i]);
+    fputc('\n', stderr);
+}
+
+/* Rebuild an MCU frame from its fields with the firmware's own code; 0 when the type is not an MCU frame. */
+static size_t build_mcu_frame(const char *line, uint8_t type, uint8_t seq, uint8_t *out) {
+    txbuf t = {.n = 0};
+    sma_core c;
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    t.n = 0;
+    c.tx_seq = seq;
+    if (type == SMA_T_HELLO) {
+        char ver[64];
+        str(line, "fw_version", ver, sizeof ver);
+        CHECK(!strcmp(ver, SMA_FW_VERSION), "vector fw_version %s != firmware %s", ver, SMA_FW_VERSION);
+        c.cfg.n_wires = (uint8_t)num(line, "n_wires");
+        c.sensors_found = (uint8_t)num(line, "sensors_found");
+        c.reset_flags = (uint8_t)num(line, "reset_flags");
+        CHECK((int)num(line, "proto_version") == SMA_PROTO_VERSION, "proto version");
+        CHECK((int)num(line, "max_wires") == SMA_MAX_WIRES, "max wires");
+        sma_core_send_hello(&c);
+    } else if (type == SMA_T_ACK) {
+        /* Provoke the ACK: the command it acknowledges, with its sequence number. */
+        uint8_t acked = (uint8_t)num(line, "acked_type");
+        send_cmd(&c, acked, (uint8_t)num(line, "acked_seq"), NULL, 0, 10);
+        CHECK(last_ack_result(&t) == (uint8_t)num(line, "result"), "ack result");
+    } else if (type == SMA_T_CONFIG) {
+        c.cfg.telem_period_ms = (uint16_t)num(line, "telem_period_ms");
+        c.cfg.watchdog_ms = (uint16_t)num(line, "watchdog_ms");
+        c.cfg.cutoff_c16 = (int16_t)num(line, "cutoff_c16");
+        c.cfg.stale_ms = (uint16_t)num(line, "stale_ms");
+        c.cfg.n_wires = (uint8_t)num(line, "n_wires");
+        c.cfg.hx_tare = (int32_t)num(line, "hx_tare");
+        c.cfg.hx_scale_n = (float)num(line, "hx_scale_n");
+        send_cmd(&c, SMA_T_GET_CONFIG, 0, NULL, 0, 10);
+    } else if (type == SMA_T_TELEMETRY) {
+        uint32_t now = (uint32_t)num(line, "t_ms");
+        c.status = (uint8_t)num(line, "status");
+        c.cfg.n_wires = (uint8_t)num(line, "n_wires");
+        c.dec.crc_errors = (uint16_t)num(line, "mcu_crc_errors");
+        c.cfg.hx_tare = (int32_t)num(line, "hx_tare");
+        c.cfg.hx_scale_n = (float)num(line, "hx_scale_n");
+        c.hx_raw = (int32_t)num(line, "hx_raw");
+        for (int w = 0; w < c.cfg.n_wires; w++) {
+            char k[32];
+            snprintf(k, sizeof k, "w%d_temp_c16", w);
+            c.temp_c16[w] = (int16_t)num(line, k);
+            snprintf(k, sizeof k, "w%d_age_ms", w);
+            uint32_t age = (uint32_t)num(line, k);
+            c.have_temp[w] = age != 0xFFFF;
+            c.temp_t_ms[w] = now - age;
+            snprintf(k, sizeof k, "w%d_duty", w);
+            c.applied_duty[w] = (uint16_t)num(line, k);
+            snprintf(k, sizeof k, "w%d_status", w);
+            c.ch_status[w] = (uint8_t)num(line, k);
+            c.sensor_bits[w] = c.ch_status[w] & (SMA_CH_TC_OPEN | SMA_CH_TC_SHORT | SMA_CH_SENSOR_MISSING);
+        }
+        CHECK(sma_core_force_mn(&c) == (int32_t)num(line, "force_mn"), "force_mn %ld", (long)sma_core_force_mn(&c));
+        uint8_t p[64];
+        uint8_t n = sma_core_telemetry_payload(&c, now, p);
+        return sma_encode(SMA_T_TELEMETRY, seq, p, n, out);
+    } else {
+        return 0;
+    }
+    memcpy(out, t.bytes, t.n);
+    return t.n;
+}
+
+/* A host command: feed it to a fresh core and check what it did. */
+static void check_command(const char *line, const char *name, uint8_t type, const uint8_t *fr, size_t n) {
+    txbuf t = {.n = 0};
+    sma_core c;
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    t.n = 0;
+    feed(&c, fr, n, 5);
+    int result = (int)num(line, "result");
+    sma_frame out[8];
+    int k = tx_frames(&t, out, 8);
+    CHECK(k == 1, "%s: core answered %d frames", name, k);
+    if (result >= 0) {
+        CHECK(k >= 1 && out[0].type == SMA_T_ACK && out[0].payload[0] == type && out[0].payload[1] == fr[3] &&
+                  out[0].payload[2] == result,
+              "%s: expected ACK result %d", name, result);
+    } else if (type == SMA_T_HELLO_REQ) {
+        CHECK(k >= 1 && out[0].type == SMA_T_HELLO, "%s: no HELLO", name);
+    } else if (type == SMA_T_GET_CONFIG) {
+        CHECK(k >= 1 && out[0].type == SMA_T_CONFIG && out[0].len == 17, "%s: no CONFIG", name);
+    }
+    if (type == SMA_T_SET_DUTY) {
+        for (int w = 0; w < 4; w++) {
+            char key[16];
+            snprintf(key, sizeof key, "d%d", w);
+            CHECK(c.req_duty[w] == (uint16_t)num(line, key), "%s: duty %d = %u", name, w, c.req_duty[w]);
+        }
+    }
+    if (type == SMA_T_SET_CONFIG && result == SMA_R_OK) {
+        int param = (int)num(line, "param");
+        long v = (long)num(line, "value");
+        CHECK(c.cfg_dirty, "%s: config not marked for EEPROM", name);
+        if (param == SMA_P_WATCHDOG_MS) CHECK(c.cfg.watchdog_ms == v, "%s", name);
+        if (param == SMA_P_CUTOFF_C16) CHECK(c.cfg.cutoff_c16 == v, "%s", name);
+        if (param == SMA_P_HX_TARE) CHECK(c.cfg.hx_tare == v, "%s", name);
+        if (param == SMA_P_HX_SCALE) CHECK(fabsf(c.cfg.hx_scale_n - 5e-5f) < 1e-12f, "%s", name);
+    }
+    if (type == SMA_T_SET_CONFIG && result != SMA_R_OK) {
+        sma_config d;
+        memset(&d, 0, sizeof d);
+        sma_config_defaults(&d);
+        CHECK(!memcmp(&c.cfg, &d, sizeof d) && !c.cfg_dirty, "%s: refused config changed something", name);
+    }
+}
+
+static void test_vectors(const char *path) {
+    char *text = read_file(path);
+    CHECK(text != NULL, "cannot read %s", path);
+    if (!text)
+        return;
+    int count = 0;
+    for (char *line = strtok(text, "\n"); line; line = strtok(NULL, "\n")) {
+        if (!has_key(line, "kind"))
+            continue;
+        count++;
+        char kind[16], name[64], hex[1024];
+        uint8_t bytes[512];
+        str(line, "kind", kind, sizeof kind);
+        str(line, "name", name, sizeof name);
+        if (!strcmp(kind, "crc")) {
+            char ascii[64];
+            str(line, "ascii", ascii, sizeof ascii);
+            uint16_t crc = sma_crc16(0xFFFF, (const uint8_t *)ascii, strlen(ascii));
+            CHECK(crc == (uint16_t)num(line, "crc"), "%s: crc %04x", name, crc);
+            continue;
+        }
+        str(line, "hex", hex, sizeof hex);
+        size_t n = unhex(hex, bytes, sizeof bytes);
+        sma_decoder d;
+        sma_decoder_init(&d);
+        sma_frame f, got[8];
+        int k = 0;
+        for (size_t i = 0; i < n; i++)
+            if (sma_decoder_push(&d, bytes[i], &f))
+                do {
+                    if (k < 8)
+                        got[k] = f;
+                    k++;
+                } while (sma_decoder_next(&d, &f));
+        if (!strcmp(kind, "frame")) {
+            uint8_t type = (uint8_t)num(line, "type"), seq = (uint8_t)num(line, "seq");
+            char phex[256];
+            uint8_t payload[64];
+            str(line, "payload_hex", phex, sizeof phex);
+            size_t np = unhex(phex, payload, sizeof payload);
+            CHECK(k == 1, "%s: decoded %d frames", name, k);
+            if (k == 1)
+                CHECK(got[0].type == type && got[0].seq == seq && same_bytes(got[0].payload, got[0].len, payload, np),
+                      "%s: decoded fields differ", name);
+            uint8_t enc[SMA_MAX_FRAME];
+            uint8_t ne = sma_encode(type, seq, payload, (uint8_t)np, enc);
+            CHECK(same_bytes(enc, ne, bytes, n), "%s: encoding differs", name);
+            uint8_t built[SMA_MAX_FRAME * 2];
+            size_t nb = build_mcu_frame(line, type, seq, built);
+            if (nb) {
+                CHECK(same_bytes(built, nb, bytes, n), "%s: the firmware builds other bytes from these fields", name);
+                if (!same_bytes(built, nb, bytes, n)) {
+                    hexdump("firmware", built, nb);
+                    hexdump("vector  ", bytes, n);
+                }
+            } else {
+                check_command(line, name, type, bytes, n);
+            }
+        } else if (!strcmp(kind, "invalid")) {
+            CHECK(k == 0, "%s: accepted %d frames", name, k);
+            CHECK(d.crc_errors == (uint16_t)num(line, "crc_errors"), "%s: crc errors %u", name, d.crc_errors);
+        } else if (!strcmp(kind, "stream")) {
+            CHECK(k == (int)num(line, "frames"), "%s: %d frames", name, k);
+            CHECK(d.crc_errors == (uint16_t)num(line, "crc_errors"), "%s: crc errors %u", name, d.crc_errors);
+            CHECK(d.junk_bytes == (uint16_t)num(line, "junk_bytes"), "%s: junk %u", name, d.junk_bytes);
+            const char *s = find_key(line, "seqs");
+            for (int i = 0; s && i < k && i < 8; i++) {
+                s = strpbrk(s, "0123456789");
+                long want = strtol(s, (char **)&s, 10);
+                CHECK(got[i].seq == want, "%s: frame %d seq %u != %ld", name, i, got[i].seq, want);
+            }
+        }
+    }
+    CHECK(count >= 20, "only %d vectors in %s", count, path);
+    printf("vectors: %d checked\n", count);
+    free(text);
+}
+
+/* ---- randomized decoder fuzz ---------------------------------------------------------------------------------- */
+
+static uint32_t rng_state = 0x12345678u;
+static uint32_t rnd(void) { /* xorshift32: deterministic, so a failure reproduces */
+    rng_state ^= rng_state << 13;
+    rng_state ^= rng_state >> 17;
+    rng_state ^= rng_state << 5;
+    return rng_state;
+}
+
+static void test_fuzz_random_bytes(void) {
+    /* Pure noise: never crash (ASan/UBSan watch), and anything accepted must be bytes that really are in the stream. */
+    static uint8_t stream[1 << 18];
+    for (size_t i = 0; i < sizeof stream; i++) {
+        uint32_t r = rnd();
+        /* Bias towards sync bytes and small lengths so the decoder gets deep into its states. */
+        stream[i] = (r & 7) == 0 ? SMA_SYNC0 : (r & 7) == 1 ? SMA_SYNC1 : (r & 7) == 2 ? (uint8_t)((r >> 8) % 80) : (uint8_t)(r >> 8);
+    }
+    sma_decoder d;
+    sma_frame f;
+    sma_decoder_init(&d);
+    int accepted = 0, fabricated = 0;
+    for (size_t i = 0; i < sizeof stream; i++) {
+        if (sma_decoder_push(&d, stream[i], &f)) {
+            do {
+                uint8_t enc[SMA_MAX_FRAME];
+                uint8_t n = sma_encode(f.type, f.seq, f.payload, f.len, enc);
+                size_t start = i + 1 >= n ? i + 1 - n : 0;
+                /* The frame must end at or before byte i and lie within the stream. */
+                int found = 0;
+                for (size_t s = start >= 2 * SMA_MAX_FRAME ? start - 2 * SMA_MAX_FRAME : 0; s + n <= i + 1 && !found; s++)
+                    found = !memcmp(stream + s, enc, n);
+                fabricated += !found;
+                accepted++;
+            } while (sma_decoder_next(&d, &f));
+        }
+    }
+    CHECK(fabricated == 0, "%d accepted frames are not in the stream", fabricated);
+    CHECK(d.crc_errors > 100, "noise should produce CRC failures, got %u", d.crc_errors);
+    printf("fuzz noise: %zu bytes, %d chance-valid frames, %u crc errors\n", sizeof stream, accepted, d.crc_errors);
+}
+
+static void test_fuzz_corrupted_frames(void) {
+    /* Streams of valid frames with one corruption each: no corrupt frame accepted, every untouched frame recovered. */
+    int rounds = 3000, lost_good = 0, bad_accepted = 0, total_good = 0;
+    for (int r = 0; r < rounds; r++) {
+        uint8_t stream[12 * SMA_MAX_FRAME + 64];
+        size_t n = 0;
+        int nf = 2 + (int)(rnd() % 8);
+        sma_frame orig[10];
+        size_t start[10], len[10];
+        for (int i = 0; i < nf; i++) {
+            orig[i].type = (uint8_t)rnd();
+            orig[i].seq = (uint8_t)i;
+            orig[i].len = (uint8_t)(rnd() % (SMA_MAX_PAYLOAD + 1));
+            for (int j = 0; j < orig[i].len; j++)
+                orig[i].payload[j] = (rnd() & 3) == 0 ? SMA_SYNC0 : (uint8_t)rnd();
+            if (rnd() % 4 == 0)
+                stream[n++] = (uint8_t)rnd(); /* junk between frames */
+            start[i] = n;
+            len[i] = sma_encode(orig[i].type, orig[i].seq, orig[i].payload, orig[i].len, stream + n);
+            n += len[i];
+        }
+        int victim = (int)(rnd() % (uint32_t)nf);
+        size_t pos = start[victim] + rnd() % len[victim];
+        int how = (int)(rnd() % 3);
+        if (how == 0) { /* flip bits in one byte */
+            stream[pos] ^= (uint8_t)(1 + rnd() % 255);
+        } else if (how == 1) { /* delete one byte */
+            memmove(stream + pos, stream + pos + 1, n - pos - 1);
+            n--;
+        } else { /* insert one byte */
+            memmove(stream + pos + 1, stream + pos, n - pos);
+            stream[pos] = (uint8_t)rnd();
+            n++;
+        }
+        /* Idle filler after the last frame: a candidate whose length was corrupted upwards only fails (and lets the
+         * decoder rescan the frames it swallowed) once enough bytes follow, as they always do on a live link. */
+        memset(stream + n, 0, SMA_MAX_FRAME);
+        n += SMA_MAX_FRAME;
+        sma_decoder d;
+        sma_frame f;
+        sma_decoder_init(&d);
+        int seen[10] = {0};
+        for (size_t i = 0; i < n; i++) {
+            if (sma_decoder_push(&d, stream[i], &f)) {
+                do {
+                    int ok = f.seq < nf && f.type == orig[f.seq].type && f.len == orig[f.seq].len &&
+                             !memcmp(f.payload, orig[f.seq].payload, f.len);
+                    /* An insertion before the sync or a deletion of a byte outside the frame may leave it intact. */
+                    if (!ok || (f.seq == victim && how == 0))
+                        bad_accepted++;
+                    else
+                        seen[f.seq] = 1;
+                } while (sma_decoder_next(&d, &f));
+            }
+        }
+        for (int i = 0; i < nf; i++) {
+            if (i == victim)
+                continue;
+            total_good++;
+            lost_good += !seen[i];
+        }
+    }
+    CHECK(bad_accepted == 0, "%d corrupt frames accepted", bad_accepted);
+    CHECK(lost_good == 0, "%d of %d untouched frames lost by the resync", lost_good, total_good);
+    printf("fuzz corrupted: %d streams, %d untouched frames all recovered\n", rounds, total_good);
+}
+
+/* ---- protection logic ----------------------------------------------------------------------------------------- */
+
+static void test_boot_state(void) {
+    txbuf t = {.n = 0};
+    sma_core c;
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    for (int w = 0; w < 4; w++)
+        CHECK(c.applied_duty[w] == 0 && (c.ch_status[w] & SMA_CH_HEATER_DISABLED), "wire %d not off at boot", w);
+    CHECK(c.status & SMA_ST_RESET_SEEN, "reset not reported at boot");
+    /* A duty request before any temperature reading: stale sensors keep the heater off. */
+    send_duty(&c, 5000, 5000, 5000, 5000, 10);
+    CHECK(c.applied_duty[0] == 0 && (c.ch_status[0] & SMA_CH_STALE), "heats without a temperature");
+    temps(&c, 40 * 16, 20);
+    send_duty(&c, 5000, 5000, 5000, 5000, 20);
+    CHECK(c.applied_duty[0] == 5000 && c.ch_status[0] == 0, "duty not applied: %u status %02x", c.applied_duty[0], c.ch_status[0]);
+    /* Config from EEPROM that is corrupt falls back to the defaults. */
+    sma_config bad;
+    memset(&bad, 0xFF, sizeof bad);
+    sma_core_init(&c, &bad, 0, tx_capture, &t);
+    CHECK(c.cfg.watchdog_ms == 500 && c.cfg.cutoff_c16 == 250 * 16 && c.cfg.telem_period_ms == 100, "bad EEPROM config used");
+}
+
+static void test_watchdog(void) {
+    txbuf t = {.n = 0};
+    sma_core c;
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    send_cmd(&c, SMA_T_CLEAR_FAULT, 0, NULL, 0, 0);
+    temps(&c, 40 * 16, 0);
+    send_duty(&c, 3000, 3000, 3000, 3000, 0);
+    for (uint32_t now = 0; now <= 500; now += 10) {
+        temps(&c, 40 * 16, now);
+        sma_core_update(&c, now);
+    }
+    CHECK(c.applied_duty[1] == 3000 && !c.wd_tripped, "tripped at exactly the watchdog time");
+    temps(&c, 40 * 16, 501);
+    sma_core_update(&c, 501);
+    CHECK(c.wd_tripped && (c.status & SMA_ST_WATCHDOG_TRIPPED), "watchdog did not trip after 501 ms");
+    for (int w = 0; w < 4; w++)
+        CHECK(c.applied_duty[w] == 0 && (c.ch_status[w] & SMA_CH_HEATER_DISABLED), "wire %d still heats", w);
+    /* Commands while tripped do not heat; the trip stays latched until cleared. */
+    send_duty(&c, 3000, 3000, 3000, 3000, 510);
+    CHECK(c.applied_duty[0] == 0 && c.wd_tripped, "heats while tripped");
+    send_cmd(&c, SMA_T_CLEAR_FAULT, 0, NULL, 0, 520);
+    CHECK(!c.wd_tripped && c.applied_duty[0] == 0, "clearing must not resume old duties");
+    send_duty(&c, 3000, 0, 0, 0, 530);
+    CHECK(c.applied_duty[0] == 3000, "no heat after clear + new duty");
+    /* A frame with a bad CRC does not feed the watchdog; a ping does. */
+    uint8_t fr[SMA_MAX_FRAME];
+    uint8_t n = sma_encode(SMA_T_PING, 1, NULL, 0, fr);
+    fr[n - 1] ^= 1;
+    feed(&c, fr, n, 1000);
+    temps(&c, 40 * 16, 1031);
+    sma_core_update(&c, 1031);
+    CHECK(c.wd_tripped, "corrupt frame fed the watchdog");
+    CHECK(c.dec.crc_errors == 1, "crc error not counted");
+    /* Configurable time. */
+    uint8_t p[5] = {SMA_P_WATCHDOG_MS};
+    sma_put_u32(p + 1, 200);
+    send_cmd(&c, SMA_T_CLEAR_FAULT, 0, NULL, 0, 2000);
+    send_cmd(&c, SMA_T_SET_CONFIG, 0, p, 5, 2000);
+    temps(&c, 40 * 16, 2201);
+    sma_core_update(&c, 2201);
+    CHECK(c.wd_tripped, "200 ms watchdog did not trip at 201 ms");
+}
+
+static void test_cutoff(void) {
+    txbuf t = {.n = 0};
+    sma_core c;
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    temps(&c, 100 * 16, 0);
+    send_duty(&c, 8000, 8000, 8000, 8000, 0);
+    CHECK(c.applied_duty[2] == 8000, "no heat");
+    sma_core_set_temp(&c, 2, 0, 1, 250 * 16, 10);
+    send_duty(&c, 8000, 8000, 8000, 8000, 10);
+    CHECK(c.applied_duty[2] == 0 && (c.ch_status[2] & SMA_CH_OVERTEMP) && (c.ch_status[2] & SMA_CH_HEATER_DISABLED),
+          "wire at the cut-off still heats");
+    CHECK(c.applied_duty[1] == 8000, "the other wires must keep heating");
+    /* Cooling below the cut-off does not release the latch by itself, nor does clearing while still hot. */
+    sma_core_set_temp(&c, 2, 0, 1, 200 * 16, 20);
+    send_duty(&c, 8000, 8000, 8000, 8000, 20);
+    CHECK(c.applied_duty[2] == 0, "latch released without the host");
+    sma_core_set_temp(&c, 2, 0, 1, 260 * 16, 30);
+    send_cmd(&c, SMA_T_CLEAR_FAULT, 0, NULL, 0, 30);
+    send_duty(&c, 8000, 8000, 8000, 8000, 30);
+    CHECK(c.applied_duty[2] == 0, "cleared while above the cut-off");
+    sma_core_set_temp(&c, 2, 0, 1, 100 * 16, 40);
+    send_cmd(&c, SMA_T_CLEAR_FAULT, 0, NULL, 0, 40);
+    send_duty(&c, 8000, 8000, 8000, 8000, 40);
+    CHECK(c.applied_duty[2] == 8000, "not released after cooling and clearing");
+    /* Host-set cut-off. */
+    uint8_t p[5] = {SMA_P_CUTOFF_C16};
+    sma_put_u32(p + 1, 120 * 16);
+    send_cmd(&c, SMA_T_SET_CONFIG, 0, p, 5, 50);
+    sma_core_set_temp(&c, 0, 0, 1, 121 * 16, 50);
+    sma_core_update(&c, 50);
+    CHECK(c.applied_duty[0] == 0, "120 degC cut-off ignored");
+}
+
+static void test_sensor_faults(void) {
+    txbuf t = {.n = 0};
+    sma_core c;
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    temps(&c, 60 * 16, 0);
+    send_duty(&c, 4000, 4000, 4000, 4000, 0);
+    sma_core_set_temp(&c, 1, SMA_CH_TC_OPEN, 0, 0, 10);
+    sma_core_set_temp(&c, 2, SMA_CH_TC_SHORT, 1, 60 * 16, 10);
+    sma_core_set_temp(&c, 3, SMA_CH_SENSOR_MISSING, 0, 0, 10);
+    sma_core_set_temp(&c, 0, 0, 1, 60 * 16, 10);
+    sma_core_update(&c, 10);
+    CHECK(c.applied_duty[0] == 4000, "healthy wire turned off");
+    CHECK(c.applied_duty[1] == 0 && (c.ch_status[1] & SMA_CH_TC_OPEN), "open thermocouple heats");
+    CHECK(c.applied_duty[2] == 0 && (c.ch_status[2] & SMA_CH_TC_SHORT), "shorted thermocouple heats");
+    CHECK(c.applied_duty[3] == 0 && (c.ch_status[3] & SMA_CH_SENSOR_MISSING), "missing sensor heats");
+    uint8_t p[64];
+    uint8_t n = sma_core_telemetry_payload(&c, 10, p);
+    CHECK(n == 16 + 7 * 4, "telemetry length %u", n);
+    CHECK((int16_t)sma_get_u16(p + 8 + 7) == SMA_TEMP_INVALID, "open thermocouple reports a temperature");
+    /* Stale: a sensor that stops converting turns its wire off after stale_ms. */
+    for (uint32_t now = 20; now <= 600; now += 20) {
+        sma_core_set_temp(&c, 0, 0, 0, 0, now); /* answered, but no new conversion */
+        send_duty(&c, 4000, 0, 0, 0, now);
+    }
+    CHECK(c.applied_duty[0] == 0 && (c.ch_status[0] & SMA_CH_STALE), "stale temperature still heats");
+    sma_core_set_temp(&c, 0, 0, 1, 60 * 16, 620);
+    send_duty(&c, 4000, 0, 0, 0, 620);
+    CHECK(c.applied_duty[0] == 4000, "fresh reading does not restore heating");
+    /* Wires beyond n_wires never heat. */
+    uint8_t q[5] = {SMA_P_N_WIRES};
+    sma_put_u32(q + 1, 1);
+    send_cmd(&c, SMA_T_SET_CONFIG, 0, q, 5, 630);
+    temps(&c, 60 * 16, 630);
+    send_duty(&c, 4000, 4000, 4000, 4000, 630);
+    CHECK(c.applied_duty[0] == 4000 && c.applied_duty[1] == 0, "wire beyond n_wires heats");
+}
+
+static void test_telemetry_period_and_force(void) {
+    txbuf t = {.n = 0};
+    sma_core c;
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    t.n = 0;
+    for (uint32_t now = 0; now <= 1000; now++) {
+        if (now % 12 == 0)
+            sma_core_set_force_raw(&c, 84000 + 20000, now);
+        sma_core_update(&c, now);
+    }
+    sma_frame f[32];
+    int k = tx_frames(&t, f, 32);
+    CHECK(k == 10, "%d telemetry frames in 1 s at 100 ms", k);
+    for (int i = 0; i < k && i < 32; i++) {
+        CHECK(f[i].type == SMA_T_TELEMETRY && f[i].seq == (uint8_t)i, "frame %d: type %02x seq %u", i, f[i].type, f[i].seq);
+        CHECK(sma_get_u32(f[i].payload) == (uint32_t)(100 * (i + 1)), "frame %d at %lu ms", i, (unsigned long)sma_get_u32(f[i].payload));
+    }
+    /* Force with tare and scale from the host. */
+    uint8_t p[5] = {SMA_P_HX_TARE};
+    sma_put_u32(p + 1, 84000);
+    send_cmd(&c, SMA_T_SET_CONFIG, 0, p, 5, 1001);
+    CHECK(sma_core_force_mn(&c) == 1000, "force %ld mN, want 1000", (long)sma_core_force_mn(&c));
+    CHECK(!(c.status & SMA_ST_FORCE_MISSING), "force missing while converting");
+    sma_core_update(&c, 1600);
+    CHECK(c.status & SMA_ST_FORCE_MISSING, "HX711 silence not reported");
+    /* The period is configurable. */
+    uint8_t q[5] = {SMA_P_TELEM_PERIOD_MS};
+    sma_put_u32(q + 1, 50);
+    send_cmd(&c, SMA_T_SET_CONFIG, 0, q, 5, 2000);
+    t.n = 0;
+    for (uint32_t now = 2000; now <= 2500; now++)
+        sma_core_update(&c, now);
+    k = tx_frames(&t, f, 32);
+    CHECK(k == 10, "%d frames in 500 ms at 50 ms", k);
+    /* Refused values leave the config alone. */
+    sma_put_u32(q + 1, 5);
+    send_cmd(&c, SMA_T_SET_CONFIG, 0, q, 5, 2600);
+    CHECK(c.cfg.telem_period_ms == 50 && last_ack_result(&t) == SMA_R_BAD_VALUE, "5 ms period accepted");
+}
+
+int main(int argc, char **argv) {
+    const char *vectors = argc > 1 ? argv[1] : "test_vectors.json";
+    test_vectors(vectors);
+    test_fuzz_random_bytes();
+    test_fuzz_corrupted_frames();
+    test_boot_state();
+    test_watchdog();
+    test_cutoff();
+    test_sensor_faults();
+    test_telemetry_period_and_force();
+    printf("%d checks, %d failures\n", checks, failures);
+    return failures ? 1 : 0;
+}

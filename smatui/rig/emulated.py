@@ -1,0 +1,273 @@
+"""The real firmware in simavr as a rig: build it (make), start the harness, talk to it like to a board.
+
+The harness (firmware/harness/harness.c) bridges the emulated UART to a pseudo-terminal, emulates the
+MCP9600s and the HX711, reads the heaters' duties back from the timer registers and closes the loop
+with the paper's thermal model, in real time. The rig on top is the ordinary SerialRig, so the
+emulated rig exercises exactly the code a real board does. The harness also takes fault injections
+(open thermocouple, held over-temperature, missing sensor) and reports what it saw (``stats()``).
+"""
+
+from __future__ import annotations
+
+import collections
+import fcntl
+import json
+import os
+import queue
+import shutil
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+from .base import RigError, RigInfo
+from .serial_rig import SerialRig
+
+#: apt packages the emulated rig needs (installed by .ci/run).
+APT_PACKAGES = "gcc-avr avr-libc arduino-core-avr simavr libsimavr-dev libsimavrparts1 libelf-dev make"
+#: The harness' load cell: offset and counts per newton (open_emulated_rig calibrates the firmware to these).
+HX_OFFSET_COUNTS = 84000
+HX_COUNTS_PER_N = 20000.0
+
+
+def firmware_dir() -> Path:
+    env = os.environ.get("SMATUI_FIRMWARE_DIR")
+    return Path(env) if env else Path(__file__).resolve().parents[2] / "firmware"
+
+
+def toolchain_problem() -> str | None:
+    """None when everything the emulated rig needs is installed, else what is missing."""
+    missing = [tool for tool in ("make", "gcc", "avr-gcc", "avr-objcopy", "avr-size") if shutil.which(tool) is None]
+    if not Path("/usr/include/simavr/sim_avr.h").exists():
+        missing.append("simavr headers")
+    if not Path("/usr/share/arduino/hardware/arduino/avr/cores/arduino/Arduino.h").exists():
+        missing.append("Arduino AVR core")
+    return ", ".join(missing) or None
+
+
+def ensure_built(fw_dir: Path | None = None) -> tuple[Path, Path]:
+    """Build the firmware and the harness if needed; returns (elf, harness executable)."""
+    fw_dir = fw_dir or firmware_dir()
+    if not (fw_dir / "Makefile").exists():
+        raise RigError(f"firmware sources not found in {fw_dir}: run from a smatui checkout or set SMATUI_FIRMWARE_DIR")
+    problem = toolchain_problem()
+    if problem:
+        raise RigError(f"the emulated rig needs the AVR toolchain and simavr ({problem} missing): apt-get install {APT_PACKAGES}")
+    build = fw_dir / "build"
+    build.mkdir(exist_ok=True)
+    # One build at a time: tests, the TUI and benchmarks may all start an emulated rig at once.
+    with open(build / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        res = subprocess.run(["make", "-C", str(fw_dir), "-s", "emulator"], capture_output=True, text=True)
+    if res.returncode != 0:
+        tail = " | ".join((res.stderr or res.stdout).strip().splitlines()[-3:])
+        raise RigError(f"building the emulated rig failed ({tail}): run make -C firmware emulator to see why")
+    return build / "smatui_fw.elf", build / "smatui_harness"
+
+
+class Harness:
+    """One running smatui_harness process."""
+
+    def __init__(
+        self,
+        *,
+        trace: str | os.PathLike | None = None,
+        sensors: int = 4,
+        hx711: bool = True,
+        faults: tuple[str, ...] | list[str] = (),
+        speed: float = 1.0,
+        seed: int = 1,
+        extra_args: tuple[str, ...] | list[str] = (),
+        build: bool = True,
+    ) -> None:
+        if build:
+            self.elf, self.exe = ensure_built()
+        else:
+            b = firmware_dir() / "build"
+            self.elf, self.exe = b / "smatui_fw.elf", b / "smatui_harness"
+        self.trace = Path(trace) if trace else None
+        args = [str(self.exe), "--elf", str(self.elf), "--speed", str(speed), "--sensors", str(sensors), "--seed", str(seed)]
+        args += ["--hx-offset", str(HX_OFFSET_COUNTS), "--hx-counts-per-n", str(HX_COUNTS_PER_N)]
+        if self.trace:
+            args += ["--trace", str(self.trace)]
+        if not hx711:
+            args.append("--no-hx711")
+        for f in faults:
+            args += ["--fault", f]
+        args += list(extra_args)
+        self.args = args
+        self._replies: queue.Queue[str] = queue.Queue()
+        self._stderr: collections.deque[str] = collections.deque(maxlen=20)
+        self._lock = threading.Lock()
+        self.final_stats: dict | None = None  # what the harness reported as it exited
+        self._last_stats: str | None = None
+        self.pty: str | None = None
+        # Own session: a Ctrl+C in the terminal reaches us, and we turn the heaters off before stopping it.
+        self.proc = subprocess.Popen(
+            args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1, start_new_session=True
+        )
+        threading.Thread(target=self._read_stderr, daemon=True).start()
+        first = self.proc.stdout.readline()
+        if not first.startswith("PTY "):
+            self.proc.kill()
+            self.proc.wait()
+            why = " | ".join(self._stderr) or first.strip() or f"exit code {self.proc.returncode}"
+            raise RigError(f"the firmware emulator did not start ({why}): run make -C firmware emulator and retry")
+        self.pty = first.split(None, 1)[1].strip()
+        self._stdout_thread = threading.Thread(target=self._read_stdout, daemon=True)
+        self._stdout_thread.start()
+
+    def _read_stdout(self) -> None:
+        for line in self.proc.stdout:
+            line = line.rstrip("\n")
+            if line.startswith("STATS "):
+                self._last_stats = line[6:]
+            if line.startswith(("OK", "ERR", "STATS ")):
+                self._replies.put(line)
+
+    def _read_stderr(self) -> None:
+        for line in self.proc.stderr:
+            self._stderr.append(line.rstrip())
+
+    @property
+    def running(self) -> bool:
+        return self.proc.poll() is None
+
+    def command(self, line: str, timeout_s: float = 2.0) -> str:
+        with self._lock:
+            if not self.running:
+                raise RigError("the firmware emulator has stopped: open the emulated rig again")
+            try:
+                self.proc.stdin.write(line + "\n")
+                self.proc.stdin.flush()
+                reply = self._replies.get(timeout=timeout_s)
+            except (BrokenPipeError, OSError, queue.Empty) as exc:
+                raise RigError(f"the firmware emulator did not answer '{line}': open the emulated rig again") from exc
+        if reply.startswith("ERR"):
+            raise RigError(f"the firmware emulator refused '{line}': {reply[4:]}")
+        return reply
+
+    def stats(self) -> dict:
+        """What the emulator sees: register-derived duties, model temperatures, loop cycles, host frames..."""
+        return json.loads(self.command("stats")[6:])
+
+    # Fault injection: what a technician could meet on the bench.
+    def set_open_thermocouple(self, wire: int, on: bool = True) -> None:
+        self.command(f"open {wire} {int(on)}")
+
+    def set_shorted_thermocouple(self, wire: int, on: bool = True) -> None:
+        self.command(f"short {wire} {int(on)}")
+
+    def set_sensor_missing(self, wire: int, on: bool = True) -> None:
+        self.command(f"missing {wire} {int(on)}")
+
+    def hold_temperature(self, wire: int, temp_c: float | None) -> None:
+        """Make the wire's MCP9600 report temp_c whatever the model says (None: back to the model)."""
+        self.command(f"hold {wire} {'off' if temp_c is None else f'{temp_c:.3f}'}")
+
+    def set_temperature(self, wire: int, temp_c: float) -> None:
+        """Put the model wire at temp_c; it evolves from there."""
+        self.command(f"temp {wire} {temp_c:.3f}")
+
+    def stop(self, timeout_s: float = 3.0) -> None:
+        if self.proc.poll() is None:
+            try:
+                with self._lock:
+                    self.proc.stdin.write("quit\n")
+                    self.proc.stdin.flush()
+            except (BrokenPipeError, OSError):
+                pass
+            try:
+                self.proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.terminate()
+                try:
+                    self.proc.wait(timeout=1.0)
+                except subprocess.TimeoutExpired:
+                    self.proc.kill()
+                    self.proc.wait()
+        self._stdout_thread.join(timeout=1.0)
+        if self._last_stats and self.final_stats is None:
+            self.final_stats = json.loads(self._last_stats)
+        try:
+            self.proc.stdin.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+
+class EmulatedRig(SerialRig):
+    """SerialRig on the harness' pseudo-terminal; closing it stops the harness."""
+
+    backend = "emulated"
+
+    def __init__(self, port: str, *, harness: Harness, **options) -> None:
+        super().__init__(port, **options)
+        self.harness = harness
+
+    @classmethod
+    def open_on(cls, harness: Harness, **options) -> EmulatedRig:
+        rig = cls(harness.pty, harness=harness, **options)
+        rig._start()
+        return rig
+
+    @property
+    def info(self) -> RigInfo:
+        info = super().info
+        details = dict(info.details)
+        details["emulator"] = {
+            "elf": str(self.harness.elf),
+            "trace": str(self.harness.trace) if self.harness.trace else None,
+            "args": self.harness.args[1:],
+        }
+        try:
+            if self.harness.running:
+                st = self.harness.stats()
+                details["emulator"].update({k: st[k] for k in ("t_s", "realtime_factor", "busy_cycles_mean", "busy_cycles_max")})
+        except RigError:
+            pass
+        return RigInfo(info.backend, info.n_channels, info.port, info.firmware_version, details)
+
+    def close(self) -> None:
+        try:
+            super().close()
+            # Let the zero duties reach the timer registers before the emulated board goes away, so the
+            # harness' last word (final_stats, trace) shows the heaters off.
+            deadline = time.monotonic() + 0.5
+            while self.harness.running and time.monotonic() < deadline:
+                if not any(self.harness.stats()["duty"]):
+                    break
+                time.sleep(0.01)
+        except RigError:
+            pass
+        finally:
+            self.harness.stop()
+
+
+def open_emulated_rig(
+    *,
+    trace: str | os.PathLike | None = None,
+    sensors: int = 4,
+    hx711: bool = True,
+    faults: tuple[str, ...] | list[str] = (),
+    speed: float = 1.0,
+    seed: int = 1,
+    harness_args: tuple[str, ...] | list[str] = (),
+    calibrate_load_cell: bool = True,
+    build: bool = True,
+    **rig_options,
+) -> EmulatedRig:
+    """Build if needed, start the harness and connect to it.
+
+    ``faults`` are harness faults present from power-up, e.g. ``["open:1", "missing:3"]``; later ones go through
+    ``rig.harness``. ``rig_options`` are SerialRig options (telemetry_period_ms, watchdog_ms, cutoff_c, ...).
+    """
+    harness = Harness(trace=trace, sensors=sensors, hx711=hx711, faults=faults, speed=speed, seed=seed, extra_args=harness_args, build=build)
+    options = {"boot_wait_s": 0.0, "handshake_timeout_s": 5.0}
+    if calibrate_load_cell:
+        options["load_cell"] = (HX_OFFSET_COUNTS, 1.0 / HX_COUNTS_PER_N)
+    options.update(rig_options)
+    try:
+        return EmulatedRig.open_on(harness, **options)
+    except BaseException:
+        harness.stop()
+        raise
