@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 
 from ..analysis.cycles import window_c1, window_c2
-from ..rig.base import LinkLost, Rig, RigError, RigStatus, Sample
+from ..rig.base import ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
 from .clock import Clock
 from .generators import GeneratorStep, Phase
 from .supervisor import Supervisor
@@ -31,6 +31,7 @@ class LoopConfig:
     hard_limit_c: float = 250.0  # fault above this whatever T_SET is
     stuck_after_s: float = 10.0  # heating with a reading that never changes for this long is a sensor fault
     force_saturated_after_s: float = 1.0
+    stale_after_s: float = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -153,6 +154,7 @@ class ControlLoop:
         self._stuck_value = math.nan
         self._stuck_since = 0.0
         self._saturated_since: float | None = None
+        self._stale_since: float | None = None
         self._t0 = 0.0
         self._k = 0
         self._cycle = 1
@@ -295,6 +297,18 @@ class ControlLoop:
         bits = sample.sensor_fault(cfg.channel)
         if bits:
             return "sensor_fault", f"thermocouple on channel {cfg.channel} reports {bits!r}: check its connection, then restart the run"
+        firmware_off = sample.channel_status[cfg.channel] & (ChannelStatus.OVERTEMP_CUTOFF | ChannelStatus.HEATER_DISABLED)
+        if firmware_off:
+            return "firmware_cutoff", f"the board switched channel {cfg.channel} off ({ChannelStatus(firmware_off)!r}): check the wire and thermocouple, then clear the fault"
+        if sample.status & RigStatus.WATCHDOG_TRIPPED and self._k > 1:
+            return "watchdog", "the board's link watchdog switched every heater off (commands arrived too late): check the USB link and host load"
+        if sample.status & RigStatus.STALE:
+            if self._stale_since is None:
+                self._stale_since = t
+            elif t - self._stale_since >= cfg.stale_after_s:
+                return "stale_data", f"no fresh telemetry for {cfg.stale_after_s:.0f} s: check the USB cable and the board"
+        else:
+            self._stale_since = None
         if temp > self.overtemp_limit_c:
             return "overtemp", f"channel {cfg.channel} at {temp:.1f} degC, above the {self.overtemp_limit_c:.0f} degC limit: heaters off; check the model and the thermocouple bond"
         # A reading that never changes while heating: a frozen sensor would let the wire run away.

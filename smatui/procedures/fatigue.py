@@ -140,8 +140,30 @@ def run_trial(
     )
     if on_loop is not None:
         on_loop(loop)
-    result = loop.run()
+    clear = getattr(rig, "clear_faults", None)
+    if clear is not None:
+        clear()  # a watchdog trip latched while the rig sat idle is not this run's fault
+    try:
+        result = loop.run()
+    finally:
+        _store_final_rig_details(rig, session_path)
     return result, session_path
+
+
+def _store_final_rig_details(rig: Rig, session_path: Path) -> None:
+    """Link statistics change during the run: keep the figures at its end beside the ones at its start."""
+    stats = getattr(rig, "link_stats", None)
+    if stats is None:
+        return
+    import json
+
+    import h5py
+
+    try:
+        with h5py.File(session_path, "a") as f:
+            f.attrs["link_stats_final"] = json.dumps(stats(), sort_keys=True, default=str)
+    except (OSError, RuntimeError):
+        pass  # the samples are safe; only this summary is missing
 
 
 def result_json(result: RunResult, session_path: Path, spec: TrialSpec) -> dict:

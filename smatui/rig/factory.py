@@ -16,9 +16,13 @@ def open_rig(kind: str, *, clock=None, seed: int = 0, port: str | None = None, n
     if kind == "serial":
         from .serial_rig import SerialRig
 
+        options.pop("bundle_key", None)
+        options.pop("lift", None)
         return SerialRig.open(port=port, **options)
     if kind == "emulated":
         from .emulated import open_emulated_rig
 
-        return open_emulated_rig(**options)
+        options.pop("bundle_key", None)  # the emulated plant is the paper's linear model for every bundle
+        options.pop("lift", None)
+        return open_emulated_rig(seed=seed, **options)
     raise RigError(f"unknown rig '{kind}': use one of {', '.join(RIG_KINDS)}")

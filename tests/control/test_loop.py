@@ -217,3 +217,38 @@ def test_100_cycle_c2_trial_at_140_stays_within_3_degrees(tmp_path):
     f = s.cycles["f_max_n"]
     assert math.isfinite(f).all() if hasattr(math.isfinite(1.0), "all") else all(math.isfinite(x) for x in f)
     assert f[:5].mean() > f[-5:].mean()  # functional fatigue
+
+
+class Flagging(Spy):
+    """Adds status bits to samples from rig time ``at_s`` on, as the serial backend reports the board's state."""
+
+    def __init__(self, rig, at_s, status=0, channel_bits=0):
+        super().__init__(rig)
+        self.at_s, self.status, self.channel_bits = at_s, status, channel_bits
+
+    def read_sample(self):
+        import dataclasses
+
+        s = self.rig.read_sample()
+        if s.t_s < self.at_s:
+            return s
+        flags = (s.channel_status[0] | self.channel_bits,) + s.channel_status[1:]
+        return dataclasses.replace(s, status=s.status | self.status, channel_status=flags)
+
+
+@pytest.mark.parametrize(
+    "status,channel_bits,event",
+    [
+        (0x04, 0, "watchdog"),  # RigStatus.WATCHDOG_TRIPPED
+        (0x08, 0, "stale_data"),  # RigStatus.STALE for over a second
+        (0, 0x10, "firmware_cutoff"),  # ChannelStatus.OVERTEMP_CUTOFF
+        (0, 0x20, "firmware_cutoff"),  # ChannelStatus.HEATER_DISABLED
+    ],
+)
+def test_the_boards_own_protection_ends_the_run(status, channel_bits, event):
+    clock = VirtualClock()
+    rig = Flagging(SimulatedRig(clock), at_s=5.0, status=status, channel_bits=channel_bits)
+    res = make_loop(rig, clock).run()
+    assert res.status == "fault" and event in [e[1] for e in res.events]
+    assert rig.rig.applied_duties == (0.0,) * 4
+    assert res.duration_s < 7.0
