@@ -1,0 +1,239 @@
+"""Hot-swap rig checks: what the rig itself can verify about a freshly fitted bundle.
+
+Plain functions (no Textual): the TUI's checklist and any script call the same code. Each returns a
+``CheckResult`` whose ``detail`` says what was measured and whose ``what_to_do`` says how to fix a
+failure, in one sentence each. Every function leaves every heater off on every way out.
+
+* ``check_thermocouples``: each wire's thermocouple reads a plausible, steady room temperature.
+* ``check_load_cell``: the load cell reads zero (within a tolerance) and does not wander.
+* ``check_heat_pulse``: a short, supervised heat pulse on one wire must warm that wire's own thermocouple
+  and not the others' (catches swapped heater/thermocouple wiring and open heater circuits); the force
+  seen during the pulse is reported.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+from ..control.clock import Clock
+from ..rig.base import RigStatus, Rig, Sample
+
+PERIOD_S = 0.2
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    step: str  # e.g. "thermocouple ch0", "load cell", "heat pulse ch1"
+    ok: bool
+    detail: str  # what was measured, one line
+    what_to_do: str = ""  # empty when ok
+    data: dict = field(default_factory=dict)
+
+    def to_record(self, at: str) -> dict:
+        """The form stored in the bundle registry's ``checks`` list."""
+        return {"step": self.step, "ok": self.ok, "detail": self.detail, "what_to_do": self.what_to_do,
+                "data": self.data, "at": at}
+
+
+@dataclass(frozen=True)
+class CheckParams:
+    tc_duration_s: float = 5.0
+    room_min_c: float = 10.0
+    room_max_c: float = 40.0
+    tc_steady_c: float = 1.0  # peak-to-peak over the window
+    lc_duration_s: float = 3.0
+    lc_zero_tol_n: float = 0.10
+    lc_steady_n: float = 0.08  # standard deviation
+    pulse_duty: float = 0.3
+    pulse_s: float = 3.0
+    pulse_observe_s: float = 2.0  # keep reading after the pulse: the thermocouple lags the wire
+    pulse_max_c: float = 80.0  # the pulse stops early above this (the wire is not yet characterised)
+    pulse_min_rise_c: float = 5.0
+    pulse_other_max_rise_c: float = 2.0
+
+
+def _fault_text(bits) -> str:
+    names = {"TC_OPEN": "an open thermocouple", "TC_SHORT": "a shorted thermocouple",
+             "SENSOR_MISSING": "no amplifier answering", "STALE": "a stale reading"}
+    return " and ".join(names.get(b.name, b.name) for b in type(bits) if b in bits and b.value) or str(bits)
+
+
+def _collect(rig: Rig, clock: Clock, duration_s: float, on_sample: Callable[[Sample], None] | None = None,
+             stop: Callable[[], bool] | None = None) -> list[Sample]:
+    """Samples every period for ``duration_s`` with every heater off."""
+    out = []
+    t0 = clock.now()
+    k = 0
+    while True:
+        k += 1
+        if k * PERIOD_S > duration_s + 1e-9 or (stop is not None and stop()):
+            return out
+        clock.sleep_until(t0 + k * PERIOD_S)
+        s = rig.read_sample()
+        out.append(s)
+        if on_sample is not None:
+            on_sample(s)
+
+
+def check_thermocouples(rig: Rig, clock: Clock, channels: Sequence[int], params: CheckParams = CheckParams(),
+                        on_sample=None, stop=None) -> list[CheckResult]:
+    """One result per channel: no fault flag, a room temperature, steady (heaters off throughout)."""
+    try:
+        rig.all_off()
+        samples = _collect(rig, clock, params.tc_duration_s, on_sample, stop)
+    finally:
+        rig.all_off()
+    results = []
+    for ch in channels:
+        step = f"thermocouple ch{ch}"
+        faults = [s.sensor_fault(ch) for s in samples if s.sensor_fault(ch)]
+        temps = [s.temps_c[ch] for s in samples if math.isfinite(s.temps_c[ch])]
+        if not samples:
+            results.append(CheckResult(step, False, "no samples were read", "check the rig connection, then retry"))
+            continue
+        if faults or not temps:
+            results.append(CheckResult(
+                step, False, f"channel {ch} reports {_fault_text(faults[0])}" if faults else f"channel {ch} gives no reading",
+                f"check that thermocouple ch{ch} is plugged into its amplifier and not broken, then retry",
+                {"fault_samples": len(faults), "samples": len(samples)}))
+            continue
+        mean = statistics.fmean(temps)
+        ptp = max(temps) - min(temps)
+        data = {"mean_c": round(mean, 3), "ptp_c": round(ptp, 3), "samples": len(temps)}
+        if not params.room_min_c <= mean <= params.room_max_c:
+            results.append(CheckResult(
+                step, False, f"reads {mean:.1f} degC, not a room temperature ({params.room_min_c:g}-{params.room_max_c:g})",
+                f"let the wire cool, and check thermocouple ch{ch}'s type (K) and polarity, then retry", data))
+        elif ptp > params.tc_steady_c:
+            results.append(CheckResult(
+                step, False, f"reading wanders by {ptp:.2f} degC in {params.tc_duration_s:g} s (limit {params.tc_steady_c:g})",
+                f"check thermocouple ch{ch}'s bond and its connector for a loose contact, then retry", data))
+        else:
+            results.append(CheckResult(step, True, f"{mean:.1f} degC, steady within {ptp:.2f} degC", "", data))
+    return results
+
+
+def check_load_cell(rig: Rig, clock: Clock, params: CheckParams = CheckParams(), on_sample=None, stop=None) -> CheckResult:
+    """The load cell reads zero and is steady, with every heater off."""
+    step = "load cell"
+    try:
+        rig.all_off()
+        samples = _collect(rig, clock, params.lc_duration_s, on_sample, stop)
+    finally:
+        rig.all_off()
+    if not samples:
+        return CheckResult(step, False, "no samples were read", "check the rig connection, then retry")
+    flagged = [s for s in samples if s.status & (RigStatus.FORCE_SATURATED | RigStatus.FORCE_MISSING)]
+    if flagged:
+        what = "saturated" if flagged[0].status & RigStatus.FORCE_SATURATED else "not answering"
+        return CheckResult(step, False, f"load cell {what} in {len(flagged)} of {len(samples)} samples",
+                           "check the load-cell cable and that the foot is not pressing hard on the plate, then retry",
+                           {"flagged_samples": len(flagged)})
+    forces = [s.force_n for s in samples]
+    mean = statistics.fmean(forces)
+    sd = statistics.pstdev(forces)
+    data = {"mean_n": round(mean, 4), "sd_n": round(sd, 4), "samples": len(forces)}
+    if abs(mean) > params.lc_zero_tol_n:
+        return CheckResult(step, False, f"reads {mean:+.3f} N with no heating (limit +-{params.lc_zero_tol_n:g} N)",
+                           "tare the load cell (zero it with the foot just touching), then retry", data)
+    if sd > params.lc_steady_n:
+        return CheckResult(step, False, f"reading wanders (SD {sd:.3f} N, limit {params.lc_steady_n:g} N)",
+                           "check that nothing touches the force plate and the cable is seated, then retry", data)
+    return CheckResult(step, True, f"zero {mean:+.3f} N, steady (SD {sd:.3f} N)", "", data)
+
+
+def check_heat_pulse(rig: Rig, clock: Clock, channel: int, params: CheckParams = CheckParams(),
+                     on_sample=None, stop=None) -> CheckResult:
+    """Heat one wire briefly; only its own thermocouple may warm. Reports the rises and the force."""
+    step = f"heat pulse ch{channel}"
+    n = rig.info.n_channels
+    samples: list[Sample] = []
+    stopped_early = ""
+    try:
+        rig.all_off()
+        base = rig.read_sample()
+        baseline = list(base.temps_c)
+        t0 = clock.now()
+        k = 0
+        heating = True
+        while True:
+            k += 1
+            t = k * PERIOD_S
+            if t > params.pulse_s + params.pulse_observe_s + 1e-9 or (stop is not None and stop()):
+                break
+            clock.sleep_until(t0 + t)
+            s = rig.read_sample()
+            samples.append(s)
+            if on_sample is not None:
+                on_sample(s)
+            own = s.temps_c[channel]
+            if heating and (s.sensor_fault(channel) or own > params.pulse_max_c):
+                stopped_early = "sensor fault" if s.sensor_fault(channel) else f"{own:.0f} degC reached"
+                heating = False
+            if heating and t >= params.pulse_s - 1e-9:
+                heating = False
+            duties = [0.0] * n
+            if heating:
+                duties[channel] = params.pulse_duty
+            rig.set_duties(duties)  # sent every period: the board's watchdog expects it
+    finally:
+        rig.all_off()
+    if not samples:
+        return CheckResult(step, False, "no samples were read", "check the rig connection, then retry")
+    if any(s.sensor_fault(channel) for s in samples) or not math.isfinite(baseline[channel]):
+        return CheckResult(step, False, f"thermocouple ch{channel} faulted during the pulse",
+                           f"check thermocouple ch{channel}'s connection, then retry")
+    rises = []
+    for ch in range(n):
+        vals = [s.temps_c[ch] for s in samples if math.isfinite(s.temps_c[ch])]
+        rises.append(max(vals) - baseline[ch] if vals and math.isfinite(baseline[ch]) else math.nan)
+    f0 = base.force_n
+    peak_force = max(s.force_n for s in samples)
+    data = {"rise_c": [None if not math.isfinite(r) else round(r, 2) for r in rises],
+            "peak_force_n": round(peak_force, 4), "force_rise_n": round(peak_force - f0, 4),
+            "duty": params.pulse_duty, "stopped_early": stopped_early}
+    own = rises[channel]
+    others = [(ch, r) for ch, r in enumerate(rises) if ch != channel and math.isfinite(r)]
+    warmed = [ch for ch, r in others if r > max(params.pulse_other_max_rise_c, 0.25 * max(own, 0.0))]
+    force_txt = f"force peak {peak_force:+.3f} N"
+    if own < params.pulse_min_rise_c:
+        if warmed:
+            return CheckResult(
+                step, False, f"heating ch{channel} warmed ch{', ch'.join(map(str, warmed))} instead (+{own:.1f} degC on ch{channel})",
+                f"heater ch{channel} and thermocouple ch{channel} are on different wires: swap the connections so each wire's "
+                "heater and thermocouple share a channel, then retry", data)
+        return CheckResult(
+            step, False, f"ch{channel} warmed only {own:+.1f} degC (at least {params.pulse_min_rise_c:g} expected); {force_txt}",
+            f"check the crimps of wire ch{channel} and its ground return at the tip (open heater circuit), and that its "
+            "thermocouple is bonded to it, then retry", data)
+    if warmed:
+        return CheckResult(
+            step, False, f"heating ch{channel} also warmed ch{', ch'.join(map(str, warmed))}",
+            "two wires share a heater or their thermocouples are swapped: check the bundle's wiring, then retry", data)
+    return CheckResult(step, True, f"ch{channel} +{own:.1f} degC, others within {max((r for _, r in others), default=0.0):+.1f} degC; {force_txt}",
+                       "", data)
+
+
+def run_all_checks(rig: Rig, clock: Clock, channels: Sequence[int], params: CheckParams = CheckParams(),
+                   on_result: Callable[[CheckResult], None] | None = None, on_sample=None, stop=None) -> list[CheckResult]:
+    """Thermocouples, then the load cell, then one pulse per wire; stops at the first failed group."""
+    results: list[CheckResult] = []
+
+    def emit(rs):
+        for r in rs:
+            results.append(r)
+            if on_result is not None:
+                on_result(r)
+        return all(r.ok for r in rs)
+
+    if not emit(check_thermocouples(rig, clock, channels, params, on_sample, stop)):
+        return results
+    if not emit([check_load_cell(rig, clock, params, on_sample, stop)]):
+        return results
+    for ch in channels:
+        if not emit([check_heat_pulse(rig, clock, ch, params, on_sample, stop)]):
+            break
+    return results

@@ -1,0 +1,186 @@
+"""The technician's TUI: one bundle's life at the rig, from registration to report.
+
+The App owns the rig, its clock and a lock: a procedure thread holds the lock while it runs, the
+home screen's live reading only takes it when nobody else does. Every way out (quit, Ctrl+Q, SIGTERM,
+SIGHUP, an exception) stops the procedures, joins them and turns every heater off.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from functools import partial
+from pathlib import Path
+
+from textual.app import App
+from textual.binding import Binding
+from textual.command import DiscoveryHit, Hit, Provider
+
+from ..rig.base import RigError
+from ..store.bundles import BundleRegistry
+from .screens.dialogs import ConfirmDialog, HelpScreen
+from .settings import TuiSettings
+
+BUNDLE_STEPS = {
+    "checklist": "Hot-swap checklist",
+    "calibrate": "Calibrate the thermal model",
+    "fatigue": "Fatigue run",
+    "lift": "Validation lift (50 g)",
+}
+
+
+class StepCommands(Provider):
+    """Command palette entries: every step by name."""
+
+    def _commands(self):
+        app = self.app
+        yield "Register a new bundle", "bundle form, then the hot-swap checklist", partial(app.open_step, "register")
+        for key, title in BUNDLE_STEPS.items():
+            yield title, "for the bundle selected on the home screen", partial(app.open_step, key)
+        yield "Report", "analysis over chosen sessions, export", partial(app.open_step, "report")
+        yield "Home", "rig status, bundles, sessions", app.go_home
+        yield "Help", "the workflow and the keys", app.action_help
+
+    async def discover(self):
+        for name, help_text, callback in self._commands():
+            yield DiscoveryHit(name, callback, help=help_text)
+
+    async def search(self, query: str):
+        matcher = self.matcher(query)
+        for name, help_text, callback in self._commands():
+            score = matcher.match(name)
+            if score > 0:
+                yield Hit(score, matcher.highlight(name), callback, help=help_text)
+
+
+def _preload() -> None:
+    from .screens import calibration, checklist, fatigue, register, report  # noqa: F401
+
+
+class SmaApp(App):
+    CSS_PATH = "smatui.tcss"
+    TITLE = "smatui"
+    SUB_TITLE = "SMA muscle fatigue bench"
+    COMMANDS = App.COMMANDS | {StepCommands}
+    BINDINGS = [
+        Binding("f1,question_mark", "help", "Help"),
+        Binding("ctrl+q", "quit", "Quit", priority=True),
+    ]
+
+    def __init__(self, settings: TuiSettings | None = None) -> None:
+        super().__init__()
+        self.settings = settings or TuiSettings()
+        if not self.settings.animations:
+            self.animation_level = "none"
+        self.clock = self.settings.make_clock()
+        self.rig = self.settings.open_rig(self.clock)
+        self.rig_lock = threading.Lock()
+        self.registry = BundleRegistry(self.settings.sessions_dir)
+        self.runners: list = []
+        self.selected_bundle: str | None = None
+        self._rig_closed = False
+
+    def on_mount(self) -> None:
+        from .screens.home import HomeScreen
+
+        self.push_screen(HomeScreen())
+        # Import the step screens (scipy, plotext) in the background so the first key press is quick.
+        self.call_after_refresh(lambda: threading.Thread(target=_preload, name="smatui-preload", daemon=True).start())
+
+    # --- navigation ---------------------------------------------------------------------------------
+    def busy(self) -> bool:
+        return any(r.running for r in self.runners)
+
+    def open_step(self, step: str, bundle_id: str | None = None) -> None:
+        from .screens.calibration import CalibrationScreen
+        from .screens.checklist import ChecklistScreen
+        from .screens.fatigue import FatigueScreen, LiftScreen
+        from .screens.register import RegisterScreen
+        from .screens.report import ReportScreen
+
+        if self.busy():
+            self.notify("A procedure is running: finish or abort it first.", severity="warning")
+            return
+        if step == "register":
+            self.push_screen(RegisterScreen())
+            return
+        if step == "report":
+            self.push_screen(ReportScreen())
+            return
+        bundle_id = bundle_id or self.selected_bundle
+        if bundle_id is None or self.registry.get(bundle_id) is None:
+            self.notify("Select a bundle on the home screen first, or register one with n.", severity="warning")
+            return
+        screens = {"checklist": ChecklistScreen, "calibrate": CalibrationScreen, "fatigue": FatigueScreen,
+                   "lift": LiftScreen}
+        self.push_screen(screens[step](bundle_id))
+
+    def go_home(self) -> None:
+        if self.busy():
+            self.notify("A procedure is running: finish or abort it first.", severity="warning")
+            return
+        while len(self.screen_stack) > 2:
+            self.pop_screen()
+
+    def action_help(self) -> None:
+        if not isinstance(self.screen, HelpScreen):
+            self.push_screen(HelpScreen())
+
+    # --- leaving ------------------------------------------------------------------------------------
+    async def action_quit(self) -> None:
+        if not self.busy():
+            self.shutdown_rig("quit")
+            self.exit(0)
+            return
+
+        def answer(yes: bool | None) -> None:
+            if yes:
+                self.shutdown_rig("quit by operator during the run")
+                self.exit(0)
+
+        self.push_screen(ConfirmDialog("A run is in progress. Stop it, turn every heater off, close the session and quit?",
+                                       "Stop and quit", "Keep running"), answer)
+
+    def stop_procedures(self, reason: str, timeout_s: float = 15.0) -> None:
+        for r in list(self.runners):
+            r.stop(reason)
+        for r in list(self.runners):
+            r.join(timeout_s)  # the threads never wait on the UI, so joining here cannot deadlock
+
+    def shutdown_rig(self, reason: str) -> None:
+        """Stop every procedure, then heaters off and the rig released. Safe to call twice."""
+        self.stop_procedures(reason)
+        try:
+            self.rig.all_off()
+        finally:
+            if not self._rig_closed:
+                self._rig_closed = True
+                self.rig.close()
+
+    def on_unmount(self) -> None:
+        self.shutdown_rig("the program is closing")
+
+
+def run_app(rig: str = "sim", port: str | None = None, sessions: str | Path = "sessions", speed=None,
+            settings: TuiSettings | None = None) -> int:
+    """Start the TUI; returns the exit status (2 when the rig cannot be opened)."""
+    settings = settings or TuiSettings(rig_kind=rig, port=port, sessions_dir=Path(sessions), speed=speed)
+    try:
+        app = SmaApp(settings)
+    except RigError as exc:
+        print(f"smatui: error: {exc}", file=sys.stderr)
+        return 2
+
+    def on_signal(signum, frame):
+        app.stop_procedures(f"stopped by {signal.Signals(signum).name}", timeout_s=0.0)
+        app.exit(1)
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGHUP)}
+    try:
+        status = app.run()
+    finally:
+        app.shutdown_rig("the program is closing")
+        for s, h in old.items():
+            signal.signal(s, h)
+    return int(status or 0)

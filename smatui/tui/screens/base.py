@@ -1,0 +1,96 @@
+"""What every step screen shares: a title line, the bundle it acts on, and a procedure thread to run.
+
+A screen with a running procedure pulls its buffer at the app's UI rate (``set_interval``); leaving the
+screen or quitting while it runs asks first and stops it (heaters off) before anything else happens.
+"""
+
+from __future__ import annotations
+
+from textual.binding import Binding
+from textual.screen import Screen
+
+from ..messages import ProcedureFinished
+from ..runner import ProcedureRunner
+from .dialogs import ConfirmDialog
+
+
+def fmt_duration(seconds: float) -> str:
+    if seconds is None or seconds != seconds:
+        return "-"
+    seconds = max(0, int(round(seconds)))
+    h, rem = divmod(seconds, 3600)
+    m, s = divmod(rem, 60)
+    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
+
+
+class StepScreen(Screen):
+    BINDINGS = [Binding("escape", "back", "Back")]
+
+    def __init__(self, bundle_id: str | None = None, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.bundle_id = bundle_id
+        self.runner: ProcedureRunner | None = None
+        self._tick = None
+
+    @property
+    def settings(self):
+        return self.app.settings
+
+    @property
+    def registry(self):
+        return self.app.registry
+
+    def now_iso(self) -> str:
+        return self.settings.now().isoformat(timespec="seconds")
+
+    # --- the procedure thread -----------------------------------------------------------------------
+    def start_runner(self, name: str, fn) -> ProcedureRunner:
+        app = self.app
+        runner = ProcedureRunner(app.rig, app.rig_lock, self, name, fn)
+        self.runner = runner
+        app.runners.append(runner)
+        runner.start()
+        if self._tick is None:
+            self._tick = self.set_interval(1.0 / self.settings.ui_hz, self.pull_live)
+        return runner
+
+    @property
+    def running(self) -> bool:
+        return self.runner is not None and self.runner.running
+
+    def pull_live(self) -> None:
+        """Override: take what the thread handed over and redraw (runs at the UI rate)."""
+
+    def on_procedure_finished(self, message: ProcedureFinished) -> None:
+        self.pull_live()
+        if message.runner in self.app.runners:
+            self.app.runners.remove(message.runner)
+        if self._tick is not None:
+            self._tick.stop()
+            self._tick = None
+        self.procedure_finished(message)
+
+    def procedure_finished(self, message: ProcedureFinished) -> None:
+        """Override."""
+
+    def ask_abort(self, what: str = "run") -> None:
+        if not self.running:
+            return
+
+        def answer(yes: bool | None) -> None:
+            if yes and self.runner is not None:
+                self.runner.stop("aborted by operator")
+                self.aborting()
+
+        self.app.push_screen(
+            ConfirmDialog(f"Abort the {what}? Heaters go off at once; everything recorded so far is kept.",
+                          "Abort", "Keep running"), answer)
+
+    def aborting(self) -> None:
+        """Override: show that the stop was requested."""
+
+    def action_back(self) -> None:
+        if self.running:
+            self.ask_abort()
+            return
+        self.app.pop_screen()

@@ -1,0 +1,252 @@
+"""Calibration: a random-PWM run on one wire, then the fitted model; accept (stored) or repeat."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.widgets import Button, Footer, Header, Input, Label, ProgressBar, Static
+from textual_plotext import PlotextPlot
+
+from ...control.generators import RandomPWMParams
+from ...procedures.calibration import run_calibration
+from ...store.session import default_session_name, read_session
+from ..messages import ProcedureFinished
+from ..widgets.trace import Trace
+from .base import StepScreen, fmt_duration
+
+PLOT_POINTS = 240
+
+
+def measured_vs_predicted(session_path, model, channel: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t_s, measured, free-run predicted) on at most PLOT_POINTS points, for the plot."""
+    s = read_session(session_path).samples
+    temp = s["temp_c"][:, channel].astype(float)
+    pred = model.simulate(temp[0], s["u"].astype(float)[:-1])
+    step = max(1, len(temp) // PLOT_POINTS)
+    return s["t_s"][::step].astype(float), temp[::step], pred[::step]
+
+
+class CalibrationScreen(StepScreen):
+    BINDINGS = [
+        Binding("ctrl+s", "start", "Start"),
+        Binding("a", "accept", "Accept model"),
+        Binding("r", "repeat", "Repeat"),
+        Binding("escape", "back", "Back / abort"),
+    ]
+
+    def __init__(self, bundle_id: str) -> None:
+        super().__init__(bundle_id)
+        self.fit = None
+        self.session_path = None
+        self.duration_s = 0.0
+        self.channel = 0
+        self.plot_data = None
+
+    def compose(self) -> ComposeResult:
+        yield Header(show_clock=False)
+        with VerticalScroll(id="calibration"):
+            yield Static(f"[b]Calibrate bundle {self.bundle_id}[/b]: random PWM on one wire (duty 0-0.6, held below "
+                         f"110 degC), then a fit of T[k+1] = a1 T[k] + a2 u[k] + a3.", classes="section")
+            with Horizontal(classes="field", id="cal-setup"):
+                yield Label("Minutes", classes="field-label")
+                yield Input(str(self.settings.calibration_minutes), id="minutes", type="number")
+                yield Label("Channel", classes="field-label")
+                yield Input("0", id="channel", type="integer")
+            yield Static("Start with the wire at room temperature. Press [b]ctrl+s[/b] to start.", id="cal-status", classes="hint")
+            yield ProgressBar(id="cal-progress", show_eta=False)
+            yield Trace("Temperature", "degC", id="cal-temp")
+            yield Trace("Duty", "", ".2f", id="cal-duty", lo=0.0, hi=1.0)
+            yield Static(id="cal-result", classes="panel")
+            yield PlotextPlot(id="cal-plot")
+            with Horizontal(classes="buttons"):
+                yield Button("Start (ctrl+s)", id="start", variant="primary")
+                yield Button("Accept model (a)", id="accept", variant="success")
+                yield Button("Repeat (r)", id="repeat")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        for b in self.query(Button):
+            b.can_focus = False
+        for inp in self.query(Input):
+            inp.cursor_blink = self.settings.animations
+        self.set_phase("setup")
+
+    def set_phase(self, phase: str) -> None:
+        self.phase = phase
+        self.refresh_bindings()
+        self.query_one("#cal-setup").display = phase == "setup"
+        self.query_one("#start", Button).display = phase == "setup"
+        self.query_one("#accept", Button).display = phase == "fitted"
+        self.query_one("#repeat", Button).display = phase in ("fitted", "failed")
+        self.query_one("#cal-plot").display = phase == "fitted"
+        self.query_one("#cal-result").display = phase in ("fitted", "failed", "accepted")
+        live = phase in ("running", "fitted", "failed", "accepted")
+        for wid in ("#cal-progress", "#cal-temp", "#cal-duty"):
+            self.query_one(wid).display = live
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        {"start": self.action_start, "accept": self.action_accept, "repeat": self.action_repeat}[event.button.id]()
+
+    # --- running ------------------------------------------------------------------------------------
+    def action_start(self) -> None:
+        if self.phase != "setup":
+            return
+        status = self.query_one("#cal-status", Static)
+        try:
+            minutes = float(self.query_one("#minutes", Input).value)
+            channel = int(self.query_one("#channel", Input).value)
+        except ValueError:
+            status.update("[red]Minutes must be a number and the channel a whole number.[/red]")
+            return
+        n = self.app.rig.info.n_channels
+        if not 0.5 <= minutes <= 60:
+            status.update("[red]Choose 0.5 to 60 minutes (10 is the usual length).[/red]")
+            return
+        if not 0 <= channel < n:
+            status.update(f"[red]Channel {channel} does not exist: this rig has channels 0-{n - 1}.[/red]")
+            return
+        self.duration_s, self.channel = minutes * 60.0, channel
+        params = RandomPWMParams(duration_s=self.duration_s)
+        name = default_session_name(self.bundle_id, "calibration", None, now=self.settings.now())
+        path = self.settings.sessions_dir / f"{name}.h5"
+        if path.exists():
+            status.update(f"[red]Session {path} already exists: wait a second and start again.[/red]")
+            return
+        self.session_path = path
+        app = self.app
+        seed = self.settings.seed
+
+        def work(runner):
+            fit, run_status, p = run_calibration(app.rig, app.clock, path, channel=channel, params=params, seed=seed,
+                                                 bundle=self.bundle_id, on_step=runner.on_step, on_loop=runner.on_loop)
+            plot = measured_vs_predicted(p, fit.model, channel) if fit is not None else None
+            return fit, run_status, plot
+
+        bar = self.query_one("#cal-progress", ProgressBar)
+        bar.update(total=self.duration_s, progress=0)
+        self.query_one("#cal-temp", Trace).clear()
+        self.query_one("#cal-duty", Trace).clear()
+        self.set_phase("running")
+        self.set_focus(None)
+        status.update(f"[yellow]Calibrating channel {channel} for {fmt_duration(self.duration_s)}[/yellow] "
+                      "(escape aborts; heaters off at once)")
+        self.start_runner("calibration", work)
+
+    def pull_live(self) -> None:
+        recs = self.runner.drain() if self.runner else []
+        if not recs:
+            return
+        self.show_records(recs)
+
+    def show_records(self, recs) -> None:
+        """Live view from control steps (also used by tests with fixed data)."""
+        ch = self.channel
+        self.query_one("#cal-temp", Trace).push(r.temps_c[ch] for r in recs)
+        self.query_one("#cal-duty", Trace).push(r.u for r in recs)
+        t = recs[-1].t_s
+        self.query_one("#cal-progress", ProgressBar).update(progress=min(t, self.duration_s))
+        if self.phase == "running":
+            self.query_one("#cal-status", Static).update(
+                f"[yellow]Calibrating channel {ch}[/yellow]: {fmt_duration(t)} of {fmt_duration(self.duration_s)}, "
+                f"time left {fmt_duration(self.duration_s - t)}   (escape aborts; heaters off at once)")
+
+    def aborting(self) -> None:
+        self.query_one("#cal-status", Static).update("[yellow]Stopping: heaters off...[/yellow]")
+
+    def procedure_finished(self, message: ProcedureFinished) -> None:
+        status = self.query_one("#cal-status", Static)
+        result = self.query_one("#cal-result", Static)
+        if message.error is not None:
+            self.set_phase("failed")
+            status.update("[red]Calibration did not finish.[/red] Heaters are off.")
+            result.update(f"[red]{type(message.error).__name__}: {message.error}[/red]\nPress [b]r[/b] to repeat.")
+            return
+        fit, run_status, plot = message.result
+        if fit is None:
+            self.set_phase("failed")
+            status.update(f"[red]Calibration run ended '{run_status}' before it finished.[/red] Heaters are off; the "
+                          f"partial run is kept in {self.session_path}.")
+            result.update("Press [b]r[/b] to repeat (let the wire cool first).")
+            return
+        self.record_session()
+        self.show_fit(fit, plot)
+
+    def record_session(self) -> None:
+        self.registry.record_session(self.bundle_id, self.session_path, 0, None, "calibration")
+
+    @staticmethod
+    def implausible(fit) -> str:
+        """Why a fit should not be accepted ('' when it looks like a real wire)."""
+        m = fit.model
+        if not 0.0 <= m.t_amb_c <= 60.0:
+            return f"its ambient temperature {m.t_amb_c:.0f} degC is not a room temperature"
+        if fit.free_run_rmse_c > 5.0:
+            return f"its free-run error {fit.free_run_rmse_c:.1f} degC is above 5 degC"
+        return ""
+
+    def show_fit(self, fit, plot) -> None:
+        self.fit, self.plot_data = fit, plot
+        m = fit.model
+        self.set_phase("fitted")
+        self.query_one("#cal-progress", ProgressBar).update(total=self.duration_s or 1, progress=self.duration_s or 1)
+        why = self.implausible(fit)
+        self.query_one("#cal-status", Static).update(
+            f"[red]Calibration finished, but the fit is not plausible: {why}.[/red] Heaters are off. Press [b]r[/b] to "
+            "repeat with a longer run (10 minutes) starting with the wire at room temperature." if why else
+            "[green]Calibration finished.[/green] Heaters are off. Check the fit, then [b]a[/b] accepts it or [b]r[/b] repeats the run.")
+        self.query_one("#cal-result", Static).update(
+            f"[b]Fitted model[/b] ({fit.method}, {fit.samples} samples, scored on the last {fit.test_samples})\n"
+            f"  T_amb {m.t_amb_c:.2f} degC   alpha1 {m.alpha1:.4f} /s   alpha2 {m.alpha2:.2f} degC/s   "
+            f"(a1 {m.a1:.5f}, a2 {m.a2:.4f}, a3 {m.a3:.4f}, dt {m.dt_s:g} s)\n"
+            f"  one-step error {fit.one_step_rmse_c:.3f} degC RMS   free-run error {fit.free_run_rmse_c:.3f} degC RMS")
+        plot_widget = self.query_one("#cal-plot", PlotextPlot)
+        plt = plot_widget.plt
+        plt.clear_data()
+        plt.clear_figure()
+        if plot is not None:
+            t, meas, pred = plot
+            plt.plot(list(map(float, t)), list(map(float, meas)), label="measured", marker="braille")
+            plt.plot(list(map(float, t)), list(map(float, pred)), label="model (free run)", marker="braille")
+        plt.title("Measured vs predicted temperature")
+        plt.xlabel("t (s)")
+        plt.ylabel("degC")
+        plot_widget.refresh()
+
+    def action_accept(self) -> None:
+        if self.phase != "fitted" or self.fit is None:
+            return
+        if self.implausible(self.fit):
+            self.notify("This fit is not plausible: repeat the calibration (r).", severity="error")
+            return
+        rec = self.registry.get(self.bundle_id)
+        rec.model = {**self.fit.model.to_dict(), **self.fit.to_json(), "session": str(self.session_path),
+                     "channel": self.channel, "accepted_at": self.now_iso()}
+        if rec.state in ("registered", "checked"):
+            rec.state = "calibrated"
+        self.registry.save(rec)
+        self.set_phase("accepted")
+        self.query_one("#cal-status", Static).update(
+            f"[green]Model accepted and stored with bundle {self.bundle_id}[/green]; the supervisor uses it from now on. "
+            "Next: a fatigue run (press [b]f[/b]) or escape for home.")
+
+    def action_repeat(self) -> None:
+        if self.phase in ("fitted", "failed"):
+            self.fit = None
+            self.set_phase("setup")
+            self.query_one("#cal-status", Static).update("Let the wire cool, then press [b]ctrl+s[/b] to start again.")
+
+    def check_action(self, action: str, parameters) -> bool | None:
+        allowed = {"fatigue": ("accepted",), "start": ("setup",), "accept": ("fitted",), "repeat": ("fitted", "failed")}
+        return self.phase in allowed[action] if action in allowed else True
+
+    BINDINGS = BINDINGS + [Binding("f", "fatigue", "Fatigue run")]
+
+    def action_fatigue(self) -> None:
+        if self.phase == "accepted":
+            self.app.pop_screen()
+            self.app.open_step("fatigue", self.bundle_id)

@@ -1,0 +1,249 @@
+"""The hot-swap checklist (paper, Hardware section), with the steps the rig can verify measured by it.
+
+Steps go in order. A manual step is confirmed with Enter; a rig check runs with Enter in a procedure
+thread. A failed check blocks the next step and says why and what to do; r retries it. Every outcome,
+manual or measured, is stored in the bundle's record.
+"""
+
+from __future__ import annotations
+
+import math
+
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Horizontal, VerticalScroll
+from textual.widgets import Button, Footer, Header, Static
+
+from ...procedures.checks import CheckResult, check_heat_pulse, check_load_cell, check_thermocouples
+from ..messages import CheckDone, ProcedureFinished
+from .base import StepScreen
+
+STEPS = [
+    # key, text, rig check?
+    ("bracket", "SMA coils attached to the bracket (module)", False),
+    ("crimp", "Each SMA crimped to its lead wire on the module", False),
+    ("tc_bonded", "A thermocouple bonded to each SMA at the rear of the bundle (conductive, insulating epoxy)", False),
+    ("threaded", "Bundle threaded through the limb together with the ground (pink) wire", False),
+    ("tip", "SMAs and ground wire crimped at the limb's tip", False),
+    ("limb_bracket", "Limb placed in the 3D-printed bracket above the force plate", False),
+    ("foot", "Foot fitted at the limb's end, just touching the force plate", False),
+    ("rig_tc", "Every thermocouple reads a steady room temperature", True),
+    ("rig_lc", "Load cell zeroed and steady", True),
+    ("rig_pulse", "A short heat pulse on each wire warms only that wire; force shown", True),
+]
+
+RIG_HINT = {
+    "rig_tc": "Heaters stay off; each thermocouple is read for a few seconds.",
+    "rig_lc": "Heaters stay off; the load cell is read for a few seconds. Do not touch the limb or the plate.",
+    "rig_pulse": "Each wire in turn is heated briefly (low duty, stopped early if it gets warm); keep hands clear.",
+}
+
+MARK = {"pending": "[dim][ ][/dim]", "current": "[b]>[/b]  ", "done": "[green][x][/green]",
+        "failed": "[red][!][/red]", "running": "[yellow][~][/yellow]"}
+
+
+class ChecklistScreen(StepScreen):
+    BINDINGS = [
+        Binding("enter", "confirm", "Done / run check"),
+        Binding("r", "retry", "Retry check"),
+        Binding("k", "calibrate", "Calibrate"),
+        Binding("escape", "back", "Back"),
+    ]
+
+    def __init__(self, bundle_id: str) -> None:
+        super().__init__(bundle_id)
+        self.status = ["pending"] * len(STEPS)
+        self.index = 0
+        self.results: list[str] = []
+        self.failure: CheckResult | None = None
+
+    def compose(self) -> ComposeResult:
+        rec = self.registry.get(self.bundle_id)
+        yield Header(show_clock=False)
+        with VerticalScroll(id="checklist"):
+            yield Static(f"[b]Hot-swap checklist for bundle {self.bundle_id}[/b]  ({len(rec.thermocouples)} wires: "
+                         f"{', '.join(f'ch{i} {tc}' for i, tc in enumerate(rec.thermocouples))})", classes="section")
+            yield Static(id="steps", classes="panel")
+            yield Static(id="current", classes="panel current")
+            yield Static(id="live", classes="live")
+            yield Static(id="results", classes="panel")
+            with Horizontal(classes="buttons"):
+                yield Button("Done (enter)", id="confirm", variant="primary")
+                yield Button("Retry (r)", id="retry")
+                yield Button("Calibrate (k)", id="calibrate", variant="success")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        for b in self.query(Button):
+            b.can_focus = False  # Enter belongs to the checklist, not to a focused button
+        self.status[0] = "current"
+        self.redraw()
+
+    # --- drawing ------------------------------------------------------------------------------------
+    def redraw(self) -> None:
+        self.refresh_bindings()
+        lines = []
+        for i, (key, text, rig) in enumerate(STEPS):
+            tag = " [cyan](rig check)[/cyan]" if rig else ""
+            lines.append(f"{MARK[self.status[i]]} {i + 1:2d}. {text}{tag}")
+        self.query_one("#steps", Static).update("\n".join(lines))
+        cur = self.query_one("#current", Static)
+        confirm = self.query_one("#confirm", Button)
+        retry = self.query_one("#retry", Button)
+        calib = self.query_one("#calibrate", Button)
+        retry.display = self.failure is not None
+        calib.display = self.complete
+        confirm.display = not self.complete and self.failure is None
+        cur.remove_class("failed")
+        if self.complete:
+            cur.update("[green][b]All steps passed.[/b][/green] The checks are stored with the bundle, which is now "
+                       "'checked'. Next: calibrate its thermal model (press [b]k[/b]), or escape for home.")
+        elif self.failure is not None:
+            f = self.failure
+            cur.add_class("failed")
+            cur.update(f"[red][b]Check failed: {f.step}[/b][/red]: {f.detail}\n[b]What to do:[/b] {f.what_to_do}\n"
+                       "The next step stays blocked until this check passes. Press [b]r[/b] to run it again.")
+        elif self.status[self.index] == "running":
+            cur.update(f"[yellow]Running: {STEPS[self.index][1]}[/yellow]\n{RIG_HINT[STEPS[self.index][0]]}  "
+                       "(escape aborts, heaters off)")
+        else:
+            key, text, rig = STEPS[self.index]
+            if rig:
+                confirm.label = "Run check (enter)"
+                cur.update(f"Step {self.index + 1} (rig check): [b]{text}[/b]\n{RIG_HINT[key]}\nPress [b]enter[/b] to run the check.")
+            else:
+                confirm.label = "Done (enter)"
+                cur.update(f"Step {self.index + 1}: [b]{text}[/b]\nDo this step, then press [b]enter[/b] to confirm it.")
+        self.query_one("#results", Static).update("\n".join(self.results) or "[dim]Rig check results appear here.[/dim]")
+
+    def check_action(self, action: str, parameters) -> bool | None:
+        if action == "retry":
+            return self.failure is not None
+        if action == "calibrate":
+            return self.complete
+        if action == "confirm":
+            return not self.complete and self.failure is None
+        return True
+
+    @property
+    def complete(self) -> bool:
+        return all(s == "done" for s in self.status)
+
+    # --- actions ------------------------------------------------------------------------------------
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        {"confirm": self.action_confirm, "retry": self.action_retry, "calibrate": self.action_calibrate}[event.button.id]()
+
+    def action_confirm(self) -> None:
+        if self.running or self.complete:
+            return
+        if self.failure is not None:
+            self.action_retry()
+            return
+        key, text, rig = STEPS[self.index]
+        if rig:
+            self.start_check(key)
+        else:
+            self.store([CheckResult(text, True, f"confirmed by {self.registry.get(self.bundle_id).operator or 'operator'}")])
+            self.advance()
+
+    def action_retry(self) -> None:
+        if self.failure is None or self.running:
+            return
+        self.failure = None
+        self.start_check(STEPS[self.index][0])
+
+    def action_calibrate(self) -> None:
+        if self.complete:
+            self.app.pop_screen()
+            self.app.open_step("calibrate", self.bundle_id)
+
+    def advance(self) -> None:
+        self.status[self.index] = "done"
+        if self.index + 1 < len(STEPS):
+            self.index += 1
+            self.status[self.index] = "current"
+        else:
+            rec = self.registry.get(self.bundle_id)
+            if rec.state == "registered":
+                rec.state = "checked"
+                self.registry.save(rec)
+        self.redraw()
+
+    def store(self, results: list[CheckResult]) -> None:
+        rec = self.registry.get(self.bundle_id)
+        at = self.now_iso()
+        rec.checks.extend(r.to_record(at) for r in results)
+        self.registry.save(rec)
+
+    # --- rig checks in a procedure thread ----------------------------------------------------------
+    def start_check(self, key: str) -> None:
+        app = self.app
+        params = self.settings.check_params
+        channels = list(range(len(self.registry.get(self.bundle_id).thermocouples)))
+        self.status[self.index] = "running"
+        self.results.append(f"[b]{STEPS[self.index][1]}[/b]")
+
+        def work(runner) -> list[CheckResult]:
+            stop, on_sample = runner.stop_requested, runner.on_step
+            if key == "rig_tc":
+                return check_thermocouples(app.rig, app.clock, channels, params, on_sample, stop)
+            if key == "rig_lc":
+                return [check_load_cell(app.rig, app.clock, params, on_sample, stop)]
+            out = []
+            for ch in channels:
+                if stop():
+                    break
+                r = check_heat_pulse(app.rig, app.clock, ch, params, on_sample, stop)
+                runner.target.post_message(CheckDone(r))
+                out.append(r)
+                if not r.ok:
+                    break
+            return out
+
+        self.start_runner(f"check-{key}", work)
+        self.redraw()
+
+    def on_check_done(self, message: CheckDone) -> None:
+        self.results.append(self._line(message.result))
+        self.redraw()
+
+    @staticmethod
+    def _line(r: CheckResult) -> str:
+        return f"  {'[green]pass[/green]' if r.ok else '[red]FAIL[/red]'}  {r.step}: {r.detail}"
+
+    def pull_live(self) -> None:
+        samples = self.runner.drain() if self.runner else []
+        if not samples:
+            return
+        s = samples[-1]
+        temps = "  ".join(f"ch{i} {t:5.1f}" if math.isfinite(t) else f"ch{i} fault" for i, t in enumerate(s.temps_c))
+        duties = getattr(self.app.rig, "applied_duties", None)
+        heat = "" if not duties or not any(duties) else "  [red]heating[/red] " + " ".join(f"{d:.2f}" for d in duties)
+        self.query_one("#live", Static).update(f"live: {temps} degC   force {s.force_n:+.3f} N{heat}")
+
+    def aborting(self) -> None:
+        self.query_one("#current", Static).update("[yellow]Stopping the check: heaters off...[/yellow]")
+
+    def procedure_finished(self, message: ProcedureFinished) -> None:
+        key = STEPS[self.index][0]
+        if message.error is not None:
+            results = [CheckResult(STEPS[self.index][1], False, f"the check stopped: {message.error}",
+                                   "check the rig connection (cable, power), then retry")]
+        else:
+            results = list(message.result or [])
+            if message.runner.stop_requested():
+                results.append(CheckResult(STEPS[self.index][1], False, "stopped by the operator before it finished",
+                                           "press r to run the check again"))
+        if key != "rig_pulse" or message.error is not None or message.runner.stop_requested():
+            new = results if key != "rig_pulse" else results[-1:]
+            self.results.extend(self._line(r) for r in new)
+        if key == "rig_pulse" and len(results) < len(self.registry.get(self.bundle_id).thermocouples) and all(r.ok for r in results):
+            results.append(CheckResult(STEPS[self.index][1], False, "not every wire was pulsed", "press r to run it again"))
+        self.store(results)
+        failed = next((r for r in results if not r.ok), None)
+        if failed is None and results:
+            self.advance()
+        else:
+            self.failure = failed
+            self.status[self.index] = "failed"
+            self.redraw()

@@ -1,0 +1,98 @@
+"""Modal dialogs: a yes/no confirmation, a fault report, the help screen."""
+
+from __future__ import annotations
+
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.screen import ModalScreen
+from textual.widgets import Button, Markdown, Static
+
+
+class ConfirmDialog(ModalScreen[bool]):
+    """Dismisses True (yes) or False (no / Escape)."""
+
+    BINDINGS = [Binding("y", "answer(True)", "Yes"), Binding("n,escape", "answer(False)", "No")]
+
+    def __init__(self, question: str, yes: str = "Yes", no: str = "No", *, danger: bool = True) -> None:
+        super().__init__()
+        self.question, self.yes, self.no, self.danger = question, yes, no, danger
+
+    def compose(self) -> ComposeResult:
+        with Vertical(id="dialog", classes="dialog"):
+            yield Static(self.question, id="question")
+            with Horizontal(classes="buttons"):
+                yield Button(f"{self.yes} (y)", id="yes", variant="error" if self.danger else "primary")
+                yield Button(f"{self.no} (n)", id="no")
+
+    def on_mount(self) -> None:
+        self.query_one("#no", Button).focus()
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        self.dismiss(event.button.id == "yes")
+
+    def action_answer(self, value: bool) -> None:
+        self.dismiss(value)
+
+
+class FaultDialog(ModalScreen[None]):
+    """What happened, what to do, and that the heaters are off."""
+
+    BINDINGS = [Binding("enter,escape", "close", "OK")]
+
+    def __init__(self, title: str, what: str, what_to_do: str = "", state: str = "Heaters are off and the session is saved.") -> None:
+        super().__init__()
+        self.title_text, self.what, self.what_to_do, self.state = title, what, what_to_do, state
+
+    def compose(self) -> ComposeResult:
+        with Vertical(id="dialog", classes="dialog fault"):
+            yield Static(f"[b]{self.title_text}[/b]", id="fault-title")
+            yield Static(f"What happened: {self.what}", id="fault-what")
+            if self.what_to_do:
+                yield Static(f"What to do: {self.what_to_do}", id="fault-todo")
+            yield Static(self.state, id="fault-state")
+            with Horizontal(classes="buttons"):
+                yield Button("OK (enter)", id="ok", variant="primary")
+
+    def on_mount(self) -> None:
+        self.query_one("#ok", Button).focus()
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        self.dismiss(None)
+
+    def action_close(self) -> None:
+        self.dismiss(None)
+
+
+HELP = """\
+# smatui: how a bundle goes through the rig
+
+1. **Register** a fresh bundle (home: `n`). Fill in the form; `ctrl+s` saves.
+2. **Hot-swap checklist** (home: `c`). Do each step and press `enter`. Steps marked *rig check* are
+   measured by the rig: `enter` runs them. A failed check says why and what to do; fix it, press `r` to retry.
+3. **Calibrate** (home: `k`). A random-PWM run heats one wire; then the fitted thermal model is shown.
+   `a` accepts it (stored with the bundle, used by the supervisor), `r` repeats.
+4. **Fatigue run** (home: `f`). Choose C1 or C2, T_SET and cycles; the expected duration is shown.
+   `s` starts. While running: `p` pause at the end of the cycle / resume, `a` abort (heaters off).
+5. **Validation lift** (home: `l`): the 50 g lift set-up checklist and run screen.
+6. **Report** (home: `r`): choose sessions, `enter` analyses, `e` exports report.md and figures.
+
+## Keys everywhere
+- `ctrl+p` command palette (every step by name) · `f1` or `?` this help · `escape` back · `ctrl+q` quit.
+- Quitting during a run asks first; every way out turns every heater off and closes the session file.
+- Mouse works too: click buttons, rows and fields.
+
+Home: select a bundle with the arrow keys in the bundle table; the steps act on the selected bundle.
+"""
+
+
+class HelpScreen(ModalScreen[None]):
+    BINDINGS = [Binding("escape,q,f1,question_mark", "close", "Close help")]
+
+    def compose(self) -> ComposeResult:
+        with VerticalScroll(id="help", classes="dialog"):
+            yield Markdown(HELP)
+            yield Static("[dim]escape closes this help[/dim]")
+
+    def action_close(self) -> None:
+        self.dismiss(None)

@@ -1,0 +1,141 @@
+"""Home: rig status with a live reading, the bundle registry, recent sessions, and the way to every step."""
+
+from __future__ import annotations
+
+import math
+
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Vertical
+from textual.screen import Screen
+from textual.widgets import DataTable, Footer, Header, Static
+
+from ...rig.base import RigError
+from ...store.session import SessionError
+from ..sessions_view import recent_sessions
+
+NEXT_STEP = {
+    "registered": ("the hot-swap checklist", "c"),
+    "checked": ("calibration", "k"),
+    "calibrated": ("a fatigue run", "f"),
+    "fatigued": ("the report, or another fatigue run", "r / f"),
+    "retired": ("nothing: this bundle is retired", ""),
+}
+
+
+BACKEND_NAMES = {"sim": "simulated rig (no hardware)", "serial": "Arduino board over USB serial",
+                 "emulated": "emulated firmware (simavr)"}
+
+
+class HomeScreen(Screen):
+    BINDINGS = [
+        Binding("n", "step('register')", "New bundle"),
+        Binding("c", "step('checklist')", "Checklist"),
+        Binding("k", "step('calibrate')", "Calibrate"),
+        Binding("f", "step('fatigue')", "Fatigue run"),
+        Binding("l", "step('lift')", "Lift"),
+        Binding("r", "step('report')", "Report"),
+    ]
+
+    def compose(self) -> ComposeResult:
+        yield Header(show_clock=False)
+        with Vertical(id="home"):
+            yield Static(id="rig-status", classes="panel")
+            yield Static("[b]Bundles[/b]  (arrow keys select; the steps act on the selected bundle)", classes="section")
+            yield DataTable(id="bundles", cursor_type="row", zebra_stripes=True)
+            yield Static(id="next-step", classes="hint")
+            yield Static("[b]Recent sessions[/b]", classes="section")
+            yield DataTable(id="sessions", cursor_type="row", zebra_stripes=True)
+        yield Footer()
+
+    def on_mount(self) -> None:
+        t = self.query_one("#bundles", DataTable)
+        t.add_columns("Bundle", "State", "Cycles done", "Highest T_SET", "Sessions", "Checks", "Model", "Registered")
+        s = self.query_one("#sessions", DataTable)
+        s.add_columns("Session", "Protocol", "Gen", "T_SET", "Status", "Cycles")
+        self.reload()
+        self.poll_rig(first=True)
+        hz = self.app.settings.rig_poll_hz
+        if hz > 0:
+            self.set_interval(1.0 / hz, self.poll_rig)
+
+    def on_screen_resume(self) -> None:
+        self.reload()
+
+    # --- live rig reading (only while no procedure holds the rig) ----------------------------------
+    def poll_rig(self, first: bool = False) -> None:
+        app = self.app
+        info = app.rig.info
+        head = (f"[b]Rig:[/b] {BACKEND_NAMES.get(info.backend, info.backend)}" + (f" on {info.port}" if info.port else "")
+                + (f", firmware {info.firmware_version}" if info.firmware_version else "")
+                + f", {info.n_channels} channels, {app.settings.speed_text}")
+        if not app.rig_lock.acquire(blocking=False):
+            self.query_one("#rig-status", Static).update(head + "\n[yellow]a procedure is using the rig[/yellow]")
+            return
+        try:
+            clock = app.clock
+            if not first and getattr(clock, "is_virtual", False) and hasattr(clock, "advance"):
+                clock.advance(1.0 / max(app.settings.rig_poll_hz, 1e-9))  # simulated time follows the screen while idle
+            s = app.rig.read_sample()
+            temps = "  ".join(f"ch{i} {t:5.1f} degC" if math.isfinite(t) else f"ch{i} [red]fault[/red]"
+                              for i, t in enumerate(s.temps_c))
+            duties = getattr(app.rig, "applied_duties", None)
+            heat = "heaters off" if duties is None or not any(duties) else "[red]heating[/red]"
+            line = f"{temps}   force {s.force_n:+.3f} N   {heat}"
+        except RigError as exc:
+            line = f"[red]rig not answering: {exc}[/red]"
+        finally:
+            app.rig_lock.release()
+        self.query_one("#rig-status", Static).update(f"{head}\n{line}")
+
+    # --- tables -------------------------------------------------------------------------------------
+    def reload(self) -> None:
+        app = self.app
+        t = self.query_one("#bundles", DataTable)
+        t.clear()
+        try:
+            bundles = app.registry.load()
+        except SessionError as exc:
+            self.query_one("#next-step", Static).update(f"[red]{exc}[/red]")
+            bundles = {}
+        for bid, rec in bundles.items():
+            passed = sum(1 for c in rec.checks if c.get("ok"))
+            t.add_row(bid, rec.state, str(rec.cycles_done),
+                      "-" if rec.highest_t_set_c is None else f"{rec.highest_t_set_c:g} degC",
+                      str(len(rec.sessions)), f"{passed}/{len(rec.checks)} ok" if rec.checks else "-",
+                      "accepted" if rec.model else "-", rec.registered_at[:10] or "-", key=bid)
+        if bundles:
+            ids = list(bundles)
+            want = app.selected_bundle if app.selected_bundle in bundles else ids[-1]
+            t.move_cursor(row=ids.index(want))
+            app.selected_bundle = want
+        else:
+            app.selected_bundle = None
+        self.show_next_step()
+        s = self.query_one("#sessions", DataTable)
+        s.clear()
+        infos = recent_sessions(app.settings.sessions_dir)
+        for info in infos:
+            s.add_row(info.name, info.protocol, info.controller,
+                      "-" if info.t_set_c is None else f"{info.t_set_c:g}", info.status, str(info.cycles))
+        if not infos:
+            s.add_row("(no sessions yet)", "", "", "", "", "")
+
+    def show_next_step(self) -> None:
+        app = self.app
+        hint = self.query_one("#next-step", Static)
+        if app.selected_bundle is None:
+            hint.update("No bundle registered yet. Press [b]n[/b] to register the bundle you are fitting.")
+            return
+        rec = app.registry.get(app.selected_bundle)
+        what, key = NEXT_STEP.get(rec.state, ("", ""))
+        hint.update(f"Selected [b]{rec.id}[/b] ({rec.state}). Next: {what}" + (f" (press [b]{key}[/b])" if key else "")
+                    + ".  n registers another bundle; ctrl+p lists every step.")
+
+    def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
+        if event.data_table.id == "bundles" and event.row_key is not None and event.row_key.value:
+            self.app.selected_bundle = event.row_key.value
+            self.show_next_step()
+
+    def action_step(self, step: str) -> None:
+        self.app.open_step(step)

@@ -1,0 +1,66 @@
+"""One typed settings object handed to the App: rig, folders, speed, the clock for displayed times.
+
+Tests build it with a fake ``now``, animations off, the rig poll off and a rig factory of their own
+(a SimulatedRig with injected faults), so snapshots see fixed data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import Callable
+
+from ..control.clock import Clock, RealClock, ScaledClock, VirtualClock
+from ..procedures.checks import CheckParams
+from ..rig.base import Rig, RigError
+
+
+@dataclass
+class TuiSettings:
+    rig_kind: str = "sim"
+    port: str | None = None
+    sessions_dir: Path = Path("sessions")
+    reports_dir: Path = Path("reports")
+    speed: float | str | None = None  # simulated rig only: None or "max" = as fast as the CPU allows
+    seed: int = 0
+    now: Callable[[], datetime] = datetime.now  # wall-clock time shown on screen and used in names
+    animations: bool = True
+    ui_hz: float = 8.0  # how often live views pull from the run's buffer
+    rig_poll_hz: float = 2.0  # home screen's live rig reading; 0 = read once
+    calibration_minutes: float = 10.0
+    default_cycles: int = 100
+    default_t_set_c: float = 140.0
+    check_params: CheckParams = field(default_factory=CheckParams)
+    rig_factory: Callable[[Clock], Rig] | None = None  # tests: a rig with faults or swapped wires
+    clock_factory: Callable[[], Clock] | None = None
+
+    def __post_init__(self) -> None:
+        self.sessions_dir = Path(self.sessions_dir)
+        self.reports_dir = Path(self.reports_dir)
+
+    def make_clock(self) -> Clock:
+        if self.clock_factory is not None:
+            return self.clock_factory()
+        if self.rig_kind != "sim":
+            if self.speed not in (None, 1, 1.0):
+                raise RigError(f"--speed only applies to the simulated rig; the {self.rig_kind} rig runs in real time")
+            return RealClock()
+        if self.speed in (None, "max"):
+            return VirtualClock()
+        return ScaledClock(float(self.speed))
+
+    def open_rig(self, clock: Clock) -> Rig:
+        if self.rig_factory is not None:
+            return self.rig_factory(clock)
+        from ..rig.factory import open_rig
+
+        return open_rig(self.rig_kind, clock=clock, seed=self.seed, port=self.port)
+
+    @property
+    def speed_text(self) -> str:
+        if self.rig_kind != "sim":
+            return "real time"
+        if self.speed in (None, "max"):
+            return "full speed (simulated time)"
+        return f"{float(self.speed):g}x real time"
