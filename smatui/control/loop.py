@@ -19,6 +19,7 @@ from ..analysis.cycles import window_c1, window_c2
 from ..rig.base import ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
 from .clock import Clock
 from .generators import GeneratorStep, Phase
+from .realtime import prepare_process, raise_thread_priority, restore_thread_priority
 from .supervisor import Supervisor
 
 
@@ -32,6 +33,7 @@ class LoopConfig:
     stuck_after_s: float = 10.0  # heating with a reading that never changes for this long is a sensor fault
     force_saturated_after_s: float = 1.0
     stale_after_s: float = 1.0
+    realtime: bool = True  # on a real clock: GC frozen, SCHED_FIFO where allowed (see control/realtime.py)
 
 
 @dataclass(frozen=True, slots=True)
@@ -185,9 +187,22 @@ class ControlLoop:
     def run(self) -> RunResult:
         status, reason = "fault", "run ended unexpectedly"
         res = self._result
+        realtime = not getattr(self.clock, "is_virtual", False) and self.config.realtime
+        priority = "virtual clock"
+        if realtime:
+            prepare_process()
+            priority = raise_thread_priority()
         self._t0 = self.clock.now()
         self._cycle_start_t = 0.0
-        self._event(0.0, "start", f"{getattr(self.generator, 'name', '?')} on channel {self.config.channel}")
+        self._event(0.0, "start", f"{getattr(self.generator, 'name', '?')} on channel {self.config.channel}; {priority}")
+        try:
+            return self._run(res)
+        finally:
+            if realtime:
+                restore_thread_priority()
+
+    def _run(self, res: RunResult) -> RunResult:
+        status, reason = "fault", "run ended unexpectedly"
         try:
             while True:
                 if self._stop.is_set():
