@@ -145,6 +145,10 @@ class SimulatedRig:
         self.faults.append(fault)
 
     def clear_faults(self) -> None:
+        """Like the board's CLEAR_FAULT: reset the latched watchdog trip. Injected faults stay."""
+        self._watchdog_tripped = False
+
+    def remove_injected_faults(self) -> None:
         self.faults.clear()
         self._stuck.clear()
 

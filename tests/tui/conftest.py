@@ -36,13 +36,6 @@ class FakeNow:
         return self.t
 
 
-class KeepFaultsRig(SimulatedRig):
-    """run_trial clears latched rig faults at the start of a run; keep the faults this test injected."""
-
-    def clear_faults(self) -> None:
-        pass
-
-
 class RigBox:
     """Builds the app's rig and keeps it for the test to inspect afterwards."""
 
@@ -51,7 +44,7 @@ class RigBox:
         self.rig: SimulatedRig | None = None
 
     def __call__(self, clock):
-        self.rig = KeepFaultsRig(clock=clock, **self.kwargs)
+        self.rig = SimulatedRig(clock=clock, **self.kwargs)
         return self.rig
 
 
