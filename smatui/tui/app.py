@@ -85,8 +85,9 @@ class SmaApp(App):
         from .screens.home import HomeScreen
 
         self.push_screen(HomeScreen())
-        # Import the step screens (scipy, plotext) in the background so the first key press is quick.
-        self.call_after_refresh(lambda: threading.Thread(target=_preload, name="smatui-preload", daemon=True).start())
+        # Import the step screens (scipy, plotext) in the background so the first key press is quick; wait a
+        # moment first so the import does not compete with drawing the first screen.
+        self.set_timer(0.8, lambda: threading.Thread(target=_preload, name="smatui-preload", daemon=True).start())
 
     # --- navigation ---------------------------------------------------------------------------------
     def busy(self) -> bool:
