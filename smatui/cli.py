@@ -60,6 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--port", help="serial port for --rig serial")
     parser.add_argument("--sessions", default=DEFAULT_SESSIONS, help="session folder for the TUI")
     parser.add_argument("--speed", type=_speed, default=None, help="simulated rig speed for the TUI ('max' or N)")
+    parser.add_argument("--camera", help="camera for the TUI's validation lift: device index or video file")
     sub = parser.add_subparsers(dest="command", parser_class=OneLineParser)
 
     run = sub.add_parser("run", help="run a fatigue trial (or the validation lift) headless")
@@ -325,7 +326,7 @@ def _report_fit(args, fit, path, source=None) -> int:
 def cmd_tui(args) -> int:
     from .tui.app import run_app
 
-    return run_app(rig=args.rig, port=args.port, sessions=args.sessions, speed=args.speed)
+    return run_app(rig=args.rig, port=args.port, sessions=args.sessions, speed=args.speed, camera=args.camera)
 
 
 COMMANDS = {"run": cmd_run, "calibrate": cmd_calibrate}

@@ -80,7 +80,7 @@ def make_tracker(rig: Rig, clock: Clock, camera: str | None, tag_size_mm: float,
 def run_lift(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, session_path: Path, *,
              camera: str | None = None, tag_size_mm: float = DEFAULT_TAG_SIZE_MM, camera_calib: str | None = None,
              frame_every: int = 2, model_source: str = "given", bundle_record: dict | None = None,
-             on_step=None, on_loop=None, on_displacement=None):
+             on_step=None, on_loop=None, on_displacement=None, on_cycle=None, on_event=None):
     """Run the validation lift; returns (RunResult, session path, LiftOutcome)."""
     spec.protocol = "lift"
     tracker, synthetic = make_tracker(rig, clock, camera, tag_size_mm, camera_calib)
@@ -141,6 +141,7 @@ def run_lift(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, sessi
     try:
         result, path = run_trial(spec, rig, clock, model, session_path, model_source=model_source,
                                  bundle_record=bundle_record, on_step=step, on_loop=loop_hook, on_finish=finish,
+                                 on_cycle=on_cycle, on_event=on_event,
                                  extra_metadata=extra, extra_series={LIFT_SERIES: LIFT_DTYPE})
     finally:
         tracker.stop()

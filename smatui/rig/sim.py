@@ -71,6 +71,7 @@ class SimulatedRig:
         self.watchdog_s = watchdog_s
         self._watchdog_tripped = False
         self.faults = list(faults)
+        self._bundle_key = bundle_key
         # In the lift the limb moves freely: no force plate, the tip travels instead.
         self.lift = LiftLoad(lift) if lift is not None else None
         self._stuck: dict[int, float] = {}
@@ -156,6 +157,22 @@ class SimulatedRig:
         """Tip displacement (dx, dy) in mm during the lift (what the camera sees); (0, 0) in the blocked test."""
         self._advance_to(self.clock.now())
         return self.lift.tip_mm() if self.lift is not None else (0.0, 0.0)
+
+    def swap_bundle(self, bundle_key: str, state: list[dict] | None = None) -> None:
+        """The hot swap in simulation: the wires of bundle ``bundle_key`` (fresh, or aged as ``state`` says).
+
+        Loading the bundle that is already in keeps its thermal state: nothing was swapped.
+        """
+        if bundle_key == self._bundle_key:
+            return
+        self._advance_to(self.clock.now())
+        bundle_rng = random.Random(f"bundle-{bundle_key}")
+        self.wires = [WirePlant(self.params, draw_bundle(self.params, bundle_rng), random.Random(f"wire-{bundle_key}-{i}"))
+                      for i in range(len(self.wires))]
+        if state:
+            self.restore_bundle_state(state)
+        self._bundle_key = bundle_key
+        self._info.details["bundle_key"] = bundle_key
 
     def export_bundle_state(self) -> list[dict]:
         return [w.export_state() for w in self.wires]

@@ -164,9 +164,9 @@ class SmaApp(App):
 
 
 def run_app(rig: str = "sim", port: str | None = None, sessions: str | Path = "sessions", speed=None,
-            settings: TuiSettings | None = None) -> int:
+            settings: TuiSettings | None = None, camera: str | None = None) -> int:
     """Start the TUI; returns the exit status (2 when the rig cannot be opened)."""
-    settings = settings or TuiSettings(rig_kind=rig, port=port, sessions_dir=Path(sessions), speed=speed)
+    settings = settings or TuiSettings(rig_kind=rig, port=port, sessions_dir=Path(sessions), speed=speed, camera=camera)
     try:
         app = SmaApp(settings)
     except RigError as exc:

@@ -32,6 +32,8 @@ class TuiSettings:
     default_cycles: int = 100
     default_t_set_c: float = 140.0
     check_params: CheckParams = field(default_factory=CheckParams)
+    lift_cycles: int = 50  # the paper's validation ran 50 cycles
+    camera: str | None = None  # validation lift: device index or video file; None = synthetic camera (simulated rig)
     rig_factory: Callable[[Clock], Rig] | None = None  # tests: a rig with faults or swapped wires
     clock_factory: Callable[[], Clock] | None = None
 

@@ -19,7 +19,9 @@ monotonic on Linux). To share the loop's clock pass ``epoch_perf_s = time.perf_c
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
+import sys
 import os
 import queue
 import signal
@@ -197,6 +199,24 @@ def _one_line(exc: BaseException) -> str:
     return text[0] if text else exc.__class__.__name__
 
 
+@contextlib.contextmanager
+def _real_stdio():
+    """Spawning passes sys.stderr's descriptor on; under a TUI that captures output it has none (fileno -1),
+    which multiprocessing refuses. Use the process's real streams while the child starts."""
+    saved = sys.stdout, sys.stderr
+    try:
+        for name, real in (("stdout", sys.__stdout__), ("stderr", sys.__stderr__)):
+            try:
+                ok = getattr(sys, name).fileno() >= 0
+            except (AttributeError, OSError, ValueError):
+                ok = False
+            if not ok:
+                setattr(sys, name, real if real is not None else open(os.devnull, "w"))
+        yield
+    finally:
+        sys.stdout, sys.stderr = saved
+
+
 class TrackerRunner:
     """Runs camera and detector in a child process; the parent polls ``TrackPoint``s.
 
@@ -217,10 +237,11 @@ class TrackerRunner:
         self.intrinsics: CameraIntrinsics | None = intrinsics
         self.rest = RestTracker(intrinsics, tag_id)
         self._ctx = mp.get_context("spawn")
-        self._cmd_q = self._ctx.Queue()
-        self._out_q = self._ctx.Queue(maxsize=max_queue)
-        self._tip = self._ctx.Array("d", [0.0, 0.0, 0.0, 0.0])  # hidden flag, dx, dy, rot
-        self._stop = self._ctx.Event()
+        with _real_stdio():  # the first queue starts multiprocessing's resource tracker, a process too
+            self._cmd_q = self._ctx.Queue()
+            self._out_q = self._ctx.Queue(maxsize=max_queue)
+            self._tip = self._ctx.Array("d", [0.0, 0.0, 0.0, 0.0])  # hidden flag, dx, dy, rot
+            self._stop = self._ctx.Event()
         self._paused = self._ctx.Event()
         self._proc = None
         self.error: str | None = None

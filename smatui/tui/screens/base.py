@@ -46,7 +46,25 @@ class StepScreen(Screen):
     # --- the procedure thread -----------------------------------------------------------------------
     def start_runner(self, name: str, fn) -> ProcedureRunner:
         app = self.app
-        runner = ProcedureRunner(app.rig, app.rig_lock, self, name, fn)
+        bundle_id = getattr(self, "bundle_id", None)
+        registry = self.registry
+
+        def with_bundle(runner):
+            # On the simulated rig the wires are the bundle's own: swap them in, keep their aging afterwards.
+            swap = getattr(app.rig, "swap_bundle", None)
+            if swap is None or not bundle_id:
+                return fn(runner)
+            rec = registry.get(bundle_id)
+            swap(bundle_id, rec.sim_state if rec else None)
+            try:
+                return fn(runner)
+            finally:
+                rec = registry.get(bundle_id)
+                if rec is not None:
+                    rec.sim_state = app.rig.export_bundle_state()
+                    registry.save(rec)
+
+        runner = ProcedureRunner(app.rig, app.rig_lock, self, name, with_bundle)
         self.runner = runner
         app.runners.append(runner)
         runner.start()

@@ -237,11 +237,7 @@ class FatigueScreen(StepScreen):
         app = self.app
 
         def work(runner):
-            result, p = run_trial(spec, app.rig, app.clock, model, path, model_source=source,
-                                  bundle_record=rec.to_dict() if rec else None, on_step=runner.on_step,
-                                  on_cycle=runner.on_cycle, on_event=runner.on_event, on_loop=runner.on_loop,
-                                  **self.trial_extras())
-            return result
+            return self.run_procedure(runner, app.rig, app.clock, spec, model, source, path, rec)
 
         self.query_one("#tr-temp", Trace).set_ref(spec.t_set_c, "T_SET")
         self.query_one("#progress", ProgressBar).update(total=spec.cycles, progress=0)
@@ -250,8 +246,12 @@ class FatigueScreen(StepScreen):
         self.show_status()
         self.start_runner(self.protocol, work)
 
-    def trial_extras(self) -> dict:
-        return {}
+    def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
+        """In the procedure thread (never touches widgets): the trial itself."""
+        result, _ = run_trial(spec, rig, clock, model, path, model_source=source,
+                              bundle_record=rec.to_dict() if rec else None, on_step=runner.on_step,
+                              on_cycle=runner.on_cycle, on_event=runner.on_event, on_loop=runner.on_loop)
+        return result
 
     def pull_live(self) -> None:
         recs = self.runner.drain() if self.runner else []
@@ -433,14 +433,14 @@ LIFT_STEPS = [
 class LiftScreen(FatigueScreen):
     """The 50 g validation lift: its set-up checklist, then a C1 run with a displacement view.
 
-    The tracker is not wired in yet: ``add_displacement`` is the hook it feeds (thread-safe); until the
-    first sample arrives the displacement area says "waiting for tracker".
+    The run is ``procedures.lift.run_lift``: the AprilTag tracker runs in its own process (the synthetic
+    camera on the simulated rig, whose limb then moves freely against the 50 g load) and feeds
+    ``add_displacement`` (thread-safe); until the first sample arrives the area says "waiting for tracker".
     """
 
     protocol = "lift"
     AUTO_FOCUS = None  # enter ticks the set-up steps
     LIFT_T_SET_C = 140.0
-    LIFT_CYCLES = 50
     BINDINGS = [Binding("enter", "tick", "Tick step")] + FatigueScreen.BINDINGS
 
     def __init__(self, bundle_id: str) -> None:
@@ -450,7 +450,8 @@ class LiftScreen(FatigueScreen):
         self.tracker_seen = False
 
     def title_text(self) -> str:
-        return (f"[b]Validation lift for bundle {self.bundle_id}[/b]: 50 g at the tip, C1 at 140 degC, 50 cycles, "
+        return (f"[b]Validation lift for bundle {self.bundle_id}[/b]: 50 g at the tip, C1 at 140 degC, "
+                f"{self.settings.lift_cycles} cycles, "
                 "tip tracked with AprilTags.")
 
     def setup_fields(self) -> ComposeResult:
@@ -460,14 +461,14 @@ class LiftScreen(FatigueScreen):
             yield Label("T_SET (degC)", classes="field-label")
             yield Input(f"{self.LIFT_T_SET_C:g}", id="t-set", disabled=True)
             yield Label("Cycles", classes="field-label")
-            yield Input(str(self.LIFT_CYCLES), id="cycles", disabled=True)
+            yield Input(str(self.settings.lift_cycles), id="cycles", disabled=True)
             yield Label("Channel", classes="field-label")
             yield Input("0", id="channel", type="integer")
 
     def extra_run_widgets(self) -> ComposeResult:
         yield Trace("Tip displacement", "mm", ".1f", id="tr-disp")
-        yield Static("[yellow]waiting for tracker[/yellow]: no displacement source is connected yet "
-                     "(the AprilTag tracker feeds LiftScreen.add_displacement)", id="disp-status")
+        yield Static("[yellow]waiting for tracker[/yellow]: the AprilTag tracker is starting (a few seconds)",
+                     id="disp-status")
 
     def on_mount(self) -> None:
         super().on_mount()
@@ -504,6 +505,26 @@ class LiftScreen(FatigueScreen):
             self.query_one("#setup-error", Static).update("[b]Cannot start:[/b] tick every set-up step first (enter).")
             return
         super().action_start()
+
+    def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
+        from ...procedures.lift import run_lift
+
+        lift_load = None
+        if hasattr(rig, "lift") and rig.lift is None:
+            from ...rig.plant import LiftLoad, LiftParams
+
+            lift_load = rig.lift = LiftLoad(LiftParams())  # the limb on its side: free motion, no force plate
+        try:
+            result, _, outcome = run_lift(
+                spec, rig, clock, model, path, model_source=source, bundle_record=rec.to_dict() if rec else None,
+                camera=self.settings.camera, on_step=runner.on_step, on_loop=runner.on_loop,
+                on_cycle=runner.on_cycle, on_event=runner.on_event,
+                on_displacement=lambda p, cycle: self.add_displacement([(p.t_s, p.d_mm)]))
+        finally:
+            if lift_load is not None:
+                rig.lift = None
+        self.lift_outcome = outcome
+        return result
 
     # --- the tracker's hook -------------------------------------------------------------------------
     def add_displacement(self, samples: Iterable[tuple[float, float]]) -> None:
