@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import threading
+import time
 
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -10,7 +12,7 @@ from textual.containers import Vertical
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header, Static
 
-from ...rig.base import RigError
+from ...rig.base import LinkLost, RigError
 from ...store.session import SessionError
 from ..sessions_view import recent_sessions
 
@@ -69,6 +71,9 @@ class HomeScreen(Screen):
         head = (f"[b]Rig:[/b] {BACKEND_NAMES.get(info.backend, info.backend)}" + (f" on {info.port}" if info.port else "")
                 + (f", firmware {info.firmware_version}" if info.firmware_version else "")
                 + f", {info.n_channels} channels, {app.settings.speed_text}")
+        if self._reconnecting:
+            self.query_one("#rig-status", Static).update(head + f"\n[yellow]link lost ({self._link_error}); reconnecting...[/yellow]")
+            return
         if not app.rig_lock.acquire(blocking=False):
             self.query_one("#rig-status", Static).update(head + "\n[yellow]a procedure is using the rig[/yellow]")
             return
@@ -82,11 +87,33 @@ class HomeScreen(Screen):
             duties = getattr(app.rig, "applied_duties", None)
             heat = "heaters off" if duties is None or not any(duties) else "[red]heating[/red]"
             line = f"{temps}   force {s.force_n:+.3f} N   {heat}"
+        except LinkLost as exc:
+            line = f"[red]link lost: {exc}[/red]"
+            self._link_error = str(exc)
+            reconnect = getattr(app.rig, "reconnect", None)
+            if reconnect is not None:
+                line += "; reconnecting..."
+                self._reconnecting = True
+                threading.Thread(target=self._reconnect, args=(reconnect,), name="smatui-reconnect", daemon=True).start()
         except RigError as exc:
             line = f"[red]rig not answering: {exc}[/red]"
         finally:
             app.rig_lock.release()
         self.query_one("#rig-status", Static).update(f"{head}\n{line}")
+
+    _reconnecting = False
+    _link_error = ""
+
+    def _reconnect(self, reconnect) -> None:
+        """In a thread: a handshake can take seconds, the screen keeps drawing. The live view resumes after."""
+        with self.app.rig_lock:
+            try:
+                reconnect()
+            except RigError as exc:
+                self._link_error = str(exc)
+                time.sleep(1.0)  # the board may still be booting: try again at the next poll
+            finally:
+                self._reconnecting = False
 
     # --- tables -------------------------------------------------------------------------------------
     def reload(self) -> None:
