@@ -64,6 +64,10 @@ class Report:
     notes: list[str] = field(default_factory=list)
 
 
+OUTLIER_TEXT = ("within each cycle's window, a sample is removed when it lies more than 5 robust standard deviations "
+                "(1.4826 x MAD, at least 0.01 N) from the rolling median of 7 samples; the worst is removed first and the "
+                "rule repeated (smatui.analysis.cycles.OutlierRule).")
+
 SELECTION_TEXT = {
     "rmse": "lower RMSE (the paper's rule)",
     "aicc": "lower AICc (penalises the double model's two extra parameters)",
@@ -160,6 +164,8 @@ def to_json(report: Report) -> dict:
                     "f_inf_ci_n": list(f.f_inf_ci_n) if f.f_inf_ci_n else None,
                     "status": f.status, "message": f.message, "selection": f.selection, "ci_method": f.ci_method},
             "outliers_removed": r.n_removed,
+            # sample indices (rows of the session's samples) the outlier rule removed, per cycle
+            "outlier_samples": {str(c): list(idx) for c, idx in sorted((r.removed or {}).items()) if idx},
         })
     ml = report.max_life
     temps = {g: None for g in GENERATORS}
@@ -278,7 +284,15 @@ def render_markdown(report: Report) -> str:
               "(otherwise it is the single decay with a spare term fitted to noise).",
               f"- 95 % interval of F_inf: {'t-quantile × standard error from the fit covariance' if report.ci == 'covariance' else 'residual bootstrap percentiles'}.",
               f"- {report.notes[0]}",
-              "", "## Figures", "",
+              "- Outliers: " + OUTLIER_TEXT,
+              "", "## Outliers removed", "",
+              "Rows of each session's `samples` dataset that the outlier rule removed from a cycle's window:", ""]
+    for ta in report.trials:
+        removed = {c: idx for c, idx in sorted((ta.record.removed or {}).items()) if idx}
+        if removed:
+            cells = "; ".join(f"cycle {c}: {', '.join(map(str, idx))}" for c, idx in removed.items())
+            lines.append(f"- {ta.record.session}: {cells}")
+    lines += ["", "## Figures", "",
               f"![Maximum force per cycle with fitted decays]({FIG_FORCE})", "",
               f"![Long-life force against T_SET]({FIG_FINF})", ""]
     return "\n".join(lines)

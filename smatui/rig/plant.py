@@ -42,8 +42,8 @@ class PlantParams:
     tc_tau_s: float = 0.35
     tc_noise_c: float = 0.08
     tc_step_c: float = 1.0 / 16.0
-    xi_t50_heat_c: float = 101.0
-    xi_width_heat_c: float = 9.0
+    xi_t50_heat_c: float = 97.0
+    xi_width_heat_c: float = 8.5
     xi_t50_cool_c: float = 78.0
     xi_width_cool_c: float = 7.0
     f_cap_n: float = 2.25

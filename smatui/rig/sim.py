@@ -21,9 +21,9 @@ from .plant import LiftLoad, LiftParams, PlantParams, WirePlant, draw_bundle
 FAULT_KINDS = ("open_tc", "stuck", "force_saturation", "lost_link")
 
 #: The linear model fitted to the default plant by ``smatui calibrate --rig sim --json`` (10 min, seed 0,
-#: output-error fit: T_amb 32.7 degC, alpha1 -0.0649 /s, alpha2 41.4 degC/s). The supervisor uses it on the
+#: output-error fit: T_amb 31.2 degC, alpha1 -0.0634 /s, alpha2 41.4 degC/s). The supervisor uses it on the
 #: simulated rig until the technician calibrates a bundle; tests/control/test_calibration.py checks it still fits.
-SIM_NOMINAL_MODEL = ThermalModel(a1=0.9870207, a2=8.281221, a3=0.424685, dt_s=0.2)
+SIM_NOMINAL_MODEL = ThermalModel(a1=0.9873248, a2=8.279772, a3=0.395289, dt_s=0.2)
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,8 @@ class SimulatedRig:
         self.clock = clock if clock is not None else VirtualClock()
         self.params = params or PlantParams()
         self.seed = seed
-        self._rng = random.Random(seed)
+        # Sensor noise and spikes: their own stream per bundle, so two trials never share a noise pattern.
+        self._rng = random.Random(seed if bundle_key is None else f"noise-{seed}-{bundle_key}")
         # Each physical bundle (bundle_key) draws its own properties from the spread.
         bundle_rng = random.Random(f"bundle-{bundle_key if bundle_key is not None else seed}")
         self.wires = [
