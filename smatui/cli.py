@@ -100,16 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _optional_commands():
     """Subcommands that live beside their own code (analysis, importers, demo, vision)."""
-    import importlib
+    from .analysis import commands as analysis_commands
+    from .vision import calib_cli, track_cli
 
-    found = []
-    for module, func in (("smatui.analysis.commands", "add_parsers"), ("smatui.vision.track_cli", "add_parser")):
-        try:
-            found.append(getattr(importlib.import_module(module), func))
-        except ModuleNotFoundError as exc:
-            if exc.name != module:
-                raise
-    return found
+    return [analysis_commands.add_parsers, track_cli.add_parser, calib_cli.add_parser]
 
 
 # --- helpers ---------------------------------------------------------------------------------------------
