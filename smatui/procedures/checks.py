@@ -46,7 +46,8 @@ class CheckParams:
     tc_steady_c: float = 1.0  # peak-to-peak over the window
     lc_duration_s: float = 3.0
     lc_zero_tol_n: float = 0.10
-    lc_steady_n: float = 0.08  # standard deviation
+    lc_steady_n: float = 0.08  # standard deviation of the readings once glitches are set aside
+    lc_spike_n: float = 0.2  # a reading this far from the median (and 6 SD) is a glitch
     pulse_duty: float = 0.3
     pulse_s: float = 3.0
     pulse_observe_s: float = 2.0  # keep reading after the pulse: the thermocouple lags the wire
@@ -133,16 +134,27 @@ def check_load_cell(rig: Rig, clock: Clock, params: CheckParams = CheckParams(),
                            "check the load-cell cable and that the foot is not pressing hard on the plate, then retry",
                            {"flagged_samples": len(flagged)})
     forces = [s.force_n for s in samples]
-    mean = statistics.fmean(forces)
-    sd = statistics.pstdev(forces)
-    data = {"mean_n": round(mean, 4), "sd_n": round(sd, 4), "samples": len(forces)}
-    if abs(mean) > params.lc_zero_tol_n:
-        return CheckResult(step, False, f"reads {mean:+.3f} N with no heating (limit +-{params.lc_zero_tol_n:g} N)",
-                           "tare the load cell (zero it with the foot just touching), then retry", data)
+    # Robust statistics: one electrical glitch (load cells have them) must not fail a good cell, so the zero is
+    # the median and the steadiness 1.4826 x MAD; isolated spikes are counted, and more than one fails.
+    centre = statistics.median(forces)
+    mad_sd = 1.4826 * statistics.median(abs(f - centre) for f in forces)
+    inliers = [f for f in forces if abs(f - centre) <= max(params.lc_spike_n, 6.0 * mad_sd)]
+    spikes = len(forces) - len(inliers)
+    zero = statistics.fmean(inliers)
+    sd = statistics.pstdev(inliers)
+    data = {"zero_n": round(zero, 4), "sd_n": round(sd, 4), "spikes": spikes, "samples": len(forces)}
+    # Steadiness first: the zero of a wandering reading means nothing.
+    if spikes > 1:
+        return CheckResult(step, False, f"reading wanders: {spikes} glitches in {len(forces)} samples",
+                           "check the load-cell cable and its shield and that nothing touches the plate, then retry", data)
     if sd > params.lc_steady_n:
         return CheckResult(step, False, f"reading wanders (SD {sd:.3f} N, limit {params.lc_steady_n:g} N)",
                            "check that nothing touches the force plate and the cable is seated, then retry", data)
-    return CheckResult(step, True, f"zero {mean:+.3f} N, steady (SD {sd:.3f} N)", "", data)
+    if abs(zero) > params.lc_zero_tol_n:
+        return CheckResult(step, False, f"reads {zero:+.3f} N with no heating (limit +-{params.lc_zero_tol_n:g} N)",
+                           "tare the load cell (zero it with the foot just touching), then retry", data)
+    note = f", 1 glitch ignored" if spikes else ""
+    return CheckResult(step, True, f"zero {zero:+.3f} N, steady (SD {sd:.3f} N{note})", "", data)
 
 
 def check_heat_pulse(rig: Rig, clock: Clock, channel: int, params: CheckParams = CheckParams(),

@@ -128,3 +128,22 @@ def test_run_all_checks_stops_at_first_failed_group():
     assert [x.step for x in results] == ["thermocouple ch0", "thermocouple ch1"]
     rec = results[0].to_record("2025-01-01T00:00:00")
     assert rec["ok"] is False and rec["at"] == "2025-01-01T00:00:00" and rec["what_to_do"]
+
+
+def test_one_load_cell_glitch_is_ignored_but_several_fail():
+    class Glitchy(FixedRig):
+        def __init__(self, glitches):
+            super().__init__([24.0], force=0.0, force_sd=0.005)
+            self.glitches = glitches
+
+        def read_sample(self):
+            import dataclasses
+
+            s = super().read_sample()
+            return dataclasses.replace(s, force_n=s.force_n + 1.5) if self.k in self.glitches else s
+
+    c = VirtualClock()
+    one = check_load_cell(Glitchy({5}), c)
+    assert one.ok and "1 glitch ignored" in one.detail
+    many = check_load_cell(Glitchy({3, 7, 11}), c)
+    assert not many.ok and "glitches" in many.detail and "cable" in many.what_to_do
