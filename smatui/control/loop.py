@@ -185,7 +185,6 @@ class ControlLoop:
 
     # --- running ------------------------------------------------------------------------------------
     def run(self) -> RunResult:
-        status, reason = "fault", "run ended unexpectedly"
         res = self._result
         realtime = not getattr(self.clock, "is_virtual", False) and self.config.realtime
         priority = "virtual clock"

@@ -153,7 +153,7 @@ def check_load_cell(rig: Rig, clock: Clock, params: CheckParams = CheckParams(),
     if abs(zero) > params.lc_zero_tol_n:
         return CheckResult(step, False, f"reads {zero:+.3f} N with no heating (limit +-{params.lc_zero_tol_n:g} N)",
                            "tare the load cell (zero it with the foot just touching), then retry", data)
-    note = f", 1 glitch ignored" if spikes else ""
+    note = ", 1 glitch ignored" if spikes else ""
     return CheckResult(step, True, f"zero {zero:+.3f} N, steady (SD {sd:.3f} N{note})", "", data)
 
 

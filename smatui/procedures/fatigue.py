@@ -6,7 +6,7 @@ This is where control, rig and store meet: the CLI and the TUI both call ``run_t
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import math
 
-import pytest
 
 from smatui.control.clock import VirtualClock
 from smatui.procedures.checks import (CheckParams, check_heat_pulse, check_load_cell, check_thermocouples,

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import h5py
 
 from smatui.store.bundles import BundleRegistry
 from smatui.store.session import read_session
 from smatui.tui.app import SmaApp
 from smatui.tui.screens.calibration import CalibrationScreen
-from smatui.tui.screens.checklist import STEPS, ChecklistScreen
+from smatui.tui.screens.checklist import ChecklistScreen
 from smatui.tui.screens.fatigue import FatigueScreen
 from smatui.tui.screens.home import HomeScreen
 from smatui.tui.screens.register import RegisterScreen

@@ -16,8 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from smatui.analysis.importers import ezloophw
-from smatui.analysis.importers.common import (ImportFormatError, WireMappingError, csv_rows, header_index,
-                                              parse_float, read_text_lines)
+from smatui.analysis.importers.common import ImportFormatError, WireMappingError, open_table, parse_float
 
 REQUIRED = ("t_s", "temp_c", "duty")
 
@@ -34,13 +33,7 @@ class CalibrationData:
 
 def read_calibration_csv(path) -> CalibrationData:
     """Parse a ``t_s,temp_c,duty`` CSV; malformed content raises ImportFormatError naming the line."""
-    lines = read_text_lines(path)
-    rows = csv_rows(path, lines, 1)
-    first = next(rows, None)
-    if first is None:
-        raise ImportFormatError(path, 1, "file is empty; expected a header " + ",".join(REQUIRED))
-    hline, hcells = first
-    idx = header_index(path, hline, hcells, REQUIRED)
+    rows, hline, hcells, idx = open_table(path, REQUIRED)
     t, temp, duty = [], [], []
     for lineno, cells in rows:
         if len(cells) != len(hcells):

@@ -81,3 +81,13 @@ def header_index(path, line: int, cells: list[str], required: tuple[str, ...], o
         raise ImportFormatError(path, line, f"header lacks column(s) {', '.join(missing)}; expected "
                                 f"{','.join(required)}" + (f" (optional {','.join(optional)})" if optional else ""))
     return {n: names.index(n) for n in required + optional if n in names}
+
+
+def open_table(path, required: tuple[str, ...], optional: tuple[str, ...] = ()):
+    """A headed CSV: (rows iterator after the header, header line number, header cells, {name: column index})."""
+    rows = csv_rows(path, read_text_lines(path), 1)
+    first = next(rows, None)
+    if first is None:
+        raise ImportFormatError(path, 1, "file is empty; expected a header " + ",".join(required))
+    hline, hcells = first
+    return rows, hline, hcells, header_index(path, hline, hcells, required, optional)

@@ -11,8 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from smatui.analysis.importers.common import (ImportFormatError, csv_rows, header_index, parse_float,
-                                              read_text_lines)
+from smatui.analysis.importers.common import ImportFormatError, open_table, parse_float
 from smatui.analysis.report import TrialRecord
 
 REQUIRED = ("controller", "t_set_c", "cycle", "f_max_n")
@@ -21,13 +20,7 @@ OPTIONAL = ("bundle", "session")
 
 def read_percycle_csv(path) -> list[TrialRecord]:
     """Trials from a per-cycle CSV; malformed content raises ImportFormatError naming the line."""
-    lines = read_text_lines(path)
-    rows = csv_rows(path, lines, 1)
-    first = next(rows, None)
-    if first is None:
-        raise ImportFormatError(path, 1, "file is empty; expected a header " + ",".join(REQUIRED))
-    hline, hcells = first
-    idx = header_index(path, hline, hcells, REQUIRED, OPTIONAL)
+    rows, hline, hcells, idx = open_table(path, REQUIRED, OPTIONAL)
     ncol = len(hcells)
     groups: dict[tuple, dict] = {}
     for lineno, cells in rows:

@@ -20,8 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from smatui.analysis.importers.common import (ImportFormatError, csv_rows, header_index, parse_float,
-                                              read_text_lines)
+from smatui.analysis.importers.common import ImportFormatError, open_table, parse_float
 from smatui.analysis.phases import PHASE_COOL, PHASE_HEAT, PHASE_IDLE
 
 REQUIRED = ("t_s", "temp_c", "force_n", "duty")
@@ -93,13 +92,7 @@ def phases_for_cycles(cycle, duty, duty_nominal=None) -> np.ndarray:
 
 def read_timeseries_csv(path, *, merge_gap_s: float = MERGE_GAP_S) -> TimeSeries:
     """Parse a raw time-series CSV; malformed content raises ImportFormatError naming the line."""
-    lines = read_text_lines(path)
-    rows = csv_rows(path, lines, 1)
-    first = next(rows, None)
-    if first is None:
-        raise ImportFormatError(path, 1, "file is empty; expected a header " + ",".join(REQUIRED))
-    hline, hcells = first
-    idx = header_index(path, hline, hcells, REQUIRED, OPTIONAL)
+    rows, hline, hcells, idx = open_table(path, REQUIRED, OPTIONAL)
     cols = {name: [] for name in idx}
     ncol = len(hcells)
     prev_t = None
