@@ -9,10 +9,11 @@ The machine is shared, so other load moves the figures. To separate that from tr
 alternates blocks of 25 periods with tracking on and paused (same process, same minute of load);
 ``--no-baseline`` runs tracking only.
 
-    python3 benchmarks/loop_lateness_tracking.py [--periods 300] [--size 640x480] [--fps 30] [--no-baseline] [--rt]
+    python3 benchmarks/loop_lateness_tracking.py [--periods 300] [--size 640x480] [--fps 30] [--no-baseline]
+                                                 [--normal-priority]
 
-On this shared 2-core machine other jobs' load alone pushes p99 of a normal-priority loop to several
-ms (the paused-tracking baseline shows it); ``--rt`` shows what a real-time loop priority gives.
+The loop is prepared as ControlLoop prepares a real-time run (smatui/control/realtime.py: GC frozen, 1 ms
+GIL switch interval, SCHED_FIFO where the OS allows it); ``--normal-priority`` shows the loop without it.
 
 Takes periods x 0.2 s (twice that with the interleaved baseline).
 """
@@ -59,18 +60,19 @@ def main() -> int:
     ap.add_argument("--size", default="640x480", help="synthetic camera frame size WxH")
     ap.add_argument("--fps", type=float, default=30.0)
     ap.add_argument("--no-baseline", action="store_true", help="no interleaved blocks with tracking paused")
-    ap.add_argument("--rt", action="store_true",
-                    help="run the loop with SCHED_FIFO priority 10 (needs root; the tracker stays at nice 10)")
+    ap.add_argument("--normal-priority", action="store_true",
+                    help="skip what ControlLoop does on a real clock (GC freeze, SCHED_FIFO where allowed)")
     args = ap.parse_args()
-    if args.rt:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-        except (OSError, AttributeError) as exc:
-            print(f"--rt: cannot set SCHED_FIFO ({exc}): run as root or without --rt", file=sys.stderr)
-            return 2
+    policy = "normal priority (--normal-priority)"
+    if not args.normal_priority:
+        # Exactly what the product's ControlLoop does at the start of a real-time run.
+        from smatui.control.realtime import prepare_process, raise_thread_priority
+
+        prepare_process()
+        policy = raise_thread_priority()
     w, h = (int(v) for v in args.size.lower().split("x"))
     cfg = SceneConfig(width=w, height=h, fps=args.fps)
-    print(f"before: {_load()}; loop policy {'SCHED_FIFO 10' if args.rt else 'normal'}")
+    print(f"before: {_load()}; loop: {policy}")
     runner = TrackerRunner(SyntheticSpec(cfg, live=True), tag_size_mm=cfg.tag_size_mm).start()
     on, off, points = [], [], []
     cpu_on = wall_on = 0.0
