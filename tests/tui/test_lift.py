@@ -30,6 +30,7 @@ async def test_lift_runs_with_the_tracker_and_saves_the_displacement(tmp_path):
         await wait_for(pilot, lambda: screen.phase == "finished", timeout_s=120, what="lift run")
         assert screen.tracker_seen, (screen.fault_text, screen.runner.error if screen.runner else None)
         assert "tracker connected" in text(screen.query_one("#disp-status"))
+        assert "Peak tip displacement over 2 cycles" in text(screen.query_one("#fit"))
         assert box.rig.applied_duties == (0.0,) * 4
         assert box.rig.lift is None  # the limb is back on the force plate for the next fatigue run
     s = read_session(screen.session_path)

@@ -213,3 +213,40 @@ def test_fault_dialog(root, snap_compare):
         await pilot.pause()
 
     assert snap_compare(app_for(root), terminal_size=SIZE, run_before=before)
+
+
+def test_lift_running(root, snap_compare):
+    register(root)
+
+    async def before(pilot):
+        pilot.app.open_step("lift", "B01")
+        await pilot.pause()
+        s = pilot.app.screen
+        s.spec = TrialSpec("C1", 140.0, 50, "B01", protocol="lift")
+        s.session_path = Path("sessions/B01_lift_C1_140C_20250314-090000.h5")
+        s.expected_cycle_s = 70.0
+        s.query_one("#tr-temp").set_ref(140.0, "T_SET")
+        s.query_one("#progress").update(total=50, progress=0)
+        s.set_phase("running")
+        for v in range(1, 4):
+            s.on_cycle_done(CycleDone(CycleSummary(v, 70.0 * (v - 1), 70.0 * v, 140.5, math.nan, math.nan, 0, 0, 350, 0.3)))
+        s.show_records(records(300, t0=210.0))
+        for v in range(1, 4):
+            s.add_displacement((70.0 * (v - 1) + 0.4 * k, (28.5 + 0.3 * v) * min(1.0, k / 20) if k < 120 else 0.0, v)
+                               for k in range(170))
+        s.pull_live()
+        s.show_peaks()
+        await pilot.pause()
+
+    assert snap_compare(app_for(root), terminal_size=(120, 56), run_before=before)
+
+
+def test_quit_confirmation(root, snap_compare):
+    async def before(pilot):
+        from smatui.tui.screens.dialogs import ConfirmDialog
+
+        pilot.app.push_screen(ConfirmDialog("A run is in progress. Quit anyway? Every heater goes off and the "
+                                            "session is closed with what was recorded.", "Quit", "Keep running"))
+        await pilot.pause()
+
+    assert snap_compare(app_for(root), terminal_size=SIZE, run_before=before)

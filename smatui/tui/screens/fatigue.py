@@ -309,13 +309,17 @@ class FatigueScreen(StepScreen):
             f"{100 * c.limited_fraction:.0f}")
         self.query_one("#cycle-table", DataTable).move_cursor(row=len(self.cycle_nums) - 1)
         self.query_one("#progress", ProgressBar).update(progress=len(self.cycle_nums))
+        self.after_cycle()
+        self.show_status()
+
+    def after_cycle(self) -> None:
+        """The panel beside the cycle table: the decay fit (the lift shows its displacement peaks instead)."""
         n_ok = sum(1 for f in self.f_max if math.isfinite(f))
         if n_ok < MIN_CYCLES:
             self.query_one("#fit", Static).update(
                 f"[b]Decay fit[/b]\nneeds {MIN_CYCLES} cycles with a force peak ({n_ok} so far)")
         else:
             self.request_fit()
-        self.show_status()
 
     def request_fit(self) -> None:
         """One fit at a time; cycles that end meanwhile are folded into the next fit (full speed: many per fit)."""
@@ -446,8 +450,9 @@ class LiftScreen(FatigueScreen):
     def __init__(self, bundle_id: str) -> None:
         super().__init__(bundle_id)
         self.ticked = [False] * len(LIFT_STEPS)
-        self.displacement: deque[tuple[float, float]] = deque(maxlen=2048)
+        self.displacement: deque[tuple] = deque(maxlen=2048)
         self.tracker_seen = False
+        self.peaks: dict[int, float] = {}  # cycle -> largest tracked displacement so far (mm)
 
     def title_text(self) -> str:
         return (f"[b]Validation lift for bundle {self.bundle_id}[/b]: 50 g at the tip, C1 at 140 degC, "
@@ -519,7 +524,7 @@ class LiftScreen(FatigueScreen):
                 spec, rig, clock, model, path, model_source=source, bundle_record=rec.to_dict() if rec else None,
                 camera=self.settings.camera, on_step=runner.on_step, on_loop=runner.on_loop,
                 on_cycle=runner.on_cycle, on_event=runner.on_event,
-                on_displacement=lambda p, cycle: self.add_displacement([(p.t_s, p.d_mm)]))
+                on_displacement=lambda p, cycle: self.add_displacement([(p.t_s, p.d_mm, cycle)]))
         finally:
             if lift_load is not None:
                 rig.lift = None
@@ -527,9 +532,26 @@ class LiftScreen(FatigueScreen):
         return result
 
     # --- the tracker's hook -------------------------------------------------------------------------
-    def add_displacement(self, samples: Iterable[tuple[float, float]]) -> None:
-        """(t_s, displacement_mm) pairs from the tip tracker. Safe from any thread (a bounded deque)."""
+    def add_displacement(self, samples: Iterable[tuple]) -> None:
+        """(t_s, displacement_mm[, cycle]) from the tip tracker. Safe from any thread (a bounded deque)."""
         self.displacement.extend(samples)
+
+    def after_cycle(self) -> None:
+        self.show_peaks()
+
+    def show_peaks(self) -> None:
+        """No force plate in the lift: the panel shows each cycle's peak tip displacement."""
+        done = [c for c in sorted(self.peaks) if c in set(self.cycle_nums)]
+        box = self.query_one("#fit", Static)
+        if not done:
+            box.update("[b]Peak tip displacement[/b]\nshown per cycle once a cycle with tracking has ended")
+            return
+        values = [self.peaks[c] for c in done]
+        mean = sum(values) / len(values)
+        sd = (sum((v - mean) ** 2 for v in values) / (len(values) - 1)) ** 0.5 if len(values) > 1 else 0.0
+        last = "  ".join(f"{c}: {self.peaks[c]:.1f}" for c in done[-6:])
+        box.update(f"[b]Peak tip displacement[/b] over {len(values)} cycles\nmean [b]{mean:.1f} mm[/b], sd {sd:.1f} mm\n"
+                   f"[dim]last cycles (mm): {last}[/dim]")
 
     def pull_live(self) -> None:
         super().pull_live()
@@ -541,4 +563,7 @@ class LiftScreen(FatigueScreen):
                 self.tracker_seen = True
                 self.query_one("#tr-disp").display = True
                 self.query_one("#disp-status", Static).update("tracker connected")
-            self.query_one("#tr-disp", Trace).push(d for _, d in new)
+            self.query_one("#tr-disp", Trace).push(item[1] for item in new)
+            for item in new:
+                if len(item) > 2 and item[2] >= 1 and math.isfinite(item[1]):
+                    self.peaks[item[2]] = max(self.peaks.get(item[2], 0.0), item[1])
