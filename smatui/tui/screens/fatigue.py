@@ -567,3 +567,4 @@ class LiftScreen(FatigueScreen):
             for item in new:
                 if len(item) > 2 and item[2] >= 1 and math.isfinite(item[1]):
                     self.peaks[item[2]] = max(self.peaks.get(item[2], 0.0), item[1])
+            self.show_peaks()  # tracking lags the loop a little: peaks keep growing after a cycle's end
