@@ -204,8 +204,6 @@ def cmd_run(args) -> int:
         raise UsageError(f"{exc}") from None
     registry = BundleRegistry(sessions)
     if args.protocol == "lift":
-        from .procedures.lift import cmd_run_lift
-
         return cmd_run_lift(args, spec, path, registry)
     clock = make_clock(args.rig, args.speed)
     rig = open_rig_for(args, clock)
@@ -236,6 +234,56 @@ def cmd_run(args) -> int:
         print(f"{result.status}: {result.reason}; {result.cycles_completed} cycles, {result.samples} samples, "
               f"max {doc['max_temp_c']} degC -> {path}")
     return EXIT_OK if result.status == "completed" else EXIT_RUN_FAILED
+
+
+def cmd_run_lift(args, spec, path: Path, registry) -> int:
+    """`smatui run --protocol lift ...` (called by the CLI after it validated the parameters)."""
+    import numpy as np
+
+    from .procedures.fatigue import result_json
+    from .procedures.lift import run_lift
+
+    clock = make_clock(args.rig, args.speed)
+    options = {}
+    if args.rig == "sim":
+        from .rig.plant import LiftParams
+
+        options["lift"] = LiftParams()
+    rig = open_rig_for(args, clock, **options)
+    holder: dict = {}
+    try:
+        model, source = load_model(args, rig, registry)
+        record = registry.get(args.bundle)
+        restore_sim_state(rig, record)
+        if record is None or not record.sessions:
+            print(f"smatui: warning: bundle {args.bundle} has no fatigue history here; the lift compares fatigued bundles",
+                  file=sys.stderr)
+        with stop_on_signals(lambda: holder.get("loop")):
+            try:
+                result, path, outcome = run_lift(
+                    spec, rig, clock, model, path, camera=args.camera, camera_calib=getattr(args, "camera_calib", None),
+                    model_source=source, bundle_record=record.to_dict() if record else None,
+                    on_loop=lambda loop: holder.setdefault("loop", loop))
+            except ValueError as exc:
+                raise UsageError(str(exc)) from None
+    finally:
+        rig.close()
+    registry.record_session(args.bundle, path, result.cycles_completed, spec.t_set_c, "lift", sim_state=sim_state_of(rig))
+    doc = result_json(result, path, spec)
+    doc["protocol"] = "lift"
+    doc["tracking"] = {"frames": outcome.points, "detected": outcome.detected, "error": outcome.tracker_error,
+                       "intrinsics_warning": outcome.intrinsics_warning}
+    doc["peaks"] = outcome.peaks
+    if outcome.intrinsics_warning and not args.json:
+        print(f"warning: {outcome.intrinsics_warning}", file=sys.stderr)
+    if args.json:
+        _print_json(doc)
+    else:
+        finite = [p["peak_mm"] for p in outcome.peaks if p["peak_mm"] is not None]
+        mean = f"{np.mean(finite):.1f} mm" if finite else "n/a"
+        print(f"{result.status}: {result.reason}; {result.cycles_completed} lift cycles, mean peak displacement {mean}, "
+              f"{outcome.detected}/{outcome.points} frames detected -> {path}")
+    return 0 if result.status == "completed" else 1
 
 
 def cmd_calibrate(args) -> int:

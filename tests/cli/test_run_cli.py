@@ -132,3 +132,15 @@ def test_calibrated_model_file_feeds_the_run(tmp_path, capsys):
                  str(tmp_path), "--model", str(model), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert read_session(doc["session"]).meta("model_source") == f"file:{model}"
+
+
+def test_lift_protocol_run_tracks_and_reports_peaks(tmp_path, capsys):
+    rc = main(["run", "--protocol", "lift", "--bundle", "L1", "--cycles", "1", "--t-set", "140", "--controller", "C1",
+               "--sessions", str(tmp_path), "--json"])
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
+    assert rc == 0 and doc["protocol"] == "lift" and doc["status"] == "completed"
+    assert "no fatigue history" in captured.err
+    assert doc["tracking"]["frames"] > 50 and doc["tracking"]["detected"] == doc["tracking"]["frames"]
+    assert doc["peaks"][0]["cycle"] == 1 and doc["peaks"][0]["peak_mm"] > 10
+    assert len(read_session(doc["session"]).series["lift"]) == doc["tracking"]["frames"]
