@@ -1,0 +1,145 @@
+"""Does the reading respond to the heat we put in? A thermocouple that lies is caught from physics.
+
+A thermocouple that comes off its wire reads room temperature plus noise, which no status bit of the
+MCP9600 shows; the supervisor would then command full duty into a wire nobody measures. The calibrated
+thermal model ``T[k+1] = a1*T[k] + a2*u[k] + a3`` says how the reading must respond to the duties that
+were applied. Over a sliding window of ``window_steps`` periods the monitor runs the model freely from the
+reading at the window's start with the applied duties and compares its prediction with the reading at
+the window's end. The *deficit* (prediction minus reading) stays small while the thermocouple is on the
+wire; it grows by several degC per period when heat goes in and the reading does not rise.
+
+The bound
+---------
+The deficit is a free-run prediction error over ``window_steps`` periods, so it is bounded by the model's
+free-run error plus what the sensor adds (thermocouple lag, and an 18-bit MCP9600 repeating each reading
+for two periods, which hides up to two periods of rise). The bound is therefore::
+
+    bound_c = max(MIN_BOUND_C, BOUND_PER_RMSE * free_run_rmse_c)
+
+with ``free_run_rmse_c`` the held-out free-run error measured by the calibration (``DEFAULT_FREE_RUN_RMSE_C``
+when the model carries none, e.g. the rig's nominal model). Measured on the simulated rig with its nominal
+model (C1 and C2 at 100-230 degC, 5-step windows): the deficit never exceeded 5.1 degC; a detached
+thermocouple while heating gives a deficit above 30 degC within five periods. A fault needs
+``consecutive`` windows in a row over the bound *and* enough predicted heating in the window
+(``min_heating_c``), so a reading that merely cools faster than the model thinks, with the heater off,
+is not called a detached thermocouple.
+
+The same numbers make a model-drift watchdog: ``CycleModelError`` keeps the one-step prediction error of
+every cycle, which the loop stores with the cycle and the TUI shows.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the model only needs a1, a2, a3 and dt_s here
+    from ..core.model import ThermalModel
+
+MIN_BOUND_C = 12.0  # degC: above the 5 degC seen in normal runs plus two periods of a stale 18-bit reading
+BOUND_PER_RMSE = 4.0  # bound as a multiple of the model's held-out free-run RMSE
+DEFAULT_FREE_RUN_RMSE_C = 3.0  # degC, for models that carry no measured error (nominal or paper model)
+
+
+@dataclass(frozen=True)
+class ResponseCheck:
+    """How the reading's response is judged (see the module docstring for the choice of numbers)."""
+
+    window_steps: int = 5  # 1 s at the 0.2 s period
+    bound_c: float = MIN_BOUND_C
+    min_heating_c: float = 6.0  # predicted rise from the heater alone within the window
+    consecutive: int = 2
+
+    @classmethod
+    def for_model(cls, model: ThermalModel, free_run_rmse_c: float | None = None, **overrides) -> ResponseCheck:
+        rmse = free_run_rmse_c
+        if rmse is None or not math.isfinite(rmse) or rmse <= 0:
+            rmse = DEFAULT_FREE_RUN_RMSE_C
+        window = max(3, round(1.0 / model.dt_s))  # about one second of periods
+        return cls(window_steps=window, bound_c=max(MIN_BOUND_C, BOUND_PER_RMSE * rmse), **overrides)
+
+
+@dataclass(frozen=True, slots=True)
+class ResponseVerdict:
+    deficit_c: float  # model prediction minus reading at the end of the window (nan until the window is full)
+    heating_c: float  # the part of the prediction that the heater's duty contributed
+    detached: bool  # True once the fault condition has held for ``consecutive`` windows
+
+
+class ResponseMonitor:
+    """Sliding-window comparison of the reading with the model's free run. One ``update`` per period.
+
+    ``update(temp_c, duty)`` takes the reading of this period and the duty applied *after* it (the duty
+    that acts until the next reading).
+    """
+
+    def __init__(self, model: ThermalModel, check: ResponseCheck) -> None:
+        self.model = model
+        self.check = check
+        self._temps: deque[float] = deque(maxlen=check.window_steps + 1)
+        self._duties: deque[float] = deque(maxlen=check.window_steps)
+        self._over = 0
+        self.max_deficit_c = -math.inf
+
+    def reset(self) -> None:
+        """Forget the window (after a pause, a fault or a sensor glitch the history means nothing)."""
+        self._temps.clear()
+        self._duties.clear()
+        self._over = 0
+
+    def update(self, temp_c: float, duty: float) -> ResponseVerdict:
+        if not math.isfinite(temp_c):
+            self.reset()
+            return ResponseVerdict(math.nan, math.nan, False)
+        self._temps.append(temp_c)
+        verdict = self._judge()
+        self._duties.append(duty)
+        return verdict
+
+    def _judge(self) -> ResponseVerdict:
+        chk = self.check
+        if len(self._temps) <= chk.window_steps:
+            return ResponseVerdict(math.nan, math.nan, False)
+        a1, a2, a3 = self.model.a1, self.model.a2, self.model.a3
+        predicted = self._temps[0]
+        heating = 0.0
+        for u in self._duties:
+            predicted = a1 * predicted + a2 * u + a3
+            heating = a1 * heating + a2 * u
+        deficit = predicted - self._temps[-1]
+        if deficit > self.max_deficit_c:
+            self.max_deficit_c = deficit
+        if deficit > chk.bound_c and heating >= chk.min_heating_c:
+            self._over += 1
+        else:
+            self._over = 0
+        return ResponseVerdict(deficit, heating, self._over >= chk.consecutive)
+
+
+class CycleModelError:
+    """One-step prediction error of the model over a cycle: the model-drift record kept per cycle."""
+
+    def __init__(self, model: ThermalModel) -> None:
+        self.model = model
+        self._prev: tuple[float, float] | None = None
+        self._sq = 0.0
+        self._n = 0
+        self._max_abs = 0.0
+
+    def update(self, temp_c: float, duty: float) -> None:
+        prev = self._prev
+        if prev is not None and math.isfinite(temp_c):
+            err = self.model.a1 * prev[0] + self.model.a2 * prev[1] + self.model.a3 - temp_c
+            self._sq += err * err
+            self._n += 1
+            if abs(err) > self._max_abs:
+                self._max_abs = abs(err)
+        self._prev = (temp_c, duty) if math.isfinite(temp_c) else None
+
+    def take(self) -> tuple[float, float]:
+        """(RMS, max |error|) in degC since the last call; NaN when there was nothing to compare."""
+        out = (math.sqrt(self._sq / self._n), self._max_abs) if self._n else (math.nan, math.nan)
+        self._sq, self._n, self._max_abs = 0.0, 0, 0.0
+        return out
