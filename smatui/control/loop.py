@@ -19,6 +19,8 @@ from ..analysis.cycles import window_c1, window_c2
 from ..rig.base import ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
 from .clock import Clock
 from .generators import GeneratorStep, Phase
+from .loop_watchdog import DEFAULT_MARGIN_S, LoopWatchdog
+from .plausibility import CycleModelError, ResponseCheck, ResponseMonitor
 from .realtime import prepare_process, raise_thread_priority, restore_thread_priority
 from .supervisor import Supervisor
 
@@ -34,6 +36,10 @@ class LoopConfig:
     force_saturated_after_s: float = 1.0
     stale_after_s: float = 1.0
     realtime: bool = True  # on a real clock: GC frozen, SCHED_FIFO where allowed (see control/realtime.py)
+    # A thread switches every heater off when a period is late by more than this (wall seconds; real clocks only).
+    loop_watchdog_margin_s: float | None = DEFAULT_MARGIN_S
+    check_response: bool = True  # fault when the reading does not respond to the heat (see control/plausibility.py)
+    free_run_rmse_c: float | None = None  # the model's measured free-run error, which sets the response bound
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,6 +72,8 @@ class CycleSummary:
     window_end_s: float
     n_samples: int
     limited_fraction: float
+    model_rmse_c: float = math.nan  # one-step error of the thermal model over the cycle
+    model_max_err_c: float = math.nan
 
 
 @dataclass
@@ -161,6 +169,11 @@ class ControlLoop:
         self._k = 0
         self._cycle = 1
         self._last_u = 0.0
+        model = supervisor.model if supervisor is not None else None
+        self._response = (ResponseMonitor(model, ResponseCheck.for_model(model, config.free_run_rmse_c))
+                          if model is not None and config.check_response else None)
+        self._model_error = CycleModelError(model) if model is not None else None
+        self._watchdog: LoopWatchdog | None = None
 
     # --- control from other threads -----------------------------------------------------------------
     def request_stop(self, reason: str = "aborted by operator") -> None:
@@ -191,12 +204,18 @@ class ControlLoop:
         if realtime:
             prepare_process()
             priority = raise_thread_priority()
+        if not getattr(self.clock, "is_virtual", False) and self.config.loop_watchdog_margin_s:
+            speed = getattr(self.clock, "speed", 1.0) or 1.0
+            self._watchdog = LoopWatchdog(self.rig.all_off, self.config.period_s / speed,
+                                          self.config.loop_watchdog_margin_s).start()
         self._t0 = self.clock.now()
         self._cycle_start_t = 0.0
         self._event(0.0, "start", f"{getattr(self.generator, 'name', '?')} on channel {self.config.channel}; {priority}")
         try:
             return self._run(res)
         finally:
+            if self._watchdog is not None:
+                self._watchdog.stop()
             if realtime:
                 restore_thread_priority()
 
@@ -262,8 +281,14 @@ class ControlLoop:
         t = deadline - self._t0
         sample = self.rig.read_sample()
         temp = sample.temps_c[ch]
+        wd = self._watchdog
+        if wd is not None:
+            wd.feed()
 
         fault = self._check_sample(sample, t, temp)
+        if fault is None and wd is not None and wd.tripped:
+            fault = ("loop_stalled", f"the control loop stalled for {wd.late_by_s:.2f} s and the host switched every "
+                                     "heater off: check what else loads the host computer, then restart the run")
         if fault is not None:
             self._safe_off()
             self._record(sample, t, 0.0, 0.0, False, self._cycle, Phase.IDLE, lateness)
@@ -303,6 +328,10 @@ class ControlLoop:
         duties = [0.0] * self.n_channels
         duties[ch] = u
         self.rig.set_duties(duties)
+        if self._response is not None:
+            self._response.applied(u)
+        if wd is not None:
+            wd.feed()
         self._record(sample, t, step.u_hat, u, limited, step.cycle, step.phase, lateness)
         return None
 
@@ -323,12 +352,22 @@ class ControlLoop:
                 return "stale_data", f"no fresh telemetry for {cfg.stale_after_s:.0f} s: check the USB cable and the board"
         else:
             self._stale_since = None
+        if temp != self._stuck_value:
+            self._stuck_value, self._stuck_since = temp, t
+        if self._response is not None:
+            verdict = self._response.observe(temp)
+            if verdict.detached and t - self._stuck_since >= self._response.check.window_steps * cfg.period_s:
+                return "sensor_stuck", (f"channel {cfg.channel} has read exactly {temp:.2f} degC for "
+                                        f"{t - self._stuck_since:.1f} s while heating: check the thermocouple amplifier")
+            if verdict.detached:
+                return "tc_detached", (
+                    f"channel {cfg.channel} reads {temp:.1f} degC, {verdict.deficit_c:.0f} degC below what the heat put in "
+                    f"must give (bound {self._response.check.bound_c:.0f} degC): the thermocouple has probably come off "
+                    "the wire; check its bond, then restart the run")
         if temp > self.overtemp_limit_c:
             return "overtemp", f"channel {cfg.channel} at {temp:.1f} degC, above the {self.overtemp_limit_c:.0f} degC limit: heaters off; check the model and the thermocouple bond"
         # A reading that never changes while heating: a frozen sensor would let the wire run away.
-        if temp != self._stuck_value:
-            self._stuck_value, self._stuck_since = temp, t
-        elif t - self._stuck_since >= cfg.stuck_after_s and self._last_u > 0.05:
+        if t - self._stuck_since >= cfg.stuck_after_s and temp == self._stuck_value and self._last_u > 0.05:
             return "sensor_stuck", f"channel {cfg.channel} has read exactly {temp:.2f} degC for {cfg.stuck_after_s:.0f} s while heating: check the thermocouple amplifier"
         if sample.status & RigStatus.FORCE_SATURATED:
             if self._saturated_since is None:
@@ -354,6 +393,8 @@ class ControlLoop:
         if self._keep_lateness:
             res.lateness_s.append(lateness)
         self._last_u = u
+        if self._model_error is not None:
+            self._model_error.update(temp, u)
         if not self._paused:
             self._cycle_buf.add(t, temp, sample.force_n, int(phase), limited)
         if self.writer is not None:
@@ -377,6 +418,7 @@ class ControlLoop:
             w0, w1 = buf.t[start], buf.t[end - 1]
         else:
             f_max = t_f_max = w0 = w1 = math.nan
+        model_rmse, model_max = self._model_error.take() if self._model_error is not None else (math.nan, math.nan)
         summary = CycleSummary(
             cycle=cycle,
             t_start_s=buf.t[0] if buf.t else t_end,
@@ -388,6 +430,8 @@ class ControlLoop:
             window_end_s=w1,
             n_samples=len(buf.t),
             limited_fraction=buf.limited / len(buf.t) if buf.t else 0.0,
+            model_rmse_c=model_rmse,
+            model_max_err_c=model_max,
         )
         self._result.cycles.append(summary)
         self._result.cycles_completed += 1

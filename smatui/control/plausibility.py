@@ -69,10 +69,10 @@ class ResponseVerdict:
 
 
 class ResponseMonitor:
-    """Sliding-window comparison of the reading with the model's free run. One ``update`` per period.
+    """Sliding-window comparison of the reading with the model's free run.
 
-    ``update(temp_c, duty)`` takes the reading of this period and the duty applied *after* it (the duty
-    that acts until the next reading).
+    Each period: ``observe(temp_c)`` with the new reading (returns the verdict on it), then ``applied(duty)``
+    with the duty that acts until the next reading.
     """
 
     def __init__(self, model: ThermalModel, check: ResponseCheck) -> None:
@@ -81,21 +81,35 @@ class ResponseMonitor:
         self._temps: deque[float] = deque(maxlen=check.window_steps + 1)
         self._duties: deque[float] = deque(maxlen=check.window_steps)
         self._over = 0
+        self._awaiting_duty = False
         self.max_deficit_c = -math.inf
 
     def reset(self) -> None:
-        """Forget the window (after a pause, a fault or a sensor glitch the history means nothing)."""
+        """Forget the window (after a sensor glitch the history means nothing)."""
         self._temps.clear()
         self._duties.clear()
         self._over = 0
+        self._awaiting_duty = False
 
-    def update(self, temp_c: float, duty: float) -> ResponseVerdict:
+    def observe(self, temp_c: float) -> ResponseVerdict:
         if not math.isfinite(temp_c):
             self.reset()
             return ResponseVerdict(math.nan, math.nan, False)
+        if self._awaiting_duty:  # a period went by with no duty recorded: the window no longer adds up
+            self.reset()
         self._temps.append(temp_c)
-        verdict = self._judge()
-        self._duties.append(duty)
+        self._awaiting_duty = True
+        return self._judge()
+
+    def applied(self, duty: float) -> None:
+        if self._awaiting_duty:
+            self._duties.append(duty)
+            self._awaiting_duty = False
+
+    def update(self, temp_c: float, duty: float) -> ResponseVerdict:
+        """``observe`` then ``applied`` in one call (for offline use on recorded runs)."""
+        verdict = self.observe(temp_c)
+        self.applied(duty)
         return verdict
 
     def _judge(self) -> ResponseVerdict:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import random
+import threading
 from dataclasses import asdict, dataclass
 from typing import Sequence
 
@@ -78,6 +79,8 @@ class SimulatedRig:
         self._stuck: dict[int, float] = {}
         self._seq = 0
         self.closed = False
+        # The host's loop watchdog may call all_off from its own thread: one thread at a time moves the plant.
+        self._lock = threading.RLock()
         self._info = RigInfo(
             backend="sim",
             n_channels=n_channels,
@@ -91,6 +94,10 @@ class SimulatedRig:
         return self._info
 
     def read_sample(self) -> Sample:
+        with self._lock:
+            return self._read_sample()
+
+    def _read_sample(self) -> Sample:
         self._advance_to(self.clock.now())
         if self._active("lost_link") is not None:
             raise LinkLost("simulated link lost: check the USB cable, then reconnect the rig")
@@ -120,6 +127,10 @@ class SimulatedRig:
         return Sample(self._t, tuple(temps), force, tuple(flags), int(status), self._seq)
 
     def set_duties(self, duties: Sequence[float]) -> None:
+        with self._lock:
+            self._set_duties(duties)
+
+    def _set_duties(self, duties: Sequence[float]) -> None:
         self._advance_to(self.clock.now())
         if self._active("lost_link") is not None:
             raise LinkLost("simulated link lost: check the USB cable, then reconnect the rig")
@@ -130,8 +141,13 @@ class SimulatedRig:
         self._watchdog_tripped = False
 
     def all_off(self) -> None:
-        # The plant's own MOSFETs: always reachable in simulation, even when the "link" is down.
-        self._duties = [0.0] * len(self.wires)
+        # The plant's own MOSFETs: always reachable in simulation, even when the "link" is down. The plant first
+        # catches up with the clock, so heat applied until now (say, during a stalled loop) is not lost.
+        with self._lock:
+            try:
+                self._advance_to(self.clock.now())
+            finally:
+                self._duties = [0.0] * len(self.wires)
 
     def close(self) -> None:
         self.all_off()

@@ -47,6 +47,8 @@ CYCLE_DTYPE = np.dtype(
         ("window_end_s", "<f8"),
         ("n_samples", "<i4"),
         ("limited_fraction", "<f4"),
+        ("model_rmse_c", "<f4"),  # one-step error of the thermal model over the cycle (model-drift watchdog)
+        ("model_max_err_c", "<f4"),
     ]
 )
 
