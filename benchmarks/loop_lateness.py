@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from smatui.control.clock import RealClock
+from smatui.core.clock import RealClock
 from smatui.control.generators import C2Generator, C2Params
 from smatui.control.loop import ControlLoop, LoopConfig
 from smatui.control.supervisor import Supervisor

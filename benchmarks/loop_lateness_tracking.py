@@ -30,7 +30,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 import numpy as np  # noqa: E402
 
-from smatui.control.clock import RealClock  # noqa: E402
+from smatui.core.clock import RealClock  # noqa: E402
 from smatui.vision.cameras import SceneConfig  # noqa: E402
 from smatui.vision.runner import SyntheticSpec, TrackerRunner  # noqa: E402
 

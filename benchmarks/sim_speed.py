@@ -9,7 +9,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from smatui.control.clock import VirtualClock
+from smatui.core.clock import VirtualClock
 from smatui.procedures.fatigue import TrialSpec, run_trial
 from smatui.rig.sim import SimulatedRig
 

@@ -14,6 +14,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from . import __version__
+from .core.status import RunStatus
 
 DEFAULT_SESSIONS = "sessions"
 EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE = 0, 1, 2
@@ -108,7 +109,7 @@ def _optional_commands():
 
 # --- helpers ---------------------------------------------------------------------------------------------
 def make_clock(rig_kind: str, speed):
-    from .control.clock import RealClock, ScaledClock, VirtualClock
+    from .core.clock import RealClock, ScaledClock, VirtualClock
 
     if rig_kind != "sim":
         if speed not in (None, 1.0):
@@ -132,7 +133,7 @@ def open_rig_for(args, clock, **options):
 
 
 def load_model(args, rig, registry):
-    from .control.model import ModelError, ThermalModel
+    from .core.model import ModelError, ThermalModel
 
     if args.model:
         try:
@@ -233,7 +234,7 @@ def cmd_run(args) -> int:
     else:
         print(f"{result.status}: {result.reason}; {result.cycles_completed} cycles, {result.samples} samples, "
               f"max {doc['max_temp_c']} degC -> {path}")
-    return EXIT_OK if result.status == "completed" else EXIT_RUN_FAILED
+    return EXIT_OK if result.status == RunStatus.COMPLETED else EXIT_RUN_FAILED
 
 
 def cmd_run_lift(args, spec, path: Path, registry) -> int:
@@ -283,7 +284,7 @@ def cmd_run_lift(args, spec, path: Path, registry) -> int:
         mean = f"{np.mean(finite):.1f} mm" if finite else "n/a"
         print(f"{result.status}: {result.reason}; {result.cycles_completed} lift cycles, mean peak displacement {mean}, "
               f"{outcome.detected}/{outcome.points} frames detected -> {path}")
-    return 0 if result.status == "completed" else 1
+    return EXIT_OK if result.status == RunStatus.COMPLETED else EXIT_RUN_FAILED
 
 
 def cmd_calibrate(args) -> int:

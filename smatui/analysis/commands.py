@@ -205,7 +205,7 @@ def _finite(x: float):
 
 # --- demo ---------------------------------------------------------------------------------------------
 def _demo_trial(job: tuple) -> dict:
-    from ..control.clock import VirtualClock
+    from ..core.clock import VirtualClock
     from ..procedures.fatigue import TrialSpec, run_trial
     from ..rig.sim import SimulatedRig
 

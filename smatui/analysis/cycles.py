@@ -26,10 +26,8 @@ from functools import lru_cache
 import numpy as np
 from scipy.ndimage import median_filter
 
-from smatui.analysis.phases import PHASE_HEAT, as_phase_codes
-
-#: C1 window threshold below T_SET (degC), from the paper.
-C1_BELOW_SET_C = 8.0
+from smatui.core.phases import as_phase_codes
+from smatui.core.windows import C1_BELOW_SET_C, window_c1, window_c2
 
 
 @dataclass(frozen=True)
@@ -131,29 +129,6 @@ def _cycle_bounds(cycle: np.ndarray) -> dict[int, tuple[int, int]]:
     starts = np.concatenate(([0], change))
     stops = np.concatenate((change, [cycle.size]))
     return {int(cycle[s]): (int(s), int(e)) for s, e in zip(starts, stops) if cycle[s] >= 1}
-
-
-def window_c2(phase: np.ndarray, lo: int, hi: int) -> tuple[int, int] | None:
-    """C2 window inside the cycle's samples [lo, hi): first to last ``heat`` sample."""
-    heat = np.flatnonzero(phase[lo:hi] == PHASE_HEAT)
-    if heat.size == 0:
-        return None
-    return lo + int(heat[0]), lo + int(heat[-1]) + 1
-
-
-def window_c1(temp_c: np.ndarray, lo: int, hi: int, t_set_c: float,
-              below_c: float = C1_BELOW_SET_C) -> tuple[int, int] | None:
-    """C1 window inside [lo, hi): second half of the first run with T above T_SET - below_c."""
-    thr = t_set_c - below_c
-    seg = temp_c[lo:hi]
-    above = np.flatnonzero(seg > thr)  # NaN compares False: a lost reading never opens a window
-    if above.size == 0:
-        return None
-    k = int(above[0])
-    fell = np.flatnonzero(seg[k:] < thr)
-    end = k + int(fell[0]) if fell.size else seg.size
-    length = end - k
-    return lo + k + length // 2, lo + end
 
 
 def cycle_maxima(t_s, temp_c, force_n, cycle, phase, *, controller: str, t_set_c: float | None = None,

@@ -19,13 +19,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from .model import ModelError, ThermalModel
+from ..core.errors import CalibrationError
+from ..core.model import ModelError, ThermalModel
 
 FIT_METHODS = ("output_error", "equation_error")
-
-
-class CalibrationError(ValueError):
-    """Data that cannot calibrate the model (message says what to do)."""
 
 
 @dataclass(frozen=True)

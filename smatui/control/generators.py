@@ -11,16 +11,10 @@ that is never reached or a cool-down that never ends produces a timeout event an
 
 from __future__ import annotations
 
-import enum
 import random
 from dataclasses import asdict, dataclass
 
-
-class Phase(enum.IntEnum):
-    IDLE = 0
-    HEAT = 1
-    HOLD = 2
-    COOL = 3
+from ..core.phases import Phase
 
 
 @dataclass(frozen=True, slots=True)

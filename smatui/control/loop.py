@@ -15,10 +15,13 @@ from typing import Callable
 
 import numpy as np
 
-from ..analysis.cycles import window_c1, window_c2
 from ..rig.base import ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
-from .clock import Clock
-from .generators import GeneratorStep, Phase
+from ..core.clock import Clock
+from ..core.limits import DEFAULT_HARD_LIMIT_C
+from ..core.status import RunStatus
+from ..core.windows import paper_window
+from ..core.phases import Phase
+from .generators import GeneratorStep
 from .realtime import prepare_process, raise_thread_priority, restore_thread_priority
 from .supervisor import Supervisor
 
@@ -29,7 +32,7 @@ class LoopConfig:
     period_s: float = 0.2
     t_set_c: float | None = None  # None for calibration (no supervisor)
     overtemp_margin_c: float = 15.0  # fault when the wire reads this far above T_SET
-    hard_limit_c: float = 250.0  # fault above this whatever T_SET is
+    hard_limit_c: float = DEFAULT_HARD_LIMIT_C  # fault above this whatever T_SET is
     stuck_after_s: float = 10.0  # heating with a reading that never changes for this long is a sensor fault
     force_saturated_after_s: float = 1.0
     stale_after_s: float = 1.0
@@ -70,7 +73,7 @@ class CycleSummary:
 
 @dataclass
 class RunResult:
-    status: str  # completed, aborted, fault
+    status: RunStatus
     reason: str
     cycles_completed: int
     samples: int
@@ -97,20 +100,6 @@ class _CycleBuffer:
         self.force.append(force)
         self.phase.append(phase)
         self.limited += limited
-
-
-def paper_window(controller: str, t_set_c: float | None, temps: list[float], phases: list[int]) -> tuple[int, int]:
-    """Index range [start, end) of one cycle's force window, by the paper's rule (see analysis.cycles).
-
-    C2: the generator's heating period. C1: the second half of the stretch with T > T_SET - 8 degC.
-    Empty range (0, 0) when the cycle never got there.
-    """
-    n = len(temps)
-    if controller == "C1" and t_set_c is not None:
-        win = window_c1(np.asarray(temps, dtype=float), 0, n, t_set_c)
-    else:
-        win = window_c2(np.asarray(phases, dtype=np.int8), 0, n)
-    return win if win is not None else (0, 0)
 
 
 class ControlLoop:
@@ -149,7 +138,7 @@ class ControlLoop:
         self._stop_reason = "aborted by operator"
         self._pause_requested = threading.Event()
         self._paused = False
-        self._result = RunResult("running", "", 0, 0, -math.inf)
+        self._result = RunResult(RunStatus.RUNNING, "", 0, 0, -math.inf)
         self._keep_lateness = keep_lateness
         self._cycle_buf = _CycleBuffer()
         self._cycle_start_t = 0.0
@@ -201,22 +190,22 @@ class ControlLoop:
                 restore_thread_priority()
 
     def _run(self, res: RunResult) -> RunResult:
-        status, reason = "fault", "run ended unexpectedly"
+        status, reason = RunStatus.FAULT, "run ended unexpectedly"
         try:
             while True:
                 if self._stop.is_set():
-                    status, reason = "aborted", self._stop_reason
+                    status, reason = RunStatus.ABORTED, self._stop_reason
                     break
                 outcome = self._step()
                 if outcome is not None:
                     status, reason = outcome
                     break
         except LinkLost as exc:
-            status, reason = "fault", f"link lost: {exc}"
+            status, reason = RunStatus.FAULT, f"link lost: {exc}"
             self._event(self._now(), "lost_link", str(exc))
         except BaseException as exc:  # KeyboardInterrupt included: heaters go off below, then re-raise
-            status, reason = ("aborted", "interrupted (Ctrl+C)") if isinstance(exc, KeyboardInterrupt) else (
-                "fault",
+            status, reason = (RunStatus.ABORTED, "interrupted (Ctrl+C)") if isinstance(exc, KeyboardInterrupt) else (
+                RunStatus.FAULT,
                 f"{type(exc).__name__}: {exc}",
             )
             self._finish(status, reason)
@@ -224,7 +213,7 @@ class ControlLoop:
         self._finish(status, reason)
         return res
 
-    def _finish(self, status: str, reason: str) -> None:
+    def _finish(self, status: RunStatus, reason: str) -> None:
         res = self._result
         try:
             self.rig.all_off()
@@ -239,7 +228,7 @@ class ControlLoop:
             finally:
                 self._event(res.duration_s, "end", f"{status}: {reason}")
                 if self.writer is not None:
-                    self.writer.close(status)
+                    self.writer.close(status.value)
 
     def _now(self) -> float:
         return self.clock.now() - self._t0
@@ -251,7 +240,7 @@ class ControlLoop:
         if self.on_event is not None:
             self.on_event(t_s, kind, message)
 
-    def _step(self) -> tuple[str, str] | None:
+    def _step(self) -> tuple[RunStatus, str] | None:
         cfg = self.config
         ch = cfg.channel
         self._k += 1
@@ -268,7 +257,7 @@ class ControlLoop:
             self._safe_off()
             self._record(sample, t, 0.0, 0.0, False, self._cycle, Phase.IDLE, lateness)
             self._event(t, fault[0], fault[1])
-            return "fault", fault[1]
+            return RunStatus.FAULT, fault[1]
 
         if self._paused and not self._pause_requested.is_set():
             self._paused = False
@@ -292,8 +281,8 @@ class ControlLoop:
             if step.timeout:
                 what = "the setpoint was never reached" if step.timeout == "heat_timeout" else "the wire never cooled down"
                 self._event(t, step.timeout, f"cycle {step.cycle}: {what}; check the heater, thermocouple and airflow")
-                return "fault", f"{step.timeout} in cycle {step.cycle}"
-            return "completed", f"{self._result.cycles_completed} cycles"
+                return RunStatus.FAULT, f"{step.timeout} in cycle {step.cycle}"
+            return RunStatus.COMPLETED, f"{self._result.cycles_completed} cycles"
 
         if self.supervisor is not None:
             sup = self.supervisor.limit(temp, step.u_hat)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .model import ThermalModel
+from ..core.model import ThermalModel
 
 
 @dataclass(frozen=True, slots=True)

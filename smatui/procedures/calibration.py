@@ -12,7 +12,8 @@ import numpy as np
 
 from .. import __version__
 from ..control.calibration import CalibrationError, CalibrationResult, calibrate
-from ..control.clock import Clock
+from ..core.clock import Clock
+from ..core.status import RunStatus
 from ..control.generators import RandomPWMGenerator, RandomPWMParams
 from ..control.loop import ControlLoop, LoopConfig
 from ..rig.base import Rig
@@ -61,7 +62,7 @@ def run_calibration(
     if on_loop is not None:
         on_loop(loop)
     result = loop.run()
-    if result.status != "completed":
+    if result.status != RunStatus.COMPLETED:
         return None, result.status, session_path
     fit = fit_session(session_path, method=method)
     with h5py.File(session_path, "a") as f:

@@ -18,7 +18,7 @@ import statistics
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
-from ..control.clock import Clock
+from ..core.clock import Clock
 from ..rig.base import RigStatus, Rig, Sample
 
 PERIOD_S = 0.2

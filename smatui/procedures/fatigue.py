@@ -11,18 +11,19 @@ from pathlib import Path
 from typing import Callable
 
 from .. import __version__
-from ..control.clock import Clock
+from ..core.clock import Clock
 from ..control.generators import CONTROLLERS, make_generator
 from ..control.loop import ControlLoop, LoopConfig, RunResult
-from ..control.model import ThermalModel
+from ..core.errors import SmatuiError
+from ..core.limits import DEFAULT_HARD_LIMIT_C, GAMMA_MAX, GAMMA_MIN, T_SET_MIN_C
+from ..core.model import ThermalModel
 from ..control.supervisor import Supervisor
 from ..rig.base import Rig
 from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
 
-DEFAULT_HARD_LIMIT_C = 250.0
 
 
-class TrialError(ValueError):
+class TrialError(SmatuiError, ValueError):
     """Parameters a trial cannot run with (exit status 2 on the CLI; nothing is written)."""
 
 
@@ -42,16 +43,16 @@ class TrialSpec:
     def validate(self, n_channels: int | None = None) -> None:
         if self.controller not in CONTROLLERS:
             raise TrialError(f"unknown controller '{self.controller}': use C1 or C2")
-        if not math.isfinite(self.t_set_c) or self.t_set_c <= 40.0:
-            raise TrialError(f"T_SET {self.t_set_c} degC is too low: it must be above 40 degC (the cool-down target is 35)")
+        if not math.isfinite(self.t_set_c) or self.t_set_c <= T_SET_MIN_C:
+            raise TrialError(f"T_SET {self.t_set_c} degC is too low: it must be above {T_SET_MIN_C:g} degC (the cool-down target is 35)")
         if self.t_set_c > self.hard_limit_c:
             raise TrialError(
                 f"T_SET {self.t_set_c:g} degC is above the hard limit of {self.hard_limit_c:g} degC: choose a lower setpoint"
             )
         if self.cycles < 1:
             raise TrialError(f"cycles must be a positive whole number (got {self.cycles})")
-        if not 0.0 < self.gamma <= 1.0:
-            raise TrialError(f"gamma {self.gamma} must be in (0, 1]")
+        if not GAMMA_MIN < self.gamma <= GAMMA_MAX:
+            raise TrialError(f"gamma {self.gamma} must be in ({GAMMA_MIN:g}, {GAMMA_MAX:g}]")
         try:
             check_plain_name(self.bundle)
         except SessionError as exc:

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.clock import Clock, VirtualClock
-from ..control.model import ThermalModel
+from ..core.clock import Clock, VirtualClock
+from ..core.model import ThermalModel
 from ..rig.base import Rig
 from .fatigue import TrialSpec, run_trial
 

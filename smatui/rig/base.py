@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Protocol, Sequence, runtime_checkable
 
+from ..core.errors import SmatuiError
+
 
 class ChannelStatus(enum.IntFlag):
     """Per-wire status bits reported with each sample (same bit values as the firmware)."""
@@ -78,7 +80,7 @@ class RigInfo:
     details: dict = field(default_factory=dict)
 
 
-class RigError(RuntimeError):
+class RigError(SmatuiError, RuntimeError):
     """A rig problem the technician must act on (the message says what to do)."""
 
 

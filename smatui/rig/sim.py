@@ -13,8 +13,8 @@ import random
 from dataclasses import asdict, dataclass
 from typing import Sequence
 
-from ..control.clock import Clock, VirtualClock
-from ..control.model import ThermalModel
+from ..core.clock import Clock, VirtualClock
+from ..core.model import ThermalModel
 from .base import ChannelStatus, LinkLost, RigInfo, RigStatus, Sample, clamp_duty
 from .plant import LiftLoad, LiftParams, PlantParams, WirePlant, draw_bundle
 

@@ -23,14 +23,16 @@ import h5py
 import numpy as np
 
 from .. import __version__
+from ..core.errors import SmatuiError
+from ..core.status import RunStatus
 
 FORMAT_NAME = "smatui-session"
 FORMAT_VERSION = 1
 FLUSH_INTERVAL_S = 1.0  # wall-clock: at most this much recorded data is at risk in a host crash
 BLOCK_ROWS = 2048
 
-STATUS_RUNNING = "running"
-RUN_STATUSES = ("completed", "aborted", "fault")
+STATUS_RUNNING = RunStatus.RUNNING.value
+RUN_STATUSES = tuple(s.value for s in RunStatus if s is not RunStatus.RUNNING)
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 
@@ -51,7 +53,7 @@ CYCLE_DTYPE = np.dtype(
 )
 
 
-class SessionError(RuntimeError):
+class SessionError(SmatuiError, RuntimeError):
     """A session file cannot be written or read as asked (message says what to do)."""
 
 

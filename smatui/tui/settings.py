@@ -11,7 +11,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Callable
 
-from ..control.clock import Clock, RealClock, ScaledClock, VirtualClock
+from ..core.clock import Clock, RealClock, ScaledClock, VirtualClock
 from ..procedures.checks import CheckParams
 from ..rig.base import Rig, RigError
 

@@ -19,14 +19,12 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from ..core.errors import CalibrationError
+
 #: Horizontal field of view assumed when no calibration exists (a typical USB webcam).
 DEFAULT_HFOV_DEG = 60.0
 FORMAT = "smatui-camera-calibration"
 FORMAT_VERSION = 1
-
-
-class CalibrationError(Exception):
-    """A calibration could not be made, read or applied; the message says what to do."""
 
 
 @dataclass(frozen=True)

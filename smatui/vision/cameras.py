@@ -22,10 +22,11 @@ from typing import Callable, Iterable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
+from ..core.errors import SmatuiError
 from .calibration import CameraIntrinsics
 
 
-class CameraError(Exception):
+class CameraError(SmatuiError):
     """A camera or video could not be opened or stopped delivering; the message says what to do."""
 
 

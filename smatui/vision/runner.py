@@ -29,12 +29,13 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..core.errors import SmatuiError
 from .calibration import CameraIntrinsics
 from .cameras import Motion, SceneConfig, SyntheticCamera, VideoSource
 from .tracker import RestTracker, TagDetector, TagObservation, TrackPoint
 
 
-class TrackingError(Exception):
+class TrackingError(SmatuiError):
     """The tracking process could not start or stopped; the message says what to do."""
 
 

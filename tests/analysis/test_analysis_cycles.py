@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from smatui.analysis.cycles import OutlierRule, cycle_maxima, maxima_arrays, outlier_mask, removed_by_cycle
-from smatui.analysis.phases import PHASE_COOL, PHASE_HEAT, PHASE_HOLD, PHASE_IDLE, as_phase_codes
+from smatui.core.phases import PHASE_COOL, PHASE_HEAT, PHASE_HOLD, PHASE_IDLE, as_phase_codes
 
 DT = 0.2
 

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from smatui.analysis.cycles import cycle_maxima
-from smatui.analysis.phases import PHASE_COOL, PHASE_HEAT
+from smatui.core.phases import PHASE_COOL, PHASE_HEAT
 
 
 def test_imports_pull_in_no_ui_store_or_plotting():

@@ -6,10 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from smatui.core.errors import SmatuiError
 from smatui.analysis.importers import (ImportFormatError, WireMappingError, derive_cycles, is_ezloophw,
                                        parse_mapping, read_calibration, read_calibration_csv, read_ezloophw,
                                        read_percycle_csv, read_timeseries_csv)
-from smatui.analysis.phases import PHASE_COOL, PHASE_HEAT, PHASE_IDLE
+from smatui.core.phases import PHASE_COOL, PHASE_HEAT, PHASE_IDLE
 from smatui.analysis.report import analyse
 
 FIX = Path(__file__).parent / "fixtures"
@@ -29,7 +30,8 @@ def expect_error(path, reader, line, fragment):
     assert "\n" not in msg
     assert info.value.line == line, msg
     assert fragment in msg, msg
-    assert isinstance(info.value, ImportError)
+    assert isinstance(info.value, SmatuiError) and isinstance(info.value, ValueError)
+    assert not isinstance(info.value, ImportError)  # a bad file is not a missing module
     return msg
 
 

@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 from smatui.control.calibration import CalibrationError, calibrate, random_pwm_duties, synthetic_run
-from smatui.control.clock import VirtualClock
+from smatui.core.clock import VirtualClock
 from smatui.control.generators import RandomPWMParams
-from smatui.control.model import ThermalModel
+from smatui.core.model import ThermalModel
 from smatui.procedures.calibration import run_calibration
 from smatui.rig.sim import SIM_NOMINAL_MODEL, SimulatedRig
 from smatui.store.session import read_session

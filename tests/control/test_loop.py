@@ -4,10 +4,10 @@ import math
 
 import pytest
 
-from smatui.control.clock import ScaledClock, VirtualClock
+from smatui.core.clock import ScaledClock, VirtualClock
 from smatui.control.generators import C1Generator, C1Params, C2Generator, C2Params
 from smatui.control.loop import ControlLoop, LoopConfig
-from smatui.control.model import ThermalModel
+from smatui.core.model import ThermalModel
 from smatui.control.supervisor import Supervisor
 from smatui.rig.sim import SIM_NOMINAL_MODEL, Fault, SimulatedRig
 from smatui.store.session import SessionWriter, read_session

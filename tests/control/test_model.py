@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from smatui.control.model import ModelError, ThermalModel
+from smatui.core.model import ModelError, ThermalModel
 
 
 def test_paper_numbers_give_a2_alpha2_times_dt():

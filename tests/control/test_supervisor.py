@@ -3,7 +3,7 @@ from hypothesis import strategies as st
 
 import pytest
 
-from smatui.control.model import ThermalModel
+from smatui.core.model import ThermalModel
 from smatui.control.supervisor import Supervisor
 
 models = st.builds(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 
 
-from smatui.control.clock import VirtualClock
+from smatui.core.clock import VirtualClock
 from smatui.procedures.checks import (CheckParams, check_heat_pulse, check_load_cell, check_thermocouples,
                                       run_all_checks)
 from smatui.rig.base import RigInfo, Sample

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from smatui.control.generators import Phase
+from smatui.core.phases import Phase
 from smatui.rig.sim import Fault
 from smatui.store.bundles import BundleRegistry
 from smatui.store.session import read_session

@@ -7,8 +7,10 @@ import io
 import math
 from pathlib import Path
 
+from smatui.core.errors import SmatuiError
 
-class ImportFormatError(ImportError):
+
+class ImportFormatError(SmatuiError, ValueError):
     """A file that cannot be imported. ``str()`` is one line: '<file>: line N: <problem>'."""
 
     def __init__(self, file, line: int | None, problem: str):
@@ -19,7 +21,7 @@ class ImportFormatError(ImportError):
         super().__init__(f"{Path(self.file).name}: {where}{problem}")
 
 
-class WireMappingError(ImportError):
+class WireMappingError(SmatuiError, ValueError):
     """Which thermocouple follows which heater could not be settled (detection failed or bad override)."""
 
 

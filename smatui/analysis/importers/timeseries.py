@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from smatui.analysis.importers.common import ImportFormatError, open_table, parse_float
-from smatui.analysis.phases import PHASE_COOL, PHASE_HEAT, PHASE_IDLE
+from smatui.core.phases import PHASE_COOL, PHASE_HEAT, PHASE_IDLE
 
 REQUIRED = ("t_s", "temp_c", "force_n", "duty")
 OPTIONAL = ("duty_nominal", "cycle")
@@ -30,7 +30,7 @@ MERGE_GAP_S = 5.0
 
 @dataclass(eq=False)
 class TimeSeries:
-    """One wire's samples, in time order. ``cycle``/``phase`` follow ``smatui.analysis.phases``."""
+    """One wire's samples, in time order. ``cycle``/``phase`` follow ``smatui.core.phases``."""
 
     t_s: np.ndarray
     temp_c: np.ndarray

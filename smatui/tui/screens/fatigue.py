@@ -18,8 +18,10 @@ from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import Button, DataTable, Footer, Header, Input, Label, ProgressBar, Select, Static
 
 from ...analysis.fits import MIN_CYCLES, fit_decay
-from ...control.generators import Phase, make_generator
-from ...control.model import ModelError, ThermalModel
+from ...control.generators import make_generator
+from ...core.phases import Phase
+from ...core.status import RunStatus
+from ...core.model import ModelError, ThermalModel
 from ...procedures.fatigue import TrialError, TrialSpec, resolve_session_path, run_trial
 from ...store.session import default_session_name
 from ..messages import CycleDone, FitUpdated, LoopEvent, ProcedureFinished
@@ -403,16 +405,16 @@ class FatigueScreen(StepScreen):
                                          spec.protocol)
         except Exception as exc:  # the session file is safe; only the registry entry is missing
             self.notify(f"bundle registry not updated: {exc}", severity="error")
-        outcome = {"completed": "[green]Run completed[/green]", "aborted": "[yellow]Run aborted[/yellow]",
-                   "fault": "[red]Run stopped by a fault[/red]"}.get(result.status, result.status)
+        outcome = {RunStatus.COMPLETED: "[green]Run completed[/green]", RunStatus.ABORTED: "[yellow]Run aborted[/yellow]",
+                   RunStatus.FAULT: "[red]Run stopped by a fault[/red]"}.get(result.status, result.status)
         duties = getattr(self.app.rig, "applied_duties", None)
         off = "heaters off" + (f" (duties {', '.join(f'{d:g}' for d in duties)})" if duties is not None else "")
-        what = (f"{result.cycles_completed} cycles" if result.status == "completed"
+        what = (f"{result.cycles_completed} cycles" if result.status == RunStatus.COMPLETED
                 else f"{result.reason}; {result.cycles_completed} cycles done")
         self.fault_text = (f"{outcome}: {what}, {off}. Saved to "
                            f"{self.session_path}.\nPress [b]r[/b] for the report or escape for home.")
         self.show_status()
-        if result.status == "fault":
+        if result.status == RunStatus.FAULT:
             kind, text = self.last_fault or ("", result.reason)
             what, todo = split_advice(text)
             self.app.push_screen(FaultDialog(FAULT_TITLES.get(kind, "Run stopped by a fault"), what, todo,

@@ -1,20 +1,28 @@
 """Phase codes of a cycle trajectory, shared by the control loop's record and the analysis.
 
 A trajectory labels every sample with the generator's phase. Sessions may store them as small
-integers (the constants below) or as strings ('idle', 'heat', 'hold', 'cool'); ``as_phase_codes``
-accepts either so the analysis does not care which.
+integers (``Phase``) or as strings ('idle', 'heat', 'hold', 'cool'); ``as_phase_codes``
+accepts either so the analysis does not care which. The generators label their steps with ``Phase`` too.
 """
 
 from __future__ import annotations
 
+import enum
+
 import numpy as np
 
-PHASE_IDLE = 0  # before the first cycle, or after the run
-PHASE_HEAT = 1  # generator asks for heat (C1: until T_SET - 8 degC; C2: the 45 s heating period)
-PHASE_HOLD = 2  # C1 only: temperature held at T_SET for 20 s
-PHASE_COOL = 3  # heater off, cooling
 
-PHASE_NAMES = {PHASE_IDLE: "idle", PHASE_HEAT: "heat", PHASE_HOLD: "hold", PHASE_COOL: "cool"}
+class Phase(enum.IntEnum):
+    IDLE = 0  # before the first cycle, or after the run
+    HEAT = 1  # generator asks for heat (C1: until T_SET - 8 degC; C2: the 45 s heating period)
+    HOLD = 2  # C1 only: temperature held at T_SET for 20 s
+    COOL = 3  # heater off, cooling
+
+
+# The analysis' names for the codes (importers and tests use them).
+PHASE_IDLE, PHASE_HEAT, PHASE_HOLD, PHASE_COOL = Phase.IDLE, Phase.HEAT, Phase.HOLD, Phase.COOL
+
+PHASE_NAMES = {int(p): p.name.lower() for p in Phase}
 _CODES = {name: code for code, name in PHASE_NAMES.items()}
 
 

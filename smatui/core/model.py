@@ -14,8 +14,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .errors import SmatuiError
 
-class ModelError(ValueError):
+
+class ModelError(SmatuiError, ValueError):
     """Coefficients that cannot describe a heatable, stable wire."""
 
 
