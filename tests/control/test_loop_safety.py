@@ -3,7 +3,7 @@
 import random
 import time
 
-from smatui.control.clock import ScaledClock, VirtualClock
+from smatui.core.clock import ScaledClock, VirtualClock
 from smatui.control.generators import C1Generator, C2Generator, C2Params
 from smatui.control.loop import ControlLoop, LoopConfig
 from smatui.control.supervisor import Supervisor
