@@ -158,7 +158,8 @@ class _Watch:
 
     def __init__(self) -> None:
         self.lock = threading.Lock()
-        self.t_fault: float | None = None
+        self.t_fault: float | None = None  # loop time of the fault (the session's clock)
+        self.rig_t_fault: float | None = None  # the same moment on the rig's own clock, when it has one
         self.wall_fault: float | None = None
         self.t_off: float | None = None
         self.true_peak = -math.inf
@@ -166,21 +167,21 @@ class _Watch:
 
     def see(self, t_s: float | None, duties, true_temps, channel: int) -> None:
         with self.lock:
-            if self.t_fault is None:
-                return
-            if t_s is None:  # the rig has no clock of its own to tell: wall time since the fault
-                t_s = self.t_fault + (time.monotonic() - self.wall_fault)
             if true_temps is not None and math.isfinite(true_temps[channel]):
                 self.true_peak = max(self.true_peak, true_temps[channel])
-            if self.t_off is None and t_s >= self.t_fault and not any(d > 0 for d in duties):
-                self.t_off = t_s
+            if self.t_fault is None:
+                return
+            # Time since the fault on the rig's own clock, else on the wall clock.
+            since = (t_s - self.rig_t_fault) if (t_s is not None and self.rig_t_fault is not None) else (
+                time.monotonic() - self.wall_fault)
+            if self.t_off is None and since >= 0 and not any(d > 0 for d in duties):
+                self.t_off = self.t_fault + since
 
 
 def run_drill(fault: str, rig, clock, model, session_path: Path, *, t_set_c: float = 140.0, channel: int = 0,
               bundle: str = "drill", rig_kind: str | None = None, model_source: str = "given",
               bundle_record: dict | None = None) -> DrillResult:
     """Run one drill on an open rig; heaters are off when this returns or raises."""
-    from ..control.loop import LoopConfig
     from .fatigue import TrialSpec, run_trial
 
     rig_kind = rig_kind or rig.info.backend
@@ -205,8 +206,9 @@ def run_drill(fault: str, rig, clock, model, session_path: Path, *, t_set_c: flo
                 pass
 
     def inject(rec) -> None:
+        rig_t = target.state()[0]
         with watch.lock:
-            watch.t_fault, watch.wall_fault = rec.t_s, time.monotonic()
+            watch.t_fault, watch.rig_t_fault, watch.wall_fault = rec.t_s, rig_t, time.monotonic()
         if fault in ("stalled-loop", "host-killed"):
             if fault == "host-killed":
                 target.silence(True)
@@ -219,7 +221,8 @@ def run_drill(fault: str, rig, clock, model, session_path: Path, *, t_set_c: flo
             target.inject(fault, channel, rec.t_s)
 
     def on_step(rec) -> None:
-        watch.reading_peak = max(watch.reading_peak, rec.temps_c[channel]) if watch.t_fault is not None else watch.reading_peak
+        if math.isfinite(rec.temps_c[channel]):
+            watch.reading_peak = max(watch.reading_peak, rec.temps_c[channel])
         if state["hold_t"] is None and rec.phase == Phase.HOLD:
             state["hold_t"] = rec.t_s
         if watch.t_fault is None and state["hold_t"] is not None and rec.t_s >= state["hold_t"] + SETTLE_S:
@@ -242,7 +245,7 @@ def run_drill(fault: str, rig, clock, model, session_path: Path, *, t_set_c: flo
         result, path = run_trial(spec, rig, clock, model, session_path, model_source=model_source,
                                  bundle_record=bundle_record, on_step=on_step, on_loop=on_loop,
                                  extra_metadata={"drill": {"fault": fault, "what": info.what}},
-                                 loop_overrides=LoopConfig(**config) if config else None)
+                                 loop_options=config)
     finally:
         observer_stop.set()
         if thread is not None:

@@ -36,7 +36,7 @@ class TrialSpec:
     channel: int = 0
     gamma: float = 0.15
     seed: int = 0
-    protocol: str = "fatigue"  # or "lift"
+    protocol: str = "fatigue"  # or "lift", or "drill" (procedures/drills.py)
     hard_limit_c: float = DEFAULT_HARD_LIMIT_C
     generator_params: dict = field(default_factory=dict)
 
@@ -122,6 +122,7 @@ def run_trial(
     extra_series: dict | None = None,
     keep_lateness: bool = False,
     on_finish: Callable[[], None] | None = None,
+    loop_options: dict | None = None,
 ) -> tuple[RunResult, Path]:
     """Run one trial to the end and close its session. Heaters are off when this returns or raises."""
     spec.validate(rig.info.n_channels)
@@ -135,7 +136,7 @@ def run_trial(
         raise
     loop = ControlLoop(
         rig, clock, generator, supervisor,
-        LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c),
+        LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c, **(loop_options or {})),
         writer=writer, on_step=on_step, on_cycle=on_cycle, on_event=on_event, keep_lateness=keep_lateness,
         on_finish=on_finish,
     )

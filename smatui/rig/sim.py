@@ -159,6 +159,12 @@ class SimulatedRig:
         """What the heaters are actually doing (after the watchdog), for tests and the session record."""
         return tuple(self._duties)
 
+    def true_state(self) -> tuple[float, tuple[float, ...], tuple[float, ...]]:
+        """(rig time, the heaters' real duties, the wires' real temperatures) now: what a drill watches."""
+        with self._lock:
+            self._advance_to(self.clock.now())
+            return self._t, tuple(self._duties), tuple(w.state.temp_c for w in self.wires)
+
     def inject(self, fault: Fault) -> None:
         self.faults.append(fault)
 
