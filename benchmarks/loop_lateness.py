@@ -11,10 +11,23 @@ import numpy as np
 
 from smatui.core.clock import RealClock
 from smatui.control.generators import C2Generator, C2Params
+from smatui.control.listener import RunListener
 from smatui.control.loop import ControlLoop, LoopConfig
 from smatui.control.supervisor import Supervisor
 from smatui.rig.sim import SimulatedRig
 from smatui.store.session import SessionWriter
+
+
+class _StopAfter(RunListener):
+    def __init__(self, periods: int) -> None:
+        self.periods = periods
+
+    def on_loop(self, loop) -> None:
+        self.loop = loop
+
+    def on_step(self, rec) -> None:
+        if rec.t_s >= self.periods * 0.2 - 1e-6:
+            self.loop.request_stop("enough")
 
 
 def measure(periods: int) -> np.ndarray:
@@ -25,9 +38,8 @@ def measure(periods: int) -> np.ndarray:
     gen = C2Generator(140.0, cycles, C2Params(heat_s=10.0, cool_s=10.0))
     with tempfile.TemporaryDirectory() as d:
         writer = SessionWriter(Path(d) / "lat.h5", n_channels=4, metadata={"protocol": "benchmark"})
-        loop = ControlLoop(rig, clock, gen, Supervisor(rig.nominal_model(), 140.0), LoopConfig(t_set_c=140.0),
-                           writer=writer, keep_lateness=True,
-                           on_step=lambda rec: loop.request_stop("enough") if rec.t_s >= periods * 0.2 - 1e-6 else None)
+        loop = ControlLoop(rig, clock, gen, Supervisor(rig.nominal_model(), 140.0),
+                           LoopConfig(t_set_c=140.0, keep_lateness=True), writer=writer, listener=_StopAfter(periods))
         res = loop.run()
     return np.array(res.lateness_s[:periods]) * 1e3
 

@@ -14,6 +14,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from . import __version__
+from .control.listener import RunListener
 from .core.status import RunStatus
 
 DEFAULT_SESSIONS = "sessions"
@@ -164,11 +165,20 @@ def sim_state_of(rig):
     return export() if export is not None else None
 
 
+class LoopHolder(RunListener):
+    """The run's listener on the CLI: keeps the loop so a signal can stop it."""
+
+    loop = None
+
+    def on_loop(self, loop) -> None:
+        self.loop = loop
+
+
 @contextmanager
-def stop_on_signals(get_loop):
+def stop_on_signals(holder):
     """SIGINT and SIGTERM end the run at the next period (heaters off), instead of killing it mid-step."""
     def handler(signum, frame):
-        loop = get_loop()
+        loop = holder.loop
         if loop is not None:
             loop.request_stop(f"stopped by {signal.Signals(signum).name}")
         else:
@@ -188,7 +198,7 @@ def _print_json(doc: dict) -> None:
 
 # --- commands --------------------------------------------------------------------------------------------
 def cmd_run(args) -> int:
-    from .procedures.fatigue import TrialError, TrialSpec, resolve_session_path, result_json, run_trial
+    from .procedures.fatigue import TrialError, TrialOptions, TrialSpec, resolve_session_path, result_json, run_trial
     from .store.bundles import BundleRegistry
     from .store.session import SessionError
 
@@ -208,7 +218,7 @@ def cmd_run(args) -> int:
         return cmd_run_lift(args, spec, path, registry)
     clock = make_clock(args.rig, args.speed)
     rig = open_rig_for(args, clock)
-    holder: dict = {}
+    holder = LoopHolder()
     try:
         model, source = load_model(args, rig, registry)
         try:
@@ -217,10 +227,9 @@ def cmd_run(args) -> int:
             raise UsageError(f"{exc}") from None
         record = registry.get(args.bundle)
         restore_sim_state(rig, record)
-        with stop_on_signals(lambda: holder.get("loop")):
-            result, path = run_trial(spec, rig, clock, model, path, model_source=source,
-                                     bundle_record=record.to_dict() if record else None,
-                                     on_loop=lambda loop: holder.setdefault("loop", loop))
+        with stop_on_signals(holder):
+            options = TrialOptions(model_source=source, bundle_record=record.to_dict() if record else None)
+            result, path = run_trial(spec, rig, clock, model, path, options=options, listener=holder)
     finally:
         rig.close()
     try:
@@ -241,8 +250,8 @@ def cmd_run_lift(args, spec, path: Path, registry) -> int:
     """`smatui run --protocol lift ...` (called by the CLI after it validated the parameters)."""
     import numpy as np
 
-    from .procedures.fatigue import result_json
-    from .procedures.lift import run_lift
+    from .procedures.fatigue import TrialOptions, result_json
+    from .procedures.lift import LiftOptions, run_lift
 
     clock = make_clock(args.rig, args.speed)
     options = {}
@@ -251,7 +260,7 @@ def cmd_run_lift(args, spec, path: Path, registry) -> int:
 
         options["lift"] = LiftParams()
     rig = open_rig_for(args, clock, **options)
-    holder: dict = {}
+    holder = LoopHolder()
     try:
         model, source = load_model(args, rig, registry)
         record = registry.get(args.bundle)
@@ -259,12 +268,12 @@ def cmd_run_lift(args, spec, path: Path, registry) -> int:
         if record is None or not record.sessions:
             print(f"smatui: warning: bundle {args.bundle} has no fatigue history here; the lift compares fatigued bundles",
                   file=sys.stderr)
-        with stop_on_signals(lambda: holder.get("loop")):
+        with stop_on_signals(holder):
             try:
                 result, path, outcome = run_lift(
-                    spec, rig, clock, model, path, camera=args.camera, camera_calib=getattr(args, "camera_calib", None),
-                    model_source=source, bundle_record=record.to_dict() if record else None,
-                    on_loop=lambda loop: holder.setdefault("loop", loop))
+                    spec, rig, clock, model, path, lift=LiftOptions(camera=args.camera, camera_calib=args.camera_calib),
+                    options=TrialOptions(model_source=source, bundle_record=record.to_dict() if record else None),
+                    listener=holder)
             except ValueError as exc:
                 raise UsageError(str(exc)) from None
     finally:
@@ -325,12 +334,11 @@ def cmd_calibrate(args) -> int:
         raise UsageError(f"session {path} already exists: choose another --session name")
     clock = make_clock(args.rig, args.speed)
     rig = open_rig_for(args, clock)
-    holder: dict = {}
+    holder = LoopHolder()
     try:
-        with stop_on_signals(lambda: holder.get("loop")):
+        with stop_on_signals(holder):
             fit, status, path = run_calibration(rig, clock, path, channel=args.channel, params=params, seed=args.seed,
-                                                bundle=args.bundle, method=args.method,
-                                                on_loop=lambda loop: holder.setdefault("loop", loop))
+                                                bundle=args.bundle, method=args.method, listener=holder)
     except CalibrationError as exc:
         print(f"smatui: error: {exc} (run recorded in {path})", file=sys.stderr)
         return EXIT_RUN_FAILED

@@ -206,7 +206,7 @@ def _finite(x: float):
 # --- demo ---------------------------------------------------------------------------------------------
 def _demo_trial(job: tuple) -> dict:
     from ..core.clock import VirtualClock
-    from ..procedures.fatigue import TrialSpec, run_trial
+    from ..procedures.fatigue import TrialOptions, TrialSpec, run_trial
     from ..rig.sim import SimulatedRig
 
     controller, t_set, cycles, folder, bundle = job
@@ -214,7 +214,7 @@ def _demo_trial(job: tuple) -> dict:
     rig = SimulatedRig(clock, seed=0, bundle_key=bundle)  # a fresh bundle for every trial, as in the paper
     spec = TrialSpec(controller, t_set, cycles, bundle)
     path = Path(folder) / f"{bundle}_fatigue.h5"
-    result, path = run_trial(spec, rig, clock, rig.nominal_model(), path, model_source="nominal:sim")
+    result, path = run_trial(spec, rig, clock, rig.nominal_model(), path, options=TrialOptions(model_source="nominal:sim"))
     rig.close()
     return {"bundle": bundle, "session": str(path), "status": result.status, "cycles": result.cycles_completed,
             "sim_state": rig.export_bundle_state(), "controller": controller, "t_set_c": t_set}

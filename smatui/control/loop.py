@@ -11,17 +11,16 @@ from __future__ import annotations
 import math
 import threading
 from dataclasses import dataclass, field
-from typing import Callable
-
-import numpy as np
 
 from ..rig.base import ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
 from ..core.clock import Clock
+from ..core.faults import FaultRecord
 from ..core.limits import DEFAULT_HARD_LIMIT_C
 from ..core.status import RunStatus
 from ..core.windows import paper_window
 from ..core.phases import Phase
 from .generators import GeneratorStep
+from .listener import RunListener
 from .realtime import prepare_process, raise_thread_priority, restore_thread_priority
 from .supervisor import Supervisor
 
@@ -37,6 +36,7 @@ class LoopConfig:
     force_saturated_after_s: float = 1.0
     stale_after_s: float = 1.0
     realtime: bool = True  # on a real clock: GC frozen, SCHED_FIFO where allowed (see control/realtime.py)
+    keep_lateness: bool = False  # keep every period's lateness in RunResult (benchmarks)
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,11 +111,7 @@ class ControlLoop:
         supervisor: Supervisor | None,
         config: LoopConfig = LoopConfig(),
         writer=None,
-        on_step: Callable[[StepRecord], None] | None = None,
-        on_cycle: Callable[[CycleSummary], None] | None = None,
-        on_event: Callable[[float, str, str], None] | None = None,
-        keep_lateness: bool = False,
-        on_finish: Callable[[], None] | None = None,
+        listener: RunListener | None = None,
     ) -> None:
         self.rig = rig
         self.clock = clock
@@ -123,10 +119,7 @@ class ControlLoop:
         self.supervisor = supervisor
         self.config = config
         self.writer = writer
-        self.on_step = on_step
-        self.on_cycle = on_cycle
-        self.on_event = on_event
-        self.on_finish = on_finish  # runs after every heater is off, before the session closes
+        self.listener = listener if listener is not None else RunListener()
         self.n_channels = rig.info.n_channels
         if not 0 <= config.channel < self.n_channels:
             raise RigError(f"channel {config.channel} does not exist: this rig has channels 0-{self.n_channels - 1}")
@@ -139,7 +132,6 @@ class ControlLoop:
         self._pause_requested = threading.Event()
         self._paused = False
         self._result = RunResult(RunStatus.RUNNING, "", 0, 0, -math.inf)
-        self._keep_lateness = keep_lateness
         self._cycle_buf = _CycleBuffer()
         self._cycle_start_t = 0.0
         self._stuck_value = math.nan
@@ -175,6 +167,7 @@ class ControlLoop:
     # --- running ------------------------------------------------------------------------------------
     def run(self) -> RunResult:
         res = self._result
+        self.listener.on_loop(self)
         realtime = not getattr(self.clock, "is_virtual", False) and self.config.realtime
         priority = "virtual clock"
         if realtime:
@@ -202,7 +195,7 @@ class ControlLoop:
                     break
         except LinkLost as exc:
             status, reason = RunStatus.FAULT, f"link lost: {exc}"
-            self._event(self._now(), "lost_link", str(exc))
+            self._fault(self._now(), FaultRecord.from_message("lost_link", str(exc)))
         except BaseException as exc:  # KeyboardInterrupt included: heaters go off below, then re-raise
             status, reason = (RunStatus.ABORTED, "interrupted (Ctrl+C)") if isinstance(exc, KeyboardInterrupt) else (
                 RunStatus.FAULT,
@@ -223,8 +216,7 @@ class ControlLoop:
             duties = getattr(self.rig, "applied_duties", None)
             self._event(res.duration_s, "heaters_off", "all heaters off" + (f"; duties {list(duties)}" if duties is not None else ""))
             try:
-                if self.on_finish is not None:
-                    self.on_finish()
+                self.listener.on_finish()  # after every heater is off, before the session closes
             finally:
                 self._event(res.duration_s, "end", f"{status}: {reason}")
                 if self.writer is not None:
@@ -233,12 +225,14 @@ class ControlLoop:
     def _now(self) -> float:
         return self.clock.now() - self._t0
 
-    def _event(self, t_s: float, kind: str, message: str) -> None:
+    def _event(self, t_s: float, kind: str, message: str, fault: FaultRecord | None = None) -> None:
         self._result.events.append((t_s, kind, message))
         if self.writer is not None and not self.writer.closed:
             self.writer.event(t_s, kind, message)
-        if self.on_event is not None:
-            self.on_event(t_s, kind, message)
+        self.listener.on_event(t_s, kind, message, fault)
+
+    def _fault(self, t_s: float, fault: FaultRecord) -> None:
+        self._event(t_s, fault.kind, fault.text, fault)
 
     def _step(self) -> tuple[RunStatus, str] | None:
         cfg = self.config
@@ -256,8 +250,8 @@ class ControlLoop:
         if fault is not None:
             self._safe_off()
             self._record(sample, t, 0.0, 0.0, False, self._cycle, Phase.IDLE, lateness)
-            self._event(t, fault[0], fault[1])
-            return RunStatus.FAULT, fault[1]
+            self._fault(t, fault)
+            return RunStatus.FAULT, fault.text
 
         if self._paused and not self._pause_requested.is_set():
             self._paused = False
@@ -280,7 +274,8 @@ class ControlLoop:
             self._record(sample, t, 0.0, 0.0, False, step.cycle, step.phase, lateness)
             if step.timeout:
                 what = "the setpoint was never reached" if step.timeout == "heat_timeout" else "the wire never cooled down"
-                self._event(t, step.timeout, f"cycle {step.cycle}: {what}; check the heater, thermocouple and airflow")
+                self._fault(t, FaultRecord(step.timeout, f"cycle {step.cycle}: {what}",
+                                           "check the heater, thermocouple and airflow", sep="; "))
                 return RunStatus.FAULT, f"{step.timeout} in cycle {step.cycle}"
             return RunStatus.COMPLETED, f"{self._result.cycles_completed} cycles"
 
@@ -295,36 +290,44 @@ class ControlLoop:
         self._record(sample, t, step.u_hat, u, limited, step.cycle, step.phase, lateness)
         return None
 
-    def _check_sample(self, sample: Sample, t: float, temp: float) -> tuple[str, str] | None:
+    def _check_sample(self, sample: Sample, t: float, temp: float) -> FaultRecord | None:
         cfg = self.config
-        bits = sample.sensor_fault(cfg.channel)
+        ch = cfg.channel
+        bits = sample.sensor_fault(ch)
         if bits:
-            return "sensor_fault", f"thermocouple on channel {cfg.channel} reports {bits!r}: check its connection, then restart the run"
-        firmware_off = sample.channel_status[cfg.channel] & (ChannelStatus.OVERTEMP_CUTOFF | ChannelStatus.HEATER_DISABLED)
+            return FaultRecord("sensor_fault", f"thermocouple on channel {ch} reports {bits!r}",
+                               "check its connection, then restart the run")
+        firmware_off = sample.channel_status[ch] & (ChannelStatus.OVERTEMP_CUTOFF | ChannelStatus.HEATER_DISABLED)
         if firmware_off:
-            return "firmware_cutoff", f"the board switched channel {cfg.channel} off ({ChannelStatus(firmware_off)!r}): check the wire and thermocouple, then clear the fault"
+            return FaultRecord("firmware_cutoff", f"the board switched channel {ch} off ({ChannelStatus(firmware_off)!r})",
+                               "check the wire and thermocouple, then clear the fault")
         if sample.status & RigStatus.WATCHDOG_TRIPPED and self._k > 1:
-            return "watchdog", "the board's link watchdog switched every heater off (commands arrived too late): check the USB link and host load"
+            return FaultRecord("watchdog", "the board's link watchdog switched every heater off (commands arrived too late)",
+                               "check the USB link and host load")
         if sample.status & RigStatus.STALE:
             if self._stale_since is None:
                 self._stale_since = t
             elif t - self._stale_since >= cfg.stale_after_s:
-                return "stale_data", f"no fresh telemetry for {cfg.stale_after_s:.0f} s: check the USB cable and the board"
+                return FaultRecord("stale_data", f"no fresh telemetry for {cfg.stale_after_s:.0f} s",
+                                   "check the USB cable and the board")
         else:
             self._stale_since = None
         if temp > self.overtemp_limit_c:
-            return "overtemp", f"channel {cfg.channel} at {temp:.1f} degC, above the {self.overtemp_limit_c:.0f} degC limit: heaters off; check the model and the thermocouple bond"
+            return FaultRecord("overtemp", f"channel {ch} at {temp:.1f} degC, above the {self.overtemp_limit_c:.0f} degC "
+                               "limit: heaters off", "check the model and the thermocouple bond", sep="; ")
         # A reading that never changes while heating: a frozen sensor would let the wire run away.
         if temp != self._stuck_value:
             self._stuck_value, self._stuck_since = temp, t
         elif t - self._stuck_since >= cfg.stuck_after_s and self._last_u > 0.05:
-            return "sensor_stuck", f"channel {cfg.channel} has read exactly {temp:.2f} degC for {cfg.stuck_after_s:.0f} s while heating: check the thermocouple amplifier"
+            return FaultRecord("sensor_stuck", f"channel {ch} has read exactly {temp:.2f} degC for "
+                               f"{cfg.stuck_after_s:.0f} s while heating", "check the thermocouple amplifier")
         if sample.status & RigStatus.FORCE_SATURATED:
             if self._saturated_since is None:
                 self._saturated_since = t
                 self._event(t, "force_saturated", "load cell at full scale: check the foot and the load-cell zero")
             elif t - self._saturated_since >= cfg.force_saturated_after_s:
-                return "force_fault", "load cell saturated for over a second: check the foot and the load-cell zero, then restart"
+                return FaultRecord("force_fault", "load cell saturated for over a second",
+                                   "check the foot and the load-cell zero, then restart")
         else:
             self._saturated_since = None
         return None
@@ -340,7 +343,7 @@ class ControlLoop:
         res.samples += 1
         if temp > res.max_temp_c:
             res.max_temp_c = temp
-        if self._keep_lateness:
+        if self.config.keep_lateness:
             res.lateness_s.append(lateness)
         self._last_u = u
         if not self._paused:
@@ -350,11 +353,10 @@ class ControlLoop:
                 t, sample.temps_c, sample.force_n, u_hat, u, limited, cycle, int(phase), lateness,
                 sample.channel_status, sample.status, sample.seq,
             )
-        if self.on_step is not None:
-            self.on_step(
-                StepRecord(t, sample.temps_c, sample.force_n, u_hat, u, limited, cycle, int(phase), lateness,
-                           sample.channel_status, sample.status, sample.seq)
-            )
+        self.listener.on_step(
+            StepRecord(t, sample.temps_c, sample.force_n, u_hat, u, limited, cycle, int(phase), lateness,
+                       sample.channel_status, sample.status, sample.seq)
+        )
 
     def _end_cycle(self, cycle: int, t_end: float) -> None:
         buf = self._cycle_buf
@@ -382,6 +384,5 @@ class ControlLoop:
         self._result.cycles_completed += 1
         if self.writer is not None:
             self.writer.add_cycle(**summary.__dict__)
-        if self.on_cycle is not None:
-            self.on_cycle(summary)
+        self.listener.on_cycle(summary)
         self._cycle_buf = _CycleBuffer()

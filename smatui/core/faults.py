@@ -16,3 +16,9 @@ class FaultRecord:
     @property
     def text(self) -> str:
         return f"{self.what}{self.sep}{self.todo}" if self.todo else self.what
+
+    @classmethod
+    def from_message(cls, kind: str, message: str) -> FaultRecord:
+        """A record from another layer's one-line error ("what happened: what to do"); ``text`` stays ``message``."""
+        what, sep, todo = message.rpartition(": ")
+        return cls(kind, what, todo) if sep else cls(kind, message, "")

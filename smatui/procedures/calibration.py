@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 from dataclasses import asdict
 from pathlib import Path
-from typing import Callable
 
 import h5py
 import numpy as np
@@ -15,6 +14,7 @@ from ..control.calibration import CalibrationError, CalibrationResult, calibrate
 from ..core.clock import Clock
 from ..core.status import RunStatus
 from ..control.generators import RandomPWMGenerator, RandomPWMParams
+from ..control.listener import RunListener
 from ..control.loop import ControlLoop, LoopConfig
 from ..rig.base import Rig
 from ..store.session import SessionWriter, read_session
@@ -30,8 +30,7 @@ def run_calibration(
     seed: int = 0,
     bundle: str = "unregistered",
     method: str = "output_error",
-    on_step: Callable | None = None,
-    on_loop: Callable[[ControlLoop], None] | None = None,
+    listener: RunListener | None = None,
 ) -> tuple[CalibrationResult | None, str, Path]:
     """Record a random-PWM run into a session and fit the model on it.
 
@@ -58,9 +57,7 @@ def run_calibration(
     # The conservative limit lives in the generator; the loop's own overtemperature guard sits above it.
     loop = ControlLoop(rig, clock, generator, None,
                        LoopConfig(channel=channel, t_set_c=None, hard_limit_c=params.temp_limit_c + 25.0),
-                       writer=writer, on_step=on_step)
-    if on_loop is not None:
-        on_loop(loop)
+                       writer=writer, listener=listener)
     result = loop.run()
     if result.status != RunStatus.COMPLETED:
         return None, result.status, session_path

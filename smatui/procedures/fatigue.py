@@ -8,11 +8,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from .. import __version__
 from ..core.clock import Clock
 from ..control.generators import CONTROLLERS, make_generator
+from ..control.listener import RunListener
 from ..control.loop import ControlLoop, LoopConfig, RunResult
 from ..core.errors import SmatuiError
 from ..core.limits import DEFAULT_HARD_LIMIT_C, GAMMA_MAX, GAMMA_MIN, T_SET_MIN_C
@@ -105,42 +105,38 @@ def trial_metadata(spec: TrialSpec, rig: Rig, model: ThermalModel, model_source:
     return meta
 
 
-def run_trial(
-    spec: TrialSpec,
-    rig: Rig,
-    clock: Clock,
-    model: ThermalModel,
-    session_path: Path,
-    *,
-    model_source: str = "given",
-    bundle_record: dict | None = None,
-    on_step: Callable | None = None,
-    on_cycle: Callable | None = None,
-    on_event: Callable | None = None,
-    on_loop: Callable[[ControlLoop], None] | None = None,
-    extra_metadata: dict | None = None,
-    extra_series: dict | None = None,
-    keep_lateness: bool = False,
-    on_finish: Callable[[], None] | None = None,
-) -> tuple[RunResult, Path]:
+@dataclass
+class TrialOptions:
+    """How a trial is recorded, beside what it runs (``TrialSpec``)."""
+
+    model_source: str = "given"  # where the model came from: "file:...", "bundle:B01", "nominal:sim", "paper"
+    bundle_record: dict | None = None  # the registry's record of the bundle, stored in the session
+    extra_metadata: dict | None = None  # more session attributes (the lift's camera, ...)
+    extra_series: dict | None = None  # more session series {name: dtype} (the lift's tracking)
+    keep_lateness: bool = False  # keep every period's lateness in the result (benchmarks)
+
+
+def run_trial(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, session_path: Path, *,
+              options: TrialOptions | None = None, listener: RunListener | None = None) -> tuple[RunResult, Path]:
     """Run one trial to the end and close its session. Heaters are off when this returns or raises."""
+    opt = options if options is not None else TrialOptions()
     spec.validate(rig.info.n_channels)
     generator = make_generator(spec.controller, spec.t_set_c, spec.cycles, **spec.generator_params)
     supervisor = Supervisor(model, spec.t_set_c, spec.gamma)
-    meta = trial_metadata(spec, rig, model, model_source, supervisor, generator, clock, bundle_record, extra_metadata)
+    meta = trial_metadata(spec, rig, model, opt.model_source, supervisor, generator, clock, opt.bundle_record,
+                          opt.extra_metadata)
     try:
-        writer = SessionWriter(session_path, n_channels=rig.info.n_channels, metadata=meta, extra_series=extra_series)
+        writer = SessionWriter(session_path, n_channels=rig.info.n_channels, metadata=meta,
+                               extra_series=opt.extra_series)
     except BaseException:
         rig.all_off()
         raise
     loop = ControlLoop(
         rig, clock, generator, supervisor,
-        LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c),
-        writer=writer, on_step=on_step, on_cycle=on_cycle, on_event=on_event, keep_lateness=keep_lateness,
-        on_finish=on_finish,
+        LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c,
+                   keep_lateness=opt.keep_lateness),
+        writer=writer, listener=listener,
     )
-    if on_loop is not None:
-        on_loop(loop)
     clear = getattr(rig, "clear_faults", None)
     if clear is not None:
         clear()  # a watchdog trip latched while the rig sat idle is not this run's fault

@@ -9,6 +9,7 @@ start of each cycle; missed detections are stored as NaN, never as 0.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -19,7 +20,8 @@ import numpy as np
 from ..core.clock import Clock, VirtualClock
 from ..core.model import ThermalModel
 from ..rig.base import Rig
-from .fatigue import TrialSpec, run_trial
+from ..control.listener import ForwardingListener, RunListener
+from .fatigue import TrialOptions, TrialSpec, run_trial
 
 LIFT_SERIES = "lift"
 LIFT_DTYPE = [("t_s", "<f8"), ("frame", "<i4"), ("cycle", "<i4"), ("tag_id", "<i4"), ("detected", "u1"),
@@ -76,72 +78,108 @@ def make_tracker(rig: Rig, clock: Clock, camera: str | None, tag_size_mm: float,
     return TrackerRunner(VideoSpec(source), tag_size_mm=tag_size_mm, intrinsics=intrinsics, epoch_perf_s=epoch), False
 
 
-def run_lift(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, session_path: Path, *,
-             camera: str | None = None, tag_size_mm: float = DEFAULT_TAG_SIZE_MM, camera_calib: str | None = None,
-             frame_every: int = 2, model_source: str = "given", bundle_record: dict | None = None,
-             on_step=None, on_loop=None, on_displacement=None, on_cycle=None, on_event=None):
-    """Run the validation lift; returns (RunResult, session path, LiftOutcome)."""
-    spec.protocol = "lift"
-    tracker, synthetic = make_tracker(rig, clock, camera, tag_size_mm, camera_calib)
-    tracker.start()
-    outcome = LiftOutcome(intrinsics_warning=getattr(tracker.intrinsics, "warning", None))
-    cycles = _CycleOfTime()
-    state = {"k": 0, "cycle": None, "loop": None, "submitted": 0}
+@dataclass(frozen=True)
+class LiftOptions:
+    """The camera side of a lift."""
 
-    def store(points) -> None:
-        loop = state["loop"]
+    camera: str | None = None  # device index or video file; None: the synthetic camera of the simulated rig
+    tag_size_mm: float = DEFAULT_TAG_SIZE_MM
+    camera_calib: str | None = None  # camera calibration file; default intrinsics (with a warning) otherwise
+    frame_every: int = 2  # synthetic camera: one frame every this many control periods
+
+
+class LiftListener(RunListener):
+    """A run listener that also hears the tracked tip (in the loop's thread, like the rest)."""
+
+    def on_displacement(self, point, cycle: int) -> None:
+        """One tracked frame (``vision.tracker.TrackPoint``) and the cycle it belongs to."""
+
+
+class _LiftRecorder(ForwardingListener):
+    """Feeds the synthetic camera, stores the tracked frames in the session, and passes the run on."""
+
+    def __init__(self, inner: RunListener, rig: Rig, tracker, synthetic: bool, frame_every: int,
+                 outcome: LiftOutcome) -> None:
+        super().__init__(inner)
+        self.rig, self.tracker, self.synthetic, self.frame_every = rig, tracker, synthetic, frame_every
+        self.outcome = outcome
+        self.cycles = _CycleOfTime()
+        self.k = 0
+        self.cycle = None
+        self.loop = None
+        self.submitted = 0
+
+    def store(self, points) -> None:
+        loop, outcome = self.loop, self.outcome
         for p in points:
-            c = cycles.at(p.t_s)
+            c = self.cycles.at(p.t_s)
             row = (p.t_s, p.index, c, -1 if p.tag_id is None else p.tag_id, int(p.detected),
                    p.dx_mm, p.dy_mm, p.d_mm, p.px, p.py)
             outcome.points += 1
             outcome.detected += int(p.detected)
             if loop is not None and loop.writer is not None and not loop.writer.closed:
                 loop.writer.append_series(LIFT_SERIES, row)
-            if on_displacement is not None:
-                on_displacement(p, c)
+            if isinstance(self.inner, LiftListener):
+                self.inner.on_displacement(p, c)
 
-    def step(rec) -> None:
-        if rec.cycle != state["cycle"] and rec.phase != 0:
-            if synthetic:
+    def on_loop(self, loop) -> None:
+        self.loop = loop
+        super().on_loop(loop)
+
+    def on_step(self, rec) -> None:
+        tracker = self.tracker
+        if rec.cycle != self.cycle and rec.phase != 0:
+            if self.synthetic:
                 # On the virtual clock the tracker lags the loop: let it finish the last cycle's frames first,
                 # so the new rest pose applies from exactly this cycle's first frame.
-                store(tracker.wait_for(state["submitted"] - outcome.points, timeout_s=120.0))
-            state["cycle"] = rec.cycle
-            cycles.add(rec.t_s, rec.cycle)
+                self.store(tracker.wait_for(self.submitted - self.outcome.points, timeout_s=120.0))
+            self.cycle = rec.cycle
+            self.cycles.add(rec.t_s, rec.cycle)
             tracker.set_rest(rec.t_s)  # displacement of each cycle from its own rest pose
-        if synthetic and state["k"] % frame_every == 0:
-            dx, dy = rig.tip_mm()
+        if self.synthetic and self.k % self.frame_every == 0:
+            dx, dy = self.rig.tip_mm()
             tracker.submit(rec.t_s, dx, dy)
-            state["submitted"] += 1
-        state["k"] += 1
-        store(tracker.poll())
-        if on_step is not None:
-            on_step(rec)
+            self.submitted += 1
+        self.k += 1
+        self.store(tracker.poll())
+        super().on_step(rec)
 
-    def finish() -> None:
+    def on_finish(self) -> None:
         # Heaters are already off: collect what the tracker still holds before the session closes.
-        if synthetic:
-            store(tracker.wait_for(state["submitted"] - outcome.points, timeout_s=600.0))
+        tracker = self.tracker
+        if self.synthetic:
+            self.store(tracker.wait_for(self.submitted - self.outcome.points, timeout_s=600.0))
         else:
-            store(tracker.poll(0.5))
-        outcome.tracker_error = tracker.error
+            self.store(tracker.poll(0.5))
+        self.outcome.tracker_error = tracker.error
         tracker.stop()
+        super().on_finish()
 
-    def loop_hook(loop) -> None:
-        state["loop"] = loop
-        if on_loop is not None:
-            on_loop(loop)
 
-    extra = {"lift": {"tag_size_mm": tag_size_mm, "camera": camera or "synthetic", "frame_every": frame_every,
-                      "camera_calibration": camera_calib, "mass_kg": LIFT_DEFAULTS["mass_kg"],
+def run_lift(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, session_path: Path, *,
+             lift: LiftOptions | None = None, options: TrialOptions | None = None,
+             listener: RunListener | None = None):
+    """Run the validation lift; returns (RunResult, session path, LiftOutcome).
+
+    ``listener`` hears the run; a ``LiftListener`` also hears every tracked frame.
+    """
+    lift = lift if lift is not None else LiftOptions()
+    options = options if options is not None else TrialOptions()
+    spec.protocol = "lift"
+    tracker, synthetic = make_tracker(rig, clock, lift.camera, lift.tag_size_mm, lift.camera_calib)
+    tracker.start()
+    outcome = LiftOutcome(intrinsics_warning=getattr(tracker.intrinsics, "warning", None))
+    recorder = _LiftRecorder(listener if listener is not None else RunListener(), rig, tracker, synthetic,
+                             lift.frame_every, outcome)
+    extra = {"lift": {"tag_size_mm": lift.tag_size_mm, "camera": lift.camera or "synthetic",
+                      "frame_every": lift.frame_every, "camera_calibration": lift.camera_calib,
+                      "mass_kg": LIFT_DEFAULTS["mass_kg"],
                       "intrinsics": tracker.intrinsics.to_dict() if tracker.intrinsics is not None else None,
                       "intrinsics_warning": outcome.intrinsics_warning}}
+    trial = dataclasses.replace(options, extra_metadata={**(options.extra_metadata or {}), **extra},
+                                extra_series={**(options.extra_series or {}), LIFT_SERIES: LIFT_DTYPE})
     try:
-        result, path = run_trial(spec, rig, clock, model, session_path, model_source=model_source,
-                                 bundle_record=bundle_record, on_step=step, on_loop=loop_hook, on_finish=finish,
-                                 on_cycle=on_cycle, on_event=on_event,
-                                 extra_metadata=extra, extra_series={LIFT_SERIES: LIFT_DTYPE})
+        result, path = run_trial(spec, rig, clock, model, session_path, options=trial, listener=recorder)
     finally:
         tracker.stop()
     from ..analysis.lift import peaks_from_session
@@ -162,7 +200,7 @@ def _demo_lift(job) -> dict:
     rig.restore_bundle_state(sim_state)
     spec = TrialSpec("C1", LIFT_DEFAULTS["t_set_c"], cycles, bundle, protocol="lift")
     result, path, outcome = run_lift(spec, rig, clock, rig.nominal_model(), Path(folder) / f"{bundle}_lift.h5",
-                                     model_source="nominal:sim")
+                                     options=TrialOptions(model_source="nominal:sim"))
     return {"bundle": bundle, "session": str(path), "status": result.status, "cycles": result.cycles_completed,
             "sim_state": rig.export_bundle_state(), "peaks": outcome.peaks, "detected": outcome.detected,
             "frames": outcome.points}

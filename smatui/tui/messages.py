@@ -17,9 +17,10 @@ class CycleDone(Message):
 
 
 class LoopEvent(Message):
-    def __init__(self, t_s: float, kind: str, text: str) -> None:
+    def __init__(self, t_s: float, kind: str, text: str, fault=None) -> None:
         super().__init__()
         self.t_s, self.kind, self.text = t_s, kind, text
+        self.fault = fault  # core.faults.FaultRecord when the event ends the run
 
 
 class CheckDone(Message):

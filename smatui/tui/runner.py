@@ -11,12 +11,16 @@ import threading
 from collections import deque
 from typing import Any, Callable
 
+from ..control.listener import RunListener
+from ..core.faults import FaultRecord
 from .messages import CycleDone, LoopEvent, ProcedureFinished
 
 FEED_LEN = 4096
 
 
-class ProcedureRunner:
+class ProcedureRunner(RunListener):
+    """Runs ``fn(self)`` in a thread; as the run's listener it hands steps, cycles and events to the screen."""
+
     def __init__(self, rig, rig_lock: threading.Lock, target, name: str, fn: Callable[["ProcedureRunner"], Any]) -> None:
         self.rig = rig
         self.rig_lock = rig_lock
@@ -44,8 +48,8 @@ class ProcedureRunner:
     def on_cycle(self, summary) -> None:
         self.target.post_message(CycleDone(summary))
 
-    def on_event(self, t_s: float, kind: str, text: str) -> None:
-        self.target.post_message(LoopEvent(t_s, kind, text))
+    def on_event(self, t_s: float, kind: str, text: str, fault: FaultRecord | None = None) -> None:
+        self.target.post_message(LoopEvent(t_s, kind, text, fault))
 
     def stop_requested(self) -> bool:
         return self._stop.is_set()

@@ -6,6 +6,7 @@ import pytest
 
 from smatui.core.clock import ScaledClock, VirtualClock
 from smatui.control.generators import C1Generator, C1Params, C2Generator, C2Params
+from smatui.control.listener import RunListener
 from smatui.control.loop import ControlLoop, LoopConfig
 from smatui.core.model import ThermalModel
 from smatui.control.supervisor import Supervisor
@@ -46,9 +47,19 @@ def short_c2(cycles=2):
     return C2Generator(140.0, cycles, C2Params(heat_s=10.0, cool_s=10.0))
 
 
-def make_loop(rig, clock, gen=None, t_set=140.0, writer=None, **kw):
+class StepListener(RunListener):
+    def __init__(self, on_step):
+        self.step = on_step
+
+    def on_step(self, record):
+        self.step(record)
+
+
+def make_loop(rig, clock, gen=None, t_set=140.0, writer=None, on_step=None, keep_lateness=False, listener=None):
     gen = gen or short_c2()
-    return ControlLoop(rig, clock, gen, Supervisor(SIM_NOMINAL_MODEL, t_set), LoopConfig(t_set_c=t_set), writer=writer, **kw)
+    listener = listener or (StepListener(on_step) if on_step else None)
+    return ControlLoop(rig, clock, gen, Supervisor(SIM_NOMINAL_MODEL, t_set),
+                       LoopConfig(t_set_c=t_set, keep_lateness=keep_lateness), writer=writer, listener=listener)
 
 
 def heating_duties(rig):
@@ -252,3 +263,56 @@ def test_the_boards_own_protection_ends_the_run(status, channel_bits, event):
     assert res.status == "fault" and event in [e[1] for e in res.events]
     assert rig.rig.applied_duties == (0.0,) * 4
     assert res.duration_s < 7.0
+
+
+class EventListener(RunListener):
+    def __init__(self):
+        self.calls = []
+
+    def on_loop(self, loop):
+        self.calls.append(("loop", loop))
+
+    def on_cycle(self, summary):
+        self.calls.append(("cycle", summary.cycle))
+
+    def on_event(self, t_s, kind, text, fault=None):
+        self.calls.append(("event", kind, text, fault))
+
+    def on_finish(self):
+        self.calls.append(("finish",))
+
+
+@pytest.mark.parametrize("fault,kind,what,todo", [
+    (Fault("open_tc", 0, at_s=5.0), "sensor_fault", "thermocouple on channel 0 reports", "check its connection"),
+    (Fault("lost_link", 0, at_s=4.0), "lost_link", "simulated link lost", "check the USB cable, then reconnect"),
+])
+def test_the_listener_hears_a_fault_as_a_record_whose_text_is_the_session_event(tmp_path, fault, kind, what, todo):
+    clock = VirtualClock()
+    rig = SimulatedRig(clock, faults=[fault])
+    writer = SessionWriter(tmp_path / "f.h5", n_channels=4, metadata={"protocol": "fatigue"})
+    heard = EventListener()
+    loop = make_loop(rig, clock, gen=C2Generator(140.0, 3, C2Params(heat_s=30.0, cool_s=10.0)), writer=writer,
+                     listener=heard)
+    loop.run()
+    faults = [c for c in heard.calls if c[0] == "event" and c[3] is not None]
+    assert len(faults) == 1
+    _, got_kind, text, record = faults[0]
+    assert record.kind == got_kind == kind
+    assert record.what.startswith(what) and record.todo.startswith(todo)
+    stored = [e for e in read_session(tmp_path / "f.h5").events if e["kind"] == kind]
+    assert [e["message"] for e in stored] == [text] == [record.text]
+    # benign events carry no record; on_finish comes after heaters_off and before end
+    names = [c[1] if c[0] == "event" else c[0] for c in heard.calls]
+    assert names.index("heaters_off") < names.index("finish") < names.index("end")
+
+
+def test_overtemp_fault_record_keeps_todays_text():
+    clock = VirtualClock()
+    rig = SimulatedRig(clock)
+    wrong = ThermalModel.from_continuous(-2000.0, -0.08, 2.0)
+    gen = C2Generator(120.0, 1, C2Params(heat_s=40.0, cool_s=5.0))
+    heard = EventListener()
+    ControlLoop(rig, clock, gen, Supervisor(wrong, 120.0), LoopConfig(t_set_c=120.0), listener=heard).run()
+    (record,) = [c[3] for c in heard.calls if c[0] == "event" and c[3] is not None]
+    assert record.todo == "check the model and the thermocouple bond"
+    assert record.text.endswith("degC, above the 135 degC limit: heaters off; check the model and the thermocouple bond")

@@ -121,7 +121,7 @@ class CalibrationScreen(StepScreen):
 
         def work(runner):
             fit, run_status, p = run_calibration(app.rig, app.clock, path, channel=channel, params=params, seed=seed,
-                                                 bundle=self.bundle_id, on_step=runner.on_step, on_loop=runner.on_loop)
+                                                 bundle=self.bundle_id, listener=runner)
             plot = measured_vs_predicted(p, fit.model, channel) if fit is not None else None
             return fit, run_status, plot
 

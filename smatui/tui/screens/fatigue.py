@@ -22,7 +22,10 @@ from ...control.generators import make_generator
 from ...core.phases import Phase
 from ...core.status import RunStatus
 from ...core.model import ModelError, ThermalModel
-from ...procedures.fatigue import TrialError, TrialSpec, resolve_session_path, run_trial
+from ...control.listener import ForwardingListener
+from ...core.faults import FaultRecord
+from ...procedures.fatigue import TrialError, TrialOptions, TrialSpec, resolve_session_path, run_trial
+from ...procedures.lift import LiftListener, LiftOptions, run_lift
 from ...store.session import default_session_name
 from ..messages import CycleDone, FitUpdated, LoopEvent, ProcedureFinished
 from ..widgets.trace import Trace
@@ -37,15 +40,6 @@ FAULT_TITLES = {
     "watchdog": "The board's link watchdog tripped", "stale_data": "No fresh data from the rig",
 }
 BENIGN_EVENTS = {"start", "end", "heaters_off", "paused", "resumed", "force_saturated"}
-
-
-def split_advice(text: str) -> tuple[str, str]:
-    """'what happened: check X' -> ('what happened', 'check X') for the fault dialog."""
-    for sep in (": check", "; check", ": heaters off; check"):
-        i = text.find(sep)
-        if i >= 0:
-            return text[:i], text[i + len(sep) - len("check"):]
-    return text, ""
 
 
 class FatigueScreen(StepScreen):
@@ -72,7 +66,7 @@ class FatigueScreen(StepScreen):
         self.paused = False
         self.fault_text = ""
         self.fit_shown_n = 0
-        self.last_fault: tuple[str, str] | None = None
+        self.last_fault: FaultRecord | None = None
         self._fit_busy = False
         self._fit_pending = False
 
@@ -250,9 +244,8 @@ class FatigueScreen(StepScreen):
 
     def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
         """In the procedure thread (never touches widgets): the trial itself."""
-        result, _ = run_trial(spec, rig, clock, model, path, model_source=source,
-                              bundle_record=rec.to_dict() if rec else None, on_step=runner.on_step,
-                              on_cycle=runner.on_cycle, on_event=runner.on_event, on_loop=runner.on_loop)
+        options = TrialOptions(model_source=source, bundle_record=rec.to_dict() if rec else None)
+        result, _ = run_trial(spec, rig, clock, model, path, options=options, listener=runner)
         return result
 
     def pull_live(self) -> None:
@@ -368,7 +361,8 @@ class FatigueScreen(StepScreen):
         elif kind == "force_saturated":
             self.notify(message.text, severity="warning")
         elif kind not in BENIGN_EVENTS:
-            self.last_fault = (kind, message.text)  # shown in a dialog once the run has stopped (heaters off)
+            # shown in a dialog once the run has stopped (heaters off)
+            self.last_fault = message.fault or FaultRecord(kind, message.text, "")
         self.show_status()
 
     def action_pause(self) -> None:
@@ -415,15 +409,25 @@ class FatigueScreen(StepScreen):
                            f"{self.session_path}.\nPress [b]r[/b] for the report or escape for home.")
         self.show_status()
         if result.status == RunStatus.FAULT:
-            kind, text = self.last_fault or ("", result.reason)
-            what, todo = split_advice(text)
-            self.app.push_screen(FaultDialog(FAULT_TITLES.get(kind, "Run stopped by a fault"), what, todo,
+            fault = self.last_fault or FaultRecord("", result.reason, "")
+            self.app.push_screen(FaultDialog(FAULT_TITLES.get(fault.kind, "Run stopped by a fault"), fault.what, fault.todo,
                                              "The run has stopped, heaters are off and the session is saved."))
 
     def action_report(self) -> None:
         if self.phase == "finished":
             self.app.pop_screen()
             self.app.open_step("report")
+
+
+class _LiftScreenListener(ForwardingListener, LiftListener):
+    """The runner hears the run; the lift screen's buffer hears the tracked tip."""
+
+    def __init__(self, runner, screen: "LiftScreen") -> None:
+        super().__init__(runner)
+        self.screen = screen
+
+    def on_displacement(self, point, cycle: int) -> None:
+        self.screen.add_displacement([(point.t_s, point.d_mm, cycle)])
 
 
 LIFT_STEPS = [
@@ -514,8 +518,6 @@ class LiftScreen(FatigueScreen):
         super().action_start()
 
     def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
-        from ...procedures.lift import run_lift
-
         lift_load = None
         if hasattr(rig, "lift") and rig.lift is None:
             from ...rig.plant import LiftLoad, LiftParams
@@ -523,10 +525,9 @@ class LiftScreen(FatigueScreen):
             lift_load = rig.lift = LiftLoad(LiftParams())  # the limb on its side: free motion, no force plate
         try:
             result, _, outcome = run_lift(
-                spec, rig, clock, model, path, model_source=source, bundle_record=rec.to_dict() if rec else None,
-                camera=self.settings.camera, on_step=runner.on_step, on_loop=runner.on_loop,
-                on_cycle=runner.on_cycle, on_event=runner.on_event,
-                on_displacement=lambda p, cycle: self.add_displacement([(p.t_s, p.d_mm, cycle)]))
+                spec, rig, clock, model, path, lift=LiftOptions(camera=self.settings.camera),
+                options=TrialOptions(model_source=source, bundle_record=rec.to_dict() if rec else None),
+                listener=_LiftScreenListener(runner, self))
         finally:
             if lift_load is not None:
                 rig.lift = None

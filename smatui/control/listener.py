@@ -1,0 +1,53 @@
+"""What a run tells whoever watches it: one object with no-op methods instead of loose callbacks.
+
+A front end subclasses ``RunListener`` and overrides what it needs. Every method runs in the loop's
+thread, so it must return quickly (the TUI appends to a bounded buffer or posts a message).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from ..core.faults import FaultRecord
+
+if TYPE_CHECKING:  # only for annotations: the loop imports this module
+    from .loop import ControlLoop, CycleSummary, StepRecord
+
+
+class RunListener:
+    def on_loop(self, loop: ControlLoop) -> None:
+        """The loop exists and is about to run (keep it to request a stop or a pause)."""
+
+    def on_step(self, record: StepRecord) -> None:
+        """One control period is done."""
+
+    def on_cycle(self, summary: CycleSummary) -> None:
+        """A cycle ended (its summary is in the session too)."""
+
+    def on_event(self, t_s: float, kind: str, text: str, fault: FaultRecord | None = None) -> None:
+        """An event of the session's log; ``fault`` says what happened and what to do when it ends the run."""
+
+    def on_finish(self) -> None:
+        """Every heater is off; the session is still open (last chance to write into it)."""
+
+
+class ForwardingListener(RunListener):
+    """Passes everything on to ``inner``: a procedure that adds its own work to a run subclasses this."""
+
+    def __init__(self, inner: RunListener | None = None) -> None:
+        self.inner = inner if inner is not None else RunListener()
+
+    def on_loop(self, loop: ControlLoop) -> None:
+        self.inner.on_loop(loop)
+
+    def on_step(self, record: StepRecord) -> None:
+        self.inner.on_step(record)
+
+    def on_cycle(self, summary: CycleSummary) -> None:
+        self.inner.on_cycle(summary)
+
+    def on_event(self, t_s: float, kind: str, text: str, fault: FaultRecord | None = None) -> None:
+        self.inner.on_event(t_s, kind, text, fault)
+
+    def on_finish(self) -> None:
+        self.inner.on_finish()
