@@ -182,7 +182,8 @@ def run_drill(fault: str, rig, clock, model, session_path: Path, *, t_set_c: flo
               bundle: str = "drill", rig_kind: str | None = None, model_source: str = "given",
               bundle_record: dict | None = None) -> DrillResult:
     """Run one drill on an open rig; heaters are off when this returns or raises."""
-    from .fatigue import TrialSpec, run_trial
+    from ..control.listener import RunListener
+    from .fatigue import TrialOptions, TrialSpec, run_trial
 
     rig_kind = rig_kind or rig.info.backend
     info = check_drill_allowed(fault, rig_kind)
@@ -232,8 +233,12 @@ def run_drill(fault: str, rig, clock, model, session_path: Path, *, t_set_c: flo
         if state["end_at"] is not None and rec.t_s >= state["end_at"] and state["loop"] is not None:
             state["loop"].request_stop(f"drill {fault}: watched {WATCH_S:g} s after the fault")
 
-    def on_loop(loop) -> None:
-        state["loop"] = loop
+    class Watcher(RunListener):
+        def on_loop(self, loop) -> None:
+            state["loop"] = loop
+
+        def on_step(self, record) -> None:
+            on_step(record)
 
     spec = TrialSpec("C1", t_set_c, 3, bundle, channel=channel, protocol="drill")
     config = {"loop_watchdog_margin_s": None} if fault == "host-killed" else {}
@@ -242,10 +247,9 @@ def run_drill(fault: str, rig, clock, model, session_path: Path, *, t_set_c: flo
         thread = threading.Thread(target=observer, name="smatui-drill-observer", daemon=True)
         thread.start()
     try:
-        result, path = run_trial(spec, rig, clock, model, session_path, model_source=model_source,
-                                 bundle_record=bundle_record, on_step=on_step, on_loop=on_loop,
-                                 extra_metadata={"drill": {"fault": fault, "what": info.what}},
-                                 loop_options=config)
+        options = TrialOptions(model_source=model_source, bundle_record=bundle_record,
+                               extra_metadata={"drill": {"fault": fault, "what": info.what}}, loop_options=config)
+        result, path = run_trial(spec, rig, clock, model, session_path, options=options, listener=Watcher())
     finally:
         observer_stop.set()
         if thread is not None:

@@ -5,6 +5,7 @@ import time
 
 from smatui.core.clock import ScaledClock, VirtualClock
 from smatui.control.generators import C1Generator, C2Generator, C2Params
+from smatui.control.listener import RunListener
 from smatui.control.loop import ControlLoop, LoopConfig
 from smatui.control.supervisor import Supervisor
 from smatui.rig.base import Sample
@@ -50,6 +51,14 @@ class DetachedThermocouple:
         return self.rig.applied_duties
 
 
+class _Steps(RunListener):
+    def __init__(self, fn):
+        self.fn = fn
+
+    def on_step(self, record):
+        self.fn(record)
+
+
 def _c1_loop(rig, clock, t_set=140.0, cycles=3, **config):
     gen = C1Generator(t_set, cycles)
     return ControlLoop(rig, clock, gen, Supervisor(SIM_NOMINAL_MODEL, t_set), LoopConfig(t_set_c=t_set, **config))
@@ -63,7 +72,7 @@ def test_a_thermocouple_that_comes_off_while_holding_at_t_set_ends_the_run_quick
     probe_clock = VirtualClock()
     probe = _c1_loop(SimulatedRig(probe_clock), probe_clock)
     hold_t = []
-    probe.on_step = lambda r: hold_t.append(r.t_s) if r.phase == 2 and not hold_t else None
+    probe.listener = _Steps(lambda r: hold_t.append(r.t_s) if r.phase == 2 and not hold_t else None)
     probe.run()
     rig.at_s = hold_t[0] + 1.0
 
@@ -111,7 +120,7 @@ def test_a_stalled_loop_gets_its_heaters_switched_off_by_the_host_watchdog():
             time.sleep(0.6)  # the control thread hangs with the heater on
             seen["duties_after_stall"] = rig.applied_duties  # before the loop touches the rig again
 
-    loop.on_step = on_step
+    loop.listener = _Steps(on_step)
     res = loop.run()
     assert seen["duties_after_stall"] == (0.0,) * 4  # the watchdog thread switched them off during the stall
     assert res.status == "fault" and "loop_stalled" in [e[1] for e in res.events]
@@ -123,5 +132,5 @@ def test_no_loop_watchdog_on_the_virtual_clock():
     rig = SimulatedRig(clock)
     loop = ControlLoop(rig, clock, C2Generator(140.0, 1, C2Params(heat_s=5.0, cool_s=5.0)),
                        Supervisor(SIM_NOMINAL_MODEL, 140.0), LoopConfig(t_set_c=140.0))
-    loop.on_step = lambda rec: None
+    loop.listener = _Steps(lambda rec: None)
     assert loop.run().status == "completed" and loop._watchdog is None
