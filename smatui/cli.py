@@ -135,6 +135,7 @@ def open_rig_for(args, clock, **options):
 
 def load_model(args, rig, registry):
     from .core.model import ModelError, ThermalModel
+    from .rig.capabilities import HasNominalModel
 
     if args.model:
         try:
@@ -148,21 +149,23 @@ def load_model(args, rig, registry):
             return ThermalModel.from_dict(record.model), f"bundle:{args.bundle}"
         except ModelError as exc:
             raise UsageError(f"bundle {args.bundle}'s stored model is unusable ({exc}): recalibrate it") from None
-    nominal = getattr(rig, "nominal_model", None)
-    if nominal is not None:
-        return nominal(args.channel), f"nominal:{rig.info.backend}"
+    if isinstance(rig, HasNominalModel):
+        return rig.nominal_model(args.channel), f"nominal:{rig.info.backend}"
     return ThermalModel.paper(), "paper"
 
 
 def restore_sim_state(rig, record) -> None:
     """A simulated bundle continues from the fatigue it had at the end of its last session."""
-    if record is not None and record.sim_state and hasattr(rig, "restore_bundle_state"):
+    from .rig.capabilities import SimulatedBundle
+
+    if record is not None and record.sim_state and isinstance(rig, SimulatedBundle):
         rig.restore_bundle_state(record.sim_state)
 
 
 def sim_state_of(rig):
-    export = getattr(rig, "export_bundle_state", None)
-    return export() if export is not None else None
+    from .rig.capabilities import SimulatedBundle
+
+    return rig.export_bundle_state() if isinstance(rig, SimulatedBundle) else None
 
 
 class LoopHolder(RunListener):

@@ -13,6 +13,7 @@ import threading
 from dataclasses import dataclass, field
 
 from ..rig.base import ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
+from ..rig.capabilities import applied_duties
 from ..core.clock import Clock
 from ..core.faults import FaultRecord
 from ..core.limits import DEFAULT_HARD_LIMIT_C
@@ -168,7 +169,7 @@ class ControlLoop:
     def run(self) -> RunResult:
         res = self._result
         self.listener.on_loop(self)
-        realtime = not getattr(self.clock, "is_virtual", False) and self.config.realtime
+        realtime = not self.clock.is_virtual and self.config.realtime
         priority = "virtual clock"
         if realtime:
             prepare_process()
@@ -213,8 +214,9 @@ class ControlLoop:
         finally:
             res.status, res.reason = status, reason
             res.duration_s = self._now()
-            duties = getattr(self.rig, "applied_duties", None)
-            self._event(res.duration_s, "heaters_off", "all heaters off" + (f"; duties {list(duties)}" if duties is not None else ""))
+            duties = applied_duties(self.rig)
+            duties = f"; duties {list(duties)}" if duties is not None else ""
+            self._event(res.duration_s, "heaters_off", "all heaters off" + duties)
             try:
                 self.listener.on_finish()  # after every heater is off, before the session closes
             finally:

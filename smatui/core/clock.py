@@ -8,7 +8,7 @@ fast as the CPU allows and is deterministic; ``ScaledClock`` runs N times faster
 from __future__ import annotations
 
 import time
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 
 class Clock(Protocol):
@@ -22,6 +22,20 @@ class Clock(Protocol):
 
     @property
     def is_virtual(self) -> bool: ...
+
+
+@runtime_checkable
+class AdvancesTime(Protocol):
+    """A clock whose time the caller moves on (the virtual clock): an idle screen advances it to keep it going."""
+
+    def advance(self, dt_s: float) -> None: ...
+
+
+@runtime_checkable
+class HasSpeed(Protocol):
+    """A wall clock running ``speed`` times real time (1.0 for the real clock)."""
+
+    speed: float
 
 
 class VirtualClock:

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import __version__
-from ..core.clock import Clock
+from ..core.clock import Clock, HasSpeed
 from ..control.generators import CONTROLLERS, make_generator
 from ..control.listener import RunListener
 from ..control.loop import ControlLoop, LoopConfig, RunResult
@@ -19,6 +19,7 @@ from ..core.limits import DEFAULT_HARD_LIMIT_C, GAMMA_MAX, GAMMA_MIN, T_SET_MIN_
 from ..core.model import ThermalModel
 from ..control.supervisor import Supervisor
 from ..rig.base import Rig
+from ..rig.capabilities import ClearsFaults, HasLinkStats
 from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
 
 
@@ -97,7 +98,7 @@ def trial_metadata(spec: TrialSpec, rig: Rig, model: ThermalModel, model_source:
         "rig": {"backend": info.backend, "port": info.port, "firmware_version": info.firmware_version,
                 "n_channels": info.n_channels, "details": info.details},
         "firmware_version": info.firmware_version,
-        "clock": {"virtual": bool(getattr(clock, "is_virtual", False)), "speed": getattr(clock, "speed", None)},
+        "clock": {"virtual": bool(clock.is_virtual), "speed": clock.speed if isinstance(clock, HasSpeed) else None},
         "smatui_version": __version__,
     }
     if extra:
@@ -137,9 +138,8 @@ def run_trial(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, sess
                    keep_lateness=opt.keep_lateness),
         writer=writer, listener=listener,
     )
-    clear = getattr(rig, "clear_faults", None)
-    if clear is not None:
-        clear()  # a watchdog trip latched while the rig sat idle is not this run's fault
+    if isinstance(rig, ClearsFaults):
+        rig.clear_faults()  # a watchdog trip latched while the rig sat idle is not this run's fault
     try:
         result = loop.run()
     finally:
@@ -149,9 +149,9 @@ def run_trial(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, sess
 
 def _store_final_rig_details(rig: Rig, session_path: Path) -> None:
     """Link statistics change during the run: keep the figures at its end beside the ones at its start."""
-    stats = getattr(rig, "link_stats", None)
-    if stats is None:
+    if not isinstance(rig, HasLinkStats):
         return
+    stats = rig.link_stats
     import json
 
     import h5py

@@ -20,6 +20,7 @@ import numpy as np
 from ..core.clock import Clock, VirtualClock
 from ..core.model import ThermalModel
 from ..rig.base import Rig
+from ..rig.capabilities import HasSimulatedTip
 from ..control.listener import ForwardingListener, RunListener
 from .fatigue import TrialOptions, TrialSpec, run_trial
 
@@ -65,7 +66,7 @@ def make_tracker(rig: Rig, clock: Clock, camera: str | None, tag_size_mm: float,
 
     intrinsics = load_calibration(camera_calib) if camera_calib else None
     if camera is None:
-        if not hasattr(rig, "tip_mm"):
+        if not isinstance(rig, HasSimulatedTip):
             raise ValueError("this rig has no simulated tip: give the camera with --camera DEV|FILE")
         from ..vision.cameras import SceneConfig
 

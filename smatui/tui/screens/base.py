@@ -9,6 +9,7 @@ from __future__ import annotations
 from textual.binding import Binding
 from textual.screen import Screen
 
+from ...rig.capabilities import SimulatedBundle
 from ..messages import ProcedureFinished
 from ..runner import ProcedureRunner
 from .dialogs import ConfirmDialog
@@ -51,11 +52,10 @@ class StepScreen(Screen):
 
         def with_bundle(runner):
             # On the simulated rig the wires are the bundle's own: swap them in, keep their aging afterwards.
-            swap = getattr(app.rig, "swap_bundle", None)
-            if swap is None or not bundle_id:
+            if not isinstance(app.rig, SimulatedBundle) or not bundle_id:
                 return fn(runner)
             rec = registry.get(bundle_id)
-            swap(bundle_id, rec.sim_state if rec else None)
+            app.rig.swap_bundle(bundle_id, rec.sim_state if rec else None)
             try:
                 return fn(runner)
             finally:

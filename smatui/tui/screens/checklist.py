@@ -15,6 +15,7 @@ from textual.containers import Horizontal, VerticalScroll
 from textual.widgets import Button, Footer, Header, Static
 
 from ...procedures.checks import CheckResult, check_heat_pulse, check_load_cell, check_thermocouples
+from ...rig.capabilities import applied_duties
 from ..messages import CheckDone, ProcedureFinished
 from .base import StepScreen
 
@@ -217,7 +218,7 @@ class ChecklistScreen(StepScreen):
             return
         s = samples[-1]
         temps = "  ".join(f"ch{i} {t:5.1f}" if math.isfinite(t) else f"ch{i} fault" for i, t in enumerate(s.temps_c))
-        duties = getattr(self.app.rig, "applied_duties", None)
+        duties = applied_duties(self.app.rig)
         heat = "" if not duties or not any(duties) else "  [red]heating[/red] " + " ".join(f"{d:.2f}" for d in duties)
         self.query_one("#live", Static).update(f"live: {temps} degC   force {s.force_n:+.3f} N{heat}")
 

@@ -23,9 +23,11 @@ from ...core.phases import Phase
 from ...core.status import RunStatus
 from ...core.model import ModelError, ThermalModel
 from ...control.listener import ForwardingListener
+from ...core.clock import HasSpeed
 from ...core.faults import FaultRecord
 from ...procedures.fatigue import TrialError, TrialOptions, TrialSpec, resolve_session_path, run_trial
 from ...procedures.lift import LiftListener, LiftOptions, run_lift
+from ...rig.capabilities import HasNominalModel, HasSimulatedTip, applied_duties
 from ...store.session import default_session_name
 from ..messages import CycleDone, FitUpdated, LoopEvent, ProcedureFinished
 from ..widgets.trace import Trace
@@ -176,9 +178,8 @@ class FatigueScreen(StepScreen):
                                                        f"(T_amb {m.t_amb_c:.1f} degC, alpha1 {m.alpha1:.4f} /s, alpha2 {m.alpha2:.1f} degC/s).")
             except ModelError as exc:
                 return ThermalModel.paper(), "paper", f"[red]The stored model is unusable ({exc}): recalibrate.[/red]"
-        nominal = getattr(self.app.rig, "nominal_model", None)
-        if nominal is not None:
-            return (nominal(channel), f"nominal:{self.app.rig.info.backend}",
+        if isinstance(self.app.rig, HasNominalModel):
+            return (self.app.rig.nominal_model(channel), f"nominal:{self.app.rig.info.backend}",
                     "[yellow]Model: the rig's nominal model: this bundle is not calibrated yet (home: k).[/yellow]")
         return ThermalModel.paper(), "paper", "[yellow]Model: the paper's coefficients: calibrate this bundle first (home: k).[/yellow]"
 
@@ -205,9 +206,9 @@ class FatigueScreen(StepScreen):
         total = per * spec.cycles
         clock = self.app.clock
         wall = ""
-        if getattr(clock, "is_virtual", False):
+        if clock.is_virtual:
             wall = " of simulated time (the simulated rig runs it as fast as it can)"
-        elif getattr(clock, "speed", 1.0) != 1.0:
+        elif isinstance(clock, HasSpeed) and clock.speed != 1.0:
             wall = f" of rig time, {fmt_duration(total / clock.speed)} at {clock.speed:g}x"
         est.update(f"Expected duration: about [b]{fmt_duration(total)}[/b]{wall} "
                    f"({spec.cycles} cycles x about {per:.0f} s; hard limit {spec.hard_limit_c:g} degC). "
@@ -283,7 +284,7 @@ class FatigueScreen(StepScreen):
         cycle = rec.cycle if rec is not None else 1
         phase = Phase(rec.phase).name if rec is not None else "-"
         temp = f"{rec.temps_c[spec.channel]:.1f} degC" if rec is not None else "-"
-        sim = " (simulated time)" if getattr(self.app.clock, "is_virtual", False) else ""
+        sim = " (simulated time)" if self.app.clock.is_virtual else ""
         lines = [f"{spec.controller} at T_SET {spec.t_set_c:g} degC on ch{spec.channel}   cycle [b]{min(cycle, spec.cycles)}[/b] of "
                  f"{spec.cycles}   phase [b]{phase}[/b]   {temp}   {state}",
                  f"elapsed {fmt_duration(rec.t_s if rec else 0)}   time left about {fmt_duration(self.time_left_s())}{sim}   "
@@ -401,7 +402,7 @@ class FatigueScreen(StepScreen):
             self.notify(f"bundle registry not updated: {exc}", severity="error")
         outcome = {RunStatus.COMPLETED: "[green]Run completed[/green]", RunStatus.ABORTED: "[yellow]Run aborted[/yellow]",
                    RunStatus.FAULT: "[red]Run stopped by a fault[/red]"}.get(result.status, result.status)
-        duties = getattr(self.app.rig, "applied_duties", None)
+        duties = applied_duties(self.app.rig)
         off = "heaters off" + (f" (duties {', '.join(f'{d:g}' for d in duties)})" if duties is not None else "")
         what = (f"{result.cycles_completed} cycles" if result.status == RunStatus.COMPLETED
                 else f"{result.reason}; {result.cycles_completed} cycles done")
@@ -519,7 +520,7 @@ class LiftScreen(FatigueScreen):
 
     def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
         lift_load = None
-        if hasattr(rig, "lift") and rig.lift is None:
+        if isinstance(rig, HasSimulatedTip) and rig.lift is None:
             from ...rig.plant import LiftLoad, LiftParams
 
             lift_load = rig.lift = LiftLoad(LiftParams())  # the limb on its side: free motion, no force plate

@@ -12,7 +12,9 @@ from textual.containers import Vertical
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header, Static
 
+from ...core.clock import AdvancesTime
 from ...rig.base import LinkLost, RigError
+from ...rig.capabilities import Reconnects, applied_duties
 from ...store.session import SessionError
 from ..sessions_view import recent_sessions
 
@@ -79,19 +81,19 @@ class HomeScreen(Screen):
             return
         try:
             clock = app.clock
-            if not first and getattr(clock, "is_virtual", False) and hasattr(clock, "advance"):
+            if not first and clock.is_virtual and isinstance(clock, AdvancesTime):
                 clock.advance(1.0 / max(app.settings.rig_poll_hz, 1e-9))  # simulated time follows the screen while idle
             s = app.rig.read_sample()
             temps = "  ".join(f"ch{i} {t:5.1f} degC" if math.isfinite(t) else f"ch{i} [red]fault[/red]"
                               for i, t in enumerate(s.temps_c))
-            duties = getattr(app.rig, "applied_duties", None)
+            duties = applied_duties(app.rig)
             heat = "heaters off" if duties is None or not any(duties) else "[red]heating[/red]"
             line = f"{temps}   force {s.force_n:+.3f} N   {heat}"
         except LinkLost as exc:
             line = f"[red]link lost: {exc}[/red]"
             self._link_error = str(exc)
-            reconnect = getattr(app.rig, "reconnect", None)
-            if reconnect is not None:
+            if isinstance(app.rig, Reconnects):
+                reconnect = app.rig.reconnect
                 line += "; reconnecting..."
                 self._reconnecting = True
                 threading.Thread(target=self._reconnect, args=(reconnect,), name="smatui-reconnect", daemon=True).start()
