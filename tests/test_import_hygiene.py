@@ -26,3 +26,20 @@ def test_headless_cli_commands_do_not_load_textual():
             "print([m for m in sys.modules if m.startswith('textual')])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.stdout.strip() == "[]", out.stderr
+
+
+def test_only_the_store_opens_hdf5_files():
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "smatui"
+    offenders = []
+    for path in root.rglob("*.py"):
+        if path.relative_to(root).parts[0] == "store":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            if any(n.split(".")[0] == "h5py" for n in names):
+                offenders.append(f"{path.relative_to(root)}:{node.lineno}")
+    assert not offenders, "HDF5 belongs to smatui/store/: " + ", ".join(offenders)

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from .. import __version__
@@ -17,6 +15,7 @@ from ..control.generators import RandomPWMGenerator, RandomPWMParams
 from ..control.listener import RunListener
 from ..control.loop import ControlLoop, LoopConfig
 from ..rig.base import Rig
+from ..store.annotate import add_session_attrs
 from ..store.session import SessionWriter, read_session
 
 
@@ -62,8 +61,7 @@ def run_calibration(
     if result.status != RunStatus.COMPLETED:
         return None, result.status, session_path
     fit = fit_session(session_path, method=method)
-    with h5py.File(session_path, "a") as f:
-        f.attrs["calibration"] = json.dumps(fit.to_json(), sort_keys=True)
+    add_session_attrs(session_path, {"calibration": fit.to_json()})
     return fit, result.status, session_path
 
 

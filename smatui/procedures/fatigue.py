@@ -20,6 +20,7 @@ from ..core.model import ThermalModel
 from ..control.supervisor import Supervisor
 from ..rig.base import Rig
 from ..rig.capabilities import ClearsFaults, HasLinkStats
+from ..store.annotate import add_session_attrs
 from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
 
 
@@ -151,14 +152,8 @@ def _store_final_rig_details(rig: Rig, session_path: Path) -> None:
     """Link statistics change during the run: keep the figures at its end beside the ones at its start."""
     if not isinstance(rig, HasLinkStats):
         return
-    stats = rig.link_stats
-    import json
-
-    import h5py
-
     try:
-        with h5py.File(session_path, "a") as f:
-            f.attrs["link_stats_final"] = json.dumps(stats(), sort_keys=True, default=str)
+        add_session_attrs(session_path, {"link_stats_final": rig.link_stats()})
     except (OSError, RuntimeError):
         pass  # the samples are safe; only this summary is missing
 

@@ -16,7 +16,7 @@ from ...core.clock import AdvancesTime
 from ...rig.base import LinkLost, RigError
 from ...rig.capabilities import Reconnects, applied_duties
 from ...store.session import SessionError
-from ..sessions_view import recent_sessions
+from ...store.catalog import recent_sessions
 
 NEXT_STEP = {
     "registered": ("the hot-swap checklist", "c"),

@@ -17,7 +17,7 @@ from textual_plotext import PlotextPlot
 from ...analysis.report import analyse, render_text, to_json, write_report
 from ...analysis.sessions import load_trials
 from ..messages import ReportReady
-from ..sessions_view import recent_sessions
+from ...store.catalog import recent_sessions
 from .base import StepScreen
 
 
