@@ -9,7 +9,8 @@ CORE = [
     "smatui.control.loop", "smatui.control.calibration", "smatui.rig.sim", "smatui.rig.factory", "smatui.rig.serial_rig",
     "smatui.rig.emulated", "smatui.store.session", "smatui.store.bundles", "smatui.analysis.report",
     "smatui.analysis.commands", "smatui.analysis.lift", "smatui.procedures.fatigue", "smatui.procedures.lift",
-    "smatui.procedures.checks", "smatui.vision.runner", "smatui.vision.track_cli",
+    "smatui.procedures.checks", "smatui.vision.runner", "smatui.vision.video_track",
+    "smatui.vision.board_calib", "smatui.procedures.bench", "smatui.procedures.demo",
 ]
 
 

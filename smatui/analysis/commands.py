@@ -1,108 +1,65 @@
-"""CLI subcommands of the analysis: `report`, `import timeseries|ezloophw`, `demo`."""
+"""The work behind `smatui report` and `smatui import`: pure functions that return what they found or wrote.
+
+They print nothing; input they cannot work with raises ``InputError`` (one line, nothing written), which
+the CLI shows as ``smatui: error: ...`` with exit status 2.
+"""
 
 from __future__ import annotations
 
-import json
-import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ..core.errors import InputError
 from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
-
-# The paper's campaign: C1 at 8 and C2 at 6 temperatures spanning about 100-240 degC, 100 cycles each.
-DEMO_C1_T_SET = (100.0, 118.0, 130.0, 140.0, 160.0, 175.0, 200.0, 230.0)
-DEMO_C2_T_SET = (100.0, 120.0, 140.0, 160.0, 190.0, 220.0)
-
-
-def add_parsers(sub) -> None:
-    rep = sub.add_parser("report", help="fit decays and recommend the maximum-life temperature")
-    rep.add_argument("paths", nargs="*", help="session files or folders")
-    rep.add_argument("--csv", help="per-cycle CSV (controller,t_set_c,cycle,f_max_n[,bundle]) instead of sessions")
-    rep.add_argument("--json", action="store_true", help="print one JSON object")
-    rep.add_argument("--out", help="write report.md and PNG figures into this folder")
-    rep.add_argument("--selection", choices=("rmse", "aicc"), default="rmse",
-                     help="single vs double exponential: lower RMSE (the paper's rule, default) or lower AICc")
-    rep.set_defaults(handler=cmd_report)
-
-    imp = sub.add_parser("import", help="bring a lab's existing logs in as sessions")
-    kinds = imp.add_subparsers(dest="kind", required=True)
-    ts = kinds.add_parser("timeseries", help="CSV t_s,temp_c,force_n,duty[,duty_nominal,cycle]")
-    ts.add_argument("file")
-    ts.add_argument("--controller", required=True, choices=("C1", "C2"))
-    ts.add_argument("--t-set", type=float, required=True)
-    ts.add_argument("--bundle", required=True)
-    ts.add_argument("--sessions", default="sessions")
-    ts.add_argument("--session", help="session name (default: bundle, controller, T_SET and time)")
-    ts.set_defaults(handler=cmd_import_timeseries)
-    ez = kinds.add_parser("ezloophw", help="the lab's ezloophw logger CSV: one session per driven wire")
-    ez.add_argument("file")
-    ez.add_argument("--map", default="", help="override the detected thermocouples, e.g. limb0_fwd=MCPtemp_1,limb1_fwd=2")
-    ez.add_argument("--controller", default="imported", help="generator that drove the log, if it was C1 or C2")
-    ez.add_argument("--t-set", type=float, help="T_SET of the log (default: its temp_limit column)")
-    ez.add_argument("--bundle", help="bundle id prefix (default: the file name)")
-    ez.add_argument("--sessions", default="sessions")
-    ez.set_defaults(handler=cmd_import_ezloophw)
-
-    demo = sub.add_parser("demo", help="run the paper's 14-trial campaign (and the validation lift) on the simulated rig")
-    demo.add_argument("--sessions", default="sessions/demo", help="folder for the demo sessions (default sessions/demo)")
-    demo.add_argument("--cycles", type=int, default=100)
-    demo.add_argument("--jobs", type=int, default=2, help="trials run side by side (default 2)")
-    demo.add_argument("--lift-cycles", type=int, default=20,
-                      help="cycles of each validation lift (default 20 to keep the demo short; the paper ran 50; 0 skips it)")
-    demo.set_defaults(handler=cmd_demo)
-
-
-def _fail(msg: str):
-    from ..cli import UsageError
-
-    raise UsageError(msg)
 
 
 # --- report -------------------------------------------------------------------------------------------
-def cmd_report(args) -> int:
+@dataclass
+class ReportOutcome:
+    report: object  # analysis.report.Report
+    doc: dict  # the `smatui report --json` contract
+    lift: object | None = None  # analysis.lift comparison, when lift sessions were given
+    skipped: list = field(default_factory=list)  # analysis.sessions.Skipped
+    written: list[Path] = field(default_factory=list)
+
+
+def build_report(paths: list[str], *, csv: str | None = None, selection: str = "rmse",
+                 out: str | None = None) -> ReportOutcome:
+    """Fit the decays of the named sessions (or a per-cycle CSV) and recommend T_SET; ``out`` also writes files."""
     from .importers.common import ImportFormatError
-    from .report import analyse, render_text, to_json, write_report
+    from .report import analyse, to_json, write_report
     from .sessions import load_trials
 
     skipped, others = [], []
     try:
-        if args.csv:
+        if csv:
             from .importers.percycle import read_percycle_csv
 
-            trials = read_percycle_csv(args.csv)
-        elif args.paths:
-            trials, skipped, others = load_trials(args.paths, protocols=("fatigue",))
+            trials = read_percycle_csv(csv)
+        elif paths:
+            trials, skipped, others = load_trials(paths, protocols=("fatigue",))
         else:
-            _fail("name session files or folders, or --csv FILE")
+            raise InputError("name session files or folders, or --csv FILE")
     except (ImportFormatError, SessionError, ValueError) as exc:
-        _fail(str(exc))
+        raise InputError(str(exc)) from None
     if not trials and not any(s.meta("protocol") == "lift" for s in others):
-        _fail("no fatigue sessions found in " + ", ".join(args.paths or [args.csv]))
-    report = analyse(trials, selection=args.selection)
+        raise InputError("no fatigue sessions found in " + ", ".join(paths or [csv]))
+    report = analyse(trials, selection=selection)
     lift = _lift_comparison(others, report)
     doc = to_json(report)
     if lift is not None:
         doc["lift"] = lift.to_json()
     if skipped:
         doc["skipped"] = [{"path": s.path, "why": s.why} for s in skipped]
-    if args.out:
-        written = write_report(report, args.out)
+    written: list[Path] = []
+    if out:
+        written = write_report(report, out)
         if lift is not None:
-            written += lift.write(Path(args.out), report)
+            written += lift.write(Path(out), report)
         doc["files"] = [str(p) for p in written]
-    if args.json:
-        print(json.dumps(doc, indent=2, allow_nan=False))
-    else:
-        print(render_text(report))
-        if lift is not None:
-            print()
-            print(lift.render_text())
-        for s in skipped:
-            print(f"skipped {s.path}: {s.why}", file=sys.stderr)
-        if args.out:
-            print(f"report written to {Path(args.out) / 'report.md'}")
-    return 0
+    return ReportOutcome(report, doc, lift, skipped, written)
 
 
 def _lift_comparison(sessions, report):
@@ -139,115 +96,78 @@ def _new_session_path(sessions: str, name: str) -> Path:
     try:
         check_plain_name(name, "session name")
     except SessionError as exc:
-        _fail(str(exc))
+        raise InputError(str(exc)) from None
     path = Path(sessions) / f"{name}.h5"
     if path.exists():
-        _fail(f"session {path} already exists: choose another --session name")
+        raise InputError(f"session {path} already exists: choose another --session name")
     return path
 
 
-def cmd_import_timeseries(args) -> int:
+@dataclass(frozen=True)
+class ImportedSession:
+    path: Path
+    samples: int
+    cycles: int = 0
+    cycle_source: str = ""  # timeseries: where the cycle numbers came from
+    wire: str = ""  # ezloophw: the wire, its thermocouple and how that was found
+    temp_column: str = ""
+    mapping: str = ""  # "given" or "detected, score 12.3"
+
+
+def import_timeseries(file: str, *, controller: str, t_set_c: float, bundle: str, sessions: str,
+                      session: str | None = None) -> ImportedSession:
+    """One session from a CSV t_s,temp_c,force_n,duty[,duty_nominal,cycle]."""
     from .importers import ImportFormatError, read_timeseries_csv
 
     try:
-        check_plain_name(args.bundle)
-        series = read_timeseries_csv(args.file)
+        check_plain_name(bundle)
+        series = read_timeseries_csv(file)
     except (ImportFormatError, SessionError, OSError) as exc:
-        _fail(str(exc))
-    path = _new_session_path(args.sessions, args.session or default_session_name(args.bundle, f"import_{args.controller}", args.t_set))
-    meta = {"protocol": "fatigue", "controller": args.controller, "t_set_c": args.t_set, "bundle_id": args.bundle,
-            "bundle": {"id": args.bundle}, "channel": 0,
-            "source": {"format": "timeseries-csv", "file": str(Path(args.file).resolve()), "cycles": series.cycle_source}}
+        raise InputError(str(exc)) from None
+    path = _new_session_path(sessions, session or default_session_name(bundle, f"import_{controller}", t_set_c))
+    meta = {"protocol": "fatigue", "controller": controller, "t_set_c": t_set_c, "bundle_id": bundle,
+            "bundle": {"id": bundle}, "channel": 0,
+            "source": {"format": "timeseries-csv", "file": str(Path(file).resolve()), "cycles": series.cycle_source}}
     n = write_imported_session(path, series, meta)
-    print(f"imported {n} samples, {int(series.cycle.max())} cycles ({series.cycle_source}) -> {path}")
-    return 0
+    return ImportedSession(path, n, int(series.cycle.max()), series.cycle_source)
 
 
-def cmd_import_ezloophw(args) -> int:
+def import_ezloophw(file: str, *, sessions: str, mapping: str = "", controller: str = "imported",
+                    t_set_c: float | None = None, bundle: str | None = None) -> tuple[list[ImportedSession], list[str]]:
+    """One session per driven wire of an ezloophw logger CSV; returns them and the reader's warnings."""
     from .importers import ImportFormatError, WireMappingError, parse_mapping, read_ezloophw
 
     try:
-        mapping = parse_mapping(args.map) if args.map else None
-        log = read_ezloophw(args.file)
-        wires = log.wire_series(mapping)
+        given = parse_mapping(mapping) if mapping else None
+        log = read_ezloophw(file)
+        wires = log.wire_series(given)
     except (ImportFormatError, WireMappingError, OSError) as exc:
-        _fail(str(exc))
+        raise InputError(str(exc)) from None
     if not wires:
-        _fail(f"{args.file}: no wire was driven in this log, nothing to import")
-    prefix = args.bundle or "".join(c if c.isalnum() or c in "_-." else "_" for c in Path(args.file).stem)
+        raise InputError(f"{file}: no wire was driven in this log, nothing to import")
+    prefix = bundle or "".join(c if c.isalnum() or c in "_-." else "_" for c in Path(file).stem)
     planned = []
     for wire in wires:
         name = f"{prefix}_{wire.wire}"
-        planned.append((wire, _new_session_path(args.sessions, name), name))  # check all before writing any
+        planned.append((wire, _new_session_path(sessions, name), name))  # check all before writing any
+    done = []
     for wire, path, name in planned:
         series = wire.to_timeseries()
-        limit = args.t_set
+        limit = t_set_c
         if limit is None and wire.temp_limit_c is not None and np.isfinite(wire.temp_limit_c).any():
             limit = float(np.nanmax(wire.temp_limit_c))
-        meta = {"protocol": "fatigue" if args.controller in ("C1", "C2") else "imported", "controller": args.controller,
+        meta = {"protocol": "fatigue" if controller in ("C1", "C2") else "imported", "controller": controller,
                 "t_set_c": limit, "bundle_id": name, "bundle": {"id": name}, "channel": 0,
                 "ctrl_params": wire.params, "logger_started": wire.started,
-                "source": {"format": "ezloophw", "file": str(Path(args.file).resolve()), "wire": wire.wire,
+                "source": {"format": "ezloophw", "file": str(Path(file).resolve()), "wire": wire.wire,
                            "pwm_column": wire.pwm_column, "temp_column": wire.temp_column,
                            "mapping": {"source": wire.mapping.source, "score": _finite(wire.mapping.score),
                                        "lag_s": _finite(wire.mapping.lag_s)}}}
         n = write_imported_session(path, series, meta, tags=wire.tags)
         how = "given" if wire.mapping.source == "override" else f"detected, score {wire.mapping.score:.1f}"
-        print(f"{wire.wire}: thermocouple {wire.temp_column} ({how}); {n} samples -> {path}")
-    for w in log.warnings:
-        print(f"warning: {w}", file=sys.stderr)
-    return 0
+        done.append(ImportedSession(path, n, wire=wire.wire, temp_column=wire.temp_column, mapping=how))
+    return done, list(log.warnings)
 
 
 def _finite(x: float):
     return None if x is None or not np.isfinite(x) else float(x)
-
-
-# --- demo ---------------------------------------------------------------------------------------------
-def _demo_trial(job: tuple) -> dict:
-    from ..core.clock import VirtualClock
-    from ..procedures.fatigue import TrialOptions, TrialSpec, run_trial
-    from ..rig.sim import SimulatedRig
-
-    controller, t_set, cycles, folder, bundle = job
-    clock = VirtualClock()
-    rig = SimulatedRig(clock, seed=0, bundle_key=bundle)  # a fresh bundle for every trial, as in the paper
-    spec = TrialSpec(controller, t_set, cycles, bundle)
-    path = Path(folder) / f"{bundle}_fatigue.h5"
-    result, path = run_trial(spec, rig, clock, rig.nominal_model(), path, options=TrialOptions(model_source="nominal:sim"))
-    rig.close()
-    return {"bundle": bundle, "session": str(path), "status": result.status, "cycles": result.cycles_completed,
-            "sim_state": rig.export_bundle_state(), "controller": controller, "t_set_c": t_set}
-
-
-def cmd_demo(args) -> int:
-    import time
-    from concurrent.futures import ProcessPoolExecutor
-
-    from ..store.bundles import BundleRecord, BundleRegistry
-
-    if args.cycles < 1:
-        _fail("--cycles must be a positive whole number")
-    folder = Path(args.sessions)
-    if folder.exists() and any(folder.glob("*.h5")):
-        _fail(f"{folder} already holds sessions: choose an empty folder with --sessions")
-    folder.mkdir(parents=True, exist_ok=True)
-    jobs = [("C1", t, args.cycles, str(folder), f"D-C1-{t:g}") for t in DEMO_C1_T_SET]
-    jobs += [("C2", t, args.cycles, str(folder), f"D-C2-{t:g}") for t in DEMO_C2_T_SET]
-    t0 = time.perf_counter()
-    print(f"running {len(jobs)} trials of {args.cycles} cycles on the simulated rig into {folder}/ ...", flush=True)
-    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        results = list(pool.map(_demo_trial, jobs))
-    registry = BundleRegistry(folder)
-    for r in results:
-        registry.save(BundleRecord(id=r["bundle"], state="fatigued", sessions=[r["session"]], cycles_done=r["cycles"],
-                                   highest_t_set_c=r["t_set_c"], sim_state=r["sim_state"],
-                                   notes=f"demo: {r['controller']} at {r['t_set_c']:g} degC"))
-        print(f"  {r['bundle']:>10}: {r['status']}, {r['cycles']} cycles")
-    print(f"fatigue trials done in {time.perf_counter() - t0:.1f} s")
-    if args.lift_cycles > 0:
-        from ..procedures.lift import demo_lifts
-
-        demo_lifts(folder, registry, ["D-C1-140", "D-C1-230"], args.lift_cycles)
-    print(f"next: smatui report {folder} --out {folder}/report")
-    return 0

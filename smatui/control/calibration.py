@@ -185,3 +185,13 @@ def random_pwm_duties(n: int, dt_s: float = 0.2, duty_max: float = 0.6, switch_m
 
 def is_finite(x: float) -> bool:
     return math.isfinite(x)
+
+
+def implausible(fit: CalibrationResult) -> str:
+    """Why a fit should not be accepted for a bundle ('' when it looks like a real wire)."""
+    m = fit.model
+    if not 0.0 <= m.t_amb_c <= 60.0:
+        return f"its ambient temperature {m.t_amb_c:.0f} degC is not a room temperature"
+    if fit.free_run_rmse_c > 5.0:
+        return f"its free-run error {fit.free_run_rmse_c:.1f} degC is above 5 degC"
+    return ""

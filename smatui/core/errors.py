@@ -9,3 +9,7 @@ class SmatuiError(Exception):
 
 class CalibrationError(SmatuiError, ValueError):
     """A calibration (thermal model fit or camera intrinsics) that cannot be made or used."""
+
+
+class InputError(SmatuiError, ValueError):
+    """Input a command cannot work with (a missing file, a session name already taken): nothing was written."""

@@ -15,9 +15,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 
-from ..core.clock import Clock, VirtualClock
+from ..core.clock import Clock
 from ..core.model import ThermalModel
 from ..rig.base import Rig
 from ..rig.capabilities import HasSimulatedTip
@@ -189,37 +188,3 @@ def run_lift(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, sessi
     outcome.peaks = [{"cycle": c, "peak_mm": None if not math.isfinite(v) else round(v, 3)}
                      for c, v in peaks_from_session(read_session(path))]
     return result, path, outcome
-
-
-def _demo_lift(job) -> dict:
-    from ..rig.plant import LiftParams
-    from ..rig.sim import SimulatedRig
-
-    folder, bundle, sim_state, cycles = job
-    clock = VirtualClock()
-    rig = SimulatedRig(clock, seed=0, bundle_key=bundle, lift=LiftParams())
-    rig.restore_bundle_state(sim_state)
-    spec = TrialSpec("C1", LIFT_DEFAULTS["t_set_c"], cycles, bundle, protocol="lift")
-    result, path, outcome = run_lift(spec, rig, clock, rig.nominal_model(), Path(folder) / f"{bundle}_lift.h5",
-                                     options=TrialOptions(model_source="nominal:sim"))
-    return {"bundle": bundle, "session": str(path), "status": result.status, "cycles": result.cycles_completed,
-            "sim_state": rig.export_bundle_state(), "peaks": outcome.peaks, "detected": outcome.detected,
-            "frames": outcome.points}
-
-
-def demo_lifts(folder: Path, registry, bundles: list[str], cycles: int) -> None:
-    """The paper's validation on the demo's fatigued bundles (in parallel, one process each)."""
-    from concurrent.futures import ProcessPoolExecutor
-
-    t0 = time.perf_counter()
-    print(f"validation lift: {cycles} C1 cycles at 140 degC with 50 g on {', '.join(bundles)} ...", flush=True)
-    jobs = [(str(folder), b, registry.get(b).sim_state, cycles) for b in bundles]
-    with ProcessPoolExecutor(max_workers=len(jobs)) as pool:
-        results = list(pool.map(_demo_lift, jobs))
-    for r in results:
-        registry.record_session(r["bundle"], Path(r["session"]), r["cycles"], LIFT_DEFAULTS["t_set_c"], "lift",
-                                sim_state=r["sim_state"])
-        peaks = [p["peak_mm"] for p in r["peaks"] if p["peak_mm"] is not None]
-        print(f"  {r['bundle']:>10}: {r['status']}, mean peak {np.mean(peaks):.1f} mm, "
-              f"{r['detected']}/{r['frames']} frames detected")
-    print(f"validation lifts done in {time.perf_counter() - t0:.1f} s")

@@ -17,7 +17,7 @@ from textual.app import App
 from textual.binding import Binding
 from textual.command import DiscoveryHit, Hit, Provider
 
-from ..rig.base import RigError
+from ..core.errors import SmatuiError
 from ..store.bundles import BundleRegistry
 from .screens.dialogs import ConfirmDialog, HelpScreen
 from .settings import TuiSettings
@@ -169,7 +169,7 @@ def run_app(rig: str = "sim", port: str | None = None, sessions: str | Path = "s
     settings = settings or TuiSettings(rig_kind=rig, port=port, sessions_dir=Path(sessions), speed=speed, camera=camera)
     try:
         app = SmaApp(settings)
-    except RigError as exc:
+    except SmatuiError as exc:  # the rig or the clock cannot be set up as asked
         print(f"smatui: error: {exc}", file=sys.stderr)
         return 2
 

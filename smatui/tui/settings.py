@@ -11,9 +11,10 @@ from datetime import datetime
 from pathlib import Path
 from typing import Callable
 
-from ..core.clock import Clock, RealClock, ScaledClock, VirtualClock
+from ..core.clock import Clock
+from ..procedures import bench
 from ..procedures.checks import CheckParams
-from ..rig.base import Rig, RigError
+from ..rig.base import Rig
 
 
 @dataclass
@@ -44,20 +45,12 @@ class TuiSettings:
     def make_clock(self) -> Clock:
         if self.clock_factory is not None:
             return self.clock_factory()
-        if self.rig_kind != "sim":
-            if self.speed not in (None, 1, 1.0):
-                raise RigError(f"--speed only applies to the simulated rig; the {self.rig_kind} rig runs in real time")
-            return RealClock()
-        if self.speed in (None, "max"):
-            return VirtualClock()
-        return ScaledClock(float(self.speed))
+        return bench.make_clock(self.rig_kind, self.speed)
 
     def open_rig(self, clock: Clock) -> Rig:
         if self.rig_factory is not None:
             return self.rig_factory(clock)
-        from ..rig.factory import open_rig
-
-        return open_rig(self.rig_kind, clock=clock, seed=self.seed, port=self.port)
+        return bench.open_rig(self.rig_kind, clock, seed=self.seed, port=self.port)
 
     @property
     def speed_text(self) -> str:

@@ -470,34 +470,3 @@ class SineLift:
             return None
         dy = self.amplitude_mm * 0.5 * (1 - math.cos(2 * math.pi * t_s / self.period_s))
         return (self.dx_per_dy * dy, dy, 0.0)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m smatui.vision.cameras OUT.avi [--frames N]``: a demo video of lift cycles with known motion."""
-    import argparse
-    import sys
-    import json
-
-    ap = argparse.ArgumentParser(prog="python -m smatui.vision.cameras", description=main.__doc__)
-    ap.add_argument("out", help="video file to write (.avi)")
-    ap.add_argument("--frames", type=int, default=90)
-    ap.add_argument("--amplitude-mm", type=float, default=20.0)
-    ap.add_argument("--period-s", type=float, default=2.0)
-    ap.add_argument("--truth", help="also write the true tip per frame to this JSON file")
-    args = ap.parse_args(argv)
-    cam = SyntheticCamera(SceneConfig(), SineLift(args.amplitude_mm, args.period_s))
-    try:
-        truth = record_synthetic_video(args.out, cam, args.frames)
-    except CameraError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    if args.truth:
-        Path(args.truth).write_text(json.dumps({"fps": cam.fps, "tag_size_mm": cam.config.tag_size_mm,
-                                                "tip_mm": truth}) + "\n")
-    print(f"wrote {args.out}: {args.frames} frames at {cam.fps:g} fps, tag36h11 id {cam.config.tag_id}, "
-          f"{cam.config.tag_size_mm:g} mm tag at {cam.config.distance_mm:g} mm")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -144,3 +144,37 @@ def test_lift_protocol_run_tracks_and_reports_peaks(tmp_path, capsys):
     assert doc["tracking"]["frames"] > 50 and doc["tracking"]["detected"] == doc["tracking"]["frames"]
     assert doc["peaks"][0]["cycle"] == 1 and doc["peaks"][0]["peak_mm"] > 10
     assert len(read_session(doc["session"]).series["lift"]) == doc["tracking"]["frames"]
+
+
+def test_lift_run_survives_a_registry_that_cannot_be_updated(tmp_path, capsys, monkeypatch):
+    """cmd_run_lift used to let record_session's error escape after the run (cmd_run guarded it)."""
+    from smatui.store.bundles import BundleRegistry
+    from smatui.store.session import SessionError
+
+    def broken(*a, **k):
+        raise SessionError("bundle registry is read-only")
+
+    monkeypatch.setattr(BundleRegistry, "record_session", broken)
+    rc = main(["run", "--protocol", "lift", "--bundle", "L2", "--cycles", "1", "--t-set", "140", "--controller", "C1",
+               "--sessions", str(tmp_path), "--json"])
+    captured = capsys.readouterr()
+    assert rc == 0 and json.loads(captured.out)["status"] == "completed"
+    assert "smatui: warning: bundle registry not updated: bundle registry is read-only" in captured.err
+
+
+def test_calibrate_stores_a_plausible_fit_with_its_channel(tmp_path, capsys):
+    """Only the TUI used to check plausibility and keep the channel; the CLI now accepts through the bench."""
+    from smatui.store.bundles import BundleRecord, BundleRegistry
+
+    BundleRegistry(tmp_path).register(BundleRecord(id="C01"))
+    assert main(["calibrate", "--minutes", "3", "--sessions", str(tmp_path), "--bundle", "C01", "--channel", "1"]) == 0
+    rec = BundleRegistry(tmp_path).get("C01")
+    assert rec.state == "calibrated" and rec.model["channel"] == 1 and "accepted_at" in rec.model
+
+
+def test_an_unreadable_registry_is_one_line_exit_2(tmp_path, capsys):
+    (tmp_path / "bundles.json").write_text("{not json")
+    rc = main(["run", "--controller", "C2", "--t-set", "140", "--cycles", "1", "--bundle", "B09",
+               "--sessions", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.startswith("smatui: error: bundle registry") and len(err.strip().splitlines()) == 1

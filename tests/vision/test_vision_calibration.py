@@ -73,14 +73,9 @@ def test_other_aspect_ratio_is_refused():
 
 
 def _calib_cli(argv):
-    import argparse
+    from smatui.cli import main
 
-    from smatui.vision import calib_cli
-
-    parser = argparse.ArgumentParser(prog="smatui")
-    calib_cli.add_parser(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(argv)
-    return args.handler(args)
+    return main(argv)
 
 
 def test_camera_calib_cli_saves_reusable_file(vh, tmp_path, capsys):

@@ -81,7 +81,7 @@ def test_processes_exit_zero_after_detecting(vh):
 
 def test_vision_imports_no_textual(vh):
     code = ("import sys, smatui.vision.cameras, smatui.vision.tracker, smatui.vision.calibration, "
-            "smatui.vision.runner, smatui.vision.track_cli; "
+            "smatui.vision.runner, smatui.vision.video_track, smatui.vision.board_calib; "
             "print([m for m in sys.modules if m.split('.')[0] in ('textual', 'rich')])")
     r = vh.run_python(code)
     assert r.returncode == 0 and r.stdout.strip() == "[]", r.stderr

@@ -13,13 +13,9 @@ from smatui.vision.calibration import save_calibration
 from smatui.vision.cameras import SceneConfig, SineLift, SyntheticCamera, record_synthetic_video
 
 CLI = """
-import argparse, sys
-from smatui.vision import track_cli
-parser = argparse.ArgumentParser(prog="smatui")
-sub = parser.add_subparsers(dest="command", required=True)
-track_cli.add_parser(sub)
-args = parser.parse_args(sys.argv[1:])
-sys.exit(args.func(args))
+import sys
+from smatui.cli import main
+sys.exit(main(sys.argv[1:]))
 """
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 from textual.binding import Binding
 from textual.screen import Screen
 
-from ...rig.capabilities import SimulatedBundle
+from ...procedures.bench import bundle_on_rig
 from ..messages import ProcedureFinished
 from ..runner import ProcedureRunner
 from .dialogs import ConfirmDialog
@@ -52,17 +52,8 @@ class StepScreen(Screen):
 
         def with_bundle(runner):
             # On the simulated rig the wires are the bundle's own: swap them in, keep their aging afterwards.
-            if not isinstance(app.rig, SimulatedBundle) or not bundle_id:
+            with bundle_on_rig(app.rig, registry, bundle_id):
                 return fn(runner)
-            rec = registry.get(bundle_id)
-            app.rig.swap_bundle(bundle_id, rec.sim_state if rec else None)
-            try:
-                return fn(runner)
-            finally:
-                rec = registry.get(bundle_id)
-                if rec is not None:
-                    rec.sim_state = app.rig.export_bundle_state()
-                    registry.save(rec)
 
         runner = ProcedureRunner(app.rig, app.rig_lock, self, name, with_bundle)
         self.runner = runner

@@ -11,8 +11,11 @@ from textual.widgets import Button, Footer, Header, Input, Label, ProgressBar, S
 from textual_plotext import PlotextPlot
 
 from ...control.generators import RandomPWMParams
+from ...control.calibration import implausible
+from ...core.errors import CalibrationError
+from ...procedures import bench
 from ...procedures.calibration import run_calibration
-from ...store.session import default_session_name, read_session
+from ...store.session import SessionError, default_session_name, read_session
 from ..messages import ProcedureFinished
 from ..widgets.trace import Trace
 from .base import StepScreen, fmt_duration
@@ -177,22 +180,12 @@ class CalibrationScreen(StepScreen):
     def record_session(self) -> None:
         self.registry.record_session(self.bundle_id, self.session_path, 0, None, "calibration")
 
-    @staticmethod
-    def implausible(fit) -> str:
-        """Why a fit should not be accepted ('' when it looks like a real wire)."""
-        m = fit.model
-        if not 0.0 <= m.t_amb_c <= 60.0:
-            return f"its ambient temperature {m.t_amb_c:.0f} degC is not a room temperature"
-        if fit.free_run_rmse_c > 5.0:
-            return f"its free-run error {fit.free_run_rmse_c:.1f} degC is above 5 degC"
-        return ""
-
     def show_fit(self, fit, plot) -> None:
         self.fit, self.plot_data = fit, plot
         m = fit.model
         self.set_phase("fitted")
         self.query_one("#cal-progress", ProgressBar).update(total=self.duration_s or 1, progress=self.duration_s or 1)
-        why = self.implausible(fit)
+        why = implausible(fit)
         self.query_one("#cal-status", Static).update(
             f"[red]Calibration finished, but the fit is not plausible: {why}.[/red] Heaters are off. Press [b]r[/b] to "
             "repeat with a longer run (10 minutes) starting with the wire at room temperature." if why else
@@ -218,15 +211,15 @@ class CalibrationScreen(StepScreen):
     def action_accept(self) -> None:
         if self.phase != "fitted" or self.fit is None:
             return
-        if self.implausible(self.fit):
+        try:
+            bench.accept_calibration(self.registry, self.bundle_id, self.fit, self.session_path, self.channel,
+                                     now=self.settings.now())
+        except CalibrationError:
             self.notify("This fit is not plausible: repeat the calibration (r).", severity="error")
             return
-        rec = self.registry.get(self.bundle_id)
-        rec.model = {**self.fit.model.to_dict(), **self.fit.to_json(), "session": str(self.session_path),
-                     "channel": self.channel, "accepted_at": self.now_iso()}
-        if rec.state in ("registered", "checked"):
-            rec.state = "calibrated"
-        self.registry.save(rec)
+        except SessionError as exc:
+            self.notify(str(exc), severity="error")
+            return
         self.set_phase("accepted")
         self.query_one("#cal-status", Static).update(
             f"[green]Model accepted and stored with bundle {self.bundle_id}[/green]; the supervisor uses it from now on. "

@@ -21,13 +21,14 @@ from ...analysis.fits import MIN_CYCLES, fit_decay
 from ...control.generators import make_generator
 from ...core.phases import Phase
 from ...core.status import RunStatus
-from ...core.model import ModelError, ThermalModel
 from ...control.listener import ForwardingListener
 from ...core.clock import HasSpeed
 from ...core.faults import FaultRecord
 from ...procedures.fatigue import TrialError, TrialOptions, TrialSpec, resolve_session_path, run_trial
 from ...procedures.lift import LiftListener, LiftOptions, run_lift
-from ...rig.capabilities import HasNominalModel, HasSimulatedTip, applied_duties
+from ...procedures import bench
+from ...procedures.bench import ModelChoice
+from ...rig.capabilities import applied_duties
 from ...store.session import default_session_name
 from ..messages import CycleDone, FitUpdated, LoopEvent, ProcedureFinished
 from ..widgets.trace import Trace
@@ -169,19 +170,20 @@ class FatigueScreen(StepScreen):
         spec.validate(self.app.rig.info.n_channels)
         return spec
 
-    def choose_model(self, channel: int) -> tuple[ThermalModel, str, str]:
-        rec = self.registry.get(self.bundle_id)
-        if rec is not None and rec.model:
-            try:
-                m = ThermalModel.from_dict(rec.model)
-                return m, f"bundle:{self.bundle_id}", (f"Model: bundle {self.bundle_id}'s accepted calibration "
-                                                       f"(T_amb {m.t_amb_c:.1f} degC, alpha1 {m.alpha1:.4f} /s, alpha2 {m.alpha2:.1f} degC/s).")
-            except ModelError as exc:
-                return ThermalModel.paper(), "paper", f"[red]The stored model is unusable ({exc}): recalibrate.[/red]"
-        if isinstance(self.app.rig, HasNominalModel):
-            return (self.app.rig.nominal_model(channel), f"nominal:{self.app.rig.info.backend}",
-                    "[yellow]Model: the rig's nominal model: this bundle is not calibrated yet (home: k).[/yellow]")
-        return ThermalModel.paper(), "paper", "[yellow]Model: the paper's coefficients: calibrate this bundle first (home: k).[/yellow]"
+    def choose_model(self, channel: int) -> tuple[ModelChoice, str]:
+        """The bench's choice of model, and the line that tells the technician about it."""
+        choice = bench.choose_model(self.app.rig, self.registry.get(self.bundle_id), channel=channel, strict=False)
+        m = choice.model
+        if choice.problem:
+            line = f"[red]The {choice.problem}.[/red]"
+        elif choice.kind == "bundle":
+            line = (f"Model: bundle {self.bundle_id}'s accepted calibration "
+                    f"(T_amb {m.t_amb_c:.1f} degC, alpha1 {m.alpha1:.4f} /s, alpha2 {m.alpha2:.1f} degC/s).")
+        elif choice.kind == "nominal":
+            line = "[yellow]Model: the rig's nominal model: this bundle is not calibrated yet (home: k).[/yellow]"
+        else:
+            line = "[yellow]Model: the paper's coefficients: calibrate this bundle first (home: k).[/yellow]"
+        return choice, line
 
     def on_input_changed(self, event: Input.Changed) -> None:
         self.update_estimate()
@@ -213,7 +215,7 @@ class FatigueScreen(StepScreen):
         est.update(f"Expected duration: about [b]{fmt_duration(total)}[/b]{wall} "
                    f"({spec.cycles} cycles x about {per:.0f} s; hard limit {spec.hard_limit_c:g} degC). "
                    "Press [b]ctrl+s[/b] to start.")
-        self.query_one("#model-line", Static).update(self.choose_model(spec.channel)[2])
+        self.query_one("#model-line", Static).update(self.choose_model(spec.channel)[1])
 
     # --- running ------------------------------------------------------------------------------------
     def action_start(self) -> None:
@@ -227,7 +229,8 @@ class FatigueScreen(StepScreen):
         except TrialError as exc:
             self.query_one("#setup-error", Static).update(f"[b]Cannot start:[/b] {exc}")
             return
-        model, source, _ = self.choose_model(spec.channel)
+        choice, _ = self.choose_model(spec.channel)
+        model, source = choice.model, choice.source
         rec = self.registry.get(self.bundle_id)
         self.spec, self.session_path = spec, path
         self.expected_cycle_s = make_generator(spec.controller, spec.t_set_c, spec.cycles).expected_cycle_s()
@@ -395,11 +398,10 @@ class FatigueScreen(StepScreen):
                                              "note what was happening, check the rig connection, then start a new run"))
             self.show_status()
             return
-        try:
-            self.registry.record_session(self.bundle_id, self.session_path, result.cycles_completed, spec.t_set_c,
-                                         spec.protocol)
-        except Exception as exc:  # the session file is safe; only the registry entry is missing
-            self.notify(f"bundle registry not updated: {exc}", severity="error")
+        problem = bench.record_outcome(self.registry, self.bundle_id, self.session_path, result.cycles_completed,
+                                       spec.t_set_c, spec.protocol)
+        if problem:  # the session file is safe; only the registry entry is missing
+            self.notify(problem, severity="error")
         outcome = {RunStatus.COMPLETED: "[green]Run completed[/green]", RunStatus.ABORTED: "[yellow]Run aborted[/yellow]",
                    RunStatus.FAULT: "[red]Run stopped by a fault[/red]"}.get(result.status, result.status)
         duties = applied_duties(self.app.rig)
@@ -519,19 +521,11 @@ class LiftScreen(FatigueScreen):
         super().action_start()
 
     def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
-        lift_load = None
-        if isinstance(rig, HasSimulatedTip) and rig.lift is None:
-            from ...rig.plant import LiftLoad, LiftParams
-
-            lift_load = rig.lift = LiftLoad(LiftParams())  # the limb on its side: free motion, no force plate
-        try:
+        with bench.lift_load(rig):  # the limb on its side: free motion, no force plate
             result, _, outcome = run_lift(
                 spec, rig, clock, model, path, lift=LiftOptions(camera=self.settings.camera),
                 options=TrialOptions(model_source=source, bundle_record=rec.to_dict() if rec else None),
                 listener=_LiftScreenListener(runner, self))
-        finally:
-            if lift_load is not None:
-                rig.lift = None
         self.lift_outcome = outcome
         return result
 

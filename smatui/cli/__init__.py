@@ -1,0 +1,53 @@
+"""Command line: `smatui` starts the TUI; subcommands run the same procedures headless.
+
+One module per subcommand, each with ``add_parser(sub)`` and its ``cmd_*``. Errors a user can cause
+print one line (``smatui: error: ...``) and exit with status 2, writing nothing; a run that ends in a
+fault or abort exits 1 (see ``common``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .. import __version__
+from . import calibrate, camera_calib, demo, import_, report, run, track
+from .common import DEFAULT_SESSIONS, EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE, OneLineParser, UsageError, parse_speed
+from .tui import cmd_tui
+
+__all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_RUN_FAILED", "EXIT_USAGE"]
+
+SUBCOMMANDS = (run, calibrate, report, import_, demo, track, camera_calib)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from ..rig.factory import RIG_KINDS
+
+    parser = OneLineParser(prog="smatui", description="SMA muscle fatigue bench: TUI and headless commands.")
+    parser.add_argument("--version", action="version", version=f"smatui {__version__}")
+    parser.add_argument("--rig", choices=RIG_KINDS, default="sim", help="rig backend for the TUI (default: sim)")
+    parser.add_argument("--port", help="serial port for --rig serial")
+    parser.add_argument("--sessions", default=DEFAULT_SESSIONS, help="session folder for the TUI")
+    parser.add_argument("--speed", type=parse_speed, default=None, help="simulated rig speed for the TUI ('max' or N)")
+    parser.add_argument("--camera", help="camera for the TUI's validation lift: device index or video file")
+    sub = parser.add_subparsers(dest="command", parser_class=OneLineParser)
+    for module in SUBCOMMANDS:
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        if args.command is None:
+            return cmd_tui(args)
+        return args.handler(args)
+    except UsageError as exc:
+        print(f"smatui: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except BrokenPipeError:
+        return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

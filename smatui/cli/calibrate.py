@@ -1,0 +1,112 @@
+"""``smatui calibrate``: fit the thermal model from a random-PWM run on the rig, or from a CSV log."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from .common import EXIT_OK, EXIT_RUN_FAILED, LoopHolder, UsageError, add_rig_args, print_json, stop_on_signals, warn
+
+
+def add_parser(sub) -> None:
+    cal = sub.add_parser("calibrate", help="fit the thermal model from a random-PWM run or a CSV log")
+    add_rig_args(cal)
+    cal.add_argument("--minutes", type=float, default=10.0, help="length of the random-PWM run (default 10)")
+    cal.add_argument("--duty-max", type=float, default=0.6, help="highest random duty (default 0.6)")
+    cal.add_argument("--switch-min", type=float, default=1.0, help="shortest hold of one duty level, s (default 1)")
+    cal.add_argument("--switch-max", type=float, default=8.0, help="longest hold of one duty level, s (default 8)")
+    cal.add_argument("--temp-limit", type=float, default=110.0, help="conservative limit during calibration, degC (default 110)")
+    cal.add_argument("--method", choices=("output_error", "equation_error"), default="output_error")
+    cal.add_argument("--from-csv", help="fit from a CSV log instead (t_s,temp_c,duty or the ezloophw logger format)")
+    cal.add_argument("--wire", help="--from-csv with an ezloophw log that drove several wires: the wire to fit, e.g. limb0_fwd")
+    cal.add_argument("--bundle", default="unregistered", help="bundle id; the fit is stored with a registered bundle")
+    cal.add_argument("--session", help="session name for the recorded run")
+    cal.add_argument("--save-model", help="also write the fitted model as JSON to this file")
+    cal.add_argument("--json", action="store_true", help="print one JSON object with the fit")
+    cal.set_defaults(handler=cmd_calibrate)
+
+
+def cmd_calibrate(args) -> int:
+    from ..control.generators import RandomPWMGenerator, RandomPWMParams
+    from ..core.errors import CalibrationError
+    from ..procedures import bench
+    from ..procedures.calibration import run_calibration
+    from ..store.bundles import BundleRegistry
+    from ..store.session import SessionError, check_plain_name, default_session_name
+
+    if args.from_csv:
+        return _calibrate_from_csv(args)
+    if not args.minutes > 0:
+        raise UsageError("--minutes must be positive")
+    try:
+        params = RandomPWMParams(duration_s=args.minutes * 60.0, duty_max=args.duty_max, switch_min_s=args.switch_min,
+                                 switch_max_s=args.switch_max, temp_limit_c=args.temp_limit)
+        RandomPWMGenerator(params)  # validates the ranges before anything is opened
+        check_plain_name(args.bundle)
+        name = args.session or default_session_name(args.bundle, "calibration", None)
+        check_plain_name(name, "session name")
+    except (ValueError, SessionError) as exc:
+        raise UsageError(f"{exc}") from None
+    path = Path(args.sessions) / f"{name}.h5"
+    if path.exists():
+        raise UsageError(f"session {path} already exists: choose another --session name")
+    try:
+        clock = bench.make_clock(args.rig, args.speed)
+        rig = bench.open_rig(args.rig, clock, seed=args.seed, port=args.port, bundle=args.bundle)
+    except bench.BenchError as exc:
+        raise UsageError(str(exc)) from None
+    holder = LoopHolder()
+    try:
+        with stop_on_signals(holder):
+            fit, status, path = run_calibration(rig, clock, path, channel=args.channel, params=params, seed=args.seed,
+                                                bundle=args.bundle, method=args.method, listener=holder)
+    except CalibrationError as exc:
+        print(f"smatui: error: {exc} (run recorded in {path})", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    finally:
+        rig.close()
+    if fit is None:
+        print(f"smatui: calibration run ended '{status}' before it finished; see {path}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    registry = BundleRegistry(args.sessions)
+    if registry.get(args.bundle) is not None:
+        try:
+            bench.accept_calibration(registry, args.bundle, fit, path, args.channel)
+        except CalibrationError as exc:
+            warn(f"not stored with bundle {args.bundle}: {exc}")
+    return _report_fit(args, fit, path)
+
+
+def _calibrate_from_csv(args) -> int:
+    import numpy as np
+
+    from ..analysis.importers import ImportFormatError, WireMappingError, read_calibration
+    from ..control.calibration import calibrate
+    from ..core.errors import CalibrationError
+
+    try:
+        data = read_calibration(args.from_csv, wire=args.wire)
+        dt = round(float(np.median(np.diff(data.t_s))), 3)
+        fit = calibrate(data.temp_c, data.duty, dt_s=dt, method=args.method)
+    except (CalibrationError, ImportFormatError, WireMappingError, ValueError, OSError) as exc:
+        raise UsageError(f"{exc}") from None
+    return _report_fit(args, fit, None, source=data)
+
+
+def _report_fit(args, fit, path, source=None) -> int:
+    doc = fit.to_json()
+    if path is not None:
+        doc["session"] = str(path)
+    if source is not None:
+        doc["source"] = {"file": args.from_csv, "format": source.source, "wire": source.wire, "channel": source.channel}
+    if args.save_model:
+        Path(args.save_model).write_text(json.dumps(doc, indent=2) + "\n")
+    if args.json:
+        print_json(doc)
+    else:
+        print(f"T_amb {doc['t_amb_c']:.2f} degC  alpha1 {doc['alpha1']:.4f} /s  alpha2 {doc['alpha2']:.3f} degC/s  "
+              f"(a1 {doc['a1']:.5f}, a2 {doc['a2']:.4f}, a3 {doc['a3']:.4f}, dt {doc['dt_s']} s)")
+        print(f"held-out error: one-step {doc['one_step_rmse_c']:.3f} degC, free-run {doc['free_run_rmse_c']:.3f} degC "
+              f"over {doc['test_samples']} of {doc['samples']} samples ({doc['method']} fit)")
+    return EXIT_OK

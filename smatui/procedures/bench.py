@@ -1,0 +1,180 @@
+"""The bench service: the set-up and book-keeping both front ends share, so each only gathers parameters
+and shows results.
+
+It makes the clock, opens the rig, chooses the thermal model (and says where it came from), puts a
+bundle's simulated wires on the rig with the fatigue they had, attaches the lift load, accepts a
+calibration for a bundle, and records a session's outcome in the registry. Nothing here prints.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+
+from ..control.calibration import CalibrationResult, implausible
+from ..core.clock import Clock, RealClock, ScaledClock, VirtualClock
+from ..core.errors import CalibrationError, SmatuiError
+from ..core.model import ModelError, ThermalModel
+from ..rig.base import Rig, RigError
+from ..rig.capabilities import HasNominalModel, HasSimulatedTip, SimulatedBundle
+from ..rig.factory import open_rig as _open_backend
+from ..store.bundles import BundleRecord, BundleRegistry
+from ..store.session import SessionError
+
+
+class BenchError(SmatuiError, ValueError):
+    """A bench set-up that cannot be done as asked; the message says what to do. Nothing was run."""
+
+
+@dataclass(frozen=True)
+class ModelChoice:
+    """The thermal model a run uses and where it came from."""
+
+    model: ThermalModel
+    source: str  # "file:<path>", "bundle:<id>", "nominal:<backend>" or "paper" (stored in the session)
+    problem: str = ""  # why a better model was passed over (a stored model that is unusable)
+
+    @property
+    def kind(self) -> str:
+        """"file", "bundle", "nominal" or "paper"."""
+        return self.source.split(":", 1)[0]
+
+
+def make_clock(rig_kind: str, speed: float | str | None) -> Clock:
+    """The loop's clock: virtual ("max" or None) or N times real time on the simulated rig, else real time."""
+    if rig_kind != "sim":
+        if speed not in (None, 1, 1.0):
+            raise BenchError(f"--speed only applies to the simulated rig; the {rig_kind} rig runs in real time")
+        return RealClock()
+    if speed in (None, "max"):
+        return VirtualClock()
+    return ScaledClock(float(speed))
+
+
+def open_rig(rig_kind: str, clock: Clock, *, seed: int = 0, port: str | None = None, bundle: str | None = None,
+             lift: bool = False) -> Rig:
+    """A connected rig. On the simulated rig ``bundle`` draws that bundle's own wires, ``lift`` hangs the 50 g load."""
+    options: dict = {}
+    if rig_kind == "sim":
+        if bundle:
+            options["bundle_key"] = bundle  # each simulated bundle is its own physical draw
+        if lift:
+            from ..rig.plant import LiftParams
+
+            options["lift"] = LiftParams()
+    try:
+        return _open_backend(rig_kind, clock=clock, seed=seed, port=port, **options)
+    except RigError as exc:
+        raise BenchError(str(exc)) from None
+
+
+def load_model_file(path: str | Path) -> ThermalModel:
+    """A model JSON as ``smatui calibrate --json`` or ``--save-model`` writes it."""
+    try:
+        return ThermalModel.from_dict(json.loads(Path(path).read_text()))
+    except (OSError, ValueError, KeyError) as exc:
+        raise BenchError(f"cannot use model file {path}: {exc}") from None
+
+
+def choose_model(rig: Rig, record: BundleRecord | None, *, channel: int = 0, model_file: str | None = None,
+                 strict: bool = True) -> ModelChoice:
+    """The model for a run: a file if given, else the bundle's accepted calibration, else the rig's nominal
+    model, else the paper's coefficients.
+
+    A stored model that is unusable raises ``BenchError`` when ``strict`` (the CLI); otherwise (the TUI, which
+    shows it) the paper's model is chosen and ``problem`` says why.
+    """
+    if model_file:
+        return ModelChoice(load_model_file(model_file), f"file:{model_file}")
+    if record is not None and record.model:
+        try:
+            return ModelChoice(ThermalModel.from_dict(record.model), f"bundle:{record.id}")
+        except ModelError as exc:
+            if strict:
+                raise BenchError(f"bundle {record.id}'s stored model is unusable ({exc}): recalibrate it") from None
+            return ModelChoice(ThermalModel.paper(), "paper", f"the stored model is unusable ({exc}): recalibrate")
+    if isinstance(rig, HasNominalModel):
+        return ModelChoice(rig.nominal_model(channel), f"nominal:{rig.info.backend}")
+    return ModelChoice(ThermalModel.paper(), "paper")
+
+
+def restore_bundle(rig: Rig, record: BundleRecord | None) -> None:
+    """A rig opened for this bundle (``open_rig(bundle=...)``) continues from the fatigue it had last time."""
+    if record is not None and record.sim_state and isinstance(rig, SimulatedBundle):
+        rig.restore_bundle_state(record.sim_state)
+
+
+def bundle_state(rig: Rig) -> list[dict] | None:
+    """The simulated wires' fatigue now (None on a real rig), for the registry."""
+    return rig.export_bundle_state() if isinstance(rig, SimulatedBundle) else None
+
+
+@contextmanager
+def bundle_on_rig(rig: Rig, registry: BundleRegistry, bundle_id: str | None) -> Iterator[None]:
+    """A rig that stays open between bundles (the TUI's): swap the bundle's simulated wires in for one
+    procedure and keep their aging in the registry afterwards. A real rig is left alone."""
+    if not isinstance(rig, SimulatedBundle) or not bundle_id:
+        yield
+        return
+    record = registry.get(bundle_id)
+    rig.swap_bundle(bundle_id, record.sim_state if record else None)
+    try:
+        yield
+    finally:
+        record = registry.get(bundle_id)
+        if record is not None:
+            record.sim_state = rig.export_bundle_state()
+            registry.save(record)
+
+
+@contextmanager
+def lift_load(rig: Rig) -> Iterator[None]:
+    """The limb laid on its side with the 50 g load for one lift (simulated rig), the blocked test after."""
+    if not isinstance(rig, HasSimulatedTip) or rig.lift is not None:
+        yield
+        return
+    from ..rig.plant import LiftLoad, LiftParams
+
+    rig.lift = LiftLoad(LiftParams())  # free motion, no force plate
+    try:
+        yield
+    finally:
+        rig.lift = None
+
+
+def record_outcome(registry: BundleRegistry, bundle_id: str, session_path: Path, cycles: int, t_set_c: float | None,
+                   protocol: str, rig: Rig | None = None) -> str:
+    """Add a finished session to the bundle's history (with its simulated aging when ``rig`` is given).
+
+    Returns '' or a one-line warning: the session file is safe whatever happens to the registry.
+    """
+    try:
+        registry.record_session(bundle_id, session_path, cycles, t_set_c, protocol,
+                                sim_state=bundle_state(rig) if rig is not None else None)
+    except (SessionError, OSError) as exc:
+        return f"bundle registry not updated: {exc}"
+    return ""
+
+
+def accept_calibration(registry: BundleRegistry, bundle_id: str, fit: CalibrationResult, session_path: Path | None,
+                       channel: int, now: datetime | None = None) -> BundleRecord:
+    """Store a plausible fit as the bundle's model (the supervisor uses it from now on).
+
+    Raises CalibrationError when the fit is not plausible, SessionError when the bundle is not registered.
+    """
+    why = implausible(fit)
+    if why:
+        raise CalibrationError(f"the fit is not plausible: {why}; repeat with a longer run from room temperature")
+    record = registry.get(bundle_id)
+    if record is None:
+        raise SessionError(f"bundle '{bundle_id}' is not registered: register it to keep its calibration")
+    record.model = {**fit.model.to_dict(), **fit.to_json(), "session": str(session_path), "channel": channel,
+                    "accepted_at": (now or datetime.now()).isoformat(timespec="seconds")}
+    if record.state in ("registered", "checked"):
+        record.state = "calibrated"
+    registry.save(record)
+    return record
