@@ -21,6 +21,17 @@ def test_imports_pull_in_no_ui_store_or_plotting():
     assert out.stdout.strip() == ""
 
 
+def test_commands_and_sessions_pull_in_no_front_end_rig_or_procedure():
+    """They used to import the CLI (for UsageError), the simulated rig and the procedures (for the demo)."""
+    code = ("import sys, smatui.analysis.commands, smatui.analysis.sessions\n"
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('textual', 'matplotlib') or "
+            "m.split('.')[:2] in (['smatui', 'cli'], ['smatui', 'tui'], ['smatui', 'procedures'], ['smatui', 'rig'], "
+            "['smatui', 'control']))\n"
+            "print(','.join(bad))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
+
+
 @settings(max_examples=40, deadline=None)
 @given(st.lists(st.tuples(st.integers(5, 40), st.integers(0, 30)), min_size=1, max_size=6),
        st.integers(0, 2**31 - 1))
