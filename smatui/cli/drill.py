@@ -1,0 +1,83 @@
+"""``smatui drill``: one supervised fault drill, and how the rig and the host reacted (procedures/drills.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .common import EXIT_OK, EXIT_RUN_FAILED, UsageError, print_json, warn
+
+
+def add_parser(sub) -> None:
+    from ..procedures.drills import DRILLS
+    from ..rig.factory import RIG_KINDS
+
+    p = sub.add_parser("drill", help="make one fault happen on purpose during a supervised run and report the reaction")
+    p.add_argument("--rig", choices=RIG_KINDS, default="sim", help="rig backend (default: sim)")
+    p.add_argument("--port", help="serial port of the board (--rig serial); found automatically when omitted")
+    p.add_argument("--fault", required=True, choices=tuple(DRILLS), metavar="NAME",
+                   help="the fault: " + ", ".join(DRILLS) + " (on --rig serial only the safe ones: "
+                        + ", ".join(k for k, v in DRILLS.items() if v.safe_on_board) + ")")
+    p.add_argument("--t-set", type=float, default=140.0, help="T_SET of the drill's C1 run, degC (default 140)")
+    p.add_argument("--channel", type=int, default=0, help="wire (channel) to drive (default 0)")
+    p.add_argument("--bundle", default="drill", help="bundle in the rig (default: drill)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulated rig (default 0)")
+    p.add_argument("--sessions", default="sessions", help="folder for the drill's session file (default: sessions/)")
+    p.add_argument("--json", action="store_true", help="print one JSON object with the outcome")
+    p.set_defaults(handler=cmd_drill)
+
+
+def cmd_drill(args) -> int:
+    from ..core.clock import RealClock, VirtualClock
+    from ..procedures import bench
+    from ..procedures.drills import DrillError, check_drill_allowed, run_drill
+    from ..procedures.fatigue import TrialError, TrialSpec, resolve_session_path
+    from ..store.bundles import BundleRegistry
+    from ..store.session import SessionError
+
+    try:
+        check_drill_allowed(args.fault, args.rig)
+        spec = TrialSpec("C1", args.t_set, 3, args.bundle, channel=args.channel, protocol="drill")
+        spec.validate()
+        path = resolve_session_path(Path(args.sessions), None, spec)
+    except (DrillError, TrialError) as exc:
+        raise UsageError(str(exc)) from None
+    real_time = args.rig != "sim" or args.fault in ("stalled-loop", "host-killed")
+    clock = RealClock() if real_time else VirtualClock()
+    registry = BundleRegistry(Path(args.sessions))
+    try:
+        rig = bench.open_rig(args.rig, clock, seed=args.seed, port=args.port, bundle=args.bundle)
+    except bench.BenchError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        record = registry.get(args.bundle)
+        choice = bench.choose_model(rig, record, channel=args.channel)
+        try:
+            spec.validate(rig.info.n_channels)
+        except TrialError as exc:
+            raise UsageError(str(exc)) from None
+        result = run_drill(args.fault, rig, clock, choice.model, path, t_set_c=args.t_set, channel=args.channel,
+                           bundle=args.bundle, rig_kind=args.rig, model_source=choice.source,
+                           bundle_record=record.to_dict() if record else None)
+    except (DrillError, SessionError, bench.BenchError) as exc:
+        raise UsageError(str(exc)) from None
+    finally:
+        rig.close()
+    if record is not None:
+        record.checks.append({"step": f"drill {args.fault}", "ok": result.passed, "detail": result.why,
+                              "what_to_do": "" if result.passed else "do not run unattended until this drill passes",
+                              "data": result.to_json(), "at": _now()})
+        try:
+            registry.save(record)
+        except (SessionError, OSError) as exc:
+            warn(f"bundle registry not updated: {exc}")
+    if args.json:
+        print_json(result.to_json())
+    else:
+        print(f"drill {args.fault} on the {args.rig} rig: {result.why} -> {result.session}")
+    return EXIT_OK if result.passed else EXIT_RUN_FAILED
+
+
+def _now() -> str:
+    from datetime import datetime
+
+    return datetime.now().isoformat(timespec="seconds")

@@ -1,0 +1,32 @@
+"""`smatui drill`: the contract (JSON fields, exit status) and the refusals."""
+
+import json
+
+from smatui.cli import main
+from smatui.store.bundles import BundleRecord, BundleRegistry
+
+
+def test_drill_json_contract_and_exit_status(tmp_path, capsys):
+    BundleRegistry(tmp_path).save(BundleRecord(id="B07", state="checked"))
+    rc = main(["drill", "--fault", "tc-open", "--bundle", "B07", "--sessions", str(tmp_path), "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 0 and doc["passed"] is True
+    for key in ("fault", "rig", "passed", "detected_by", "heaters_off_after_s", "true_peak_temp_c", "reading_peak_c",
+                "session"):
+        assert key in doc
+    assert doc["fault"] == "tc-open" and doc["rig"] == "sim" and doc["detected_by"] in ("host", "firmware")
+    assert (tmp_path / doc["session"].split("/")[-1]).exists()
+    stored = BundleRegistry(tmp_path).get("B07").checks[-1]
+    assert stored["step"] == "drill tc-open" and stored["ok"] is True  # the outcome is kept with the bundle
+
+
+def test_unsafe_drill_is_refused_on_the_real_board(tmp_path, capsys):
+    rc = main(["drill", "--rig", "serial", "--fault", "detached-tc", "--sessions", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "stalled-loop, host-killed" in err and err.count("\n") == 1
+    assert not list(tmp_path.glob("*.h5"))
+
+
+def test_unknown_fault_is_one_line(tmp_path, capsys):
+    rc = main(["drill", "--fault", "meltdown", "--sessions", str(tmp_path)])
+    assert rc == 2 and capsys.readouterr().err.startswith("smatui: error:")
