@@ -9,11 +9,11 @@ from pathlib import Path
 
 import numpy as np
 
-from smatui.core.clock import RealClock
 from smatui.control.generators import C2Generator, C2Params
 from smatui.control.listener import RunListener
 from smatui.control.loop import ControlLoop, LoopConfig
 from smatui.control.supervisor import Supervisor
+from smatui.core.clock import RealClock
 from smatui.rig.sim import SimulatedRig
 from smatui.store.session import SessionWriter
 

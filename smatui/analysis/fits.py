@@ -38,8 +38,8 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.special import stdtrit  # Student t quantile; scipy.stats would cost 0.5 s of import
 from scipy.optimize import OptimizeWarning, curve_fit
+from scipy.special import stdtrit  # Student t quantile; scipy.stats would cost 0.5 s of import
 
 MIN_CYCLES = 8
 MIN_AMPLITUDE_SE = 2.0  # a double fit's two amplitudes must each be at least this many SEs from zero

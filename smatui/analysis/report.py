@@ -193,8 +193,8 @@ def _generators(report: Report) -> list[str]:
 
 
 def _figure_force(report: Report, path: Path) -> None:
-    from matplotlib.figure import Figure  # no pyplot: no global backend, no GUI, safe in threads
     from matplotlib import colormaps
+    from matplotlib.figure import Figure  # no pyplot: no global backend, no GUI, safe in threads
 
     gens = _generators(report)
     turbo = colormaps["turbo"]  # cold blue to hot red, by rank in the panel so neighbours stay distinguishable

@@ -12,14 +12,14 @@ import math
 import threading
 from dataclasses import dataclass, field
 
-from ..rig.base import ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
-from ..rig.capabilities import applied_duties
 from ..core.clock import Clock
 from ..core.faults import FaultRecord
 from ..core.limits import DEFAULT_HARD_LIMIT_C
+from ..core.phases import Phase
 from ..core.status import RunStatus
 from ..core.windows import paper_window
-from ..core.phases import Phase
+from ..rig.base import ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
+from ..rig.capabilities import applied_duties
 from .generators import GeneratorStep
 from .listener import RunListener
 from .realtime import prepare_process, raise_thread_priority, restore_thread_priority

@@ -42,11 +42,11 @@ class ThermalModel:
             raise ModelError(f"thermal model a2={self.a2:.5g} <= 0 cannot heat the wire; check the heater wiring and recalibrate")
 
     @classmethod
-    def from_continuous(cls, t_amb_c: float, alpha1: float, alpha2: float, dt_s: float = 0.2) -> "ThermalModel":
+    def from_continuous(cls, t_amb_c: float, alpha1: float, alpha2: float, dt_s: float = 0.2) -> ThermalModel:
         return cls(a1=1.0 + alpha1 * dt_s, a2=alpha2 * dt_s, a3=-alpha1 * t_amb_c * dt_s, dt_s=dt_s)
 
     @classmethod
-    def paper(cls) -> "ThermalModel":
+    def paper(cls) -> ThermalModel:
         """The coefficients the paper identified: T_amb 35.16 degC, alpha1 -0.079 /s, alpha2 29.22 degC/s, dt 0.2 s."""
         return cls.from_continuous(35.16, -0.079, 29.22, 0.2)
 
@@ -86,5 +86,5 @@ class ThermalModel:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "ThermalModel":
+    def from_dict(cls, d: dict) -> ThermalModel:
         return cls(a1=float(d["a1"]), a2=float(d["a2"]), a3=float(d["a3"]), dt_s=float(d.get("dt_s", 0.2)))

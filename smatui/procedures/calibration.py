@@ -9,11 +9,11 @@ import numpy as np
 
 from .. import __version__
 from ..control.calibration import CalibrationError, CalibrationResult, calibrate
-from ..core.clock import Clock
-from ..core.status import RunStatus
 from ..control.generators import RandomPWMGenerator, RandomPWMParams
 from ..control.listener import RunListener
 from ..control.loop import ControlLoop, LoopConfig
+from ..core.clock import Clock
+from ..core.status import RunStatus
 from ..rig.base import Rig
 from ..store.annotate import add_session_attrs
 from ..store.session import SessionWriter, read_session

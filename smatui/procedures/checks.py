@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import math
 import statistics
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 from ..core.clock import Clock
-from ..rig.base import RigStatus, Rig, Sample
+from ..rig.base import Rig, RigStatus, Sample
 
 PERIOD_S = 0.2
 

@@ -15,12 +15,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-
+from ..control.listener import ForwardingListener, RunListener
 from ..core.clock import Clock
 from ..core.model import ThermalModel
 from ..rig.base import Rig
 from ..rig.capabilities import HasSimulatedTip
-from ..control.listener import ForwardingListener, RunListener
 from .fatigue import TrialOptions, TrialSpec, run_trial
 
 LIFT_SERIES = "lift"

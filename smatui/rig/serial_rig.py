@@ -14,7 +14,7 @@ import dataclasses
 import math
 import threading
 import time
-from typing import Sequence
+from collections.abc import Sequence
 
 import serial
 from serial.tools import list_ports

@@ -15,7 +15,7 @@ import os
 import re
 import time
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -140,7 +140,7 @@ class SessionWriter:
         f.attrs["format"] = FORMAT_NAME
         f.attrs["format_version"] = FORMAT_VERSION
         f.attrs["program_version"] = __version__
-        f.attrs["created_utc"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        f.attrs["created_utc"] = datetime.now(UTC).isoformat(timespec="seconds")
         f.attrs["n_channels"] = self.n_channels
         for key, value in metadata.items():
             f.attrs[key] = _to_json(value)
@@ -213,7 +213,7 @@ class SessionWriter:
     def closed(self) -> bool:
         return self._closed
 
-    def __enter__(self) -> "SessionWriter":
+    def __enter__(self) -> SessionWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:

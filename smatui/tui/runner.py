@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import threading
 from collections import deque
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from ..control.listener import RunListener
 from ..core.faults import FaultRecord
@@ -21,7 +22,7 @@ FEED_LEN = 4096
 class ProcedureRunner(RunListener):
     """Runs ``fn(self)`` in a thread; as the run's listener it hands steps, cycles and events to the screen."""
 
-    def __init__(self, rig, rig_lock: threading.Lock, target, name: str, fn: Callable[["ProcedureRunner"], Any]) -> None:
+    def __init__(self, rig, rig_lock: threading.Lock, target, name: str, fn: Callable[[ProcedureRunner], Any]) -> None:
         self.rig = rig
         self.rig_lock = rig_lock
         self.target = target  # the screen that receives messages
@@ -69,7 +70,7 @@ class ProcedureRunner(RunListener):
         self.target.post_message(ProcedureFinished(self, self.result, self.error))
 
     # --- called from the UI thread ------------------------------------------------------------------
-    def start(self) -> "ProcedureRunner":
+    def start(self) -> ProcedureRunner:
         self._thread.start()
         return self
 

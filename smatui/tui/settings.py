@@ -6,10 +6,10 @@ Tests build it with a fake ``now``, animations off, the rig poll off and a rig f
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
-from typing import Callable
 
 from ..core.clock import Clock
 from ..procedures import bench

@@ -13,9 +13,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -44,13 +44,13 @@ class CameraIntrinsics:
     source: str = ""
 
     @classmethod
-    def default_for(cls, width: int, height: int, hfov_deg: float = DEFAULT_HFOV_DEG) -> "CameraIntrinsics":
+    def default_for(cls, width: int, height: int, hfov_deg: float = DEFAULT_HFOV_DEG) -> CameraIntrinsics:
         f = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
         return cls(fx=f, fy=f, cx=(width - 1) / 2.0, cy=(height - 1) / 2.0, width=int(width),
                    height=int(height), is_default=True, source=f"default ({hfov_deg:g} deg field of view)")
 
     @classmethod
-    def from_fov(cls, width: int, height: int, hfov_deg: float) -> "CameraIntrinsics":
+    def from_fov(cls, width: int, height: int, hfov_deg: float) -> CameraIntrinsics:
         """Exact intrinsics of an ideal camera (used by the synthetic camera, not a guess)."""
         d = cls.default_for(width, height, hfov_deg)
         return cls(fx=d.fx, fy=d.fy, cx=d.cx, cy=d.cy, width=d.width, height=d.height,
@@ -76,7 +76,7 @@ class CameraIntrinsics:
     def has_distortion(self) -> bool:
         return any(abs(c) > 1e-9 for c in self.dist)
 
-    def for_size(self, width: int, height: int) -> "CameraIntrinsics":
+    def for_size(self, width: int, height: int) -> CameraIntrinsics:
         """These intrinsics for frames of another size of the same camera (scaled), or an error."""
         if (width, height) == (self.width, self.height):
             return self
@@ -98,7 +98,7 @@ class CameraIntrinsics:
                 "source": self.source, "pixel_convention": "opencv (centre of pixel 0 at 0.0)"}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "CameraIntrinsics":
+    def from_dict(cls, d: dict) -> CameraIntrinsics:
         try:
             return cls(fx=float(d["fx"]), fy=float(d["fy"]), cx=float(d["cx"]), cy=float(d["cy"]),
                        width=int(d["width"]), height=int(d["height"]),

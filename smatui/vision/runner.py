@@ -21,10 +21,10 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
-import sys
 import os
 import queue
 import signal
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -263,7 +263,7 @@ class TrackerRunner:
         return self._cfg.epoch_perf_s
 
     # -- life cycle
-    def start(self, timeout_s: float = 30.0) -> "TrackerRunner":
+    def start(self, timeout_s: float = 30.0) -> TrackerRunner:
         """Start the child and wait until its camera and detector are ready; raises TrackingError."""
         if self._proc is not None:
             raise RuntimeError("tracking already started")
@@ -314,7 +314,7 @@ class TrackerRunner:
         self._drain(0.0)
         self._proc = None
 
-    def __enter__(self) -> "TrackerRunner":
+    def __enter__(self) -> TrackerRunner:
         if self._proc is None:
             self.start()
         return self

@@ -56,7 +56,7 @@ def release_detector(det) -> None:
     det.tag_detector_ptr = None
 
 
-_LIVE: "weakref.WeakSet[TagDetector]" = weakref.WeakSet()
+_LIVE: weakref.WeakSet[TagDetector] = weakref.WeakSet()
 
 
 @atexit.register
@@ -143,7 +143,7 @@ class TagDetector:
         if det is not None:
             release_detector(det)
 
-    def __enter__(self) -> "TagDetector":
+    def __enter__(self) -> TagDetector:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -169,7 +169,7 @@ class RestPose:
     p_mm: np.ndarray  # rest centre on the rest plane, from the pixel ray (consistent with displacement)
 
     @classmethod
-    def from_observation(cls, obs: TagObservation, t_s: float, intrinsics: CameraIntrinsics) -> "RestPose":
+    def from_observation(cls, obs: TagObservation, t_s: float, intrinsics: CameraIntrinsics) -> RestPose:
         p = _ray_on_plane(obs.px, obs.py, intrinsics, obs.R[:, 2], obs.t_mm)
         return cls(t_s, obs.t_mm.copy(), obs.R.copy(), obs.px, obs.py, obs.t_mm.copy() if p is None else p)
 
@@ -293,7 +293,7 @@ class Tracker:
     def close(self) -> None:
         self.detector.close()
 
-    def __enter__(self) -> "Tracker":
+    def __enter__(self) -> Tracker:
         return self
 
     def __exit__(self, *exc) -> None:

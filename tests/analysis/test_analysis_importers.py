@@ -6,12 +6,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smatui.core.errors import SmatuiError
-from smatui.analysis.importers import (ImportFormatError, WireMappingError, derive_cycles, is_ezloophw,
-                                       parse_mapping, read_calibration, read_calibration_csv, read_ezloophw,
-                                       read_percycle_csv, read_timeseries_csv)
-from smatui.core.phases import PHASE_COOL, PHASE_HEAT, PHASE_IDLE
+from smatui.analysis.importers import (
+    ImportFormatError,
+    WireMappingError,
+    derive_cycles,
+    is_ezloophw,
+    parse_mapping,
+    read_calibration,
+    read_calibration_csv,
+    read_ezloophw,
+    read_percycle_csv,
+    read_timeseries_csv,
+)
 from smatui.analysis.report import analyse
+from smatui.core.errors import SmatuiError
+from smatui.core.phases import PHASE_COOL, PHASE_HEAT, PHASE_IDLE
 
 FIX = Path(__file__).parent / "fixtures"
 SHARED_DATA = Path(__file__).parents[2].parent / "shared" / "data"

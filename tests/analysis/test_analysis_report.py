@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from smatui.core.phases import PHASE_COOL, PHASE_HEAT, PHASE_IDLE
 from smatui.analysis.report import TrialRecord, analyse, record_from_samples, render_text, to_json, write_report
+from smatui.core.phases import PHASE_COOL, PHASE_HEAT, PHASE_IDLE
 
 V = np.arange(1, 101)
 

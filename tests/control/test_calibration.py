@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from smatui.control.calibration import CalibrationError, calibrate, random_pwm_duties, synthetic_run
-from smatui.core.clock import VirtualClock
 from smatui.control.generators import RandomPWMParams
+from smatui.core.clock import VirtualClock
 from smatui.core.model import ThermalModel
 from smatui.procedures.calibration import run_calibration
 from smatui.rig.sim import SIM_NOMINAL_MODEL, SimulatedRig

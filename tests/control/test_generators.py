@@ -1,7 +1,13 @@
 import pytest
 
 from smatui.control.generators import (
-    C1Generator, C1Params, C2Generator, Phase, RandomPWMGenerator, RandomPWMParams, make_generator,
+    C1Generator,
+    C1Params,
+    C2Generator,
+    Phase,
+    RandomPWMGenerator,
+    RandomPWMParams,
+    make_generator,
 )
 
 DT = 0.2

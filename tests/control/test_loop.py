@@ -4,12 +4,12 @@ import math
 
 import pytest
 
-from smatui.core.clock import ScaledClock, VirtualClock
 from smatui.control.generators import C1Generator, C1Params, C2Generator, C2Params
 from smatui.control.listener import RunListener
 from smatui.control.loop import ControlLoop, LoopConfig
-from smatui.core.model import ThermalModel
 from smatui.control.supervisor import Supervisor
+from smatui.core.clock import ScaledClock, VirtualClock
+from smatui.core.model import ThermalModel
 from smatui.rig.sim import SIM_NOMINAL_MODEL, Fault, SimulatedRig
 from smatui.store.session import SessionWriter, read_session
 

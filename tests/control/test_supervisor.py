@@ -1,10 +1,9 @@
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import pytest
-
-from smatui.core.model import ThermalModel
 from smatui.control.supervisor import Supervisor
+from smatui.core.model import ThermalModel
 
 models = st.builds(
     ThermalModel.from_continuous,

@@ -6,7 +6,7 @@ from dataclasses import replace
 import pytest
 
 from smatui.control.calibration import CalibrationResult
-from smatui.core.clock import RealClock, ScaledClock, VirtualClock
+from smatui.core.clock import RealClock, VirtualClock
 from smatui.core.errors import CalibrationError, SmatuiError
 from smatui.core.model import ThermalModel
 from smatui.procedures import bench

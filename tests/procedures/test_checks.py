@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-
-
 from smatui.core.clock import VirtualClock
-from smatui.procedures.checks import (CheckParams, check_heat_pulse, check_load_cell, check_thermocouples,
-                                      run_all_checks)
+from smatui.procedures.checks import CheckParams, check_heat_pulse, check_load_cell, check_thermocouples, run_all_checks
 from smatui.rig.base import RigInfo, Sample
 from smatui.rig.sim import Fault, SimulatedRig
 

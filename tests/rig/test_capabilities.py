@@ -4,8 +4,16 @@ import re
 from pathlib import Path
 
 from smatui.core.clock import AdvancesTime, HasSpeed, RealClock, ScaledClock, VirtualClock
-from smatui.rig.capabilities import (ClearsFaults, HasLinkStats, HasNominalModel, HasSimulatedTip, Reconnects,
-                                     ReportsAppliedDuties, SimulatedBundle, applied_duties)
+from smatui.rig.capabilities import (
+    ClearsFaults,
+    HasLinkStats,
+    HasNominalModel,
+    HasSimulatedTip,
+    Reconnects,
+    ReportsAppliedDuties,
+    SimulatedBundle,
+    applied_duties,
+)
 from smatui.rig.serial_rig import SerialRig
 from smatui.rig.sim import SimulatedRig
 

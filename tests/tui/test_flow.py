@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 from smatui.store.bundles import BundleRegistry
 from smatui.store.session import read_session
 from smatui.tui.app import SmaApp

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from smatui.analysis.report import TrialRecord, analyse, render_text
-from smatui.core.clock import VirtualClock
 from smatui.control.generators import RandomPWMParams
-from smatui.core.phases import Phase
 from smatui.control.loop import CycleSummary, StepRecord
+from smatui.core.clock import VirtualClock
+from smatui.core.phases import Phase
 from smatui.procedures.calibration import run_calibration
 from smatui.procedures.checks import CheckResult
 from smatui.procedures.fatigue import TrialSpec

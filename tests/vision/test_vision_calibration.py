@@ -6,8 +6,7 @@ import json
 
 import pytest
 
-from smatui.vision.calibration import (CalibrationError, CameraIntrinsics, calibrate, load_calibration,
-                                       save_calibration)
+from smatui.vision.calibration import CalibrationError, CameraIntrinsics, calibrate, load_calibration, save_calibration
 from smatui.vision.cameras import SceneConfig, SyntheticCamera
 from smatui.vision.tracker import Tracker
 

@@ -7,8 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from smatui.vision.cameras import (CameraError, SceneConfig, SineLift, SyntheticCamera, VideoSource,
-                                   record_synthetic_video, write_video)
+from smatui.vision.cameras import (
+    CameraError,
+    SceneConfig,
+    SineLift,
+    SyntheticCamera,
+    VideoSource,
+    record_synthetic_video,
+    write_video,
+)
 from smatui.vision.tracker import Tracker
 
 GAPS = ((0.39, 0.49), (0.99, 1.02))  # tag hidden: frames 12-14 and 30 at 30 fps

@@ -33,8 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from smatui.analysis.importers.common import (ImportFormatError, WireMappingError, csv_rows, parse_float,
-                                              read_text_lines)
+from smatui.analysis.importers.common import ImportFormatError, WireMappingError, csv_rows, parse_float, read_text_lines
 from smatui.analysis.importers.timeseries import TimeSeries, derive_cycles
 
 MAGIC = "ezloophw-py logger started on:"

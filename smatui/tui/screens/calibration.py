@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -10,8 +9,8 @@ from textual.containers import Horizontal, VerticalScroll
 from textual.widgets import Button, Footer, Header, Input, Label, ProgressBar, Static
 from textual_plotext import PlotextPlot
 
-from ...control.generators import RandomPWMParams
 from ...control.calibration import implausible
+from ...control.generators import RandomPWMParams
 from ...core.errors import CalibrationError
 from ...procedures import bench
 from ...procedures.calibration import run_calibration

@@ -84,7 +84,7 @@ class ChecklistScreen(StepScreen):
     def redraw(self) -> None:
         self.refresh_bindings()
         lines = []
-        for i, (key, text, rig) in enumerate(STEPS):
+        for i, (_key, text, rig) in enumerate(STEPS):
             tag = " [cyan](rig check)[/cyan]" if rig else ""
             lines.append(f"{MARK[self.status[i]]} {i + 1:2d}. {text}{tag}")
         self.query_one("#steps", Static).update("\n".join(lines))

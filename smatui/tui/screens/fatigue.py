@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Iterable
+from collections.abc import Iterable
 
 from textual import work
 from textual.app import ComposeResult
@@ -19,15 +19,15 @@ from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Pro
 
 from ...analysis.fits import MIN_CYCLES, fit_decay
 from ...control.generators import make_generator
-from ...core.phases import Phase
-from ...core.status import RunStatus
 from ...control.listener import ForwardingListener
 from ...core.clock import HasSpeed
 from ...core.faults import FaultRecord
-from ...procedures.fatigue import TrialError, TrialOptions, TrialSpec, resolve_session_path, run_trial
-from ...procedures.lift import LiftListener, LiftOptions, run_lift
+from ...core.phases import Phase
+from ...core.status import RunStatus
 from ...procedures import bench
 from ...procedures.bench import ModelChoice
+from ...procedures.fatigue import TrialError, TrialOptions, TrialSpec, resolve_session_path, run_trial
+from ...procedures.lift import LiftListener, LiftOptions, run_lift
 from ...rig.capabilities import applied_duties
 from ...store.session import default_session_name
 from ..messages import CycleDone, FitUpdated, LoopEvent, ProcedureFinished
@@ -425,7 +425,7 @@ class FatigueScreen(StepScreen):
 class _LiftScreenListener(ForwardingListener, LiftListener):
     """The runner hears the run; the lift screen's buffer hears the tracked tip."""
 
-    def __init__(self, runner, screen: "LiftScreen") -> None:
+    def __init__(self, runner, screen: LiftScreen) -> None:
         super().__init__(runner)
         self.screen = screen
 

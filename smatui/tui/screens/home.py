@@ -15,8 +15,8 @@ from textual.widgets import DataTable, Footer, Header, Static
 from ...core.clock import AdvancesTime
 from ...rig.base import LinkLost, RigError
 from ...rig.capabilities import Reconnects, applied_duties
-from ...store.session import SessionError
 from ...store.catalog import recent_sessions
+from ...store.session import SessionError
 
 NEXT_STEP = {
     "registered": ("the hot-swap checklist", "c"),

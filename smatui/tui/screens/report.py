@@ -16,8 +16,8 @@ from textual_plotext import PlotextPlot
 
 from ...analysis.report import analyse, render_text, to_json, write_report
 from ...analysis.sessions import load_trials
-from ..messages import ReportReady
 from ...store.catalog import recent_sessions
+from ..messages import ReportReady
 from .base import StepScreen
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Iterable
+from collections.abc import Iterable
 
 from rich.text import Text
 from textual.widget import Widget
@@ -84,7 +84,7 @@ class Trace(Widget):
                 line.append(BLOCKS[fill])
             line += [" "] * (width - len(line))
             if ref_row == r:
-                for i, ch in enumerate(line):
+                for ch in line:
                     if ch == " ":
                         out.append("┈", style="yellow")
                     else:
