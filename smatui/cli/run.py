@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..core.limits import DEFAULT_HARD_LIMIT_C
 from ..core.status import RunStatus
 from .common import EXIT_OK, EXIT_RUN_FAILED, LoopHolder, UsageError, add_rig_args, print_json, stop_on_signals, warn
 
@@ -19,7 +20,8 @@ def add_parser(sub) -> None:
     run.add_argument("--bundle", required=True, help="bundle id (a plain name such as B01)")
     run.add_argument("--gamma", type=float, default=0.15, help="supervisor discount gamma (default 0.15)")
     run.add_argument("--model", help="thermal model JSON (as printed by 'smatui calibrate --json'); default: the bundle's accepted model, else the rig's nominal model")
-    run.add_argument("--hard-limit", type=float, default=250.0, help="highest T_SET accepted, degC (default 250)")
+    run.add_argument("--hard-limit", type=float, default=DEFAULT_HARD_LIMIT_C,
+                     help=f"highest T_SET accepted, degC (default {DEFAULT_HARD_LIMIT_C:g})")
     run.add_argument("--session", help="session name (default: bundle, protocol, T_SET and time)")
     run.add_argument("--camera", help="lift protocol: camera device index or video file (default: synthetic camera on the simulated rig)")
     run.add_argument("--camera-calib", help="lift protocol: camera calibration file (default intrinsics otherwise, with a warning)")

@@ -6,16 +6,24 @@ thread, so it must return quickly (the TUI appends to a bounded buffer or posts 
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from ..core.faults import FaultRecord
+from .records import CycleSummary, StepRecord
 
-if TYPE_CHECKING:  # only for annotations: the loop imports this module
-    from .loop import ControlLoop, CycleSummary, StepRecord
+
+class RunControl(Protocol):
+    """What a listener may do with the running loop (``ControlLoop`` is one), from any thread."""
+
+    def request_stop(self, reason: str = "aborted by operator") -> None: ...
+
+    def request_pause(self) -> None: ...
+
+    def resume(self) -> None: ...
 
 
 class RunListener:
-    def on_loop(self, loop: ControlLoop) -> None:
+    def on_loop(self, loop: RunControl) -> None:
         """The loop exists and is about to run (keep it to request a stop or a pause)."""
 
     def on_step(self, record: StepRecord) -> None:
@@ -37,7 +45,7 @@ class ForwardingListener(RunListener):
     def __init__(self, inner: RunListener | None = None) -> None:
         self.inner = inner if inner is not None else RunListener()
 
-    def on_loop(self, loop: ControlLoop) -> None:
+    def on_loop(self, loop: RunControl) -> None:
         self.inner.on_loop(loop)
 
     def on_step(self, record: StepRecord) -> None:

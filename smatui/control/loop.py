@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from ..core.clock import Clock
 from ..core.faults import FaultRecord
@@ -23,6 +23,7 @@ from ..rig.capabilities import applied_duties
 from .generators import GeneratorStep
 from .listener import RunListener
 from .realtime import prepare_process, raise_thread_priority, restore_thread_priority
+from .records import CycleSummary, RunResult, StepRecord
 from .supervisor import Supervisor
 
 
@@ -38,51 +39,6 @@ class LoopConfig:
     stale_after_s: float = 1.0
     realtime: bool = True  # on a real clock: GC frozen, SCHED_FIFO where allowed (see control/realtime.py)
     keep_lateness: bool = False  # keep every period's lateness in RunResult (benchmarks)
-
-
-@dataclass(frozen=True, slots=True)
-class StepRecord:
-    """What one period did; handed to listeners (the TUI's live view) and the session writer."""
-
-    t_s: float
-    temps_c: tuple[float, ...]
-    force_n: float
-    u_hat: float
-    u: float
-    limited: bool
-    cycle: int
-    phase: int
-    lateness_s: float
-    channel_status: tuple[int, ...]
-    status: int
-    seq: int
-
-
-@dataclass(frozen=True)
-class CycleSummary:
-    cycle: int
-    t_start_s: float
-    t_end_s: float
-    max_temp_c: float
-    f_max_n: float
-    t_f_max_s: float
-    window_start_s: float
-    window_end_s: float
-    n_samples: int
-    limited_fraction: float
-
-
-@dataclass
-class RunResult:
-    status: RunStatus
-    reason: str
-    cycles_completed: int
-    samples: int
-    max_temp_c: float
-    cycles: list[CycleSummary] = field(default_factory=list)
-    events: list[tuple[float, str, str]] = field(default_factory=list)
-    duration_s: float = 0.0
-    lateness_s: list[float] = field(default_factory=list)
 
 
 class _CycleBuffer:

@@ -16,7 +16,7 @@ from datetime import datetime
 from pathlib import Path
 
 from ..control.calibration import CalibrationResult, implausible
-from ..core.clock import Clock, RealClock, ScaledClock, VirtualClock
+from ..core.clock import AdvancesTime, Clock, RealClock, ScaledClock, VirtualClock
 from ..core.errors import CalibrationError, SmatuiError
 from ..core.model import ModelError, ThermalModel
 from ..rig.base import Rig, RigError
@@ -53,6 +53,12 @@ def make_clock(rig_kind: str, speed: float | str | None) -> Clock:
     if speed in (None, "max"):
         return VirtualClock()
     return ScaledClock(float(speed))
+
+
+def advance_idle(clock: Clock, dt_s: float) -> None:
+    """Between procedures simulated time follows the screen's polls (a real clock runs on by itself)."""
+    if clock.is_virtual and isinstance(clock, AdvancesTime):
+        clock.advance(dt_s)
 
 
 def open_rig(rig_kind: str, clock: Clock, *, seed: int = 0, port: str | None = None, bundle: str | None = None,

@@ -12,7 +12,8 @@ from pathlib import Path
 from .. import __version__
 from ..control.generators import CONTROLLERS, make_generator
 from ..control.listener import RunListener
-from ..control.loop import ControlLoop, LoopConfig, RunResult
+from ..control.loop import ControlLoop, LoopConfig
+from ..control.records import RunResult
 from ..control.supervisor import Supervisor
 from ..core.clock import Clock, HasSpeed
 from ..core.errors import SmatuiError

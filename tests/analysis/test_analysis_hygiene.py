@@ -11,25 +11,27 @@ from smatui.analysis.cycles import cycle_maxima
 from smatui.core.phases import PHASE_COOL, PHASE_HEAT
 
 
-def test_imports_pull_in_no_ui_store_or_plotting():
-    code = ("import sys, smatui.analysis.cycles, smatui.analysis.fits, smatui.analysis.maxlife, "
-            "smatui.analysis.report, smatui.analysis.importers\n"
-            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('textual', 'matplotlib', 'h5py') "
-            "or m.startswith('smatui.store') or m.startswith('smatui.tui'))\n"
-            "print(','.join(bad))")
+def _loaded_by(*modules: str) -> list[str]:
+    """Every module a fresh interpreter holds after importing ``modules``."""
+    code = f"import sys, {', '.join(modules)}; print(','.join(sorted(sys.modules)))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == ""
+    return out.stdout.strip().split(",")
+
+
+def test_imports_pull_in_no_ui_store_or_plotting():
+    loaded = _loaded_by("smatui.analysis.cycles", "smatui.analysis.fits", "smatui.analysis.maxlife",
+                        "smatui.analysis.report", "smatui.analysis.importers")
+    bad = [m for m in loaded if m.split(".")[0] in ("textual", "matplotlib", "h5py")
+           or m.startswith(("smatui.store", "smatui.tui"))]
+    assert bad == []
 
 
 def test_commands_and_sessions_pull_in_no_front_end_rig_or_procedure():
     """They used to import the CLI (for UsageError), the simulated rig and the procedures (for the demo)."""
-    code = ("import sys, smatui.analysis.commands, smatui.analysis.sessions\n"
-            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('textual', 'matplotlib') or "
-            "m.split('.')[:2] in (['smatui', 'cli'], ['smatui', 'tui'], ['smatui', 'procedures'], ['smatui', 'rig'], "
-            "['smatui', 'control']))\n"
-            "print(','.join(bad))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == ""
+    loaded = _loaded_by("smatui.analysis.commands", "smatui.analysis.sessions")
+    bad = [m for m in loaded if m.split(".")[0] in ("textual", "matplotlib")
+           or m.startswith(("smatui.cli", "smatui.tui", "smatui.procedures", "smatui.rig", "smatui.control"))]
+    assert bad == []
 
 
 @settings(max_examples=40, deadline=None)

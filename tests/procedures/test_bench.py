@@ -6,7 +6,7 @@ from dataclasses import replace
 import pytest
 
 from smatui.control.calibration import CalibrationResult
-from smatui.core.clock import RealClock, VirtualClock
+from smatui.core.clock import RealClock, ScaledClock, VirtualClock
 from smatui.core.errors import CalibrationError, SmatuiError
 from smatui.core.model import ThermalModel
 from smatui.procedures import bench
@@ -116,3 +116,12 @@ def test_accept_calibration_checks_plausibility_and_stores_the_channel(tmp_path)
     assert rec.state == "calibrated" and registry.get("B04").model["channel"] == 2
     with pytest.raises(SessionError, match="not registered"):
         bench.accept_calibration(registry, "nobody", _fit(), tmp_path / "c.h5", 0)
+
+
+def test_advance_idle_moves_only_a_virtual_clock():
+    clock = VirtualClock()
+    bench.advance_idle(clock, 0.5)
+    assert clock.now() == 0.5
+    scaled = ScaledClock(2.0)
+    bench.advance_idle(scaled, 100.0)  # a wall clock runs by itself: nothing to do, no error
+    assert scaled.now() < 100.0

@@ -13,7 +13,7 @@ import pytest
 
 from smatui.analysis.report import TrialRecord, analyse, render_text
 from smatui.control.generators import RandomPWMParams
-from smatui.control.loop import CycleSummary, StepRecord
+from smatui.control.records import CycleSummary, StepRecord
 from smatui.core.clock import VirtualClock
 from smatui.core.phases import Phase
 from smatui.procedures.calibration import run_calibration

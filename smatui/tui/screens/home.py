@@ -12,7 +12,7 @@ from textual.containers import Vertical
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header, Static
 
-from ...core.clock import AdvancesTime
+from ...procedures import bench
 from ...rig.base import LinkLost, RigError
 from ...rig.capabilities import Reconnects, applied_duties
 from ...store.catalog import recent_sessions
@@ -80,9 +80,8 @@ class HomeScreen(Screen):
             self.query_one("#rig-status", Static).update(head + "\n[yellow]a procedure is using the rig[/yellow]")
             return
         try:
-            clock = app.clock
-            if not first and clock.is_virtual and isinstance(clock, AdvancesTime):
-                clock.advance(1.0 / max(app.settings.rig_poll_hz, 1e-9))  # simulated time follows the screen while idle
+            if not first:
+                bench.advance_idle(app.clock, 1.0 / max(app.settings.rig_poll_hz, 1e-9))
             s = app.rig.read_sample()
             temps = "  ".join(f"ch{i} {t:5.1f} degC" if math.isfinite(t) else f"ch{i} [red]fault[/red]"
                               for i, t in enumerate(s.temps_c))

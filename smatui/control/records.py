@@ -1,0 +1,52 @@
+"""What a run reports: one period (``StepRecord``), one cycle (``CycleSummary``), the whole run (``RunResult``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ..core.status import RunStatus
+
+
+@dataclass(frozen=True, slots=True)
+class StepRecord:
+    """What one period did; handed to listeners (the TUI's live view) and the session writer."""
+
+    t_s: float
+    temps_c: tuple[float, ...]
+    force_n: float
+    u_hat: float
+    u: float
+    limited: bool
+    cycle: int
+    phase: int
+    lateness_s: float
+    channel_status: tuple[int, ...]
+    status: int
+    seq: int
+
+
+@dataclass(frozen=True)
+class CycleSummary:
+    cycle: int
+    t_start_s: float
+    t_end_s: float
+    max_temp_c: float
+    f_max_n: float
+    t_f_max_s: float
+    window_start_s: float
+    window_end_s: float
+    n_samples: int
+    limited_fraction: float
+
+
+@dataclass
+class RunResult:
+    status: RunStatus
+    reason: str
+    cycles_completed: int
+    samples: int
+    max_temp_c: float
+    cycles: list[CycleSummary] = field(default_factory=list)
+    events: list[tuple[float, str, str]] = field(default_factory=list)
+    duration_s: float = 0.0
+    lateness_s: list[float] = field(default_factory=list)
