@@ -36,9 +36,9 @@ CORE_C := $(wildcard $(CORE_DIR)/*.c) $(WIRE_DIR)/utility/twi.c
 CORE_CXX := $(wildcard $(CORE_DIR)/*.cpp) $(WIRE_DIR)/Wire.cpp
 CORE_S := $(wildcard $(CORE_DIR)/*.S)
 CORE_OBJ := $(patsubst %,$(BUILD)/arduino/%.o,$(notdir $(CORE_C) $(CORE_CXX) $(CORE_S)))
-SMA_SRC := core/sma_proto.c core/sma_core.c
-SMA_HDR := core/sma_proto.h core/sma_core.h
-SMA_OBJ := $(BUILD)/sma_proto.o $(BUILD)/sma_core.o
+SMA_SRC := core/sma_proto.c core/sma_core.c core/sma_sensors.c
+SMA_HDR := core/sma_proto.h core/sma_core.h core/sma_sensors.h
+SMA_OBJ := $(BUILD)/sma_proto.o $(BUILD)/sma_core.o $(BUILD)/sma_sensors.o
 
 vpath %.c $(CORE_DIR) $(WIRE_DIR)/utility
 vpath %.cpp $(CORE_DIR) $(WIRE_DIR)

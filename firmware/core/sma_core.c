@@ -35,6 +35,8 @@ void sma_core_init(sma_core *c, const sma_config *cfg, uint32_t now_ms, sma_tx_f
     for (uint8_t w = 0; w < SMA_MAX_WIRES; w++)
         c->temp_c16[w] = SMA_TEMP_INVALID;
     c->last_cmd_ms = now_ms;
+    c->last_heat_ms = now_ms;
+    sma_hx_check_init(&c->hx_check);
     c->reset_seen = 1; /* until a host clears faults: tells it the board has (re)booted */
     c->next_telem_ms = now_ms + c->cfg.telem_period_ms;
     sma_core_protect(c, now_ms);
@@ -109,8 +111,10 @@ static uint8_t set_config(sma_core *c, uint8_t param, int32_t v, uint32_t now_ms
 
 static void clear_faults(sma_core *c, uint32_t now_ms) {
     c->wd_tripped = 0;
+    c->heat_expired = 0;
     c->reset_seen = 0;
     c->last_cmd_ms = now_ms;
+    c->last_heat_ms = now_ms;
     for (uint8_t w = 0; w < SMA_MAX_WIRES; w++) {
         /* An over-temperature latch only clears once the wire has cooled below the cut-off. */
         if (!(c->have_temp[w] && c->temp_c16[w] >= c->cfg.cutoff_c16))
@@ -149,6 +153,7 @@ static void handle(sma_core *c, const sma_frame *f, uint32_t now_ms) {
         /* After a watchdog trip nothing heats until the host has cleared the fault and asks again. */
         if (!c->wd_tripped)
             memcpy(c->req_duty, d, sizeof(d));
+        c->last_heat_ms = now_ms; /* only the control loop's own duty command renews the permission to heat */
         break;
     }
     case SMA_T_SET_CONFIG:
@@ -185,7 +190,7 @@ void sma_core_rx_byte(sma_core *c, uint8_t b, uint32_t now_ms) {
 void sma_core_set_temp(sma_core *c, uint8_t wire, uint8_t sensor_bits, uint8_t fresh, int16_t temp_c16, uint32_t now_ms) {
     if (wire >= SMA_MAX_WIRES)
         return;
-    c->sensor_bits[wire] = sensor_bits & (SMA_CH_TC_OPEN | SMA_CH_TC_SHORT | SMA_CH_SENSOR_MISSING);
+    c->sensor_bits[wire] = sensor_bits & (SMA_CH_TC_OPEN | SMA_CH_TC_SHORT | SMA_CH_TC_RANGE | SMA_CH_SENSOR_MISSING);
     if (fresh && !c->sensor_bits[wire]) {
         c->temp_c16[wire] = temp_c16;
         c->temp_t_ms[wire] = now_ms;
@@ -194,15 +199,34 @@ void sma_core_set_temp(sma_core *c, uint8_t wire, uint8_t sensor_bits, uint8_t f
 }
 
 void sma_core_set_force_raw(sma_core *c, int32_t raw, uint32_t now_ms) {
+    if (!sma_hx_check_push(&c->hx_check, raw, now_ms))
+        return; /* not a usable conversion: the force keeps ageing and goes missing after SMA_HX_MISSING_MS */
     c->hx_raw = raw;
     c->hx_t_ms = now_ms;
     c->have_hx = 1;
+}
+
+uint8_t sma_tx_admit(uint8_t type, uint8_t len, uint16_t room) {
+    if (type == SMA_T_TELEMETRY)
+        return len <= room;
+    return (uint16_t)len + SMA_TX_TELEM_RESERVE <= room;
 }
 
 void sma_core_protect(sma_core *c, uint32_t now_ms) {
     if (!c->wd_tripped && (uint32_t)(now_ms - c->last_cmd_ms) > c->cfg.watchdog_ms) {
         c->wd_tripped = 1;
         memset(c->req_duty, 0, sizeof(c->req_duty));
+    }
+    /* PING keeps the link but not the heaters: a host whose control loop hangs while its reader thread still
+     * pings must not leave the last duty on. Idle (all requests 0) needs no permission. */
+    if (!c->wd_tripped && (uint32_t)(now_ms - c->last_heat_ms) > c->cfg.watchdog_ms) {
+        for (uint8_t w = 0; w < SMA_MAX_WIRES; w++)
+            if (c->req_duty[w])
+                c->heat_expired = 1;
+        if (c->heat_expired) {
+            c->wd_tripped = 1;
+            memset(c->req_duty, 0, sizeof(c->req_duty));
+        }
     }
     for (uint8_t w = 0; w < SMA_MAX_WIRES; w++) {
         uint8_t bits = c->sensor_bits[w];
@@ -213,7 +237,8 @@ void sma_core_protect(sma_core *c, uint32_t now_ms) {
         if (c->overtemp_latched[w])
             bits |= SMA_CH_OVERTEMP;
         uint8_t off = c->wd_tripped || w >= c->cfg.n_wires ||
-                      (bits & (SMA_CH_TC_OPEN | SMA_CH_TC_SHORT | SMA_CH_SENSOR_MISSING | SMA_CH_STALE | SMA_CH_OVERTEMP));
+                      (bits & (SMA_CH_TC_OPEN | SMA_CH_TC_SHORT | SMA_CH_TC_RANGE | SMA_CH_SENSOR_MISSING | SMA_CH_STALE |
+                               SMA_CH_OVERTEMP));
         if (off)
             bits |= SMA_CH_HEATER_DISABLED;
         c->applied_duty[w] = off ? 0 : c->req_duty[w];
@@ -228,6 +253,10 @@ void sma_core_protect(sma_core *c, uint32_t now_ms) {
         st |= SMA_ST_WATCHDOG_TRIPPED;
     if (c->reset_seen)
         st |= SMA_ST_RESET_SEEN;
+    if (c->heat_expired)
+        st |= SMA_ST_HEAT_EXPIRED;
+    if (c->hx_check.flags & (SMA_HX_STUCK_LOW | SMA_HX_STUCK_VALUE))
+        st |= SMA_ST_FORCE_STUCK;
     c->status = st;
 }
 
@@ -260,13 +289,25 @@ uint8_t sma_core_telemetry_payload(const sma_core *c, uint32_t now_ms, uint8_t *
     sma_put_u32(p, (uint32_t)c->hx_raw);
     sma_put_u32(p + 4, (uint32_t)sma_core_force_mn(c));
     p += 8;
+    /* v2 extension: the force sample's age, the HX711 checks, link and bus health, which chip each wire has. */
+    uint32_t hx_age = c->have_hx ? now_ms - c->hx_t_ms : 0xFFFFu;
+    sma_put_u16(p, hx_age > 0xFFFFu ? 0xFFFFu : (uint16_t)hx_age);
+    p[2] = c->hx_check.flags;
+    p[3] = c->i2c_recoveries;
+    sma_put_u16(p + 4, c->tx_dropped);
+    p += 6;
+    for (uint8_t w = 0; w < n; w++) {
+        p[0] = c->chip_id[w];
+        p[1] = c->chip_resets[w];
+        p += 2;
+    }
     return (uint8_t)(p - out);
 }
 
 void sma_core_update(sma_core *c, uint32_t now_ms) {
     sma_core_protect(c, now_ms);
     if ((int32_t)(now_ms - c->next_telem_ms) >= 0) {
-        uint8_t p[16 + 7 * SMA_MAX_WIRES];
+        uint8_t p[SMA_TELEM_LEN(SMA_MAX_WIRES)];
         uint8_t n = sma_core_telemetry_payload(c, now_ms, p);
         send(c, SMA_T_TELEMETRY, p, n);
         /* Absolute deadlines keep the period exact; after a long stall restart from now instead of bursting. */

@@ -7,12 +7,13 @@
 #define SMA_CORE_H
 
 #include "sma_proto.h"
+#include "sma_sensors.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-#define SMA_FW_VERSION "smatui-fw 0.1.0"
+#define SMA_FW_VERSION "smatui-fw 0.2.0"
 #define SMA_MAX_WIRES 4
 
 /* Per-wire status bits (same values as smatui.rig.base.ChannelStatus). */
@@ -22,11 +23,14 @@ extern "C" {
 #define SMA_CH_STALE 0x08
 #define SMA_CH_OVERTEMP 0x10
 #define SMA_CH_HEATER_DISABLED 0x20
+#define SMA_CH_TC_RANGE 0x40 /* MCP9600 "input range": the EMF is outside the type's range */
 /* Rig status bits (same values as smatui.rig.base.RigStatus). */
 #define SMA_ST_FORCE_SATURATED 0x01
 #define SMA_ST_FORCE_MISSING 0x02
 #define SMA_ST_WATCHDOG_TRIPPED 0x04
 #define SMA_ST_RESET_SEEN 0x10
+#define SMA_ST_HEAT_EXPIRED 0x20 /* heaters were on and no SET_DUTY came within the watchdog time (latched) */
+#define SMA_ST_FORCE_STUCK 0x40  /* HX711 data line stuck low, or the same count again and again */
 
 /* Bits in the HELLO "sensors found" byte. */
 #define SMA_FOUND_HX711 0x80
@@ -40,6 +44,14 @@ extern "C" {
 #define SMA_STALE_MIN_MS 50
 #define SMA_STALE_MAX_MS 5000
 #define SMA_HX_MISSING_MS 500 /* no HX711 conversion for this long: force missing */
+
+/* Telemetry payload length for n wires: the v1 part (16 + 7n) and the v2 extension (6 + 2n). */
+#define SMA_TELEM_LEN(n) (22 + 9 * (n))
+/* Bounded work per loop pass: at most this many received bytes are decoded before PWM and sensors run again. */
+#define SMA_RX_BYTES_PER_PASS 32
+/* Transmit room kept free for telemetry: answers (ACK, CONFIG, HELLO) are dropped rather than let a flood of
+ * commands fill the UART buffer and block the loop. */
+#define SMA_TX_TELEM_RESERVE (SMA_HEADER_LEN + 2 + SMA_TELEM_LEN(SMA_MAX_WIRES))
 
 typedef struct {
     uint16_t telem_period_ms;
@@ -72,13 +84,20 @@ typedef struct {
     uint8_t have_temp[SMA_MAX_WIRES];
     uint8_t sensor_bits[SMA_MAX_WIRES];   /* TC_OPEN / TC_SHORT / SENSOR_MISSING from the driver */
     uint8_t overtemp_latched[SMA_MAX_WIRES];
+    uint8_t chip_id[SMA_MAX_WIRES];       /* 0 none, SMA_MCP_ID_9600 or SMA_MCP_ID_9601 (set by the sketch) */
+    uint8_t chip_resets[SMA_MAX_WIRES];   /* times the chip was found reset and re-configured (wraps) */
+    uint8_t i2c_recoveries;               /* bus recoveries since boot (wraps) */
+    uint16_t tx_dropped;                  /* answers dropped to keep room for telemetry (wraps) */
 
     int32_t hx_raw;
     uint32_t hx_t_ms;
     uint8_t have_hx;
+    sma_hx_check hx_check;
 
-    uint32_t last_cmd_ms;
+    uint32_t last_cmd_ms;   /* any valid command: keeps the link */
+    uint32_t last_heat_ms;  /* SET_DUTY only: the permission to heat */
     uint8_t wd_tripped;
+    uint8_t heat_expired;
     uint8_t reset_seen;
     uint32_t next_telem_ms;
     uint16_t rx_frames;
@@ -97,15 +116,17 @@ void sma_core_send_hello(sma_core *c);
 void sma_core_rx_byte(sma_core *c, uint8_t b, uint32_t now_ms);
 /* A thermocouple reading: sensor_bits from the driver; fresh=1 when temp_c16 is a new conversion. */
 void sma_core_set_temp(sma_core *c, uint8_t wire, uint8_t sensor_bits, uint8_t fresh, int16_t temp_c16, uint32_t now_ms);
-/* A new HX711 conversion (signed 24-bit count). */
+/* A conversion read from the HX711 (signed 24-bit count); stuck-low, stuck and unsettled readings are not used. */
 void sma_core_set_force_raw(sma_core *c, int32_t raw, uint32_t now_ms);
+/* 1 when a frame of this type and length may be written now, with room bytes free in the transmit buffer. */
+uint8_t sma_tx_admit(uint8_t type, uint8_t len, uint16_t room);
 /* Runs the protection and, when due, sends telemetry. Call at least every few ms; then apply applied_duty. */
 void sma_core_update(sma_core *c, uint32_t now_ms);
 /* Protection only (no telemetry): the watchdog, cut-off and sensor checks that decide applied_duty. */
 void sma_core_protect(sma_core *c, uint32_t now_ms);
 /* Force in mN from the last conversion with the stored tare and scale. */
 int32_t sma_core_force_mn(const sma_core *c);
-/* Telemetry payload for now_ms into out (>= 16 + 7*SMA_MAX_WIRES bytes); returns its length. */
+/* Telemetry payload for now_ms into out (>= SMA_TELEM_LEN(SMA_MAX_WIRES) bytes); returns its length. */
 uint8_t sma_core_telemetry_payload(const sma_core *c, uint32_t now_ms, uint8_t *out);
 
 #ifdef __cplusplus

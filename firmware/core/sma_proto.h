@@ -14,7 +14,7 @@
 extern "C" {
 #endif
 
-#define SMA_PROTO_VERSION 1
+#define SMA_PROTO_VERSION 2
 #define SMA_SYNC0 0xA5
 #define SMA_SYNC1 0x5A
 #define SMA_HEADER_LEN 5 /* sync0 sync1 type seq len */

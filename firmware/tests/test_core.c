@@ -213,6 +213,19 @@ static size_t build_mcu_frame(const char *line, uint8_t type, uint8_t seq, uint8
             c.ch_status[w] = (uint8_t)num(line, k);
             c.sensor_bits[w] = c.ch_status[w] & (SMA_CH_TC_OPEN | SMA_CH_TC_SHORT | SMA_CH_SENSOR_MISSING);
         }
+        uint32_t hx_age = (uint32_t)num(line, "force_age_ms");
+        c.have_hx = hx_age != 0xFFFF;
+        c.hx_t_ms = now - hx_age;
+        c.hx_check.flags = (uint8_t)num(line, "force_flags");
+        c.i2c_recoveries = (uint8_t)num(line, "i2c_recoveries");
+        c.tx_dropped = (uint16_t)num(line, "tx_dropped");
+        for (int w = 0; w < c.cfg.n_wires; w++) {
+            char k[32];
+            snprintf(k, sizeof k, "w%d_chip", w);
+            c.chip_id[w] = (uint8_t)num(line, k);
+            snprintf(k, sizeof k, "w%d_chip_resets", w);
+            c.chip_resets[w] = (uint8_t)num(line, k);
+        }
         CHECK(sma_core_force_mn(&c) == (int32_t)num(line, "force_mn"), "force_mn %ld", (long)sma_core_force_mn(&c));
         uint8_t p[64];
         uint8_t n = sma_core_telemetry_payload(&c, now, p);
@@ -570,7 +583,7 @@ static void test_sensor_faults(void) {
     CHECK(c.applied_duty[3] == 0 && (c.ch_status[3] & SMA_CH_SENSOR_MISSING), "missing sensor heats");
     uint8_t p[64];
     uint8_t n = sma_core_telemetry_payload(&c, 10, p);
-    CHECK(n == 16 + 7 * 4, "telemetry length %u", n);
+    CHECK(n == SMA_TELEM_LEN(4) && n == 16 + 7 * 4 + 6 + 2 * 4, "telemetry length %u", n);
     CHECK((int16_t)sma_get_u16(p + 8 + 7) == SMA_TEMP_INVALID, "open thermocouple reports a temperature");
     /* Stale: a sensor that stops converting turns its wire off after stale_ms. */
     for (uint32_t now = 20; now <= 600; now += 20) {
@@ -597,7 +610,7 @@ static void test_telemetry_period_and_force(void) {
     t.n = 0;
     for (uint32_t now = 0; now <= 1000; now++) {
         if (now % 12 == 0)
-            sma_core_set_force_raw(&c, 84000 + 20000, now);
+            sma_core_set_force_raw(&c, 84000 + 20000 + (int32_t)(now / 12 % 2), now); /* a real ADC has noise */
         sma_core_update(&c, now);
     }
     sma_frame f[32];
@@ -630,6 +643,152 @@ static void test_telemetry_period_and_force(void) {
     CHECK(c.cfg.telem_period_ms == 50 && last_ack_result(&t) == SMA_R_BAD_VALUE, "5 ms period accepted");
 }
 
+
+/* Only SET_DUTY renews the permission to heat: pings keep the link up but let the heaters go off. */
+static void test_heat_permission(void) {
+    txbuf t = {.n = 0};
+    sma_core c;
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    send_cmd(&c, SMA_T_CLEAR_FAULT, 0, NULL, 0, 0);
+    temps(&c, 40 * 16, 0);
+    send_duty(&c, 3000, 0, 0, 0, 0);
+    uint32_t off_at = 0;
+    for (uint32_t now = 10; now <= 2000; now += 10) {
+        temps(&c, 40 * 16, now);
+        if (now % 100 == 0)
+            send_cmd(&c, SMA_T_PING, (uint8_t)now, NULL, 0, now);
+        sma_core_update(&c, now);
+        if (!off_at && c.applied_duty[0] == 0)
+            off_at = now;
+    }
+    CHECK(off_at > 500 && off_at <= 510, "pings alone kept the heater on until %lu ms", (unsigned long)off_at);
+    CHECK(c.heat_expired && (c.status & SMA_ST_HEAT_EXPIRED) && (c.status & SMA_ST_WATCHDOG_TRIPPED),
+          "heat expiry not reported: status %02x", c.status);
+    CHECK(c.req_duty[0] == 0, "expired request kept");
+    /* Latched like the link watchdog: a new duty alone does not heat, clear + duty does. */
+    send_duty(&c, 3000, 0, 0, 0, 2010);
+    CHECK(c.applied_duty[0] == 0, "heats again after expiry without clearing");
+    send_cmd(&c, SMA_T_CLEAR_FAULT, 0, NULL, 0, 2020);
+    CHECK(!(c.status & SMA_ST_HEAT_EXPIRED), "expiry not cleared");
+    send_duty(&c, 3000, 0, 0, 0, 2030);
+    CHECK(c.applied_duty[0] == 3000, "no heat after clear + duty");
+    /* SET_DUTY every period keeps heating for as long as it comes. */
+    for (uint32_t now = 2030; now <= 5000; now += 200) {
+        temps(&c, 40 * 16, now);
+        send_duty(&c, 3000, 0, 0, 0, now);
+        sma_core_update(&c, now);
+    }
+    CHECK(c.applied_duty[0] == 3000 && !c.wd_tripped, "SET_DUTY every 200 ms tripped");
+    /* Idle (all duties 0) with pings only: nothing to switch off, no fault. */
+    send_duty(&c, 0, 0, 0, 0, 5000);
+    for (uint32_t now = 5000; now <= 8000; now += 100) {
+        temps(&c, 40 * 16, now);
+        send_cmd(&c, SMA_T_PING, 1, NULL, 0, now);
+        sma_core_update(&c, now);
+    }
+    CHECK(!c.wd_tripped && !c.heat_expired, "an idle rig that pings faulted: status %02x", c.status);
+    send_duty(&c, 2000, 0, 0, 0, 8000);
+    CHECK(c.applied_duty[0] == 2000, "no heat after an idle spell");
+}
+
+/* MCP9600 vs MCP9601: which status bits mean what, and the configuration check. */
+static void test_mcp_rules(void) {
+    CHECK(sma_mcp_known_id(0x40) && sma_mcp_known_id(0x41) && !sma_mcp_known_id(0x00) && !sma_mcp_known_id(0xFF),
+          "device ids");
+    CHECK(sma_mcp_status_bits(SMA_MCP_ID_9600, 0x10) == SMA_CH_TC_RANGE, "MCP9600 bit 4 is input range, not open");
+    CHECK(sma_mcp_status_bits(SMA_MCP_ID_9600, 0x20) == 0, "MCP9600 bit 5 is unimplemented");
+    CHECK(sma_mcp_status_bits(SMA_MCP_ID_9600, 0x40 | 0x80) == 0, "update flags are not faults");
+    CHECK(sma_mcp_status_bits(SMA_MCP_ID_9601, 0x10) == SMA_CH_TC_OPEN, "MCP9601 bit 4 is open circuit");
+    CHECK(sma_mcp_status_bits(SMA_MCP_ID_9601, 0x20) == SMA_CH_TC_SHORT, "MCP9601 bit 5 is short circuit");
+    CHECK(sma_mcp_config_ok(SMA_MCP_SENSOR_CFG, SMA_MCP_DEVICE_CFG), "own config not recognised");
+    CHECK(!sma_mcp_config_ok(0x00, 0x00), "a chip reset to defaults (18-bit) looks configured");
+    /* An input-range fault switches the wire off like open/short. */
+    txbuf t = {.n = 0};
+    sma_core c;
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    temps(&c, 60 * 16, 0);
+    send_duty(&c, 4000, 4000, 0, 0, 0);
+    sma_core_set_temp(&c, 1, SMA_CH_TC_RANGE, 1, 60 * 16, 10);
+    sma_core_update(&c, 10);
+    CHECK(c.applied_duty[0] == 4000 && c.applied_duty[1] == 0 && (c.ch_status[1] & SMA_CH_TC_RANGE), "input range heats");
+}
+
+/* HX711: stuck-low DOUT, stuck values, settling at 10 and 80 Hz, and the force age in telemetry. */
+static void test_hx711_checks(void) {
+    txbuf t = {.n = 0};
+    sma_core c;
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    /* 80 Hz, noisy: usable after 50 ms settling. */
+    uint32_t now = 0;
+    int used_at = -1;
+    for (int k = 0; k < 40; k++, now = (uint32_t)(k * 25 / 2)) {
+        sma_core_set_force_raw(&c, 100000 + (k * 7919) % 41, now);
+        if (used_at < 0 && c.have_hx)
+            used_at = (int)now;
+    }
+    CHECK(used_at >= 50 && used_at < 70, "80 Hz usable at %d ms", used_at);
+    CHECK(!(c.hx_check.flags & (SMA_HX_RATE_10HZ | SMA_HX_STUCK_LOW | SMA_HX_STUCK_VALUE)), "80 Hz flags %02x", c.hx_check.flags);
+    uint8_t p[64];
+    sma_core_protect(&c, now + 30);
+    sma_core_telemetry_payload(&c, now + 30, p);
+    uint8_t *ext = p + 8 + 7 * 4 + 8;
+    CHECK(sma_get_u16(ext) >= 30 && sma_get_u16(ext) <= 43, "force age %u ms", sma_get_u16(ext));
+    /* Stuck low: DOUT low at every poll (1 ms apart) reading zero counts. */
+    uint32_t t0 = now + 30;
+    for (uint32_t k = 0; k < 20; k++)
+        sma_core_set_force_raw(&c, 0, t0 + k);
+    sma_core_protect(&c, t0 + 20);
+    CHECK((c.hx_check.flags & SMA_HX_STUCK_LOW) && (c.status & SMA_ST_FORCE_STUCK), "stuck-low not flagged: %02x", c.hx_check.flags);
+    CHECK(c.hx_raw != 0, "a stuck-low zero was taken as a reading");
+    for (uint32_t k = 20; k < 600; k++)
+        sma_core_set_force_raw(&c, 0, t0 + k);
+    sma_core_protect(&c, t0 + 600);
+    CHECK(c.status & SMA_ST_FORCE_MISSING, "stuck-low force not missing after 500 ms");
+    /* Stuck value at the normal rate: flagged after SMA_HX_SAME_LIMIT identical counts. */
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    now = 0;
+    for (int k = 0; k < 20; k++, now += 12)
+        sma_core_set_force_raw(&c, 100000 + k % 3, now);
+    CHECK(!(c.hx_check.flags & SMA_HX_STUCK_VALUE), "noisy readings flagged stuck");
+    for (int k = 0; k < SMA_HX_SAME_LIMIT; k++, now += 12)
+        sma_core_set_force_raw(&c, 123456, now);
+    sma_core_protect(&c, now);
+    CHECK((c.hx_check.flags & SMA_HX_STUCK_VALUE) && (c.status & SMA_ST_FORCE_STUCK), "stuck value not flagged");
+    sma_core_set_force_raw(&c, 123470, now + 12);
+    sma_core_protect(&c, now + 12);
+    CHECK(!(c.status & SMA_ST_FORCE_STUCK) && c.hx_raw == 123470, "recovered readings not used");
+    /* A rail is saturation, not stuck. */
+    for (int k = 0; k < 30; k++)
+        sma_core_set_force_raw(&c, 8388607, now + 24 + 12 * (uint32_t)k);
+    CHECK(!(c.hx_check.flags & SMA_HX_STUCK_VALUE), "saturation reported as stuck");
+    /* 10 Hz module: the rate is recognised and it settles for 400 ms. */
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    used_at = -1;
+    for (int k = 0; k < 10; k++) {
+        sma_core_set_force_raw(&c, 90000 + k * 13 % 5, (uint32_t)(1000 + 100 * k));
+        if (used_at < 0 && c.have_hx)
+            used_at = 100 * k;
+    }
+    CHECK(c.hx_check.flags & SMA_HX_RATE_10HZ, "10 Hz not recognised: %02x", c.hx_check.flags);
+    CHECK(used_at == 400, "10 Hz usable after %d ms, want 400", used_at);
+    sma_core_protect(&c, 1950);
+    CHECK(!(c.status & (SMA_ST_FORCE_MISSING | SMA_ST_FORCE_STUCK)), "10 Hz module reported faulty: %02x", c.status);
+    /* Powered down and back: it settles again. */
+    sma_core_set_force_raw(&c, 90001, 3000);
+    CHECK(c.hx_check.flags & SMA_HX_SETTLING, "restart not settled again");
+}
+
+/* Answers yield to telemetry when the transmit buffer is short of room. */
+static void test_tx_admission(void) {
+    uint8_t tel = SMA_HEADER_LEN + 2 + SMA_TELEM_LEN(4);
+    CHECK(tel <= SMA_MAX_FRAME, "telemetry frame %u bytes exceeds a frame", tel);
+    CHECK(sma_tx_admit(SMA_T_TELEMETRY, tel, tel), "telemetry refused with room for it");
+    CHECK(!sma_tx_admit(SMA_T_TELEMETRY, tel, tel - 1), "telemetry admitted without room");
+    CHECK(sma_tx_admit(SMA_T_ACK, 10, 10 + SMA_TX_TELEM_RESERVE), "ACK refused with room to spare");
+    CHECK(!sma_tx_admit(SMA_T_ACK, 10, 9 + SMA_TX_TELEM_RESERVE), "ACK ate the telemetry's room");
+    CHECK(SMA_TX_TELEM_RESERVE + 10 <= 127, "TX buffer of 128 cannot hold an ACK and a telemetry frame");
+}
+
 int main(int argc, char **argv) {
     const char *vectors = argc > 1 ? argv[1] : "test_vectors.json";
     test_vectors(vectors);
@@ -640,6 +799,10 @@ int main(int argc, char **argv) {
     test_cutoff();
     test_sensor_faults();
     test_telemetry_period_and_force();
+    test_heat_permission();
+    test_mcp_rules();
+    test_hx711_checks();
+    test_tx_admission();
     printf("%d checks, %d failures\n", checks, failures);
     return failures ? 1 : 0;
 }

@@ -1,4 +1,4 @@
-"""Write firmware/test_vectors.json: frames of protocol v1 and what they mean.
+"""Write firmware/test_vectors.json: frames of protocol v2 and what they mean.
 
 The meanings below are written by hand; the bytes come from smatui.rig.protocol. Both the Python tests
 (tests/rig/test_protocol_vectors.py) and the firmware host tests (firmware/tests/test_core.c, which
@@ -18,7 +18,7 @@ sys.path.insert(0, str(ROOT))
 
 from smatui.rig import protocol as p  # noqa: E402
 
-FW_VERSION = "smatui-fw 0.1.0"
+FW_VERSION = "smatui-fw 0.2.0"
 
 
 def frame_vec(name, type_, seq, payload, fields, **extra):
@@ -38,7 +38,12 @@ def telemetry_vec(name, seq, f):
     wires = tuple(
         p.WireTelemetry(f[f"w{i}_temp_c16"], f[f"w{i}_age_ms"], f[f"w{i}_duty"], f[f"w{i}_status"]) for i in range(f["n_wires"])
     )
-    tel = p.Telemetry(f["t_ms"], f["status"], f["mcu_crc_errors"], wires, f["hx_raw"], f["force_mn"])
+    n = f["n_wires"]
+    tel = p.Telemetry(
+        f["t_ms"], f["status"], f["mcu_crc_errors"], wires, f["hx_raw"], f["force_mn"],
+        f["force_age_ms"], f["force_flags"], f["i2c_recoveries"], f["tx_dropped"],
+        tuple(f[f"w{i}_chip"] for i in range(n)), tuple(f[f"w{i}_chip_resets"] for i in range(n)),
+    )
     return frame_vec(name, p.T_TELEMETRY, seq, tel.to_payload(), f)
 
 
@@ -137,14 +142,14 @@ def main() -> None:
     )
     v.append(frame_vec("unknown_param", p.T_SET_CONFIG, 16, struct.pack("<Bi", 99, 1), {"param": 99, "value": 1}, result=p.R_UNKNOWN_PARAM))
 
-    hello = p.Hello(1, 4, 4, 0x8F, 0x02, FW_VERSION)
+    hello = p.Hello(p.PROTO_VERSION, 4, 4, 0x8F, 0x02, FW_VERSION)
     v.append(
         frame_vec(
             "hello",
             p.T_HELLO,
             0,
             hello.to_payload(),
-            {"proto_version": 1, "n_wires": 4, "max_wires": 4, "sensors_found": 0x8F, "reset_flags": 2},
+            {"proto_version": p.PROTO_VERSION, "n_wires": 4, "max_wires": 4, "sensors_found": 0x8F, "reset_flags": 2},
             fw_version=FW_VERSION,
         )
     )
@@ -176,6 +181,9 @@ def main() -> None:
                 "w2_temp_c16": 251 * 16, "w2_age_ms": 0, "w2_duty": 0, "w2_status": 0x30,
                 "w3_temp_c16": -32768, "w3_age_ms": 65535, "w3_duty": 0, "w3_status": 0x2D,
                 "hx_raw": 84000 + 40000, "force_mn": 2000, "hx_tare": 84000, "hx_scale_n": 5e-5,
+                "force_age_ms": 12, "force_flags": p.HX_RATE_10HZ, "i2c_recoveries": 1, "tx_dropped": 300,
+                "w0_chip": p.CHIP_MCP9600, "w0_chip_resets": 0, "w1_chip": p.CHIP_MCP9601, "w1_chip_resets": 2,
+                "w2_chip": p.CHIP_MCP9600, "w2_chip_resets": 255, "w3_chip": p.CHIP_NONE, "w3_chip_resets": 0,
             },
         )
     )
@@ -185,11 +193,13 @@ def main() -> None:
             255,
             {
                 "t_ms": 4294967295,
-                "status": 0x04 | 0x10,
+                "status": 0x04 | 0x10 | 0x20 | 0x40,
                 "n_wires": 1,
                 "mcu_crc_errors": 65535,
                 "w0_temp_c16": -5 * 16, "w0_age_ms": 499, "w0_duty": 0, "w0_status": 0x20,
                 "hx_raw": -8388608, "force_mn": -419430, "hx_tare": 0, "hx_scale_n": 5e-5,
+                "force_age_ms": 65535, "force_flags": p.HX_STUCK_LOW | p.HX_STUCK_VALUE, "i2c_recoveries": 255,
+                "tx_dropped": 65535, "w0_chip": p.CHIP_MCP9601, "w0_chip_resets": 7,
             },
         )
     )
@@ -227,7 +237,7 @@ def main() -> None:
 
     lines = ",\n".join("  " + json.dumps(x, separators=(", ", ": ")) for x in v)
     out = ROOT / "firmware" / "test_vectors.json"
-    out.write_text('{"protocol_version": 1, "fw_version": "%s", "vectors": [\n%s\n]}\n' % (FW_VERSION, lines))
+    out.write_text('{"protocol_version": %d, "fw_version": "%s", "vectors": [\n%s\n]}\n' % (p.PROTO_VERSION, FW_VERSION, lines))
     print(f"wrote {len(v)} vectors to {out}")
 
 

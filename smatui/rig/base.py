@@ -23,6 +23,7 @@ class ChannelStatus(enum.IntFlag):
     STALE = 0x08  # temperature not updated for longer than expected
     OVERTEMP_CUTOFF = 0x10  # firmware hard cut-off has turned this wire off
     HEATER_DISABLED = 0x20  # wire switched off by the firmware for any reason
+    TC_RANGE = 0x40  # MCP9600 "input range": the thermocouple EMF is outside the type's range
 
 
 class RigStatus(enum.IntFlag):
@@ -34,10 +35,14 @@ class RigStatus(enum.IntFlag):
     WATCHDOG_TRIPPED = 0x04  # link watchdog switched every heater off
     STALE = 0x08  # no fresh telemetry (host side)
     RESET_SEEN = 0x10  # board rebooted since the last sample
+    HEAT_EXPIRED = 0x20  # heaters were on and no duty command came in time (latched with WATCHDOG_TRIPPED)
+    FORCE_STUCK = 0x40  # load cell's data line stuck low, or the same count again and again
 
 
 #: Channel bits that mean the temperature cannot be trusted for control.
-SENSOR_FAULT_BITS = ChannelStatus.TC_OPEN | ChannelStatus.TC_SHORT | ChannelStatus.SENSOR_MISSING | ChannelStatus.STALE
+SENSOR_FAULT_BITS = (
+    ChannelStatus.TC_OPEN | ChannelStatus.TC_SHORT | ChannelStatus.TC_RANGE | ChannelStatus.SENSOR_MISSING | ChannelStatus.STALE
+)
 _SENSOR_FAULT_INT = int(SENSOR_FAULT_BITS)
 
 

@@ -1,4 +1,4 @@
-"""Frame codec and messages of the smatui serial link, protocol version 1 (firmware/PROTOCOL.md).
+"""Frame codec and messages of the smatui serial link, protocol version 2 (firmware/PROTOCOL.md).
 
 Frame: ``A5 5A TYPE SEQ LEN PAYLOAD[LEN] CRC16``; CRC-16/CCITT-FALSE (``binascii.crc_hqx`` with init
 0xFFFF) over TYPE..PAYLOAD, stored little-endian like every other field. Each side numbers its frames
@@ -13,7 +13,7 @@ import math
 import struct
 from dataclasses import dataclass, field
 
-PROTO_VERSION = 1
+PROTO_VERSION = 2
 SYNC = b"\xa5\x5a"
 HEADER_LEN = 5
 MAX_PAYLOAD = 64
@@ -49,6 +49,19 @@ DUTY_FULL = 10000  # duty 1.0
 TEMP_INVALID = -32768  # no usable reading
 FOUND_HX711 = 0x80
 MAX_WIRES = 4
+FORCE_AGE_NEVER = 0xFFFF  # no usable HX711 conversion yet
+
+# TELEMETRY force_flags: what the firmware's HX711 checks say (firmware/core/sma_sensors.h)
+HX_STUCK_LOW = 0x01
+HX_STUCK_VALUE = 0x02
+HX_SETTLING = 0x04
+HX_RATE_10HZ = 0x08
+
+# Thermocouple amplifier per wire (TELEMETRY chip_ids): the high byte of its device ID
+CHIP_NONE = 0x00
+CHIP_MCP9600 = 0x40
+CHIP_MCP9601 = 0x41
+CHIP_NAMES = {CHIP_NONE: None, CHIP_MCP9600: "MCP9600", CHIP_MCP9601: "MCP9601"}
 
 
 def crc16(data: bytes) -> int:
@@ -229,6 +242,7 @@ class WireTelemetry:
 _TEL_HEAD = struct.Struct("<IBBH")
 _TEL_WIRE = struct.Struct("<hHHB")
 _TEL_TAIL = struct.Struct("<ii")
+_TEL_EXT = struct.Struct("<HBBH")  # v2: force_age_ms, force_flags, i2c_recoveries, tx_dropped; then 2 bytes per wire
 
 
 @dataclass(frozen=True, slots=True)
@@ -239,22 +253,54 @@ class Telemetry:
     wires: tuple[WireTelemetry, ...]
     hx_raw: int
     force_mn: int
+    # v2 extension (None / empty when a v1 frame is parsed)
+    force_age_ms: int | None = None  # since the last usable HX711 conversion, FORCE_AGE_NEVER = never
+    force_flags: int = 0  # HX_* bits
+    i2c_recoveries: int = 0  # I2C bus recoveries since boot (wraps at 256)
+    tx_dropped: int = 0  # answers the board dropped to keep room for telemetry (wraps at 65536)
+    chip_ids: tuple[int, ...] = ()  # CHIP_* per wire
+    chip_resets: tuple[int, ...] = ()  # per wire: times the chip was found reset and re-configured (wraps at 256)
 
     @classmethod
     def from_payload(cls, p: bytes) -> Telemetry:
         if len(p) < _TEL_HEAD.size:
             raise ValueError("TELEMETRY payload too short")
         t_ms, status, n, crc_err = _TEL_HEAD.unpack_from(p)
-        if n > MAX_WIRES or len(p) != _TEL_HEAD.size + n * _TEL_WIRE.size + _TEL_TAIL.size:
+        v1_len = _TEL_HEAD.size + n * _TEL_WIRE.size + _TEL_TAIL.size
+        if n > MAX_WIRES or len(p) not in (v1_len, v1_len + _TEL_EXT.size + 2 * n):
             raise ValueError("TELEMETRY payload length does not match its wire count")
         wires = tuple(WireTelemetry(*_TEL_WIRE.unpack_from(p, _TEL_HEAD.size + i * _TEL_WIRE.size)) for i in range(n))
         hx_raw, force_mn = _TEL_TAIL.unpack_from(p, _TEL_HEAD.size + n * _TEL_WIRE.size)
-        return cls(t_ms, status, crc_err, wires, hx_raw, force_mn)
+        if len(p) == v1_len:
+            return cls(t_ms, status, crc_err, wires, hx_raw, force_mn)
+        age, flags, recoveries, dropped = _TEL_EXT.unpack_from(p, v1_len)
+        chips = p[v1_len + _TEL_EXT.size :]
+        return cls(t_ms, status, crc_err, wires, hx_raw, force_mn, age, flags, recoveries, dropped, tuple(chips[0::2]), tuple(chips[1::2]))
 
     def to_payload(self) -> bytes:
         out = _TEL_HEAD.pack(self.t_ms, self.status, len(self.wires), self.mcu_crc_errors)
         out += b"".join(_TEL_WIRE.pack(w.temp_c16, w.age_ms, w.duty, w.status) for w in self.wires)
-        return out + _TEL_TAIL.pack(self.hx_raw, self.force_mn)
+        out += _TEL_TAIL.pack(self.hx_raw, self.force_mn)
+        if self.force_age_ms is None:
+            return out
+        n = len(self.wires)
+        chips = list(self.chip_ids) + [0] * (n - len(self.chip_ids))
+        resets = list(self.chip_resets) + [0] * (n - len(self.chip_resets))
+        out += _TEL_EXT.pack(self.force_age_ms, self.force_flags, self.i2c_recoveries, self.tx_dropped)
+        return out + bytes(b for pair in zip(chips, resets) for b in pair)
+
+    @property
+    def force_age_s(self) -> float | None:
+        """Age of the force reading in seconds; None when unknown (v1) or no conversion yet."""
+        if self.force_age_ms is None or self.force_age_ms == FORCE_AGE_NEVER:
+            return None
+        return self.force_age_ms / 1000.0
+
+    def chip_name(self, wire: int) -> str | None:
+        """'MCP9600', 'MCP9601' or None (no chip, or unknown from a v1 frame)."""
+        if wire >= len(self.chip_ids):
+            return None
+        return CHIP_NAMES.get(self.chip_ids[wire], f"unknown 0x{self.chip_ids[wire]:02x}")
 
 
 # ---- host commands ----------------------------------------------------------------------------------

@@ -75,6 +75,11 @@ def test_frame_meaning(v):
                 assert math.isnan(w.temp_c)
             else:
                 assert w.temp_c == w.temp_c16 / 16
+        assert (tel.force_age_ms, tel.force_flags, tel.i2c_recoveries, tel.tx_dropped) == (
+            f["force_age_ms"], f["force_flags"], f["i2c_recoveries"], f["tx_dropped"])
+        assert tel.chip_ids == tuple(f[f"w{i}_chip"] for i in range(f["n_wires"]))
+        assert tel.chip_resets == tuple(f[f"w{i}_chip_resets"] for i in range(f["n_wires"]))
+        assert tel.to_payload() == frame.payload
         # Force is (raw - tare) * scale in mN, rounded, with the firmware's float32 arithmetic.
         scale = struct.unpack("<f", struct.pack("<f", f["hx_scale_n"]))[0]
         assert tel.force_mn == round((f["hx_raw"] - f["hx_tare"]) * scale * 1000)
@@ -100,7 +105,25 @@ def test_bits_match_the_rig_flags():
     assert ChannelStatus(f["w2_status"]) == ChannelStatus.OVERTEMP_CUTOFF | ChannelStatus.HEATER_DISABLED
     assert ChannelStatus(f["w3_status"]) & ChannelStatus.TC_OPEN and ChannelStatus(f["w3_status"]) & ChannelStatus.SENSOR_MISSING
     v = next(v for v in VECTORS if v["name"] == "telemetry_1_wire_watchdog_tripped")
-    assert RigStatus(v["fields"]["status"]) == RigStatus.WATCHDOG_TRIPPED | RigStatus.RESET_SEEN
+    assert RigStatus(v["fields"]["status"]) == (
+        RigStatus.WATCHDOG_TRIPPED | RigStatus.RESET_SEEN | RigStatus.HEAT_EXPIRED | RigStatus.FORCE_STUCK)
+    assert v["fields"]["force_flags"] == p.HX_STUCK_LOW | p.HX_STUCK_VALUE
+
+
+def test_v1_telemetry_still_parses():
+    """A v1-length frame (no extension) parses, with the new fields unknown: old recordings stay readable."""
+    wires = (p.WireTelemetry(35 * 16, 20, 0, 0),)
+    v1 = p.Telemetry(10, 0, 0, wires, 5, 6)
+    payload = v1.to_payload()
+    assert len(payload) == 16 + 7
+    tel = p.Telemetry.from_payload(payload)
+    assert tel.force_age_ms is None and tel.force_age_s is None and tel.chip_ids == () and tel.chip_name(0) is None
+    v2 = p.Telemetry(10, 0, 0, wires, 5, 6, 250, 0, 0, 0, (p.CHIP_MCP9601,), (1,))
+    assert len(v2.to_payload()) == 22 + 9
+    back = p.Telemetry.from_payload(v2.to_payload())
+    assert back.force_age_s == 0.25 and back.chip_name(0) == "MCP9601"
+    with pytest.raises(ValueError):
+        p.Telemetry.from_payload(v2.to_payload()[:-1])
 
 
 @pytest.mark.parametrize("v", by_kind("invalid"))
