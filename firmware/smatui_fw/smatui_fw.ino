@@ -5,7 +5,8 @@
 // bytes, readings and millis(), and drives each PWM with the duty the core allows.
 //
 // Pins: wire 0..3 heaters on D2 (OC3B), D3 (OC3C), D7 (OC4B), D8 (OC4C), 1 kHz PWM;
-//       MCP9600 of wire i at I2C address 0x60+i (SDA D20, SCL D21); HX711 DOUT D22 (PA0), SCK D23 (PA1);
+//       MCP9600 or MCP9601 of wire i at I2C address 0x60+i (SDA D20 = PD1, SCL D21 = PD0); HX711 DOUT D22 (PA0),
+//       SCK D23 (PA1);
 //       D13 (PB7) is high while the main loop works (a scope, or the emulator, measures the loop time with it).
 #include <Arduino.h>
 #include <Wire.h>
@@ -19,6 +20,8 @@
 #define MCP_BASE_ADDR 0x60
 #define MCP_POLL_MS 20         // the 16-bit ADC converts every ~80 ms: each 0.2 s period sees fresh readings
 #define MCP_REPROBE_MS 1000
+#define MCP_RECHECK_MS 250     // one chip's configuration is read back every 250 ms: each chip once a second
+#define I2C_TIMEOUT_US 3000
 #define EE_MAGIC 0x5A31
 
 // ---- every heater off before anything else runs ----------------------------------------------------------------
@@ -84,9 +87,46 @@ static void pwm_write(uint8_t w, uint16_t duty) {
     SREG = sreg;
 }
 
-// ---- MCP9600 -------------------------------------------------------------------------------------------------
+// ---- I2C bus recovery ------------------------------------------------------------------------------------------
+// A slave reset in the middle of a read (every host connect resets the Mega mid-poll) can hold SDA low forever.
+// Clocking SCL until it lets go (at most 9 pulses: the rest of its byte and the ACK) and sending a STOP frees it.
+static sma_core core;
+
+static uint8_t i2c_sda_low() { return !(PIND & _BV(PD1)); }
+
+static void i2c_begin() {
+    Wire.begin();
+    Wire.setClock(100000);
+    Wire.setWireTimeout(I2C_TIMEOUT_US, true);  // a stuck bus must not hang the loop
+}
+
+static void i2c_recover(uint8_t counted) {
+    TWCR = 0;  // the TWI lets go of the pins: plain I/O from here
+    DDRD &= ~(_BV(PD0) | _BV(PD1));
+    PORTD |= _BV(PD0) | _BV(PD1);
+    delayMicroseconds(5);
+    for (uint8_t i = 0; i < 9 && i2c_sda_low(); i++) {
+        PORTD &= ~_BV(PD0);  // open drain: drive SCL low ...
+        DDRD |= _BV(PD0);
+        delayMicroseconds(5);
+        DDRD &= ~_BV(PD0);  // ... and release it (pull-up)
+        PORTD |= _BV(PD0);
+        delayMicroseconds(5);
+    }
+    PORTD &= ~_BV(PD1);  // STOP: SDA low -> high while SCL is high
+    DDRD |= _BV(PD1);
+    delayMicroseconds(5);
+    DDRD &= ~_BV(PD1);
+    PORTD |= _BV(PD1);
+    delayMicroseconds(5);
+    i2c_begin();
+    if (counted) core.i2c_recoveries++;
+}
+
+// ---- MCP9600 / MCP9601 ---------------------------------------------------------------------------------------
 static uint8_t mcp_present[SMA_MAX_WIRES];
-static uint32_t mcp_last_probe;
+static uint32_t mcp_last_probe, mcp_last_recheck;
+static uint8_t mcp_recheck_next;
 
 static int8_t mcp_read(uint8_t addr, uint8_t reg, uint8_t *buf, uint8_t n) {
     Wire.beginTransmission(addr);
@@ -104,13 +144,40 @@ static int8_t mcp_write(uint8_t addr, uint8_t reg, uint8_t v) {
     return Wire.endTransmission() == 0 ? 0 : -1;
 }
 
+static int8_t mcp_configure(uint8_t addr) {
+    if (mcp_write(addr, SMA_MCP_REG_SENSOR_CFG, SMA_MCP_SENSOR_CFG) != 0) return -1;
+    return mcp_write(addr, SMA_MCP_REG_DEVICE_CFG, SMA_MCP_DEVICE_CFG);
+}
+
+// Which chip answers for wire w (0 none, SMA_MCP_ID_9600, SMA_MCP_ID_9601), configured.
 static uint8_t mcp_probe(uint8_t w) {
     uint8_t id[2];
     uint8_t addr = MCP_BASE_ADDR + w;
-    if (mcp_read(addr, 0x20, id, 2) != 0 || id[0] != 0x40) return 0;
-    // Type K, no filter; 16-bit ADC (~80 ms per conversion), cold junction 0.0625 degC, normal mode.
-    if (mcp_write(addr, 0x05, 0x00) != 0 || mcp_write(addr, 0x06, 0x20) != 0) return 0;
-    return 1;
+    if (mcp_read(addr, SMA_MCP_REG_DEVICE_ID, id, 2) != 0 || !sma_mcp_known_id(id[0])) return 0;
+    if (mcp_configure(addr) != 0) return 0;
+    return id[0];
+}
+
+static void mcp_lost(uint8_t w, uint32_t now) {
+    mcp_present[w] = 0;
+    core.chip_id[w] = 0;
+    core.sensors_found &= ~(1 << w);
+    sma_core_set_temp(&core, w, SMA_CH_SENSOR_MISSING, 0, 0, now);
+}
+
+// A brown-out or glitch resets a chip silently to 18-bit conversions (320 ms): read the configuration back and
+// write it again when it differs.
+static void mcp_recheck(uint8_t w, uint32_t now) {
+    uint8_t addr = MCP_BASE_ADDR + w;
+    uint8_t cfg[2];
+    if (mcp_read(addr, SMA_MCP_REG_SENSOR_CFG, cfg, 1) != 0 || mcp_read(addr, SMA_MCP_REG_DEVICE_CFG, cfg + 1, 1) != 0) {
+        mcp_lost(w, now);
+        return;
+    }
+    if (!sma_mcp_config_ok(cfg[0], cfg[1])) {
+        core.chip_resets[w]++;
+        if (mcp_configure(addr) != 0) mcp_lost(w, now);
+    }
 }
 
 static void mcp_poll(sma_core *c, uint32_t now) {
@@ -121,32 +188,40 @@ static void mcp_poll(sma_core *c, uint32_t now) {
             continue;
         }
         uint8_t st, t[2];
-        if (mcp_read(addr, 0x04, &st, 1) != 0) {
-            mcp_present[w] = 0;
-            c->sensors_found &= ~(1 << w);
-            sma_core_set_temp(c, w, SMA_CH_SENSOR_MISSING, 0, 0, now);
+        if (mcp_read(addr, SMA_MCP_REG_STATUS, &st, 1) != 0) {
+            mcp_lost(w, now);
             continue;
         }
-        uint8_t bits = 0;
-        if (st & 0x10) bits |= SMA_CH_TC_OPEN;   // input range exceeded: open thermocouple
-        if (st & 0x20) bits |= SMA_CH_TC_SHORT;  // short circuit (MCP9601)
+        uint8_t bits = sma_mcp_status_bits(c->chip_id[w], st);
         uint8_t fresh = 0;
         int16_t temp = 0;
-        if (st & 0x40) {  // hot-junction register updated since we last cleared the flag
-            if (mcp_read(addr, 0x00, t, 2) == 0) {
+        if (st & SMA_MCP_ST_UPDATE) {
+            // Clear the flag first, then read: a conversion that lands in between sets the flag again and is read
+            // next time. (Reading first and clearing after would throw such a conversion away.)
+            mcp_write(addr, SMA_MCP_REG_STATUS, st & ~SMA_MCP_ST_UPDATE);
+            if (mcp_read(addr, SMA_MCP_REG_HOT, t, 2) == 0) {
                 temp = (int16_t)(((uint16_t)t[0] << 8) | t[1]);  // already 1/16 degC
                 fresh = 1;
             }
-            mcp_write(addr, 0x04, st & ~0x40);
         }
         sma_core_set_temp(c, w, bits, fresh, temp, now);
+    }
+    if (now - mcp_last_recheck >= MCP_RECHECK_MS) {
+        mcp_last_recheck = now;
+        uint8_t w = mcp_recheck_next;
+        mcp_recheck_next = (uint8_t)((w + 1) % SMA_MAX_WIRES);
+        if (mcp_present[w]) mcp_recheck(w, now);
     }
     if (now - mcp_last_probe >= MCP_REPROBE_MS) {  // a sensor plugged back in comes back by itself
         mcp_last_probe = now;
         for (uint8_t w = 0; w < SMA_MAX_WIRES; w++)
-            if (!mcp_present[w] && mcp_probe(w)) {
-                mcp_present[w] = 1;
-                c->sensors_found |= 1 << w;
+            if (!mcp_present[w]) {
+                uint8_t id = mcp_probe(w);
+                if (id) {
+                    mcp_present[w] = 1;
+                    c->chip_id[w] = id;
+                    c->sensors_found |= 1 << w;
+                }
             }
     }
 }
@@ -204,10 +279,17 @@ static void ee_save(const sma_config *cfg) {
 }
 
 // ---- main ----------------------------------------------------------------------------------------------------
-static sma_core core;
 static uint32_t mcp_next_ms;
 
-static void serial_tx(const uint8_t *frame, uint8_t len, void *) { Serial.write(frame, len); }
+// Never block on a full transmit buffer: answers give way so telemetry always fits (a command flood would
+// otherwise stall the loop until the hardware watchdog resets the board).
+static void serial_tx(const uint8_t *frame, uint8_t len, void *) {
+    if (!sma_tx_admit(frame[2], len, (uint16_t)Serial.availableForWrite())) {
+        core.tx_dropped++;
+        return;
+    }
+    Serial.write(frame, len);
+}
 
 void setup() {
     pwm_setup();
@@ -215,18 +297,20 @@ void setup() {
     PORTB |= _BV(PB7);
     hx_setup();
     Serial.begin(115200);
-    Wire.begin();
-    Wire.setClock(100000);
-    Wire.setWireTimeout(3000, true);  // a stuck bus must not hang the loop
     sma_config cfg;
     uint8_t have = ee_load(&cfg);
     sma_core_init(&core, have ? &cfg : NULL, millis(), serial_tx, NULL);
-    core.reset_flags = mcusr_at_boot;
+    core.reset_flags = mcusr_at_boot;  // 0 on a real Mega: its bootloader clears MCUSR (firmware/README.md)
+    DDRD &= ~(_BV(PD0) | _BV(PD1));
+    PORTD |= _BV(PD0) | _BV(PD1);
+    delayMicroseconds(10);
+    i2c_recover(i2c_sda_low());  // always free the bus at boot; counted only when a slave was holding SDA
     for (uint8_t w = 0; w < SMA_MAX_WIRES; w++) {
-        mcp_present[w] = mcp_probe(w);
+        core.chip_id[w] = mcp_probe(w);
+        mcp_present[w] = core.chip_id[w] != 0;
         if (mcp_present[w]) core.sensors_found |= 1 << w;
     }
-    mcp_last_probe = millis();
+    mcp_last_probe = mcp_last_recheck = millis();
     mcp_next_ms = millis();
     sma_core_send_hello(&core);
     wdt_enable(WDTO_250MS);  // a hang anywhere resets the board, and a reset leaves every PWM at 0
@@ -236,8 +320,16 @@ void loop() {
     PORTB |= _BV(PB7);
     wdt_reset();
     uint32_t now = millis();
-    while (Serial.available() > 0) sma_core_rx_byte(&core, (uint8_t)Serial.read(), now);
+    // Bounded work per pass: a flood of valid frames waits in the UART buffer (or overruns it) instead of
+    // starving the PWM, the sensors and the watchdog reset below.
+    for (uint8_t k = 0; k < SMA_RX_BYTES_PER_PASS && Serial.available() > 0; k++)
+        sma_core_rx_byte(&core, (uint8_t)Serial.read(), now);
     if ((int32_t)(now - mcp_next_ms) >= 0) {
+        // A bus timeout, or SDA held low while the bus is idle: clock the stuck slave free first.
+        if (Wire.getWireTimeoutFlag() || i2c_sda_low()) {
+            Wire.clearWireTimeoutFlag();
+            i2c_recover(1);
+        }
         mcp_poll(&core, now);
         mcp_next_ms += MCP_POLL_MS;
         if ((int32_t)(now - mcp_next_ms) >= 0) mcp_next_ms = now + MCP_POLL_MS;
