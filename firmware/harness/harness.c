@@ -2,15 +2,21 @@
  *
  * Loads the firmware ELF into an emulated ATmega2560 at 16 MHz and
  *  - bridges UART0 to a pseudo-terminal (printed as "PTY <path>" on stdout) that the serial backend opens;
- *  - answers as one MCP9600 per wire at I2C 0x60+i (registers 0x00, 0x02, 0x04, 0x05, 0x06, 0x20);
- *  - emulates the HX711 on D22 (DOUT) / D23 (SCK), 80 samples/s;
+ *  - answers as one MCP9600 or MCP9601 per wire at I2C 0x60+i (registers 0x00, 0x02, 0x04, 0x05, 0x06, 0x20);
+ *  - emulates the HX711 on D22 (DOUT) / D23 (SCK), 80 or 10 samples/s, with its settling time;
  *  - reads each heater's duty from the timer registers (OCRnx, TOP in OCRnA, COMnx, PORT, DDR) as the firmware set them;
  *  - integrates the paper's linear thermal model per wire, dT/dt = alpha1 (T - T_amb) + alpha2 u, and a
  *    blocked-force model (preload + f_max x smoothstep from 100 to 130 degC of the hottest wire), paced to the
  *    wall clock (1.00x by default).
  * A trace file gets duty changes, injected faults, host frames and the firmware's fault bits, with emulated times.
+ * It can lie like the hardware (faults, see firmware/README.md): a detached thermocouple, MCP9600 vs MCP9601 ids and
+ * status bits, a chip reset to its defaults, SDA held low by a stuck slave, an HX711 whose DOUT is stuck low or whose
+ * count is stuck, a board reset (with --dtr-reset: on every open of the pty, with the bootloader's window), serial
+ * overrun.
  * Commands on stdin, one per line (each answered "OK ..." or "ERR ..."; "stats" answers "STATS {json}"):
- *   open W 0|1   short W 0|1   missing W 0|1   hold W <degC>|off   temp W <degC>   stats   quit
+ *   open W 0|1   short W 0|1   missing W 0|1   hold W <degC>|off   temp W <degC>   detach W 0|1
+ *   chip W 9600|9601   chip_reset W 1   sda_stuck 0 0|1   hx_stuck_low 0 0|1   hx_stuck_value 0 0|1
+ *   hx_rate 0 10|80   board_reset 0 1   overrun 0 <ms>   stats   quit
  * EOF on stdin also quits, so the harness never outlives the program that started it.
  */
 #define _GNU_SOURCE
@@ -57,6 +63,8 @@
 #define A_OCR4C 0xAC
 #define A_DDRH 0x101
 #define A_PORTH 0x102
+#define A_MCUSR 0x54
+#define MCUSR_EXTRF 0x02
 
 typedef struct {
     uint16_t tccra, ocr, top, port, ddr;
@@ -81,7 +89,10 @@ static struct {
     double f_pre, f_max, t_force_lo, t_force_hi;
     double hx_offset, hx_counts_per_n, hx_noise, tc_noise;
     unsigned seed;
-} opt = {NULL, NULL, 1.0, NW, 1, 35.16, -0.079, 29.22, 0.2, 3.0, 100.0, 130.0, 84000.0, 20000.0, 30.0, 0.05, 1};
+    int hx_rate_hz;
+    int dtr_reset;
+    double boot_window_s;
+} opt = {NULL, NULL, 1.0, NW, 1, 35.16, -0.079, 29.22, 0.2, 3.0, 100.0, 130.0, 84000.0, 20000.0, 30.0, 0.05, 1, 80, 0, 1.0};
 
 static avr_t *avr;
 static FILE *trace;
@@ -95,8 +106,11 @@ static double force_n;
 
 /* ---- MCP9600 ---- */
 typedef struct {
-    uint8_t present, missing, open, shorted, held;
+    uint8_t present, missing, open, shorted, held, detached;
+    uint8_t id_hi; /* 0x40 MCP9600, 0x41 MCP9601 */
     double hold_c;
+    unsigned long conversions, lost_conversions, resets;
+    int unread; /* the latest conversion has not been read from the hot-junction register yet */
     uint8_t ptr, widx, ridx, selected, reading;
     uint8_t sensor_cfg, device_cfg, status_upd;
     int16_t th_reg;
@@ -104,13 +118,24 @@ typedef struct {
 } mcp_t;
 static mcp_t mcp[NW];
 static avr_irq_t *twi_in;
+static int sda_stuck, sda_clocks;
+static unsigned long sda_releases;
 
 /* ---- HX711 ---- */
 static avr_irq_t *hx_dout;
 static int hx_ready, hx_bit;
 static uint32_t hx_word;
 static int32_t hx_raw;
-static double hx_next_s;
+static double hx_next_s, hx_settle_until_s;
+static int hx_stuck_low, hx_stuck_value;
+static unsigned long hx_conversions;
+
+/* ---- board resets and the bootloader window ---- */
+static uint64_t cycle_base;  /* cycles before the last reset: simavr restarts avr->cycle at 0 */
+static double boot_until_s = -1; /* > now: the (emulated) bootloader runs instead of the firmware */
+static unsigned long board_resets, boot_bytes_swallowed;
+static double overrun_until_s = -1;
+static unsigned long overrun_dropped, overrun_count;
 
 /* ---- UART / pty ---- */
 static int pty_master = -1, pty_slave = -1;
@@ -134,7 +159,8 @@ static unsigned long windows;
 static double busy_sum, busy_max, awake_sum, awake_max;
 
 static unsigned long long run_calls;
-static double emu_s(void) { return (double)avr->cycle / F_CPU; }
+static uint64_t now_cycles(void) { return cycle_base + avr->cycle; }
+static double emu_s(void) { return (double)now_cycles() / F_CPU; }
 
 static void tracef(const char *fmt, ...) {
     if (!trace)
@@ -178,19 +204,29 @@ static double conv_period_s(const mcp_t *m) {
     return per[(m->device_cfg >> 5) & 3];
 }
 
+/* MCP9601: bit 4 open circuit, bit 5 short circuit. MCP9600: no such detection; an open input drifts to the rail and
+ * sets bit 4 "input range"; a shorted one just reads the cold junction. */
 static uint8_t mcp_status(const mcp_t *m) {
-    return (uint8_t)((m->status_upd ? 0x40 : 0) | (m->open ? 0x10 : 0) | (m->shorted ? 0x20 : 0));
+    uint8_t st = m->status_upd ? 0x40 : 0;
+    if (m->id_hi == 0x41)
+        st |= (m->open ? 0x10 : 0) | (m->shorted ? 0x20 : 0);
+    else
+        st |= m->open ? 0x10 : 0;
+    return st;
 }
 
 static uint8_t mcp_read(mcp_t *m) {
     uint8_t i = m->ridx++;
     switch (m->ptr) {
-    case 0x00: return i == 0 ? (uint8_t)((uint16_t)m->th_reg >> 8) : (uint8_t)m->th_reg;
+    case 0x00:
+        if (i == 1)
+            m->unread = 0;
+        return i == 0 ? (uint8_t)((uint16_t)m->th_reg >> 8) : (uint8_t)m->th_reg;
     case 0x02: { int16_t cj = (int16_t)lround(opt.t_amb * 16); return i == 0 ? (uint8_t)((uint16_t)cj >> 8) : (uint8_t)cj; }
     case 0x04: return mcp_status(m);
     case 0x05: return m->sensor_cfg;
     case 0x06: return m->device_cfg;
-    case 0x20: return i == 0 ? 0x40 : 0x11;
+    case 0x20: return i == 0 ? m->id_hi : 0x11;
     default: return 0;
     }
 }
@@ -213,6 +249,11 @@ static void twi_hook(avr_irq_t *irq, uint32_t value, void *param) {
             mcp[w].selected = 0;
     if (v.u.twi.msg & TWI_COND_START) {
         uint8_t a7 = v.u.twi.addr >> 1;
+        if (sda_stuck) { /* a slave holds SDA low: nobody can be addressed */
+            for (int w = 0; w < NW; w++)
+                mcp[w].selected = 0;
+            return;
+        }
         for (int w = 0; w < NW; w++) {
             mcp_t *m = &mcp[w];
             m->selected = 0;
@@ -247,18 +288,39 @@ static void mcp_step(double t) {
         if (!m->present || t < m->next_conv_s)
             continue;
         m->next_conv_s = t + conv_period_s(m);
-        double reported = m->held ? m->hold_c : temp_c[w] + opt.tc_noise * gauss();
+        /* Detached from the wire (or shorted on an MCP9600): the junction sits at room temperature. */
+        double reported = m->held ? m->hold_c
+                          : (m->detached || (m->shorted && m->id_hi != 0x41)) ? opt.t_amb + 0.25 * gauss()
+                                                                             : temp_c[w] + opt.tc_noise * gauss();
         /* An open input reads as the ADC rail; the firmware must ignore it because of the status bit. */
         m->th_reg = m->open ? 0x7FF0 : (int16_t)lround(reported * 16.0);
+        m->conversions++;
+        if (m->unread && m->conversions > 1)
+            m->lost_conversions++; /* the previous conversion was overwritten before the firmware read it */
+        m->unread = 1;
         m->status_upd = 1;
     }
 }
 
+/* ---- lines held by a faulty part: an external driver wins over the AVR's pull-up ---- */
+static void hold_line(char port, uint8_t mask, int held) {
+    avr_ioport_external_t e;
+    memset(&e, 0, sizeof e);
+    e.name = (unsigned)port;
+    e.mask = held ? mask : 0;
+    e.value = 0;
+    avr_ioctl(avr, AVR_IOCTL_IOPORT_SET_EXTERNAL(port), &e);
+}
+
 /* ---- HX711 ---- */
-static void hx_set_dout(int level) { avr_raise_irq(hx_dout, level ? 1 : 0); }
+static void hx_set_dout(int level) { avr_raise_irq(hx_dout, (level && !hx_stuck_low) ? 1 : 0); }
 
 static void hx_sck_hook(avr_irq_t *irq, uint32_t value, void *param) {
     (void)irq, (void)param;
+    if (hx_stuck_low) {
+        hx_set_dout(0); /* DOUT held low: the firmware clocks in zeros */
+        return;
+    }
     if (!value || !hx_ready)
         return; /* only rising edges of a pending conversion shift data */
     if (hx_bit < 24) {
@@ -271,13 +333,28 @@ static void hx_sck_hook(avr_irq_t *irq, uint32_t value, void *param) {
     }
 }
 
+/* Power-up or a RATE change: the next conversions are not settled (datasheet: 400 ms at 10 Hz, 50 ms at 80 Hz). */
+static void hx_restart(double t) {
+    hx_settle_until_s = t + (opt.hx_rate_hz == 10 ? 0.400 : 0.050);
+    hx_next_s = t + 1.0 / opt.hx_rate_hz;
+}
+
 static void hx_step(double t) {
     if (!opt.hx_present || t < hx_next_s)
         return;
-    hx_next_s += 1.0 / 80.0;
-    if (hx_ready && hx_bit > 0)
-        return; /* a read is under way: keep its word */
+    hx_next_s += 1.0 / opt.hx_rate_hz;
+    if (hx_stuck_low || (hx_ready && hx_bit > 0))
+        return; /* no conversions at all; or a read is under way: keep its word */
+    hx_conversions++;
+    if (hx_stuck_value && hx_conversions > 1) {
+        hx_ready = 1; /* the same word again */
+        hx_bit = 0;
+        hx_set_dout(0);
+        return;
+    }
     double counts = opt.hx_offset + force_n * opt.hx_counts_per_n + opt.hx_noise * gauss();
+    if (t < hx_settle_until_s)
+        counts += 40000.0 * gauss(); /* not settled: about 2 N off */
     if (counts > 8388607.0) counts = 8388607.0;
     if (counts < -8388608.0) counts = -8388608.0;
     hx_raw = (int32_t)lround(counts);
@@ -285,6 +362,44 @@ static void hx_step(double t) {
     hx_ready = 1;
     hx_bit = 0;
     hx_set_dout(0);
+}
+
+/* ---- SDA held low by a slave that lost track mid-byte: it lets go after a few SCL clocks ---- */
+#define SDA_RELEASE_CLOCKS 5
+static int scl_level = 1;
+
+static void set_sda_stuck(int on) {
+    sda_stuck = on;
+    sda_clocks = 0;
+    hold_line('D', 0x02, on);
+    avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('D'), 1), on ? 0 : 1);
+}
+
+static void scl_hook(avr_irq_t *irq, uint32_t value, void *param) {
+    (void)irq, (void)param;
+    int rising = value && !scl_level;
+    scl_level = value ? 1 : 0;
+    if (rising && sda_stuck && ++sda_clocks >= SDA_RELEASE_CLOCKS) {
+        set_sda_stuck(0);
+        sda_releases++;
+        tracef("sda released after %d clocks", SDA_RELEASE_CLOCKS);
+    }
+}
+
+/* ---- board reset: simavr zeroes the I/O registers and restarts its cycle counter ---- */
+static void board_reset(int bootloader) {
+    cycle_base += avr->cycle;
+    avr_reset(avr);
+    /* The stk500v2 bootloader clears MCUSR before it starts the sketch; without it simavr shows the real cause. */
+    avr->data[A_MCUSR] = bootloader ? 0 : MCUSR_EXTRF;
+    uart_xoff = 0;
+    hx_set_dout(hx_ready ? 0 : 1);
+    if (sda_stuck)
+        set_sda_stuck(1);
+    board_resets++;
+    if (bootloader)
+        boot_until_s = emu_s() + opt.boot_window_s;
+    tracef("board reset%s", bootloader ? " (bootloader window)" : "");
 }
 
 /* ---- heaters: the duty the timer registers produce ---- */
@@ -374,10 +489,10 @@ static void busy_hook(avr_irq_t *irq, uint32_t value, void *param) {
     (void)irq, (void)param;
     if (value && !busy_high) {
         busy_high = 1;
-        busy_start = avr->cycle;
+        busy_start = now_cycles();
     } else if (!value && busy_high) {
         busy_high = 0;
-        uint64_t d = avr->cycle - busy_start;
+        uint64_t d = now_cycles() - busy_start;
         busy_cycles += d;
         if (d > busy_pulse_max)
             busy_pulse_max = d;
@@ -393,9 +508,24 @@ static void pty_open(void) {
     /* Raw slave, or the line discipline would echo the firmware's bytes back as host input. */
     tcgetattr(pty_slave, &tio);
     cfmakeraw(&tio);
+    cfsetospeed(&tio, B38400); /* the "parked" speed: a client's open sets its own, which is how we see it */
+    cfsetispeed(&tio, B38400);
     tcsetattr(pty_slave, TCSANOW, &tio);
     fcntl(pty_master, F_SETFL, fcntl(pty_master, F_GETFL) | O_NONBLOCK);
     /* We keep the slave open ourselves, so a client closing (or being killed) never makes the master fail. */
+}
+
+/* A Mega resets when a program opens its port (DTR). A pty has no DTR, but every open sets the line speed: seeing
+ * the speed change from the parked value is the open; park it again for the next one. */
+static void dtr_poll(void) {
+    struct termios tio;
+    if (!opt.dtr_reset || tcgetattr(pty_slave, &tio) != 0 || cfgetospeed(&tio) == B38400)
+        return;
+    cfsetospeed(&tio, B38400);
+    cfsetispeed(&tio, B38400);
+    tcsetattr(pty_slave, TCSANOW, &tio);
+    tracef("host opened the port: DTR reset");
+    board_reset(1);
 }
 
 static void pty_io(void) {
@@ -419,12 +549,25 @@ static void pty_io(void) {
             host_q_len++;
         }
     }
+    /* The bootloader eats what arrives, and every byte restarts its timeout. */
+    if (emu_s() < boot_until_s) {
+        if (host_q_len) {
+            boot_bytes_swallowed += host_q_len;
+            boot_until_s = emu_s() + opt.boot_window_s;
+            host_q_head = host_q_len = 0;
+        }
+        return;
+    }
     /* Into the UART's receive FIFO while it has room; it delivers them at the baud rate. */
     while (host_q_len && !uart_xoff) {
         uint8_t b = host_q[host_q_head];
         host_q_head = (host_q_head + 1) % sizeof host_q;
         host_q_len--;
         host_bytes++;
+        if (emu_s() < overrun_until_s && overrun_count++ % 4 == 0) {
+            overrun_dropped++; /* receive overrun: the byte never reaches the firmware */
+            continue;
+        }
         avr_raise_irq(uart_in, b);
         sma_frame f;
         if (sma_decoder_push(&host_dec, b, &f)) {
@@ -440,7 +583,7 @@ static void pty_io(void) {
 /* ---- statistics ---- */
 static void window_step(void) {
     uint64_t span = (uint64_t)(WINDOW_S * F_CPU);
-    while (avr->cycle - win_start_cycle >= span) {
+    while (now_cycles() - win_start_cycle >= span) {
         double busy = (double)(busy_cycles - win_busy0);
         double awake = (double)span - (double)(slept_cycles - win_slept0);
         if (awake < 0) awake = 0;
@@ -465,7 +608,7 @@ static double wall_s(void) {
 static void print_stats(void) {
     double w = wall_s();
     printf("STATS {\"t_s\": %.6f, \"wall_s\": %.6f, \"realtime_factor\": %.4f, \"cycle\": %llu, \"duty\": [", emu_s(), w,
-           w > 0 ? emu_s() / w : 0.0, (unsigned long long)avr->cycle);
+           w > 0 ? emu_s() / w : 0.0, (unsigned long long)now_cycles());
     for (int i = 0; i < NW; i++) printf("%s%.6f", i ? ", " : "", duty[i]);
     printf("], \"temp_c\": [");
     for (int i = 0; i < NW; i++) printf("%s%.4f", i ? ", " : "", temp_c[i]);
@@ -485,7 +628,22 @@ static void print_stats(void) {
         }
         printf("]");
     }
-    printf("}}\n");
+    printf(", \"detached\": [");
+    for (int i = 0; i < NW; i++) printf("%s%d", i ? ", " : "", mcp[i].detached);
+    printf("], \"sda_stuck\": %d, \"hx_stuck_low\": %d, \"hx_stuck_value\": %d, \"overrun\": %d}", sda_stuck, hx_stuck_low,
+           hx_stuck_value, emu_s() < overrun_until_s);
+    printf(", \"chip\": [");
+    for (int i = 0; i < NW; i++) printf("%s\"%s\"", i ? ", " : "", mcp[i].id_hi == 0x41 ? "MCP9601" : "MCP9600");
+    printf("], \"device_cfg\": [");
+    for (int i = 0; i < NW; i++) printf("%s%d", i ? ", " : "", mcp[i].device_cfg);
+    printf("], \"conversions\": [");
+    for (int i = 0; i < NW; i++) printf("%s%lu", i ? ", " : "", mcp[i].conversions);
+    printf("], \"lost_conversions\": [");
+    for (int i = 0; i < NW; i++) printf("%s%lu", i ? ", " : "", mcp[i].lost_conversions);
+    printf("], \"sda_releases\": %lu, \"hx_rate_hz\": %d, \"hx_conversions\": %lu, \"board_resets\": %lu, "
+           "\"in_bootloader\": %d, \"boot_bytes_swallowed\": %lu, \"overrun_dropped\": %lu}\n",
+           sda_releases, opt.hx_rate_hz, hx_conversions, board_resets, emu_s() < boot_until_s, boot_bytes_swallowed,
+           overrun_dropped);
     fflush(stdout);
 }
 
@@ -494,7 +652,35 @@ static int fault_cmd(const char *kind, int w, const char *arg) {
     if (w < 0 || w >= NW)
         return -1;
     mcp_t *m = &mcp[w];
-    if (!strcmp(kind, "open")) m->open = atoi(arg) != 0;
+    int on = atoi(arg) != 0;
+    if (!strcmp(kind, "sda_stuck")) set_sda_stuck(on);
+    else if (!strcmp(kind, "hx_stuck_low")) {
+        hx_stuck_low = on;
+        hold_line('A', 0x01, on);
+        hx_ready = 0;
+        hx_bit = 0;
+        hx_set_dout(on ? 0 : 1);
+    } else if (!strcmp(kind, "hx_stuck_value")) hx_stuck_value = on;
+    else if (!strcmp(kind, "hx_rate")) {
+        int r = atoi(arg);
+        if (r != 10 && r != 80) return -1;
+        opt.hx_rate_hz = r;
+        hx_restart(emu_s());
+    } else if (!strcmp(kind, "board_reset")) board_reset(opt.dtr_reset);
+    else if (!strcmp(kind, "overrun")) overrun_until_s = emu_s() + atof(arg) / 1000.0;
+    else if (!strcmp(kind, "detach")) m->detached = on;
+    else if (!strcmp(kind, "chip")) {
+        int c = atoi(arg);
+        if (c != 9600 && c != 9601) return -1;
+        m->id_hi = c == 9601 ? 0x41 : 0x40;
+    } else if (!strcmp(kind, "chip_reset")) {
+        /* Brown-out: back to the power-on defaults (type K, 18-bit, 320 ms conversions), flag cleared. */
+        m->sensor_cfg = 0;
+        m->device_cfg = 0;
+        m->status_upd = 0;
+        m->next_conv_s = emu_s() + 0.320;
+        m->resets++;
+    } else if (!strcmp(kind, "open")) m->open = atoi(arg) != 0;
     else if (!strcmp(kind, "short")) m->shorted = atoi(arg) != 0;
     else if (!strcmp(kind, "missing")) m->missing = atoi(arg) != 0;
     else if (!strcmp(kind, "hold")) {
@@ -552,17 +738,19 @@ static void usage(void) {
     fprintf(stderr,
             "usage: smatui_harness --elf FILE [--trace FILE] [--speed X (1 = real time, 0 = unpaced)] [--sensors N]\n"
             "       [--no-hx711] [--fault open:W|short:W|missing:W]... [--t-amb C] [--alpha1 X] [--alpha2 X] [--seed N]\n"
-            "       [--hx-offset COUNTS] [--hx-counts-per-n X] [--f-max N] [--f-pre N]\n");
+            "       [--hx-offset COUNTS] [--hx-counts-per-n X] [--f-max N] [--f-pre N] [--hx-rate 10|80]\n"
+            "       [--mcp9601 MASK (wires with an MCP9601)] [--dtr-reset (reset on each open)] [--boot-ms MS]\n");
     exit(2);
 }
 
 int main(int argc, char **argv) {
     const char *faults[16];
-    int nfaults = 0;
+    int nfaults = 0, mcp9601_mask = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(a, "--no-hx711")) { opt.hx_present = 0; continue; }
+        if (!strcmp(a, "--dtr-reset")) { opt.dtr_reset = 1; continue; }
         if (!v) usage();
         i++;
         if (!strcmp(a, "--elf")) opt.elf = v;
@@ -578,9 +766,13 @@ int main(int argc, char **argv) {
         else if (!strcmp(a, "--hx-counts-per-n")) opt.hx_counts_per_n = atof(v);
         else if (!strcmp(a, "--f-max")) opt.f_max = atof(v);
         else if (!strcmp(a, "--f-pre")) opt.f_pre = atof(v);
+        else if (!strcmp(a, "--hx-rate")) opt.hx_rate_hz = atoi(v);
+        else if (!strcmp(a, "--mcp9601")) mcp9601_mask = atoi(v);
+        else if (!strcmp(a, "--boot-ms")) opt.boot_window_s = atof(v) / 1000.0;
         else usage();
     }
     if (!opt.elf) usage();
+    if (opt.hx_rate_hz != 10 && opt.hx_rate_hz != 80) { fprintf(stderr, "--hx-rate must be 10 or 80\n"); return 2; }
     if (opt.alpha1 >= 0) { fprintf(stderr, "alpha1 must be negative (a wire cools towards ambient)\n"); return 2; }
 
     avr_global_logger_set(logger);
@@ -610,14 +802,7 @@ int main(int argc, char **argv) {
         temp_c[w] = opt.t_amb;
         mcp[w].present = w < opt.sensors;
         mcp[w].next_conv_s = 0.32;
-    }
-    for (int k = 0; k < nfaults; k++) {
-        char kind[16];
-        int w;
-        if (sscanf(faults[k], "%15[^:]:%d", kind, &w) != 2 || fault_cmd(kind, w, "1") != 0) {
-            fprintf(stderr, "bad --fault %s\n", faults[k]);
-            return 2;
-        }
+        mcp[w].id_hi = (mcp9601_mask >> w) & 1 ? 0x41 : 0x40;
     }
 
     /* UART0 <-> pty */
@@ -639,8 +824,17 @@ int main(int argc, char **argv) {
     hx_dout = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('A'), 0);
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('A'), 1), hx_sck_hook, NULL);
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('B'), 7), busy_hook, NULL);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('D'), 0), scl_hook, NULL);
     hx_set_dout(1);
-    hx_next_s = 0.4; /* HX711 settling after power-up */
+    hx_restart(0.0); /* power-up: the first conversions settle */
+    for (int k = 0; k < nfaults; k++) {
+        char kind[16];
+        int w;
+        if (sscanf(faults[k], "%15[^:]:%d", kind, &w) != 2 || fault_cmd(kind, w, "1") != 0) {
+            fprintf(stderr, "bad --fault %s\n", faults[k]);
+            return 2;
+        }
+    }
 
     signal(SIGTERM, on_signal);
     signal(SIGINT, on_signal);
@@ -655,14 +849,19 @@ int main(int argc, char **argv) {
     unsigned slices = 0;
     const double dt = (double)SLICE_CYCLES / F_CPU;
     while (!quit && !stop_requested) {
-        int st = avr_run(avr);
-        run_calls++;
-        if (st == cpu_Done || st == cpu_Crashed) {
-            tracef("mcu %s", st == cpu_Done ? "stopped" : "crashed");
-            fprintf(stderr, "firmware %s at pc 0x%x\n", st == cpu_Done ? "stopped" : "crashed", avr->pc);
-            break;
+        if (emu_s() < boot_until_s) {
+            cycle_base += SLICE_CYCLES; /* the bootloader runs: the sketch does not, time does */
+            slept_cycles += SLICE_CYCLES;
+        } else {
+            int st = avr_run(avr);
+            run_calls++;
+            if (st == cpu_Done || st == cpu_Crashed) {
+                tracef("mcu %s", st == cpu_Done ? "stopped" : "crashed");
+                fprintf(stderr, "firmware %s at pc 0x%x\n", st == cpu_Done ? "stopped" : "crashed", avr->pc);
+                break;
+            }
         }
-        while (avr->cycle >= next_slice) {
+        while (now_cycles() >= next_slice) {
             next_slice += SLICE_CYCLES;
             double t = emu_s();
             model_step(dt);
@@ -670,8 +869,10 @@ int main(int argc, char **argv) {
             hx_step(t);
             pty_io();
             window_step();
-            if (++slices % 40 == 0) /* every 10 ms */
+            if (++slices % 40 == 0) { /* every 10 ms */
                 stdin_poll();
+                dtr_poll();
+            }
             if (opt.speed > 0) {
                 double ahead = t / opt.speed - wall_s();
                 if (ahead > 0.0005) {

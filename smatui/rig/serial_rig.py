@@ -1,10 +1,13 @@
-"""The real board (or the emulated one) over a serial port, speaking protocol v1 (firmware/PROTOCOL.md).
+"""The real board (or the emulated one) over a serial port, speaking protocol v2 (firmware/PROTOCOL.md).
 
 A background thread reads every frame, keeps the newest telemetry as a Sample, counts CRC errors and
 lost frames, and pings the board whenever nothing else was sent for ``keepalive_s`` so the firmware's
-link watchdog stays fed while the rig sits idle (home screen). The firmware protects the wires by
+link watchdog stays fed while the rig sits idle (home screen). A ping never keeps a heater on: only
+``set_duties``, which the control loop sends every period, renews the firmware's permission to heat,
+so a hung loop in a live process still ends with every heater off. The firmware protects the wires by
 itself; this side only ever asks. When telemetry stops for ``link_timeout_s``, the port fails or the
-board reboots, every later call raises LinkLost; ``reconnect()`` brings the live view back.
+board reboots, every later call raises LinkLost; ``reconnect()`` brings the live view back, finding
+the board by its USB id when it comes back under another device name.
 """
 
 from __future__ import annotations
@@ -12,6 +15,8 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
+import os
+import statistics
 import threading
 import time
 from typing import Sequence
@@ -30,7 +35,8 @@ MEGA_USB_IDS = {
     (0x1A86, 0x7523): "CH340 USB serial (Mega clone)",
 }
 FW_PREFIX = "smatui-fw "
-_SENSOR_BITS = ChannelStatus.TC_OPEN | ChannelStatus.TC_SHORT | ChannelStatus.SENSOR_MISSING
+_SENSOR_BITS = ChannelStatus.TC_OPEN | ChannelStatus.TC_SHORT | ChannelStatus.TC_RANGE | ChannelStatus.SENSOR_MISSING
+_FORCE_BAD = RigStatus.FORCE_MISSING | RigStatus.FORCE_STUCK
 
 
 def find_boards() -> list[tuple[str, str]]:
@@ -40,6 +46,26 @@ def find_boards() -> list[tuple[str, str]]:
         if port.vid is not None and (port.vid, port.pid) in MEGA_USB_IDS:
             found.append((port.device, MEGA_USB_IDS[(port.vid, port.pid)]))
     return sorted(found)
+
+
+def usb_id_of(device: str) -> tuple[int, int, str | None] | None:
+    """(vid, pid, serial number) of the USB serial port ``device``; None for a port that is not USB (or not there)."""
+    real = os.path.realpath(device)
+    for port in list_ports.comports():
+        if port.vid is not None and (port.device == device or os.path.realpath(port.device) == real):
+            return (port.vid, port.pid, getattr(port, "serial_number", None))
+    return None
+
+
+def find_port_by_usb_id(usb_id: tuple[int, int, str | None]) -> str | None:
+    """The device name the board with this USB id has now (it may come back as /dev/ttyACM1 after a replug)."""
+    vid, pid, serial_number = usb_id
+    matches = [
+        port.device
+        for port in list_ports.comports()
+        if (port.vid, port.pid) == (vid, pid) and (serial_number is None or getattr(port, "serial_number", None) == serial_number)
+    ]
+    return sorted(matches)[0] if len(matches) == 1 or serial_number is not None and matches else None
 
 
 def discover_port() -> str:
@@ -71,6 +97,7 @@ class SerialRig:
         load_cell: tuple[int, float] | None = None,
         handshake_timeout_s: float = 5.0,
         boot_wait_s: float = 2.0,
+        boot_quiet_s: float = 1.5,
         link_timeout_s: float = 1.0,
         keepalive_s: float = 0.15,
         stale_after_s: float | None = None,
@@ -89,6 +116,8 @@ class SerialRig:
             self._wanted_config += [(p.P_HX_TARE, int(load_cell[0])), (p.P_HX_SCALE, float(load_cell[1]))]
         self.handshake_timeout_s = handshake_timeout_s
         self.boot_wait_s = boot_wait_s
+        self.boot_quiet_s = boot_quiet_s
+        self.usb_id: tuple[int, int, str | None] | None = None
         self.link_timeout_s = link_timeout_s
         self.keepalive_s = keepalive_s
         self.stale_after_s = stale_after_s if stale_after_s is not None else 2.5 * self.telemetry_period_s
@@ -145,6 +174,7 @@ class SerialRig:
             self._ser = serial.Serial(self.port, self.baudrate, timeout=0.02, write_timeout=0.5)
         except (serial.SerialException, OSError) as exc:
             raise RigError(f"cannot open serial port {self.port} ({exc}): check the cable and that no other program uses it") from exc
+        self.usb_id = usb_id_of(self.port) or self.usb_id  # to find the board again under another name
         self._stop.clear()
         self._thread = threading.Thread(target=self._reader, name=f"smatui-serial-{self.port}", daemon=True)
         self._thread.start()
@@ -155,17 +185,28 @@ class SerialRig:
             raise
 
     def _handshake(self) -> None:
-        # A real Mega resets when the port opens; its bootloader must not see our bytes, so first wait for the
-        # firmware's own boot HELLO, then ask (boards that did not reset answer the request).
+        # A real Mega resets when the port opens, and its stk500v2 bootloader restarts its timeout on every byte it
+        # receives: send nothing until the firmware's own boot HELLO (or boot_wait_s), then ask (boards that did not
+        # reset answer the request).
         with self._cond:
             self._cond.wait_for(lambda: self._hello is not None or self._lost, timeout=self.boot_wait_s)
         deadline = time.monotonic() + self.handshake_timeout_s
+        asked = 0
         while True:
             self._check_lost()
             seen = self._hello_count
             self._send(p.T_HELLO_REQ)
+            asked += 1
             with self._cond:
                 got = self._cond.wait_for(lambda: self._hello_count > seen or self._lost, timeout=0.3)
+            if not got and asked % 3 == 0:
+                # Unanswered: our own requests may be keeping the board in its bootloader. Go quiet long enough for
+                # it to time out and start the firmware, which then says HELLO by itself.
+                quiet_s = min(self.boot_quiet_s, max(0.0, deadline - time.monotonic()))
+                with self._cond:
+                    got = self._cond.wait_for(lambda: self._hello_count > seen or self._lost, timeout=quiet_s)
+                if got:
+                    self._stats["quiet_recoveries"] += 1
             if got and not self._lost:
                 break
             if time.monotonic() > deadline:
@@ -219,6 +260,12 @@ class SerialRig:
             except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
                 if not self._stop.is_set():
                     self._mark_lost(f"serial port error ({exc})")
+                    # The device is gone (unplugged, re-enumerating): let go of it so it can come back.
+                    with self._tx_lock:
+                        try:
+                            ser.close()
+                        except Exception:  # noqa: BLE001
+                            pass
                 return
             now = time.monotonic()
             if data:
@@ -288,7 +335,7 @@ class SerialRig:
         for w in tel.wires:
             t = w.temp_c
             temps.append(math.nan if w.status & _SENSOR_BITS else t)
-        force = math.nan if tel.status & RigStatus.FORCE_MISSING else tel.force_mn / 1000.0
+        force = math.nan if tel.status & _FORCE_BAD else tel.force_mn / 1000.0
         t_s = (tel.t_ms + (self._t_wraps << 32)) / 1000.0
         return Sample(
             t_s=t_s,
@@ -386,6 +433,13 @@ class SerialRig:
             "hx711_found": hx_found,
             "reset_flags": hello.reset_flags if hello else None,
             "status_at_connect": self._connect_status,
+            "usb_id": "%04x:%04x" % self.usb_id[:2] if self.usb_id else None,
+            # What the board found on each wire (stored with the session so a chip swap is visible later).
+            "thermocouple_chips": [tel.chip_name(i) for i in range(len(tel.wires))] if tel else [],
+            "chip_resets": list(tel.chip_resets) if tel else [],
+            "i2c_recoveries": tel.i2c_recoveries if tel else None,
+            "force_age_ms": tel.force_age_ms if tel else None,
+            "force_flags": tel.force_flags if tel else None,
             "config": dataclasses.asdict(self._config) if self._config else None,
             "link": self.link_stats(),
         }
@@ -463,15 +517,28 @@ class SerialRig:
 
     # ---- beyond the Rig protocol ---------------------------------------------------------------------
 
-    def reconnect(self) -> None:
-        """Close whatever is left of the link and handshake again (same port, or a fresh search if it vanished)."""
+    def reconnect(self, wait_s: float = 0.0) -> None:
+        """Close whatever is left of the link and handshake again.
+
+        The board is looked for by its USB id first (after a replug or a USB reset it can come back as another
+        device, /dev/ttyACM1 for /dev/ttyACM0), waiting up to ``wait_s`` for it to reappear; then by a fresh
+        search when the port was discovered; else the same name.
+        """
         self._shutdown(heaters_off=True)
         self._closed = False
-        if self._discovered:
-            try:
-                self.port = discover_port()
-            except RigError:
-                pass  # keep the old name: the error from opening it says what to do
+        deadline = time.monotonic() + wait_s
+        while True:
+            found = find_port_by_usb_id(self.usb_id) if self.usb_id else None
+            if found is None and self._discovered:
+                try:
+                    found = discover_port()
+                except RigError:
+                    found = None
+            if found is not None or time.monotonic() >= deadline:
+                break
+            time.sleep(0.1)
+        if found is not None:
+            self.port = found  # else keep the old name: the error from opening it says what to do
         self._stats["reconnects"] += 1
         try:
             self._start()
@@ -495,6 +562,8 @@ class SerialRig:
             "links_lost": self._stats["links_lost"],
             "reconnects": self._stats["reconnects"],
             "mcu_rx_crc_errors": last_tel.mcu_crc_errors if last_tel else 0,
+            "mcu_tx_dropped": last_tel.tx_dropped if last_tel else 0,
+            "quiet_recoveries": self._stats["quiet_recoveries"],
             "rtt_ms_last": round(rtts[-1] * 1000, 3) if rtts else None,
             "rtt_ms_mean": round(sum(rtts) / len(rtts) * 1000, 3) if rtts else None,
             "rtt_ms_max": round(max(rtts) * 1000, 3) if rtts else None,
@@ -518,13 +587,41 @@ class SerialRig:
         if scale_n_per_count is not None:
             self.set_config(p.P_HX_SCALE, float(scale_n_per_count))
 
-    def tare(self) -> int:
-        """Zero the load cell at its present reading; returns the tare in counts."""
-        tel = self._latest_tel
-        if tel is None:
-            raise LinkLost(f"no telemetry from the board on {self.port} yet: reconnect")
-        self.set_load_cell(tare_counts=tel.hx_raw)
-        return tel.hx_raw
+    def tare(self, n_samples: int = 32, timeout_s: float | None = None) -> int:
+        """Zero the load cell at the mean of ``n_samples`` fresh conversions (one reading would carry its noise
+        into every later force); returns the tare in counts."""
+        values = self.collect_force_counts(n_samples, timeout_s)
+        tare = int(round(statistics.fmean(values)))
+        self.set_load_cell(tare_counts=tare)
+        return tare
+
+    def collect_force_counts(self, n_samples: int, timeout_s: float | None = None) -> list[int]:
+        """Raw HX711 counts of ``n_samples`` telemetry frames that each carry a fresh, usable conversion."""
+        if n_samples < 1:
+            raise ValueError("n_samples must be at least 1")
+        period_ms = self.telemetry_period_s * 1000
+        if timeout_s is None:
+            timeout_s = 1.0 + 3 * n_samples * max(self.telemetry_period_s, 0.1)
+        deadline = time.monotonic() + timeout_s
+        values: list[int] = []
+        seen = self._latest_id
+        while len(values) < n_samples:
+            with self._cond:
+                self._check_lost_locked()
+                left = deadline - time.monotonic()
+                if left <= 0 or not self._cond.wait_for(lambda: self._latest_id != seen or self._lost, timeout=left):
+                    raise RigError(
+                        f"the load cell gave {len(values)} of {n_samples} usable readings in {timeout_s:.0f} s: "
+                        "check the HX711 wiring and that nothing touches the cell"
+                    )
+                self._check_lost_locked()
+                seen = self._latest_id
+                tel = self._latest_tel
+            # A conversion older than one period was already counted in the previous frame (v1 frames: no age).
+            fresh = tel.force_age_ms is None or tel.force_age_ms < period_ms
+            if tel is not None and fresh and not tel.status & (_FORCE_BAD | RigStatus.FORCE_SATURATED):
+                values.append(tel.hx_raw)
+        return values
 
     def clear_faults(self) -> None:
         """Clear the firmware's latched faults (watchdog trip; over-temperature once cooled)."""

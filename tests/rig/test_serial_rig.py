@@ -1,6 +1,6 @@
 """SerialRig against a scripted board on a pseudo-terminal (no toolchain needed).
 
-The fake board speaks protocol v1 through smatui.rig.protocol and can be told to misbehave: skip sequence
+The fake board speaks protocol v2 through smatui.rig.protocol and can be told to misbehave: skip sequence
 numbers, corrupt frames, fall silent, reboot, speak another protocol version. The real firmware gets the
 same checks in the emulator (test_emulated.py).
 """
@@ -33,7 +33,8 @@ def wait_until(cond, timeout_s=3.0):
 
 
 class FakeBoard:
-    def __init__(self, *, proto=1, fw="smatui-fw 0.1.0", n_wires=4, answer=True, boot_after_s=None):
+    def __init__(self, *, proto=p.PROTO_VERSION, fw="smatui-fw 0.2.0", n_wires=4, answer=True, boot_after_s=None,
+                 bootloader_quiet_s=None):
         self.master, self.slave = os.openpty()
         tty.setraw(self.slave)  # else the line discipline echoes our bytes back
         self.port = os.ttyname(self.slave)
@@ -47,6 +48,13 @@ class FakeBoard:
         self.booted = boot_after_s is None
         self.boot_at = time.monotonic() + (boot_after_s or 0)
         self.bytes_before_boot = 0
+        # Like the stk500v2 bootloader: boots only after this long without receiving a byte (each one restarts it).
+        self.bootloader_quiet_s = bootloader_quiet_s
+        if bootloader_quiet_s is not None:
+            self.booted = self.telemetry_on = False
+            self.boot_at = time.monotonic() + bootloader_quiet_s
+        self.hx_raw = [84000]
+        self.n_telemetry = 0
         self.skip_seq = 0
         self.corrupt_next = 0
         self.seq = 0
@@ -75,7 +83,11 @@ class FakeBoard:
 
     def _telemetry(self, now):
         wires = tuple(p.WireTelemetry(40 * 16 + i, 10, self.duties[i], 0) for i in range(self.n_wires))
-        return p.Telemetry(int(now * 1000) & 0xFFFFFFFF, int(self.status), 0, wires, 84000, 1234).to_payload()
+        raw = self.hx_raw[self.n_telemetry % len(self.hx_raw)]
+        self.n_telemetry += 1
+        chips = (p.CHIP_MCP9600, p.CHIP_MCP9601, p.CHIP_MCP9600, p.CHIP_NONE)[: self.n_wires]
+        return p.Telemetry(int(now * 1000) & 0xFFFFFFFF, int(self.status), 0, wires, raw, 1234, 10, 0, 0, 0, chips,
+                           (0,) * self.n_wires).to_payload()
 
     def _handle(self, f):
         self.received.append((time.monotonic(), f.type))
@@ -114,6 +126,8 @@ class FakeBoard:
                 data = os.read(self.master, 4096)
                 if not self.booted:
                     self.bytes_before_boot += len(data)  # a bootloader would have swallowed these
+                    if self.bootloader_quiet_s is not None:
+                        self.boot_at = now + self.bootloader_quiet_s
                     continue
                 for f in self.dec.feed(data):
                     self._handle(f)
@@ -159,8 +173,9 @@ def test_handshake_configures_the_firmware_and_streams(board):
         assert p.T_CLEAR_FAULT in board.types_received()
         info = rig.info
         assert info.backend == "serial" and info.port == board.port
-        assert info.firmware_version == "smatui-fw 0.1.0" and info.n_channels == 4
-        assert info.details["protocol_version"] == 1
+        assert info.firmware_version == "smatui-fw 0.2.0" and info.n_channels == 4
+        assert info.details["thermocouple_chips"] == ["MCP9600", "MCP9601", "MCP9600", None]
+        assert info.details["protocol_version"] == p.PROTO_VERSION
         assert info.details["status_at_connect"] & RigStatus.RESET_SEEN
         assert info.details["link"]["crc_errors"] == 0
         s = rig.read_sample()
@@ -284,10 +299,12 @@ def test_refused_configuration_says_so(board):
         rig.close()
 
 
-def test_wrong_protocol_version_is_refused():
-    b = FakeBoard(proto=2)
+@pytest.mark.parametrize("proto", [1, 3])
+def test_wrong_protocol_version_is_refused(proto):
+    # v1 firmware renews heat permission on PING: an old board must be reflashed, not used.
+    b = FakeBoard(proto=proto, fw="smatui-fw 0.1.0")
     try:
-        with pytest.raises(RigError, match=r"protocol v2.*flash"):
+        with pytest.raises(RigError, match=rf"protocol v{proto}.*needs.*protocol v2.*flash"):
             open_rig(b)
     finally:
         b.close()
@@ -318,7 +335,7 @@ def test_waits_for_the_boot_hello_before_talking():
         rig = open_rig(b, boot_wait_s=2.0)
         try:
             assert b.bytes_before_boot == 0
-            assert rig.info.firmware_version == "smatui-fw 0.1.0"
+            assert rig.info.firmware_version == "smatui-fw 0.2.0"
         finally:
             rig.close()
     finally:
@@ -361,5 +378,71 @@ def test_factory_opens_serial(board):
     rig = factory_open("serial", port=board.port, boot_wait_s=0, telemetry_period_ms=50)
     try:
         assert isinstance(rig, SerialRig) and rig.info.backend == "serial"
+    finally:
+        rig.close()
+
+
+def test_the_host_never_renews_heat_by_itself(board):
+    """The reader thread keeps the link with PINGs only: heat permission comes from set_duties alone (the firmware
+    lets the heaters go off when it stops), so a hung control loop cannot leave a duty on."""
+    rig = open_rig(board, keepalive_s=0.1)
+    try:
+        rig.set_duties([0.3, 0, 0, 0])
+        n_duty = board.types_received().count(p.T_SET_DUTY)
+        n_ping = board.types_received().count(p.T_PING)
+        time.sleep(1.0)
+        assert board.types_received().count(p.T_SET_DUTY) == n_duty
+        assert board.types_received().count(p.T_PING) >= n_ping + 5
+    finally:
+        rig.close()
+
+
+def test_handshake_recovers_when_its_requests_keep_the_board_in_the_bootloader():
+    """Asking right away (boot_wait_s=0) keeps a Mega's bootloader waiting; the host goes quiet and the board boots."""
+    b = FakeBoard(bootloader_quiet_s=0.5)
+    try:
+        rig = open_rig(b, boot_wait_s=0, boot_quiet_s=0.8, handshake_timeout_s=4.0)
+        try:
+            assert b.bytes_before_boot > 0 and rig.link_ok
+            assert rig.link_stats()["quiet_recoveries"] == 1
+        finally:
+            rig.close()
+    finally:
+        b.close()
+
+
+def test_reconnect_finds_the_board_under_a_new_device_name(monkeypatch):
+    first = FakeBoard()
+    second = None
+    ports = [SimpleNamespace(device=first.port, vid=0x2341, pid=0x0042, serial_number="7543")]
+    monkeypatch.setattr(serial_rig.list_ports, "comports", lambda: ports)
+    try:
+        rig = open_rig(first)
+        try:
+            assert rig.info.details["usb_id"] == "2341:0042"
+            first.close()  # unplugged: the port fails
+            assert wait_until(lambda: not rig.link_ok)
+            with pytest.raises(LinkLost):
+                rig.read_sample()
+            second = FakeBoard()  # back, as another device, with the same USB id
+            ports[:] = [SimpleNamespace(device=second.port, vid=0x2341, pid=0x0042, serial_number="7543"),
+                        SimpleNamespace(device="/dev/ttyACM9", vid=0x2341, pid=0x0042, serial_number="other")]
+            rig.reconnect(wait_s=1.0)
+            assert rig.port == second.port and rig.link_ok
+            rig.read_sample()
+        finally:
+            rig.close()
+    finally:
+        if second is not None:
+            second.close()
+
+
+def test_tare_is_the_mean_of_many_conversions(board):
+    board.hx_raw = [84000, 84010, 84020, 84030]
+    rig = open_rig(board)
+    try:
+        tare = rig.tare(n_samples=8)
+        assert tare == 84015  # one reading would have given one of the four values
+        assert board.config[p.P_HX_TARE] == 84015
     finally:
         rig.close()
