@@ -147,7 +147,7 @@ static size_t host_q_head, host_q_len;
 static uint8_t mcu_out[8192];
 static size_t mcu_out_len;
 static sma_decoder host_dec, mcu_dec;
-static unsigned long host_frames, host_bytes, mcu_frames, mcu_bytes, dropped_tx;
+static unsigned long host_frames, host_bytes, mcu_frames, mcu_bytes, dropped_tx, mcu_telemetry;
 static double last_host_frame_s = -1;
 static int mcu_status = -1, mcu_ch[NW] = {-1, -1, -1, -1};
 
@@ -386,10 +386,12 @@ static void scl_hook(avr_irq_t *irq, uint32_t value, void *param) {
     }
 }
 
-/* ---- board reset: simavr zeroes the I/O registers and restarts its cycle counter ---- */
+/* ---- board reset: simavr zeroes the I/O registers (and, in newer versions, its cycle counter) ---- */
 static void board_reset(int bootloader) {
-    cycle_base += avr->cycle;
+    uint64_t before = avr->cycle;
     avr_reset(avr);
+    if (avr->cycle < before) /* newer simavr restarts the counter at 0, 1.6 keeps counting */
+        cycle_base += before - avr->cycle;
     /* The stk500v2 bootloader clears MCUSR before it starts the sketch; without it simavr shows the real cause. */
     avr->data[A_MCUSR] = bootloader ? 0 : MCUSR_EXTRF;
     uart_xoff = 0;
@@ -457,6 +459,9 @@ static void uart_out_hook(avr_irq_t *irq, uint32_t value, void *param) {
             mcu_frames++;
             if (f.type == SMA_T_HELLO)
                 tracef("mcu hello reset_flags 0x%02x sensors 0x%02x", f.len > 4 ? f.payload[4] : 0, f.len > 3 ? f.payload[3] : 0);
+            if (f.type == SMA_T_TELEMETRY)
+                mcu_telemetry++;
+            if (getenv("SMA_TRACE_ALL") && f.type != SMA_T_ACK) tracef("mcu frame 0x%02x len %u", f.type, f.len);
             if (f.type == SMA_T_TELEMETRY && f.len >= 8) {
                 int n = f.payload[5], changed = f.payload[4] != mcu_status;
                 for (int w = 0; w < n && w < NW && 8 + 7 * w + 6 < f.len; w++)
@@ -641,9 +646,9 @@ static void print_stats(void) {
     printf("], \"lost_conversions\": [");
     for (int i = 0; i < NW; i++) printf("%s%lu", i ? ", " : "", mcp[i].lost_conversions);
     printf("], \"sda_releases\": %lu, \"hx_rate_hz\": %d, \"hx_conversions\": %lu, \"board_resets\": %lu, "
-           "\"in_bootloader\": %d, \"boot_bytes_swallowed\": %lu, \"overrun_dropped\": %lu}\n",
+           "\"in_bootloader\": %d, \"boot_bytes_swallowed\": %lu, \"overrun_dropped\": %lu, \"mcu_telemetry_frames\": %lu}\n",
            sda_releases, opt.hx_rate_hz, hx_conversions, board_resets, emu_s() < boot_until_s, boot_bytes_swallowed,
-           overrun_dropped);
+           overrun_dropped, mcu_telemetry);
     fflush(stdout);
 }
 
@@ -869,10 +874,9 @@ int main(int argc, char **argv) {
             hx_step(t);
             pty_io();
             window_step();
-            if (++slices % 40 == 0) { /* every 10 ms */
+            dtr_poll(); /* every slice: a real board resets the moment DTR changes */
+            if (++slices % 40 == 0) /* every 10 ms */
                 stdin_poll();
-                dtr_poll();
-            }
             if (opt.speed > 0) {
                 double ahead = t / opt.speed - wall_s();
                 if (ahead > 0.0005) {

@@ -4,7 +4,14 @@ The harness (firmware/harness/harness.c) bridges the emulated UART to a pseudo-t
 MCP9600s and the HX711, reads the heaters' duties back from the timer registers and closes the loop
 with the paper's thermal model, in real time. The rig on top is the ordinary SerialRig, so the
 emulated rig exercises exactly the code a real board does. The harness also takes fault injections
-(open thermocouple, held over-temperature, missing sensor) and reports what it saw (``stats()``).
+and reports what it saw (``stats()``), including the model's true wire temperature.
+
+Faults (the drills build on these; each is a method of ``Harness``, see firmware/README.md for what the
+firmware does about it): open/shorted/missing thermocouple, held reading, ``detach_thermocouple`` (reads room
+temperature plus noise while the wire heats), ``set_chip`` (MCP9600 or MCP9601: different status bits),
+``reset_chip`` (brown-out back to 18-bit defaults), ``set_sda_stuck``, ``set_hx_stuck_low``,
+``set_hx_stuck_value``, ``set_hx_rate`` (10 or 80 Hz module), ``reset_board`` (with ``dtr_reset=True`` every
+open of the port also resets the board into a bootloader window, as on a real Mega), ``overrun``.
 """
 
 from __future__ import annotations
@@ -79,6 +86,10 @@ class Harness:
         seed: int = 1,
         extra_args: tuple[str, ...] | list[str] = (),
         build: bool = True,
+        mcp9601: tuple[int, ...] | list[int] = (),
+        hx_rate_hz: int = 80,
+        dtr_reset: bool = False,
+        boot_ms: int = 1000,
     ) -> None:
         if build:
             self.elf, self.exe = ensure_built()
@@ -94,6 +105,13 @@ class Harness:
             args.append("--no-hx711")
         for f in faults:
             args += ["--fault", f]
+        if mcp9601:
+            args += ["--mcp9601", str(sum(1 << w for w in mcp9601))]
+        if hx_rate_hz != 80:
+            args += ["--hx-rate", str(int(hx_rate_hz))]
+        if dtr_reset:
+            args += ["--dtr-reset", "--boot-ms", str(int(boot_ms))]
+        self.dtr_reset = dtr_reset
         args += list(extra_args)
         self.args = args
         self._replies: queue.Queue[str] = queue.Queue()
@@ -169,6 +187,48 @@ class Harness:
         """Put the model wire at temp_c; it evolves from there."""
         self.command(f"temp {wire} {temp_c:.3f}")
 
+    def true_temps_c(self) -> list[float]:
+        """The model's real wire temperatures (what a detached thermocouple no longer sees)."""
+        return list(self.stats()["temp_c"])
+
+    def detach_thermocouple(self, wire: int, on: bool = True) -> None:
+        """The junction comes off the wire: it reads room temperature plus noise, no status bit shows it."""
+        self.command(f"detach {wire} {int(on)}")
+
+    def set_chip(self, wire: int, model: str) -> None:
+        """'MCP9600' or 'MCP9601' answers for this wire (its device ID and status bits follow)."""
+        if model not in ("MCP9600", "MCP9601"):
+            raise ValueError(f"unknown thermocouple chip {model!r}: use MCP9600 or MCP9601")
+        self.command(f"chip {wire} {model[3:]}")
+
+    def reset_chip(self, wire: int) -> None:
+        """A silent reset (brown-out) of that wire's chip: back to 18-bit, 320 ms conversions."""
+        self.command(f"chip_reset {wire} 1")
+
+    def set_sda_stuck(self, on: bool = True) -> None:
+        """A slave holds SDA low (it lost track mid-byte); it lets go after a few SCL clocks."""
+        self.command(f"sda_stuck 0 {int(on)}")
+
+    def set_hx_stuck_low(self, on: bool = True) -> None:
+        """The HX711's DOUT is held low (unpowered chip, short): every poll looks like a zero-count conversion."""
+        self.command(f"hx_stuck_low 0 {int(on)}")
+
+    def set_hx_stuck_value(self, on: bool = True) -> None:
+        """The HX711 repeats the same count."""
+        self.command(f"hx_stuck_value 0 {int(on)}")
+
+    def set_hx_rate(self, rate_hz: int) -> None:
+        """10 or 80 samples/s (the RATE pin); the module settles again."""
+        self.command(f"hx_rate 0 {int(rate_hz)}")
+
+    def reset_board(self) -> None:
+        """Reset the MCU now (every PWM off); with dtr_reset the bootloader window comes first."""
+        self.command("board_reset 0 1")
+
+    def overrun(self, duration_s: float) -> None:
+        """For duration_s, every 4th byte from the host is lost in the UART (receive overrun)."""
+        self.command(f"overrun 0 {int(duration_s * 1000)}")
+
     def stop(self, timeout_s: float = 3.0) -> None:
         if self.proc.poll() is None:
             try:
@@ -209,6 +269,10 @@ class EmulatedRig(SerialRig):
         rig = cls(harness.pty, harness=harness, **options)
         rig._start()
         return rig
+
+    def true_temp_c(self, channel: int) -> float:
+        """The emulator's real wire temperature (for drills: what the wire did, whatever the sensor said)."""
+        return float(self.harness.stats()["temp_c"][channel])
 
     @property
     def info(self) -> RigInfo:
@@ -254,15 +318,23 @@ def open_emulated_rig(
     harness_args: tuple[str, ...] | list[str] = (),
     calibrate_load_cell: bool = True,
     build: bool = True,
+    mcp9601: tuple[int, ...] | list[int] = (),
+    hx_rate_hz: int = 80,
+    dtr_reset: bool = False,
+    boot_ms: int = 1000,
     **rig_options,
 ) -> EmulatedRig:
     """Build if needed, start the harness and connect to it.
 
     ``faults`` are harness faults present from power-up, e.g. ``["open:1", "missing:3"]``; later ones go through
-    ``rig.harness``. ``rig_options`` are SerialRig options (telemetry_period_ms, watchdog_ms, cutoff_c, ...).
+    ``rig.harness``. ``mcp9601`` lists the wires with an MCP9601 (the rest have MCP9600s). With ``dtr_reset`` the
+    board resets on every open and sits in a bootloader window of ``boot_ms`` first, like a real Mega, and the rig
+    waits for its boot the way it does on a real board. ``rig_options`` are SerialRig options
+    (telemetry_period_ms, watchdog_ms, cutoff_c, ...).
     """
-    harness = Harness(trace=trace, sensors=sensors, hx711=hx711, faults=faults, speed=speed, seed=seed, extra_args=harness_args, build=build)
-    options = {"boot_wait_s": 0.0, "handshake_timeout_s": 5.0}
+    harness = Harness(trace=trace, sensors=sensors, hx711=hx711, faults=faults, speed=speed, seed=seed, extra_args=harness_args,
+                      build=build, mcp9601=mcp9601, hx_rate_hz=hx_rate_hz, dtr_reset=dtr_reset, boot_ms=boot_ms)
+    options = {"boot_wait_s": 2.0 if dtr_reset else 0.0, "handshake_timeout_s": 5.0 + (boot_ms / 1000 if dtr_reset else 0)}
     if calibrate_load_cell:
         options["load_cell"] = (HX_OFFSET_COUNTS, 1.0 / HX_COUNTS_PER_N)
     options.update(rig_options)

@@ -175,6 +175,12 @@ class SerialRig:
         except (serial.SerialException, OSError) as exc:
             raise RigError(f"cannot open serial port {self.port} ({exc}): check the cable and that no other program uses it") from exc
         self.usb_id = usb_id_of(self.port) or self.usb_id  # to find the board again under another name
+        try:
+            # Whatever a board said before we opened (a pty keeps it) is from before the reset the open causes: a
+            # stale HELLO would make us talk into the bootloader.
+            self._ser.reset_input_buffer()
+        except (serial.SerialException, OSError):
+            pass
         self._stop.clear()
         self._thread = threading.Thread(target=self._reader, name=f"smatui-serial-{self.port}", daemon=True)
         self._thread.start()

@@ -68,8 +68,9 @@ def test_handshake_and_info(tmp_path):
         assert isinstance(rig, Rig) and isinstance(rig, EmulatedRig)
         info = rig.info
         assert info.backend == "emulated" and info.n_channels == 4
-        assert info.firmware_version == "smatui-fw 0.1.0"
-        assert info.details["protocol_version"] == 1
+        assert info.firmware_version == "smatui-fw 0.2.0"
+        assert info.details["protocol_version"] == 2
+        assert info.details["thermocouple_chips"] == ["MCP9600"] * 4
         assert info.details["mcp9600_found"] == [True, True, True, True]
         assert info.details["config"]["telem_period_ms"] == 100
         assert info.details["config"]["watchdog_ms"] == 500
@@ -221,8 +222,9 @@ def test_forced_overtemperature_at_the_default_cutoff():
 
 
 def test_open_thermocouple_turns_its_wire_off_and_is_reported(tmp_path):
+    # Only an MCP9601 can see an open input (an MCP9600 says "input range": tests/rig/test_emulated_faults.py).
     trace = tmp_path / "trace.txt"
-    rig = open_emulated_rig(trace=trace)
+    rig = open_emulated_rig(trace=trace, mcp9601=[1])
     try:
         heat_until(rig, [0.3] * 4, lambda s: rig.harness.stats()["duty"] == pytest.approx([0.3] * 4, abs=1e-3))
         rig.harness.set_open_thermocouple(1)
