@@ -206,10 +206,17 @@ void sma_core_set_force_raw(sma_core *c, int32_t raw, uint32_t now_ms) {
     c->have_hx = 1;
 }
 
-uint8_t sma_tx_admit(uint8_t type, uint8_t len, uint16_t room) {
-    if (type == SMA_T_TELEMETRY)
-        return len <= room;
+uint8_t sma_tx_admit(uint8_t type, uint8_t len, uint16_t room, uint32_t ms_to_telemetry) {
+    if (len > room)
+        return 0; /* would block the loop */
+    if (type == SMA_T_TELEMETRY || ms_to_telemetry >= SMA_TX_DRAIN_MS)
+        return 1;
     return (uint16_t)len + SMA_TX_TELEM_RESERVE <= room;
+}
+
+uint32_t sma_core_ms_to_telemetry(const sma_core *c, uint32_t now_ms) {
+    int32_t d = (int32_t)(c->next_telem_ms - now_ms);
+    return d > 0 ? (uint32_t)d : 0;
 }
 
 void sma_core_protect(sma_core *c, uint32_t now_ms) {

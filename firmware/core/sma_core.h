@@ -49,9 +49,12 @@ extern "C" {
 #define SMA_TELEM_LEN(n) (22 + 9 * (n))
 /* Bounded work per loop pass: at most this many received bytes are decoded before PWM and sensors run again. */
 #define SMA_RX_BYTES_PER_PASS 32
-/* Transmit room kept free for telemetry: answers (ACK, CONFIG, HELLO) are dropped rather than let a flood of
- * commands fill the UART buffer and block the loop. */
+/* Transmit room kept free for telemetry shortly before it is due: answers (ACK, CONFIG, HELLO) are dropped rather
+ * than let a flood of commands fill the UART buffer and block the loop. */
 #define SMA_TX_TELEM_RESERVE (SMA_HEADER_LEN + 2 + SMA_TELEM_LEN(SMA_MAX_WIRES))
+/* A full 128-byte transmit buffer drains in 11.1 ms at 115200 baud: further from the next telemetry than this,
+ * an answer cannot be in its way. */
+#define SMA_TX_DRAIN_MS 12
 
 typedef struct {
     uint16_t telem_period_ms;
@@ -118,8 +121,11 @@ void sma_core_rx_byte(sma_core *c, uint8_t b, uint32_t now_ms);
 void sma_core_set_temp(sma_core *c, uint8_t wire, uint8_t sensor_bits, uint8_t fresh, int16_t temp_c16, uint32_t now_ms);
 /* A conversion read from the HX711 (signed 24-bit count); stuck-low, stuck and unsettled readings are not used. */
 void sma_core_set_force_raw(sma_core *c, int32_t raw, uint32_t now_ms);
-/* 1 when a frame of this type and length may be written now, with room bytes free in the transmit buffer. */
-uint8_t sma_tx_admit(uint8_t type, uint8_t len, uint16_t room);
+/* 1 when a frame of this type and length may be written now without blocking, with room bytes free in the
+ * transmit buffer and the next telemetry due in ms_to_telemetry. */
+uint8_t sma_tx_admit(uint8_t type, uint8_t len, uint16_t room, uint32_t ms_to_telemetry);
+/* Milliseconds until the next telemetry frame is due (0 when it is due now). */
+uint32_t sma_core_ms_to_telemetry(const sma_core *c, uint32_t now_ms);
 /* Runs the protection and, when due, sends telemetry. Call at least every few ms; then apply applied_duty. */
 void sma_core_update(sma_core *c, uint32_t now_ms);
 /* Protection only (no telemetry): the watchdog, cut-off and sensor checks that decide applied_duty. */

@@ -284,7 +284,8 @@ static uint32_t mcp_next_ms;
 // Never block on a full transmit buffer: answers give way so telemetry always fits (a command flood would
 // otherwise stall the loop until the hardware watchdog resets the board).
 static void serial_tx(const uint8_t *frame, uint8_t len, void *) {
-    if (!sma_tx_admit(frame[2], len, (uint16_t)Serial.availableForWrite())) {
+    uint32_t ms_to_telem = sma_core_ms_to_telemetry(&core, millis());
+    if (!sma_tx_admit(frame[2], len, (uint16_t)Serial.availableForWrite(), ms_to_telem)) {
         core.tx_dropped++;
         return;
     }

@@ -782,11 +782,19 @@ static void test_hx711_checks(void) {
 static void test_tx_admission(void) {
     uint8_t tel = SMA_HEADER_LEN + 2 + SMA_TELEM_LEN(4);
     CHECK(tel <= SMA_MAX_FRAME, "telemetry frame %u bytes exceeds a frame", tel);
-    CHECK(sma_tx_admit(SMA_T_TELEMETRY, tel, tel), "telemetry refused with room for it");
-    CHECK(!sma_tx_admit(SMA_T_TELEMETRY, tel, tel - 1), "telemetry admitted without room");
-    CHECK(sma_tx_admit(SMA_T_ACK, 10, 10 + SMA_TX_TELEM_RESERVE), "ACK refused with room to spare");
-    CHECK(!sma_tx_admit(SMA_T_ACK, 10, 9 + SMA_TX_TELEM_RESERVE), "ACK ate the telemetry's room");
+    CHECK(sma_tx_admit(SMA_T_TELEMETRY, tel, tel, 0), "telemetry refused with room for it");
+    CHECK(!sma_tx_admit(SMA_T_TELEMETRY, tel, tel - 1, 0), "telemetry admitted without room (it would block)");
+    /* Just before telemetry is due, answers leave it room ... */
+    CHECK(sma_tx_admit(SMA_T_ACK, 10, 10 + SMA_TX_TELEM_RESERVE, 5), "ACK refused with room to spare");
+    CHECK(!sma_tx_admit(SMA_T_ACK, 10, 9 + SMA_TX_TELEM_RESERVE, 5), "ACK ate the telemetry's room");
+    /* ... at other times they only must not block (right after a telemetry frame, its ACK still goes out). */
+    CHECK(sma_tx_admit(SMA_T_ACK, 10, 127 - tel, SMA_TX_DRAIN_MS), "ACK right after telemetry dropped");
+    CHECK(!sma_tx_admit(SMA_T_ACK, 10, 9, 50), "ACK admitted without room (it would block)");
     CHECK(SMA_TX_TELEM_RESERVE + 10 <= 127, "TX buffer of 128 cannot hold an ACK and a telemetry frame");
+    sma_core c;
+    txbuf t = {.n = 0};
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    CHECK(sma_core_ms_to_telemetry(&c, 30) == 70 && sma_core_ms_to_telemetry(&c, 130) == 0, "time to telemetry");
 }
 
 int main(int argc, char **argv) {

@@ -77,7 +77,7 @@ def test_handshake_and_info(tmp_path):
         assert info.details["config"]["cutoff_c16"] == 250 * 16
         assert info.details["link"]["crc_errors"] == 0
         assert info.details["emulator"]["trace"].endswith("trace.txt")
-        s = heat_until(rig, [0, 0, 0, 0], lambda s: not s.status & RigStatus.FORCE_MISSING)
+        s = heat_until(rig, [0, 0, 0, 0], lambda s: not s.status & RigStatus.FORCE_MISSING and not any(s.channel_status))
         assert all(abs(t - 35.16) < 0.5 for t in s.temps_c), s
         assert s.force_n == pytest.approx(0.2, abs=0.05)  # the model's preload, through the calibrated HX711
         assert s.channel_status == (0, 0, 0, 0) and s.status == 0
@@ -128,8 +128,8 @@ def test_duty_command_appears_in_the_timer_registers(tmp_path):
         duty = rig.harness.stats()["duty"]
         # OCRnx / TOP with TOP = 1999: the firmware's 1/10000 duty rounds to 1/2000 steps.
         assert duty == pytest.approx(want, abs=1 / 2000)
-        tel = rig.last_telemetry()
-        assert [w.duty for w in tel.wires] == [1000, 2500, 5000, 9000]
+        # The telemetry frame after the registers changed reports the applied duties.
+        assert wait_until(lambda: [w.duty for w in rig.last_telemetry().wires] == [1000, 2500, 5000, 9000], timeout_s=0.3)
         # Full on and off are plain pin levels (the comparator disconnected).
         heat_until(rig, [1.0, 0.0, 1.0, 0.0], lambda s: rig.harness.stats()["duty"] == [1.0, 0.0, 1.0, 0.0])
     finally:

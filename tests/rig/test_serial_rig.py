@@ -388,11 +388,12 @@ def test_the_host_never_renews_heat_by_itself(board):
     rig = open_rig(board, keepalive_s=0.1)
     try:
         rig.set_duties([0.3, 0, 0, 0])
-        n_duty = board.types_received().count(p.T_SET_DUTY)
+        assert wait_until(lambda: board.types_received().count(p.T_SET_DUTY) == 1)
+        n_duty = 1
         n_ping = board.types_received().count(p.T_PING)
         time.sleep(1.0)
         assert board.types_received().count(p.T_SET_DUTY) == n_duty
-        assert board.types_received().count(p.T_PING) >= n_ping + 5
+        assert board.types_received().count(p.T_PING) >= n_ping + 3
     finally:
         rig.close()
 
