@@ -1,9 +1,20 @@
 """The simulated rig: wires of ``plant.WirePlant`` behind the Rig protocol, following the loop's clock.
 
 It behaves like the board: samples carry the rig's timestamp and status bits, temperatures arrive
-quantised and noisy, and a link watchdog turns every heater off when no duty command has come for
-``watchdog_s`` (as the firmware does). Faults can be injected for tests: open thermocouple, stuck
-reading, load-cell saturation, lost link.
+quantised and noisy, and the heat permission lapses when no duty command has come for ``watchdog_s``
+(as the firmware does: only ``set_duties`` renews it; reading samples, like the serial rig's pings,
+does not). Faults can be injected, the same set the emulator has where a simulation can mean it:
+
+- ``open_tc`` / ``tc_open``: open thermocouple (NaN, TC_OPEN, that wire's heater off as the firmware does);
+- ``detached_tc``: the junction came off the wire: room temperature plus noise, no status bit;
+- ``stuck``: the reading repeats;
+- ``i2c_stuck``: the bus hangs: every wire SENSOR_MISSING and off for ``duration_s`` (the board clocks it free);
+- ``load_cell_stuck``: the HX711 data line is stuck: force NaN, FORCE_STUCK;
+- ``force_saturation``, ``lost_link``;
+- ``board_reset``: every heater off, RESET_SEEN, and LinkLost on every call until ``reconnect()``.
+
+A serial flood has no meaning without a serial link; it is drilled on the emulated rig. ``true_temp_c``
+gives the plant's real wire temperature (what a detached thermocouple no longer shows).
 """
 
 from __future__ import annotations
@@ -18,7 +29,11 @@ from ..control.model import ThermalModel
 from .base import ChannelStatus, LinkLost, RigInfo, RigStatus, Sample, clamp_duty
 from .plant import LiftLoad, LiftParams, PlantParams, WirePlant, draw_bundle
 
-FAULT_KINDS = ("open_tc", "stuck", "force_saturation", "lost_link")
+FAULT_KINDS = (
+    "open_tc", "tc_open", "detached_tc", "stuck", "i2c_stuck", "load_cell_stuck", "force_saturation", "lost_link", "board_reset",
+)
+_OPEN_KINDS = ("open_tc", "tc_open")
+DETACHED_NOISE_C = 0.25  # what a loose junction reads around room temperature
 
 #: The linear model fitted to the default plant by ``smatui calibrate --rig sim --json`` (10 min, seed 0,
 #: output-error fit: T_amb 31.2 degC, alpha1 -0.0634 /s, alpha2 41.4 degC/s). The supervisor uses it on the
@@ -31,10 +46,13 @@ class Fault:
     kind: str
     channel: int = 0
     at_s: float = 0.0  # rig time at which the fault starts
+    duration_s: float | None = None  # None: until removed
 
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
             raise ValueError(f"unknown fault '{self.kind}': use one of {', '.join(FAULT_KINDS)}")
+        if self.duration_s is not None and not self.duration_s > 0:
+            raise ValueError(f"fault duration {self.duration_s} s must be positive (or None for until removed)")
 
 
 class SimulatedRig:
@@ -76,6 +94,8 @@ class SimulatedRig:
         # In the lift the limb moves freely: no force plate, the tip travels instead.
         self.lift = LiftLoad(lift) if lift is not None else None
         self._stuck: dict[int, float] = {}
+        self._reset_handled: set[int] = set()  # id() of board_reset faults already applied
+        self._rebooted = False  # a board reset happened: LinkLost until reconnect()
         self._seq = 0
         self.closed = False
         self._info = RigInfo(
@@ -92,16 +112,20 @@ class SimulatedRig:
 
     def read_sample(self) -> Sample:
         self._advance_to(self.clock.now())
-        if self._active("lost_link") is not None:
-            raise LinkLost("simulated link lost: check the USB cable, then reconnect the rig")
+        self._check_link()
         p = self.params
         temps, flags = [], []
+        bus_stuck = self._active("i2c_stuck") is not None
         for i, wire in enumerate(self.wires):
             reading = wire.state.tc_c + self._rng.gauss(0.0, p.tc_noise_c)
+            if self._active("detached_tc", i) is not None:
+                reading = p.t_room_c + self._rng.gauss(0.0, DETACHED_NOISE_C)
             reading = round(reading / p.tc_step_c) * p.tc_step_c
             flag = 0
-            if self._active("open_tc", i) is not None:
-                reading, flag = math.nan, int(ChannelStatus.TC_OPEN)
+            if bus_stuck:
+                reading, flag = math.nan, int(ChannelStatus.SENSOR_MISSING | ChannelStatus.HEATER_DISABLED)
+            elif self._open(i):
+                reading, flag = math.nan, int(ChannelStatus.TC_OPEN | ChannelStatus.HEATER_DISABLED)
             elif self._active("stuck", i) is not None:
                 reading = self._stuck.setdefault(i, reading)
             temps.append(reading)
@@ -111,18 +135,20 @@ class SimulatedRig:
         if self._rng.random() < p.spike_prob:
             force += self._rng.choice((-1.0, 1.0)) * p.spike_n * (0.5 + self._rng.random())
         status = 0
-        if self._active("force_saturation") is not None or abs(force) >= p.force_full_scale_n:
+        if self._active("load_cell_stuck") is not None:
+            force = math.nan
+            status |= RigStatus.FORCE_STUCK | RigStatus.FORCE_MISSING
+        elif self._active("force_saturation") is not None or abs(force) >= p.force_full_scale_n:
             force = math.copysign(p.force_full_scale_n, force if force else 1.0)
             status |= RigStatus.FORCE_SATURATED
         if self._watchdog_tripped:
-            status |= RigStatus.WATCHDOG_TRIPPED
+            status |= RigStatus.WATCHDOG_TRIPPED | RigStatus.HEAT_EXPIRED
         self._seq += 1
         return Sample(self._t, tuple(temps), force, tuple(flags), int(status), self._seq)
 
     def set_duties(self, duties: Sequence[float]) -> None:
         self._advance_to(self.clock.now())
-        if self._active("lost_link") is not None:
-            raise LinkLost("simulated link lost: check the USB cable, then reconnect the rig")
+        self._check_link()
         if len(duties) != len(self.wires):
             raise ValueError(f"expected {len(self.wires)} duties, got {len(duties)}")
         self._duties = [clamp_duty(d) for d in duties]
@@ -140,8 +166,28 @@ class SimulatedRig:
     # --- simulation extras ---------------------------------------------------------------------------
     @property
     def applied_duties(self) -> tuple[float, ...]:
-        """What the heaters are actually doing (after the watchdog), for tests and the session record."""
-        return tuple(self._duties)
+        """What the heaters are actually doing (after the watchdog and the sensor rules), for tests and the
+        session record."""
+        return tuple(self._wire_duties_applied())
+
+    def true_temp_c(self, channel: int) -> float:
+        """The plant's real temperature of the wire behind ``channel`` (whatever its thermocouple says)."""
+        self._advance_to(self.clock.now())
+        return self.wires[self.heater_map[channel]].state.temp_c
+
+    def reconnect(self) -> None:
+        """Like SerialRig.reconnect after a board reset: the link is back, every heater still off."""
+        self._rebooted = False
+        self._duties = [0.0] * len(self.wires)
+
+    def _check_link(self) -> None:
+        if self._active("lost_link") is not None:
+            raise LinkLost("simulated link lost: check the USB cable, then reconnect the rig")
+        if self._rebooted:
+            raise LinkLost("the simulated board restarted (its heaters are off): reconnect the rig")
+
+    def _open(self, channel: int) -> bool:
+        return any(self._active(kind, channel) is not None for kind in _OPEN_KINDS)
 
     def inject(self, fault: Fault) -> None:
         self.faults.append(fault)
@@ -153,6 +199,7 @@ class SimulatedRig:
     def remove_injected_faults(self) -> None:
         self.faults.clear()
         self._stuck.clear()
+        self._reset_handled.clear()
 
     def tip_mm(self) -> tuple[float, float]:
         """Tip displacement (dx, dy) in mm during the lift (what the camera sees); (0, 0) in the blocked test."""
@@ -193,10 +240,20 @@ class SimulatedRig:
             return None
         for f in self.faults:
             if f.kind == kind and self._t >= f.at_s and (channel is None or f.channel == channel):
-                return f
+                if f.duration_s is None or self._t < f.at_s + f.duration_s:
+                    return f
         return None
 
     def _advance_to(self, t_s: float) -> None:
+        if self.faults:
+            t_reset = self._apply_board_resets(t_s)
+            if t_reset is not None:
+                self._advance_plain(t_reset)
+                self._duties = [0.0] * len(self.wires)  # the board restarts with every PWM at 0
+                self._rebooted = True
+        self._advance_plain(t_s)
+
+    def _advance_plain(self, t_s: float) -> None:
         dt = t_s - self._t
         if dt <= 0:
             return
@@ -216,10 +273,27 @@ class SimulatedRig:
             self.lift.advance(self._wire_force(), dt)
         self._t = t_s
 
-    def _wire_duties(self) -> list[float]:
-        if self._identity_map:
+    def _wire_duties_applied(self) -> list[float]:
+        """Per channel: the firmware switches off a wire whose sensor is open or missing, and every wire on reset."""
+        if not self.faults:
             return self._duties
+        if self._active("i2c_stuck") is not None:
+            return [0.0] * len(self._duties)
+        return [0.0 if self._open(i) else d for i, d in enumerate(self._duties)]
+
+    def _wire_duties(self) -> list[float]:
+        duties = self._wire_duties_applied()
+        if self._identity_map:
+            return duties
         wire_duty = [0.0] * len(self.wires)
         for channel, wire in enumerate(self.heater_map):
-            wire_duty[wire] = self._duties[channel]
+            wire_duty[wire] = duties[channel]
         return wire_duty
+
+    def _apply_board_resets(self, t_s: float) -> float | None:
+        """Rig time of a board reset due by t_s that has not been applied yet (None when there is none)."""
+        for f in self.faults:
+            if f.kind == "board_reset" and id(f) not in self._reset_handled and f.at_s <= t_s:
+                self._reset_handled.add(id(f))
+                return max(f.at_s, self._t)
+        return None
