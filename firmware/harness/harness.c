@@ -461,7 +461,6 @@ static void uart_out_hook(avr_irq_t *irq, uint32_t value, void *param) {
                 tracef("mcu hello reset_flags 0x%02x sensors 0x%02x", f.len > 4 ? f.payload[4] : 0, f.len > 3 ? f.payload[3] : 0);
             if (f.type == SMA_T_TELEMETRY)
                 mcu_telemetry++;
-            if (getenv("SMA_TRACE_ALL") && f.type != SMA_T_ACK) tracef("mcu frame 0x%02x len %u", f.type, f.len);
             if (f.type == SMA_T_TELEMETRY && f.len >= 8) {
                 int n = f.payload[5], changed = f.payload[4] != mcu_status;
                 for (int w = 0; w < n && w < NW && 8 + 7 * w + 6 < f.len; w++)
