@@ -2,20 +2,20 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict
 from pathlib import Path
-from typing import Callable
 
-import h5py
 import numpy as np
 
 from .. import __version__
 from ..control.calibration import CalibrationError, CalibrationResult, calibrate
-from ..control.clock import Clock
+from ..core.clock import Clock
+from ..core.status import RunStatus
 from ..control.generators import RandomPWMGenerator, RandomPWMParams
+from ..control.listener import RunListener
 from ..control.loop import ControlLoop, LoopConfig
 from ..rig.base import Rig
+from ..store.annotate import add_session_attrs
 from ..store.session import SessionWriter, read_session
 
 
@@ -29,8 +29,7 @@ def run_calibration(
     seed: int = 0,
     bundle: str = "unregistered",
     method: str = "output_error",
-    on_step: Callable | None = None,
-    on_loop: Callable[[ControlLoop], None] | None = None,
+    listener: RunListener | None = None,
 ) -> tuple[CalibrationResult | None, str, Path]:
     """Record a random-PWM run into a session and fit the model on it.
 
@@ -57,15 +56,12 @@ def run_calibration(
     # The conservative limit lives in the generator; the loop's own overtemperature guard sits above it.
     loop = ControlLoop(rig, clock, generator, None,
                        LoopConfig(channel=channel, t_set_c=None, hard_limit_c=params.temp_limit_c + 25.0),
-                       writer=writer, on_step=on_step)
-    if on_loop is not None:
-        on_loop(loop)
+                       writer=writer, listener=listener)
     result = loop.run()
-    if result.status != "completed":
+    if result.status != RunStatus.COMPLETED:
         return None, result.status, session_path
     fit = fit_session(session_path, method=method)
-    with h5py.File(session_path, "a") as f:
-        f.attrs["calibration"] = json.dumps(fit.to_json(), sort_keys=True)
+    add_session_attrs(session_path, {"calibration": fit.to_json()})
     return fit, result.status, session_path
 
 

@@ -18,9 +18,17 @@ from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import Button, DataTable, Footer, Header, Input, Label, ProgressBar, Select, Static
 
 from ...analysis.fits import MIN_CYCLES, fit_decay
-from ...control.generators import Phase, make_generator
-from ...control.model import ModelError, ThermalModel
-from ...procedures.fatigue import TrialError, TrialSpec, resolve_session_path, run_trial
+from ...control.generators import make_generator
+from ...core.phases import Phase
+from ...core.status import RunStatus
+from ...control.listener import ForwardingListener
+from ...core.clock import HasSpeed
+from ...core.faults import FaultRecord
+from ...procedures.fatigue import TrialError, TrialOptions, TrialSpec, resolve_session_path, run_trial
+from ...procedures.lift import LiftListener, LiftOptions, run_lift
+from ...procedures import bench
+from ...procedures.bench import ModelChoice
+from ...rig.capabilities import applied_duties
 from ...store.session import default_session_name
 from ..messages import CycleDone, FitUpdated, LoopEvent, ProcedureFinished
 from ..widgets.trace import Trace
@@ -35,15 +43,6 @@ FAULT_TITLES = {
     "watchdog": "The board's link watchdog tripped", "stale_data": "No fresh data from the rig",
 }
 BENIGN_EVENTS = {"start", "end", "heaters_off", "paused", "resumed", "force_saturated"}
-
-
-def split_advice(text: str) -> tuple[str, str]:
-    """'what happened: check X' -> ('what happened', 'check X') for the fault dialog."""
-    for sep in (": check", "; check", ": heaters off; check"):
-        i = text.find(sep)
-        if i >= 0:
-            return text[:i], text[i + len(sep) - len("check"):]
-    return text, ""
 
 
 class FatigueScreen(StepScreen):
@@ -70,7 +69,7 @@ class FatigueScreen(StepScreen):
         self.paused = False
         self.fault_text = ""
         self.fit_shown_n = 0
-        self.last_fault: tuple[str, str] | None = None
+        self.last_fault: FaultRecord | None = None
         self._fit_busy = False
         self._fit_pending = False
 
@@ -171,20 +170,20 @@ class FatigueScreen(StepScreen):
         spec.validate(self.app.rig.info.n_channels)
         return spec
 
-    def choose_model(self, channel: int) -> tuple[ThermalModel, str, str]:
-        rec = self.registry.get(self.bundle_id)
-        if rec is not None and rec.model:
-            try:
-                m = ThermalModel.from_dict(rec.model)
-                return m, f"bundle:{self.bundle_id}", (f"Model: bundle {self.bundle_id}'s accepted calibration "
-                                                       f"(T_amb {m.t_amb_c:.1f} degC, alpha1 {m.alpha1:.4f} /s, alpha2 {m.alpha2:.1f} degC/s).")
-            except ModelError as exc:
-                return ThermalModel.paper(), "paper", f"[red]The stored model is unusable ({exc}): recalibrate.[/red]"
-        nominal = getattr(self.app.rig, "nominal_model", None)
-        if nominal is not None:
-            return (nominal(channel), f"nominal:{self.app.rig.info.backend}",
-                    "[yellow]Model: the rig's nominal model: this bundle is not calibrated yet (home: k).[/yellow]")
-        return ThermalModel.paper(), "paper", "[yellow]Model: the paper's coefficients: calibrate this bundle first (home: k).[/yellow]"
+    def choose_model(self, channel: int) -> tuple[ModelChoice, str]:
+        """The bench's choice of model, and the line that tells the technician about it."""
+        choice = bench.choose_model(self.app.rig, self.registry.get(self.bundle_id), channel=channel, strict=False)
+        m = choice.model
+        if choice.problem:
+            line = f"[red]The {choice.problem}.[/red]"
+        elif choice.kind == "bundle":
+            line = (f"Model: bundle {self.bundle_id}'s accepted calibration "
+                    f"(T_amb {m.t_amb_c:.1f} degC, alpha1 {m.alpha1:.4f} /s, alpha2 {m.alpha2:.1f} degC/s).")
+        elif choice.kind == "nominal":
+            line = "[yellow]Model: the rig's nominal model: this bundle is not calibrated yet (home: k).[/yellow]"
+        else:
+            line = "[yellow]Model: the paper's coefficients: calibrate this bundle first (home: k).[/yellow]"
+        return choice, line
 
     def on_input_changed(self, event: Input.Changed) -> None:
         self.update_estimate()
@@ -209,14 +208,14 @@ class FatigueScreen(StepScreen):
         total = per * spec.cycles
         clock = self.app.clock
         wall = ""
-        if getattr(clock, "is_virtual", False):
+        if clock.is_virtual:
             wall = " of simulated time (the simulated rig runs it as fast as it can)"
-        elif getattr(clock, "speed", 1.0) != 1.0:
+        elif isinstance(clock, HasSpeed) and clock.speed != 1.0:
             wall = f" of rig time, {fmt_duration(total / clock.speed)} at {clock.speed:g}x"
         est.update(f"Expected duration: about [b]{fmt_duration(total)}[/b]{wall} "
                    f"({spec.cycles} cycles x about {per:.0f} s; hard limit {spec.hard_limit_c:g} degC). "
                    "Press [b]ctrl+s[/b] to start.")
-        self.query_one("#model-line", Static).update(self.choose_model(spec.channel)[2])
+        self.query_one("#model-line", Static).update(self.choose_model(spec.channel)[1])
 
     # --- running ------------------------------------------------------------------------------------
     def action_start(self) -> None:
@@ -230,7 +229,8 @@ class FatigueScreen(StepScreen):
         except TrialError as exc:
             self.query_one("#setup-error", Static).update(f"[b]Cannot start:[/b] {exc}")
             return
-        model, source, _ = self.choose_model(spec.channel)
+        choice, _ = self.choose_model(spec.channel)
+        model, source = choice.model, choice.source
         rec = self.registry.get(self.bundle_id)
         self.spec, self.session_path = spec, path
         self.expected_cycle_s = make_generator(spec.controller, spec.t_set_c, spec.cycles).expected_cycle_s()
@@ -248,9 +248,8 @@ class FatigueScreen(StepScreen):
 
     def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
         """In the procedure thread (never touches widgets): the trial itself."""
-        result, _ = run_trial(spec, rig, clock, model, path, model_source=source,
-                              bundle_record=rec.to_dict() if rec else None, on_step=runner.on_step,
-                              on_cycle=runner.on_cycle, on_event=runner.on_event, on_loop=runner.on_loop)
+        options = TrialOptions(model_source=source, bundle_record=rec.to_dict() if rec else None)
+        result, _ = run_trial(spec, rig, clock, model, path, options=options, listener=runner)
         return result
 
     def pull_live(self) -> None:
@@ -288,7 +287,7 @@ class FatigueScreen(StepScreen):
         cycle = rec.cycle if rec is not None else 1
         phase = Phase(rec.phase).name if rec is not None else "-"
         temp = f"{rec.temps_c[spec.channel]:.1f} degC" if rec is not None else "-"
-        sim = " (simulated time)" if getattr(self.app.clock, "is_virtual", False) else ""
+        sim = " (simulated time)" if self.app.clock.is_virtual else ""
         lines = [f"{spec.controller} at T_SET {spec.t_set_c:g} degC on ch{spec.channel}   cycle [b]{min(cycle, spec.cycles)}[/b] of "
                  f"{spec.cycles}   phase [b]{phase}[/b]   {temp}   {state}",
                  f"elapsed {fmt_duration(rec.t_s if rec else 0)}   time left about {fmt_duration(self.time_left_s())}{sim}   "
@@ -366,7 +365,8 @@ class FatigueScreen(StepScreen):
         elif kind == "force_saturated":
             self.notify(message.text, severity="warning")
         elif kind not in BENIGN_EVENTS:
-            self.last_fault = (kind, message.text)  # shown in a dialog once the run has stopped (heaters off)
+            # shown in a dialog once the run has stopped (heaters off)
+            self.last_fault = message.fault or FaultRecord(kind, message.text, "")
         self.show_status()
 
     def action_pause(self) -> None:
@@ -398,30 +398,39 @@ class FatigueScreen(StepScreen):
                                              "note what was happening, check the rig connection, then start a new run"))
             self.show_status()
             return
-        try:
-            self.registry.record_session(self.bundle_id, self.session_path, result.cycles_completed, spec.t_set_c,
-                                         spec.protocol)
-        except Exception as exc:  # the session file is safe; only the registry entry is missing
-            self.notify(f"bundle registry not updated: {exc}", severity="error")
-        outcome = {"completed": "[green]Run completed[/green]", "aborted": "[yellow]Run aborted[/yellow]",
-                   "fault": "[red]Run stopped by a fault[/red]"}.get(result.status, result.status)
-        duties = getattr(self.app.rig, "applied_duties", None)
+        problem = bench.record_outcome(self.registry, self.bundle_id, self.session_path, result.cycles_completed,
+                                       spec.t_set_c, spec.protocol)
+        if problem:  # the session file is safe; only the registry entry is missing
+            self.notify(problem, severity="error")
+        outcome = {RunStatus.COMPLETED: "[green]Run completed[/green]", RunStatus.ABORTED: "[yellow]Run aborted[/yellow]",
+                   RunStatus.FAULT: "[red]Run stopped by a fault[/red]"}.get(result.status, result.status)
+        duties = applied_duties(self.app.rig)
         off = "heaters off" + (f" (duties {', '.join(f'{d:g}' for d in duties)})" if duties is not None else "")
-        what = (f"{result.cycles_completed} cycles" if result.status == "completed"
+        what = (f"{result.cycles_completed} cycles" if result.status == RunStatus.COMPLETED
                 else f"{result.reason}; {result.cycles_completed} cycles done")
         self.fault_text = (f"{outcome}: {what}, {off}. Saved to "
                            f"{self.session_path}.\nPress [b]r[/b] for the report or escape for home.")
         self.show_status()
-        if result.status == "fault":
-            kind, text = self.last_fault or ("", result.reason)
-            what, todo = split_advice(text)
-            self.app.push_screen(FaultDialog(FAULT_TITLES.get(kind, "Run stopped by a fault"), what, todo,
+        if result.status == RunStatus.FAULT:
+            fault = self.last_fault or FaultRecord("", result.reason, "")
+            self.app.push_screen(FaultDialog(FAULT_TITLES.get(fault.kind, "Run stopped by a fault"), fault.what, fault.todo,
                                              "The run has stopped, heaters are off and the session is saved."))
 
     def action_report(self) -> None:
         if self.phase == "finished":
             self.app.pop_screen()
             self.app.open_step("report")
+
+
+class _LiftScreenListener(ForwardingListener, LiftListener):
+    """The runner hears the run; the lift screen's buffer hears the tracked tip."""
+
+    def __init__(self, runner, screen: "LiftScreen") -> None:
+        super().__init__(runner)
+        self.screen = screen
+
+    def on_displacement(self, point, cycle: int) -> None:
+        self.screen.add_displacement([(point.t_s, point.d_mm, cycle)])
 
 
 LIFT_STEPS = [
@@ -512,22 +521,11 @@ class LiftScreen(FatigueScreen):
         super().action_start()
 
     def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
-        from ...procedures.lift import run_lift
-
-        lift_load = None
-        if hasattr(rig, "lift") and rig.lift is None:
-            from ...rig.plant import LiftLoad, LiftParams
-
-            lift_load = rig.lift = LiftLoad(LiftParams())  # the limb on its side: free motion, no force plate
-        try:
+        with bench.lift_load(rig):  # the limb on its side: free motion, no force plate
             result, _, outcome = run_lift(
-                spec, rig, clock, model, path, model_source=source, bundle_record=rec.to_dict() if rec else None,
-                camera=self.settings.camera, on_step=runner.on_step, on_loop=runner.on_loop,
-                on_cycle=runner.on_cycle, on_event=runner.on_event,
-                on_displacement=lambda p, cycle: self.add_displacement([(p.t_s, p.d_mm, cycle)]))
-        finally:
-            if lift_load is not None:
-                rig.lift = None
+                spec, rig, clock, model, path, lift=LiftOptions(camera=self.settings.camera),
+                options=TrialOptions(model_source=source, bundle_record=rec.to_dict() if rec else None),
+                listener=_LiftScreenListener(runner, self))
         self.lift_outcome = outcome
         return result
 
