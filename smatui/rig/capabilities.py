@@ -62,9 +62,18 @@ class HasSimulatedTip(Protocol):
 
 @runtime_checkable
 class Reconnects(Protocol):
-    """A rig that can open its link again after it was lost (the serial board)."""
+    """A rig that can open its link again after it was lost (the serial board; the simulated one after an
+    injected board reset)."""
 
     def reconnect(self) -> None: ...
+
+
+@runtime_checkable
+class HasTrueTemperature(Protocol):
+    """A rig that knows its wires' real temperature whatever the thermocouples say (the simulated plant, the
+    emulator's model): what a fault drill reports as the true peak."""
+
+    def true_temp_c(self, channel: int) -> float: ...
 
 
 def applied_duties(rig) -> tuple[float, ...] | None:

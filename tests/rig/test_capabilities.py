@@ -4,8 +4,9 @@ import re
 from pathlib import Path
 
 from smatui.core.clock import AdvancesTime, HasSpeed, RealClock, ScaledClock, VirtualClock
-from smatui.rig.capabilities import (ClearsFaults, HasLinkStats, HasNominalModel, HasSimulatedTip, Reconnects,
-                                     ReportsAppliedDuties, SimulatedBundle, applied_duties)
+from smatui.rig.capabilities import (ClearsFaults, HasLinkStats, HasNominalModel, HasSimulatedTip, HasTrueTemperature,
+                                     Reconnects, ReportsAppliedDuties, SimulatedBundle, applied_duties)
+from smatui.rig.emulated import EmulatedRig
 from smatui.rig.serial_rig import SerialRig
 from smatui.rig.sim import SimulatedRig
 
@@ -14,9 +15,11 @@ SMATUI = Path(__file__).resolve().parents[2] / "smatui"
 
 def test_the_simulated_rig_has_the_simulation_capabilities():
     rig = SimulatedRig(VirtualClock())
-    for cap in (HasNominalModel, SimulatedBundle, ClearsFaults, ReportsAppliedDuties, HasSimulatedTip):
+    # Reconnects: after an injected board reset it needs one, like the board.
+    for cap in (HasNominalModel, SimulatedBundle, ClearsFaults, ReportsAppliedDuties, HasSimulatedTip, Reconnects,
+                HasTrueTemperature):
         assert isinstance(rig, cap), cap.__name__
-    assert not isinstance(rig, Reconnects) and not isinstance(rig, HasLinkStats)
+    assert not isinstance(rig, HasLinkStats)
     assert applied_duties(rig) == (0.0,) * rig.info.n_channels
 
 
@@ -24,9 +27,11 @@ def test_the_serial_rig_has_the_link_capabilities_only():
     rig = SerialRig.__new__(SerialRig)  # no port opened: the capabilities are the class's methods
     for cap in (HasLinkStats, ClearsFaults, Reconnects):
         assert isinstance(rig, cap), cap.__name__
-    for cap in (HasNominalModel, SimulatedBundle, HasSimulatedTip, ReportsAppliedDuties):
+    for cap in (HasNominalModel, SimulatedBundle, HasSimulatedTip, ReportsAppliedDuties, HasTrueTemperature):
         assert not isinstance(rig, cap), cap.__name__
     assert applied_duties(rig) is None
+    # The emulated board is a serial rig whose "plant" is the emulator's model: it knows the true temperature.
+    assert isinstance(EmulatedRig.__new__(EmulatedRig), HasTrueTemperature)
 
 
 def test_clock_capabilities():

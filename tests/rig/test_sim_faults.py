@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from smatui.control.clock import VirtualClock
+from smatui.core.clock import VirtualClock
 from smatui.rig.base import ChannelStatus, LinkLost, RigStatus
 from smatui.rig.sim import FAULT_KINDS, Fault, SimulatedRig
 
