@@ -65,7 +65,9 @@ def find_port_by_usb_id(usb_id: tuple[int, int, str | None]) -> str | None:
         for port in list_ports.comports()
         if (port.vid, port.pid) == (vid, pid) and (serial_number is None or getattr(port, "serial_number", None) == serial_number)
     ]
-    return sorted(matches)[0] if len(matches) == 1 or serial_number is not None and matches else None
+    if len(matches) == 1 or (serial_number is not None and matches):
+        return sorted(matches)[0]
+    return None  # gone, or several boards of that type without a serial number to tell them apart
 
 
 def discover_port() -> str:
@@ -623,9 +625,11 @@ class SerialRig:
                 self._check_lost_locked()
                 seen = self._latest_id
                 tel = self._latest_tel
+            if tel is None:
+                continue
             # A conversion older than one period was already counted in the previous frame (v1 frames: no age).
             fresh = tel.force_age_ms is None or tel.force_age_ms < period_ms
-            if tel is not None and fresh and not tel.status & (_FORCE_BAD | RigStatus.FORCE_SATURATED):
+            if fresh and not tel.status & (_FORCE_BAD | RigStatus.FORCE_SATURATED):
                 values.append(tel.hx_raw)
         return values
 
