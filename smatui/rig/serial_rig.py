@@ -441,7 +441,7 @@ class SerialRig:
             "hx711_found": hx_found,
             "reset_flags": hello.reset_flags if hello else None,
             "status_at_connect": self._connect_status,
-            "usb_id": "%04x:%04x" % self.usb_id[:2] if self.usb_id else None,
+            "usb_id": "{:04x}:{:04x}".format(*self.usb_id[:2]) if self.usb_id else None,
             # What the board found on each wire (stored with the session so a chip swap is visible later).
             "thermocouple_chips": [tel.chip_name(i) for i in range(len(tel.wires))] if tel else [],
             "chip_resets": list(tel.chip_resets) if tel else [],

@@ -150,7 +150,7 @@ def test_hx711_stuck_low_is_flagged_and_its_force_is_not_used():
 def test_10hz_load_cell_settles_and_is_used():
     rig = open_emulated_rig(hx_rate_hz=10)
     try:
-        s = heat_until(rig, [0] * 4, lambda s: not s.status & RigStatus.FORCE_MISSING)
+        heat_until(rig, [0] * 4, lambda s: not s.status & RigStatus.FORCE_MISSING)
         tel = rig.last_telemetry()
         assert tel.force_flags & p.HX_RATE_10HZ and not tel.force_flags & p.HX_SETTLING
         forces = []
