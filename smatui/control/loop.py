@@ -29,6 +29,9 @@ from .records import CycleSummary, RunResult, StepRecord
 from .supervisor import Supervisor
 
 
+_FORCE_LOST = int(RigStatus.FORCE_STUCK | RigStatus.FORCE_MISSING)
+
+
 @dataclass(frozen=True)
 class LoopConfig:
     channel: int = 0
@@ -38,6 +41,8 @@ class LoopConfig:
     hard_limit_c: float = DEFAULT_HARD_LIMIT_C  # fault above this whatever T_SET is
     stuck_after_s: float = 10.0  # heating with a reading that never changes for this long is a sensor fault
     force_saturated_after_s: float = 1.0
+    force_required: bool = True  # a run that measures force faults when the load cell gives none for a while
+    force_lost_after_s: float = 1.0  # HX711 stuck or missing for this long (a 10 Hz module settles in 0.4 s)
     stale_after_s: float = 1.0
     realtime: bool = True  # on a real clock: GC frozen, SCHED_FIFO where allowed (see control/realtime.py)
     # A thread switches every heater off when a period is late by more than this (wall seconds; real clocks only).
@@ -100,6 +105,7 @@ class ControlLoop:
         self._stuck_value = math.nan
         self._stuck_since = 0.0
         self._saturated_since: float | None = None
+        self._force_lost_since: float | None = None
         self._stale_since: float | None = None
         self._t0 = 0.0
         self._k = 0
@@ -326,6 +332,16 @@ class ControlLoop:
                                    "check the foot and the load-cell zero, then restart")
         else:
             self._saturated_since = None
+        if cfg.force_required and (sample.status & _FORCE_LOST or not math.isfinite(sample.force_n)):
+            if self._force_lost_since is None:
+                self._force_lost_since = t
+            elif t - self._force_lost_since >= cfg.force_lost_after_s:
+                stuck = sample.status & RigStatus.FORCE_STUCK
+                what = "stuck (its data line reads the same value every time)" if stuck else "not answering"
+                return FaultRecord("force_fault", f"the load cell has been {what} for {cfg.force_lost_after_s:g} s, "
+                                   "so no force is being measured", "check the HX711's wiring and supply, then restart")
+        else:
+            self._force_lost_since = None
         return None
 
     def _safe_off(self) -> None:

@@ -55,7 +55,8 @@ def run_calibration(
     writer = SessionWriter(session_path, n_channels=info.n_channels, metadata=meta)
     # The conservative limit lives in the generator; the loop's own overtemperature guard sits above it.
     loop = ControlLoop(rig, clock, generator, None,
-                       LoopConfig(channel=channel, t_set_c=None, hard_limit_c=params.temp_limit_c + 25.0),
+                       LoopConfig(channel=channel, t_set_c=None, hard_limit_c=params.temp_limit_c + 25.0,
+                                  force_required=False),
                        writer=writer, listener=listener)
     result = loop.run()
     if result.status != RunStatus.COMPLETED:

@@ -175,8 +175,10 @@ def run_lift(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, sessi
                       "mass_kg": LIFT_DEFAULTS["mass_kg"],
                       "intrinsics": tracker.intrinsics.to_dict() if tracker.intrinsics is not None else None,
                       "intrinsics_warning": outcome.intrinsics_warning}}
+    # The lift measures the tip, not force: a load cell that is unplugged for it is no fault.
     trial = dataclasses.replace(options, extra_metadata={**(options.extra_metadata or {}), **extra},
-                                extra_series={**(options.extra_series or {}), LIFT_SERIES: LIFT_DTYPE})
+                                extra_series={**(options.extra_series or {}), LIFT_SERIES: LIFT_DTYPE},
+                                loop_options={"force_required": False, **(options.loop_options or {})})
     try:
         result, path = run_trial(spec, rig, clock, model, session_path, options=trial, listener=recorder)
     finally:

@@ -164,6 +164,7 @@ class SerialRig:
         self._last_t_ms: int | None = None
         self._telemetry_seq = 0
         self._last_tx = 0.0
+        self._silent = False  # a drill's dead host: nothing leaves (procedures/drills.py, host-killed)
         self._ready = False  # handshake done: keepalive on, reboots and silence are faults
         self._lost: str | None = None
         self._connect_status = 0
@@ -358,6 +359,8 @@ class SerialRig:
 
     def _send(self, type_: int, payload: bytes = b"") -> int:
         with self._tx_lock:
+            if self._silent:
+                return -1  # as if this process had died: the board hears nothing more
             ser = self._ser
             if ser is None or self._closed:
                 raise LinkLost(f"the serial port {self.port} is closed: reconnect to the board")
@@ -577,6 +580,14 @@ class SerialRig:
             "rtt_ms_max": round(max(rtts) * 1000, 3) if rtts else None,
             "link_lost_reason": self._lost,
         }
+
+    def hold_transmission(self, on: bool) -> None:
+        """Drills only: send nothing at all (no duties, no pings) while ``on``, as a host that died would."""
+        self._silent = bool(on)
+
+    def send_ping_nowait(self) -> None:
+        """Drills only: one PING frame without waiting for its answer (the serial-flood drill sends thousands)."""
+        self._send(p.T_PING)
 
     def ping(self, timeout_s: float = 0.5) -> float:
         """Round trip of one PING and its ACK, in seconds."""
