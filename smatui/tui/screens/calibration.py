@@ -177,7 +177,9 @@ class CalibrationScreen(StepScreen):
         self.show_fit(fit, plot)
 
     def record_session(self) -> None:
-        self.registry.record_session(self.bundle_id, self.session_path, 0, None, "calibration")
+        problem = bench.record_outcome(self.registry, self.bundle_id, self.session_path, 0, None, "calibration")
+        if problem:  # the session file is safe; only the registry entry is missing
+            self.notify(problem, severity="error")
 
     def show_fit(self, fit, plot) -> None:
         self.fit, self.plot_data = fit, plot
