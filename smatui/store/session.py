@@ -13,8 +13,10 @@ import json
 import math
 import os
 import re
+import sys
 import time
-from dataclasses import dataclass
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -23,6 +25,7 @@ import h5py
 import numpy as np
 
 from .. import __version__
+from .safe_open import DamagedFileError, open_swmr
 
 FORMAT_NAME = "smatui-session"
 FORMAT_VERSION = 1
@@ -32,7 +35,8 @@ BLOCK_ROWS = 2048
 STATUS_RUNNING = "running"
 RUN_STATUSES = ("completed", "aborted", "fault")
 
-_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+NAME_MAX = 64
+_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,%d}" % (NAME_MAX - 1))
 
 EVENT_DTYPE = np.dtype([("t_s", "<f8"), ("kind", "S24"), ("message", "S232")])
 CYCLE_DTYPE = np.dtype(
@@ -55,19 +59,34 @@ class SessionError(RuntimeError):
     """A session file cannot be written or read as asked (message says what to do)."""
 
 
+class SessionWriteError(SessionError):
+    """Writing a session failed (full disk, I/O error): rows up to the last good flush are kept."""
+
+    def __init__(self, message: str, *, disk_full: bool = False):
+        super().__init__(message)
+        self.disk_full = disk_full
+
+
 def check_plain_name(value: str, what: str = "bundle id") -> str:
     """Bundle ids and session names become file names: letters, digits, '_', '-', '.' only."""
-    if not _NAME_RE.match(value or ""):
+    # fullmatch: '$' would accept a trailing newline and create 's1\n.h5'.
+    if not isinstance(value, str) or not _NAME_RE.fullmatch(value):
+        shown = repr(value) if isinstance(value, str) and not value.isprintable() else f"'{value}'"
+        if isinstance(value, str) and len(value) > NAME_MAX:
+            raise SessionError(f"{what} {shown[:40]}... is not a plain name: it is {len(value)} characters long, use at most {NAME_MAX}")
         raise SessionError(
-            f"{what} '{value}' is not a plain name: use 1-64 letters, digits, '_', '-' or '.', starting with a letter or digit"
+            f"{what} {shown} is not a plain name: use 1-{NAME_MAX} letters, digits, '_', '-' or '.', starting with a letter or digit"
         )
     return value
 
 
 def default_session_name(bundle: str, protocol: str, t_set_c: float | None, now: datetime | None = None) -> str:
+    """'<bundle>_<protocol>[_<T>C]_<time>', the bundle part shortened so the name stays a plain name."""
     now = now or datetime.now()
     tset = "" if t_set_c is None else f"_{t_set_c:g}C"
-    return f"{bundle}_{protocol}{tset}_{now:%Y%m%d-%H%M%S}"
+    tail = f"_{protocol}{tset}_{now:%Y%m%d-%H%M%S}"
+    # The full bundle id is in the file's metadata; the name only has to be unique and readable.
+    return bundle[: max(1, NAME_MAX - len(tail))] + tail
 
 
 def sample_dtype(n_channels: int) -> np.dtype:
@@ -112,7 +131,10 @@ class SessionWriter:
         self.path = Path(path)
         if self.path.exists():
             raise SessionError(f"session {self.path} already exists: choose another name, nothing was overwritten")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise SessionError(f"cannot create the sessions folder {self.path.parent}: {exc.strerror or exc}") from None
         self.n_channels = n_channels
         self._dtype = sample_dtype(n_channels)
         self._buf = np.zeros(BLOCK_ROWS, dtype=self._dtype)
@@ -123,14 +145,33 @@ class SessionWriter:
         self._last_flush = time.monotonic()
         self.samples_written = 0
         self._closed = False
-        # 'x' refuses to overwrite even if the file appeared since the check above.
-        self._f = h5py.File(self.path, "x", libver="latest")
+        self._broken: str | None = None
+        self._disk_full = False
+        self._datasets: dict[str, h5py.Dataset] = {}
+        self._written: dict[str, int] = {}
+        # 'x' refuses to overwrite even if the file appeared since the check above (two runs, one name).
+        try:
+            self._f = h5py.File(self.path, "x", libver="latest")
+        except FileExistsError:
+            raise SessionError(f"session {self.path} already exists: choose another name, nothing was overwritten") from None
+        except OSError as exc:
+            if self.path.exists() and "exist" in str(exc).lower():
+                raise SessionError(f"session {self.path} already exists: choose another name, nothing was overwritten") from None
+            raise SessionWriteError(f"cannot create session {self.path}: {exc}: check the folder's permissions and free space") from None
         try:
             self._create(metadata, extra_series or {})
             self._f.swmr_mode = True
-        except Exception:
-            self._f.close()
+            self._f.flush()
+        except Exception as exc:
+            with _quiet_h5py():
+                self._datasets.clear()
+                try:
+                    self._f.close()
+                except (OSError, RuntimeError, ValueError):
+                    pass
             self.path.unlink(missing_ok=True)
+            if isinstance(exc, (OSError, RuntimeError)):
+                raise SessionWriteError(f"cannot create session {self.path}: {exc}: check the free space", disk_full="28" in str(exc)) from None
             raise
 
     def _create(self, metadata: dict, extra_series: dict) -> None:
@@ -153,6 +194,10 @@ class SessionWriter:
         for name, dtype in extra_series.items():
             series.create_dataset(name, shape=(0,), maxshape=(None,), dtype=np.dtype(dtype), chunks=(512,))
             self._extra_bufs[name] = []
+        # Handles kept open: each is flushed explicitly so that a failed write raises here.
+        for name in ("samples", "cycles", "events", *(f"series/{n}" for n in extra_series)):
+            self._datasets[name] = f[name]
+            self._written[name] = 0
 
     # --- appending ----------------------------------------------------------------------------------
     def append_sample(self, t_s, temps_c, force_n, u_hat, u, limited, cycle, phase, lateness_s, channel_status, status, seq) -> None:
@@ -173,39 +218,97 @@ class SessionWriter:
         self.flush()  # events are rare and precious
 
     def flush(self) -> None:
+        """Write every buffered row and make HDF5 write it to disk; any failure raises SessionWriteError."""
         if self._closed:
             return
+        if self._broken is not None:
+            raise SessionWriteError(self._broken, disk_full=self._disk_full)
         f = self._f
-        if self._n_buf:
-            _append(f["samples"], self._buf[: self._n_buf])
-            self.samples_written += self._n_buf
-            self._n_buf = 0
-        if self._cycles:
-            _append(f["cycles"], np.array(self._cycles, dtype=CYCLE_DTYPE))
-            self._cycles = []
-        if self._events:
-            _append(f["events"], np.array(self._events, dtype=EVENT_DTYPE))
-            self._events = []
-        for name, rows in self._extra_bufs.items():
-            if rows:
-                ds = f["series"][name]
-                _append(ds, np.array(rows, dtype=ds.dtype))
-                rows.clear()
-        f.flush()
+        try:
+            if self._n_buf:
+                self._append("samples", self._buf[: self._n_buf])
+                self._n_buf = 0
+            if self._cycles:
+                self._append("cycles", np.array(self._cycles, dtype=CYCLE_DTYPE))
+                self._cycles = []
+            if self._events:
+                self._append("events", np.array(self._events, dtype=EVENT_DTYPE))
+                self._events = []
+            for name, rows in self._extra_bufs.items():
+                if rows:
+                    self._append(f"series/{name}", np.array(rows, dtype=self._datasets[f"series/{name}"].dtype))
+                    rows.clear()
+            # h5py reports a failed chunk write only when a dataset handle is flushed or closed (and a close
+            # in a destructor is swallowed), so every dataset is flushed here, where an error can be seen.
+            for ds in self._datasets.values():
+                ds.flush()
+            f.flush()
+        except (OSError, RuntimeError, ValueError) as exc:
+            self._fail(exc)
+        self.samples_written = self._written["samples"]
         self._last_flush = time.monotonic()
 
+    def _append(self, name: str, rows: np.ndarray) -> None:
+        ds = self._datasets[name]
+        n = self._written[name]
+        ds.resize((n + len(rows),))
+        ds[n:] = rows
+        self._written[name] = n + len(rows)
+
+    def _fail(self, exc: BaseException) -> None:
+        text = str(exc)
+        self._disk_full = "errno = 28" in text or "No space left" in text or getattr(exc, "errno", None) == 28
+        what = "the disk is full" if self._disk_full else f"write failed ({text.splitlines()[0][:120]})"
+        self._broken = (f"cannot write session {self.path}: {what}; the rows of the last good flush "
+                        f"({self.samples_written} samples) are kept: free some space or use another --sessions folder")
+        raise SessionWriteError(self._broken, disk_full=self._disk_full) from None
+
+    @property
+    def broken(self) -> str | None:
+        """Why writing failed (None while every flush succeeded)."""
+        return self._broken
+
     def close(self, status: str) -> None:
+        """Flush and mark the run's status. A writer that failed records 'fault' (never 'completed')."""
         if self._closed:
             return
         if status not in RUN_STATUSES:
             raise ValueError(f"unknown run status {status!r}")
         try:
-            self.flush()
-            self._f["status"][()] = np.array(status.ljust(16).encode(), dtype="S16")
-            self._f.flush()
+            if self._broken is None:
+                try:
+                    self.flush()
+                except SessionWriteError:
+                    pass
+            if self._broken is None:
+                self._set_status(status)
+                self._f.flush()
+            else:
+                with _quiet_h5py():
+                    try:  # the status lives in place (no new space): often still writable on a full disk
+                        self._set_status("fault")
+                        self._f.flush()
+                    except (OSError, RuntimeError, ValueError):
+                        pass
+        except (OSError, RuntimeError, ValueError) as exc:
+            with _quiet_h5py():
+                try:
+                    self._fail(exc)
+                except SessionWriteError:
+                    pass
         finally:
             self._closed = True
-            self._f.close()
+            with _quiet_h5py():
+                self._datasets.clear()
+                try:
+                    self._f.close()
+                except (OSError, RuntimeError, ValueError):
+                    pass
+        if self._broken is not None:
+            raise SessionWriteError(self._broken, disk_full=self._disk_full)
+
+    def _set_status(self, status: str) -> None:
+        self._f["status"][()] = np.array(status.ljust(16).encode(), dtype="S16")
 
     @property
     def closed(self) -> bool:
@@ -219,10 +322,15 @@ class SessionWriter:
             self.close("completed" if exc_type is None else "fault")
 
 
-def _append(ds: h5py.Dataset, rows: np.ndarray) -> None:
-    n = ds.shape[0]
-    ds.resize((n + len(rows),))
-    ds[n:] = rows
+@contextmanager
+def _quiet_h5py():
+    """Mute h5py's 'Exception ignored in ObjectID.__dealloc__' noise while a failed file is let go."""
+    old = sys.unraisablehook
+    sys.unraisablehook = lambda unraisable: None
+    try:
+        yield
+    finally:
+        sys.unraisablehook = old
 
 
 @dataclass
@@ -236,6 +344,7 @@ class Session:
     events: list[dict]
     status: str
     series: dict
+    zero_rows_from: int | None = field(default=None)  # first of the trailing rows that read as zeros
 
     @property
     def metadata(self) -> dict:
@@ -250,41 +359,93 @@ class Session:
         return self.status == STATUS_RUNNING
 
 
+def _decode_attrs(f: h5py.File) -> dict:
+    attrs = {}
+    for key, value in f.attrs.items():
+        if isinstance(value, bytes):
+            value = value.decode("utf-8", "replace")
+        if isinstance(value, str) and key not in ("format", "created_utc", "program_version"):
+            try:
+                value = json.loads(value)
+            except ValueError:
+                pass
+        elif isinstance(value, np.generic):
+            value = value.item()
+        attrs[key] = value
+    return attrs
+
+
+def _format_version(path: Path, raw) -> int:
+    if isinstance(raw, bytes):
+        raw = raw.decode("utf-8", "replace")
+    try:
+        version = int(raw)
+        if version != float(raw):
+            raise ValueError
+    except (TypeError, ValueError):
+        raise SessionError(f"{path}: format_version {raw!r} is not a whole number: the file was not written by smatui") from None
+    if version > FORMAT_VERSION:
+        raise SessionError(f"{path} uses session format {version}, newer than this smatui ({FORMAT_VERSION}): upgrade smatui")
+    if version < 1:
+        raise SessionError(f"{path}: format_version {version} is not a smatui session format")
+    return version
+
+
+def zero_filled_from(samples: np.ndarray) -> int | None:
+    """Index of the first of the trailing rows whose bytes are all zero (None when there are none).
+
+    A real row after the first always has t_s > 0; a file copied half-way (or written to a full disk)
+    reads its missing chunks back as zeros.
+    """
+    if len(samples) < 2:
+        return None
+    raw = np.ascontiguousarray(samples).view(np.uint8).reshape(len(samples), samples.dtype.itemsize)
+    nonzero = raw.any(axis=1)
+    nonzero[0] = True
+    last = int(np.flatnonzero(nonzero)[-1])
+    zeros_inside = not nonzero[: last + 1].all()
+    if last == len(samples) - 1 and not zeros_inside:
+        return None
+    return int(np.flatnonzero(~nonzero)[0])
+
+
 def read_session(path: str | os.PathLike) -> Session:
+    """Read a whole session; every problem raises SessionError naming the file (never hangs on a cut file)."""
     path = Path(path)
     if not path.is_file():
         raise SessionError(f"no session file at {path}: check the path")
     try:
-        # swmr=True opens files being written and files whose writer was killed (plain 'r' does not).
-        with h5py.File(path, "r", swmr=True) as f:
-            if f.attrs.get("format") != FORMAT_NAME:
+        # swmr=True opens files being written and files whose writer was killed (plain 'r' does not);
+        # open_swmr checks the file is whole first, because a truncated one hangs the SWMR open.
+        with open_swmr(path) as f:
+            if f.attrs.get("format") not in (FORMAT_NAME, FORMAT_NAME.encode()):
                 raise SessionError(f"{path} is not a smatui session file (no '{FORMAT_NAME}' format mark)")
-            version = int(f.attrs.get("format_version", 0))
-            if version > FORMAT_VERSION:
-                raise SessionError(f"{path} uses session format {version}, newer than this smatui ({FORMAT_VERSION}): upgrade smatui")
-            attrs = {}
-            for key, value in f.attrs.items():
-                if isinstance(value, bytes):
-                    value = value.decode()
-                if isinstance(value, str) and key not in ("format", "created_utc", "program_version"):
-                    try:
-                        value = json.loads(value)
-                    except ValueError:
-                        pass
-                elif isinstance(value, np.generic):
-                    value = value.item()
-                attrs[key] = value
+            _format_version(path, f.attrs.get("format_version", 0))
+            missing = [name for name in ("samples", "cycles", "events", "status") if name not in f]
+            if missing:
+                raise SessionError(f"{path} has the session format mark but no {', '.join(missing)} dataset: "
+                                   "the file is incomplete; copy it again or remove it")
+            attrs = _decode_attrs(f)
             samples = f["samples"][...]
             cycles = f["cycles"][...]
             events = [
-                {"t_s": float(e["t_s"]), "kind": e["kind"].decode(), "message": e["message"].decode("utf-8", "replace")}
+                {"t_s": float(e["t_s"]), "kind": e["kind"].decode("utf-8", "replace"),
+                 "message": e["message"].decode("utf-8", "replace")}
                 for e in f["events"][...]
             ]
-            status = f["status"][()].decode().strip()
+            raw_status = f["status"][()]
+            status = (raw_status.decode("utf-8", "replace") if isinstance(raw_status, bytes) else str(raw_status)).strip()
             series = {name: f["series"][name][...] for name in f["series"]} if "series" in f else {}
-    except OSError as exc:
-        raise SessionError(f"cannot read session {path}: {exc}; the file may be damaged") from exc
-    return Session(path, attrs, samples, cycles, events, status, series)
+    except DamagedFileError as exc:
+        raise SessionError(f"{exc}") from None
+    except SessionError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, IndexError) as exc:
+        raise SessionError(f"cannot read session {path}: {exc}; the file may be damaged") from None
+    for name in ("t_s", "temp_c", "cycle", "phase", "force_n"):
+        if samples.dtype.names is None or name not in samples.dtype.names:
+            raise SessionError(f"{path}: samples lack the '{name}' column: not a smatui session layout")
+    return Session(path, attrs, samples, cycles, events, status, series, zero_filled_from(samples))
 
 
 def is_session_file(path: Path) -> bool:
