@@ -17,6 +17,7 @@ import numpy as np
 
 from ..analysis.cycles import window_c1, window_c2
 from ..rig.base import ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
+from ..store.session import SessionWriteError
 from .clock import Clock
 from .generators import GeneratorStep, Phase
 from .realtime import prepare_process, raise_thread_priority, restore_thread_priority
@@ -193,8 +194,12 @@ class ControlLoop:
             priority = raise_thread_priority()
         self._t0 = self.clock.now()
         self._cycle_start_t = 0.0
-        self._event(0.0, "start", f"{getattr(self.generator, 'name', '?')} on channel {self.config.channel}; {priority}")
         try:
+            try:
+                self._event(0.0, "start", f"{getattr(self.generator, 'name', '?')} on channel {self.config.channel}; {priority}")
+            except SessionWriteError as exc:
+                self._finish("fault", str(exc))
+                return res
             return self._run(res)
         finally:
             if realtime:
@@ -214,6 +219,11 @@ class ControlLoop:
         except LinkLost as exc:
             status, reason = "fault", f"link lost: {exc}"
             self._event(self._now(), "lost_link", str(exc))
+        except SessionWriteError as exc:
+            # The record can no longer be kept: a run that is not recorded must not go on heating.
+            self._safe_off()
+            status, reason = "fault", str(exc)
+            self._event(self._now(), "disk_full" if exc.disk_full else "write_failed", str(exc))
         except BaseException as exc:  # KeyboardInterrupt included: heaters go off below, then re-raise
             status, reason = ("aborted", "interrupted (Ctrl+C)") if isinstance(exc, KeyboardInterrupt) else (
                 "fault",
@@ -239,17 +249,25 @@ class ControlLoop:
             finally:
                 self._event(res.duration_s, "end", f"{status}: {reason}")
                 if self.writer is not None:
-                    self.writer.close(status)
-
-    def _now(self) -> float:
-        return self.clock.now() - self._t0
+                    try:
+                        self.writer.close(status)
+                    except SessionWriteError as exc:  # the end of the record failed: the run is not complete
+                        if res.status == "completed":
+                            res.status, res.reason = "fault", str(exc)
 
     def _event(self, t_s: float, kind: str, message: str) -> None:
         self._result.events.append((t_s, kind, message))
         if self.writer is not None and not self.writer.closed:
-            self.writer.event(t_s, kind, message)
+            try:
+                self.writer.event(t_s, kind, message)
+            except SessionWriteError:
+                if kind not in ("disk_full", "write_failed", "heaters_off", "end"):
+                    raise
         if self.on_event is not None:
             self.on_event(t_s, kind, message)
+
+    def _now(self) -> float:
+        return self.clock.now() - self._t0
 
     def _step(self) -> tuple[str, str] | None:
         cfg = self.config

@@ -149,6 +149,7 @@ class SessionWriter:
         self._disk_full = False
         self._datasets: dict[str, h5py.Dataset] = {}
         self._written: dict[str, int] = {}
+        self._good: dict[str, int] = {}
         # 'x' refuses to overwrite even if the file appeared since the check above (two runs, one name).
         try:
             self._f = h5py.File(self.path, "x", libver="latest")
@@ -245,6 +246,7 @@ class SessionWriter:
             f.flush()
         except (OSError, RuntimeError, ValueError) as exc:
             self._fail(exc)
+        self._good = dict(self._written)
         self.samples_written = self._written["samples"]
         self._last_flush = time.monotonic()
 
@@ -256,6 +258,7 @@ class SessionWriter:
         self._written[name] = n + len(rows)
 
     def _fail(self, exc: BaseException) -> None:
+        self._drop_unwritten()
         text = str(exc)
         self._disk_full = "errno = 28" in text or "No space left" in text or getattr(exc, "errno", None) == 28
         what = "the disk is full" if self._disk_full else f"write failed ({text.splitlines()[0][:120]})"
@@ -285,11 +288,7 @@ class SessionWriter:
                 self._f.flush()
             else:
                 with _quiet_h5py():
-                    try:  # the status lives in place (no new space): often still writable on a full disk
-                        self._set_status("fault")
-                        self._f.flush()
-                    except (OSError, RuntimeError, ValueError):
-                        pass
+                    self._last_words()
         except (OSError, RuntimeError, ValueError) as exc:
             with _quiet_h5py():
                 try:
@@ -306,6 +305,36 @@ class SessionWriter:
                     pass
         if self._broken is not None:
             raise SessionWriteError(self._broken, disk_full=self._disk_full)
+
+    def _drop_unwritten(self) -> None:
+        """Shrink each dataset back to its last good flush, so no dirty chunk is left for a destructor to retry."""
+        for name, ds in self._datasets.items():
+            try:
+                if ds.shape[0] != self._good.get(name, 0):
+                    ds.resize((self._good.get(name, 0),))
+            except (OSError, RuntimeError, ValueError):
+                pass
+
+    def _last_words(self) -> None:
+        """After a failed write: mark the file 'fault' and keep the pending events, if the disk allows."""
+        try:  # the status lives in place (no new space), so it is often still writable on a full disk
+            self._set_status("fault")
+            self._f.flush()
+        except (OSError, RuntimeError, ValueError):
+            return
+        if self._events:
+            try:
+                ds = self._datasets["events"]
+                n = ds.shape[0]
+                ds.resize((n + len(self._events),))
+                ds[n:] = np.array(self._events, dtype=EVENT_DTYPE)
+                ds.flush()
+                self._f.flush()
+            except (OSError, RuntimeError, ValueError):
+                try:  # never leave event rows that would read back as zeros
+                    ds.resize((n,))
+                except (OSError, RuntimeError, ValueError):
+                    pass
 
     def _set_status(self, status: str) -> None:
         self._f["status"][()] = np.array(status.ljust(16).encode(), dtype="S16")
@@ -324,13 +353,18 @@ class SessionWriter:
 
 @contextmanager
 def _quiet_h5py():
-    """Mute h5py's 'Exception ignored in ObjectID.__dealloc__' noise while a failed file is let go."""
-    old = sys.unraisablehook
+    """Mute h5py's 'Exception ignored in ObjectID.__dealloc__' reports while a failed file is let go.
+
+    Those repeat a write failure the writer already saw through its explicit flushes.
+    """
+    # Cython prints these through sys.excepthook (the traceback) and then sys.unraisablehook.
+    old = sys.unraisablehook, sys.excepthook
     sys.unraisablehook = lambda unraisable: None
+    sys.excepthook = lambda *exc_info: None
     try:
         yield
     finally:
-        sys.unraisablehook = old
+        sys.unraisablehook, sys.excepthook = old
 
 
 @dataclass
