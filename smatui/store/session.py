@@ -225,20 +225,25 @@ class SessionWriter:
         if self._broken is not None:
             raise SessionWriteError(self._broken, disk_full=self._disk_full)
         f = self._f
+        # Rows become arrays first: a value that does not fit the schema is a bug, not a disk failure.
+        blocks = []
+        if self._n_buf:
+            blocks.append(("samples", self._buf[: self._n_buf].copy()))
+        if self._cycles:
+            blocks.append(("cycles", np.array(self._cycles, dtype=CYCLE_DTYPE)))
+        if self._events:
+            blocks.append(("events", np.array(self._events, dtype=EVENT_DTYPE)))
+        for name, rows in self._extra_bufs.items():
+            if rows:
+                blocks.append((f"series/{name}", np.array(rows, dtype=self._datasets[f"series/{name}"].dtype)))
+        self._n_buf = 0
+        self._cycles = []
+        self._events = []
+        for rows in self._extra_bufs.values():
+            rows.clear()
         try:
-            if self._n_buf:
-                self._append("samples", self._buf[: self._n_buf])
-                self._n_buf = 0
-            if self._cycles:
-                self._append("cycles", np.array(self._cycles, dtype=CYCLE_DTYPE))
-                self._cycles = []
-            if self._events:
-                self._append("events", np.array(self._events, dtype=EVENT_DTYPE))
-                self._events = []
-            for name, rows in self._extra_bufs.items():
-                if rows:
-                    self._append(f"series/{name}", np.array(rows, dtype=self._datasets[f"series/{name}"].dtype))
-                    rows.clear()
+            for name, block in blocks:
+                self._append(name, block)
             # h5py reports a failed chunk write only when a dataset handle is flushed or closed (and a close
             # in a destructor is swallowed), so every dataset is flushed here, where an error can be seen.
             for ds in self._datasets.values():
