@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
+import os
 import signal
 import sys
 from contextlib import contextmanager
 from pathlib import Path
 
 from . import __version__
+from .core.limits import LimitError, arg, parse
 
 DEFAULT_SESSIONS = "sessions"
 EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE = 0, 1, 2
@@ -32,12 +33,9 @@ def _speed(value: str):
     if value == "max":
         return "max"
     try:
-        speed = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--speed takes 'max' or a positive number, not '{value}'") from None
-    if not speed > 0 or not math.isfinite(speed):
-        raise argparse.ArgumentTypeError(f"--speed must be positive, not '{value}'")
-    return speed
+        return parse("speed", value, "--speed")
+    except LimitError as exc:
+        raise argparse.ArgumentTypeError(f"{exc} (or 'max')") from None
 
 
 def _add_rig_args(p: argparse.ArgumentParser) -> None:
@@ -46,9 +44,9 @@ def _add_rig_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rig", choices=RIG_KINDS, default="sim", help="rig backend (default: sim)")
     p.add_argument("--port", help="serial port of the board (--rig serial); found automatically when omitted")
     p.add_argument("--speed", type=_speed, default=None, help="simulated rig only: 'max' (default) or N times real time")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated rig and the random PWM (default 0)")
+    p.add_argument("--seed", type=arg("seed", "--seed"), default=0, help="seed of the simulated rig and the random PWM (default 0)")
     p.add_argument("--sessions", default=DEFAULT_SESSIONS, help=f"folder for session files (default: {DEFAULT_SESSIONS}/)")
-    p.add_argument("--channel", type=int, default=0, help="wire (channel) to drive (default 0)")
+    p.add_argument("--channel", type=arg("channel", "--channel"), default=0, help="wire (channel) to drive (default 0)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -67,12 +65,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_rig_args(run)
     run.add_argument("--protocol", choices=("fatigue", "lift"), default="fatigue")
     run.add_argument("--controller", required=True, help="input generator: C1 (setpoint) or C2 (fixed time)")
-    run.add_argument("--t-set", type=float, required=True, help="temperature limit T_SET in degC")
-    run.add_argument("--cycles", type=int, default=None, help="heating cycles (default 100; 50 for the lift)")
+    run.add_argument("--t-set", type=arg("t_set_c", "--t-set"), required=True, help="temperature limit T_SET in degC")
+    run.add_argument("--cycles", type=arg("cycles", "--cycles"), default=None, help="heating cycles (default 100; 50 for the lift)")
     run.add_argument("--bundle", required=True, help="bundle id (a plain name such as B01)")
-    run.add_argument("--gamma", type=float, default=0.15, help="supervisor discount gamma (default 0.15)")
+    run.add_argument("--gamma", type=arg("gamma", "--gamma"), default=0.15, help="supervisor discount gamma (default 0.15)")
     run.add_argument("--model", help="thermal model JSON (as printed by 'smatui calibrate --json'); default: the bundle's accepted model, else the rig's nominal model")
-    run.add_argument("--hard-limit", type=float, default=250.0, help="highest T_SET accepted, degC (default 250)")
+    run.add_argument("--hard-limit", type=arg("hard_limit_c", "--hard-limit"), default=250.0, help="highest T_SET accepted, degC (default 250)")
     run.add_argument("--session", help="session name (default: bundle, protocol, T_SET and time)")
     run.add_argument("--camera", help="lift protocol: camera device index or video file (default: synthetic camera on the simulated rig)")
     run.add_argument("--camera-calib", help="lift protocol: camera calibration file (default intrinsics otherwise, with a warning)")
@@ -80,11 +78,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     cal = sub.add_parser("calibrate", help="fit the thermal model from a random-PWM run or a CSV log")
     _add_rig_args(cal)
-    cal.add_argument("--minutes", type=float, default=10.0, help="length of the random-PWM run (default 10)")
-    cal.add_argument("--duty-max", type=float, default=0.6, help="highest random duty (default 0.6)")
-    cal.add_argument("--switch-min", type=float, default=1.0, help="shortest hold of one duty level, s (default 1)")
-    cal.add_argument("--switch-max", type=float, default=8.0, help="longest hold of one duty level, s (default 8)")
-    cal.add_argument("--temp-limit", type=float, default=110.0, help="conservative limit during calibration, degC (default 110)")
+    cal.add_argument("--minutes", type=arg("minutes", "--minutes"), default=10.0, help="length of the random-PWM run (default 10)")
+    cal.add_argument("--duty-max", type=arg("duty_max", "--duty-max"), default=0.6, help="highest random duty (default 0.6)")
+    cal.add_argument("--switch-min", type=arg("switch_s", "--switch-min"), default=1.0, help="shortest hold of one duty level, s (default 1)")
+    cal.add_argument("--switch-max", type=arg("switch_s", "--switch-max"), default=8.0, help="longest hold of one duty level, s (default 8)")
+    cal.add_argument("--temp-limit", type=arg("temp_limit_c", "--temp-limit"), default=110.0, help="conservative limit during calibration, degC (default 110)")
     cal.add_argument("--method", choices=("output_error", "equation_error"), default="output_error")
     cal.add_argument("--from-csv", help="fit from a CSV log instead (t_s,temp_c,duty or the ezloophw logger format)")
     cal.add_argument("--wire", help="--from-csv with an ezloophw log that drove several wires: the wire to fit, e.g. limb0_fwd")
@@ -138,9 +136,11 @@ def load_model(args, rig, registry):
         try:
             doc = json.loads(Path(args.model).read_text())
             return ThermalModel.from_dict(doc), f"file:{args.model}"
-        except (OSError, ValueError, KeyError) as exc:
-            raise UsageError(f"cannot use model file {args.model}: {exc}") from None
-    record = registry.get(args.bundle)
+        except OSError as exc:
+            raise UsageError(f"cannot read model file {args.model}: {exc.strerror or exc}") from None
+        except ValueError as exc:  # bad JSON or ModelError
+            raise UsageError(f"cannot use model file {args.model}: {str(exc).splitlines()[0]}") from None
+    record = registry_record(registry, args.bundle)
     if record is not None and record.model:
         try:
             return ThermalModel.from_dict(record.model), f"bundle:{args.bundle}"
@@ -189,6 +189,7 @@ def _print_json(doc: dict) -> None:
 def cmd_run(args) -> int:
     from .procedures.fatigue import TrialError, TrialSpec, resolve_session_path, result_json, run_trial
     from .store.bundles import BundleRegistry
+    from .store.folder import check_sessions_folder
     from .store.session import SessionError
 
     if args.cycles is None:
@@ -199,34 +200,36 @@ def cmd_run(args) -> int:
     sessions = Path(args.sessions)
     try:
         spec.validate()
+        check_sessions_folder(sessions)
         path = resolve_session_path(sessions, args.session, spec)
-    except TrialError as exc:
+    except (TrialError, SessionError) as exc:
         raise UsageError(f"{exc}") from None
     registry = BundleRegistry(sessions)
-    if args.protocol == "lift":
-        return cmd_run_lift(args, spec, path, registry)
-    clock = make_clock(args.rig, args.speed)
-    rig = open_rig_for(args, clock)
-    holder: dict = {}
-    try:
-        model, source = load_model(args, rig, registry)
+    with hold_bundle(registry, args.bundle):
+        if args.protocol == "lift":
+            return cmd_run_lift(args, spec, path, registry)
+        clock = make_clock(args.rig, args.speed)
+        rig = open_rig_for(args, clock)
+        holder: dict = {}
         try:
-            spec.validate(rig.info.n_channels)
-        except TrialError as exc:
-            raise UsageError(f"{exc}") from None
-        record = registry.get(args.bundle)
-        restore_sim_state(rig, record)
-        with stop_on_signals(lambda: holder.get("loop")):
-            result, path = run_trial(spec, rig, clock, model, path, model_source=source,
-                                     bundle_record=record.to_dict() if record else None,
-                                     on_loop=lambda loop: holder.setdefault("loop", loop))
-    finally:
-        rig.close()
-    try:
-        registry.record_session(args.bundle, path, result.cycles_completed, spec.t_set_c, spec.protocol,
-                                sim_state=sim_state_of(rig))
-    except SessionError as exc:
-        print(f"smatui: warning: {exc}", file=sys.stderr)
+            model, source = load_model(args, rig, registry)
+            try:
+                spec.validate(rig.info.n_channels)
+            except TrialError as exc:
+                raise UsageError(f"{exc}") from None
+            record = registry_record(registry, args.bundle)
+            check_space_for(sessions, spec, rig)
+            restore_sim_state(rig, record)
+            with stop_on_signals(lambda: holder.get("loop")):
+                try:
+                    result, path = run_trial(spec, rig, clock, model, path, model_source=source,
+                                             bundle_record=record.to_dict() if record else None,
+                                             on_loop=lambda loop: holder.setdefault("loop", loop))
+                except SessionError as exc:  # the session could not be created: nothing was heated
+                    raise UsageError(f"{exc}") from None
+        finally:
+            rig.close()
+        record_in_registry(registry, args.bundle, path, result, spec.t_set_c, spec.protocol, sim_state_of(rig))
     doc = result_json(result, path, spec)
     if args.json:
         _print_json(doc)
@@ -236,12 +239,64 @@ def cmd_run(args) -> int:
     return EXIT_OK if result.status == "completed" else EXIT_RUN_FAILED
 
 
+@contextmanager
+def hold_bundle(registry, bundle_id: str):
+    """One run per bundle and folder: a second one is refused (exit 2) before anything is opened."""
+    from .store.session import SessionError
+
+    held = registry.bundle_in_use(bundle_id)
+    try:
+        held.__enter__()
+    except SessionError as exc:
+        raise UsageError(f"{exc}") from None
+    try:
+        yield
+    finally:
+        held.__exit__(None, None, None)
+
+
+def registry_record(registry, bundle_id: str):
+    from .store.session import SessionError
+
+    try:
+        return registry.get(bundle_id)
+    except SessionError as exc:
+        raise UsageError(f"{exc}") from None
+
+
+def check_space_for(sessions: Path, spec, rig) -> None:
+    """Refuse a run the disk cannot hold (exit 2, with the figures)."""
+    from .procedures.fatigue import expected_rows
+    from .store.folder import check_sessions_folder, expected_session_bytes
+    from .store.session import SessionError
+
+    rows = expected_rows(spec)
+    if spec.protocol == "lift":
+        rows *= 2  # the tracked displacement series rides along
+    try:
+        check_sessions_folder(sessions, expected_session_bytes(rows, rig.info.n_channels))
+    except SessionError as exc:
+        raise UsageError(f"{exc}") from None
+
+
+def record_in_registry(registry, bundle_id, path, result, t_set_c, protocol, sim_state) -> None:
+    """Add the finished session to the bundle's history; a failure is a warning (reindex repairs it)."""
+    from .store.session import SessionError
+
+    try:
+        registry.record_session(bundle_id, path, result.cycles_completed, t_set_c, protocol, sim_state=sim_state)
+    except SessionError as exc:
+        if not any(kind in ("disk_full", "write_failed") for _, kind, _ in result.events):
+            print(f"smatui: warning: {exc}", file=sys.stderr)  # a full disk was already the run's one line
+
+
 def cmd_run_lift(args, spec, path: Path, registry) -> int:
     """`smatui run --protocol lift ...` (called by the CLI after it validated the parameters)."""
     import numpy as np
 
     from .procedures.fatigue import result_json
     from .procedures.lift import run_lift
+    from .store.session import SessionError
 
     clock = make_clock(args.rig, args.speed)
     options = {}
@@ -253,7 +308,8 @@ def cmd_run_lift(args, spec, path: Path, registry) -> int:
     holder: dict = {}
     try:
         model, source = load_model(args, rig, registry)
-        record = registry.get(args.bundle)
+        record = registry_record(registry, args.bundle)
+        check_space_for(Path(args.sessions), spec, rig)
         restore_sim_state(rig, record)
         if record is None or not record.sessions:
             print(f"smatui: warning: bundle {args.bundle} has no fatigue history here; the lift compares fatigued bundles",
@@ -264,11 +320,11 @@ def cmd_run_lift(args, spec, path: Path, registry) -> int:
                     spec, rig, clock, model, path, camera=args.camera, camera_calib=getattr(args, "camera_calib", None),
                     model_source=source, bundle_record=record.to_dict() if record else None,
                     on_loop=lambda loop: holder.setdefault("loop", loop))
-            except ValueError as exc:
+            except (ValueError, SessionError) as exc:
                 raise UsageError(str(exc)) from None
     finally:
         rig.close()
-    registry.record_session(args.bundle, path, result.cycles_completed, spec.t_set_c, "lift", sim_state=sim_state_of(rig))
+    record_in_registry(registry, args.bundle, path, result, spec.t_set_c, "lift", sim_state_of(rig))
     doc = result_json(result, path, spec)
     doc["protocol"] = "lift"
     doc["tracking"] = {"frames": outcome.points, "detected": outcome.detected, "error": outcome.tracker_error,
@@ -290,9 +346,12 @@ def cmd_calibrate(args) -> int:
     from .control.calibration import CalibrationError
     from .control.generators import RandomPWMParams
     from .procedures.calibration import run_calibration
+    from .rig.base import RigError
     from .store.bundles import BundleRegistry
+    from .store.folder import check_sessions_folder, expected_session_bytes
     from .store.session import SessionError, check_plain_name, default_session_name
 
+    _check_save_model(args.save_model)
     if args.from_csv:
         import numpy as np
 
@@ -306,8 +365,6 @@ def cmd_calibrate(args) -> int:
         except (CalibrationError, ImportFormatError, WireMappingError, ValueError, OSError) as exc:
             raise UsageError(f"{exc}") from None
         return _report_fit(args, fit, None, source=data)
-    if not args.minutes > 0:
-        raise UsageError("--minutes must be positive")
     try:
         params = RandomPWMParams(duration_s=args.minutes * 60.0, duty_max=args.duty_max, switch_min_s=args.switch_min,
                                  switch_max_s=args.switch_max, temp_limit_c=args.temp_limit)
@@ -317,34 +374,66 @@ def cmd_calibrate(args) -> int:
         check_plain_name(args.bundle)
         name = args.session or default_session_name(args.bundle, "calibration", None)
         check_plain_name(name, "session name")
+        check_sessions_folder(args.sessions)
     except (ValueError, SessionError) as exc:
         raise UsageError(f"{exc}") from None
     path = Path(args.sessions) / f"{name}.h5"
     if path.exists():
         raise UsageError(f"session {path} already exists: choose another --session name")
-    clock = make_clock(args.rig, args.speed)
-    rig = open_rig_for(args, clock)
-    holder: dict = {}
-    try:
-        with stop_on_signals(lambda: holder.get("loop")):
-            fit, status, path = run_calibration(rig, clock, path, channel=args.channel, params=params, seed=args.seed,
-                                                bundle=args.bundle, method=args.method,
-                                                on_loop=lambda loop: holder.setdefault("loop", loop))
-    except CalibrationError as exc:
-        print(f"smatui: error: {exc} (run recorded in {path})", file=sys.stderr)
-        return EXIT_RUN_FAILED
-    finally:
-        rig.close()
-    if fit is None:
-        print(f"smatui: calibration run ended '{status}' before it finished; see {path}", file=sys.stderr)
-        return EXIT_RUN_FAILED
     registry = BundleRegistry(args.sessions)
-    record = registry.get(args.bundle)
-    if record is not None:
-        record.model = {**fit.model.to_dict(), **fit.to_json(), "session": str(path)}
-        record.state = "calibrated" if record.state in ("registered", "checked") else record.state
-        registry.save(record)
+    with hold_bundle(registry, args.bundle):
+        registry_record(registry, args.bundle)  # a corrupt registry is refused before the wire is heated
+        clock = make_clock(args.rig, args.speed)
+        rig = open_rig_for(args, clock)
+        holder: dict = {}
+        try:
+            if not 0 <= args.channel < rig.info.n_channels:
+                raise UsageError(f"channel {args.channel} does not exist: this rig has channels 0-{rig.info.n_channels - 1}")
+            try:
+                rows = int(params.duration_s / 0.2) + 1
+                check_sessions_folder(args.sessions, expected_session_bytes(rows, rig.info.n_channels))
+            except SessionError as exc:
+                raise UsageError(f"{exc}") from None
+            with stop_on_signals(lambda: holder.get("loop")):
+                fit, status, path = run_calibration(rig, clock, path, channel=args.channel, params=params, seed=args.seed,
+                                                    bundle=args.bundle, method=args.method,
+                                                    on_loop=lambda loop: holder.setdefault("loop", loop))
+        except (RigError, SessionError) as exc:  # refused before the loop heated anything
+            raise UsageError(f"{exc}") from None
+        except CalibrationError as exc:
+            print(f"smatui: error: {exc} (run recorded in {path})", file=sys.stderr)
+            return EXIT_RUN_FAILED
+        finally:
+            rig.close()
+        if fit is None:
+            print(f"smatui: calibration run ended '{status}' before it finished; see {path}", file=sys.stderr)
+            return EXIT_RUN_FAILED
+
+        def accept(record):
+            if record is None:
+                return None  # an unregistered bundle keeps no model
+            record.model = {**fit.model.to_dict(), **fit.to_json(), "session": str(path)}
+            record.state = "calibrated" if record.state in ("registered", "checked") else record.state
+            return record
+
+        try:
+            registry.update(args.bundle, accept)
+        except SessionError as exc:
+            print(f"smatui: warning: {exc}", file=sys.stderr)
     return _report_fit(args, fit, path)
+
+
+def _check_save_model(target: str | None) -> None:
+    """--save-model must be writable before a run of many minutes, not after it."""
+    if not target:
+        return
+    out = Path(target)
+    if out.is_dir():
+        raise UsageError(f"--save-model {out} is a folder: name a file such as {out / 'model.json'}")
+    if not out.parent.is_dir():
+        raise UsageError(f"folder {out.parent} for --save-model does not exist: create it or pick another path")
+    if not os.access(out.parent, os.W_OK):
+        raise UsageError(f"folder {out.parent} for --save-model is not writable: pick another path")
 
 
 def _report_fit(args, fit, path, source=None) -> int:
@@ -354,7 +443,11 @@ def _report_fit(args, fit, path, source=None) -> int:
     if source is not None:
         doc["source"] = {"file": args.from_csv, "format": source.source, "wire": source.wire, "channel": source.channel}
     if args.save_model:
-        Path(args.save_model).write_text(json.dumps(doc, indent=2) + "\n")
+        try:
+            Path(args.save_model).write_text(json.dumps(doc, indent=2) + "\n")
+        except OSError as exc:
+            print(f"smatui: error: cannot write --save-model {args.save_model}: {exc.strerror or exc}", file=sys.stderr)
+            return EXIT_RUN_FAILED
     if args.json:
         _print_json(doc)
     else:
@@ -385,6 +478,9 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exc:
         print(f"smatui: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:  # before a run started (during a run the loop turns it into 'aborted')
+        print("smatui: interrupted (Ctrl+C): heaters off, nothing more was run", file=sys.stderr)
+        return EXIT_RUN_FAILED
     except BrokenPipeError:
         return EXIT_OK
 

@@ -16,6 +16,7 @@ from typing import Callable
 import numpy as np
 
 from ..analysis.cycles import window_c1, window_c2
+from ..core.limits import FIRMWARE_CUTOFF_C
 from ..rig.base import ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
 from ..store.session import SessionWriteError
 from .clock import Clock
@@ -143,6 +144,9 @@ class ControlLoop:
         if not 0 <= config.channel < self.n_channels:
             raise RigError(f"channel {config.channel} does not exist: this rig has channels 0-{self.n_channels - 1}")
         limit = config.hard_limit_c
+        if not (math.isfinite(limit) and limit <= FIRMWARE_CUTOFF_C):
+            # NaN would switch the guard off (every comparison is False); above the cut-off it guards nothing.
+            raise RigError(f"hard limit {limit} degC is not a temperature up to the firmware cut-off ({FIRMWARE_CUTOFF_C:g} degC)")
         if config.t_set_c is not None:
             limit = min(limit, config.t_set_c + config.overtemp_margin_c)
         self.overtemp_limit_c = limit

@@ -85,4 +85,18 @@ class ThermalModel:
 
     @classmethod
     def from_dict(cls, d: dict) -> "ThermalModel":
-        return cls(a1=float(d["a1"]), a2=float(d["a2"]), a3=float(d["a3"]), dt_s=float(d.get("dt_s", 0.2)))
+        """From JSON (``to_dict`` or ``smatui calibrate --json``); anything malformed raises ModelError."""
+        if not isinstance(d, dict):
+            raise ModelError(f"a thermal model is a JSON object with a1, a2, a3 and dt_s, not a {type(d).__name__}")
+        values = {}
+        for name in ("a1", "a2", "a3", "dt_s"):
+            raw = d.get(name, 0.2) if name == "dt_s" else d.get(name)
+            if raw is None:
+                raise ModelError(f"thermal model lacks '{name}' (or it is null): use a file written by 'smatui calibrate --save-model'")
+            if isinstance(raw, bool) or not isinstance(raw, (int, float, str)):
+                raise ModelError(f"thermal model '{name}' must be a number, not {raw!r}")
+            try:
+                values[name] = float(raw)
+            except ValueError:
+                raise ModelError(f"thermal model '{name}' must be a number, not {raw!r}") from None
+        return cls(**values)

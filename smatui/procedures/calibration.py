@@ -15,7 +15,8 @@ from ..control.calibration import CalibrationError, CalibrationResult, calibrate
 from ..control.clock import Clock
 from ..control.generators import RandomPWMGenerator, RandomPWMParams
 from ..control.loop import ControlLoop, LoopConfig
-from ..rig.base import Rig
+from ..core.limits import FIRMWARE_CUTOFF_C
+from ..rig.base import Rig, RigError
 from ..store.session import SessionWriter, read_session
 
 
@@ -39,6 +40,8 @@ def run_calibration(
     """
     generator = RandomPWMGenerator(params, seed=seed)
     info = rig.info
+    if not 0 <= channel < info.n_channels:  # before the session exists: a refused run leaves no file
+        raise RigError(f"channel {channel} does not exist: this rig has channels 0-{info.n_channels - 1}")
     meta = {
         "protocol": "calibration",
         "controller": "RANDOM",
@@ -54,12 +57,18 @@ def run_calibration(
         "smatui_version": __version__,
     }
     writer = SessionWriter(session_path, n_channels=info.n_channels, metadata=meta)
-    # The conservative limit lives in the generator; the loop's own overtemperature guard sits above it.
-    loop = ControlLoop(rig, clock, generator, None,
-                       LoopConfig(channel=channel, t_set_c=None, hard_limit_c=params.temp_limit_c + 25.0),
-                       writer=writer, on_step=on_step)
-    if on_loop is not None:
-        on_loop(loop)
+    try:
+        # The conservative limit lives in the generator; the loop's own guard sits above it, never above the firmware's.
+        hard_limit_c = min(params.temp_limit_c + 25.0, FIRMWARE_CUTOFF_C)
+        loop = ControlLoop(rig, clock, generator, None,
+                           LoopConfig(channel=channel, t_set_c=None, hard_limit_c=hard_limit_c),
+                           writer=writer, on_step=on_step)
+        if on_loop is not None:
+            on_loop(loop)
+    except BaseException:  # e.g. Ctrl+C before the loop started: the file must not stay 'running'
+        rig.all_off()
+        writer.close("aborted")
+        raise
     result = loop.run()
     if result.status != "completed":
         return None, result.status, session_path

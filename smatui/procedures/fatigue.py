@@ -16,10 +16,11 @@ from ..control.generators import CONTROLLERS, make_generator
 from ..control.loop import ControlLoop, LoopConfig, RunResult
 from ..control.model import ThermalModel
 from ..control.supervisor import Supervisor
+from ..core.limits import FIRMWARE_CUTOFF_C, LimitError, check
 from ..rig.base import Rig
 from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
 
-DEFAULT_HARD_LIMIT_C = 250.0
+DEFAULT_HARD_LIMIT_C = FIRMWARE_CUTOFF_C
 
 
 class TrialError(ValueError):
@@ -42,22 +43,53 @@ class TrialSpec:
     def validate(self, n_channels: int | None = None) -> None:
         if self.controller not in CONTROLLERS:
             raise TrialError(f"unknown controller '{self.controller}': use C1 or C2")
+        for name, value, what in (("hard_limit_c", self.hard_limit_c, "hard limit"), ("seed", self.seed, "seed"),
+                                  ("channel", self.channel, "channel")):
+            try:
+                check(name, value, what)
+            except LimitError as exc:
+                raise TrialError(str(exc)) from None
         if not math.isfinite(self.t_set_c) or self.t_set_c <= 40.0:
             raise TrialError(f"T_SET {self.t_set_c} degC is too low: it must be above 40 degC (the cool-down target is 35)")
         if self.t_set_c > self.hard_limit_c:
             raise TrialError(
                 f"T_SET {self.t_set_c:g} degC is above the hard limit of {self.hard_limit_c:g} degC: choose a lower setpoint"
             )
-        if self.cycles < 1:
+        if not isinstance(self.cycles, int) or self.cycles < 1:
             raise TrialError(f"cycles must be a positive whole number (got {self.cycles})")
         if not 0.0 < self.gamma <= 1.0:
             raise TrialError(f"gamma {self.gamma} must be in (0, 1]")
+        for name, value, what in (("cycles", self.cycles, "cycles"), ("gamma", self.gamma, "gamma"),
+                                  ("t_set_c", self.t_set_c, "T_SET")):
+            try:
+                check(name, value, what)
+            except LimitError as exc:
+                raise TrialError(str(exc)) from None
         try:
             check_plain_name(self.bundle)
         except SessionError as exc:
             raise TrialError(str(exc)) from None
         if n_channels is not None and not 0 <= self.channel < n_channels:
             raise TrialError(f"channel {self.channel} does not exist: this rig has channels 0-{n_channels - 1}")
+
+
+# A C1 cycle is its hold plus heating and cool-down, measured at 58-84 s on the simulated wire (T_SET
+# 100-240 degC); 100 s for those keeps the disk-space estimate on the safe side.
+C1_HEAT_AND_COOL_S = 100.0
+LOOP_PERIOD_S = 0.2
+
+
+def expected_rows(spec: TrialSpec, period_s: float = LOOP_PERIOD_S) -> int:
+    """Sample rows a trial is expected to write (for the free-space check before it starts)."""
+    from ..control.generators import C1Params, C2Params
+
+    if spec.controller == "C2":
+        p = C2Params(**spec.generator_params)
+        cycle_s = p.heat_s + p.cool_s
+    else:
+        p = C1Params(**spec.generator_params) if spec.controller == "C1" else C1Params()
+        cycle_s = p.hold_s + C1_HEAT_AND_COOL_S
+    return int(spec.cycles * cycle_s / period_s) + 1
 
 
 def resolve_session_path(sessions_dir: Path, name: str | None, spec: TrialSpec) -> Path:
@@ -132,17 +164,22 @@ def run_trial(
     except BaseException:
         rig.all_off()
         raise
-    loop = ControlLoop(
-        rig, clock, generator, supervisor,
-        LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c),
-        writer=writer, on_step=on_step, on_cycle=on_cycle, on_event=on_event, keep_lateness=keep_lateness,
-        on_finish=on_finish,
-    )
-    if on_loop is not None:
-        on_loop(loop)
-    clear = getattr(rig, "clear_faults", None)
-    if clear is not None:
-        clear()  # a watchdog trip latched while the rig sat idle is not this run's fault
+    try:
+        loop = ControlLoop(
+            rig, clock, generator, supervisor,
+            LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c),
+            writer=writer, on_step=on_step, on_cycle=on_cycle, on_event=on_event, keep_lateness=keep_lateness,
+            on_finish=on_finish,
+        )
+        if on_loop is not None:
+            on_loop(loop)
+        clear = getattr(rig, "clear_faults", None)
+        if clear is not None:
+            clear()  # a watchdog trip latched while the rig sat idle is not this run's fault
+    except BaseException:  # e.g. Ctrl+C before the loop started: the file must not stay 'running'
+        rig.all_off()
+        writer.close("aborted")
+        raise
     try:
         result = loop.run()
     finally:

@@ -58,7 +58,7 @@ def test_a_simulated_bundle_keeps_its_fatigue_across_sessions(tmp_path, capsys):
         (["--controller", "C2", "--t-set", "140", "--cycles", "-3"], "positive"),
         (["--controller", "C9", "--t-set", "140"], "unknown controller"),
         (["--controller", "C2", "--t-set", "140", "--bundle", "../evil"], "plain name"),
-        (["--controller", "C2", "--t-set", "abc"], "invalid float"),
+        (["--controller", "C2", "--t-set", "abc"], "must be a number"),
         (["--controller", "C2", "--t-set", "140", "--speed", "-1"], "positive"),
         (["--controller", "C2", "--t-set", "140", "--channel", "9"], "channel 9"),
     ],

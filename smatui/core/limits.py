@@ -1,0 +1,129 @@
+"""Every numeric input's finite range, in one table shared by the CLI, the TUI forms and the importers.
+
+A value outside its range, NaN or infinite is refused before anything is opened, heated or written.
+The temperature limits never exceed the firmware's latched cut-off (250 degC, firmware/PROTOCOL.md):
+a host limit above it would only pretend to protect the wire.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from dataclasses import dataclass
+
+FIRMWARE_CUTOFF_C = 250.0
+
+
+class LimitError(ValueError):
+    """A number outside its range (one line that says the range and why)."""
+
+
+@dataclass(frozen=True)
+class Limit:
+    name: str
+    unit: str
+    low: float
+    high: float
+    why: str
+    integer: bool = False
+    low_open: bool = False  # the low bound itself is refused (e.g. T_SET must be above 40 degC)
+
+    def describe(self) -> str:
+        lo = f"above {self.low:g}" if self.low_open else f"{self.low:g}"
+        unit = f" {self.unit}" if self.unit else ""
+        if self.low_open:
+            return f"{lo} and at most {self.high:g}{unit}"
+        return f"{lo} to {self.high:g}{unit}"
+
+
+_TABLE = (
+    # name            unit      low     high               why
+    Limit("t_set_c", "degC", 40.0, FIRMWARE_CUTOFF_C, "above the 35 degC cool-down target, at most the hard limit (the firmware cut-off)", low_open=True),
+    Limit("hard_limit_c", "degC", 40.0, FIRMWARE_CUTOFF_C, "the host's hard limit; above the firmware cut-off it would protect nothing"),
+    Limit("temp_limit_c", "degC", 40.0, FIRMWARE_CUTOFF_C, "calibration's conservative limit; the firmware cuts off at 250 degC"),
+    Limit("cycles", "", 1, 100_000, "heating cycles of one run: a positive whole number (100 in the paper)", integer=True),
+    Limit("lift_cycles", "", 0, 10_000, "validation-lift cycles (0 skips the lift)", integer=True),
+    Limit("cycle_number", "", 1, 10_000_000, "a cycle number in an imported file", integer=True),
+    Limit("minutes", "min", 0.5, 24 * 60.0, "length of a random-PWM calibration run"),
+    Limit("duty", "", 0.0, 1.0, "a PWM duty is a fraction of full power"),
+    Limit("duty_max", "", 0.01, 1.0, "highest random duty, a fraction of full power"),
+    Limit("switch_s", "s", 0.2, 600.0, "hold of one random duty level: at least one control period"),
+    Limit("gamma", "", 0.001, 1.0, "supervisor discount (0.15 in the paper)"),
+    Limit("speed", "x real time", 0.01, 1_000_000.0, "simulated rig speed: a positive multiple of real time"),
+    Limit("jobs", "", 1, 1024, "worker processes (also capped at the core count)", integer=True),
+    Limit("seed", "", 0, 2**32 - 1, "random seeds are 32-bit", integer=True),
+    Limit("channel", "", 0, 15, "wire (channel) index; the rig says how many it has", integer=True),
+    Limit("tag_size_mm", "mm", 1.0, 1000.0, "edge of the AprilTag's black square"),
+    Limit("tag_id", "", 0, 586, "tag36h11 has ids 0-586", integer=True),
+    Limit("quad_decimate", "", 1.0, 8.0, "AprilTag detector decimation (the library crashes far outside this)"),
+    Limit("board_corners", "", 2, 50, "inner corners along one side of the checkerboard", integer=True),
+    Limit("square_mm", "mm", 0.5, 500.0, "edge of one checkerboard square"),
+    Limit("every", "frames", 1, 100_000, "use every Nth video frame", integer=True),
+    Limit("force_n", "N", -1000.0, 1000.0, "load-cell force of a bench rig"),
+)
+
+LIMITS: dict[str, Limit] = {limit.name: limit for limit in _TABLE}
+
+
+def max_jobs() -> int:
+    """Worker processes worth starting: one per core."""
+    return max(1, os.cpu_count() or 1)
+
+
+def check(name: str, value, what: str | None = None):
+    """``value`` if it is a finite number in the named range (an int for integer limits), else LimitError."""
+    limit = LIMITS[name]
+    what = what or name
+    unit = f" {limit.unit}" if limit.unit else ""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise LimitError(f"{what} must be a number, not {value!r}") from None
+    if not math.isfinite(value):
+        raise LimitError(f"{what} must be a finite number, not {value}: use {limit.describe()} ({limit.why})")
+    if limit.integer:
+        if value != int(value):
+            raise LimitError(f"{what} must be a whole number, not {value:g}")
+        value = int(value)
+    too_low = value <= limit.low if limit.low_open else value < limit.low
+    if too_low or value > limit.high:
+        raise LimitError(f"{what} {value:g}{unit} is out of range: use {limit.describe()} ({limit.why})")
+    return value
+
+
+def parse(name: str, text: str, what: str | None = None):
+    """A typed-in value (TUI form, CSV cell, command line) checked against its range."""
+    limit = LIMITS[name]
+    what = what or name
+    s = str(text).strip()
+    try:
+        value = int(s) if limit.integer else float(s)
+    except ValueError:
+        try:
+            value = float(s)  # '1e3' for an integer, or 'nan'/'inf' reported as such below
+        except ValueError:
+            kind = "a whole number" if limit.integer else "a number"
+            raise LimitError(f"{what} must be {kind}, not {s[:30]!r}") from None
+    return check(name, value, what)
+
+
+def arg(name: str, flag: str | None = None):
+    """An argparse ``type=`` function for the named range (bad values exit 2 with one line)."""
+
+    def convert(text: str):
+        try:
+            return parse(name, text, flag or name)
+        except LimitError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    convert.__name__ = name  # argparse names the type in some messages
+    return convert
+
+
+def table_markdown() -> str:
+    """The table as Markdown (for the README)."""
+    rows = ["| name | unit | range | why |", "|---|---|---|---|"]
+    rows += [f"| `{l.name}` | {l.unit} | {l.describe()} | {l.why} |" for l in _TABLE]
+    return "\n".join(rows)
