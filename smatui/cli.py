@@ -33,7 +33,7 @@ def _speed(value: str):
     if value == "max":
         return "max"
     try:
-        return parse("speed", value, "--speed")
+        return parse("speed", value, "")
     except LimitError as exc:
         raise argparse.ArgumentTypeError(f"{exc} (or 'max')") from None
 
@@ -44,9 +44,9 @@ def _add_rig_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rig", choices=RIG_KINDS, default="sim", help="rig backend (default: sim)")
     p.add_argument("--port", help="serial port of the board (--rig serial); found automatically when omitted")
     p.add_argument("--speed", type=_speed, default=None, help="simulated rig only: 'max' (default) or N times real time")
-    p.add_argument("--seed", type=arg("seed", "--seed"), default=0, help="seed of the simulated rig and the random PWM (default 0)")
+    p.add_argument("--seed", type=arg("seed"), default=0, help="seed of the simulated rig and the random PWM (default 0)")
     p.add_argument("--sessions", default=DEFAULT_SESSIONS, help=f"folder for session files (default: {DEFAULT_SESSIONS}/)")
-    p.add_argument("--channel", type=arg("channel", "--channel"), default=0, help="wire (channel) to drive (default 0)")
+    p.add_argument("--channel", type=arg("channel"), default=0, help="wire (channel) to drive (default 0)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -65,12 +65,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_rig_args(run)
     run.add_argument("--protocol", choices=("fatigue", "lift"), default="fatigue")
     run.add_argument("--controller", required=True, help="input generator: C1 (setpoint) or C2 (fixed time)")
-    run.add_argument("--t-set", type=arg("t_set_c", "--t-set"), required=True, help="temperature limit T_SET in degC")
-    run.add_argument("--cycles", type=arg("cycles", "--cycles"), default=None, help="heating cycles (default 100; 50 for the lift)")
+    run.add_argument("--t-set", type=arg("t_set_c"), required=True, help="temperature limit T_SET in degC")
+    run.add_argument("--cycles", type=arg("cycles"), default=None, help="heating cycles (default 100; 50 for the lift)")
     run.add_argument("--bundle", required=True, help="bundle id (a plain name such as B01)")
-    run.add_argument("--gamma", type=arg("gamma", "--gamma"), default=0.15, help="supervisor discount gamma (default 0.15)")
+    run.add_argument("--gamma", type=arg("gamma"), default=0.15, help="supervisor discount gamma (default 0.15)")
     run.add_argument("--model", help="thermal model JSON (as printed by 'smatui calibrate --json'); default: the bundle's accepted model, else the rig's nominal model")
-    run.add_argument("--hard-limit", type=arg("hard_limit_c", "--hard-limit"), default=250.0, help="highest T_SET accepted, degC (default 250)")
+    run.add_argument("--hard-limit", type=arg("hard_limit_c"), default=250.0, help="highest T_SET accepted, degC (default 250)")
     run.add_argument("--session", help="session name (default: bundle, protocol, T_SET and time)")
     run.add_argument("--camera", help="lift protocol: camera device index or video file (default: synthetic camera on the simulated rig)")
     run.add_argument("--camera-calib", help="lift protocol: camera calibration file (default intrinsics otherwise, with a warning)")
@@ -78,11 +78,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     cal = sub.add_parser("calibrate", help="fit the thermal model from a random-PWM run or a CSV log")
     _add_rig_args(cal)
-    cal.add_argument("--minutes", type=arg("minutes", "--minutes"), default=10.0, help="length of the random-PWM run (default 10)")
-    cal.add_argument("--duty-max", type=arg("duty_max", "--duty-max"), default=0.6, help="highest random duty (default 0.6)")
-    cal.add_argument("--switch-min", type=arg("switch_s", "--switch-min"), default=1.0, help="shortest hold of one duty level, s (default 1)")
-    cal.add_argument("--switch-max", type=arg("switch_s", "--switch-max"), default=8.0, help="longest hold of one duty level, s (default 8)")
-    cal.add_argument("--temp-limit", type=arg("temp_limit_c", "--temp-limit"), default=110.0, help="conservative limit during calibration, degC (default 110)")
+    cal.add_argument("--minutes", type=arg("minutes"), default=10.0, help="length of the random-PWM run (default 10)")
+    cal.add_argument("--duty-max", type=arg("duty_max"), default=0.6, help="highest random duty (default 0.6)")
+    cal.add_argument("--switch-min", type=arg("switch_s"), default=1.0, help="shortest hold of one duty level, s (default 1)")
+    cal.add_argument("--switch-max", type=arg("switch_s"), default=8.0, help="longest hold of one duty level, s (default 8)")
+    cal.add_argument("--temp-limit", type=arg("temp_limit_c"), default=110.0, help="conservative limit during calibration, degC (default 110)")
     cal.add_argument("--method", choices=("output_error", "equation_error"), default="output_error")
     cal.add_argument("--from-csv", help="fit from a CSV log instead (t_s,temp_c,duty or the ezloophw logger format)")
     cal.add_argument("--wire", help="--from-csv with an ezloophw log that drove several wires: the wire to fit, e.g. limb0_fwd")
@@ -98,10 +98,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _optional_commands():
     """Subcommands that live beside their own code (analysis, importers, demo, vision)."""
+    from . import sessions_cli
     from .analysis import commands as analysis_commands
     from .vision import calib_cli, track_cli
 
-    return [analysis_commands.add_parsers, track_cli.add_parser, calib_cli.add_parser]
+    return [analysis_commands.add_parsers, track_cli.add_parser, calib_cli.add_parser, sessions_cli.add_parser]
 
 
 # --- helpers ---------------------------------------------------------------------------------------------

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.limits import LimitError, arg, check, max_jobs
+from ..store.folder import check_sessions_folder
 from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
 
 # The paper's campaign: C1 at 8 and C2 at 6 temperatures spanning about 100-240 degC, 100 cycles each.
@@ -30,7 +32,7 @@ def add_parsers(sub) -> None:
     ts = kinds.add_parser("timeseries", help="CSV t_s,temp_c,force_n,duty[,duty_nominal,cycle]")
     ts.add_argument("file")
     ts.add_argument("--controller", required=True, choices=("C1", "C2"))
-    ts.add_argument("--t-set", type=float, required=True)
+    ts.add_argument("--t-set", type=arg("t_set_c"), required=True)
     ts.add_argument("--bundle", required=True)
     ts.add_argument("--sessions", default="sessions")
     ts.add_argument("--session", help="session name (default: bundle, controller, T_SET and time)")
@@ -39,16 +41,17 @@ def add_parsers(sub) -> None:
     ez.add_argument("file")
     ez.add_argument("--map", default="", help="override the detected thermocouples, e.g. limb0_fwd=MCPtemp_1,limb1_fwd=2")
     ez.add_argument("--controller", default="imported", help="generator that drove the log, if it was C1 or C2")
-    ez.add_argument("--t-set", type=float, help="T_SET of the log (default: its temp_limit column)")
+    ez.add_argument("--t-set", type=arg("t_set_c"), help="T_SET of the log (default: its temp_limit column)")
     ez.add_argument("--bundle", help="bundle id prefix (default: the file name)")
     ez.add_argument("--sessions", default="sessions")
     ez.set_defaults(handler=cmd_import_ezloophw)
 
     demo = sub.add_parser("demo", help="run the paper's 14-trial campaign (and the validation lift) on the simulated rig")
     demo.add_argument("--sessions", default="sessions/demo", help="folder for the demo sessions (default sessions/demo)")
-    demo.add_argument("--cycles", type=int, default=100)
-    demo.add_argument("--jobs", type=int, default=2, help="trials run side by side (default 2)")
-    demo.add_argument("--lift-cycles", type=int, default=20,
+    demo.add_argument("--cycles", type=arg("cycles"), default=100)
+    demo.add_argument("--jobs", type=arg("jobs"), default=2,
+                      help=f"trials run side by side (default 2, at most the core count: {max_jobs()})")
+    demo.add_argument("--lift-cycles", type=arg("lift_cycles"), default=20,
                       help="cycles of each validation lift (default 20 to keep the demo short; the paper ran 50; 0 skips it)")
     demo.set_defaults(handler=cmd_demo)
 
@@ -60,25 +63,31 @@ def _fail(msg: str):
 
 
 # --- report -------------------------------------------------------------------------------------------
+EXIT_SOME_SKIPPED = 3  # the report was made, but some session files were skipped (each named on stderr / in JSON)
+
+
 def cmd_report(args) -> int:
+    """Exit 0: every file reported; 3: reported, some files skipped; 2: bad input or nothing to report."""
     from .importers.common import ImportFormatError
     from .report import analyse, render_text, to_json, write_report
-    from .sessions import load_trials
+    from .sessions import Loaded, load_sessions
 
-    skipped, others = [], []
+    loaded = Loaded()
     try:
         if args.csv:
             from .importers.percycle import read_percycle_csv
 
-            trials = read_percycle_csv(args.csv)
+            loaded.trials = read_percycle_csv(args.csv)
         elif args.paths:
-            trials, skipped, others = load_trials(args.paths, protocols=("fatigue",))
+            loaded = load_sessions(args.paths, protocols=("fatigue",))
         else:
             _fail("name session files or folders, or --csv FILE")
-    except (ImportFormatError, SessionError, ValueError) as exc:
+    except (ImportFormatError, SessionError, ValueError, OSError) as exc:
         _fail(str(exc))
+    trials, skipped, others = loaded.trials, loaded.skipped, loaded.others
     if not trials and not any(s.meta("protocol") == "lift" for s in others):
-        _fail("no fatigue sessions found in " + ", ".join(args.paths or [args.csv]))
+        why = f" ({len(skipped)} skipped; first: {skipped[0].path}: {skipped[0].why})" if skipped else ""
+        _fail("no fatigue sessions found in " + ", ".join(args.paths or [args.csv]) + why)
     report = analyse(trials, selection=args.selection)
     lift = _lift_comparison(others, report)
     doc = to_json(report)
@@ -86,10 +95,15 @@ def cmd_report(args) -> int:
         doc["lift"] = lift.to_json()
     if skipped:
         doc["skipped"] = [{"path": s.path, "why": s.why} for s in skipped]
+    if loaded.flagged:
+        doc["flagged"] = [{"path": s.path, "why": s.why} for s in loaded.flagged]
     if args.out:
-        written = write_report(report, args.out)
-        if lift is not None:
-            written += lift.write(Path(args.out), report)
+        try:
+            written = write_report(report, args.out)
+            if lift is not None:
+                written += lift.write(Path(args.out), report)
+        except OSError as exc:
+            _fail(f"cannot write the report into {args.out}: {exc.strerror or exc}")
         doc["files"] = [str(p) for p in written]
     if args.json:
         print(json.dumps(doc, indent=2, allow_nan=False))
@@ -98,11 +112,13 @@ def cmd_report(args) -> int:
         if lift is not None:
             print()
             print(lift.render_text())
-        for s in skipped:
-            print(f"skipped {s.path}: {s.why}", file=sys.stderr)
         if args.out:
             print(f"report written to {Path(args.out) / 'report.md'}")
-    return 0
+    for s in skipped:
+        print(f"skipped {s.path}: {s.why}", file=sys.stderr)
+    for s in loaded.flagged:
+        print(f"warning: {s.path}: {s.why}", file=sys.stderr)
+    return EXIT_SOME_SKIPPED if skipped else 0
 
 
 def _lift_comparison(sessions, report):
@@ -138,6 +154,7 @@ def write_imported_session(path: Path, series, metadata: dict, tags: dict | None
 def _new_session_path(sessions: str, name: str) -> Path:
     try:
         check_plain_name(name, "session name")
+        check_sessions_folder(sessions)
     except SessionError as exc:
         _fail(str(exc))
     path = Path(sessions) / f"{name}.h5"
@@ -158,7 +175,10 @@ def cmd_import_timeseries(args) -> int:
     meta = {"protocol": "fatigue", "controller": args.controller, "t_set_c": args.t_set, "bundle_id": args.bundle,
             "bundle": {"id": args.bundle}, "channel": 0,
             "source": {"format": "timeseries-csv", "file": str(Path(args.file).resolve()), "cycles": series.cycle_source}}
-    n = write_imported_session(path, series, meta)
+    try:
+        n = write_imported_session(path, series, meta)
+    except SessionError as exc:
+        _fail(str(exc))
     print(f"imported {n} samples, {int(series.cycle.max())} cycles ({series.cycle_source}) -> {path}")
     return 0
 
@@ -179,11 +199,21 @@ def cmd_import_ezloophw(args) -> int:
     for wire in wires:
         name = f"{prefix}_{wire.wire}"
         planned.append((wire, _new_session_path(args.sessions, name), name))  # check all before writing any
+    for wire, _path, _name in planned:  # every T_SET is checked before the first session is written
+        if args.t_set is None and wire.temp_limit_c is not None and np.isfinite(wire.temp_limit_c).any():
+            try:
+                check("t_set_c", float(np.nanmax(wire.temp_limit_c)), f"{Path(args.file).name}: temp_limit of {wire.wire}")
+            except LimitError as exc:
+                _fail(f"{exc}; give the T_SET with --t-set")
     for wire, path, name in planned:
         series = wire.to_timeseries()
         limit = args.t_set
         if limit is None and wire.temp_limit_c is not None and np.isfinite(wire.temp_limit_c).any():
             limit = float(np.nanmax(wire.temp_limit_c))
+            try:
+                check("t_set_c", limit, f"{Path(args.file).name}: temp_limit of {wire.wire}")
+            except LimitError as exc:
+                _fail(f"{exc}; give the T_SET with --t-set")
         meta = {"protocol": "fatigue" if args.controller in ("C1", "C2") else "imported", "controller": args.controller,
                 "t_set_c": limit, "bundle_id": name, "bundle": {"id": name}, "channel": 0,
                 "ctrl_params": wire.params, "logger_started": wire.started,
@@ -191,7 +221,10 @@ def cmd_import_ezloophw(args) -> int:
                            "pwm_column": wire.pwm_column, "temp_column": wire.temp_column,
                            "mapping": {"source": wire.mapping.source, "score": _finite(wire.mapping.score),
                                        "lag_s": _finite(wire.mapping.lag_s)}}}
-        n = write_imported_session(path, series, meta, tags=wire.tags)
+        try:
+            n = write_imported_session(path, series, meta, tags=wire.tags)
+        except SessionError as exc:
+            _fail(str(exc))
         how = "given" if wire.mapping.source == "override" else f"detected, score {wire.mapping.score:.1f}"
         print(f"{wire.wire}: thermocouple {wire.temp_column} ({how}); {n} samples -> {path}")
     for w in log.warnings:
@@ -226,17 +259,21 @@ def cmd_demo(args) -> int:
 
     from ..store.bundles import BundleRecord, BundleRegistry
 
-    if args.cycles < 1:
-        _fail("--cycles must be a positive whole number")
+    jobs = min(args.jobs, max_jobs())  # more workers than cores only add memory and switching
+    if jobs < args.jobs:
+        print(f"note: --jobs {args.jobs} capped at the {jobs} cores of this machine", file=sys.stderr)
     folder = Path(args.sessions)
     if folder.exists() and any(folder.glob("*.h5")):
         _fail(f"{folder} already holds sessions: choose an empty folder with --sessions")
-    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        check_sessions_folder(folder)
+    except SessionError as exc:
+        _fail(str(exc))
     jobs = [("C1", t, args.cycles, str(folder), f"D-C1-{t:g}") for t in DEMO_C1_T_SET]
     jobs += [("C2", t, args.cycles, str(folder), f"D-C2-{t:g}") for t in DEMO_C2_T_SET]
     t0 = time.perf_counter()
     print(f"running {len(jobs)} trials of {args.cycles} cycles on the simulated rig into {folder}/ ...", flush=True)
-    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
         results = list(pool.map(_demo_trial, jobs))
     registry = BundleRegistry(folder)
     for r in results:

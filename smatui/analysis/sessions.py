@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..core.limits import LimitError, check
 from ..store.session import Session, SessionError, read_session
 from .report import TrialRecord, record_from_samples
 
@@ -41,24 +42,67 @@ def trial_record(session: Session, channel: int | None = None) -> TrialRecord:
     )
 
 
-def load_trials(paths, protocols=("fatigue",)) -> tuple[list[TrialRecord], list[Skipped], list[Session]]:
-    """(trials, skipped files with the reason, sessions of other protocols such as the lift)."""
-    trials, skipped, others = [], [], []
+@dataclass
+class Loaded:
+    """What a folder of sessions gave: trials, files skipped (with why), other protocols, and flagged files."""
+
+    trials: list[TrialRecord] = field(default_factory=list)
+    skipped: list[Skipped] = field(default_factory=list)
+    others: list[Session] = field(default_factory=list)
+    flagged: list[Skipped] = field(default_factory=list)  # reported, but with a warning (e.g. writer died)
+
+
+def fatigue_problem(session: Session) -> str | None:
+    """Why a fatigue session cannot enter the report (None: it can)."""
+    if session.meta("controller") not in ("C1", "C2"):
+        return f"controller {session.meta('controller')!r} is neither C1 nor C2"
+    t_set = session.meta("t_set_c")
+    if t_set is None:
+        return "t_set_c is missing from its metadata"
+    try:
+        check("t_set_c", t_set, "t_set_c")
+    except LimitError as exc:
+        return str(exc)
+    n_channels = session.samples["temp_c"].shape[1] if session.samples["temp_c"].ndim == 2 else 1
+    channel = session.meta("channel", 0)
+    if isinstance(channel, bool) or not isinstance(channel, int) or not 0 <= channel < n_channels:
+        return f"channel {channel!r} is not one of its {n_channels} recorded channels (0-{n_channels - 1})"
+    if session.zero_rows_from is not None:
+        return (f"sample rows from {session.zero_rows_from} of {len(session.samples)} read as zeros: the file was "
+                "copied half-way or its disk filled up; copy it again from the original")
+    if len(session.cycles) == 0 and not (session.samples["cycle"] > 0).any():
+        return "no completed cycle"
+    return None
+
+
+def load_sessions(paths, protocols=("fatigue",)) -> Loaded:
+    """Every session named or found; one bad file is skipped with its reason, never aborting the rest."""
+    out = Loaded()
     for path in session_paths(paths):
         try:
             session = read_session(path)
         except SessionError as exc:
-            skipped.append(Skipped(str(path), str(exc)))
+            out.skipped.append(Skipped(str(path), str(exc)))
             continue
-        protocol = session.meta("protocol")
-        if protocol not in protocols:
-            others.append(session)
+        if session.meta("protocol") not in protocols:
+            out.others.append(session)
             continue
-        if session.meta("controller") not in ("C1", "C2"):
-            skipped.append(Skipped(str(path), f"controller {session.meta('controller')!r} is neither C1 nor C2"))
+        problem = fatigue_problem(session)
+        if problem is not None:
+            out.skipped.append(Skipped(str(path), problem))
             continue
-        if len(session.cycles) == 0 and not (session.samples["cycle"] > 0).any():
-            skipped.append(Skipped(str(path), "no completed cycle"))
+        try:
+            out.trials.append(trial_record(session))
+        except (ValueError, TypeError, KeyError, IndexError, ArithmeticError) as exc:
+            out.skipped.append(Skipped(str(path), f"cannot analyse its samples: {exc}"))
             continue
-        trials.append(trial_record(session))
-    return trials, skipped, others
+        if session.interrupted:
+            out.flagged.append(Skipped(str(path), "status is 'running': its writer never closed it (crash, kill or "
+                                                  "still running); the rows up to its last flush are reported"))
+    return out
+
+
+def load_trials(paths, protocols=("fatigue",)) -> tuple[list[TrialRecord], list[Skipped], list[Session]]:
+    """(trials, skipped files with the reason, sessions of other protocols such as the lift)."""
+    loaded = load_sessions(paths, protocols)
+    return loaded.trials, loaded.skipped, loaded.others

@@ -42,21 +42,22 @@ _TABLE = (
     Limit("t_set_c", "degC", 40.0, FIRMWARE_CUTOFF_C, "above the 35 degC cool-down target, at most the hard limit (the firmware cut-off)", low_open=True),
     Limit("hard_limit_c", "degC", 40.0, FIRMWARE_CUTOFF_C, "the host's hard limit; above the firmware cut-off it would protect nothing"),
     Limit("temp_limit_c", "degC", 40.0, FIRMWARE_CUTOFF_C, "calibration's conservative limit; the firmware cuts off at 250 degC"),
-    Limit("cycles", "", 1, 100_000, "heating cycles of one run: a positive whole number (100 in the paper)", integer=True),
-    Limit("lift_cycles", "", 0, 10_000, "validation-lift cycles (0 skips the lift)", integer=True),
+    Limit("cycles", "", 1, 100_000, "heating cycles of one run, a positive whole number; 100 in the paper", integer=True),
+    Limit("lift_cycles", "", 0, 10_000, "validation-lift cycles; 0 skips the lift", integer=True),
     Limit("cycle_number", "", 1, 10_000_000, "a cycle number in an imported file", integer=True),
+    Limit("cycle_index", "", 0, 10_000_000, "a time series' cycle column; 0 before the first cycle", integer=True),
     Limit("minutes", "min", 0.5, 24 * 60.0, "length of a random-PWM calibration run"),
     Limit("duty", "", 0.0, 1.0, "a PWM duty is a fraction of full power"),
     Limit("duty_max", "", 0.01, 1.0, "highest random duty, a fraction of full power"),
     Limit("switch_s", "s", 0.2, 600.0, "hold of one random duty level: at least one control period"),
-    Limit("gamma", "", 0.001, 1.0, "supervisor discount (0.15 in the paper)"),
+    Limit("gamma", "", 0.001, 1.0, "supervisor discount; 0.15 in the paper"),
     Limit("speed", "x real time", 0.01, 1_000_000.0, "simulated rig speed: a positive multiple of real time"),
-    Limit("jobs", "", 1, 1024, "worker processes (also capped at the core count)", integer=True),
+    Limit("jobs", "", 1, 1024, "worker processes, also capped at the core count", integer=True),
     Limit("seed", "", 0, 2**32 - 1, "random seeds are 32-bit", integer=True),
     Limit("channel", "", 0, 15, "wire (channel) index; the rig says how many it has", integer=True),
     Limit("tag_size_mm", "mm", 1.0, 1000.0, "edge of the AprilTag's black square"),
     Limit("tag_id", "", 0, 586, "tag36h11 has ids 0-586", integer=True),
-    Limit("quad_decimate", "", 1.0, 8.0, "AprilTag detector decimation (the library crashes far outside this)"),
+    Limit("quad_decimate", "", 1.0, 8.0, "AprilTag detector decimation; the library crashes far outside this"),
     Limit("board_corners", "", 2, 50, "inner corners along one side of the checkerboard", integer=True),
     Limit("square_mm", "mm", 0.5, 500.0, "edge of one checkerboard square"),
     Limit("every", "frames", 1, 100_000, "use every Nth video frame", integer=True),
@@ -72,31 +73,35 @@ def max_jobs() -> int:
 
 
 def check(name: str, value, what: str | None = None):
-    """``value`` if it is a finite number in the named range (an int for integer limits), else LimitError."""
+    """``value`` if it is a finite number in the named range (an int for integer limits), else LimitError.
+
+    ``what`` names the input in the message (e.g. '--hard-limit'); '' leaves it out (argparse adds it).
+    """
     limit = LIMITS[name]
-    what = what or name
+    what = name if what is None else what
+    lead = f"{what} " if what else ""
     unit = f" {limit.unit}" if limit.unit else ""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         try:
             value = float(value)
         except (TypeError, ValueError):
-            raise LimitError(f"{what} must be a number, not {value!r}") from None
+            raise LimitError(f"{lead}must be a number, not {value!r}") from None
     if not math.isfinite(value):
-        raise LimitError(f"{what} must be a finite number, not {value}: use {limit.describe()} ({limit.why})")
+        raise LimitError(f"{lead}must be a finite number, not {value}: use {limit.describe()}; {limit.why}")
     if limit.integer:
         if value != int(value):
-            raise LimitError(f"{what} must be a whole number, not {value:g}")
+            raise LimitError(f"{lead}must be a whole number, not {value:g}")
         value = int(value)
     too_low = value <= limit.low if limit.low_open else value < limit.low
     if too_low or value > limit.high:
-        raise LimitError(f"{what} {value:g}{unit} is out of range: use {limit.describe()} ({limit.why})")
+        raise LimitError(f"{lead}{value:g}{unit} is out of range: use {limit.describe()}; {limit.why}")
     return value
 
 
 def parse(name: str, text: str, what: str | None = None):
     """A typed-in value (TUI form, CSV cell, command line) checked against its range."""
     limit = LIMITS[name]
-    what = what or name
+    what = name if what is None else what
     s = str(text).strip()
     try:
         value = int(s) if limit.integer else float(s)
@@ -105,16 +110,19 @@ def parse(name: str, text: str, what: str | None = None):
             value = float(s)  # '1e3' for an integer, or 'nan'/'inf' reported as such below
         except ValueError:
             kind = "a whole number" if limit.integer else "a number"
-            raise LimitError(f"{what} must be {kind}, not {s[:30]!r}") from None
+            raise LimitError(f"{what + ' ' if what else ''}must be {kind}, not {s[:30]!r}") from None
     return check(name, value, what)
 
 
-def arg(name: str, flag: str | None = None):
-    """An argparse ``type=`` function for the named range (bad values exit 2 with one line)."""
+def arg(name: str):
+    """An argparse ``type=`` function for the named range (bad values exit 2 with one line).
+
+    argparse starts the message with 'argument --flag:', so the value leads it here.
+    """
 
     def convert(text: str):
         try:
-            return parse(name, text, flag or name)
+            return parse(name, text, "")
         except LimitError as exc:
             raise argparse.ArgumentTypeError(str(exc)) from None
 

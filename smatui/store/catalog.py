@@ -52,6 +52,8 @@ def session_info(path: Path) -> SessionInfo:
     path = Path(path)
     try:
         with open_swmr(path) as f:
+            if _attr(f, "format") != "smatui-session":
+                return SessionInfo(path, "?", "-", None, "-", DAMAGED, 0, "not a smatui session file (no format mark)")
             status = f["status"][()].decode().strip() if "status" in f else "?"
             t_set = _attr(f, "t_set_c")
             return SessionInfo(path, str(_attr(f, "protocol", "?")), str(_attr(f, "controller", "-")),

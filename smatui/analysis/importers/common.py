@@ -7,6 +7,8 @@ import io
 import math
 from pathlib import Path
 
+from smatui.core.limits import LimitError, check
+
 
 class ImportFormatError(ImportError):
     """A file that cannot be imported. ``str()`` is one line: '<file>: line N: <problem>'."""
@@ -53,6 +55,17 @@ def parse_float(path, line: int, column: str, cell: str, *, allow_missing: bool 
     if math.isnan(value) and not allow_missing:
         raise ImportFormatError(path, line, f"column '{column}' is missing (NaN)")
     return value
+
+
+def parse_limited(path, line: int, column: str, cell: str, limit: str, *, allow_missing: bool = False):
+    """One number checked against its range in ``core.limits`` (NaN only when ``allow_missing``)."""
+    value = parse_float(path, line, column, cell, allow_missing=allow_missing)
+    if math.isnan(value):
+        return value
+    try:
+        return check(limit, value, column)
+    except LimitError as exc:
+        raise ImportFormatError(path, line, str(exc)) from None
 
 
 def csv_rows(path, lines: list[str], first_line: int):

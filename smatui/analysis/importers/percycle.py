@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from smatui.analysis.importers.common import ImportFormatError, open_table, parse_float
+from smatui.analysis.importers.common import ImportFormatError, open_table, parse_float, parse_limited
 from smatui.analysis.report import TrialRecord
 
 REQUIRED = ("controller", "t_set_c", "cycle", "f_max_n")
@@ -29,11 +29,14 @@ def read_percycle_csv(path) -> list[TrialRecord]:
         controller = cells[idx["controller"]].strip().upper()
         if not controller:
             raise ImportFormatError(path, lineno, "column 'controller' is empty (expected C1 or C2)")
-        t_set = parse_float(path, lineno, "t_set_c", cells[idx["t_set_c"]], allow_missing=False)
+        if controller not in ("C1", "C2"):
+            raise ImportFormatError(path, lineno, f"controller {controller[:20]!r} is neither C1 nor C2")
+        t_set = parse_limited(path, lineno, "t_set_c", cells[idx["t_set_c"]], "t_set_c")
         cyc = parse_float(path, lineno, "cycle", cells[idx["cycle"]], allow_missing=False)
         if cyc != int(cyc) or cyc < 1:
             raise ImportFormatError(path, lineno, f"cycle {cyc:g} is not a whole number >= 1")
-        f = parse_float(path, lineno, "f_max_n", cells[idx["f_max_n"]])
+        cyc = parse_limited(path, lineno, "cycle", cells[idx["cycle"]], "cycle_number")
+        f = parse_limited(path, lineno, "f_max_n", cells[idx["f_max_n"]], "force_n", allow_missing=True)
         bundle = (cells[idx["bundle"]].strip() or None) if "bundle" in idx else None
         session = (cells[idx["session"]].strip() or None) if "session" in idx else None
         key = (controller, t_set, bundle)

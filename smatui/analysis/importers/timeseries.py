@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from smatui.analysis.importers.common import ImportFormatError, open_table, parse_float
+from smatui.analysis.importers.common import ImportFormatError, open_table, parse_float, parse_limited
 from smatui.analysis.phases import PHASE_COOL, PHASE_HEAT, PHASE_IDLE
 
 REQUIRED = ("t_s", "temp_c", "force_n", "duty")
@@ -116,6 +116,7 @@ def read_timeseries_csv(path, *, merge_gap_s: float = MERGE_GAP_S) -> TimeSeries
             c = parse_float(path, lineno, "cycle", cells[idx["cycle"]], allow_missing=False)
             if c != int(c) or c < 0:
                 raise ImportFormatError(path, lineno, f"cycle {c:g} is not a whole number >= 0")
+            c = parse_limited(path, lineno, "cycle", cells[idx["cycle"]], "cycle_index")
             if cols["cycle"] and c < cols["cycle"][-1]:
                 raise ImportFormatError(path, lineno, f"cycle {c:g} is lower than the row before")
             cols["cycle"].append(int(c))
