@@ -58,6 +58,8 @@ _TABLE = (
     Limit("tag_size_mm", "mm", 1.0, 1000.0, "edge of the AprilTag's black square"),
     Limit("tag_id", "", 0, 586, "tag36h11 has ids 0-586", integer=True),
     Limit("quad_decimate", "", 1.0, 8.0, "AprilTag detector decimation; the library crashes far outside this"),
+    Limit("quad_sigma", "px", 0.0, 10.0, "AprilTag detector blur"),
+    Limit("detector_threads", "", 1, 64, "AprilTag detector threads", integer=True),
     Limit("board_corners", "", 2, 50, "inner corners along one side of the checkerboard", integer=True),
     Limit("square_mm", "mm", 0.5, 500.0, "edge of one checkerboard square"),
     Limit("every", "frames", 1, 100_000, "use every Nth video frame", integer=True),

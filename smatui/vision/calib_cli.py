@@ -12,6 +12,7 @@ import json
 import sys
 from pathlib import Path
 
+from ..core.limits import arg, check
 from .calibration import CalibrationError, calibrate, save_calibration
 from .cameras import CameraError, VideoSource
 
@@ -26,9 +27,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("inputs", nargs="+", metavar="IMAGE|VIDEO", help="photos (.png, .jpg) or video files")
     p.add_argument("--board", required=True, metavar="COLSxROWS",
                    help="inner corners of the checkerboard, e.g. 9x6 for a board of 10x7 squares")
-    p.add_argument("--square-mm", type=float, required=True, metavar="S", help="edge of one square in mm")
+    p.add_argument("--square-mm", type=arg("square_mm"), required=True, metavar="S", help="edge of one square in mm")
     p.add_argument("--out", required=True, metavar="FILE", help="where to save the calibration (JSON)")
-    p.add_argument("--every", type=int, default=10, metavar="N", help="videos: use every Nth frame (default 10)")
+    p.add_argument("--every", type=arg("every"), default=10, metavar="N", help="videos: use every Nth frame (default 10)")
     p.add_argument("--json", action="store_true", help="print the saved calibration as JSON")
     p.set_defaults(func=run, handler=run)
     return p
@@ -41,6 +42,8 @@ def _board(text: str) -> tuple[int, int]:
         raise ValueError(f"--board takes inner corners as COLSxROWS (e.g. 9x6), not '{text}'") from None
     if cols < 2 or rows < 2:
         raise ValueError(f"--board needs at least 2x2 inner corners, not '{text}'")
+    for n in (cols, rows):  # 99999x99999 asked OpenCV for a board of 10^10 corners (MemoryError)
+        check("board_corners", n, f"--board {text}:")
     return cols, rows
 
 

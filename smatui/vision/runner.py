@@ -29,6 +29,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..core.limits import check
 from .calibration import CameraIntrinsics
 from .cameras import Motion, SceneConfig, SyntheticCamera, VideoSource
 from .tracker import RestTracker, TagDetector, TagObservation, TrackPoint
@@ -229,6 +230,8 @@ class TrackerRunner:
                  max_queue: int = 3000, keep_truth: bool = False) -> None:
         if not tag_size_mm > 0:
             raise ValueError("tag size must be positive (mm)")
+        check("tag_size_mm", tag_size_mm, "tag size")
+        check("quad_decimate", quad_decimate, "quad_decimate")  # before a worker hands it to the C library
         self.spec = source
         self.tag_size_mm = float(tag_size_mm)
         self._cfg = _Config(float(tag_size_mm), float(quad_decimate),

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.limits import check
+
 from .calibration import CalibrationError, CameraIntrinsics
 from .cameras import Frame
 
@@ -93,6 +95,12 @@ class TagDetector:
                  min_decision_margin: float = 20.0) -> None:
         from pupil_apriltags import Detector
 
+        # The C library segfaults on some values (e.g. quad_decimate 400) and takes NaN: bound them here.
+        if families != "tag36h11":
+            raise ValueError(f"tag family {families!r} is not supported: smatui tracks tag36h11")
+        quad_decimate = check("quad_decimate", quad_decimate, "quad_decimate")
+        quad_sigma = check("quad_sigma", quad_sigma, "quad_sigma")
+        nthreads = check("detector_threads", nthreads, "nthreads")
         self.max_hamming = max_hamming
         self.min_decision_margin = min_decision_margin
         self._det = Detector(families=families, nthreads=nthreads, quad_decimate=quad_decimate,
