@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from ..core.limits import arg, check
+from ..core.limits import check
 from .calibration import CalibrationError, calibrate, save_calibration
 from .cameras import CameraError, VideoSource
 
@@ -27,9 +27,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("inputs", nargs="+", metavar="IMAGE|VIDEO", help="photos (.png, .jpg) or video files")
     p.add_argument("--board", required=True, metavar="COLSxROWS",
                    help="inner corners of the checkerboard, e.g. 9x6 for a board of 10x7 squares")
-    p.add_argument("--square-mm", type=arg("square_mm"), required=True, metavar="S", help="edge of one square in mm")
+    p.add_argument("--square-mm", type=float, required=True, metavar="S", help="edge of one square in mm")
     p.add_argument("--out", required=True, metavar="FILE", help="where to save the calibration (JSON)")
-    p.add_argument("--every", type=arg("every"), default=10, metavar="N", help="videos: use every Nth frame (default 10)")
+    p.add_argument("--every", type=int, default=10, metavar="N", help="videos: use every Nth frame (default 10)")
     p.add_argument("--json", action="store_true", help="print the saved calibration as JSON")
     p.set_defaults(func=run, handler=run)
     return p
@@ -71,8 +71,10 @@ def run(args: argparse.Namespace) -> int:
         board = _board(args.board)
         if not args.square_mm > 0:
             raise ValueError(f"--square-mm must be a positive size in mm, not {args.square_mm:g}")
+        check("square_mm", args.square_mm, "--square-mm")
         if args.every < 1:
             raise ValueError(f"--every must be 1 or more, not {args.every}")
+        check("every", args.every, "--every")
         out = Path(args.out)
         if not out.parent.is_dir():
             raise ValueError(f"folder {out.parent} for --out does not exist: create it or pick another path")

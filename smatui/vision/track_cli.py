@@ -12,7 +12,7 @@ import json
 import math
 import sys
 
-from ..core.limits import arg, check
+from ..core.limits import check
 from .calibration import CalibrationError, CameraIntrinsics, load_calibration
 from .cameras import CameraError, VideoSource
 from .tracker import Tracker, TrackPoint
@@ -24,13 +24,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description="Track a tag36h11 AprilTag through a video file. Displacement is in mm from the first "
                     "frame where the tag is seen, along the tag's own axes (dy towards the tag's top).")
     p.add_argument("video", metavar="VIDEO", help="video file (.avi, .mp4)")
-    p.add_argument("--tag-size-mm", type=arg("tag_size_mm"), required=True, metavar="S",
+    p.add_argument("--tag-size-mm", type=float, required=True, metavar="S",
                    help="edge of the tag's black square in mm")
     p.add_argument("--camera-calib", metavar="FILE",
                    help="camera calibration JSON (without it default intrinsics are used, with a warning)")
-    p.add_argument("--tag-id", type=arg("tag_id"), metavar="N", help="track this tag id (default: the first tag seen)")
+    p.add_argument("--tag-id", type=int, metavar="N", help="track this tag id (default: the first tag seen)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-    p.add_argument("--quad-decimate", type=arg("quad_decimate"), default=2.0, metavar="F",
+    p.add_argument("--quad-decimate", type=float, default=2.0, metavar="F",
                    help="detector decimation: 1.0 is slower and finds smaller tags (default 2.0)")
     p.set_defaults(func=run, handler=run)
     return p
@@ -44,9 +44,13 @@ def run(args: argparse.Namespace) -> int:
     try:
         if not (args.tag_size_mm > 0 and math.isfinite(args.tag_size_mm)):
             raise ValueError(f"--tag-size-mm must be a positive size in mm, not {args.tag_size_mm:g}")
+        check("tag_size_mm", args.tag_size_mm, "--tag-size-mm")
         if args.tag_id is not None and args.tag_id < 0:
             raise ValueError(f"--tag-id must be 0 or more, not {args.tag_id}")
-        check("quad_decimate", args.quad_decimate, "--quad-decimate")  # also when called without the parser
+        if args.tag_id is not None:
+            check("tag_id", args.tag_id, "--tag-id")
+        # The detector's C code segfaulted on --quad-decimate 400 and accepted nan: checked before it starts.
+        check("quad_decimate", args.quad_decimate, "--quad-decimate")
         intr = load_calibration(args.camera_calib) if args.camera_calib else None
         source = VideoSource(str(args.video), gray=True)
     except (ValueError, CalibrationError, CameraError) as exc:
