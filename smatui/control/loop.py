@@ -283,6 +283,9 @@ class ControlLoop:
         lateness = now - deadline
         t = deadline - self._t0
         sample = self.rig.read_sample()
+        if len(sample.temps_c) != self.n_channels or len(sample.channel_status) != self.n_channels:
+            raise LinkLost(f"the rig sent {len(sample.temps_c)} channels, the run started with {self.n_channels}: "
+                           "check the board's configuration, then reconnect")
         temp = sample.temps_c[ch]
 
         fault = self._check_sample(sample, t, temp)

@@ -276,6 +276,12 @@ class SerialRig:
         self._last_t_ms = tel.t_ms
         if self._ready and tel.status & RigStatus.RESET_SEEN:
             self._mark_lost_locked("the board restarted")
+        before = self._latest_tel
+        if self._ready and before is not None and len(tel.wires) != len(before.wires):
+            # A run's channel layout cannot change under it (the session's rows have a fixed width).
+            self._mark_lost_locked(f"the board's telemetry changed from {len(before.wires)} to {len(tel.wires)} wires "
+                                   "mid-run (was it reconfigured?): check the board, then reconnect")
+            return
         self._telemetry_seq += 1
         self._latest_tel = tel
         self._latest = self._to_sample(tel)

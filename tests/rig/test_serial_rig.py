@@ -363,3 +363,16 @@ def test_factory_opens_serial(board):
         assert isinstance(rig, SerialRig) and rig.info.backend == "serial"
     finally:
         rig.close()
+
+
+def test_telemetry_that_changes_its_wire_count_mid_run_is_a_lost_link(board):
+    # Issue 11: the loop then wrote rows of the wrong width (a traceback); now it is one line, a lost link.
+    rig = open_rig(board)
+    try:
+        assert len(rig.read_sample().temps_c) == 4
+        board.n_wires = 2
+        assert wait_until(lambda: not rig.link_ok)
+        with pytest.raises(LinkLost, match="from 4 to 2 wires"):
+            rig.read_sample()
+    finally:
+        rig.close()
