@@ -52,7 +52,7 @@ _TABLE = (
     Limit("switch_s", "s", 0.2, 600.0, "hold of one random duty level: at least one control period"),
     Limit("gamma", "", 0.001, 1.0, "supervisor discount; 0.15 in the paper"),
     Limit("speed", "x real time", 0.01, 1_000_000.0, "simulated rig speed: a positive multiple of real time"),
-    Limit("jobs", "", 1, 1024, "worker processes, also capped at the core count", integer=True),
+    Limit("jobs", "", 1, 1_000_000, "worker processes; more than the cores are capped at the core count", integer=True),
     Limit("seed", "", 0, 2**32 - 1, "random seeds are 32-bit", integer=True),
     Limit("channel", "", 0, 15, "wire (channel) index; the rig says how many it has", integer=True),
     Limit("tag_size_mm", "mm", 1.0, 1000.0, "edge of the AprilTag's black square"),

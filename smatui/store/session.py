@@ -163,7 +163,7 @@ class SessionWriter:
             self._create(metadata, extra_series or {})
             self._f.swmr_mode = True
             self._f.flush()
-        except Exception as exc:
+        except BaseException as exc:  # Ctrl+C included: no half-made file is left behind
             with _quiet_h5py():
                 self._datasets.clear()
                 try:
