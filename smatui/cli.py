@@ -468,8 +468,29 @@ def cmd_tui(args) -> int:
 COMMANDS = {"run": cmd_run, "calibrate": cmd_calibrate}
 
 
+def _import_native_modules() -> None:
+    """Import the Cython-built libraries with Ctrl+C held back, then honour it.
+
+    A KeyboardInterrupt raised inside such a module's initialisation marks the interpreter, which then
+    kills itself with SIGINT at exit even though main() handled the interrupt (exit -2 instead of 1).
+    """
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        return  # SIGINT ignored or handled by an embedding program: leave it alone
+    pending: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
+    try:
+        import h5py  # noqa: F401
+        import numpy  # noqa: F401
+        import scipy.optimize  # noqa: F401
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if pending:
+        raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
+        _import_native_modules()
         parser = build_parser()
         args = parser.parse_args(argv)
         if args.command is None:

@@ -259,9 +259,9 @@ def cmd_demo(args) -> int:
 
     from ..store.bundles import BundleRecord, BundleRegistry
 
-    jobs = min(args.jobs, max_jobs())  # more workers than cores only add memory and switching
-    if jobs < args.jobs:
-        print(f"note: --jobs {args.jobs} capped at the {jobs} cores of this machine", file=sys.stderr)
+    workers = min(args.jobs, max_jobs())  # more workers than cores only add memory and switching
+    if workers < args.jobs:
+        print(f"note: --jobs {args.jobs} capped at the {workers} cores of this machine", file=sys.stderr)
     folder = Path(args.sessions)
     if folder.exists() and any(folder.glob("*.h5")):
         _fail(f"{folder} already holds sessions: choose an empty folder with --sessions")
@@ -273,7 +273,7 @@ def cmd_demo(args) -> int:
     jobs += [("C2", t, args.cycles, str(folder), f"D-C2-{t:g}") for t in DEMO_C2_T_SET]
     t0 = time.perf_counter()
     print(f"running {len(jobs)} trials of {args.cycles} cycles on the simulated rig into {folder}/ ...", flush=True)
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    with ProcessPoolExecutor(max_workers=workers) as pool:
         results = list(pool.map(_demo_trial, jobs))
     registry = BundleRegistry(folder)
     for r in results:
