@@ -10,6 +10,8 @@ Two formats, told apart by the first line:
 
 from __future__ import annotations
 
+import math
+from array import array
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,24 +34,34 @@ class CalibrationData:
 
 
 def read_calibration_csv(path) -> CalibrationData:
-    """Parse a ``t_s,temp_c,duty`` CSV; malformed content raises ImportFormatError naming the line."""
+    """Parse a ``t_s,temp_c,duty`` CSV; malformed content raises ImportFormatError naming the line.
+
+    Streamed: lines are read one at a time into typed arrays (8 bytes a value), so a file needs about
+    1x its size in memory (a 10-million-row, 234 MB file: see benchmarks/csv_memory.py).
+    """
     rows, hline, hcells, idx = open_table(path, REQUIRED)
-    t, temp, duty = [], [], []
+    t, temp, duty = array("d"), array("d"), array("d")
+    i_t, i_temp, i_duty = idx["t_s"], idx["temp_c"], idx["duty"]
+    ncol = len(hcells)
+    prev = -math.inf
     for lineno, cells in rows:
-        if len(cells) != len(hcells):
-            raise ImportFormatError(path, lineno, f"{len(cells)} fields, the header has {len(hcells)}")
-        ts = parse_float(path, lineno, "t_s", cells[idx["t_s"]], allow_missing=False)
-        if t and ts <= t[-1]:
-            raise ImportFormatError(path, lineno, f"t_s {ts:g} does not increase (previous {t[-1]:g})")
-        d = parse_float(path, lineno, "duty", cells[idx["duty"]], allow_missing=False)
+        if len(cells) != ncol:
+            raise ImportFormatError(path, lineno, f"{len(cells)} fields, the header has {ncol}")
+        ts = parse_float(path, lineno, "t_s", cells[i_t], allow_missing=False)
+        if ts <= prev:
+            raise ImportFormatError(path, lineno, f"t_s {ts:g} does not increase (previous {prev:g})")
+        d = parse_float(path, lineno, "duty", cells[i_duty], allow_missing=False)
         if not 0.0 <= d <= 1.0:
             raise ImportFormatError(path, lineno, f"duty {d:g} is outside 0..1 (give duty as a fraction)")
+        prev = ts
         t.append(ts)
-        temp.append(parse_float(path, lineno, "temp_c", cells[idx["temp_c"]]))
+        temp.append(parse_float(path, lineno, "temp_c", cells[i_temp]))
         duty.append(d)
     if len(t) < 2:
         raise ImportFormatError(path, hline, "fewer than two data rows")
-    return CalibrationData(np.array(t), np.array(temp), np.array(duty), "csv")
+    # frombuffer shares the arrays' memory: no second copy of a large file.
+    return CalibrationData(np.frombuffer(t, dtype=float), np.frombuffer(temp, dtype=float),
+                           np.frombuffer(duty, dtype=float), "csv")
 
 
 def read_calibration(path, *, wire: str | None = None, mapping: dict | None = None) -> CalibrationData:

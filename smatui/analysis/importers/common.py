@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import codecs
 import csv
 import io
 import math
@@ -37,6 +38,24 @@ def read_text_lines(path) -> list[str]:
         line = text.count("\n", 0, text.index("\x00")) + 1
         raise ImportFormatError(path, line, "contains NUL bytes: not a CSV text file")
     return text.splitlines()
+
+
+def stream_lines(path):
+    """The file's lines one at a time (BOM stripped), so memory does not grow with the file.
+
+    Same checks as ``read_text_lines``: undecodable bytes and NUL bytes name their line.
+    """
+    with open(path, "rb") as fh:
+        for lineno, raw in enumerate(fh, 1):
+            if lineno == 1 and raw.startswith(codecs.BOM_UTF8):
+                raw = raw[len(codecs.BOM_UTF8):]
+            try:
+                text = raw.decode("utf-8")
+            except UnicodeDecodeError:
+                raise ImportFormatError(path, lineno, "not a UTF-8 text file (is it a spreadsheet or binary file?)") from None
+            if "\x00" in text:
+                raise ImportFormatError(path, lineno, "contains NUL bytes: not a CSV text file")
+            yield text
 
 
 def parse_float(path, line: int, column: str, cell: str, *, allow_missing: bool = True) -> float:
@@ -81,6 +100,18 @@ def csv_rows(path, lines: list[str], first_line: int):
         raise ImportFormatError(path, first_line + reader.line_num - 1, f"broken CSV quoting: {exc}") from None
 
 
+def stream_rows(path):
+    """(line number, cells) of a whole CSV file read a line at a time, skipping blank lines."""
+    reader = csv.reader(stream_lines(path))
+    try:
+        for cells in reader:
+            if not cells or all(not c.strip() for c in cells):
+                continue
+            yield reader.line_num, cells
+    except csv.Error as exc:
+        raise ImportFormatError(path, reader.line_num, f"broken CSV quoting: {exc}") from None
+
+
 def header_index(path, line: int, cells: list[str], required: tuple[str, ...], optional: tuple[str, ...] = ()):
     """{name: column index} from a header row; names compared stripped and lower-case."""
     names = [c.strip().lower() for c in cells]
@@ -98,7 +129,7 @@ def header_index(path, line: int, cells: list[str], required: tuple[str, ...], o
 
 def open_table(path, required: tuple[str, ...], optional: tuple[str, ...] = ()):
     """A headed CSV: (rows iterator after the header, header line number, header cells, {name: column index})."""
-    rows = csv_rows(path, read_text_lines(path), 1)
+    rows = stream_rows(path)
     first = next(rows, None)
     if first is None:
         raise ImportFormatError(path, 1, "file is empty; expected a header " + ",".join(required))
