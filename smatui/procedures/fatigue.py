@@ -49,7 +49,9 @@ class TrialSpec:
                 check(name, value, what)
             except LimitError as exc:
                 raise TrialError(str(exc)) from None
-        if not math.isfinite(self.t_set_c) or self.t_set_c <= 40.0:
+        if isinstance(self.t_set_c, bool) or not isinstance(self.t_set_c, (int, float)) or not math.isfinite(self.t_set_c):
+            raise TrialError(f"T_SET must be a finite number of degrees Celsius, not {self.t_set_c!r}")
+        if self.t_set_c <= 40.0:
             raise TrialError(f"T_SET {self.t_set_c} degC is too low: it must be above 40 degC (the cool-down target is 35)")
         if self.t_set_c > self.hard_limit_c:
             raise TrialError(

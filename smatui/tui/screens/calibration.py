@@ -11,6 +11,7 @@ from textual.widgets import Button, Footer, Header, Input, Label, ProgressBar, S
 from textual_plotext import PlotextPlot
 
 from ...control.generators import RandomPWMParams
+from ...core.limits import LimitError, parse
 from ...procedures.calibration import run_calibration
 from ...store.session import default_session_name, read_session
 from ..messages import ProcedureFinished
@@ -95,11 +96,11 @@ class CalibrationScreen(StepScreen):
         if self.phase != "setup":
             return
         status = self.query_one("#cal-status", Static)
-        try:
-            minutes = float(self.query_one("#minutes", Input).value)
-            channel = int(self.query_one("#channel", Input).value)
-        except ValueError:
-            status.update("[red]Minutes must be a number and the channel a whole number.[/red]")
+        try:  # the same ranges as the command line (core.limits), then the screen's own shorter choice
+            minutes = parse("minutes", self.query_one("#minutes", Input).value, "Minutes")
+            channel = parse("channel", self.query_one("#channel", Input).value, "Channel")
+        except LimitError as exc:
+            status.update(f"[red]{exc}[/red]")
             return
         n = self.app.rig.info.n_channels
         if not 0.5 <= minutes <= 60:

@@ -20,6 +20,7 @@ from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Pro
 from ...analysis.fits import MIN_CYCLES, fit_decay
 from ...control.generators import Phase, make_generator
 from ...control.model import ModelError, ThermalModel
+from ...core.limits import LimitError, parse
 from ...procedures.fatigue import TrialError, TrialSpec, resolve_session_path, run_trial
 from ...store.session import default_session_name
 from ..messages import CycleDone, FitUpdated, LoopEvent, ProcedureFinished
@@ -160,11 +161,11 @@ class FatigueScreen(StepScreen):
             t_set = float(self.query_one("#t-set", Input).value)
         except ValueError:
             raise TrialError("T_SET must be a number of degrees Celsius, e.g. 140") from None
-        try:
-            cycles = int(self.query_one("#cycles", Input).value)
-            channel = int(self.query_one("#channel", Input).value)
-        except ValueError:
-            raise TrialError("cycles and channel must be whole numbers") from None
+        try:  # the same ranges as the command line (core.limits)
+            cycles = parse("cycles", self.query_one("#cycles", Input).value, "cycles")
+            channel = parse("channel", self.query_one("#channel", Input).value, "channel")
+        except LimitError as exc:
+            raise TrialError(str(exc)) from None
         controller = self.query_one("#controller", Select).value
         spec = TrialSpec(controller=str(controller), t_set_c=t_set, cycles=cycles, bundle=self.bundle_id,
                          channel=channel, seed=self.settings.seed, protocol=self.protocol)
