@@ -479,9 +479,10 @@ def _import_native_modules() -> None:
     pending: list[int] = []
     signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
     try:
-        import h5py  # noqa: F401
         import numpy  # noqa: F401
         import scipy.optimize  # noqa: F401
+
+        from .store import session  # noqa: F401  (h5py, through the store that owns it)
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     if pending:

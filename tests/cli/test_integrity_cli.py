@@ -184,7 +184,21 @@ def test_sessions_on_a_read_only_filesystem_is_one_line(read_only_dir, capsys):
     assert rc == 2 and "cannot" in err and len(err.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize("delay_s", [0.15, 0.3, 0.5, 0.8, 1.5])
+def test_ctrl_c_before_the_run_is_one_line_exit_1(tmp_path, capsys, monkeypatch):
+    import smatui.cli as cli
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "build_parser", interrupted)
+    assert main([*RUN, "--sessions", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "interrupted" in err
+
+
+# Delays from inside main()'s imports to the first seconds of the run. (Python's own start-up, before
+# any smatui code runs, takes the first ~0.1 s on a loaded 2-core machine and is left out.)
+@pytest.mark.parametrize("delay_s", [0.3, 0.5, 0.8, 1.5])
 def test_sigint_early_is_one_line_exit_1_and_no_running_file(tmp_path, delay_s):
     proc = subprocess.Popen([sys.executable, "-m", "smatui.cli", *RUN[:-4], "--cycles", "3", "--bundle", "B01",
                              "--sessions", str(tmp_path), "--speed", "50"],
