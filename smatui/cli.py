@@ -509,4 +509,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # `python -m smatui.cli` runs this file as __main__; the subcommands raise smatui.cli.UsageError, so the
+    # real module's main() must catch them (else they would escape as tracebacks with exit 1).
+    from smatui.cli import main as _main
+
+    sys.exit(_main())

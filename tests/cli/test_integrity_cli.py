@@ -212,3 +212,12 @@ def test_sigint_early_is_one_line_exit_1_and_no_running_file(tmp_path, delay_s):
 
     for path in tmp_path.glob("*.h5"):
         assert read_session(path).status in ("aborted", "fault")
+
+
+def test_python_dash_m_reports_subcommand_errors_as_one_line(tmp_path):
+    # As __main__, cli.py's own UsageError differed from the one the subcommands raise: traceback, exit 1.
+    csv = tmp_path / "per.csv"
+    csv.write_text("controller,t_set_c,cycle,f_max_n\nC9,140,1,1.5\n")
+    r = subprocess.run([sys.executable, "-m", "smatui.cli", "report", "--csv", str(csv)], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
