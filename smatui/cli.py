@@ -271,7 +271,7 @@ def check_space_for(sessions: Path, spec, rig) -> None:
     from .store.folder import check_sessions_folder, expected_session_bytes
     from .store.session import SessionError
 
-    rows = expected_rows(spec)
+    rows = expected_rows(spec)  # run_trial checks again (for the TUI); here it is refused before the rig is used
     if spec.protocol == "lift":
         rows *= 2  # the tracked displacement series rides along
     try:

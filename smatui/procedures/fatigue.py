@@ -18,6 +18,7 @@ from ..control.model import ThermalModel
 from ..control.supervisor import Supervisor
 from ..core.limits import FIRMWARE_CUTOFF_C, LimitError, check
 from ..rig.base import Rig
+from ..store.folder import check_sessions_folder, expected_session_bytes
 from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
 
 DEFAULT_HARD_LIMIT_C = FIRMWARE_CUTOFF_C
@@ -75,23 +76,19 @@ class TrialSpec:
             raise TrialError(f"channel {self.channel} does not exist: this rig has channels 0-{n_channels - 1}")
 
 
-# A C1 cycle is its hold plus heating and cool-down, measured at 58-84 s on the simulated wire (T_SET
-# 100-240 degC); 100 s for those keeps the disk-space estimate on the safe side.
-C1_HEAT_AND_COOL_S = 100.0
 LOOP_PERIOD_S = 0.2
+CYCLE_ESTIMATE_SAFETY = 1.5  # the generators' cycle estimates are rough (measured C1 cycles ran 0.7-0.8x of them)
 
 
 def expected_rows(spec: TrialSpec, period_s: float = LOOP_PERIOD_S) -> int:
-    """Sample rows a trial is expected to write (for the free-space check before it starts)."""
-    from ..control.generators import C1Params, C2Params
+    """Sample rows a trial is expected to write, on the safe side (for the free-space check before it starts)."""
+    generator = make_generator(spec.controller, spec.t_set_c, spec.cycles, **spec.generator_params)
+    return int(spec.cycles * generator.expected_cycle_s() * CYCLE_ESTIMATE_SAFETY / period_s) + 1
 
-    if spec.controller == "C2":
-        p = C2Params(**spec.generator_params)
-        cycle_s = p.heat_s + p.cool_s
-    else:
-        p = C1Params(**spec.generator_params) if spec.controller == "C1" else C1Params()
-        cycle_s = p.hold_s + C1_HEAT_AND_COOL_S
-    return int(spec.cycles * cycle_s / period_s) + 1
+
+def check_room(spec: TrialSpec, session_path: Path, n_channels: int) -> None:
+    """Refuse (SessionError) a trial whose folder is not writable or cannot hold its expected size."""
+    check_sessions_folder(Path(session_path).parent, expected_session_bytes(expected_rows(spec), n_channels))
 
 
 def resolve_session_path(sessions_dir: Path, name: str | None, spec: TrialSpec) -> Path:
@@ -162,6 +159,7 @@ def run_trial(
     supervisor = Supervisor(model, spec.t_set_c, spec.gamma)
     meta = trial_metadata(spec, rig, model, model_source, supervisor, generator, clock, bundle_record, extra_metadata)
     try:
+        check_room(spec, session_path, rig.info.n_channels)  # before anything is written or heated
         writer = SessionWriter(session_path, n_channels=rig.info.n_channels, metadata=meta, extra_series=extra_series)
     except BaseException:
         rig.all_off()
