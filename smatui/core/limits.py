@@ -1,4 +1,4 @@
-"""Every numeric input's finite range, in one table shared by the CLI, the TUI forms and the importers.
+"""Every numeric input's finite range, in one table shared by the CLI, the TUI forms, the loop and the importers.
 
 A value outside its range, NaN or infinite is refused before anything is opened, heated or written.
 The temperature limits never exceed the firmware's latched cut-off (250 degC, firmware/PROTOCOL.md):
@@ -7,15 +7,22 @@ a host limit above it would only pretend to protect the wire.
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 from dataclasses import dataclass
 
+from .errors import SmatuiError
+
 FIRMWARE_CUTOFF_C = 250.0
+#: T_SET must lie above this (degC): the C1 cool-down ends at 35 degC, a setpoint must clear it.
+T_SET_MIN_C = 40.0
+#: The highest T_SET accepted by default, and the loop's absolute cut-off (degC): the firmware's.
+DEFAULT_HARD_LIMIT_C = FIRMWARE_CUTOFF_C
+#: The supervisor's discount gamma lies in (GAMMA_MIN, GAMMA_MAX].
+GAMMA_MIN, GAMMA_MAX = 0.0, 1.0
 
 
-class LimitError(ValueError):
+class LimitError(SmatuiError, ValueError):
     """A number outside its range (one line that says the range and why)."""
 
 
@@ -39,8 +46,8 @@ class Limit:
 
 _TABLE = (
     # name            unit      low     high               why
-    Limit("t_set_c", "degC", 40.0, FIRMWARE_CUTOFF_C, "above the 35 degC cool-down target, at most the hard limit (the firmware cut-off)", low_open=True),
-    Limit("hard_limit_c", "degC", 40.0, FIRMWARE_CUTOFF_C, "the host's hard limit; above the firmware cut-off it would protect nothing"),
+    Limit("t_set_c", "degC", T_SET_MIN_C, FIRMWARE_CUTOFF_C, "above the 35 degC cool-down target, at most the hard limit (the firmware cut-off)", low_open=True),
+    Limit("hard_limit_c", "degC", T_SET_MIN_C, FIRMWARE_CUTOFF_C, "the host's hard limit; above the firmware cut-off it would protect nothing"),
     Limit("temp_limit_c", "degC", 40.0, FIRMWARE_CUTOFF_C, "calibration's conservative limit; the firmware cuts off at 250 degC"),
     Limit("cycles", "", 1, 100_000, "heating cycles of one run, a positive whole number; 100 in the paper", integer=True),
     Limit("lift_cycles", "", 0, 10_000, "validation-lift cycles; 0 skips the lift", integer=True),
@@ -114,22 +121,6 @@ def parse(name: str, text: str, what: str | None = None):
             kind = "a whole number" if limit.integer else "a number"
             raise LimitError(f"{what + ' ' if what else ''}must be {kind}, not {s[:30]!r}") from None
     return check(name, value, what)
-
-
-def arg(name: str):
-    """An argparse ``type=`` function for the named range (bad values exit 2 with one line).
-
-    argparse starts the message with 'argument --flag:', so the value leads it here.
-    """
-
-    def convert(text: str):
-        try:
-            return parse(name, text, "")
-        except LimitError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from None
-
-    convert.__name__ = name  # argparse names the type in some messages
-    return convert
 
 
 def table_markdown() -> str:

@@ -161,7 +161,9 @@ def test_demo_jobs_are_capped_at_the_core_count(tmp_path, capsys, monkeypatch):
             seen["workers"] = max_workers
             super().__init__(max_workers=max_workers)
 
-    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", Pool)
+    import smatui.procedures.demo as demo
+
+    monkeypatch.setattr(demo, "ProcessPoolExecutor", Pool)
     rc = main(["demo", "--sessions", str(tmp_path / "d"), "--cycles", "1", "--lift-cycles", "0", "--jobs", "100000"])
     assert rc == 0
     assert seen["workers"] == (os.cpu_count() or 1)

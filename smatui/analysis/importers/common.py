@@ -10,8 +10,10 @@ from pathlib import Path
 
 from smatui.core.limits import LimitError, check
 
+from smatui.core.errors import SmatuiError
 
-class ImportFormatError(ImportError):
+
+class ImportFormatError(SmatuiError, ValueError):
     """A file that cannot be imported. ``str()`` is one line: '<file>: line N: <problem>'."""
 
     def __init__(self, file, line: int | None, problem: str):
@@ -22,7 +24,7 @@ class ImportFormatError(ImportError):
         super().__init__(f"{Path(self.file).name}: {where}{problem}")
 
 
-class WireMappingError(ImportError):
+class WireMappingError(SmatuiError, ValueError):
     """Which thermocouple follows which heater could not be settled (detection failed or bad override)."""
 
 

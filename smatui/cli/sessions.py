@@ -10,7 +10,8 @@ from __future__ import annotations
 import json
 import sys
 
-EXIT_SOME_SKIPPED = 3
+from .common import EXIT_SOME_SKIPPED, UsageError
+
 
 
 def add_parser(sub) -> None:
@@ -23,9 +24,8 @@ def add_parser(sub) -> None:
 
 
 def cmd_sessions_reindex(args) -> int:
-    from .cli import UsageError
-    from .store.reindex import reindex
-    from .store.session import SessionError
+    from ..store.reindex import reindex
+    from ..store.session import SessionError
 
     try:
         result = reindex(args.sessions)
