@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from smatui.cli import main
-from smatui.control.clock import VirtualClock
+from smatui.core.clock import VirtualClock
 from smatui.procedures.fatigue import TrialSpec, run_trial
 from smatui.rig.sim import SimulatedRig
 

@@ -6,7 +6,7 @@ import subprocess
 
 import pytest
 
-from smatui.control.clock import VirtualClock
+from smatui.core.clock import VirtualClock
 from smatui.control.generators import C2Generator, C2Params
 from smatui.control.loop import ControlLoop, LoopConfig
 from smatui.control.supervisor import Supervisor
