@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from ..core.limits import check
 from .calibration import CameraIntrinsics, load_calibration
 from .cameras import CameraError, VideoSource
 from .tracker import Tracker, TrackPoint
@@ -44,8 +45,11 @@ def track_video(video: str, tag_size_mm: float, *, camera_calib: str | None = No
         raise ValueError(f"--tag-size-mm must be a positive size in mm, not {tag_size_mm:g}")
     if tag_id is not None and tag_id < 0:
         raise ValueError(f"--tag-id must be 0 or more, not {tag_id}")
-    if quad_decimate < 1.0:
-        raise ValueError(f"--quad-decimate must be 1.0 or more, not {quad_decimate:g}")
+    check("tag_size_mm", tag_size_mm, "--tag-size-mm")
+    if tag_id is not None:
+        check("tag_id", tag_id, "--tag-id")
+    # The detector's C code segfaulted on --quad-decimate 400 and accepted nan: checked before it starts.
+    check("quad_decimate", quad_decimate, "--quad-decimate")
     intr = load_calibration(camera_calib) if camera_calib else None
     source = VideoSource(str(video), gray=True)
     warnings: list[str] = []

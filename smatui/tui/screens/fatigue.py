@@ -24,6 +24,9 @@ from ...core.clock import HasSpeed
 from ...core.faults import FaultRecord
 from ...core.phases import Phase
 from ...core.status import RunStatus
+from ...core.limits import LimitError, parse
+from ...procedures.fatigue import TrialError, TrialOptions, TrialSpec, resolve_session_path, run_trial
+from ...procedures.lift import LiftListener, LiftOptions, run_lift
 from ...procedures import bench
 from ...procedures.bench import ModelChoice
 from ...procedures.fatigue import TrialError, TrialOptions, TrialSpec, resolve_session_path, run_trial
@@ -159,11 +162,11 @@ class FatigueScreen(StepScreen):
             t_set = float(self.query_one("#t-set", Input).value)
         except ValueError:
             raise TrialError("T_SET must be a number of degrees Celsius, e.g. 140") from None
-        try:
-            cycles = int(self.query_one("#cycles", Input).value)
-            channel = int(self.query_one("#channel", Input).value)
-        except ValueError:
-            raise TrialError("cycles and channel must be whole numbers") from None
+        try:  # the same ranges as the command line (core.limits)
+            cycles = parse("cycles", self.query_one("#cycles", Input).value, "cycles")
+            channel = parse("channel", self.query_one("#channel", Input).value, "channel")
+        except LimitError as exc:
+            raise TrialError(str(exc)) from None
         controller = self.query_one("#controller", Select).value
         spec = TrialSpec(controller=str(controller), t_set_c=t_set, cycles=cycles, bundle=self.bundle_id,
                          channel=channel, seed=self.settings.seed, protocol=self.protocol)
