@@ -58,7 +58,6 @@ def main():
         (tiny / "s").mkdir(exist_ok=True)
         free = shutil.disk_usage(tiny).free
         (tiny / "filler").write_bytes(b"\0" * max(0, free - 600_000))
-        from smatui.store import folder as folder_mod
 
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
         code = ("import smatui.store.folder as f; f.SESSION_MARGIN_BYTES = 0; f.ROW_SAFETY = 0.01; "

@@ -12,8 +12,16 @@ import sys
 
 from .. import __version__
 from . import calibrate, camera_calib, demo, import_, report, run, sessions, track
-from .common import (DEFAULT_SESSIONS, EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE, OneLineParser, UsageError,
-                     import_native_modules, parse_speed)
+from .common import (
+    DEFAULT_SESSIONS,
+    EXIT_OK,
+    EXIT_RUN_FAILED,
+    EXIT_USAGE,
+    OneLineParser,
+    UsageError,
+    import_native_modules,
+    parse_speed,
+)
 from .tui import cmd_tui
 
 __all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_RUN_FAILED", "EXIT_USAGE"]

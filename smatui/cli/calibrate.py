@@ -6,8 +6,20 @@ import json
 import sys
 from pathlib import Path
 
-from .common import (EXIT_OK, EXIT_RUN_FAILED, LoopHolder, UsageError, add_rig_args, arg, check_folder, check_save_model,
-                     hold_bundle, print_json, stop_on_signals, warn)
+from .common import (
+    EXIT_OK,
+    EXIT_RUN_FAILED,
+    LoopHolder,
+    UsageError,
+    add_rig_args,
+    arg,
+    check_folder,
+    check_save_model,
+    hold_bundle,
+    print_json,
+    stop_on_signals,
+    warn,
+)
 
 
 def add_parser(sub) -> None:
@@ -33,8 +45,8 @@ def cmd_calibrate(args) -> int:
     from ..core.errors import CalibrationError
     from ..procedures import bench
     from ..procedures.calibration import run_calibration
-    from ..store.bundles import BundleRegistry
     from ..rig.base import RigError
+    from ..store.bundles import BundleRegistry
     from ..store.folder import expected_session_bytes
     from ..store.session import SessionError, check_plain_name, default_session_name
 

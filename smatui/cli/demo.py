@@ -21,8 +21,14 @@ def add_parser(sub) -> None:
 
 def cmd_demo(args) -> int:
     from ..core.errors import InputError
-    from ..procedures.demo import (DEMO_LIFT_BUNDLES, demo_folder, demo_jobs, demo_workers, run_demo_lifts,
-                                   run_demo_trials)
+    from ..procedures.demo import (
+        DEMO_LIFT_BUNDLES,
+        demo_folder,
+        demo_jobs,
+        demo_workers,
+        run_demo_lifts,
+        run_demo_trials,
+    )
     from ..procedures.lift import LIFT_DEFAULTS
 
     with usage_errors(InputError):

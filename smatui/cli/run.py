@@ -5,10 +5,20 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..core.limits import DEFAULT_HARD_LIMIT_C
 from ..core.status import RunStatus
-from .common import (EXIT_OK, EXIT_RUN_FAILED, LoopHolder, UsageError, add_rig_args, arg, check_folder, hold_bundle,
-                     print_json, stop_on_signals, warn)
+from .common import (
+    EXIT_OK,
+    EXIT_RUN_FAILED,
+    LoopHolder,
+    UsageError,
+    add_rig_args,
+    arg,
+    check_folder,
+    hold_bundle,
+    print_json,
+    stop_on_signals,
+    warn,
+)
 
 
 def add_parser(sub) -> None:

@@ -13,7 +13,6 @@ import sys
 from .common import EXIT_SOME_SKIPPED, UsageError
 
 
-
 def add_parser(sub) -> None:
     p = sub.add_parser("sessions", help="maintain a sessions folder (rebuild the bundle registry)")
     verbs = p.add_subparsers(dest="verb", required=True)

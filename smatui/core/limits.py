@@ -126,5 +126,5 @@ def parse(name: str, text: str, what: str | None = None):
 def table_markdown() -> str:
     """The table as Markdown (for the README)."""
     rows = ["| name | unit | range | why |", "|---|---|---|---|"]
-    rows += [f"| `{l.name}` | {l.unit} | {l.describe()} | {l.why} |" for l in _TABLE]
+    rows += [f"| `{lim.name}` | {lim.unit} | {lim.describe()} | {lim.why} |" for lim in _TABLE]
     return "\n".join(rows)

@@ -25,9 +25,9 @@ import h5py
 import numpy as np
 
 from .. import __version__
-from .safe_open import DamagedFileError, open_swmr
 from ..core.errors import SmatuiError
 from ..core.status import RunStatus
+from .safe_open import DamagedFileError, open_swmr
 
 FORMAT_NAME = "smatui-session"
 FORMAT_VERSION = 1
@@ -38,7 +38,7 @@ STATUS_RUNNING = RunStatus.RUNNING.value
 RUN_STATUSES = tuple(s.value for s in RunStatus if s is not RunStatus.RUNNING)
 
 NAME_MAX = 64
-_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,%d}" % (NAME_MAX - 1))
+_NAME_RE = re.compile(rf"[A-Za-z0-9][A-Za-z0-9_.-]{{0,{NAME_MAX - 1}}}")
 
 EVENT_DTYPE = np.dtype([("t_s", "<f8"), ("kind", "S24"), ("message", "S232")])
 CYCLE_DTYPE = np.dtype(

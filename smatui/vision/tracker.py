@@ -24,7 +24,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.limits import check
-
 from .calibration import CalibrationError, CameraIntrinsics
 from .cameras import Frame
 

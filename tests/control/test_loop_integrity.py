@@ -6,10 +6,10 @@ import subprocess
 
 import pytest
 
-from smatui.core.clock import VirtualClock
 from smatui.control.generators import C2Generator, C2Params
 from smatui.control.loop import ControlLoop, LoopConfig
 from smatui.control.supervisor import Supervisor
+from smatui.core.clock import VirtualClock
 from smatui.rig.base import RigError
 from smatui.rig.sim import SIM_NOMINAL_MODEL, SimulatedRig
 from smatui.store.session import SessionWriter, read_session

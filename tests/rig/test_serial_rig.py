@@ -445,6 +445,10 @@ def test_tare_is_the_mean_of_many_conversions(board):
         tare = rig.tare(n_samples=8)
         assert tare == 84015  # one reading would have given one of the four values
         assert board.config[p.P_HX_TARE] == 84015
+    finally:
+        rig.close()
+
+
 def test_telemetry_that_changes_its_wire_count_mid_run_is_a_lost_link(board):
     # Issue 11: the loop then wrote rows of the wrong width (a traceback); now it is one line, a lost link.
     rig = open_rig(board)

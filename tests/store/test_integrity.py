@@ -1,6 +1,5 @@
 """Nothing lost, nothing silently wrong: damaged files, full disks, write failures, names (issue 11)."""
 
-import os
 import subprocess
 import sys
 import textwrap
@@ -11,8 +10,15 @@ import pytest
 
 from smatui.store.catalog import session_info
 from smatui.store.safe_open import DamagedFileError, check_intact
-from smatui.store.session import (NAME_MAX, SessionError, SessionWriteError, SessionWriter, check_plain_name,
-                                  default_session_name, read_session)
+from smatui.store.session import (
+    NAME_MAX,
+    SessionError,
+    SessionWriteError,
+    SessionWriter,
+    check_plain_name,
+    default_session_name,
+    read_session,
+)
 
 
 def write_rows(w, n, start=0):

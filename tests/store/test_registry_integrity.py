@@ -1,6 +1,5 @@
 """The bundle registry under concurrent writers, kills and corruption (issue 11, point 5)."""
 
-import json
 import multiprocessing as mp
 import os
 import stat

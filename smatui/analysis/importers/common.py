@@ -8,9 +8,8 @@ import io
 import math
 from pathlib import Path
 
-from smatui.core.limits import LimitError, check
-
 from smatui.core.errors import SmatuiError
+from smatui.core.limits import LimitError, check
 
 
 class ImportFormatError(SmatuiError, ValueError):

@@ -22,11 +22,9 @@ from ...control.generators import make_generator
 from ...control.listener import ForwardingListener
 from ...core.clock import HasSpeed
 from ...core.faults import FaultRecord
+from ...core.limits import LimitError, parse
 from ...core.phases import Phase
 from ...core.status import RunStatus
-from ...core.limits import LimitError, parse
-from ...procedures.fatigue import TrialError, TrialOptions, TrialSpec, resolve_session_path, run_trial
-from ...procedures.lift import LiftListener, LiftOptions, run_lift
 from ...procedures import bench
 from ...procedures.bench import ModelChoice
 from ...procedures.fatigue import TrialError, TrialOptions, TrialSpec, resolve_session_path, run_trial
