@@ -14,12 +14,13 @@ from dataclasses import dataclass
 
 from ..core.clock import Clock
 from ..core.faults import FaultRecord
-from ..core.limits import DEFAULT_HARD_LIMIT_C
+from ..core.limits import DEFAULT_HARD_LIMIT_C, FIRMWARE_CUTOFF_C
 from ..core.phases import Phase
 from ..core.status import RunStatus
 from ..core.windows import paper_window
 from ..rig.base import ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
 from ..rig.capabilities import applied_duties
+from ..store.session import SessionWriteError
 from .generators import GeneratorStep
 from .listener import RunListener
 from .loop_watchdog import DEFAULT_MARGIN_S, LoopWatchdog
@@ -92,6 +93,9 @@ class ControlLoop:
         if not 0 <= config.channel < self.n_channels:
             raise RigError(f"channel {config.channel} does not exist: this rig has channels 0-{self.n_channels - 1}")
         limit = config.hard_limit_c
+        if not (math.isfinite(limit) and limit <= FIRMWARE_CUTOFF_C):
+            # NaN would switch the guard off (every comparison is False); above the cut-off it guards nothing.
+            raise RigError(f"hard limit {limit} degC is not a temperature up to the firmware cut-off ({FIRMWARE_CUTOFF_C:g} degC)")
         if config.t_set_c is not None:
             limit = min(limit, config.t_set_c + config.overtemp_margin_c)
         self.overtemp_limit_c = limit
@@ -153,8 +157,12 @@ class ControlLoop:
                                           self.config.loop_watchdog_margin_s).start()
         self._t0 = self.clock.now()
         self._cycle_start_t = 0.0
-        self._event(0.0, "start", f"{getattr(self.generator, 'name', '?')} on channel {self.config.channel}; {priority}")
         try:
+            try:
+                self._event(0.0, "start", f"{getattr(self.generator, 'name', '?')} on channel {self.config.channel}; {priority}")
+            except SessionWriteError as exc:
+                self._finish(RunStatus.FAULT, str(exc))
+                return res
             return self._run(res)
         finally:
             if self._watchdog is not None:
@@ -176,6 +184,11 @@ class ControlLoop:
         except LinkLost as exc:
             status, reason = RunStatus.FAULT, f"link lost: {exc}"
             self._fault(self._now(), FaultRecord.from_message("lost_link", str(exc)))
+        except SessionWriteError as exc:
+            # The record can no longer be kept: a run that is not recorded must not go on heating.
+            self._safe_off()
+            status, reason = RunStatus.FAULT, str(exc)
+            self._event(self._now(), "disk_full" if exc.disk_full else "write_failed", str(exc))
         except BaseException as exc:  # KeyboardInterrupt included: heaters go off below, then re-raise
             status, reason = (RunStatus.ABORTED, "interrupted (Ctrl+C)") if isinstance(exc, KeyboardInterrupt) else (
                 RunStatus.FAULT,
@@ -201,7 +214,11 @@ class ControlLoop:
             finally:
                 self._event(res.duration_s, "end", f"{status}: {reason}")
                 if self.writer is not None:
-                    self.writer.close(status.value)
+                    try:
+                        self.writer.close(status.value)
+                    except SessionWriteError as exc:  # the end of the record failed: the run is not complete
+                        if res.status == RunStatus.COMPLETED:
+                            res.status, res.reason = RunStatus.FAULT, str(exc)
 
     def _now(self) -> float:
         return self.clock.now() - self._t0
@@ -209,7 +226,11 @@ class ControlLoop:
     def _event(self, t_s: float, kind: str, message: str, fault: FaultRecord | None = None) -> None:
         self._result.events.append((t_s, kind, message))
         if self.writer is not None and not self.writer.closed:
-            self.writer.event(t_s, kind, message)
+            try:
+                self.writer.event(t_s, kind, message)
+            except SessionWriteError:
+                if kind not in ("disk_full", "write_failed", "heaters_off", "end"):
+                    raise
         self.listener.on_event(t_s, kind, message, fault)
 
     def _fault(self, t_s: float, fault: FaultRecord) -> None:
@@ -225,6 +246,9 @@ class ControlLoop:
         lateness = now - deadline
         t = deadline - self._t0
         sample = self.rig.read_sample()
+        if len(sample.temps_c) != self.n_channels or len(sample.channel_status) != self.n_channels:
+            raise LinkLost(f"the rig sent {len(sample.temps_c)} channels, the run started with {self.n_channels}: "
+                           "check the board's configuration, then reconnect")
         temp = sample.temps_c[ch]
         wd = self._watchdog
         if wd is not None:

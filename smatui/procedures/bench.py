@@ -131,10 +131,14 @@ def bundle_on_rig(rig: Rig, registry: BundleRegistry, bundle_id: str | None) -> 
     try:
         yield
     finally:
-        record = registry.get(bundle_id)
-        if record is not None:
-            record.sim_state = rig.export_bundle_state()
-            registry.save(record)
+        state = rig.export_bundle_state()
+
+        def keep_aging(record):  # under the registry lock: a concurrent writer's changes are kept
+            if record is not None:
+                record.sim_state = state
+            return record
+
+        registry.update(bundle_id, keep_aging)
 
 
 @contextmanager
@@ -175,12 +179,14 @@ def accept_calibration(registry: BundleRegistry, bundle_id: str, fit: Calibratio
     why = implausible(fit)
     if why:
         raise CalibrationError(f"the fit is not plausible: {why}; repeat with a longer run from room temperature")
-    record = registry.get(bundle_id)
-    if record is None:
-        raise SessionError(f"bundle '{bundle_id}' is not registered: register it to keep its calibration")
-    record.model = {**fit.model.to_dict(), **fit.to_json(), "session": str(session_path), "channel": channel,
-                    "accepted_at": (now or datetime.now()).isoformat(timespec="seconds")}
-    if record.state in ("registered", "checked"):
-        record.state = "calibrated"
-    registry.save(record)
-    return record
+
+    def accept(record):  # read-modify-write under the registry lock
+        if record is None:
+            raise SessionError(f"bundle '{bundle_id}' is not registered: register it to keep its calibration")
+        record.model = {**fit.model.to_dict(), **fit.to_json(), "session": str(session_path), "channel": channel,
+                        "accepted_at": (now or datetime.now()).isoformat(timespec="seconds")}
+        if record.state in ("registered", "checked"):
+            record.state = "calibrated"
+        return record
+
+    return registry.update(bundle_id, accept)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..core.limits import check
 from .calibration import CameraIntrinsics, calibrate, save_calibration
 from .cameras import CameraError, VideoSource
 
@@ -22,6 +23,8 @@ def parse_board(text: str) -> tuple[int, int]:
         raise ValueError(f"--board takes inner corners as COLSxROWS (e.g. 9x6), not '{text}'") from None
     if cols < 2 or rows < 2:
         raise ValueError(f"--board needs at least 2x2 inner corners, not '{text}'")
+    for n in (cols, rows):  # 99999x99999 asked OpenCV for a board of 10^10 corners (MemoryError)
+        check("board_corners", n, f"--board {text}:")
     return cols, rows
 
 
@@ -50,8 +53,10 @@ def calibrate_files(inputs: list[str], board: str, square_mm: float, out: str | 
     corners = parse_board(board)
     if not square_mm > 0:
         raise ValueError(f"--square-mm must be a positive size in mm, not {square_mm:g}")
+    check("square_mm", square_mm, "--square-mm")
     if every < 1:
         raise ValueError(f"--every must be 1 or more, not {every}")
+    check("every", every, "--every")
     out = Path(out)
     if not out.parent.is_dir():
         raise ValueError(f"folder {out.parent} for --out does not exist: create it or pick another path")
