@@ -29,7 +29,6 @@ from .realtime import prepare_process, raise_thread_priority, restore_thread_pri
 from .records import CycleSummary, RunResult, StepRecord
 from .supervisor import Supervisor
 
-
 _FORCE_LOST = int(RigStatus.FORCE_STUCK | RigStatus.FORCE_MISSING)
 
 

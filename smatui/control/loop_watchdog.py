@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Callable
+from collections.abc import Callable
 
 DEFAULT_MARGIN_S = 0.2  # wall seconds beyond one period: with the 0.2 s period, heaters off 0.4 s after the last feed
 

@@ -14,6 +14,9 @@ import time
 from .drills import DrillError, DrillTarget
 
 FLOOD_S = 2.0  # how long the serial-flood drill floods the link
+# 14 PINGs of 7 bytes every 10 ms: 9800 B/s, 85 % of what 115200 baud carries. A faster flood would only fill the
+# host's own output buffer and block its writes (a host problem, which the drill does not test).
+FLOOD_FRAMES_PER_10MS = 14
 
 
 class BoardTarget(DrillTarget):
@@ -58,14 +61,18 @@ class EmulatedTarget(BoardTarget):
         self.harness.command(command.format(ch=channel))
 
     def _flood_link(self) -> None:
-        """Valid PING frames back to back, as fast as the host can write them, for FLOOD_S."""
-        end = time.monotonic() + FLOOD_S
-        while time.monotonic() < end:
+        """Valid PING frames at 85 % of the line rate for FLOOD_S, interleaved with the loop's own commands."""
+        next_t = time.monotonic()
+        end = next_t + FLOOD_S
+        while next_t < end:
             try:
-                self.rig.send_ping_nowait()
-                self.flood_frames += 1
+                for _ in range(FLOOD_FRAMES_PER_10MS):
+                    self.rig.send_ping_nowait()
+                    self.flood_frames += 1
             except Exception:  # noqa: BLE001 - the drill judges the outcome from the telemetry, not from here
                 return
+            next_t += 0.01
+            time.sleep(max(0.0, next_t - time.monotonic()))
 
     def state(self):
         st = self.harness.stats()

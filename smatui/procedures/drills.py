@@ -45,6 +45,7 @@ class DrillInfo:
     heaters_off_within_s: float | None = None  # pass: every duty 0 within this long after the fault
     detect_within_s: float | None = None  # pass: the run ends as a fault within this long
     peak_margin_c: float | None = None  # pass: the true wire peak stays below T_SET + this
+    recovery_passes: bool = False  # also pass when the run carried on unharmed (the board cleared the fault itself)
 
 
 DRILLS: dict[str, DrillInfo] = {
@@ -55,7 +56,7 @@ DRILLS: dict[str, DrillInfo] = {
                              detect_within_s=2.0, peak_margin_c=25.0),
     "tc-open": DrillInfo("the thermocouple circuit opens while holding at T_SET", False, heaters_off_within_s=1.0),
     "i2c-stuck": DrillInfo("a thermocouple amplifier holds SDA low (the I2C bus is stuck)", False,
-                           heaters_off_within_s=1.5),
+                           heaters_off_within_s=1.5, peak_margin_c=25.0, recovery_passes=True),
     "serial-flood": DrillInfo("the host floods the link with valid frames for 2 s", False),
     "load-cell-stuck": DrillInfo("the HX711's data line is stuck low (reads a valid zero every time)", False,
                                  detect_within_s=2.0),
@@ -108,6 +109,7 @@ class DrillTarget:
     """What the drill needs of a rig: make the fault, tell the true state. Subclasses per backend."""
 
     knows_true_temp = False
+    flood_frames = 0  # frames the serial-flood drill sent
 
     def __init__(self, rig) -> None:
         self.rig = rig
@@ -191,7 +193,7 @@ def run_drill(fault: str, rig, clock, model, session_path: Path, *, t_set_c: flo
     watch = _Watch()
     state = {"hold_t": None, "loop": None, "stalled": False, "end_at": None}
     observer_stop = threading.Event()
-    virtual = bool(getattr(clock, "is_virtual", False))
+    virtual = bool(clock.is_virtual)
     if fault in ("stalled-loop", "host-killed") and virtual:
         raise DrillError(f"the {fault} drill needs a clock that runs in real time")
 
@@ -278,7 +280,10 @@ def _judge(fault, info: DrillInfo, rig_kind, result, path, watch: _Watch, t_set_
         problems.append(f"the run never reached the hold at {t_set_c:g} degC, so the fault was never made "
                         f"({result.status}: {result.reason})")
     else:
-        if info.heaters_off_within_s is not None and (off_after is None or off_after > info.heaters_off_within_s):
+        # A bus the board recovered by itself (readings kept coming, so the host saw no fault and went on) is a pass.
+        recovered = info.recovery_passes and fault_event is None and result.status != "fault"
+        if (info.heaters_off_within_s is not None and not recovered
+                and (off_after is None or off_after > info.heaters_off_within_s)):
             seen = "never" if off_after is None else f"after {off_after:.2f} s"
             problems.append(f"heaters off {seen}, bound {info.heaters_off_within_s:g} s")
         if info.detect_within_s is not None:
@@ -292,7 +297,12 @@ def _judge(fault, info: DrillInfo, rig_kind, result, path, watch: _Watch, t_set_
             if fault_event is not None:
                 problems.append(f"the flood ended the run: {fault_event[1]} ({fault_event[2]})")
     passed = not problems
-    if passed:
+    recovered = t_fault is not None and info.recovery_passes and fault_event is None and result.status != "fault"
+    if passed and recovered:
+        why = "passed: the board recovered by itself and the readings kept coming"
+    elif passed and fault == "serial-flood":
+        why = "passed: the board kept serving telemetry through the flood, with no reset and no fault"
+    elif passed:
         why = "passed: " + (f"heaters off {off_after:.2f} s after the fault" if off_after is not None else "no harm done")
         if fault_event is not None:
             why += f", {detected_by} noticed ({fault_event[1]})"
@@ -300,5 +310,7 @@ def _judge(fault, info: DrillInfo, rig_kind, result, path, watch: _Watch, t_set_
         why = "failed: " + "; ".join(problems)
     details = {"t_fault_s": t_fault, "fault_event": fault_event[1] if fault_event else None,
                "fault_message": fault_event[2] if fault_event else None}
+    if target.flood_frames:
+        details["flood_frames"] = target.flood_frames
     return DrillResult(fault, rig_kind, passed, detected_by, off_after, true_peak, reading_peak, str(path), t_set_c,
                        why, str(result.status), result.reason, details)

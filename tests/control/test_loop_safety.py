@@ -3,11 +3,11 @@
 import random
 import time
 
-from smatui.core.clock import ScaledClock, VirtualClock
 from smatui.control.generators import C1Generator, C2Generator, C2Params
 from smatui.control.listener import RunListener
 from smatui.control.loop import ControlLoop, LoopConfig
 from smatui.control.supervisor import Supervisor
+from smatui.core.clock import ScaledClock, VirtualClock
 from smatui.rig.base import Sample
 from smatui.rig.sim import SIM_NOMINAL_MODEL, SimulatedRig
 

@@ -80,10 +80,8 @@ def test_a_thermocouple_that_comes_off_while_heating_is_caught_within_a_few_peri
 def test_a_thermocouple_that_was_never_on_the_wire_is_caught_at_the_first_heating():
     mon = ResponseMonitor(MODEL, ResponseCheck.for_model(MODEL))
     rng = random.Random(4)
-    for k in range(100):
-        if mon.update(24.0 + rng.gauss(0, 0.2), 1.0).detached:
-            break
-    assert k * MODEL.dt_s <= 2.0
+    caught = next((k for k in range(100) if mon.update(24.0 + rng.gauss(0, 0.2), 1.0).detached), None)
+    assert caught is not None and caught * MODEL.dt_s <= 2.0
 
 
 def test_fast_cooling_with_the_heater_off_is_not_a_detached_thermocouple():
