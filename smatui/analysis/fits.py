@@ -38,11 +38,19 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.special import stdtrit  # Student t quantile; scipy.stats would cost 0.5 s of import
 from scipy.optimize import OptimizeWarning, curve_fit
+
+from smatui.analysis.fit_noise import NoiseModel, ar1_covariance, noise_model, tail_slope
+from smatui.analysis.fit_outliers import CycleOutlierRule, find_cycle_outliers
 
 MIN_CYCLES = 8
 MIN_AMPLITUDE_SE = 2.0  # a double fit's two amplitudes must each be at least this many SEs from zero
+MIN_TERM_CYCLES = 3  # a double fit's terms must each stay above 10 % of their start on this many cycles
+SETTLE_REL = 0.02  # settled: the fitted decay still to come after the last cycle is at most 2 % of c
+PRECISION_REL = 0.05  # ok needs the 95 % half-width of c within 5 % of c
+TAIL_FRACTION = 1 / 3  # the last third of the trial is tested for a remaining slope
+TAIL_MIN_CYCLES = 6
+TAIL_T = 3.0  # |slope / SE| beyond which the tail slope is distinguishable from zero
 RATE_MAX_PER_CYCLE = 2.0
 SELECTIONS = ("rmse", "aicc")
 PARAM_NAMES = {"single": ("a", "b", "c"), "double": ("a", "b", "d", "g", "c")}
@@ -90,9 +98,16 @@ class ModelFit:
 
 @dataclass(frozen=True)
 class DecayFit:
-    """The chosen fit of one trial. ``f_inf_n`` and friends are None unless ``status == 'ok'``."""
+    """The chosen fit of one trial.
 
-    status: str  # 'ok', 'too_few_cycles', 'no_convergence'
+    ``status`` is 'ok' only when the decay has visibly finished and c is pinned to 5 %; then
+    ``settled`` is True, and only such trials should feed the maximum-life temperature rule.
+    'unfinished', 'imprecise' and 'not_a_decay' trials keep their numbers (shown, flagged) with a
+    ``message`` and, where it can be estimated, ``cycles_needed``. 'too_few_cycles' and 'no_convergence'
+    have no numbers (``model`` and ``f_inf_n`` are None).
+    """
+
+    status: str  # 'ok', 'unfinished', 'imprecise', 'not_a_decay', 'too_few_cycles', 'no_convergence'
     message: str
     selection: str
     n_cycles: int
@@ -103,13 +118,28 @@ class DecayFit:
     f_inf_ci_n: tuple[float, float] | None = None
     ci_method: str = "covariance"
     candidates: dict[str, ModelFit] = field(default_factory=dict)
+    cycles_needed: int | None = None  # more cycles estimated to settle (or to pin c), when not ok
+    outlier_cycles: tuple[int, ...] = ()  # cycles left out of the fit by the per-cycle outlier rule
+    outlier_f_max_n: tuple[float, ...] = ()
+    noise: NoiseModel | None = None  # residual SD and AR(1) rho behind the interval
+    checks: dict[str, float] = field(default_factory=dict)  # the numbers the status was decided on
 
     @property
     def ok(self) -> bool:
         return self.status == "ok"
 
+    @property
+    def settled(self) -> bool:
+        """True when F_inf can be used as a long-life force (same as ``ok``; named for the temperature rule)."""
+        return self.status == "ok"
+
+    @property
+    def has_fit(self) -> bool:
+        """A curve and an F_inf exist (possibly flagged: see ``status``)."""
+        return self.model is not None
+
     def predict(self, v) -> np.ndarray:
-        if not self.ok:
+        if not self.has_fit:
             raise ValueError(f"no fit to evaluate: {self.message}")
         return decay_curve(self.model, self.params, v)
 
@@ -216,6 +246,11 @@ def fit_model(model: str, cycles, f_max_n, *, n_starts: int = 2, rate_min: float
         return ModelFit(model, "not_identifiable", "parameters not identifiable (covariance not finite)",
                         params, se, rmse, aicc)
     if model == "double":
+        short = [a for a, r in (("a", "b"), ("d", "g")) if _term_support(v, params[r]) < MIN_TERM_CYCLES]
+        if short:
+            return ModelFit(model, "not_identifiable",
+                            f"term {'/'.join(short)} decays within fewer than {MIN_TERM_CYCLES} cycles "
+                            "(it fits one or two points)", params, se, rmse, aicc)
         weak = [a for a in ("a", "d") if abs(params[a]) < MIN_AMPLITUDE_SE * se[a]]
         if weak:
             return ModelFit(model, "not_identifiable",
@@ -224,19 +259,35 @@ def fit_model(model: str, cycles, f_max_n, *, n_starts: int = 2, rate_min: float
     return ModelFit(model, "ok", "; ".join(notes), params, se, rmse, aicc)
 
 
-def _bootstrap_ci(model, v, y, params, n_boot: int, seed: int):
-    """Residual bootstrap: refit the chosen model to fitted curve + resampled residuals; 2.5/97.5 percentiles."""
+def _term_support(v: np.ndarray, rate: float) -> int:
+    """Observed cycles on which a term exp(-rate v) is still above 10 % of its value at the first cycle."""
+    return int(np.sum(np.exp(-rate * (v - v[0])) >= 0.1))
+
+
+def _block_length(noise: NoiseModel) -> int:
+    """Moving-block length: about two correlation lengths of the AR(1) residuals, 1 for white noise."""
+    if noise.rho <= 0:
+        return 1
+    return int(min(max(1, round(2.0 * (1.0 + noise.rho) / (1.0 - noise.rho))), max(1, noise.n // 4)))
+
+
+def _bootstrap_ci(model, v, y, params, noise: NoiseModel, n_boot: int, seed: int):
+    """Moving-block residual bootstrap: refit the chosen model to the fitted curve plus residuals resampled
+    in blocks of consecutive cycles (which keeps their correlation); 2.5/97.5 percentiles of c."""
     rng = np.random.default_rng(seed)
     func, _ = _FUNCS[model]
     p0 = np.array([params[k] for k in PARAM_NAMES[model]])
     fitted = func(v, *p0)
     resid = y - fitted
+    n = resid.size
+    block = _block_length(noise)
     lo, hi = _bounds(model, y, 1.0 / max(float(np.ptp(v)), 1.0))
     cs = []
     for _ in range(n_boot):
-        yb = fitted + rng.choice(resid, size=resid.size, replace=True)
+        starts = rng.integers(0, n - block + 1, size=-(-n // block))
+        rb = np.concatenate([resid[s:s + block] for s in starts])[:n]
         try:
-            p, _cov = _polish(model, v, yb, p0, lo, hi)
+            p, _cov = _polish(model, v, fitted + rb, p0, lo, hi)
         except (RuntimeError, ValueError):
             continue
         cs.append(p[-1])
@@ -245,9 +296,68 @@ def _bootstrap_ci(model, v, y, params, n_boot: int, seed: int):
     return float(np.percentile(cs, 2.5)), float(np.percentile(cs, 97.5))
 
 
+def _settle_cycle(model: str, params: dict[str, float], tol_n: float) -> float:
+    """First cycle number at which the decay terms together are within ``tol_n`` of c (from the fit)."""
+    terms = [("a", "b")] if model == "single" else [("a", "b"), ("d", "g")]
+    needed = [math.log(len(terms) * abs(params[a]) / tol_n) / params[r] for a, r in terms
+              if abs(params[a]) * len(terms) > tol_n]
+    return max(needed, default=-math.inf)
+
+
+def _cycles(n: int) -> str:
+    return f"{n} more cycle" + ("" if n == 1 else "s")
+
+
+def _assess(model: str, params: dict[str, float], rate_min: float, v: np.ndarray, y: np.ndarray,
+            half_n: float, rho: float) -> tuple[str, list[str], int | None, dict[str, float]]:
+    """Status of a fit that converged: has the decay visibly finished, and is c pinned to 5 %?"""
+    c = params["c"]
+    tol = SETTLE_REL * max(abs(c), 1e-9)
+    v_last, span = float(v[-1]), max(float(np.ptp(v)), 1.0)
+    remaining = float(abs(decay_curve(model, params, [v_last])[0] - c))
+    settle_v = _settle_cycle(model, params, tol)
+    need_model = max(1, math.ceil(settle_v - v_last)) if settle_v > v_last else None
+    tail = v >= v_last - TAIL_FRACTION * span
+    if tail.sum() < TAIL_MIN_CYCLES:
+        tail = np.arange(v.size) >= v.size - TAIL_MIN_CYCLES
+    # the slope the fitted decay does not explain: residuals, not data (a finishing decay still slopes a little)
+    slope = tail_slope(v[tail], (y - decay_curve(model, params, v))[tail], rho)
+    checks = {"remaining_n": remaining, "tail_resid_slope_n_per_cycle": slope.slope_per_cycle, "tail_resid_slope_t": slope.t,
+              "half_width_n": half_n}
+    rates = ("b",) if model == "single" else ("b", "g")
+    msgs: list[str] = []
+    status = "ok"
+    if any(params[r] <= rate_min * 1.001 for r in rates):
+        status = "unfinished"
+        need = need_model or math.ceil(span)
+        msgs.append(f"decay not finished: its rate is at the lower bound (time constant >= the {span:.0f}-cycle trial), "
+                    f"so F_inf is an extrapolation; at least {_cycles(need)} needed")
+        return status, msgs, need, checks
+    if remaining > tol:
+        status = "unfinished"
+        msgs.append(f"decay not finished: the fit still falls by {remaining:.3f} N after cycle {v_last:.0f} "
+                    f"(more than {SETTLE_REL:.0%} of F_inf); about {_cycles(need_model)} needed")
+        return status, msgs, need_model, checks
+    if abs(slope.t) > TAIL_T and abs(slope.slope_per_cycle) * slope.span > tol:
+        need = max(need_model or 0, math.ceil(span))
+        msgs.append(f"not settled: the last {int(tail.sum())} cycles drift by {slope.slope_per_cycle * slope.span:+.3f} N "
+                    f"away from the fitted decay (slope t = {slope.t:.1f}); record at least {_cycles(need)}")
+        return "unfinished", msgs, need, checks
+    if half_n > PRECISION_REL * abs(c):
+        need = math.ceil(v.size * ((half_n / (PRECISION_REL * abs(c))) ** 2 - 1.0))
+        msgs.append(f"F_inf too uncertain: 95 % half-width {half_n:.3f} N is more than {PRECISION_REL:.0%} of F_inf; "
+                    f"about {_cycles(need)} needed")
+        return "imprecise", msgs, need, checks
+    return status, msgs, None, checks
+
+
 def fit_decay(cycles, f_max_n, *, selection: str = "rmse", min_cycles: int = MIN_CYCLES,
-              ci: str = "covariance", n_boot: int = 200, seed: int = 0) -> DecayFit:
-    """Fit both models to one trial's (cycle, F_max) and choose one by ``selection`` ('rmse' or 'aicc')."""
+              ci: str = "covariance", n_boot: int = 200, seed: int = 0,
+              outliers: CycleOutlierRule = CycleOutlierRule()) -> DecayFit:
+    """Fit both models to one trial's (cycle, F_max) and choose one by ``selection`` ('rmse' or 'aicc').
+
+    Outlier cycles (``fit_outliers``) are left out first; the status then says whether the decay has
+    visibly finished (see module docstring)."""
     if selection not in SELECTIONS:
         raise ValueError(f"selection must be one of {SELECTIONS}, not {selection!r}")
     if ci not in ("covariance", "bootstrap"):
@@ -261,28 +371,58 @@ def fit_decay(cycles, f_max_n, *, selection: str = "rmse", min_cycles: int = MIN
     n = int(v.size)
     if n < min_cycles:
         return DecayFit("too_few_cycles", f"{n} valid cycles, at least {min_cycles} needed for a decay fit",
-                        selection, n, ci_method=ci)
+                        selection, n, ci_method=ci, cycles_needed=min_cycles - n)
     order = np.argsort(v)
     v, y = v[order], y[order]
+    found = find_cycle_outliers(v, y, outliers)
+    off_decay = None
+    if found.too_many:
+        off_decay = (f"{found.count} of {n} cycles lie more than {outliers.k:g} robust SDs off the best decay "
+                     "curve: the series does not follow an exponential decay (a step or a drift?)")
+        keep = np.ones(n, dtype=bool)
+    else:
+        keep = ~found.mask
+    out_cycles = tuple(int(c) for c in v[~keep])
+    out_forces = tuple(float(f) for f in y[~keep])
+    v, y = v[keep], y[keep]
+    extra = dict(outlier_cycles=out_cycles, outlier_f_max_n=out_forces, ci_method=ci)
+    out_note = [f"{len(out_cycles)} outlier cycle(s) left out: {', '.join(map(str, out_cycles))}"] if out_cycles else []
+    if v.size < min_cycles:
+        return DecayFit("too_few_cycles", f"{v.size} valid cycles after leaving out {len(out_cycles)} outliers, "
+                        f"at least {min_cycles} needed for a decay fit", selection, int(v.size),
+                        cycles_needed=min_cycles - int(v.size), **extra)
+    n = int(v.size)
     cands = {m: fit_model(m, v, y) for m in ("single", "double")}
     eligible = [c for c in cands.values() if c.status == "ok"]
     if not eligible:
         msg = "; ".join(f"{c.model}: {c.message}" for c in cands.values())
-        return DecayFit("no_convergence", "no model converged (" + msg + ")", selection, n, candidates=cands,
-                        ci_method=ci)
+        return DecayFit("no_convergence", "no model converged (" + msg + ")", selection, n, candidates=cands, **extra)
     key = (lambda c: c.rmse_n) if selection == "rmse" else (lambda c: c.aicc)
     chosen = min(eligible, key=key)  # ties go to 'single' (listed first)
-    c = chosen.params["c"]
-    k = len(PARAM_NAMES[chosen.model])
+    model, params = chosen.model, dict(chosen.params)
+    c = params["c"]
+    k = len(PARAM_NAMES[model])
+    func, jac = _FUNCS[model]
+    pvec = [params[name] for name in PARAM_NAMES[model]]
+    noise = noise_model(v, y - func(v, *pvec), k)
     if ci == "covariance":
-        half = float(stdtrit(n - k, 0.975)) * chosen.se["c"]
+        cov = ar1_covariance(v, jac(v, *pvec), noise)
+        half = noise.t95() * math.sqrt(max(float(cov[-1, -1]), 0.0))
         interval = (c - half, c + half)
     else:
-        interval = _bootstrap_ci(chosen.model, v, y, chosen.params, n_boot, seed)
+        interval = _bootstrap_ci(model, v, y, params, noise, n_boot, seed)
         if interval is None:
             return DecayFit("no_convergence", "bootstrap refits failed for most resamples", selection, n,
-                            candidates=cands, ci_method=ci)
+                            candidates=cands, **extra)
+        half = 0.5 * (interval[1] - interval[0])
+    rate_min = 1.0 / max(float(np.ptp(v)), 1.0)
+    status, msgs, need, checks = _assess(model, params, rate_min, v, y, half, noise.rho)
+    if off_decay is not None:
+        status, msgs, need = "not_a_decay", [off_decay] + msgs, None
+    checks["outlier_scale_n"] = found.scale_n
     others = [f"{m.model}: {m.message}" for m in cands.values() if m.status != "ok"]
-    msg = "; ".join(filter(None, [chosen.message] + others))
-    return DecayFit("ok", msg, selection, n, chosen.model, dict(chosen.params), chosen.rmse_n, c,
-                    (float(interval[0]), float(interval[1])), ci, cands)
+    notes = [m for m in [chosen.message] if m and "lower bound (time" not in m]  # the rate bound is in msgs
+    msg = "; ".join(filter(None, msgs + out_note + notes + others))
+    return DecayFit(status, msg, selection, n, model, params, chosen.rmse_n, c,
+                    (float(interval[0]), float(interval[1])), candidates=cands, cycles_needed=need, noise=noise,
+                    checks=checks, **extra)

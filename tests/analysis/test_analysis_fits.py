@@ -71,8 +71,7 @@ def test_selection_rules_differ_when_double_is_barely_better(monkeypatch):
     by_aicc = fit_decay(V, y, selection="aicc")
     assert (by_rmse.model, by_rmse.selection, by_rmse.f_inf_n) == ("double", "rmse", 1.45)
     assert (by_aicc.model, by_aicc.selection, by_aicc.f_inf_n) == ("single", "aicc", 1.5)
-    # 95 % interval from the t quantile (n - p degrees of freedom) times the standard error
-    assert by_aicc.f_inf_ci_n == pytest.approx((1.5 - 1.9847 * 0.01, 1.5 + 1.9847 * 0.01), abs=1e-4)
+    # (the interval is recomputed from the data's residuals: see test_analysis_fit_noise.py)
 
 
 def test_aicc_formula():

@@ -42,7 +42,7 @@ def test_percycle_fixture_groups_trials_and_feeds_the_report():
     assert trials[0].f_max_n[0] == pytest.approx(1.9685)
     assert trials[0].session == "percycle_small:C1-140C-B01"
     rep = analyse(trials)
-    assert all(ta.fit.ok for ta in rep.trials)
+    assert all(ta.fit.has_fit for ta in rep.trials)  # 12 cycles: a fit, though one trial has not settled
     assert all(1.45 < ta.fit.f_inf_n < 1.55 for ta in rep.trials)
 
 
