@@ -13,7 +13,11 @@ inside each window, finite force samples are compared with a centred rolling med
 samples (at the ends the series is continued by a robust Theil-Sen line, so a slope is not mistaken
 for a spike). A sample whose residual exceeds ``k`` robust standard deviations (1.4826 * MAD of the
 window's residuals, floored at ``min_scale_n``) is removed, worst first, and the median recomputed
-without it (see ``outlier_mask``). Windows shorter than ``window`` samples are not filtered. The
+without it (see ``outlier_mask``). Two or more consecutive samples beyond the threshold on the same side
+are a short peak, not a spike, and are kept, unless they lie more than ``glitch_rel`` (50 %) of the
+window's median force away from the rolling median: a real force does not double and fall back within
+0.4 s, while an HX711 glitch or a dropped reading does. Windows shorter than ``window`` samples are not
+filtered. The
 removed sample indices are returned with every cycle. NaN force samples are missing, not removed.
 F_max^v is then the maximum of what is left.
 """
@@ -40,6 +44,7 @@ class OutlierRule:
     k: float = 5.0  # threshold in robust standard deviations
     min_scale_n: float = 0.01  # floor on the robust SD: a flat or quantised force must not flag every wiggle
     max_passes: int = 10  # detect-remove-recompute passes (see outlier_mask)
+    glitch_rel: float = 0.5  # a run of >= 2 samples is removed only beyond this fraction of the median force
     enabled: bool = True
 
 
@@ -108,6 +113,7 @@ def outlier_mask(force_n: np.ndarray, rule: OutlierRule = OutlierRule()) -> np.n
     out = np.zeros(f.size, dtype=bool)
     if not rule.enabled:
         return out
+    peak = np.zeros(f.size, dtype=bool)  # samples kept as part of a genuine short peak
     for _ in range(rule.max_passes):
         keep = np.flatnonzero(~out)
         if keep.size < size:
@@ -116,10 +122,23 @@ def outlier_mask(force_n: np.ndarray, rule: OutlierRule = OutlierRule()) -> np.n
         scale = max(1.4826 * _median(np.abs(resid - _median(resid))), rule.min_scale_n)
         dev = np.abs(resid)
         flagged = dev > rule.k * scale
+        peak[keep[_short_peaks(flagged, resid, rule.glitch_rel * abs(_median(f[keep])))]] = True
+        flagged &= ~peak[keep]
         if not flagged.any():
             break
-        out[keep[flagged & (dev >= 0.5 * dev.max())]] = True
+        out[keep[flagged & (dev >= 0.5 * dev[flagged].max())]] = True
     return out
+
+
+def _short_peaks(flagged: np.ndarray, resid: np.ndarray, glitch_n: float) -> np.ndarray:
+    """Flagged runs of >= 2 consecutive samples on one side whose deviation stays within ``glitch_n``."""
+    side = np.where(flagged, np.sign(resid), 0.0)
+    keep = np.zeros(flagged.size, dtype=bool)
+    edges = np.flatnonzero(np.diff(np.concatenate(([0.0], side, [0.0]))) != 0)
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        if side[lo] != 0 and hi - lo >= 2 and np.max(np.abs(resid[lo:hi])) <= glitch_n:
+            keep[lo:hi] = True
+    return keep
 
 
 def _cycle_bounds(cycle: np.ndarray) -> dict[int, tuple[int, int]]:

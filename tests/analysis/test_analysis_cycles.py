@@ -179,3 +179,35 @@ def test_realistic_heating_window_keeps_its_edge_maximum_and_loses_only_spikes()
     assert np.flatnonzero(mask).tolist() == spikes
     kept = np.flatnonzero(~mask)
     assert kept[np.argmax(force[kept])] == n - 1
+
+
+def plateau_window(n=60, level=1.80, seed=3):
+    """One C2 cycle whose heating window holds a flat force with a little noise."""
+    rng = np.random.default_rng(seed)
+    force = level + rng.normal(0, 0.005, n)
+    return (np.arange(n) * DT, np.full(n, 100.0), force, np.ones(n, dtype=int), np.full(n, PHASE_HEAT, dtype=np.int8))
+
+
+def test_genuine_two_sample_peak_is_kept():
+    t, temp, force, cycle, phase = plateau_window()
+    force[30:32] = 2.05  # a real 0.4 s peak; the old filter removed it and reported 1.81 N
+    (res,) = cycle_maxima(t, temp, force, cycle, phase, controller="C2")
+    assert res.f_max_n == pytest.approx(2.05)
+    assert res.removed == ()
+
+
+def test_one_sample_spike_of_the_same_height_is_removed():
+    t, temp, force, cycle, phase = plateau_window()
+    force[30] = 2.05
+    (res,) = cycle_maxima(t, temp, force, cycle, phase, controller="C2")
+    assert res.removed == (30,)
+    assert res.f_max_n < 1.83
+
+
+def test_two_sample_glitch_far_beyond_the_force_is_still_removed():
+    t, temp, force, cycle, phase = plateau_window()
+    force[30:32] = [3.9, 3.8]  # +2 N in 0.4 s and back: a glitch, not the muscle
+    force[45:47] = 0.0  # two dropped readings
+    (res,) = cycle_maxima(t, temp, force, cycle, phase, controller="C2")
+    assert res.removed == (30, 31, 45, 46)
+    assert res.f_max_n < 1.83
