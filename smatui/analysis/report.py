@@ -66,7 +66,16 @@ class Report:
 
 OUTLIER_TEXT = ("within each cycle's window, a sample is removed when it lies more than 5 robust standard deviations "
                 "(1.4826 x MAD, at least 0.01 N) from the rolling median of 7 samples; the worst is removed first and the "
-                "rule repeated (smatui.analysis.cycles.OutlierRule).")
+                "rule repeated; two or more consecutive samples on one side within 50 % of the median force are a short "
+                "peak and kept (smatui.analysis.cycles.OutlierRule).")
+CYCLE_OUTLIER_TEXT = ("a cycle is left out of the decay fit when its F_max lies more than 5 robust standard deviations "
+                      "(1.4826 x MAD of the residuals, at least the cycle-to-cycle noise and 0.005 N) from a Cauchy-loss "
+                      "robust decay fit; if more than 15 % of the cycles would be left out, none is and the trial is "
+                      "'not_a_decay' (smatui.analysis.fit_outliers).")
+STATUS_TEXT = ("Fit status: 'ok' (settled: the fitted decay still to come is within 2 % of F_inf, no drift of the last "
+               "third away from the fit, 95 % half-width within 5 % of F_inf); 'unfinished' (rate at its bound, decay "
+               "still running, or the tail drifting: more cycles needed); 'imprecise' (interval wider than 5 %); "
+               "'not_a_decay'; 'too_few_cycles'; 'no_convergence'. Only 'ok' trials feed the temperature rule.")
 
 SELECTION_TEXT = {
     "rmse": "lower RMSE (the paper's rule)",
@@ -90,7 +99,7 @@ def analyse(trials: list[TrialRecord], selection: str = "rmse", *, ci: str = "co
         by_gen.setdefault(ta.record.controller, []).append(ta)
     points = {}
     for gen, tas in by_gen.items():
-        good = [ta for ta in tas if ta.fit.ok]
+        good = [ta for ta in tas if ta.fit.settled]  # unfinished or imprecise trials stay out of the rule
         points[gen] = maxlife.long_life_points([ta.record.t_set_c for ta in good], [ta.fit.f_inf_n for ta in good],
                                                [ta.fit.f_inf_ci_n for ta in good])
     result = maxlife.max_life_temperature(points, tol_abs_n=tol_abs_n, tol_rel=tol_rel)
@@ -101,22 +110,29 @@ def analyse(trials: list[TrialRecord], selection: str = "rmse", *, ci: str = "co
 # ---------------------------------------------------------------- text and JSON
 
 def _fit_cell(fit: DecayFit) -> tuple[str, str, str]:
-    if not fit.ok:
+    if not fit.has_fit:
         return ("none", "-", "-")
     lo, hi = fit.f_inf_ci_n
     return (fit.model, f"{fit.f_inf_n:.3f} [{lo:.3f}, {hi:.3f}]", f"{fit.rmse_n:.4f}")
 
 
+def _outlier_cell(ta: "TrialAnalysis") -> str:
+    """Samples removed inside windows, then cycles left out of the fit."""
+    cycles = ta.fit.outlier_cycles
+    return f"{ta.record.n_removed}/{len(cycles)}" if cycles else str(ta.record.n_removed)
+
+
 def render_text(report: Report) -> str:
     """Terminal table (one row per trial), per-generator inflection points and the recommendation."""
-    head = ("Session", "Bundle", "Gen", "T_SET C", "Cycles", "Fit", "F_inf N [95% CI]", "RMSE N", "Outl.", "Note")
+    head = ("Session", "Bundle", "Gen", "T_SET C", "Cycles", "Fit", "F_inf N [95% CI]", "RMSE N", "Outl.", "Status",
+            "Note")
     rows = []
     for ta in report.trials:
         r, f = ta.record, ta.fit
         model, finf, rmse = _fit_cell(f)
-        note = f.message if not f.ok else ("rate at bound" if "lower bound (time" in f.message else "")
+        note = f.message if not f.ok else ("; ".join(m for m in f.message.split("; ") if "outlier cycle" in m))
         rows.append((r.session, r.bundle or "-", r.controller, f"{r.t_set_c:g}", str(f.n_cycles), model, finf, rmse,
-                     str(r.n_removed), note))
+                     _outlier_cell(ta), f.status, note))
     widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(head)]
     right = {3, 4, 7, 8}
 
@@ -128,7 +144,8 @@ def render_text(report: Report) -> str:
         out.append("(no trials)")
     out.append("")
     out.append(f"Fit selection: {SELECTION_TEXT[report.selection]}; F_inf = c, 95 % interval from the "
-               f"{'fit covariance' if report.ci == 'covariance' else 'residual bootstrap'}.")
+               f"{'fit covariance (AR(1)-aware)' if report.ci == 'covariance' else 'moving-block residual bootstrap'}.")
+    out.append("Outl. = samples removed in windows[/cycles left out of the fit]. " + STATUS_TEXT)
     for g in report.max_life.generators.values():
         out.append("  " + g.message)
     ml = report.max_life
@@ -162,7 +179,13 @@ def to_json(report: Report) -> dict:
             "cycles": f.n_cycles,
             "fit": {"model": f.model, "params": f.params, "rmse_n": f.rmse_n, "f_inf_n": f.f_inf_n,
                     "f_inf_ci_n": list(f.f_inf_ci_n) if f.f_inf_ci_n else None,
-                    "status": f.status, "message": f.message, "selection": f.selection, "ci_method": f.ci_method},
+                    "status": f.status, "message": f.message, "selection": f.selection, "ci_method": f.ci_method,
+                    # settled: the only trials the maximum-life temperature rule should use (== status 'ok')
+                    "settled": f.settled, "cycles_needed": f.cycles_needed,
+                    "outliers": [{"cycle": c, "f_max_n": y} for c, y in zip(f.outlier_cycles, f.outlier_f_max_n)],
+                    "noise": ({"sd_n": f.noise.sd_n, "rho": f.noise.rho, "n_eff": f.noise.n_eff}
+                              if f.noise is not None else None),
+                    "checks": f.checks},
             "outliers_removed": r.n_removed,
             # sample indices (rows of the session's samples) the outlier rule removed, per cycle
             "outlier_samples": {str(c): list(idx) for c, idx in sorted((r.removed or {}).items()) if idx},
@@ -207,11 +230,13 @@ def _figure_force(report: Report, path: Path) -> None:
             r, f = ta.record, ta.fit
             col = turbo(0.08 + 0.84 * rank / max(1, len(mine) - 1))
             v, y = np.asarray(r.cycles, float), np.asarray(r.f_max_n, float)
-            label = f"{r.t_set_c:g} °C" + ("" if f.ok else " (no fit)")
+            label = f"{r.t_set_c:g} °C" + ("" if f.ok else f" ({f.status})")
             ax.plot(v, y, "o", ms=2.5, color=col, alpha=0.55, label=label)
-            if f.ok and v.size:
+            if f.outlier_cycles:
+                ax.plot(f.outlier_cycles, f.outlier_f_max_n, "x", ms=5, color=col)
+            if f.has_fit and v.size:
                 vv = np.linspace(max(1.0, np.nanmin(v)), np.nanmax(v), 200)
-                ax.plot(vv, f.predict(vv), "-", lw=1.6, color=col)
+                ax.plot(vv, f.predict(vv), "-" if f.ok else ":", lw=1.6, color=col)
         ax.set_title(f"{gen}: maximum force per cycle")
         ax.set_xlabel("cycle v")
         ax.grid(alpha=0.3)
@@ -267,14 +292,15 @@ def render_markdown(report: Report) -> str:
     else:
         lines += ["**No maximum-life temperature can be recommended.**", ""]
     lines += [ml.message + ".", ""]
-    lines += ["| Session | Bundle | Generator | T_SET (°C) | Cycles | Fit | F_inf (N) [95 % CI] | RMSE (N) | Outliers removed | Note |",
-              "|---|---|---|---:|---:|---|---|---:|---:|---|"]
+    lines += ["| Session | Bundle | Generator | T_SET (°C) | Cycles | Fit | F_inf (N) [95 % CI] | RMSE (N) | Outliers removed | Status | Note |",
+              "|---|---|---|---:|---:|---|---|---:|---:|---|---|"]
     for ta in report.trials:
         r, f = ta.record, ta.fit
         model, finf, rmse = _fit_cell(f)
         note = f.message.replace("|", "/")
+        status = f"**{f.status}**" if not f.ok else f.status
         lines.append(f"| {r.session} | {r.bundle or '-'} | {r.controller} | {r.t_set_c:g} | {f.n_cycles} | {model} | "
-                     f"{finf} | {rmse} | {r.n_removed} | {note} |")
+                     f"{finf} | {rmse} | {_outlier_cell(ta)} | {status} | {note} |")
     lines += ["", "## Per generator", ""]
     lines += [f"- {g.message}" for g in ml.generators.values()]
     lines += ["", "## Method", "",
@@ -282,15 +308,23 @@ def render_markdown(report: Report) -> str:
               "F(v) = a·exp(−b·v) + d·exp(−g·v) + c; F_inf = c.",
               "- The double model competes only when both of its terms are at least 2 standard errors from zero "
               "(otherwise it is the single decay with a spare term fitted to noise).",
-              f"- 95 % interval of F_inf: {'t-quantile × standard error from the fit covariance' if report.ci == 'covariance' else 'residual bootstrap percentiles'}.",
+              f"- 95 % interval of F_inf: {'t-quantile (effective degrees of freedom) × standard error from an AR(1)-aware sandwich covariance of the fit' if report.ci == 'covariance' else 'moving-block residual bootstrap percentiles'}.",
+              f"- {STATUS_TEXT}",
+              "- Outlier cycles: " + CYCLE_OUTLIER_TEXT,
               f"- {report.notes[0]}",
-              "- Outliers: " + OUTLIER_TEXT,
+              "- Outlier samples: " + OUTLIER_TEXT,
               "", "## Outliers removed", "",
               "Rows of each session's `samples` dataset that the outlier rule removed from a cycle's window:", ""]
     for ta in report.trials:
         removed = {c: idx for c, idx in sorted((ta.record.removed or {}).items()) if idx}
         if removed:
             cells = "; ".join(f"cycle {c}: {', '.join(map(str, idx))}" for c, idx in removed.items())
+            lines.append(f"- {ta.record.session}: {cells}")
+    lines += ["", "Cycles left out of the decay fit (F_max of the cycle):", ""]
+    for ta in report.trials:
+        f = ta.fit
+        if f.outlier_cycles:
+            cells = ", ".join(f"{c} ({y:.3f} N)" for c, y in zip(f.outlier_cycles, f.outlier_f_max_n))
             lines.append(f"- {ta.record.session}: {cells}")
     lines += ["", "## Figures", "",
               f"![Maximum force per cycle with fitted decays]({FIG_FORCE})", "",
