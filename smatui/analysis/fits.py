@@ -309,20 +309,24 @@ def _cycles(n: int) -> str:
 
 
 def _assess(model: str, params: dict[str, float], rate_min: float, v: np.ndarray, y: np.ndarray,
-            half_n: float, rho: float) -> tuple[str, list[str], int | None, dict[str, float]]:
+            half_n: float, cov: np.ndarray, noise: NoiseModel) -> tuple[str, list[str], int | None, dict[str, float]]:
     """Status of a fit that converged: has the decay visibly finished, and is c pinned to 5 %?"""
     c = params["c"]
     tol = SETTLE_REL * max(abs(c), 1e-9)
     v_last, span = float(v[-1]), max(float(np.ptp(v)), 1.0)
     remaining = float(abs(decay_curve(model, params, [v_last])[0] - c))
+    # upper 95 % bound of the decay still to come (delta method): a poorly fixed rate can hide a long tail
+    grad = _FUNCS[model][1](np.array([v_last]), *(params[k] for k in PARAM_NAMES[model]))[0]
+    grad[-1] = 0.0  # F(v_last) - c does not depend on c
+    remaining_hi = remaining + noise.t95() * math.sqrt(max(float(grad @ cov @ grad), 0.0))
     settle_v = _settle_cycle(model, params, tol)
     need_model = max(1, math.ceil(settle_v - v_last)) if settle_v > v_last else None
     tail = v >= v_last - TAIL_FRACTION * span
     if tail.sum() < TAIL_MIN_CYCLES:
         tail = np.arange(v.size) >= v.size - TAIL_MIN_CYCLES
     # the slope the fitted decay does not explain: residuals, not data (a finishing decay still slopes a little)
-    slope = tail_slope(v[tail], (y - decay_curve(model, params, v))[tail], rho)
-    checks = {"remaining_n": remaining, "tail_resid_slope_n_per_cycle": slope.slope_per_cycle, "tail_resid_slope_t": slope.t,
+    slope = tail_slope(v[tail], (y - decay_curve(model, params, v))[tail], noise.rho)
+    checks = {"remaining_n": remaining, "remaining_hi_n": remaining_hi, "tail_resid_slope_n_per_cycle": slope.slope_per_cycle, "tail_resid_slope_t": slope.t,
               "half_width_n": half_n}
     rates = ("b",) if model == "single" else ("b", "g")
     msgs: list[str] = []
@@ -335,9 +339,15 @@ def _assess(model: str, params: dict[str, float], rate_min: float, v: np.ndarray
         return status, msgs, need, checks
     if remaining > tol:
         status = "unfinished"
-        msgs.append(f"decay not finished: the fit still falls by {remaining:.3f} N after cycle {v_last:.0f} "
+        msgs.append(f"decay not finished: the fit still changes by {remaining:.3f} N after cycle {v_last:.0f} "
                     f"(more than {SETTLE_REL:.0%} of F_inf); about {_cycles(need_model)} needed")
         return status, msgs, need_model, checks
+    if remaining_hi > tol:
+        need = need_model or max(1, math.ceil(span / 2))
+        msgs.append(f"plateau not shown: up to {remaining_hi:.3f} N of decay may still follow cycle {v_last:.0f} "
+                    f"(95 % bound; more than {SETTLE_REL:.0%} of F_inf), so F_inf is an extrapolation; "
+                    f"about {_cycles(need)} needed")
+        return "unfinished", msgs, need, checks
     if abs(slope.t) > TAIL_T and abs(slope.slope_per_cycle) * slope.span > tol:
         need = max(need_model or 0, math.ceil(span))
         msgs.append(f"not settled: the last {int(tail.sum())} cycles drift by {slope.slope_per_cycle * slope.span:+.3f} N "
@@ -405,8 +415,8 @@ def fit_decay(cycles, f_max_n, *, selection: str = "rmse", min_cycles: int = MIN
     func, jac = _FUNCS[model]
     pvec = [params[name] for name in PARAM_NAMES[model]]
     noise = noise_model(v, y - func(v, *pvec), k)
+    cov = ar1_covariance(v, jac(v, *pvec), noise)
     if ci == "covariance":
-        cov = ar1_covariance(v, jac(v, *pvec), noise)
         half = noise.t95() * math.sqrt(max(float(cov[-1, -1]), 0.0))
         interval = (c - half, c + half)
     else:
@@ -416,7 +426,7 @@ def fit_decay(cycles, f_max_n, *, selection: str = "rmse", min_cycles: int = MIN
                             candidates=cands, **extra)
         half = 0.5 * (interval[1] - interval[0])
     rate_min = 1.0 / max(float(np.ptp(v)), 1.0)
-    status, msgs, need, checks = _assess(model, params, rate_min, v, y, half, noise.rho)
+    status, msgs, need, checks = _assess(model, params, rate_min, v, y, half, cov, noise)
     if off_decay is not None:
         status, msgs, need = "not_a_decay", [off_decay] + msgs, None
     checks["outlier_scale_n"] = found.scale_n
