@@ -93,18 +93,18 @@ class Slope:
         return self.slope_per_cycle / self.se if self.se > 0 else math.inf * np.sign(self.slope_per_cycle)
 
 
-def tail_slope(v, y, rho: float | None = None) -> Slope:
+def tail_slope(v, y, noise: NoiseModel | None = None) -> Slope:
     """Least-squares slope of y against v, with the AR(1) covariance of its residuals.
 
-    ``rho`` (e.g. from the whole trial's residuals) replaces the estimate from these few points, which is
-    biased low and noisy: an underestimated rho makes a wander look like a trend."""
+    ``noise`` (e.g. the decay fit's residual SD and rho over the whole trial) replaces the estimate from
+    the line's own residuals: over a curved stretch those hold the curvature, not only the noise, and a
+    rho from a few points is biased low (an underestimated rho makes a wander look like a trend)."""
     v = np.asarray(v, dtype=float)
     y = np.asarray(y, dtype=float)
     jac = np.column_stack((np.ones_like(v), v - v.mean()))
     coef, *_ = np.linalg.lstsq(jac, y, rcond=None)
     resid = y - jac @ coef
-    noise = noise_model(v, resid, 2)
-    if rho is not None:
-        noise = NoiseModel(noise.sd_n, float(min(max(rho, noise.rho), RHO_MAX)), noise.n, 2)
+    own = noise_model(v, resid, 2)
+    noise = own if noise is None else NoiseModel(noise.sd_n, noise.rho, own.n, 2)
     cov = ar1_covariance(v, jac, noise)
     return Slope(float(coef[1]), float(math.sqrt(max(cov[1, 1], 0.0))), float(np.ptp(v)))

@@ -46,7 +46,8 @@ from smatui.analysis.fit_outliers import CycleOutlierRule, find_cycle_outliers
 MIN_CYCLES = 8
 MIN_AMPLITUDE_SE = 2.0  # a double fit's two amplitudes must each be at least this many SEs from zero
 MIN_TERM_CYCLES = 3  # a double fit's terms must each stay above 10 % of their start on this many cycles
-SETTLE_REL = 0.02  # settled: the fitted decay still to come after the last cycle is at most 2 % of c
+SETTLE_REL = 0.02  # settled: the fitted decay still to come after the last cycle is at most 2 % of c ...
+SETTLE_HI_REL = 0.05  # ... and its 95 % upper bound at most 5 % of c (the precision F_inf is promised to)
 PRECISION_REL = 0.05  # ok needs the 95 % half-width of c within 5 % of c
 TAIL_FRACTION = 1 / 3  # the last third of the trial is tested for a remaining slope
 TAIL_MIN_CYCLES = 6
@@ -268,7 +269,7 @@ def _block_length(noise: NoiseModel) -> int:
     """Moving-block length: about two correlation lengths of the AR(1) residuals, 1 for white noise."""
     if noise.rho <= 0:
         return 1
-    return int(min(max(1, round(2.0 * (1.0 + noise.rho) / (1.0 - noise.rho))), max(1, noise.n // 4)))
+    return int(min(max(1, round(2.0 * (1.0 + noise) / (1.0 - noise))), max(1, noise.n // 4)))
 
 
 def _bootstrap_ci(model, v, y, params, noise: NoiseModel, n_boot: int, seed: int):
@@ -308,57 +309,75 @@ def _cycles(n: int) -> str:
     return f"{n} more cycle" + ("" if n == 1 else "s")
 
 
+def _thirds(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Masks of the first and last third of the trial's cycle span (at least ``TAIL_MIN_CYCLES`` each)."""
+    span = max(float(np.ptp(v)), 1.0)
+    head = v <= v[0] + TAIL_FRACTION * span
+    tail = v >= v[-1] - TAIL_FRACTION * span
+    idx = np.arange(v.size)
+    if head.sum() < TAIL_MIN_CYCLES:
+        head = idx < TAIL_MIN_CYCLES
+    if tail.sum() < TAIL_MIN_CYCLES:
+        tail = idx >= v.size - TAIL_MIN_CYCLES
+    return head, tail
+
+
 def _assess(model: str, params: dict[str, float], rate_min: float, v: np.ndarray, y: np.ndarray,
             half_n: float, cov: np.ndarray, noise: NoiseModel) -> tuple[str, list[str], int | None, dict[str, float]]:
-    """Status of a fit that converged: has the decay visibly finished, and is c pinned to 5 %?"""
+    """Status of a fit that converged: has the decay visibly finished, and is c pinned to 5 %?
+
+    In order: the rate at its lower bound; the fitted decay still to come after the last cycle, and
+    its 95 % upper bound (delta method); a plateau at all: when the trial has a trend, its slope over
+    the last third must be clearly smaller than over the first (a straight line has no plateau to
+    extrapolate to); the last third drifting away from the fit; the width of the interval."""
     c = params["c"]
     tol = SETTLE_REL * max(abs(c), 1e-9)
     v_last, span = float(v[-1]), max(float(np.ptp(v)), 1.0)
+    pvec = [params[k] for k in PARAM_NAMES[model]]
     remaining = float(abs(decay_curve(model, params, [v_last])[0] - c))
-    # upper 95 % bound of the decay still to come (delta method): a poorly fixed rate can hide a long tail
-    grad = _FUNCS[model][1](np.array([v_last]), *(params[k] for k in PARAM_NAMES[model]))[0]
+    grad = _FUNCS[model][1](np.array([v_last]), *pvec)[0]
     grad[-1] = 0.0  # F(v_last) - c does not depend on c
     remaining_hi = remaining + noise.t95() * math.sqrt(max(float(grad @ cov @ grad), 0.0))
     settle_v = _settle_cycle(model, params, tol)
     need_model = max(1, math.ceil(settle_v - v_last)) if settle_v > v_last else None
-    tail = v >= v_last - TAIL_FRACTION * span
-    if tail.sum() < TAIL_MIN_CYCLES:
-        tail = np.arange(v.size) >= v.size - TAIL_MIN_CYCLES
+    head, tail = _thirds(v)
+    trend = tail_slope(v, y, noise)
+    head_s, tail_s = tail_slope(v[head], y[head], noise), tail_slope(v[tail], y[tail], noise)
+    flatten_t = ((head_s.slope_per_cycle - tail_s.slope_per_cycle) * np.sign(head_s.slope_per_cycle)
+                 / max(math.hypot(head_s.se, tail_s.se), 1e-12))
     # the slope the fitted decay does not explain: residuals, not data (a finishing decay still slopes a little)
-    slope = tail_slope(v[tail], (y - decay_curve(model, params, v))[tail], noise.rho)
-    checks = {"remaining_n": remaining, "remaining_hi_n": remaining_hi, "tail_resid_slope_n_per_cycle": slope.slope_per_cycle, "tail_resid_slope_t": slope.t,
-              "half_width_n": half_n}
+    drift = tail_slope(v[tail], (y - decay_curve(model, params, v))[tail], noise)
+    checks = {"remaining_n": remaining, "remaining_hi_n": remaining_hi, "trend_t": trend.t, "flatten_t": flatten_t,
+              "tail_drift_n_per_cycle": drift.slope_per_cycle, "tail_drift_t": drift.t, "half_width_n": half_n}
     rates = ("b",) if model == "single" else ("b", "g")
-    msgs: list[str] = []
-    status = "ok"
     if any(params[r] <= rate_min * 1.001 for r in rates):
-        status = "unfinished"
         need = need_model or math.ceil(span)
-        msgs.append(f"decay not finished: its rate is at the lower bound (time constant >= the {span:.0f}-cycle trial), "
-                    f"so F_inf is an extrapolation; at least {_cycles(need)} needed")
-        return status, msgs, need, checks
+        return "unfinished", [f"decay not finished: its rate is at the lower bound (time constant >= the {span:.0f}-cycle "
+                              f"trial), so F_inf is an extrapolation; at least {_cycles(need)} needed"], need, checks
     if remaining > tol:
-        status = "unfinished"
-        msgs.append(f"decay not finished: the fit still changes by {remaining:.3f} N after cycle {v_last:.0f} "
-                    f"(more than {SETTLE_REL:.0%} of F_inf); about {_cycles(need_model)} needed")
-        return status, msgs, need_model, checks
-    if remaining_hi > tol:
+        return "unfinished", [f"decay not finished: the fit still changes by {remaining:.3f} N after cycle {v_last:.0f} "
+                              f"(more than {SETTLE_REL:.0%} of F_inf); about {_cycles(need_model)} needed"], \
+            need_model, checks
+    if remaining_hi > SETTLE_HI_REL * max(abs(c), 1e-9):
         need = need_model or max(1, math.ceil(span / 2))
-        msgs.append(f"plateau not shown: up to {remaining_hi:.3f} N of decay may still follow cycle {v_last:.0f} "
-                    f"(95 % bound; more than {SETTLE_REL:.0%} of F_inf), so F_inf is an extrapolation; "
-                    f"about {_cycles(need)} needed")
-        return "unfinished", msgs, need, checks
-    if abs(slope.t) > TAIL_T and abs(slope.slope_per_cycle) * slope.span > tol:
+        return "unfinished", [f"plateau not shown: up to {remaining_hi:.3f} N of decay may still follow cycle "
+                              f"{v_last:.0f} (95 % bound; more than {SETTLE_HI_REL:.0%} of F_inf), so F_inf is an "
+                              f"extrapolation; about {_cycles(need)} needed"], need, checks
+    if abs(trend.t) > TAIL_T and flatten_t < TAIL_T:
+        need = math.ceil(span)
+        return "no_plateau", [f"no plateau: the force changes by {trend.slope_per_cycle:+.4f} N per cycle and the last "
+                              f"third does not flatten out (t = {flatten_t:.1f}); a decay's end cannot be extrapolated "
+                              f"from a trend; record at least {_cycles(need)}"], need, checks
+    if abs(drift.t) > TAIL_T and abs(drift.slope_per_cycle) * drift.span > tol:
         need = max(need_model or 0, math.ceil(span))
-        msgs.append(f"not settled: the last {int(tail.sum())} cycles drift by {slope.slope_per_cycle * slope.span:+.3f} N "
-                    f"away from the fitted decay (slope t = {slope.t:.1f}); record at least {_cycles(need)}")
-        return "unfinished", msgs, need, checks
+        return "unfinished", [f"not settled: the last {int(tail.sum())} cycles drift by "
+                              f"{drift.slope_per_cycle * drift.span:+.3f} N away from the fitted decay "
+                              f"(slope t = {drift.t:.1f}); record at least {_cycles(need)}"], need, checks
     if half_n > PRECISION_REL * abs(c):
         need = math.ceil(v.size * ((half_n / (PRECISION_REL * abs(c))) ** 2 - 1.0))
-        msgs.append(f"F_inf too uncertain: 95 % half-width {half_n:.3f} N is more than {PRECISION_REL:.0%} of F_inf; "
-                    f"about {_cycles(need)} needed")
-        return "imprecise", msgs, need, checks
-    return status, msgs, None, checks
+        return "imprecise", [f"F_inf too uncertain: 95 % half-width {half_n:.3f} N is more than {PRECISION_REL:.0%} of "
+                             f"F_inf; about {_cycles(need)} needed"], need, checks
+    return "ok", [], None, checks
 
 
 def fit_decay(cycles, f_max_n, *, selection: str = "rmse", min_cycles: int = MIN_CYCLES,
