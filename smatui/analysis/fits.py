@@ -269,7 +269,7 @@ def _block_length(noise: NoiseModel) -> int:
     """Moving-block length: about two correlation lengths of the AR(1) residuals, 1 for white noise."""
     if noise.rho <= 0:
         return 1
-    return int(min(max(1, round(2.0 * (1.0 + noise) / (1.0 - noise))), max(1, noise.n // 4)))
+    return int(min(max(1, round(2.0 * (1.0 + noise.rho) / (1.0 - noise.rho))), max(1, noise.n // 4)))
 
 
 def _bootstrap_ci(model, v, y, params, noise: NoiseModel, n_boot: int, seed: int):
