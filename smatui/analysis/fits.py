@@ -10,25 +10,40 @@ log-spaced grid is solved by linear least squares (variable projection); the bes
 start ``scipy.optimize.curve_fit`` (trust-region, bounded, analytic Jacobian). This is deterministic
 and does not depend on lucky starting values.
 
+Outlier cycles first: a robust (Cauchy-loss) decay fit and a MAD rule leave out dropped load cells,
+glitch cycles and spikes (``fit_outliers``); they are listed in ``outlier_cycles``.
+
 Bounds: rates in [1/span, 2] per cycle, with span the range of observed cycle numbers: a slower decay
 (time constant longer than the trial) cannot be told apart from a drift of the plateau, so c would be
-a guess; a rate at its lower bound is flagged in the message. c in [0, 10*max F] (force is not
-negative); amplitudes within +-10x the observed force range.
+a guess. c in [0, 10*max F] (force is not negative); amplitudes within +-10x the observed force range.
 
 Selection: ``'rmse'`` (default, the paper's rule) takes the model with the lower RMSE; ``'aicc'`` takes
 the lower corrected Akaike criterion, AICc = n*ln(RSS/n) + 2k + 2k(k+1)/(n-k-1) with k = model
 parameters + 1 (the noise variance), which charges the double model for its two extra parameters
 (it nests the single one, so its RMSE is never worse). Only converged, identifiable candidates
 compete: finite covariance, and for the double model both amplitudes a and d at least 2 standard
-errors from zero. Without that test the RMSE rule always picks the double model, which on one-decay
-data spends its extra term on noise: SE(c) grows 10-200x and c moved by up to 11 % in synthetic tests.
+errors from zero and each term above 10 % of its start on at least 3 cycles (a term that fits one or
+two points, like a spike at cycle 1, is not identifiable). Without the SE test the RMSE rule always
+picks the double model, which on one-decay data spends its extra term on noise: SE(c) grows 10-200x
+and c moved by up to 11 % in synthetic tests.
 
-Uncertainty of F_inf: 95 % interval c +- t(0.975, n-p) * SE(c), with SE from curve_fit's covariance
-scaled by the residual variance (``ci='covariance'``, default), or a seeded residual-bootstrap
-percentile interval (``ci='bootstrap'``, about 100x slower).
+Uncertainty of F_inf: 95 % interval c +- t * SE(c) with an AR(1)-aware sandwich covariance and t at the
+effective degrees of freedom (``fit_noise``; ``ci='covariance'``, default), or a seeded moving-block
+residual-bootstrap percentile interval (``ci='bootstrap'``, about 100x slower).
 
-A trial with fewer than ``min_cycles`` valid cycles, or where no model converges, gets a status and
-a message and no numbers.
+Status (``_assess``): 'ok' means settled, and only then should F_inf feed the temperature rule
+(``DecayFit.settled``). Otherwise, with a message and ``cycles_needed``:
+
+* 'unfinished': a rate at its lower bound; or the fitted decay still to come after the last cycle is
+  more than 2 % of c, or its 95 % upper bound more than 5 % (the plateau is an extrapolation); or the
+  last third drifts away from the fit (slope t > 3 and more than 2 % of c over the third);
+* 'no_plateau': the trial has a trend (t > 3) but its last third is not clearly flatter than its
+  first (a straight line, rising or falling, has no end to extrapolate to);
+* 'imprecise': the 95 % half-width of c is more than 5 % of c;
+* 'not_a_decay': more than 15 % of the cycles lie off the best robust decay curve (a step, a drift).
+
+A trial with fewer than ``min_cycles`` valid cycles ('too_few_cycles'), or where no model converges
+('no_convergence'), gets a status and a message and no numbers.
 """
 
 from __future__ import annotations
