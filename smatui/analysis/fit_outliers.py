@@ -91,7 +91,7 @@ def _robust_curve(v: np.ndarray, y: np.ndarray, scale: float) -> np.ndarray:
     c_hi = 10.0 * max(float(np.max(np.abs(y))), 1e-3)
     rate_min = 1.0 / span
     # start from a 5-cycle running median: an isolated spike or dropout cannot pull the start onto itself
-    a, b, c = _best_rate(v0, median_filter(y, size=5, mode="nearest"), np.geomspace(rate_min, RATE_MAX_ROBUST, 12))
+    a, b, c = _best_rate(v0, median_filter(y, size=5, mode="mirror"), np.geomspace(rate_min, RATE_MAX_ROBUST, 12))
     fast, slow = min(RATE_MAX_ROBUST, 5 * b), max(rate_min, b / 5)
     tries = [(_single, _single_jac, [a, b, c], [-amp, rate_min, 0.0], [amp, RATE_MAX_ROBUST, c_hi])]
     tries += [(_double, _double_jac, p0, [-amp, rate_min, -amp, rate_min, 0.0],

@@ -28,8 +28,8 @@ picks the double model, which on one-decay data spends its extra term on noise: 
 and c moved by up to 11 % in synthetic tests.
 
 Uncertainty of F_inf: 95 % interval c +- t * SE(c) with an AR(1)-aware sandwich covariance and t at the
-effective degrees of freedom (``fit_noise``; ``ci='covariance'``, default), or a seeded moving-block
-residual-bootstrap percentile interval (``ci='bootstrap'``, about 100x slower).
+effective degrees of freedom (``fit_noise``; ``ci='covariance'``, default), or a seeded
+parametric AR(1) bootstrap (``ci='bootstrap'``, about 100x slower).
 
 Status (``_assess``): 'ok' means settled, and only then should F_inf feed the temperature rule
 (``DecayFit.settled``). Otherwise, with a message and ``cycles_needed``:
@@ -280,36 +280,37 @@ def _term_support(v: np.ndarray, rate: float) -> int:
     return int(np.sum(np.exp(-rate * (v - v[0])) >= 0.1))
 
 
-def _block_length(noise: NoiseModel) -> int:
-    """Moving-block length: about two correlation lengths of the AR(1) residuals, 1 for white noise."""
-    if noise.rho <= 0:
-        return 1
-    return int(min(max(1, round(2.0 * (1.0 + noise.rho) / (1.0 - noise.rho))), max(1, noise.n // 4)))
-
-
 def _bootstrap_ci(model, v, y, params, noise: NoiseModel, n_boot: int, seed: int):
-    """Moving-block residual bootstrap: refit the chosen model to the fitted curve plus residuals resampled
-    in blocks of consecutive cycles (which keeps their correlation); 2.5/97.5 percentiles of c."""
+    """Parametric AR(1) bootstrap: refit the chosen model to the fitted curve plus simulated AR(1) noise
+    with the residuals' SD and rho; the interval is c +- t95(effective dof) * SD of the refitted c.
+
+    (A moving-block bootstrap was tried first: at rho 0.8 over 100 cycles its blocks are too few and its
+    interval covered the truth 59 % of the time.)"""
     rng = np.random.default_rng(seed)
     func, _ = _FUNCS[model]
     p0 = np.array([params[k] for k in PARAM_NAMES[model]])
     fitted = func(v, *p0)
-    resid = y - fitted
-    n = resid.size
-    block = _block_length(noise)
+    n = v.size
     lo, hi = _bounds(model, y, 1.0 / max(float(np.ptp(v)), 1.0))
+    rho, sd = noise.rho, noise.sd_n
+    gaps = np.diff(v, prepend=v[0] - 1.0)
     cs = []
     for _ in range(n_boot):
-        starts = rng.integers(0, n - block + 1, size=-(-n // block))
-        rb = np.concatenate([resid[s:s + block] for s in starts])[:n]
+        shocks = rng.normal(0.0, 1.0, n)
+        e = np.empty(n)
+        e[0] = sd * shocks[0]
+        for i in range(1, n):  # AR(1) across gaps: the correlation is rho^gap
+            r = rho ** gaps[i]
+            e[i] = r * e[i - 1] + sd * math.sqrt(1.0 - r * r) * shocks[i]
         try:
-            p, _cov = _polish(model, v, fitted + rb, p0, lo, hi)
+            p, _cov = _polish(model, v, fitted + e, p0, lo, hi)
         except (RuntimeError, ValueError):
             continue
         cs.append(p[-1])
     if len(cs) < n_boot // 2:
         return None
-    return float(np.percentile(cs, 2.5)), float(np.percentile(cs, 97.5))
+    half = noise.t95() * float(np.std(cs, ddof=1))
+    return params["c"] - half, params["c"] + half
 
 
 def _settle_cycle(model: str, params: dict[str, float], tol_n: float) -> float:

@@ -144,7 +144,7 @@ def render_text(report: Report) -> str:
         out.append("(no trials)")
     out.append("")
     out.append(f"Fit selection: {SELECTION_TEXT[report.selection]}; F_inf = c, 95 % interval from the "
-               f"{'fit covariance (AR(1)-aware)' if report.ci == 'covariance' else 'moving-block residual bootstrap'}.")
+               f"{'fit covariance (AR(1)-aware)' if report.ci == 'covariance' else 'parametric AR(1) bootstrap'}.")
     out.append("Outl. = samples removed in windows[/cycles left out of the fit]. " + STATUS_TEXT)
     for g in report.max_life.generators.values():
         out.append("  " + g.message)
@@ -308,7 +308,7 @@ def render_markdown(report: Report) -> str:
               "F(v) = a·exp(−b·v) + d·exp(−g·v) + c; F_inf = c.",
               "- The double model competes only when both of its terms are at least 2 standard errors from zero "
               "(otherwise it is the single decay with a spare term fitted to noise).",
-              f"- 95 % interval of F_inf: {'t-quantile (effective degrees of freedom) × standard error from an AR(1)-aware sandwich covariance of the fit' if report.ci == 'covariance' else 'moving-block residual bootstrap percentiles'}.",
+              f"- 95 % interval of F_inf: {'t-quantile (effective degrees of freedom) × standard error from an AR(1)-aware sandwich covariance of the fit' if report.ci == 'covariance' else 't-quantile × SD of c over a parametric AR(1) bootstrap'}.",
               f"- {STATUS_TEXT}",
               "- Outlier cycles: " + CYCLE_OUTLIER_TEXT,
               f"- {report.notes[0]}",
