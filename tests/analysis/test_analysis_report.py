@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from smatui.analysis.phases import PHASE_COOL, PHASE_HEAT, PHASE_IDLE
-from smatui.analysis.report import TrialRecord, analyse, record_from_samples, render_text, to_json, write_report
+from smatui.analysis.report import (TrialRecord, analyse, record_from_samples, render_markdown, render_text, to_json,
+                                   write_report)
 
 V = np.arange(1, 101)
 
@@ -126,3 +127,54 @@ def test_record_from_samples_glues_windows_to_a_trial():
     assert rec.controller == "C2" and rec.cycles.tolist() == list(range(1, 11))
     assert rec.f_max_n == pytest.approx(peaks)
     assert rec.removed == {4: (spike,)} and rec.n_removed == 1
+
+
+def flagged_campaign():
+    """The planted campaign plus an unfinished C1 trial at 200 degC that would look like a strong bundle,
+    and a C2 trial whose load cell dropped out for its last 5 cycles."""
+    trials = campaign()
+    rng = np.random.default_rng(5)
+    slow = 0.6 * np.exp(-0.005 * V) + 1.3 + rng.normal(0, 0.02, V.size)  # old fit: ok, F_inf ~1.6 N
+    trials.append(TrialRecord("C1-200-slow", "B20", "C1", 200.0, V, slow))
+    drop = 0.65 * np.exp(-0.06 * V) + 1.55 + rng.normal(0, 0.02, V.size)
+    drop[-5:] = 0.2
+    trials.append(TrialRecord("C2-160-drop", "B21", "C2", 160.0, V, drop))
+    return trials
+
+
+def test_unfinished_trial_is_shown_flagged_and_left_out_of_the_temperature_rule():
+    rep = analyse(flagged_campaign())
+    slow = next(ta for ta in rep.trials if ta.record.session == "C1-200-slow")
+    assert slow.fit.status == "unfinished" and not slow.fit.settled and slow.fit.f_inf_n is not None
+    c1_200 = next(p for p in rep.max_life.generators["C1"].points if p.t_set_c == 200)
+    assert c1_200.n_trials == 1  # only the settled trial at 200 degC
+    assert rep.max_life.recommended_c == 140
+
+    text = render_text(rep)
+    row = next(line for line in text.splitlines() if line.startswith("C1-200-slow "))
+    assert "unfinished" in row and "more cycles needed" in row and "[" in row  # numbers shown, flagged
+    drop_row = next(line for line in text.splitlines() if line.startswith("C2-160-drop "))
+    assert " ok " in drop_row and "0/5" in drop_row and "96, 97, 98, 99, 100" in drop_row
+
+    md = render_markdown(rep)
+    md_row = next(line for line in md.splitlines() if line.startswith("| C1-200-slow "))
+    assert "**unfinished**" in md_row and "more cycles needed" in md_row
+    assert "- C2-160-drop: 96 (0.200 N), 97 (0.200 N)" in md
+    assert "Only 'ok' trials feed the temperature rule" in md
+
+
+def test_json_adds_status_fields_and_keeps_the_contract():
+    j = to_json(analyse(flagged_campaign()))
+    json.dumps(j, allow_nan=False)
+    by = {t["session"]: t for t in j["trials"]}
+    for t in j["trials"]:
+        assert set(t["fit"]) >= {"model", "params", "rmse_n", "f_inf_n", "f_inf_ci_n", "status", "message", "settled",
+                                 "cycles_needed", "outliers", "noise", "checks"}
+        assert t["fit"]["settled"] == (t["fit"]["status"] == "ok")
+    slow = by["C1-200-slow"]["fit"]
+    assert slow["status"] == "unfinished" and slow["settled"] is False and slow["cycles_needed"] >= 100
+    drop = by["C2-160-drop"]["fit"]
+    assert drop["settled"] is True
+    assert drop["outliers"] == [{"cycle": c, "f_max_n": 0.2} for c in (96, 97, 98, 99, 100)]
+    assert 0 <= drop["noise"]["rho"] < 1 and drop["noise"]["sd_n"] > 0
+    assert by["C1-140"]["fit"]["outliers"] == [] and by["C1-140"]["fit"]["cycles_needed"] is None
