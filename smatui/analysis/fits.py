@@ -326,16 +326,20 @@ def _cycles(n: int) -> str:
 
 
 def _thirds(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Masks of the first and last third of the trial's cycle span (at least ``TAIL_MIN_CYCLES`` each)."""
+    """Masks of the first and last third of the trial's cycle span (they never overlap)."""
     span = max(float(np.ptp(v)), 1.0)
-    head = v <= v[0] + TAIL_FRACTION * span
-    tail = v >= v[-1] - TAIL_FRACTION * span
-    idx = np.arange(v.size)
-    if head.sum() < TAIL_MIN_CYCLES:
-        head = idx < TAIL_MIN_CYCLES
-    if tail.sum() < TAIL_MIN_CYCLES:
-        tail = idx >= v.size - TAIL_MIN_CYCLES
-    return head, tail
+    return v < v[0] + TAIL_FRACTION * span, v > v[-1] - TAIL_FRACTION * span
+
+
+def _flattening_t(v, y, noise: NoiseModel) -> float:
+    """How clearly the last third is flatter than the first: (head slope - tail slope) / SE, signed so that
+    a curve levelling off is positive. 0 when a third has fewer than 3 cycles (nothing can be shown)."""
+    head, tail = _thirds(v)
+    if head.sum() < 3 or tail.sum() < 3:
+        return 0.0
+    h, t = tail_slope(v[head], y[head], noise), tail_slope(v[tail], y[tail], noise)
+    return float((h.slope_per_cycle - t.slope_per_cycle) * np.sign(h.slope_per_cycle) / max(math.hypot(h.se, t.se),
+                                                                                              1e-12))
 
 
 def _assess(model: str, params: dict[str, float], rate_min: float, v: np.ndarray, y: np.ndarray,
@@ -356,11 +360,11 @@ def _assess(model: str, params: dict[str, float], rate_min: float, v: np.ndarray
     remaining_hi = remaining + noise.t95() * math.sqrt(max(float(grad @ cov @ grad), 0.0))
     settle_v = _settle_cycle(model, params, tol)
     need_model = max(1, math.ceil(settle_v - v_last)) if settle_v > v_last else None
-    head, tail = _thirds(v)
     trend = tail_slope(v, y, noise)
-    head_s, tail_s = tail_slope(v[head], y[head], noise), tail_slope(v[tail], y[tail], noise)
-    flatten_t = ((head_s.slope_per_cycle - tail_s.slope_per_cycle) * np.sign(head_s.slope_per_cycle)
-                 / max(math.hypot(head_s.se, tail_s.se), 1e-12))
+    flatten_t = _flattening_t(v, y, noise)
+    tail = v >= v_last - TAIL_FRACTION * span
+    if tail.sum() < TAIL_MIN_CYCLES:
+        tail = np.arange(v.size) >= v.size - TAIL_MIN_CYCLES
     # the slope the fitted decay does not explain: residuals, not data (a finishing decay still slopes a little)
     drift = tail_slope(v[tail], (y - decay_curve(model, params, v))[tail], noise)
     checks = {"remaining_n": remaining, "remaining_hi_n": remaining_hi, "trend_t": trend.t, "flatten_t": flatten_t,

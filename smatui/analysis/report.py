@@ -72,10 +72,11 @@ CYCLE_OUTLIER_TEXT = ("a cycle is left out of the decay fit when its F_max lies 
                       "(1.4826 x MAD of the residuals, at least the cycle-to-cycle noise and 0.005 N) from a Cauchy-loss "
                       "robust decay fit; if more than 15 % of the cycles would be left out, none is and the trial is "
                       "'not_a_decay' (smatui.analysis.fit_outliers).")
-STATUS_TEXT = ("Fit status: 'ok' (settled: the fitted decay still to come is within 2 % of F_inf, no drift of the last "
-               "third away from the fit, 95 % half-width within 5 % of F_inf); 'unfinished' (rate at its bound, decay "
-               "still running, or the tail drifting: more cycles needed); 'imprecise' (interval wider than 5 %); "
-               "'not_a_decay'; 'too_few_cycles'; 'no_convergence'. Only 'ok' trials feed the temperature rule.")
+STATUS_TEXT = ("Fit status: 'ok' (settled: the fitted decay still to come is within 2 % of F_inf and its 95 % bound "
+               "within 5 %, no drift of the last third away from the fit, 95 % half-width within 5 % of F_inf); "
+               "'unfinished' (rate at its bound, decay still running, or the tail drifting: more cycles needed); "
+               "'no_plateau' (a trend that does not flatten); 'imprecise' (interval wider than 5 %); 'not_a_decay'; "
+               "'too_few_cycles'; 'no_convergence'. Only 'ok' trials feed the temperature rule.")
 
 SELECTION_TEXT = {
     "rmse": "lower RMSE (the paper's rule)",

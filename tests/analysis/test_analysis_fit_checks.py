@@ -29,9 +29,11 @@ def test_slow_decay_is_unfinished_and_says_how_many_cycles():
 
 
 def test_ten_cycles_of_a_decay_are_not_ok():
-    # the old fit: 1.72 [1.31, 2.12] against 1.55, status ok
-    for seed in range(5):
-        v, y, truth = family("short", np.random.default_rng(seed))
+    # the old fit: 1.72 [1.31, 2.12] against 1.55, status ok. Draw 46 of seed 1 looks curved by chance: the
+    # first and last thirds overlapped in the flattening check and it came out ok, 27 % high
+    rng = np.random.default_rng(1)
+    for _ in range(60):
+        v, y, truth = family("short", rng)
         f = fit_decay(v, y)
         assert f.status in NOT_OK - {"not_a_decay"}, f.message
         assert f.cycles_needed and f.cycles_needed > 0
