@@ -146,7 +146,7 @@ def render_text(report: Report) -> str:
     out.append("")
     out.append(f"Fit selection: {SELECTION_TEXT[report.selection]}; F_inf = c, 95 % interval from the "
                f"{'fit covariance (AR(1)-aware)' if report.ci == 'covariance' else 'parametric AR(1) bootstrap'}.")
-    out.append("Outl. = samples removed in windows[/cycles left out of the fit]. " + STATUS_TEXT)
+    out.append("Outl. = samples removed inside windows, then (after a slash) cycles left out of the fit. " + STATUS_TEXT)
     for g in report.max_life.generators.values():
         out.append("  " + g.message)
     ml = report.max_life

@@ -16,6 +16,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import Button, DataTable, Footer, Header, Input, Label, ProgressBar, Select, Static
+from textual.markup import escape
 
 from ...analysis.fits import MIN_CYCLES, fit_decay
 from ...control.generators import Phase, make_generator
@@ -352,9 +353,14 @@ class FatigueScreen(StepScreen):
             lo, hi = fit.f_inf_ci_n
             box.update(f"[b]Decay fit after {message.n_cycles} cycles[/b] ({fit.model} exponential)\n"
                        f"F_inf = c = [b]{fit.f_inf_n:.3f} N[/b]\n95 % interval [{lo:.3f}, {hi:.3f}] N\n"
-                       f"RMSE {fit.rmse_n:.4f} N" + (f"\n[dim]{fit.message}[/dim]" if fit.message else ""))
+                       f"RMSE {fit.rmse_n:.4f} N" + (f"\n[dim]{escape(fit.message)}[/dim]" if fit.message else ""))
+        elif fit.has_fit:  # numbers exist but are not to be trusted yet: say so first
+            lo, hi = fit.f_inf_ci_n
+            box.update(f"[b]Decay fit after {message.n_cycles} cycles[/b] ({fit.model} exponential)\n"
+                       f"[b]{fit.status.replace('_', ' ')}[/b]: {escape(fit.message)}\n"
+                       f"[dim]F_inf so far {fit.f_inf_n:.3f} N, 95 % interval [{lo:.3f}, {hi:.3f}] N[/dim]")
         else:
-            box.update(f"[b]Decay fit after {message.n_cycles} cycles[/b]\n{fit.message}")
+            box.update(f"[b]Decay fit after {message.n_cycles} cycles[/b]\n{escape(fit.message)}")
 
     def on_loop_event(self, message: LoopEvent) -> None:
         kind = message.kind
