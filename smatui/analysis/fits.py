@@ -333,9 +333,10 @@ def _thirds(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _flattening_t(v, y, noise: NoiseModel) -> float:
     """How clearly the last third is flatter than the first: (head slope - tail slope) / SE, signed so that
-    a curve levelling off is positive. 0 when a third has fewer than 3 cycles (nothing can be shown)."""
+    a curve levelling off is positive. 0 when a third has fewer than ``TAIL_MIN_CYCLES`` cycles: over 3 cycles
+    noise alone gave t > 3 on a 10-cycle trial, which then passed as settled 26 % high."""
     head, tail = _thirds(v)
-    if head.sum() < 3 or tail.sum() < 3:
+    if head.sum() < TAIL_MIN_CYCLES or tail.sum() < TAIL_MIN_CYCLES:
         return 0.0
     h, t = tail_slope(v[head], y[head], noise), tail_slope(v[tail], y[tail], noise)
     return float((h.slope_per_cycle - t.slope_per_cycle) * np.sign(h.slope_per_cycle) / max(math.hypot(h.se, t.se),

@@ -31,8 +31,9 @@ def test_slow_decay_is_unfinished_and_says_how_many_cycles():
 def test_ten_cycles_of_a_decay_are_not_ok():
     # the old fit: 1.72 [1.31, 2.12] against 1.55, status ok. Draw 46 of seed 1 looks curved by chance: the
     # first and last thirds overlapped in the flattening check and it came out ok, 27 % high
+    # (and draw 200 the same way with thirds of 3 cycles)
     rng = np.random.default_rng(1)
-    for _ in range(60):
+    for _ in range(200):
         v, y, truth = family("short", rng)
         f = fit_decay(v, y)
         assert f.status in NOT_OK - {"not_a_decay"}, f.message
