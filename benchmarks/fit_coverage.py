@@ -8,7 +8,7 @@ For each family: the share of trials whose status is ok, and over the ok trials 
 interval, the bias and worst error of F_inf and the mean half-width; then the same over every trial that
 has numbers (what a reader ignoring the status would get).
 
-Run: python3 benchmarks/fit_coverage.py [--repeats 200] [--seed 1] [--ci covariance|bootstrap]
+Run: python3 benchmarks/fit_coverage.py [--repeats 200] [--seed 1] [--ci covariance|bootstrap] [--families ar1 ...]
 """
 
 import argparse
@@ -39,11 +39,12 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=200)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--ci", choices=("covariance", "bootstrap"), default="covariance")
+    ap.add_argument("--families", nargs="+", choices=FAMILIES, default=list(FAMILIES))
     args = ap.parse_args()
     print(f"{args.repeats} repeats per family, seed {args.seed}, interval: {args.ci}")
     print(f"{'family':9s} {'ok':>6s} | {'cover':>7s}  {'bias':>7s}  {'max err':>7s}  {'half N':>7s} (ok trials)"
           f" | {'cover':>7s}  {'bias':>7s}  {'max err':>7s}  {'half N':>7s} (all with numbers) | statuses")
-    for name in FAMILIES:
+    for name in args.families:
         rng = np.random.default_rng(args.seed)
         statuses, ok_rows, all_rows = Counter(), [], []
         t0 = time.perf_counter()

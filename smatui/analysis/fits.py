@@ -118,12 +118,12 @@ class DecayFit:
 
     ``status`` is 'ok' only when the decay has visibly finished and c is pinned to 5 %; then
     ``settled`` is True, and only such trials should feed the maximum-life temperature rule.
-    'unfinished', 'imprecise' and 'not_a_decay' trials keep their numbers (shown, flagged) with a
+    'unfinished', 'no_plateau', 'imprecise' and 'not_a_decay' trials keep their numbers (shown, flagged) with a
     ``message`` and, where it can be estimated, ``cycles_needed``. 'too_few_cycles' and 'no_convergence'
     have no numbers (``model`` and ``f_inf_n`` are None).
     """
 
-    status: str  # 'ok', 'unfinished', 'imprecise', 'not_a_decay', 'too_few_cycles', 'no_convergence'
+    status: str  # 'ok', 'unfinished', 'no_plateau', 'imprecise', 'not_a_decay', 'too_few_cycles', 'no_convergence'
     message: str
     selection: str
     n_cycles: int
