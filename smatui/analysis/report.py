@@ -12,11 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from smatui.analysis import maxlife
+from smatui.analysis import maxlife, maxlife_curve
 from smatui.analysis.cycles import OutlierRule, cycle_maxima, maxima_arrays, removed_by_cycle
 from smatui.analysis.fits import MIN_CYCLES, DecayFit, fit_decay
 
 GENERATORS = ("C1", "C2")  # always present in the JSON; other names found in the data are added
+RULES = ("curve", "paper")  # maximum-life temperature: one robust curve (default) or the paper's per-trial rule
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,10 +59,46 @@ class TrialAnalysis:
 @dataclass(frozen=True, eq=False)
 class Report:
     trials: list[TrialAnalysis]
-    max_life: maxlife.MaxLifeResult
+    max_life: maxlife.MaxLifeResult  # the chosen rule's answer, in the paper rule's shape
     selection: str
     ci: str
     notes: list[str] = field(default_factory=list)
+    rule: str = "paper"
+    curve: maxlife_curve.CurveResult | None = None  # rule 'curve': the fitted F_inf curve
+    paper: maxlife.MaxLifeResult | None = None  # the paper rule's answer, always, for comparison
+    unsettled: tuple[str, ...] = ()  # sessions whose decay has not settled: kept out of the temperature rule
+
+    @property
+    def suspect_sessions(self) -> list[str]:
+        return [s.session for s in self.curve.suspects] if self.curve is not None else []
+
+    @property
+    def recommended_ci_c(self) -> tuple[float, float] | None:
+        if self.curve is None or self.max_life.recommended_c is None:
+            return None
+        return self.curve.ci_c
+
+
+def fit_settled(fit) -> bool:
+    """A fit that may feed the temperature rule: a finite F_inf and, when the fit says so, a settled decay.
+
+    Uses the fit's ``settled`` flag when it has one, else its ``status`` ('ok' is settled); a fit with
+    neither counts as settled.
+    """
+    f_inf = getattr(fit, "f_inf_n", None)
+    if f_inf is None or not math.isfinite(f_inf):
+        return False
+    flag = getattr(fit, "settled", None)
+    if flag is not None:
+        return bool(flag)
+    return getattr(fit, "status", "ok") == "ok"
+
+
+def _half_width(fit) -> float:
+    ci = getattr(fit, "f_inf_ci_n", None)
+    if not ci:
+        return 0.0
+    return max(0.0, (ci[1] - ci[0]) / 2.0)
 
 
 OUTLIER_TEXT = ("within each cycle's window, a sample is removed when it lies more than 5 robust standard deviations "
@@ -72,6 +109,12 @@ SELECTION_TEXT = {
     "rmse": "lower RMSE (the paper's rule)",
     "aicc": "lower AICc (penalises the double model's two extra parameters)",
 }
+CURVE_RULE_TEXT = ("Maximum-life temperature (rule 'curve'): one curve F_inf = P*expit((T-m)/w) - s*d*softplus((T-k)/d) "
+                   "(rise, plateau, fall; d = {d:g} degC) fitted to every settled trial of both generators with a robust "
+                   "loss (soft_l1), each trial weighted by 1/sqrt(se^2 + {tau:g}^2 N^2) from its 95 % interval; "
+                   "recommended: the lowest T_SET from which no hotter T_SET on the curve gains more than "
+                   "max({abs:g} N, {rel:g} % of the curve's highest F_inf); 95 % interval from {nboot} wild-bootstrap "
+                   "refits; trials more than {z:g} robust sigmas off the curve are suspects worth repeating.")
 RULE_TEXT = ("Maximum-life temperature: for each generator, the lowest T_SET that no higher T_SET improves on by "
              "more than max(tolerance, 95 % uncertainty of the difference), tolerance = max({abs:g} N, {rel:g} % of "
              "the largest F_inf); a generator still rising at its highest T_SET has none. Recommended: the lower of "
@@ -80,8 +123,10 @@ RULE_TEXT = ("Maximum-life temperature: for each generator, the lowest T_SET tha
 
 def analyse(trials: list[TrialRecord], selection: str = "rmse", *, ci: str = "covariance",
             min_cycles: int = MIN_CYCLES, tol_abs_n: float = maxlife.TOL_ABS_N,
-            tol_rel: float = maxlife.TOL_REL) -> Report:
-    """Fit every trial, then find the maximum-life temperature per generator and overall."""
+            tol_rel: float = maxlife.TOL_REL, rule: str = "curve", n_boot: int = maxlife_curve.N_BOOT) -> Report:
+    """Fit every trial, then find the maximum-life temperature by ``rule`` ('curve' or 'paper')."""
+    if rule not in RULES:
+        raise ValueError(f"rule must be one of {RULES}, not {rule!r}")
     ordered = sorted(trials, key=lambda r: (r.controller, r.t_set_c, r.bundle or "", r.session))
     analysed = [TrialAnalysis(r, fit_decay(r.cycles, r.f_max_n, selection=selection, ci=ci, min_cycles=min_cycles))
                 for r in ordered]
@@ -90,12 +135,38 @@ def analyse(trials: list[TrialRecord], selection: str = "rmse", *, ci: str = "co
         by_gen.setdefault(ta.record.controller, []).append(ta)
     points = {}
     for gen, tas in by_gen.items():
-        good = [ta for ta in tas if ta.fit.ok]
+        good = [ta for ta in tas if fit_settled(ta.fit)]
         points[gen] = maxlife.long_life_points([ta.record.t_set_c for ta in good], [ta.fit.f_inf_n for ta in good],
                                                [ta.fit.f_inf_ci_n for ta in good])
-    result = maxlife.max_life_temperature(points, tol_abs_n=tol_abs_n, tol_rel=tol_rel)
-    notes = [RULE_TEXT.format(abs=tol_abs_n, rel=tol_rel * 100)]
-    return Report(analysed, result, selection, ci, notes)
+    paper = maxlife.max_life_temperature(points, tol_abs_n=tol_abs_n, tol_rel=tol_rel)
+    unsettled = tuple(ta.record.session for ta in analysed
+                      if getattr(ta.fit, "f_inf_n", None) is not None and not fit_settled(ta.fit))
+    if rule == "paper":
+        return Report(analysed, paper, selection, ci, [RULE_TEXT.format(abs=tol_abs_n, rel=tol_rel * 100)], rule,
+                      None, paper, unsettled)
+    settled = [ta for ta in analysed if fit_settled(ta.fit)]
+    joint = maxlife_curve.fit_curve(_curve_trials(settled), tol_abs_n=tol_abs_n, tol_rel=tol_rel, n_boot=n_boot)
+    gens = {}
+    for gen, pts in sorted(points.items()):
+        mine = _curve_trials([ta for ta in settled if ta.record.controller == gen])
+        own = maxlife_curve.fit_curve(mine, tol_abs_n=tol_abs_n, tol_rel=tol_rel, n_boot=0)
+        status = {"too_few_trials": "too_few_trials", "no_fit": "no_data"}.get(own.status, own.status)
+        msg = (f"{gen}: its own curve's plateau starts at {own.recommended_c:g} degC" if own.recommended_c is not None
+               else f"{gen}: {own.message}")
+        gens[gen] = maxlife.GeneratorLimit(gen, status, own.recommended_c, msg, pts, own.tol_n)
+    used = "+".join(sorted({tr.controller for tr in joint.trials})) or None
+    message = joint.message if joint.recommended_c is not None else "no maximum-life temperature: " + joint.message
+    if unsettled:
+        message += f"; left out as unsettled: {', '.join(unsettled)}"
+    result = maxlife.MaxLifeResult(gens, joint.recommended_c, f"{used} curve" if used else None, message)
+    notes = [CURVE_RULE_TEXT.format(d=maxlife_curve.KNEE_SMOOTH_C, tau=maxlife_curve.TAU_N, abs=tol_abs_n,
+                                    rel=tol_rel * 100, nboot=n_boot, z=maxlife_curve.SUSPECT_Z)]
+    return Report(analysed, result, selection, ci, notes, rule, joint, paper, unsettled)
+
+
+def _curve_trials(tas: list[TrialAnalysis]) -> list[maxlife_curve.CurveTrial]:
+    return [maxlife_curve.CurveTrial(ta.record.session, ta.record.controller, ta.record.t_set_c, ta.fit.f_inf_n,
+                                     _half_width(ta.fit)) for ta in tas]
 
 
 # ---------------------------------------------------------------- text and JSON
@@ -132,9 +203,17 @@ def render_text(report: Report) -> str:
     for g in report.max_life.generators.values():
         out.append("  " + g.message)
     ml = report.max_life
-    out.append(("RECOMMENDED maximum-life temperature: " + f"{ml.recommended_c:g} degC") if ml.recommended_c is not None
+    ci = report.recommended_ci_c
+    out.append(("RECOMMENDED maximum-life temperature: " + f"{ml.recommended_c:g} degC"
+                + (f" (95 % interval {ci[0]:g}-{ci[1]:g} degC)" if ci else "")) if ml.recommended_c is not None
                else "No maximum-life temperature can be recommended.")
     out.append("  " + ml.message)
+    if report.curve is not None:
+        out.extend("  " + n for n in report.curve.notes)
+        if report.paper is not None:
+            p = report.paper
+            out.append("  paper rule (lowest inflection, --rule paper) for comparison: "
+                       + (f"{p.recommended_c:g} degC" if p.recommended_c is not None else "none"))
     out.append(report.notes[0])
     return "\n".join(out) + "\n"
 
@@ -177,8 +256,35 @@ def to_json(report: Report) -> dict:
                                                 "half_width_n": p.half_width_n, "n_trials": p.n_trials}
                                                for p in g.points]}
                              for name, g in ml.generators.items()}}
+    detail["rule_name"] = report.rule
+    if ml.recommended_c is None:
+        detail["reason"] = ml.message
+    if report.curve is not None:
+        detail["curve"] = _curve_json(report.curve)
+    if report.paper is not None and report.rule != "paper":
+        p = report.paper
+        detail["paper"] = {"recommended": p.recommended_c, "message": p.message,
+                           **{name: g.t_c for name, g in p.generators.items()}}
+    ci = report.recommended_ci_c
     return _clean({"trials": trials, "max_life_temperature_c": temps, "max_life": detail,
+                   "rule": report.rule, "recommended_ci_c": list(ci) if ci else None,
+                   "suspect_trials": report.suspect_sessions, "unsettled_trials": list(report.unsettled),
                    "selection": report.selection, "ci_method": report.ci})
+
+
+def _curve_json(c: maxlife_curve.CurveResult) -> dict:
+    doc = {"status": c.status, "message": c.message, "recommended_c": c.recommended_c,
+           "curve_t_c": c.curve_t_c, "ci_c": list(c.ci_c) if c.ci_c else None, "tol_n": c.tol_n,
+           "params": c.params, "n_trials": len(c.trials), "n_boot": c.n_boot_used,
+           "suspects": [{"session": x.session, "controller": x.controller, "t_set_c": x.t_set_c,
+                         "f_inf_n": x.f_inf_n, "predicted_n": x.predicted_n, "z": x.z} for x in c.suspects]}
+    if c.t_grid_c is not None:
+        keep = slice(None, None, max(1, int(round(2.0 / maxlife_curve.GRID_STEP_C))))  # every 2 degC is plenty
+        doc["grid"] = {"t_set_c": c.t_grid_c[keep].round(2).tolist(), "f_inf_n": c.f_grid_n[keep].round(4).tolist()}
+        if c.band_n is not None:
+            doc["grid"]["band_lo_n"] = c.band_n[0][keep].round(4).tolist()
+            doc["grid"]["band_hi_n"] = c.band_n[1][keep].round(4).tolist()
+    return doc
 
 
 # ---------------------------------------------------------------- Markdown and figures
@@ -239,15 +345,29 @@ def _figure_finf(report: Report, path: Path) -> None:
         f = np.array([ta.fit.f_inf_n for ta in good])
         lo = np.array([ta.fit.f_inf_ci_n[0] for ta in good])
         hi = np.array([ta.fit.f_inf_ci_n[1] for ta in good])
-        ax.errorbar(t, f, yerr=np.vstack((f - lo, hi - f)), fmt=marker + "-", color=col, capsize=3, ms=5, lw=1,
-                    label=gen)
+        on_curve = report.curve is not None  # the curve is the line; points stand alone
+        ax.errorbar(t, f, yerr=np.vstack((f - lo, hi - f)), fmt=marker if on_curve else marker + "-", color=col,
+                    capsize=3, ms=5, lw=1, label=gen)
         g = report.max_life.generators.get(gen)
-        if g is not None and g.t_c is not None:
+        if not on_curve and g is not None and g.t_c is not None:
             fy = next(p.f_inf_n for p in g.points if p.t_set_c == g.t_c)
             ax.plot([g.t_c], [fy], marker, ms=13, mfc="none", mec=col, mew=1.5, label=f"{gen} inflection {g.t_c:g} °C")
+    c = report.curve
+    if c is not None and c.t_grid_c is not None:
+        if c.band_n is not None:
+            ax.fill_between(c.t_grid_c, c.band_n[0], c.band_n[1], color="0.5", alpha=0.22, lw=0, label="curve, 95 % band")
+        ax.plot(c.t_grid_c, c.f_grid_n, "-", color="k", lw=1.8, label="fitted F_inf curve (both generators)")
+        for k, sus in enumerate(c.suspects):
+            ax.plot([sus.t_set_c], [sus.f_inf_n], "o", ms=15, mfc="none", mec="tab:red", mew=2,
+                    label="suspect trial (repeat it)" if k == 0 else None)
+            ax.annotate(sus.session, (sus.t_set_c, sus.f_inf_n), xytext=(6, 6), textcoords="offset points",
+                        fontsize=7, color="tab:red")
     rec = report.max_life.recommended_c
     if rec is not None:
         ax.axvline(rec, color="tab:green", ls="--", lw=1.5, label=f"recommended {rec:g} °C")
+        ci = report.recommended_ci_c
+        if ci is not None:
+            ax.axvspan(ci[0], ci[1], color="tab:green", alpha=0.12, lw=0, label=f"95 % interval {ci[0]:g}-{ci[1]:g} °C")
     ax.set_xlabel("T_SET (°C)")
     ax.set_ylabel(r"$F_{max}^{\infty} = c$ (N)")
     ax.set_title("Predicted long-life force against limit temperature")

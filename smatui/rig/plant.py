@@ -239,3 +239,31 @@ class LiftLoad:
 
 def with_overrides(params: PlantParams, **overrides) -> PlantParams:
     return replace(params, **overrides)
+
+
+# --- the plant's own long-life curve --------------------------------------------------------------------
+def long_life_force_n(params: PlantParams, peak_c: float, bundle: Bundle | None = None) -> float:
+    """Blocked force after infinitely many identical cycles that each peak at ``peak_c``, without noise.
+
+    From ``WirePlant._end_cycle``: every cycle drives the health toward the floor
+    1 - (1 - h_floor) * xi_peak - h_slope * max(0, peak - knee) (clipped to [0.05, 1]); both loss parts decay
+    away, so the health ends on the floor, and the cycle's highest force is F_cap * floor * xi_peak, with
+    xi_peak the heating curve's austenite fraction at the peak. The time spent hot only sets how fast the
+    floor is reached, which is why the two generators share one long-life curve. ``bundle`` defaults to the
+    spread's centre (no draw).
+    """
+    b = bundle or Bundle(params.f_cap_n, 0.0, params.h_floor, 0.0)
+    xi = _logistic((peak_c - (params.xi_t50_heat_c + b.t50_shift_c)) / params.xi_width_heat_c)
+    floor = 1.0 - (1.0 - b.h_floor) * xi - params.h_slope_per_c * max(0.0, peak_c - params.fatigue_knee_c) * (
+        1.0 + b.hot_spread)
+    return b.f_cap_n * min(max(floor, 0.05), 1.0) * xi
+
+
+def long_life_curve_n(params: PlantParams, t_set_c) -> list[float]:
+    """The plant's noise-free F_inf at each T_SET, for either generator.
+
+    The supervisor holds each cycle's peak wire temperature at T_SET: in the noise-free simulation the
+    peaks were within 0.3 degC of T_SET up to 160 degC and 1-5 degC below it at 175-240 degC (the nominal
+    model's margin), so the curve uses the peak = T_SET; above the knee it is then slightly pessimistic.
+    """
+    return [long_life_force_n(params, float(t)) for t in t_set_c]

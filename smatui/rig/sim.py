@@ -49,14 +49,17 @@ class SimulatedRig:
         heater_map: Sequence[int] | None = None,
         bundle_key: str | None = None,
         lift: LiftParams | None = None,
+        draw_seed: int | None = None,
     ) -> None:
         self.clock = clock if clock is not None else VirtualClock()
         self.params = params or PlantParams()
         self.seed = seed
         # Sensor noise and spikes: their own stream per bundle, so two trials never share a noise pattern.
         self._rng = random.Random(seed if bundle_key is None else f"noise-{seed}-{bundle_key}")
-        # Each physical bundle (bundle_key) draws its own properties from the spread.
-        bundle_rng = random.Random(f"bundle-{bundle_key if bundle_key is not None else seed}")
+        # Each physical bundle (bundle_key) draws its own properties from the spread; ``draw_seed`` picks
+        # another draw for the same names (the demo's --seed), None keeps the draws bundles always had.
+        self.draw_seed = draw_seed
+        bundle_rng = self._bundle_rng(bundle_key if bundle_key is not None else seed)
         self.wires = [
             WirePlant(self.params, draw_bundle(self.params, bundle_rng), random.Random(f"wire-{seed}-{i}"))
             for i in range(n_channels)
@@ -81,7 +84,7 @@ class SimulatedRig:
         self._info = RigInfo(
             backend="sim",
             n_channels=n_channels,
-            details={"seed": seed, "bundle_key": bundle_key, "plant": asdict(self.params), "watchdog_s": watchdog_s,
+            details={"seed": seed, "bundle_key": bundle_key, "draw_seed": draw_seed, "plant": asdict(self.params), "watchdog_s": watchdog_s,
                      "load": "lift" if lift is not None else "blocked", "lift": asdict(lift) if lift is not None else None},
         )
 
@@ -167,13 +170,16 @@ class SimulatedRig:
         if bundle_key == self._bundle_key:
             return
         self._advance_to(self.clock.now())
-        bundle_rng = random.Random(f"bundle-{bundle_key}")
+        bundle_rng = self._bundle_rng(bundle_key)
         self.wires = [WirePlant(self.params, draw_bundle(self.params, bundle_rng), random.Random(f"wire-{bundle_key}-{i}"))
                       for i in range(len(self.wires))]
         if state:
             self.restore_bundle_state(state)
         self._bundle_key = bundle_key
         self._info.details["bundle_key"] = bundle_key
+
+    def _bundle_rng(self, key) -> random.Random:
+        return random.Random(f"bundle-{key}" if self.draw_seed is None else f"bundle-{self.draw_seed}-{key}")
 
     def export_bundle_state(self) -> list[dict]:
         return [w.export_state() for w in self.wires]

@@ -32,7 +32,7 @@ def campaign(seed=0, knees=(140, 150)):
 
 
 def test_planted_campaign_recommends_the_lower_knee():
-    rep = analyse(campaign())
+    rep = analyse(campaign(), rule="paper")
     assert len(rep.trials) == 14 and all(ta.fit.ok for ta in rep.trials)
     assert rep.max_life.generators["C1"].t_c == 140
     assert rep.max_life.generators["C2"].t_c == 150
@@ -44,7 +44,7 @@ def test_planted_campaign_recommends_the_lower_knee():
 def test_json_contract_and_nulls():
     trials = campaign()
     trials.append(TrialRecord("short", None, "C2", 170.0, V[:5], np.full(5, 1.5)))
-    j = to_json(analyse(trials))
+    j = to_json(analyse(trials, rule="paper"))
     text = json.dumps(j, allow_nan=False)  # strict JSON: no NaN anywhere
     assert json.loads(text) == j
     assert set(j) >= {"trials", "max_life_temperature_c"}
@@ -67,9 +67,9 @@ def test_json_contract_and_nulls():
 
 def test_json_with_one_generator_has_null_for_the_other():
     only_c1 = [t for t in campaign() if t.controller == "C1"]
-    m = to_json(analyse(only_c1))["max_life_temperature_c"]
+    m = to_json(analyse(only_c1, rule="paper"))["max_life_temperature_c"]
     assert m["C2"] is None and m["C1"] == 140 and m["recommended"] == 140
-    m = to_json(analyse([]))["max_life_temperature_c"]
+    m = to_json(analyse([], rule="paper"))["max_life_temperature_c"]
     assert (m["C1"], m["C2"], m["recommended"]) == (None, None, None)
 
 
@@ -82,7 +82,7 @@ def test_aicc_selection_is_named():
 def test_text_table_lists_every_trial_and_the_recommendation():
     trials = campaign()
     trials.append(TrialRecord("short", "B99", "C1", 165.0, V[:3], np.ones(3)))
-    text = render_text(analyse(trials))
+    text = render_text(analyse(trials, rule="paper"))
     lines = text.splitlines()
     assert lines[0].split()[:5] == ["Session", "Bundle", "Gen", "T_SET", "C"]
     for t in trials:
@@ -96,7 +96,7 @@ def test_text_table_lists_every_trial_and_the_recommendation():
 
 
 def test_write_report_makes_markdown_and_pngs(tmp_path):
-    paths = write_report(analyse(campaign()), tmp_path / "out")
+    paths = write_report(analyse(campaign(), rule="paper"), tmp_path / "out")
     names = sorted(p.name for p in paths)
     assert names == ["f_inf_vs_t_set.png", "force_per_cycle.png", "report.md"]
     for p in paths:

@@ -190,7 +190,7 @@ def _trials() -> list[TrialRecord]:
 
 
 def test_report(root, snap_compare):
-    report = analyse(_trials())
+    report = analyse(_trials(), rule="paper")  # the layout, not the rule
 
     async def before(pilot):
         pilot.app.open_step("report")
