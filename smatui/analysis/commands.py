@@ -10,9 +10,6 @@ import numpy as np
 
 from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
 
-# The paper's campaign: C1 at 8 and C2 at 6 temperatures spanning about 100-240 degC, 100 cycles each.
-DEMO_C1_T_SET = (100.0, 118.0, 130.0, 140.0, 160.0, 175.0, 200.0, 230.0)
-DEMO_C2_T_SET = (100.0, 120.0, 140.0, 160.0, 190.0, 220.0)
 
 
 def add_parsers(sub) -> None:
@@ -23,6 +20,9 @@ def add_parsers(sub) -> None:
     rep.add_argument("--out", help="write report.md and PNG figures into this folder")
     rep.add_argument("--selection", choices=("rmse", "aicc"), default="rmse",
                      help="single vs double exponential: lower RMSE (the paper's rule, default) or lower AICc")
+    rep.add_argument("--rule", choices=("curve", "paper"), default="curve",
+                     help="maximum-life temperature: one robust curve over all trials (default) or the paper's "
+                          "lowest inflection per generator")
     rep.set_defaults(handler=cmd_report)
 
     imp = sub.add_parser("import", help="bring a lab's existing logs in as sessions")
@@ -50,6 +50,11 @@ def add_parsers(sub) -> None:
     demo.add_argument("--jobs", type=int, default=2, help="trials run side by side (default 2)")
     demo.add_argument("--lift-cycles", type=int, default=20,
                       help="cycles of each validation lift (default 20 to keep the demo short; the paper ran 50; 0 skips it)")
+    demo.add_argument("--no-lift", action="store_true", help="skip the validation lift")
+    demo.add_argument("--seed", type=int, help="draw the campaign's bundles and noise from this seed "
+                                               "(default: the historical draws)")
+    demo.add_argument("--json", action="store_true",
+                      help="print one JSON object: sessions, recommended_c, recommended_ci_c, plant_recommended_c")
     demo.set_defaults(handler=cmd_demo)
 
 
@@ -79,7 +84,7 @@ def cmd_report(args) -> int:
         _fail(str(exc))
     if not trials and not any(s.meta("protocol") == "lift" for s in others):
         _fail("no fatigue sessions found in " + ", ".join(args.paths or [args.csv]))
-    report = analyse(trials, selection=args.selection)
+    report = analyse(trials, selection=args.selection, rule=getattr(args, "rule", "curve"))
     lift = _lift_comparison(others, report)
     doc = to_json(report)
     if lift is not None:
@@ -204,40 +209,42 @@ def _finite(x: float):
 
 
 # --- demo ---------------------------------------------------------------------------------------------
-def _demo_trial(job: tuple) -> dict:
-    from ..control.clock import VirtualClock
-    from ..procedures.fatigue import TrialSpec, run_trial
-    from ..rig.sim import SimulatedRig
-
-    controller, t_set, cycles, folder, bundle = job
-    clock = VirtualClock()
-    rig = SimulatedRig(clock, seed=0, bundle_key=bundle)  # a fresh bundle for every trial, as in the paper
-    spec = TrialSpec(controller, t_set, cycles, bundle)
-    path = Path(folder) / f"{bundle}_fatigue.h5"
-    result, path = run_trial(spec, rig, clock, rig.nominal_model(), path, model_source="nominal:sim")
-    rig.close()
-    return {"bundle": bundle, "session": str(path), "status": result.status, "cycles": result.cycles_completed,
-            "sim_state": rig.export_bundle_state(), "controller": controller, "t_set_c": t_set}
-
-
 def cmd_demo(args) -> int:
-    import time
-    from concurrent.futures import ProcessPoolExecutor
-
-    from ..store.bundles import BundleRecord, BundleRegistry
+    import contextlib
 
     if args.cycles < 1:
         _fail("--cycles must be a positive whole number")
+    if args.seed is not None and args.seed < 0:
+        _fail("--seed must be a whole number >= 0")
     folder = Path(args.sessions)
     if folder.exists() and any(folder.glob("*.h5")):
         _fail(f"{folder} already holds sessions: choose an empty folder with --sessions")
     folder.mkdir(parents=True, exist_ok=True)
-    jobs = [("C1", t, args.cycles, str(folder), f"D-C1-{t:g}") for t in DEMO_C1_T_SET]
-    jobs += [("C2", t, args.cycles, str(folder), f"D-C2-{t:g}") for t in DEMO_C2_T_SET]
+    # With --json only the object goes to stdout; the progress lines go to stderr.
+    with contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext():
+        sessions, comparison = _run_demo(args, folder)
+    if args.json:
+        doc = {"sessions": sessions, "seed": args.seed, "recommended_c": comparison.recommended_c,
+               "recommended_ci_c": list(comparison.recommended_ci_c) if comparison.recommended_ci_c else None,
+               "plant_recommended_c": comparison.plant_recommended_c, "message": comparison.message,
+               **comparison.to_json()}
+        print(json.dumps(doc, indent=2, allow_nan=False))
+    return 0
+
+
+def _run_demo(args, folder: Path):
+    import time
+
+    from ..procedures.demo import campaign_jobs, compare_with_plant, run_campaign
+    from ..store.bundles import BundleRecord, BundleRegistry
+    from .report import analyse
+    from .sessions import load_trials
+
+    jobs = campaign_jobs(folder, args.cycles, args.seed)
     t0 = time.perf_counter()
-    print(f"running {len(jobs)} trials of {args.cycles} cycles on the simulated rig into {folder}/ ...", flush=True)
-    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        results = list(pool.map(_demo_trial, jobs))
+    seed = "" if args.seed is None else f" (seed {args.seed})"
+    print(f"running {len(jobs)} trials of {args.cycles} cycles on the simulated rig{seed} into {folder}/ ...", flush=True)
+    results = run_campaign(jobs, args.jobs)
     registry = BundleRegistry(folder)
     for r in results:
         registry.save(BundleRecord(id=r["bundle"], state="fatigued", sessions=[r["session"]], cycles_done=r["cycles"],
@@ -245,9 +252,28 @@ def cmd_demo(args) -> int:
                                    notes=f"demo: {r['controller']} at {r['t_set_c']:g} degC"))
         print(f"  {r['bundle']:>10}: {r['status']}, {r['cycles']} cycles")
     print(f"fatigue trials done in {time.perf_counter() - t0:.1f} s")
-    if args.lift_cycles > 0:
+    trials, _skipped, _others = load_trials([r["session"] for r in results], protocols=("fatigue",))
+    comparison = compare_with_plant(analyse(trials))
+    print(_plant_table(comparison))
+    if args.lift_cycles > 0 and not args.no_lift:
         from ..procedures.lift import demo_lifts
 
-        demo_lifts(folder, registry, ["D-C1-140", "D-C1-230"], args.lift_cycles)
+        demo_lifts(folder, registry, ["D-C1-140", "D-C1-230"], args.lift_cycles, draw_seed=args.seed)
     print(f"next: smatui report {folder} --out {folder}/report")
-    return 0
+    return [r["session"] for r in results], comparison
+
+
+def _plant_table(cmp) -> str:
+    """The simulated plant's own long-life force beside the measured one, and both answers."""
+    lines = ["", "Long-life force F_inf: the simulated plant's own (noise-free) against the measured",
+             f"{'Gen':<4} {'T_SET C':>7} {'plant N':>8} {'measured N [95% CI]':>26}"]
+    for r in sorted(cmp.rows, key=lambda r: (r.controller, r.t_set_c)):
+        meas = "no fit" if r.measured_f_inf_n is None else (
+            f"{r.measured_f_inf_n:.3f}" + (f" [{r.measured_ci_n[0]:.3f}, {r.measured_ci_n[1]:.3f}]" if r.measured_ci_n else ""))
+        lines.append(f"{r.controller:<4} {r.t_set_c:>7g} {r.plant_f_inf_n:>8.3f} {meas:>26}" + ("  suspect" if r.suspect else ""))
+    ci = cmp.recommended_ci_c
+    rec = "none" if cmp.recommended_c is None else f"{cmp.recommended_c:g} degC" + (f" [{ci[0]:g}, {ci[1]:g}]" if ci else "")
+    plant = "none" if cmp.plant_recommended_c is None else f"{cmp.plant_recommended_c:g} degC"
+    lines += [f"recommended from the measurements: {rec}; the plant's own curve by the same rule: {plant}",
+              f"  {cmp.message}", ""]
+    return "\n".join(lines)

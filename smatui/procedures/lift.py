@@ -156,9 +156,10 @@ def _demo_lift(job) -> dict:
     from ..rig.plant import LiftParams
     from ..rig.sim import SimulatedRig
 
-    folder, bundle, sim_state, cycles = job
+    folder, bundle, sim_state, cycles, draw_seed = job
     clock = VirtualClock()
-    rig = SimulatedRig(clock, seed=0, bundle_key=bundle, lift=LiftParams())
+    rig = SimulatedRig(clock, seed=0 if draw_seed is None else draw_seed, bundle_key=bundle, lift=LiftParams(),
+                       draw_seed=draw_seed)
     rig.restore_bundle_state(sim_state)
     spec = TrialSpec("C1", LIFT_DEFAULTS["t_set_c"], cycles, bundle, protocol="lift")
     result, path, outcome = run_lift(spec, rig, clock, rig.nominal_model(), Path(folder) / f"{bundle}_lift.h5",
@@ -168,13 +169,13 @@ def _demo_lift(job) -> dict:
             "frames": outcome.points}
 
 
-def demo_lifts(folder: Path, registry, bundles: list[str], cycles: int) -> None:
+def demo_lifts(folder: Path, registry, bundles: list[str], cycles: int, draw_seed: int | None = None) -> None:
     """The paper's validation on the demo's fatigued bundles (in parallel, one process each)."""
     from concurrent.futures import ProcessPoolExecutor
 
     t0 = time.perf_counter()
     print(f"validation lift: {cycles} C1 cycles at 140 degC with 50 g on {', '.join(bundles)} ...", flush=True)
-    jobs = [(str(folder), b, registry.get(b).sim_state, cycles) for b in bundles]
+    jobs = [(str(folder), b, registry.get(b).sim_state, cycles, draw_seed) for b in bundles]
     with ProcessPoolExecutor(max_workers=len(jobs)) as pool:
         results = list(pool.map(_demo_lift, jobs))
     for r in results:
