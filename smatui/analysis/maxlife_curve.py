@@ -12,9 +12,11 @@ P is the plateau, m and w the centre and width of the rise (the transformation c
 above which the long-life force falls by s newtons per degC.
 
 Fit: ``scipy.optimize.least_squares`` with ``loss='soft_l1'`` on residuals scaled by each trial's
-uncertainty sigma_i = sqrt(se_i^2 + TAU_N^2), se_i = half-width of its 95 % interval / 1.96. TAU_N is
-the bundle-to-bundle scatter a trial's own interval does not contain: without it a trial with a narrow
-interval would carry any weight it likes. soft_l1 with f_scale 1 treats residuals beyond about one
+uncertainty sigma_i = sqrt(se_i^2 + TAU_N^2 + (F'(T_i) * T_SPREAD_C)^2), se_i = half-width of its 95 %
+interval / 1.96. TAU_N is the bundle-to-bundle scatter a trial's own interval does not contain: without
+it a trial with a narrow interval would carry any weight it likes. The last term (effective variance,
+F' from a first fit, then refitted) is the bundles' spread of transformation temperatures: on the steep
+rise a bundle a few degC off moves F_inf a lot, so one such bundle must not set the curve's shape. soft_l1 with f_scale 1 treats residuals beyond about one
 sigma linearly, so one bundle cannot drag the curve.
 
 Rule: with tol = max(TOL_ABS_N, TOL_REL * the curve's highest F_inf) (the paper rule's tolerance), the
@@ -47,7 +49,10 @@ from scipy.special import expit
 from smatui.analysis.maxlife import TOL_ABS_N, TOL_REL
 
 KNEE_SMOOTH_C = 4.0  # width of the knee's rounding
-TAU_N = 0.03  # bundle-to-bundle scatter of F_inf not inside a trial's interval (simulated bundles: 0.04 N)
+TAU_N = 0.04  # bundle-to-bundle scatter of F_inf not inside a trial's interval (simulated bundles: about 0.045 N)
+T_SPREAD_C = 3.0  # bundle-to-bundle spread of the transformation temperatures (simulated bundles: 2.5 degC)
+RISE_WIDTH_PRIOR_C = 8.0
+RISE_WIDTH_PRIOR_LOG_SD = math.log(2.0)
 SUSPECT_Z = 3.0
 MIN_TRIALS = 5
 MIN_TEMPS = 4
@@ -125,6 +130,12 @@ def plateau_onset(t_grid_c, f_grid_n, *, tol_abs_n: float = TOL_ABS_N, tol_rel: 
     return onset, tol, still_rising
 
 
+def _slope(t, p) -> np.ndarray:
+    """dF/dT of the curve (N per degC)."""
+    u = expit((t - p[1]) / p[2])
+    return p[0] * u * (1.0 - u) / p[2] - p[4] * expit((t - p[3]) / KNEE_SMOOTH_C)
+
+
 def _sigma(trials) -> np.ndarray:
     se = np.array([tr.half_width_n for tr in trials], dtype=float) / 1.96
     return np.sqrt(se ** 2 + TAU_N ** 2)
@@ -161,10 +172,14 @@ def _jac(t, p, plateau_n, rise_centre_c, rise_width_c, knee_c, fall_n_per_c):
 def _fit(t, f, sigma, starts, lower, upper, max_nfev: int = 200):
     """Best robust fit over the starts; (params, cost) or None."""
     def resid(p):
-        return (f - curve(t, *p)) / sigma
+        r = (f - curve(t, *p)) / sigma
+        return np.append(r, math.log(p[2] / RISE_WIDTH_PRIOR_C) / RISE_WIDTH_PRIOR_LOG_SD) if RISE_WIDTH_PRIOR_C else r
 
     def jac(p):
-        return -_jac(t, p, *p) / sigma[:, None]
+        j = -_jac(t, p, *p) / sigma[:, None]
+        if RISE_WIDTH_PRIOR_C:
+            j = np.vstack((j, [0.0, 0.0, 1.0 / (p[2] * RISE_WIDTH_PRIOR_LOG_SD), 0.0, 0.0]))
+        return j
 
     best = None
     for p0 in starts:
@@ -197,6 +212,12 @@ def fit_curve(trials, *, tol_abs_n: float = TOL_ABS_N, tol_rel: float = TOL_REL,
     if best is None:
         return CurveResult("no_fit", None, None, "the F_inf curve could not be fitted", trials=trials)
     p = best[0]
+    if T_SPREAD_C > 0:
+        # Effective variance: a bundle whose transformation sits a few degC off moves F_inf by the curve's
+        # slope times that shift, so trials on the steep rise carry less weight; refit once with it.
+        sigma = np.sqrt(sigma ** 2 + (_slope(t, p) * T_SPREAD_C) ** 2)
+        again = _fit(t, f, sigma, [p], lower, upper)
+        p = again[0] if again is not None else p
     grid = np.arange(temps[0], temps[-1] + GRID_STEP_C / 2, GRID_STEP_C)
     f_grid = curve(grid, *p)
     onset, tol, rising = plateau_onset(grid, f_grid, tol_abs_n=tol_abs_n, tol_rel=tol_rel)

@@ -330,6 +330,11 @@ def _figure_force(report: Report, path: Path) -> None:
 
 
 def _figure_finf(report: Report, path: Path) -> None:
+    finf_figure(report).savefig(path, dpi=110)
+
+
+def finf_figure(report: Report):
+    """F_inf against T_SET: the trials, and with rule 'curve' the fitted curve, its band and the suspects."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(6.4, 4.4))
@@ -376,17 +381,26 @@ def _figure_finf(report: Report, path: Path) -> None:
         ax.legend(fontsize=8)
     else:
         ax.text(0.5, 0.5, "no trial with a fit", ha="center", va="center", transform=ax.transAxes)
-    fig.savefig(path, dpi=110)
+    return fig
 
 
 def render_markdown(report: Report) -> str:
     ml = report.max_life
     lines = ["# SMA fatigue report", ""]
+    ci = report.recommended_ci_c
     if ml.recommended_c is not None:
-        lines += [f"**Recommended maximum-life temperature: {ml.recommended_c:g} °C** (from {ml.recommended_from}).", ""]
+        lines += [f"**Recommended maximum-life temperature: {ml.recommended_c:g} °C** (from {ml.recommended_from})"
+                  + (f", 95 % interval {ci[0]:g}-{ci[1]:g} °C." if ci else "."), ""]
     else:
         lines += ["**No maximum-life temperature can be recommended.**", ""]
     lines += [ml.message + ".", ""]
+    if report.suspect_sessions:
+        lines += ["Suspect trials (far off the curve; repeat them with a fresh bundle): "
+                  + ", ".join(report.suspect_sessions) + ".", ""]
+    if report.curve is not None and report.paper is not None:
+        p = report.paper
+        lines += ["The paper's rule (lowest inflection, `--rule paper`) for comparison: "
+                  + (f"{p.recommended_c:g} °C." if p.recommended_c is not None else "none.") , ""]
     lines += ["| Session | Bundle | Generator | T_SET (°C) | Cycles | Fit | F_inf (N) [95 % CI] | RMSE (N) | Outliers removed | Note |",
               "|---|---|---|---:|---:|---|---|---:|---:|---|"]
     for ta in report.trials:
