@@ -11,13 +11,18 @@ Model (rise, plateau, fall; a smooth knee):
 P is the plateau, m and w the centre and width of the rise (the transformation completing), k the knee
 above which the long-life force falls by s newtons per degC.
 
-Fit: ``scipy.optimize.least_squares`` with ``loss='soft_l1'`` on residuals scaled by each trial's
-uncertainty sigma_i = sqrt(se_i^2 + TAU_N^2 + (F'(T_i) * T_SPREAD_C)^2), se_i = half-width of its 95 %
-interval / 1.96. TAU_N is the bundle-to-bundle scatter a trial's own interval does not contain: without
-it a trial with a narrow interval would carry any weight it likes. The last term (effective variance,
-F' from a first fit, then refitted) is the bundles' spread of transformation temperatures: on the steep
-rise a bundle a few degC off moves F_inf a lot, so one such bundle must not set the curve's shape. soft_l1 with f_scale 1 treats residuals beyond about one
-sigma linearly, so one bundle cannot drag the curve.
+Fit: ``scipy.optimize.least_squares`` with a robust loss (``LOSS = 'cauchy'``) on residuals scaled by each
+trial's uncertainty sigma_i = sqrt(se_i^2 + TAU_N^2 + (F'(T_i) * T_SPREAD_C)^2), se_i = half-width of its
+95 % interval / 1.96, from several starting points (the loss is not convex). TAU_N is the bundle-to-bundle
+scatter a trial's own interval does not contain: without it a trial with a narrow interval would carry
+any weight it likes. The last term (effective variance, F' from a first fit, then refitted) is the
+bundles' spread of transformation temperatures: on the steep rise a bundle a few degC off moves F_inf a
+lot, so one such bundle must not set the curve's shape. Cauchy rather than soft_l1: its influence falls
+for residuals far off, and with soft_l1 two strong bundles at 190 and 200 degC still raised the answer
+by 7-11 degC on planted data (Cauchy: 0-8). The rise width w has a weak log-normal prior (median
+RISE_WIDTH_PRIOR_C, factor 2): the campaign's temperatures are 18-20 degC apart on the rise, so the data
+alone allow a step anywhere in that gap; without the prior a step fitted at the width's bound put the
+simulated plant's 122 degC at 105 degC for one bundle draw.
 
 Rule: with tol = max(TOL_ABS_N, TOL_REL * the curve's highest F_inf) (the paper rule's tolerance), the
 recommended temperature is the lowest T in the tested range from which no hotter T on the curve gains
@@ -53,6 +58,7 @@ TAU_N = 0.04  # bundle-to-bundle scatter of F_inf not inside a trial's interval 
 T_SPREAD_C = 3.0  # bundle-to-bundle spread of the transformation temperatures (simulated bundles: 2.5 degC)
 RISE_WIDTH_PRIOR_C = 8.0
 RISE_WIDTH_PRIOR_LOG_SD = math.log(2.0)
+LOSS = "cauchy"
 SUSPECT_Z = 3.0
 MIN_TRIALS = 5
 MIN_TEMPS = 4
@@ -185,7 +191,7 @@ def _fit(t, f, sigma, starts, lower, upper, max_nfev: int = 200):
     for p0 in starts:
         p0 = np.clip(p0, lower + 1e-9 * (upper - lower), upper - 1e-9 * (upper - lower))
         try:
-            sol = least_squares(resid, p0, jac=jac, bounds=(lower, upper), loss="soft_l1", f_scale=1.0,
+            sol = least_squares(resid, p0, jac=jac, bounds=(lower, upper), loss=LOSS, f_scale=1.0,
                                 x_scale="jac", max_nfev=max_nfev)
         except ValueError:
             continue

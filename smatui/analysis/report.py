@@ -111,7 +111,7 @@ SELECTION_TEXT = {
 }
 CURVE_RULE_TEXT = ("Maximum-life temperature (rule 'curve'): one curve F_inf = P*expit((T-m)/w) - s*d*softplus((T-k)/d) "
                    "(rise, plateau, fall; d = {d:g} degC) fitted to every settled trial of both generators with a robust "
-                   "loss (soft_l1), each trial weighted by 1/sqrt(se^2 + {tau:g}^2 N^2) from its 95 % interval; "
+                   "loss ({loss}), each trial weighted by 1/sqrt(se^2 + {tau:g}^2 N^2) from its 95 % interval; "
                    "recommended: the lowest T_SET from which no hotter T_SET on the curve gains more than "
                    "max({abs:g} N, {rel:g} % of the curve's highest F_inf); 95 % interval from {nboot} wild-bootstrap "
                    "refits; trials more than {z:g} robust sigmas off the curve are suspects worth repeating.")
@@ -160,6 +160,7 @@ def analyse(trials: list[TrialRecord], selection: str = "rmse", *, ci: str = "co
         message += f"; left out as unsettled: {', '.join(unsettled)}"
     result = maxlife.MaxLifeResult(gens, joint.recommended_c, f"{used} curve" if used else None, message)
     notes = [CURVE_RULE_TEXT.format(d=maxlife_curve.KNEE_SMOOTH_C, tau=maxlife_curve.TAU_N, abs=tol_abs_n,
+                                    loss=maxlife_curve.LOSS,
                                     rel=tol_rel * 100, nboot=n_boot, z=maxlife_curve.SUSPECT_Z)]
     return Report(analysed, result, selection, ci, notes, rule, joint, paper, unsettled)
 
