@@ -38,8 +38,10 @@ Suspects: trials whose scaled residual exceeds SUSPECT_Z times max(1, robust res
 repeating with a fresh bundle.
 
 No answer (``recommended_c`` None, with the reason) when: fewer than MIN_TRIALS settled trials or
-MIN_TEMPS temperatures; the fit fails; the curve still rises over the last RISE_SPAN_C tested; or the
-interval is wider than MAX_CI_WIDTH_C (the data do not place the temperature).
+MIN_TEMPS temperatures; the fit fails; the curve still rises over the last RISE_SPAN_C tested; the
+trials scatter about the curve more than MAX_SCATTER times their sigmas (robust SD: a robust loss would
+otherwise ignore most of them and report a narrow interval); or the interval is wider than
+MAX_CI_WIDTH_C (the data do not place the temperature).
 """
 
 from __future__ import annotations
@@ -64,6 +66,7 @@ MIN_TRIALS = 5
 MIN_TEMPS = 4
 RISE_SPAN_C = 20.0
 MAX_CI_WIDTH_C = 40.0
+MAX_SCATTER = 2.0  # residuals this many times their sigmas (robust SD): the curve does not describe the trials
 N_BOOT = 100
 GRID_STEP_C = 0.5
 PARAM_NAMES = ("plateau_n", "rise_centre_c", "rise_width_c", "knee_c", "fall_n_per_c")
@@ -105,6 +108,7 @@ class CurveResult:
     trials: tuple[CurveTrial, ...] = ()
     curve_t_c: float | None = None  # what the curve's rule gave, even when not recommended
     n_boot_used: int = 0
+    scatter: float | None = None  # robust SD of the residuals in units of their sigmas (about 1 when the curve fits)
     notes: tuple[str, ...] = field(default_factory=tuple)
 
     def predict(self, t_c) -> np.ndarray:
@@ -229,7 +233,8 @@ def fit_curve(trials, *, tol_abs_n: float = TOL_ABS_N, tol_rel: float = TOL_REL,
     onset, tol, rising = plateau_onset(grid, f_grid, tol_abs_n=tol_abs_n, tol_rel=tol_rel)
     # Suspects: residuals beyond SUSPECT_Z robust sigmas.
     z = (f - curve(t, *p)) / sigma
-    scale = max(1.0, 1.4826 * float(np.median(np.abs(z - np.median(z)))))
+    spread = 1.4826 * float(np.median(np.abs(z - np.median(z))))  # robust scale of the scaled residuals
+    scale = max(1.0, spread)
     suspects = tuple(Suspect(tr.session, tr.controller, tr.t_set_c, tr.f_inf_n, float(curve(tr.t_set_c, *p)),
                              float(zi)) for tr, zi in zip(trials, z) if abs(zi) > SUSPECT_Z * scale)
     # Wild bootstrap over the trials: each keeps its T_SET, its residual is flipped at random (Rademacher) and
@@ -249,7 +254,7 @@ def fit_curve(trials, *, tol_abs_n: float = TOL_ABS_N, tol_rel: float = TOL_REL,
         curves.append(fb)
     params = dict(zip(PARAM_NAMES, map(float, p)))
     common = dict(tol_n=tol, params=params, t_grid_c=grid, f_grid_n=f_grid, suspects=suspects, trials=trials,
-                  n_boot_used=len(onsets))
+                  n_boot_used=len(onsets), scatter=spread)
     names = ", ".join(s.session for s in suspects)
     notes = (f"suspect trials (worth repeating with a fresh bundle): {names}",) if suspects else ()
     if n_boot <= 0:  # no interval asked for (per-generator curves): the rule's reading only
@@ -268,6 +273,12 @@ def fit_curve(trials, *, tol_abs_n: float = TOL_ABS_N, tol_rel: float = TOL_REL,
         return CurveResult("still_rising", None, ci,
                            f"the long-life force still rises over the highest {RISE_SPAN_C:g} degC tested "
                            f"(up to {temps[-1]:g} degC): no plateau yet, test hotter", notes=notes, **common)
+    if spread > MAX_SCATTER:
+        return CurveResult("uncertain", None, ci,
+                           f"the trials scatter {spread:.1f} times more about the curve than their intervals and the "
+                           f"bundle spread allow (at most {MAX_SCATTER:g}): the curve does not describe them, so its "
+                           f"{onset:.0f} degC is not a recommendation; check the trials and repeat the suspects",
+                           notes=notes, **common)
     if ci[1] - ci[0] > MAX_CI_WIDTH_C:
         return CurveResult("uncertain", None, ci,
                            f"the data do not place the temperature: the curve gives {onset:.0f} degC but its 95 % "
