@@ -29,9 +29,12 @@ recommended temperature is the lowest T in the tested range from which no hotter
 more than tol: where the curve's long-life force has stopped rising (the paper's "lowest inflection",
 read off the curve instead of off single trials). Rounded to whole degC.
 
-Interval: 95 % percentile interval over N_BOOT wild-bootstrap resamples (seeded): every trial keeps its
-T_SET (the design is chosen, not drawn) and gets the fitted value plus its own residual with a random sign,
-scaled by sqrt(n / (n - 5)) for the fitted parameters; each resample is refitted and read by the same rule.
+Interval: 95 % percentile interval over N_BOOT parametric-bootstrap resamples (seeded): every trial keeps
+its T_SET (the design is chosen, not drawn) and gets the fitted value plus normal noise of its own sigma_i
+(times the residual scatter when that exceeds 1); each resample is refitted and read by the same rule. The
+sigmas hold the bundle-to-bundle spread, so the interval says where another set of bundles could put the
+answer; resampling the residuals instead gave intervals that missed the simulated plant's own answer (the
+fitted curve absorbs a draw's tilt, so its residuals are smaller than the spread).
 The band in the figure is the pointwise 95 % range of those curves.
 
 Suspects: trials whose scaled residual exceeds SUSPECT_Z times max(1, robust residual scale): worth
@@ -237,14 +240,13 @@ def fit_curve(trials, *, tol_abs_n: float = TOL_ABS_N, tol_rel: float = TOL_REL,
     scale = max(1.0, spread)
     suspects = tuple(Suspect(tr.session, tr.controller, tr.t_set_c, tr.f_inf_n, float(curve(tr.t_set_c, *p)),
                              float(zi)) for tr, zi in zip(trials, z) if abs(zi) > SUSPECT_Z * scale)
-    # Wild bootstrap over the trials: each keeps its T_SET, its residual is flipped at random (Rademacher) and
-    # scaled up for the degrees of freedom the fit used; refitted from the full fit, read by the same rule.
+    # Parametric bootstrap: each trial keeps its T_SET and gets noise of its own sigma; refitted, same rule.
     fitted = curve(t, *p)
-    resid = (f - fitted) * math.sqrt(len(t) / max(len(t) - len(PARAM_NAMES), 1))
+    noise_sd = sigma * max(1.0, spread)
     rng = np.random.default_rng(seed)
     onsets, curves = [], []
     for _ in range(n_boot):
-        fb_data = fitted + resid * rng.choice((-1.0, 1.0), size=len(t))
+        fb_data = fitted + noise_sd * rng.standard_normal(len(t))
         b = _fit(t, fb_data, sigma, [p], lower, upper, max_nfev=60)
         if b is None:
             continue

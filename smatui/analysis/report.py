@@ -113,7 +113,7 @@ CURVE_RULE_TEXT = ("Maximum-life temperature (rule 'curve'): one curve F_inf = P
                    "(rise, plateau, fall; d = {d:g} degC) fitted to every settled trial of both generators with a robust "
                    "loss ({loss}), each trial weighted by 1/sqrt(se^2 + {tau:g}^2 N^2) from its 95 % interval; "
                    "recommended: the lowest T_SET from which no hotter T_SET on the curve gains more than "
-                   "max({abs:g} N, {rel:g} % of the curve's highest F_inf); 95 % interval from {nboot} wild-bootstrap "
+                   "max({abs:g} N, {rel:g} % of the curve's highest F_inf); 95 % interval from {nboot} parametric-bootstrap "
                    "refits; trials more than {z:g} robust sigmas off the curve are suspects worth repeating.")
 RULE_TEXT = ("Maximum-life temperature: for each generator, the lowest T_SET that no higher T_SET improves on by "
              "more than max(tolerance, 95 % uncertainty of the difference), tolerance = max({abs:g} N, {rel:g} % of "

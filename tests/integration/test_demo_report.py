@@ -9,10 +9,20 @@ from smatui.cli import main
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
+def demo_run(tmp_path_factory):
+    import contextlib
+    import io
+
     folder = tmp_path_factory.mktemp("demo") / "sessions"
-    assert main(["demo", "--sessions", str(folder), "--lift-cycles", "4"]) == 0
-    return folder
+    buf, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(err):
+        assert main(["demo", "--sessions", str(folder), "--lift-cycles", "4", "--json"]) == 0
+    return folder, json.loads(buf.getvalue()), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def demo(demo_run):
+    return demo_run[0]
 
 
 @pytest.fixture(scope="module")
@@ -32,11 +42,33 @@ def test_demo_wrote_the_14_trials_and_two_lifts(demo):
     assert len(list(demo.glob("*_lift.h5"))) == 2
 
 
-def test_report_recommends_a_temperature_like_the_paper(report_json):
+def test_demo_json_and_the_plant_beside_the_measurements(demo_run):
+    folder, doc, progress = demo_run
+    assert set(doc) >= {"sessions", "recommended_c", "recommended_ci_c", "plant_recommended_c"}
+    assert len(doc["sessions"]) == 14 and all(s.endswith("_fatigue.h5") for s in doc["sessions"])
+    lo, hi = doc["recommended_ci_c"]
+    assert lo <= doc["recommended_c"] <= hi
+    # The analysis recovers the plant's own answer within its interval. This historical draw is tilted (its
+    # bundles at 160-175 degC are 0.05 N strong, so its measured plateau starts later): 136 against 122 degC;
+    # seeds 1-5 land within 6 degC (benchmarks/maxlife_seeds.py).
+    assert lo <= doc["plant_recommended_c"] <= hi
+    assert abs(doc["recommended_c"] - doc["plant_recommended_c"]) <= 15
+    assert len(doc["plant_curve"]) == 14 and all(r["plant_f_inf_n"] > 0 for r in doc["plant_curve"])
+    assert "plant N" in progress and "fatigue trials done" in progress  # the table goes to stderr with --json
+
+
+def test_report_recommends_the_plants_temperature(report_json, demo_run):
     doc, _ = report_json
     rec = doc["max_life_temperature_c"]["recommended"]
-    assert 130 <= rec <= 150
+    assert rec == demo_run[1]["recommended_c"] and doc["rule"] == "curve"
     assert doc["max_life_temperature_c"]["C1"] is not None and doc["max_life_temperature_c"]["C2"] is not None
+    assert isinstance(doc["suspect_trials"], list)
+
+
+def test_paper_rule_recommends_a_temperature_like_the_paper(demo, capsys):
+    assert main(["report", str(demo), "--json", "--rule", "paper"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert 130 <= doc["max_life_temperature_c"]["recommended"] <= 150 and doc["rule"] == "paper"
 
 
 def test_long_life_forces_in_the_plateau_and_the_drop_above(report_json):
