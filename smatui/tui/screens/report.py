@@ -139,6 +139,9 @@ class ReportScreen(StepScreen):
             if good:
                 any_point = True
                 plt.plot([ta.record.t_set_c for ta in good], [ta.fit.f_inf_n for ta in good], label=gen, marker="hd")
+        curve = getattr(report, "curve", None)
+        if curve is not None and curve.t_grid_c is not None:
+            plt.plot(curve.t_grid_c[::4].tolist(), curve.f_grid_n[::4].tolist(), label="curve", marker="braille")
         if report.max_life.recommended_c is not None:
             plt.vline(report.max_life.recommended_c, "green")
         plt.title("F_inf vs T_SET" + ("" if any_point else " (no fitted trial yet)"))
