@@ -173,7 +173,7 @@ def _starts(t: np.ndarray, f: np.ndarray) -> list[np.ndarray]:
     return starts
 
 
-def _jac(t, p, plateau_n, rise_centre_c, rise_width_c, knee_c, fall_n_per_c):
+def _jac(t, plateau_n, rise_centre_c, rise_width_c, knee_c, fall_n_per_c):
     """dF/dparams, columns in PARAM_NAMES order."""
     u = expit((t - rise_centre_c) / rise_width_c)
     du = plateau_n * u * (1.0 - u) / rise_width_c
@@ -189,7 +189,7 @@ def _fit(t, f, sigma, starts, lower, upper, max_nfev: int = 200):
         return np.append(r, math.log(p[2] / RISE_WIDTH_PRIOR_C) / RISE_WIDTH_PRIOR_LOG_SD) if RISE_WIDTH_PRIOR_C else r
 
     def jac(p):
-        j = -_jac(t, p, *p) / sigma[:, None]
+        j = -_jac(t, *p) / sigma[:, None]
         if RISE_WIDTH_PRIOR_C:
             j = np.vstack((j, [0.0, 0.0, 1.0 / (p[2] * RISE_WIDTH_PRIOR_LOG_SD), 0.0, 0.0]))
         return j

@@ -43,7 +43,7 @@ def test_demo_wrote_the_14_trials_and_two_lifts(demo):
 
 
 def test_demo_json_and_the_plant_beside_the_measurements(demo_run):
-    folder, doc, progress = demo_run
+    _folder, doc, progress = demo_run
     assert set(doc) >= {"sessions", "recommended_c", "recommended_ci_c", "plant_recommended_c"}
     assert len(doc["sessions"]) == 14 and all(s.endswith("_fatigue.h5") for s in doc["sessions"])
     lo, hi = doc["recommended_ci_c"]
