@@ -14,7 +14,7 @@ from pathlib import Path
 
 from smatui.analysis.report import analyse
 from smatui.analysis.sessions import load_trials
-from smatui.procedures.demo import campaign_jobs, compare_with_plant, run_campaign
+from smatui.procedures.demo import compare_with_plant, run_demo_trials
 
 TARGET_C = 10.0
 
@@ -22,8 +22,8 @@ TARGET_C = 10.0
 def one_seed(seed: int, cycles: int, jobs: int, root: Path) -> dict:
     folder = root / f"seed{seed}"
     folder.mkdir()
-    results = run_campaign(campaign_jobs(folder, cycles, seed), jobs)
-    trials, _, _ = load_trials([r["session"] for r in results], protocols=("fatigue",))
+    results = run_demo_trials(folder, cycles, jobs, seed=seed)
+    trials, _, _ = load_trials([r.session for r in results], protocols=("fatigue",))
     t0 = time.perf_counter()
     report = analyse(trials)
     analyse_s = time.perf_counter() - t0

@@ -19,13 +19,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from .model import ModelError, ThermalModel
+from ..core.errors import CalibrationError
+from ..core.model import ModelError, ThermalModel
 
 FIT_METHODS = ("output_error", "equation_error")
-
-
-class CalibrationError(ValueError):
-    """Data that cannot calibrate the model (message says what to do)."""
 
 
 @dataclass(frozen=True)
@@ -188,3 +185,13 @@ def random_pwm_duties(n: int, dt_s: float = 0.2, duty_max: float = 0.6, switch_m
 
 def is_finite(x: float) -> bool:
     return math.isfinite(x)
+
+
+def implausible(fit: CalibrationResult) -> str:
+    """Why a fit should not be accepted for a bundle ('' when it looks like a real wire)."""
+    m = fit.model
+    if not 0.0 <= m.t_amb_c <= 60.0:
+        return f"its ambient temperature {m.t_amb_c:.0f} degC is not a room temperature"
+    if fit.free_run_rmse_c > 5.0:
+        return f"its free-run error {fit.free_run_rmse_c:.1f} degC is above 5 degC"
+    return ""

@@ -1,59 +1,140 @@
-"""The paper's campaign on the simulated rig, and the plant's own answer to compare the analysis with.
+"""The demo: the paper's 14-trial campaign on the simulated rig, then the validation lift on two of its
+fatigued bundles. Each trial runs in its own process; the results come back as records (nothing prints).
 
-``run_campaign`` runs C1 at 8 and C2 at 6 temperatures (100 cycles, a fresh bundle each, side by side in
-processes); ``seed`` picks the bundles' draws and the sensor noise, None keeps the historical draws.
-``compare_with_plant`` puts the simulated plant's noise-free long-life force (``rig.plant.long_life_curve_n``)
-beside what the report measured, and reads the plant's curve by the report's own rule.
+``seed`` picks the bundles' draws and the sensor noise (None keeps the historical draws).
+``compare_with_plant`` puts the simulated plant's own noise-free long-life force
+(``rig.plant.long_life_curve_n``) beside what the report measured, and reads the plant's curve by the
+report's own rule, so anyone can see whether the analysis recovers it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..analysis.maxlife_curve import GRID_STEP_C, plateau_onset
+from ..core.clock import VirtualClock
+from ..core.errors import InputError
 from ..rig.plant import PlantParams, long_life_curve_n
+from ..store.bundles import BundleRecord, BundleRegistry
+from .fatigue import TrialOptions, TrialSpec, run_trial
+from .lift import LIFT_DEFAULTS, run_lift
 
 # The paper's campaign: C1 at 8 and C2 at 6 temperatures spanning about 100-240 degC, 100 cycles each.
 DEMO_C1_T_SET = (100.0, 118.0, 130.0, 140.0, 160.0, 175.0, 200.0, 230.0)
 DEMO_C2_T_SET = (100.0, 120.0, 140.0, 160.0, 190.0, 220.0)
+DEMO_LIFT_BUNDLES = ("D-C1-140", "D-C1-230")
 
 
-def demo_bundle(controller: str, t_set_c: float) -> str:
-    return f"D-{controller}-{t_set_c:g}"
+@dataclass(frozen=True)
+class DemoTrial:
+    bundle: str
+    session: str
+    status: str
+    cycles: int
+    controller: str
+    t_set_c: float
+    sim_state: list = field(repr=False, default_factory=list)
 
 
-def campaign_jobs(folder, cycles: int, seed: int | None = None, c1=DEMO_C1_T_SET, c2=DEMO_C2_T_SET) -> list[tuple]:
-    jobs = [("C1", t, cycles, str(folder), demo_bundle("C1", t), seed) for t in c1]
-    return jobs + [("C2", t, cycles, str(folder), demo_bundle("C2", t), seed) for t in c2]
+@dataclass(frozen=True)
+class DemoLift:
+    bundle: str
+    session: str
+    status: str
+    cycles: int
+    peaks: list[dict]
+    detected: int
+    frames: int
+    sim_state: list = field(repr=False, default_factory=list)
+
+    @property
+    def mean_peak_mm(self) -> float:
+        peaks = [p["peak_mm"] for p in self.peaks if p["peak_mm"] is not None]
+        return float(np.mean(peaks)) if peaks else float("nan")
 
 
-def run_demo_trial(job: tuple) -> dict:
-    """One trial on a fresh simulated bundle (a module-level function, so a process pool can run it)."""
-    from ..control.clock import VirtualClock
+def demo_folder(sessions: str | Path) -> Path:
+    """The demo's folder, created; refuses one that already holds sessions (nothing is ever overwritten)."""
+    folder = Path(sessions)
+    if folder.exists() and any(folder.glob("*.h5")):
+        raise InputError(f"{folder} already holds sessions: choose an empty folder with --sessions")
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def demo_jobs(folder: Path, cycles: int, seed: int | None = None) -> list[tuple]:
+    jobs = [("C1", t, cycles, str(folder), f"D-C1-{t:g}", seed) for t in DEMO_C1_T_SET]
+    return jobs + [("C2", t, cycles, str(folder), f"D-C2-{t:g}", seed) for t in DEMO_C2_T_SET]
+
+
+def _sim_rig(bundle: str, seed: int | None, **kw):
+    """A fresh simulated bundle; ``seed`` draws its properties and noise (None: the historical draw)."""
     from ..rig.sim import SimulatedRig
-    from .fatigue import TrialSpec, run_trial
 
+    return SimulatedRig(VirtualClock(), seed=0 if seed is None else seed, bundle_key=bundle, draw_seed=seed, **kw)
+
+
+def _demo_trial(job: tuple) -> DemoTrial:
     controller, t_set, cycles, folder, bundle, seed = job
-    clock = VirtualClock()
-    rig = SimulatedRig(clock, seed=0 if seed is None else seed, bundle_key=bundle, draw_seed=seed)
+    rig = _sim_rig(bundle, seed)  # a fresh bundle for every trial, as in the paper
+    clock = rig.clock
     spec = TrialSpec(controller, t_set, cycles, bundle, seed=0 if seed is None else seed)
     path = Path(folder) / f"{bundle}_fatigue.h5"
-    result, path = run_trial(spec, rig, clock, rig.nominal_model(), path, model_source="nominal:sim")
+    result, path = run_trial(spec, rig, clock, rig.nominal_model(), path,
+                             options=TrialOptions(model_source="nominal:sim"))
     rig.close()
-    return {"bundle": bundle, "session": str(path), "status": result.status, "cycles": result.cycles_completed,
-            "sim_state": rig.export_bundle_state(), "controller": controller, "t_set_c": t_set}
+    return DemoTrial(bundle, str(path), result.status.value, result.cycles_completed, controller, t_set,
+                     rig.export_bundle_state())
 
 
-def run_campaign(jobs: list[tuple], workers: int = 2) -> list[dict]:
-    from concurrent.futures import ProcessPoolExecutor
+def run_demo_trials(folder: Path, cycles: int, jobs: int = 2, seed: int | None = None) -> list[DemoTrial]:
+    """The campaign's trials, ``jobs`` side by side; each bundle is registered as fatigued."""
+    if cycles < 1:
+        raise InputError("--cycles must be a positive whole number")
+    if seed is not None and seed < 0:
+        raise InputError("--seed must be a whole number >= 0")
+    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+        results = list(pool.map(_demo_trial, demo_jobs(folder, cycles, seed)))
+    registry = BundleRegistry(folder)
+    for r in results:
+        registry.save(BundleRecord(id=r.bundle, state="fatigued", sessions=[r.session], cycles_done=r.cycles,
+                                   highest_t_set_c=r.t_set_c, sim_state=r.sim_state,
+                                   notes=f"demo: {r.controller} at {r.t_set_c:g} degC"))
+    return results
 
-    with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
-        return list(pool.map(run_demo_trial, jobs))
+
+def _demo_lift(job) -> DemoLift:
+    from ..rig.plant import LiftParams
+
+    folder, bundle, sim_state, cycles, seed = job
+    rig = _sim_rig(bundle, seed, lift=LiftParams())  # the same draw as in its fatigue trial
+    clock = rig.clock
+    rig.restore_bundle_state(sim_state)
+    spec = TrialSpec("C1", LIFT_DEFAULTS["t_set_c"], cycles, bundle, protocol="lift")
+    result, path, outcome = run_lift(spec, rig, clock, rig.nominal_model(), Path(folder) / f"{bundle}_lift.h5",
+                                     options=TrialOptions(model_source="nominal:sim"))
+    return DemoLift(bundle, str(path), result.status.value, result.cycles_completed, outcome.peaks, outcome.detected,
+                    outcome.points, rig.export_bundle_state())
 
 
+def run_demo_lifts(folder: Path, cycles: int, bundles: tuple[str, ...] = DEMO_LIFT_BUNDLES,
+                   seed: int | None = None) -> list[DemoLift]:
+    """The paper's validation on the demo's fatigued bundles (in parallel, one process each)."""
+    registry = BundleRegistry(folder)
+    jobs = [(str(folder), b, registry.get(b).sim_state, cycles, seed) for b in bundles]
+    with ProcessPoolExecutor(max_workers=len(jobs)) as pool:
+        results = list(pool.map(_demo_lift, jobs))
+    for r in results:
+        registry.record_session(r.bundle, Path(r.session), r.cycles, LIFT_DEFAULTS["t_set_c"], "lift",
+                                sim_state=r.sim_state)
+    return results
+
+
+# --- the plant's own answer ---------------------------------------------------------------------------
 @dataclass(frozen=True)
 class PlantRow:
     controller: str
@@ -91,7 +172,7 @@ def plant_recommended_c(params: PlantParams, t_lo_c: float, t_hi_c: float) -> tu
 
 
 def compare_with_plant(report, params: PlantParams | None = None) -> PlantComparison:
-    """The plant's noise-free F_inf beside each measured trial, and both recommendations."""
+    """The plant's noise-free F_inf beside each measured trial of ``report``, and both recommendations."""
     params = params or PlantParams()
     suspects = set(report.suspect_sessions)
     rows = []
@@ -103,3 +184,12 @@ def compare_with_plant(report, params: PlantParams | None = None) -> PlantCompar
     plant_c, tol = plant_recommended_c(params, min(temps), max(temps)) if temps else (None, float("nan"))
     ml = report.max_life
     return PlantComparison(tuple(rows), plant_c, tol, ml.recommended_c, report.recommended_ci_c, ml.message)
+
+
+def analyse_demo(trials: list[DemoTrial], params: PlantParams | None = None) -> PlantComparison:
+    """The report (curve rule) over the campaign's sessions, beside the plant's own curve."""
+    from ..analysis.report import analyse
+    from ..analysis.sessions import load_trials
+
+    records, _skipped, _others = load_trials([t.session for t in trials], protocols=("fatigue",))
+    return compare_with_plant(analyse(records), params)

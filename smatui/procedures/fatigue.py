@@ -8,21 +8,24 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from .. import __version__
-from ..control.clock import Clock
+from ..core.clock import Clock, HasSpeed
 from ..control.generators import CONTROLLERS, make_generator
+from ..control.listener import RunListener
 from ..control.loop import ControlLoop, LoopConfig, RunResult
-from ..control.model import ThermalModel
+from ..core.errors import SmatuiError
+from ..core.limits import DEFAULT_HARD_LIMIT_C, GAMMA_MAX, GAMMA_MIN, T_SET_MIN_C
+from ..core.model import ThermalModel
 from ..control.supervisor import Supervisor
 from ..rig.base import Rig
+from ..rig.capabilities import ClearsFaults, HasLinkStats
+from ..store.annotate import add_session_attrs
 from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
 
-DEFAULT_HARD_LIMIT_C = 250.0
 
 
-class TrialError(ValueError):
+class TrialError(SmatuiError, ValueError):
     """Parameters a trial cannot run with (exit status 2 on the CLI; nothing is written)."""
 
 
@@ -42,16 +45,16 @@ class TrialSpec:
     def validate(self, n_channels: int | None = None) -> None:
         if self.controller not in CONTROLLERS:
             raise TrialError(f"unknown controller '{self.controller}': use C1 or C2")
-        if not math.isfinite(self.t_set_c) or self.t_set_c <= 40.0:
-            raise TrialError(f"T_SET {self.t_set_c} degC is too low: it must be above 40 degC (the cool-down target is 35)")
+        if not math.isfinite(self.t_set_c) or self.t_set_c <= T_SET_MIN_C:
+            raise TrialError(f"T_SET {self.t_set_c} degC is too low: it must be above {T_SET_MIN_C:g} degC (the cool-down target is 35)")
         if self.t_set_c > self.hard_limit_c:
             raise TrialError(
                 f"T_SET {self.t_set_c:g} degC is above the hard limit of {self.hard_limit_c:g} degC: choose a lower setpoint"
             )
         if self.cycles < 1:
             raise TrialError(f"cycles must be a positive whole number (got {self.cycles})")
-        if not 0.0 < self.gamma <= 1.0:
-            raise TrialError(f"gamma {self.gamma} must be in (0, 1]")
+        if not GAMMA_MIN < self.gamma <= GAMMA_MAX:
+            raise TrialError(f"gamma {self.gamma} must be in ({GAMMA_MIN:g}, {GAMMA_MAX:g}]")
         try:
             check_plain_name(self.bundle)
         except SessionError as exc:
@@ -96,7 +99,7 @@ def trial_metadata(spec: TrialSpec, rig: Rig, model: ThermalModel, model_source:
         "rig": {"backend": info.backend, "port": info.port, "firmware_version": info.firmware_version,
                 "n_channels": info.n_channels, "details": info.details},
         "firmware_version": info.firmware_version,
-        "clock": {"virtual": bool(getattr(clock, "is_virtual", False)), "speed": getattr(clock, "speed", None)},
+        "clock": {"virtual": bool(clock.is_virtual), "speed": clock.speed if isinstance(clock, HasSpeed) else None},
         "smatui_version": __version__,
     }
     if extra:
@@ -104,45 +107,40 @@ def trial_metadata(spec: TrialSpec, rig: Rig, model: ThermalModel, model_source:
     return meta
 
 
-def run_trial(
-    spec: TrialSpec,
-    rig: Rig,
-    clock: Clock,
-    model: ThermalModel,
-    session_path: Path,
-    *,
-    model_source: str = "given",
-    bundle_record: dict | None = None,
-    on_step: Callable | None = None,
-    on_cycle: Callable | None = None,
-    on_event: Callable | None = None,
-    on_loop: Callable[[ControlLoop], None] | None = None,
-    extra_metadata: dict | None = None,
-    extra_series: dict | None = None,
-    keep_lateness: bool = False,
-    on_finish: Callable[[], None] | None = None,
-) -> tuple[RunResult, Path]:
+@dataclass
+class TrialOptions:
+    """How a trial is recorded, beside what it runs (``TrialSpec``)."""
+
+    model_source: str = "given"  # where the model came from: "file:...", "bundle:B01", "nominal:sim", "paper"
+    bundle_record: dict | None = None  # the registry's record of the bundle, stored in the session
+    extra_metadata: dict | None = None  # more session attributes (the lift's camera, ...)
+    extra_series: dict | None = None  # more session series {name: dtype} (the lift's tracking)
+    keep_lateness: bool = False  # keep every period's lateness in the result (benchmarks)
+
+
+def run_trial(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, session_path: Path, *,
+              options: TrialOptions | None = None, listener: RunListener | None = None) -> tuple[RunResult, Path]:
     """Run one trial to the end and close its session. Heaters are off when this returns or raises."""
+    opt = options if options is not None else TrialOptions()
     spec.validate(rig.info.n_channels)
     generator = make_generator(spec.controller, spec.t_set_c, spec.cycles, **spec.generator_params)
     supervisor = Supervisor(model, spec.t_set_c, spec.gamma)
-    meta = trial_metadata(spec, rig, model, model_source, supervisor, generator, clock, bundle_record, extra_metadata)
+    meta = trial_metadata(spec, rig, model, opt.model_source, supervisor, generator, clock, opt.bundle_record,
+                          opt.extra_metadata)
     try:
-        writer = SessionWriter(session_path, n_channels=rig.info.n_channels, metadata=meta, extra_series=extra_series)
+        writer = SessionWriter(session_path, n_channels=rig.info.n_channels, metadata=meta,
+                               extra_series=opt.extra_series)
     except BaseException:
         rig.all_off()
         raise
     loop = ControlLoop(
         rig, clock, generator, supervisor,
-        LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c),
-        writer=writer, on_step=on_step, on_cycle=on_cycle, on_event=on_event, keep_lateness=keep_lateness,
-        on_finish=on_finish,
+        LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c,
+                   keep_lateness=opt.keep_lateness),
+        writer=writer, listener=listener,
     )
-    if on_loop is not None:
-        on_loop(loop)
-    clear = getattr(rig, "clear_faults", None)
-    if clear is not None:
-        clear()  # a watchdog trip latched while the rig sat idle is not this run's fault
+    if isinstance(rig, ClearsFaults):
+        rig.clear_faults()  # a watchdog trip latched while the rig sat idle is not this run's fault
     try:
         result = loop.run()
     finally:
@@ -152,16 +150,10 @@ def run_trial(
 
 def _store_final_rig_details(rig: Rig, session_path: Path) -> None:
     """Link statistics change during the run: keep the figures at its end beside the ones at its start."""
-    stats = getattr(rig, "link_stats", None)
-    if stats is None:
+    if not isinstance(rig, HasLinkStats):
         return
-    import json
-
-    import h5py
-
     try:
-        with h5py.File(session_path, "a") as f:
-            f.attrs["link_stats_final"] = json.dumps(stats(), sort_keys=True, default=str)
+        add_session_attrs(session_path, {"link_stats_final": rig.link_stats()})
     except (OSError, RuntimeError):
         pass  # the samples are safe; only this summary is missing
 

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from smatui.analysis.cycles import cycle_maxima
-from smatui.analysis.phases import PHASE_COOL, PHASE_HEAT
+from smatui.core.phases import PHASE_COOL, PHASE_HEAT
 
 
 def test_imports_pull_in_no_ui_store_or_plotting():
@@ -16,6 +16,17 @@ def test_imports_pull_in_no_ui_store_or_plotting():
             "smatui.analysis.report, smatui.analysis.importers\n"
             "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('textual', 'matplotlib', 'h5py') "
             "or m.startswith('smatui.store') or m.startswith('smatui.tui'))\n"
+            "print(','.join(bad))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
+
+
+def test_commands_and_sessions_pull_in_no_front_end_rig_or_procedure():
+    """They used to import the CLI (for UsageError), the simulated rig and the procedures (for the demo)."""
+    code = ("import sys, smatui.analysis.commands, smatui.analysis.sessions\n"
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('textual', 'matplotlib') or "
+            "m.split('.')[:2] in (['smatui', 'cli'], ['smatui', 'tui'], ['smatui', 'procedures'], ['smatui', 'rig'], "
+            "['smatui', 'control']))\n"
             "print(','.join(bad))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""

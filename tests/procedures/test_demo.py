@@ -5,11 +5,11 @@ import random
 import numpy as np
 import pytest
 
-from smatui.control.clock import VirtualClock
+from smatui.core.clock import VirtualClock
 from smatui.control.generators import make_generator
 from smatui.control.loop import ControlLoop, LoopConfig
 from smatui.control.supervisor import Supervisor
-from smatui.procedures.demo import campaign_jobs, plant_recommended_c
+from smatui.procedures.demo import demo_jobs, plant_recommended_c
 from smatui.rig.plant import PlantParams, draw_bundle, long_life_curve_n, long_life_force_n, with_overrides
 from smatui.rig.sim import SimulatedRig
 
@@ -72,6 +72,6 @@ def test_demo_draws_follow_the_seed_and_none_keeps_the_old_draws():
 
 
 def test_campaign_jobs_carry_the_seed():
-    jobs = campaign_jobs("/tmp/x", 100, 7)
+    jobs = demo_jobs("/tmp/x", 100, 7)
     assert len(jobs) == 14 and {j[-1] for j in jobs} == {7}
     assert [j[4] for j in jobs][:2] == ["D-C1-100", "D-C1-118"]
