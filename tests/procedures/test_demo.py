@@ -5,10 +5,10 @@ import random
 import numpy as np
 import pytest
 
-from smatui.core.clock import VirtualClock
 from smatui.control.generators import make_generator
 from smatui.control.loop import ControlLoop, LoopConfig
 from smatui.control.supervisor import Supervisor
+from smatui.core.clock import VirtualClock
 from smatui.procedures.demo import demo_jobs, plant_recommended_c
 from smatui.rig.plant import PlantParams, draw_bundle, long_life_curve_n, long_life_force_n, with_overrides
 from smatui.rig.sim import SimulatedRig
