@@ -61,14 +61,15 @@ from smatui.analysis.maxlife import TOL_ABS_N, TOL_REL
 KNEE_SMOOTH_C = 4.0  # width of the knee's rounding
 TAU_N = 0.04  # bundle-to-bundle scatter of F_inf not inside a trial's interval (simulated bundles: about 0.045 N)
 T_SPREAD_C = 3.0  # bundle-to-bundle spread of the transformation temperatures (simulated bundles: 2.5 degC)
+# Weak prior on the rise width: the loaded limb's force rises from As (88 degC) to ~140 degC, w ~ 8 degC.
 RISE_WIDTH_PRIOR_C = 8.0
-RISE_WIDTH_PRIOR_LOG_SD = math.log(2.0)
+RISE_WIDTH_PRIOR_LOG_SD = math.log(2.0)  # a factor 2 either way costs one sigma
 LOSS = "cauchy"
-SUSPECT_Z = 3.0
-MIN_TRIALS = 5
+SUSPECT_Z = 3.0  # robust sigmas off the curve that make a trial a suspect
+MIN_TRIALS = 5  # the curve has 5 parameters; fewer trials cannot constrain it
 MIN_TEMPS = 4
-RISE_SPAN_C = 20.0
-MAX_CI_WIDTH_C = 40.0
+RISE_SPAN_C = 20.0  # a curve gaining more than tol over the last this-many degC is still rising
+MAX_CI_WIDTH_C = 40.0  # a wider interval is no recommendation (about two campaign steps either way)
 MAX_SCATTER = 2.0  # residuals this many times their sigmas (robust SD): the curve does not describe the trials
 N_BOOT = 100
 GRID_STEP_C = 0.5
