@@ -150,7 +150,7 @@ def analyse(trials: list[TrialRecord], selection: str = "rmse", *, ci: str = "co
     for gen, pts in sorted(points.items()):
         mine = _curve_trials([ta for ta in settled if ta.record.controller == gen])
         own = maxlife_curve.fit_curve(mine, tol_abs_n=tol_abs_n, tol_rel=tol_rel, n_boot=0)
-        status = {"too_few_trials": "too_few_trials", "no_fit": "no_data"}.get(own.status, own.status)
+        status = own.status  # ok, still_rising, too_few_trials or no_fit
         msg = (f"{gen}: its own curve's plateau starts at {own.recommended_c:g} degC" if own.recommended_c is not None
                else f"{gen}: {own.message}")
         gens[gen] = maxlife.GeneratorLimit(gen, status, own.recommended_c, msg, pts, own.tol_n)
