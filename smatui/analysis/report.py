@@ -366,8 +366,9 @@ def finf_figure(report: Report):
         for k, sus in enumerate(c.suspects):
             ax.plot([sus.t_set_c], [sus.f_inf_n], "o", ms=15, mfc="none", mec="tab:red", mew=2,
                     label="suspect trial (repeat it)" if k == 0 else None)
-            ax.annotate(sus.session, (sus.t_set_c, sus.f_inf_n), xytext=(6, 6), textcoords="offset points",
-                        fontsize=7, color="tab:red")
+            right = sus.t_set_c > float(np.mean(c.t_grid_c[[0, -1]]))  # label inwards, so it stays on the axes
+            ax.annotate(Path(sus.session).name.removesuffix(".h5"), (sus.t_set_c, sus.f_inf_n), xytext=(-6 if right else 6, 6),
+                        textcoords="offset points", fontsize=7, color="tab:red", ha="right" if right else "left")
     rec = report.max_life.recommended_c
     if rec is not None:
         ax.axvline(rec, color="tab:green", ls="--", lw=1.5, label=f"recommended {rec:g} °C")
