@@ -29,7 +29,7 @@ class ReportOutcome:
 
 
 def build_report(paths: list[str], *, csv: str | None = None, selection: str = "rmse",
-                 out: str | None = None) -> ReportOutcome:
+                 out: str | None = None, rule: str = "curve") -> ReportOutcome:
     """Fit the decays of the named sessions (or a per-cycle CSV) and recommend T_SET; ``out`` also writes files."""
     from .importers.common import ImportFormatError
     from .report import analyse, to_json, write_report
@@ -51,7 +51,7 @@ def build_report(paths: list[str], *, csv: str | None = None, selection: str = "
     if not trials and not any(s.meta("protocol") == "lift" for s in others):
         why = f" ({len(skipped)} skipped; first: {skipped[0].path}: {skipped[0].why})" if skipped else ""
         raise InputError("no fatigue sessions found in " + ", ".join(paths or [csv]) + why)
-    report = analyse(trials, selection=selection)
+    report = analyse(trials, selection=selection, rule=rule)
     lift = _lift_comparison(others, report)
     doc = to_json(report)
     if lift is not None:

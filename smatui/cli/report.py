@@ -16,6 +16,9 @@ def add_parser(sub) -> None:
     rep.add_argument("--out", help="write report.md and PNG figures into this folder")
     rep.add_argument("--selection", choices=("rmse", "aicc"), default="rmse",
                      help="single vs double exponential: lower RMSE (the paper's rule, default) or lower AICc")
+    rep.add_argument("--rule", choices=("curve", "paper"), default="curve",
+                     help="maximum-life temperature: one robust curve over all trials (default) or the paper's "
+                          "lowest inflection per generator (docs/analysis.md)")
     rep.set_defaults(handler=cmd_report)
 
 
@@ -28,7 +31,7 @@ def cmd_report(args) -> int:
     from ..core.errors import InputError
 
     with usage_errors(InputError):
-        outcome = build_report(args.paths, csv=args.csv, selection=args.selection, out=args.out)
+        outcome = build_report(args.paths, csv=args.csv, selection=args.selection, out=args.out, rule=args.rule)
     if args.json:
         print(json.dumps(outcome.doc, indent=2, allow_nan=False))
     else:

@@ -12,7 +12,7 @@ import math
 import threading
 from dataclasses import dataclass
 
-from ..core.clock import Clock
+from ..core.clock import Clock, HasSpeed
 from ..core.faults import FaultRecord
 from ..core.limits import DEFAULT_HARD_LIMIT_C, FIRMWARE_CUTOFF_C
 from ..core.phases import Phase
@@ -150,8 +150,8 @@ class ControlLoop:
         if realtime:
             prepare_process()
             priority = raise_thread_priority()
-        if not getattr(self.clock, "is_virtual", False) and self.config.loop_watchdog_margin_s:
-            speed = getattr(self.clock, "speed", 1.0) or 1.0
+        if not self.clock.is_virtual and self.config.loop_watchdog_margin_s:
+            speed = self.clock.speed if isinstance(self.clock, HasSpeed) else 1.0
             self._watchdog = LoopWatchdog(self.rig.all_off, self.config.period_s / speed,
                                           self.config.loop_watchdog_margin_s).start()
         self._t0 = self.clock.now()
