@@ -172,12 +172,14 @@ def test_unsettled_fits_do_not_feed_the_curve(monkeypatch):
         fit = real(cycles, f_max_n, **kw)
         return Unsettled(fit) if abs(fit.f_inf_n - 1.75) < 0.02 else fit
 
+    already = analyse(records({"C1-118": 1.75}), n_boot=40).unsettled  # trials the fits themselves flag
+    assert "C1-118" not in already
     monkeypatch.setattr(report_mod, "fit_decay", fake)
     rep = analyse(records({"C1-118": 1.75}), n_boot=40)
-    assert rep.unsettled == ("C1-118",)
+    assert set(rep.unsettled) == {"C1-118", *already}
     assert "C1-118" not in [t.session for t in rep.curve.trials] and rep.suspect_sessions == []
-    assert to_json(rep)["unsettled_trials"] == ["C1-118"]
-    assert rep.paper.generators["C1"].points[1].t_set_c == 130  # the paper rule leaves it out too
+    assert "C1-118" in to_json(rep)["unsettled_trials"]
+    assert 118 not in [pt.t_set_c for pt in rep.paper.generators["C1"].points]  # the paper rule leaves it out too
 
 
 def test_fit_settled_reads_the_flag_or_the_status():

@@ -150,12 +150,15 @@ def flagged_campaign():
 
 
 def test_unfinished_trial_is_shown_flagged_and_left_out_of_the_temperature_rule():
-    rep = analyse(flagged_campaign())
+    paper = analyse(flagged_campaign(), rule="paper")
+    c1_200 = next(p for p in paper.max_life.generators["C1"].points if p.t_set_c == 200)
+    assert c1_200.n_trials == 1  # only the settled trial at 200 degC
+    assert paper.max_life.recommended_c == 140
+    rep = analyse(flagged_campaign())  # the default rule (the curve) leaves it out too
+    assert rep.unsettled == ("C1-200-slow",)
+    assert "C1-200-slow" not in [t.session for t in rep.curve.trials]
     slow = next(ta for ta in rep.trials if ta.record.session == "C1-200-slow")
     assert slow.fit.status == "unfinished" and not slow.fit.settled and slow.fit.f_inf_n is not None
-    c1_200 = next(p for p in rep.max_life.generators["C1"].points if p.t_set_c == 200)
-    assert c1_200.n_trials == 1  # only the settled trial at 200 degC
-    assert rep.max_life.recommended_c == 140
 
     text = render_text(rep)
     row = next(line for line in text.splitlines() if line.startswith("C1-200-slow "))
