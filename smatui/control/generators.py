@@ -57,8 +57,11 @@ class RandomPWMParams:
     duty_max: float = 0.6
     switch_min_s: float = 1.0
     switch_max_s: float = 8.0
-    temp_limit_c: float = 110.0  # conservative: the wire is not yet characterised
+    temp_limit_c: float = 110.0  # conservative: the wire is not yet characterised; the ceiling the run holds
     limit_hysteresis_c: float = 5.0
+    # Heating is cut when the temperature, rising at its current rate, would pass the limit within this time:
+    # the thermocouple lags the wire, so cutting only once the limit is read overshoots it by several degC.
+    limit_lookahead_s: float = 1.0
 
 
 class _CycleCounter:
@@ -186,6 +189,8 @@ class RandomPWMGenerator:
             raise ValueError("calibration duty range must satisfy 0 <= duty_min <= duty_max <= 1")
         if not 0 < params.switch_min_s <= params.switch_max_s:
             raise ValueError("calibration switching times must satisfy 0 < switch_min_s <= switch_max_s")
+        if not params.limit_lookahead_s >= 0:
+            raise ValueError("calibration limit look-ahead must be 0 s or more")
         self.params = params
         self.seed = seed
         self._rng = random.Random(seed)
@@ -193,6 +198,7 @@ class RandomPWMGenerator:
         self._next_switch = 0.0
         self._duty = 0.0
         self._over_limit = False
+        self._last: tuple[float, float] | None = None  # (t_s, temp_c) of the previous step, for the rise rate
 
     cycles_total = 1
 
@@ -212,7 +218,11 @@ class RandomPWMGenerator:
         if elapsed >= self._next_switch:
             self._duty = self._rng.uniform(p.duty_min, p.duty_max)
             self._next_switch = elapsed + self._rng.uniform(p.switch_min_s, p.switch_max_s)
-        if temp_c > p.temp_limit_c:
+        rate = 0.0
+        if self._last is not None and t_s > self._last[0]:
+            rate = max(0.0, (temp_c - self._last[1]) / (t_s - self._last[0]))
+        self._last = (t_s, temp_c)
+        if temp_c + rate * p.limit_lookahead_s > p.temp_limit_c:
             self._over_limit = True
         elif temp_c < p.temp_limit_c - p.limit_hysteresis_c:
             self._over_limit = False

@@ -31,11 +31,14 @@ def run_calibration(
     method: str = "output_error",
     on_step: Callable | None = None,
     on_loop: Callable[[ControlLoop], None] | None = None,
+    room_temp_c: float | None = None,
 ) -> tuple[CalibrationResult | None, str, Path]:
     """Record a random-PWM run into a session and fit the model on it.
 
-    Returns (result or None when the run did not finish, run status, session path). The fit is also
-    stored in the session's ``calibration`` attribute.
+    Returns (result or None when the run did not finish, run status, session path). The fit, with its
+    plausibility checks and whether it was accepted, is also stored in the session's ``calibration`` attribute;
+    storing it with the bundle is the caller's decision, and only an accepted fit (``result.accepted``) may be.
+    ``params.temp_limit_c`` is the ceiling the run holds the wire under.
     """
     generator = RandomPWMGenerator(params, seed=seed)
     info = rig.info
@@ -63,13 +66,13 @@ def run_calibration(
     result = loop.run()
     if result.status != "completed":
         return None, result.status, session_path
-    fit = fit_session(session_path, method=method)
+    fit = fit_session(session_path, method=method, room_temp_c=room_temp_c)
     with h5py.File(session_path, "a") as f:
         f.attrs["calibration"] = json.dumps(fit.to_json(), sort_keys=True)
     return fit, result.status, session_path
 
 
-def fit_session(path: Path, method: str = "output_error") -> CalibrationResult:
+def fit_session(path: Path, method: str = "output_error", room_temp_c: float | None = None) -> CalibrationResult:
     session = read_session(path)
     channel = int(session.meta("channel", 0))
     s = session.samples
@@ -78,7 +81,7 @@ def fit_session(path: Path, method: str = "output_error") -> CalibrationResult:
     temp = s["temp_c"][:, channel].astype(float)
     duty = s["u"].astype(float)
     dt = float(np.median(np.diff(s["t_s"])))
-    return calibrate(temp, duty, dt_s=round(dt, 4), method=method)
+    return calibrate(temp, duty, dt_s=round(dt, 4), method=method, room_temp_c=room_temp_c)
 
 
 def params_dict(params: RandomPWMParams) -> dict:

@@ -76,9 +76,13 @@ def test_calibration_run_on_the_simulated_rig_matches_the_pinned_nominal_model(t
     m = fit.model
     assert m.alpha1 == pytest.approx(SIM_NOMINAL_MODEL.alpha1, rel=0.05)
     assert m.alpha2 == pytest.approx(SIM_NOMINAL_MODEL.alpha2, rel=0.05)
-    assert abs(m.t_amb_c - SIM_NOMINAL_MODEL.t_amb_c) < 1.0
+    # T_amb is the least determined coefficient (a3 / (1 - a1)): the held-out window and the ceiling shift it.
+    assert abs(m.t_amb_c - SIM_NOMINAL_MODEL.t_amb_c) < 2.0
+    assert fit.accepted, fit.refusal()
     session = read_session(path)
     assert session.status == "completed"
     assert session.meta("calibration")["a2"] == pytest.approx(m.a2, rel=1e-5)
-    # The conservative limit kept the uncalibrated wire cool.
-    assert session.samples["temp_c"][:, 0].max() < 110 + 8
+    assert session.meta("calibration")["accepted"] is True
+    # The conservative limit is a ceiling the run holds (it used to overshoot by 6 degC: the thermocouple lags).
+    assert session.samples["temp_c"][:, 0].max() <= 110 + 0.5
+    assert fit.t_max_seen_c == session.samples["temp_c"][:, 0].max()
