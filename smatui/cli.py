@@ -84,7 +84,11 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--duty-max", type=float, default=0.6, help="highest random duty (default 0.6)")
     cal.add_argument("--switch-min", type=float, default=1.0, help="shortest hold of one duty level, s (default 1)")
     cal.add_argument("--switch-max", type=float, default=8.0, help="longest hold of one duty level, s (default 8)")
-    cal.add_argument("--temp-limit", type=float, default=110.0, help="conservative limit during calibration, degC (default 110)")
+    cal.add_argument("--temp-limit", "--ceiling-c", dest="temp_limit", type=float, default=110.0,
+                     help="ceiling the calibration run holds the wire under, degC (default 110); calibrate up to about "
+                          "the T_SET you will run, or the model is extrapolated there")
+    cal.add_argument("--room-temp-c", type=float, default=None,
+                     help="room temperature to check the fitted T_amb against (default: the samples before heating)")
     cal.add_argument("--method", choices=("output_error", "equation_error"), default="output_error")
     cal.add_argument("--from-csv", help="fit from a CSV log instead (t_s,temp_c,duty or the ezloophw logger format)")
     cal.add_argument("--wire", help="--from-csv with an ezloophw log that drove several wires: the wire to fit, e.g. limb0_fwd")
@@ -203,6 +207,7 @@ def cmd_run(args) -> int:
     except TrialError as exc:
         raise UsageError(f"{exc}") from None
     registry = BundleRegistry(sessions)
+    warn_if_extrapolated(args, registry, spec.t_set_c)
     if args.protocol == "lift":
         return cmd_run_lift(args, spec, path, registry)
     clock = make_clock(args.rig, args.speed)
@@ -302,7 +307,7 @@ def cmd_calibrate(args) -> int:
         try:
             data = read_calibration(args.from_csv, wire=args.wire)
             dt = round(float(np.median(np.diff(data.t_s))), 3)
-            fit = calibrate(data.temp_c, data.duty, dt_s=dt, method=args.method)
+            fit = calibrate(data.temp_c, data.duty, dt_s=dt, method=args.method, room_temp_c=args.room_temp_c)
         except (CalibrationError, ImportFormatError, WireMappingError, ValueError, OSError) as exc:
             raise UsageError(f"{exc}") from None
         return _report_fit(args, fit, None, source=data)
@@ -328,7 +333,7 @@ def cmd_calibrate(args) -> int:
     try:
         with stop_on_signals(lambda: holder.get("loop")):
             fit, status, path = run_calibration(rig, clock, path, channel=args.channel, params=params, seed=args.seed,
-                                                bundle=args.bundle, method=args.method,
+                                                bundle=args.bundle, method=args.method, room_temp_c=args.room_temp_c,
                                                 on_loop=lambda loop: holder.setdefault("loop", loop))
     except CalibrationError as exc:
         print(f"smatui: error: {exc} (run recorded in {path})", file=sys.stderr)
@@ -340,7 +345,7 @@ def cmd_calibrate(args) -> int:
         return EXIT_RUN_FAILED
     registry = BundleRegistry(args.sessions)
     record = registry.get(args.bundle)
-    if record is not None:
+    if record is not None and fit.accepted:  # a refused model is kept in the session only
         record.model = {**fit.model.to_dict(), **fit.to_json(), "session": str(path)}
         record.state = "calibrated" if record.state in ("registered", "checked") else record.state
         registry.save(record)
@@ -353,7 +358,8 @@ def _report_fit(args, fit, path, source=None) -> int:
         doc["session"] = str(path)
     if source is not None:
         doc["source"] = {"file": args.from_csv, "format": source.source, "wire": source.wire, "channel": source.channel}
-    if args.save_model:
+    refused = fit.refusal()
+    if args.save_model and not refused:  # a refused model is never written where a run could pick it up
         Path(args.save_model).write_text(json.dumps(doc, indent=2) + "\n")
     if args.json:
         _print_json(doc)
@@ -362,7 +368,35 @@ def _report_fit(args, fit, path, source=None) -> int:
               f"(a1 {doc['a1']:.5f}, a2 {doc['a2']:.4f}, a3 {doc['a3']:.4f}, dt {doc['dt_s']} s)")
         print(f"held-out error: one-step {doc['one_step_rmse_c']:.3f} degC, free-run {doc['free_run_rmse_c']:.3f} degC "
               f"over {doc['test_samples']} of {doc['samples']} samples ({doc['method']} fit)")
+        print(f"while heating: free-run {_fmt_c(doc['free_run_rmse_heating_c'])}; peaks: median error "
+              f"{_fmt_c(doc['peak_error_c'])}, worst underprediction {_fmt_c(doc['peak_underprediction_c'])} "
+              f"over {doc['peaks_scored']} peaks; hottest sample {doc['t_max_seen_c']:.1f} degC")
+    if refused:
+        print(f"smatui: error: {refused}", file=sys.stderr)
+        return EXIT_RUN_FAILED
     return EXIT_OK
+
+
+def _fmt_c(x) -> str:
+    return "n/a" if x is None else f"{x:.2f} degC"
+
+
+def warn_if_extrapolated(args, registry, t_set_c: float) -> None:
+    """stderr warning when T_SET lies far above the hottest temperature the model's calibration saw."""
+    from .control.calibration import extrapolation_warning
+
+    doc = None
+    if args.model:
+        try:
+            doc = json.loads(Path(args.model).read_text())
+        except (OSError, ValueError):
+            return  # load_model reports an unreadable file
+    else:
+        record = registry.get(args.bundle)
+        doc = record.model if record is not None else None
+    message = extrapolation_warning(doc if isinstance(doc, dict) else None, t_set_c)
+    if message:
+        print(f"smatui: warning: {message}", file=sys.stderr)
 
 
 def cmd_tui(args) -> int:
