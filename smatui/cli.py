@@ -396,7 +396,7 @@ def warn_if_extrapolated(args, registry, t_set_c: float) -> None:
         doc = record.model if record is not None else None
     message = extrapolation_warning(doc if isinstance(doc, dict) else None, t_set_c)
     if message:
-        print(f"smatui: warning: {message}", file=sys.stderr)
+        print(f"smatui: warning: {message} (smatui calibrate --ceiling-c {t_set_c:g})", file=sys.stderr)
 
 
 def cmd_tui(args) -> int:

@@ -322,7 +322,7 @@ def calibrate(
 
 
 # --- plausibility ---------------------------------------------------------------------------------------
-_RECORD = "record a 10-minute random-PWM run (smatui calibrate) starting with the wire at room temperature"
+_RECORD = "record a 10-minute random-PWM calibration starting with the wire at room temperature"
 
 
 def plausibility_checks(fit: CalibrationResult, room_temp_c: float | None = None,
@@ -344,10 +344,11 @@ def plausibility_checks(fit: CalibrationResult, room_temp_c: float | None = None
     lo2, hi2 = lim.alpha2_range_c_per_s
     add("heats", lo2 <= m.alpha2 <= hi2,
         f"alpha2 {m.alpha2:.4g} degC/s at full duty; a heated wire has {lo2:g} to {hi2:g} degC/s",
-        "check that this thermocouple sits on the driven wire (--wire), then " + _RECORD)
+        "check that this thermocouple sits on the driven wire, then " + _RECORD)
     add("ambient", abs(m.t_amb_c - room) <= lim.room_tolerance_c,
         f"fitted T_amb {m.t_amb_c:.1f} degC vs room {room:.1f} degC (allowed +-{lim.room_tolerance_c:g} degC)",
-        _RECORD)
+        "T_amb is only identified when the wire also cools toward the room: " + _RECORD
+        + ", with a highest duty low enough that the wire is not held at the ceiling")
     add("excitation", d.duty_changes >= lim.min_duty_changes and d.duty_span >= 0.1,
         f"{d.duty_changes} duty changes over a duty span of {d.duty_span:.2f} (need {lim.min_duty_changes} and 0.1)",
         "a few pulses do not identify the model: " + _RECORD)
@@ -355,7 +356,7 @@ def plausibility_checks(fit: CalibrationResult, room_temp_c: float | None = None
     add("heating", rise >= lim.min_rise_c and d.holdout_heating_share >= lim.min_heating_share,
         f"hottest sample {rise:.1f} degC above room (need {lim.min_rise_c:g}); heater on in "
         f"{100 * d.holdout_heating_share:.0f} % of the held-out window (need {100 * lim.min_heating_share:.0f} %)",
-        "raise --duty-max or the ceiling (--temp-limit) and " + _RECORD)
+        "raise the highest duty or the ceiling and " + _RECORD)
     err = fit.free_run_rmse_heating_c
     add("held_out_error", err is not None and err <= lim.max_free_run_rmse_heating_c,
         f"held-out free-run error while heating {_c(err)} (bound {lim.max_free_run_rmse_heating_c:g} degC)",
@@ -393,7 +394,7 @@ def extrapolation_warning(model_doc: dict | None, t_set_c: float, margin_c: floa
     if seen is None or not math.isfinite(float(seen)) or t_set_c <= float(seen) + margin_c:
         return ""
     return (f"T_SET {t_set_c:g} degC is {t_set_c - float(seen):.0f} degC above the hottest temperature the calibration "
-            f"saw ({float(seen):.0f} degC): the model is extrapolated there; recalibrate with --temp-limit {t_set_c:g}")
+            f"saw ({float(seen):.0f} degC): the model is extrapolated there; recalibrate with a ceiling of {t_set_c:g} degC")
 
 
 def _longest_finite_run(temp_c: np.ndarray, duty: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 
 from .. import __version__
-from ..control.calibration import CalibrationError, CalibrationResult, calibrate
+from ..control.calibration import CalibrationError, CalibrationResult, calibrate, room_reading
 from ..control.clock import Clock
 from ..control.generators import RandomPWMGenerator, RandomPWMParams
 from ..control.loop import ControlLoop, LoopConfig
@@ -81,7 +81,22 @@ def fit_session(path: Path, method: str = "output_error", room_temp_c: float | N
     temp = s["temp_c"][:, channel].astype(float)
     duty = s["u"].astype(float)
     dt = float(np.median(np.diff(s["t_s"])))
+    if room_temp_c is None:
+        room_temp_c = room_from_session(s["temp_c"], channel, temp, duty, dt)
     return calibrate(temp, duty, dt_s=round(dt, 4), method=method, room_temp_c=room_temp_c)
+
+
+def room_from_session(temps_c: np.ndarray, channel: int, temp: np.ndarray, duty: np.ndarray, dt_s: float) -> float:
+    """The room as the rig saw it at the start: the driven wire before it heated, or the idle channels if cooler.
+
+    A wire that was heated just before (a check, a previous run) starts warm; the bundle's other thermocouples,
+    not driven, read the room. Heating only raises temperatures, so the lower reading is the better one.
+    """
+    own = room_reading(temp, duty, dt_s)
+    first = temps_c[: max(1, int(round(1.0 / dt_s)))].astype(float)
+    others = np.delete(first, channel, axis=1)
+    others = others[np.isfinite(others)]
+    return float(min(own, np.median(others))) if others.size else own
 
 
 def params_dict(params: RandomPWMParams) -> dict:

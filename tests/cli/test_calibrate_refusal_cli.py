@@ -69,7 +69,7 @@ def test_an_accepted_fit_is_stored_and_feeds_a_run_that_warns_when_extrapolated(
     assert main(["run", "--controller", "C2", "--t-set", "150", "--cycles", "1", "--bundle", "B08",
                  "--sessions", str(tmp_path), "--json"]) == 0
     err = capsys.readouterr().err
-    assert "extrapolated" in err and "--temp-limit 150" in err
+    assert "extrapolated" in err and "--ceiling-c 150" in err
     assert main(["run", "--controller", "C2", "--t-set", "110", "--cycles", "1", "--bundle", "B08",
                  "--sessions", str(tmp_path), "--model", str(model), "--json"]) == 0
     assert "extrapolated" not in capsys.readouterr().err

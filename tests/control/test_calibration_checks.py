@@ -120,7 +120,7 @@ def test_equation_error_never_returns_an_unstable_or_non_heating_model():
 def test_extrapolation_warning_when_t_set_is_far_above_the_calibration():
     doc = {"t_max_seen_c": 110.0}
     assert "extrapolated" in extrapolation_warning(doc, 150.0)
-    assert "--temp-limit 150" in extrapolation_warning(doc, 150.0)
+    assert "ceiling of 150 degC" in extrapolation_warning(doc, 150.0)
     assert extrapolation_warning(doc, 120.0) == ""
     assert extrapolation_warning({}, 250.0) == "" and extrapolation_warning(None, 250.0) == ""
 

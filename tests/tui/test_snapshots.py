@@ -124,6 +124,29 @@ def test_calibration_fitted(root, snap_compare, calibration_fit):
     assert snap_compare(app_for(root), terminal_size=(120, 60), run_before=before)
 
 
+def test_calibration_refused(root, snap_compare, calibration_fit):
+    """A fit that fails a check: the reason, what to record instead, and only a repeat on offer."""
+    from dataclasses import replace
+
+    from smatui.control.calibration import plausibility_checks
+
+    register(root)
+    fit, plot = calibration_fit
+    refused = replace(fit, checks=tuple(plausibility_checks(fit, room_temp_c=80.0)))
+
+    async def before(pilot):
+        pilot.app.open_step("calibrate", "B01")
+        await pilot.pause()
+        s = pilot.app.screen
+        s.duration_s = 180.0
+        s.show_records(records(300))
+        s.show_fit(refused, plot)
+        await pilot.pause()
+        assert s.phase == "refused" and not s.check_action("accept", ()) and s.check_action("repeat", ())
+
+    assert snap_compare(app_for(root), terminal_size=(120, 60), run_before=before)
+
+
 def test_calibration_setup(root, snap_compare):
     register(root)
 

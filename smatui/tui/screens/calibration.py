@@ -1,4 +1,8 @@
-"""Calibration: a random-PWM run on one wire, then the fitted model; accept (stored) or repeat."""
+"""Calibration: a random-PWM run on one wire, then the fitted model; accept (stored) or repeat.
+
+A fit that fails a plausibility check (``control.calibration.check_plausible``) is refused: the screen says why and
+what to record instead, and offers only a repeat.
+"""
 
 from __future__ import annotations
 
@@ -49,12 +53,14 @@ class CalibrationScreen(StepScreen):
         yield Header(show_clock=False)
         with VerticalScroll(id="calibration"):
             yield Static(f"[b]Calibrate bundle {self.bundle_id}[/b]: random PWM on one wire (duty 0-0.6, held below "
-                         f"110 degC), then a fit of T[k+1] = a1 T[k] + a2 u[k] + a3.", classes="section")
+                         f"the ceiling), then a fit of T[k+1] = a1 T[k] + a2 u[k] + a3.", classes="section")
             with Horizontal(classes="field", id="cal-setup"):
                 yield Label("Minutes", classes="field-label")
                 yield Input(str(self.settings.calibration_minutes), id="minutes", type="number")
                 yield Label("Channel", classes="field-label")
                 yield Input("0", id="channel", type="integer")
+                yield Label("Ceiling degC", classes="field-label")
+                yield Input(f"{RandomPWMParams().temp_limit_c:g}", id="ceiling", type="number")
             yield Static("Start with the wire at room temperature. Press [b]ctrl+s[/b] to start.", id="cal-status", classes="hint")
             yield ProgressBar(id="cal-progress", show_eta=False)
             yield Trace("Temperature", "degC", id="cal-temp")
@@ -80,10 +86,10 @@ class CalibrationScreen(StepScreen):
         self.query_one("#cal-setup").display = phase == "setup"
         self.query_one("#start", Button).display = phase == "setup"
         self.query_one("#accept", Button).display = phase == "fitted"
-        self.query_one("#repeat", Button).display = phase in ("fitted", "failed")
-        self.query_one("#cal-plot").display = phase == "fitted"
-        self.query_one("#cal-result").display = phase in ("fitted", "failed", "accepted")
-        live = phase in ("running", "fitted", "failed", "accepted")
+        self.query_one("#repeat", Button).display = phase in ("fitted", "refused", "failed")
+        self.query_one("#cal-plot").display = phase in ("fitted", "refused")
+        self.query_one("#cal-result").display = phase in ("fitted", "refused", "failed", "accepted")
+        live = phase in ("running", "fitted", "refused", "failed", "accepted")
         for wid in ("#cal-progress", "#cal-temp", "#cal-duty"):
             self.query_one(wid).display = live
 
@@ -98,8 +104,9 @@ class CalibrationScreen(StepScreen):
         try:
             minutes = float(self.query_one("#minutes", Input).value)
             channel = int(self.query_one("#channel", Input).value)
+            ceiling_c = float(self.query_one("#ceiling", Input).value)
         except ValueError:
-            status.update("[red]Minutes must be a number and the channel a whole number.[/red]")
+            status.update("[red]Minutes and the ceiling must be numbers and the channel a whole number.[/red]")
             return
         n = self.app.rig.info.n_channels
         if not 0.5 <= minutes <= 60:
@@ -108,8 +115,11 @@ class CalibrationScreen(StepScreen):
         if not 0 <= channel < n:
             status.update(f"[red]Channel {channel} does not exist: this rig has channels 0-{n - 1}.[/red]")
             return
+        if not 50.0 <= ceiling_c <= 250.0:
+            status.update("[red]Choose a ceiling of 50 to 250 degC: about the highest T_SET this bundle will run.[/red]")
+            return
         self.duration_s, self.channel = minutes * 60.0, channel
-        params = RandomPWMParams(duration_s=self.duration_s)
+        params = RandomPWMParams(duration_s=self.duration_s, temp_limit_c=ceiling_c)
         name = default_session_name(self.bundle_id, "calibration", None, now=self.settings.now())
         path = self.settings.sessions_dir / f"{name}.h5"
         if path.exists():
@@ -177,31 +187,27 @@ class CalibrationScreen(StepScreen):
     def record_session(self) -> None:
         self.registry.record_session(self.bundle_id, self.session_path, 0, None, "calibration")
 
-    @staticmethod
-    def implausible(fit) -> str:
-        """Why a fit should not be accepted ('' when it looks like a real wire)."""
-        m = fit.model
-        if not 0.0 <= m.t_amb_c <= 60.0:
-            return f"its ambient temperature {m.t_amb_c:.0f} degC is not a room temperature"
-        if fit.free_run_rmse_c > 5.0:
-            return f"its free-run error {fit.free_run_rmse_c:.1f} degC is above 5 degC"
-        return ""
-
     def show_fit(self, fit, plot) -> None:
         self.fit, self.plot_data = fit, plot
         m = fit.model
-        self.set_phase("fitted")
+        self.set_phase("fitted" if fit.accepted else "refused")
         self.query_one("#cal-progress", ProgressBar).update(total=self.duration_s or 1, progress=self.duration_s or 1)
-        why = self.implausible(fit)
+        failed = [c for c in fit.checks if not c.ok]
         self.query_one("#cal-status", Static).update(
-            f"[red]Calibration finished, but the fit is not plausible: {why}.[/red] Heaters are off. Press [b]r[/b] to "
-            "repeat with a longer run (10 minutes) starting with the wire at room temperature." if why else
+            f"[red]Calibration refused: {failed[0].detail}.[/red] Heaters are off. Press [b]r[/b] to repeat: "
+            f"{failed[0].todo}." if failed else
             "[green]Calibration finished.[/green] Heaters are off. Check the fit, then [b]a[/b] accepts it or [b]r[/b] repeats the run.")
-        self.query_one("#cal-result", Static).update(
-            f"[b]Fitted model[/b] ({fit.method}, {fit.samples} samples, scored on the last {fit.test_samples})\n"
+        lines = [
+            f"[b]Fitted model[/b] ({fit.method}, {fit.samples} samples, scored on {fit.test_samples} held out)",
             f"  T_amb {m.t_amb_c:.2f} degC   alpha1 {m.alpha1:.4f} /s   alpha2 {m.alpha2:.2f} degC/s   "
-            f"(a1 {m.a1:.5f}, a2 {m.a2:.4f}, a3 {m.a3:.4f}, dt {m.dt_s:g} s)\n"
-            f"  one-step error {fit.one_step_rmse_c:.3f} degC RMS   free-run error {fit.free_run_rmse_c:.3f} degC RMS")
+            f"(a1 {m.a1:.5f}, a2 {m.a2:.4f}, a3 {m.a3:.4f}, dt {m.dt_s:g} s)",
+            f"  one-step error {fit.one_step_rmse_c:.3f} degC RMS   free-run error {fit.free_run_rmse_c:.3f} degC RMS, "
+            f"{_c(fit.free_run_rmse_heating_c)} while heating",
+            f"  peaks: worst predicted {_c(fit.peak_underprediction_c)} too cool ({fit.peaks_scored} peaks); "
+            f"hottest sample {_c(fit.t_max_seen_c)}",
+        ]
+        lines += [f"  [red]x {c.name}[/red]: {c.detail}" for c in failed]
+        self.query_one("#cal-result", Static).update("\n".join(lines))
         plot_widget = self.query_one("#cal-plot", PlotextPlot)
         plt = plot_widget.plt
         plt.clear_data()
@@ -216,10 +222,7 @@ class CalibrationScreen(StepScreen):
         plot_widget.refresh()
 
     def action_accept(self) -> None:
-        if self.phase != "fitted" or self.fit is None:
-            return
-        if self.implausible(self.fit):
-            self.notify("This fit is not plausible: repeat the calibration (r).", severity="error")
+        if self.phase != "fitted" or self.fit is None or not self.fit.accepted:
             return
         rec = self.registry.get(self.bundle_id)
         rec.model = {**self.fit.model.to_dict(), **self.fit.to_json(), "session": str(self.session_path),
@@ -233,13 +236,13 @@ class CalibrationScreen(StepScreen):
             "Next: a fatigue run (press [b]f[/b]) or escape for home.")
 
     def action_repeat(self) -> None:
-        if self.phase in ("fitted", "failed"):
+        if self.phase in ("fitted", "refused", "failed"):
             self.fit = None
             self.set_phase("setup")
             self.query_one("#cal-status", Static).update("Let the wire cool, then press [b]ctrl+s[/b] to start again.")
 
     def check_action(self, action: str, parameters) -> bool | None:
-        allowed = {"fatigue": ("accepted",), "start": ("setup",), "accept": ("fitted",), "repeat": ("fitted", "failed")}
+        allowed = {"fatigue": ("accepted",), "start": ("setup",), "accept": ("fitted",), "repeat": ("fitted", "refused", "failed")}
         return self.phase in allowed[action] if action in allowed else True
 
     BINDINGS = BINDINGS + [Binding("f", "fatigue", "Fatigue run")]
@@ -248,3 +251,7 @@ class CalibrationScreen(StepScreen):
         if self.phase == "accepted":
             self.app.pop_screen()
             self.app.open_step("fatigue", self.bundle_id)
+
+
+def _c(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.2f} degC"

@@ -18,6 +18,7 @@ from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import Button, DataTable, Footer, Header, Input, Label, ProgressBar, Select, Static
 
 from ...analysis.fits import MIN_CYCLES, fit_decay
+from ...control.calibration import extrapolation_warning
 from ...control.generators import Phase, make_generator
 from ...control.model import ModelError, ThermalModel
 from ...procedures.fatigue import TrialError, TrialSpec, resolve_session_path, run_trial
@@ -216,7 +217,10 @@ class FatigueScreen(StepScreen):
         est.update(f"Expected duration: about [b]{fmt_duration(total)}[/b]{wall} "
                    f"({spec.cycles} cycles x about {per:.0f} s; hard limit {spec.hard_limit_c:g} degC). "
                    "Press [b]ctrl+s[/b] to start.")
-        self.query_one("#model-line", Static).update(self.choose_model(spec.channel)[2])
+        line = self.choose_model(spec.channel)[2]
+        rec = self.registry.get(self.bundle_id)
+        warning = extrapolation_warning(rec.model if rec is not None else None, spec.t_set_c)
+        self.query_one("#model-line", Static).update(f"{line}\n[yellow]Warning: {warning}.[/yellow]" if warning else line)
 
     # --- running ------------------------------------------------------------------------------------
     def action_start(self) -> None:
