@@ -135,3 +135,14 @@ def test_the_lab_35_s_log_is_refused_on_every_wire(method):
         fit = calibrate(data.temp_c, data.duty, dt_s=0.2, method=method)
         assert not fit.accepted, (wire, fit.to_json())
         assert 0.0 < fit.model.a1 < 1.0 and fit.model.a2 > 0.0
+
+
+def test_a_wire_that_starts_warm_takes_the_room_from_the_idle_thermocouples():
+    from smatui.procedures.calibration import room_from_session
+
+    _, temp, duty = paper_run()
+    warm = temp + 20.0  # heated just before: its first samples are not the room
+    temps = np.column_stack([warm, np.full(len(warm), 23.0), np.full(len(warm), np.nan), np.full(len(warm), 24.0)])
+    assert room_from_session(temps, 0, warm, duty, 0.2) == pytest.approx(23.5)
+    # Idle channels warmer than the wire's own start do not count.
+    assert room_from_session(temps + [0, 40, 0, 40], 0, warm, duty, 0.2) == pytest.approx(warm[0], abs=0.5)
