@@ -86,3 +86,17 @@ def test_calibration_run_on_the_simulated_rig_matches_the_pinned_nominal_model(t
     # The conservative limit is a ceiling the run holds (it used to overshoot by 6 degC: the thermocouple lags).
     assert session.samples["temp_c"][:, 0].max() <= 110 + 0.5
     assert fit.t_max_seen_c == session.samples["temp_c"][:, 0].max()
+
+
+def test_equation_error_on_the_simulated_rig_is_refused_not_returned(tmp_path):
+    # The lagging thermocouple biases the one-step fit (it returned a1 > 1 or T_amb of -26/-79 degC): refused now.
+    from smatui.procedures.calibration import fit_session
+
+    clock = VirtualClock()
+    rig = SimulatedRig(clock, seed=1)
+    oe, _, path = run_calibration(rig, clock, tmp_path / "cal.h5", params=RandomPWMParams(duration_s=600), seed=1)
+    ee = fit_session(path, method="equation_error")
+    assert oe.accepted, oe.refusal()
+    assert 0.0 < ee.model.a1 < 1.0 and ee.model.a2 > 0.0
+    assert not ee.accepted and "ambient" in {c.name for c in ee.checks if not c.ok}
+    assert "T_amb" in ee.refusal()
