@@ -99,7 +99,7 @@ class CalibrationResult:
 
     @property
     def accepted(self) -> bool:
-        return all(c.ok for c in self.checks)
+        return bool(self.checks) and all(c.ok for c in self.checks)  # an unchecked fit is not accepted
 
     @property
     def t_max_seen_c(self) -> float | None:
@@ -107,9 +107,11 @@ class CalibrationResult:
 
     def refusal(self) -> str:
         """One line saying why the model is refused and what to record instead ('' when accepted)."""
+        if self.accepted:
+            return ""
         failed = [c for c in self.checks if not c.ok]
         if not failed:
-            return ""
+            return "calibration refused: the fit was not checked; fit it with calibrate()"
         more = f" (and {len(failed) - 1} more check{'s' if len(failed) > 2 else ''} failed)" if len(failed) > 1 else ""
         return f"calibration refused: {failed[0].detail}{more}; {failed[0].todo}"
 
