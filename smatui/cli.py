@@ -141,9 +141,14 @@ def load_model(args, rig, registry):
     if args.model:
         try:
             doc = json.loads(Path(args.model).read_text())
-            return ThermalModel.from_dict(doc), f"file:{args.model}"
+            model = ThermalModel.from_dict(doc)
         except (OSError, ValueError, KeyError) as exc:
             raise UsageError(f"cannot use model file {args.model}: {exc}") from None
+        if doc.get("accepted") is False:  # e.g. saved from a refused 'calibrate --json'; older files have no flag
+            failed = [c.get("detail", "?") for c in doc.get("checks", []) if not c.get("ok", True)]
+            raise UsageError(f"model file {args.model} holds a refused calibration ({'; '.join(failed) or 'see its checks'}): "
+                             "recalibrate the wire")
+        return model, f"file:{args.model}"
     record = registry.get(args.bundle)
     if record is not None and record.model:
         try:

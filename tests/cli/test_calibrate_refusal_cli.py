@@ -82,3 +82,14 @@ def test_the_lab_35_s_log_is_refused(tmp_path, capsys, wire):
     rc = main(["calibrate", "--from-csv", str(LAB_LOG), "--wire", wire, "--save-model", str(model)])
     err = capsys.readouterr().err
     assert rc == 1 and "calibration refused" in err and not model.exists()
+
+
+def test_run_will_not_use_a_model_file_that_was_refused(tmp_path, capsys):
+    main(["calibrate", "--from-csv", str(pulses_csv(tmp_path / "p.csv")), "--json"])
+    refused = tmp_path / "refused.json"
+    refused.write_text(capsys.readouterr().out)  # what a script might do with the printed JSON
+    rc = main(["run", "--controller", "C2", "--t-set", "120", "--cycles", "1", "--bundle", "B09",
+               "--sessions", str(tmp_path / "s"), "--model", str(refused)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "refused calibration" in err and "duty changes" in err
+    assert not list((tmp_path / "s").glob("*.h5"))
