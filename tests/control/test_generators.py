@@ -104,3 +104,23 @@ def test_make_generator_names_and_refuses_unknown():
         make_generator("C3", 140, 3)
     with pytest.raises(ValueError, match="at least 1"):
         make_generator("C2", 140, 0)
+
+
+def test_random_pwm_cuts_heating_before_a_rising_wire_passes_its_ceiling():
+    from smatui.control.generators import RandomPWMGenerator, RandomPWMParams
+
+    gen = RandomPWMGenerator(RandomPWMParams(duty_min=0.5, duty_max=0.5, temp_limit_c=110.0), seed=0)
+    assert gen.step(0.0, 100.0).u_hat == 0.5
+    assert gen.step(0.2, 101.0).u_hat == 0.5  # 5 degC/s: 106 degC in 1 s
+    assert gen.step(0.4, 106.0).u_hat == 0.0  # 25 degC/s would pass 110 within the look-ahead
+    assert gen.step(0.6, 106.0).u_hat == 0.0  # stays off until 5 degC under the ceiling
+    assert gen.step(0.8, 104.9).u_hat == 0.5
+    steady = RandomPWMGenerator(RandomPWMParams(duty_min=0.5, duty_max=0.5, temp_limit_c=110.0), seed=0)
+    assert [steady.step(0.2 * k, 109.5).u_hat for k in range(3)] == [0.5] * 3  # not rising: heating allowed
+
+
+def test_random_pwm_look_ahead_must_not_be_negative():
+    from smatui.control.generators import RandomPWMGenerator, RandomPWMParams
+
+    with pytest.raises(ValueError, match="look-ahead"):
+        RandomPWMGenerator(RandomPWMParams(limit_lookahead_s=-1.0))
