@@ -45,10 +45,16 @@ class CalibrationError(ValueError):
 class Limits:
     """What a fit must satisfy to be used (see ``check_plausible``). Defaults are for thin Nitinol wires in air."""
 
-    room_tolerance_c: float = 15.0  # fitted T_amb vs the room; natural convection biases a linear fit upward
+    # Fitted T_amb vs the room. Cooling grows faster than linearly with temperature (convection, radiation), so a
+    # linear fit over a wide range sees a warmer ambient, the more so the hotter the run went: on the simulated rig
+    # +7 degC with a 110 degC ceiling, +25 degC with a 180 degC ceiling, and both models hold T_SET within 0.5 degC.
+    room_below_c: float = 10.0
+    room_above_c: float = 10.0
+    room_above_per_c: float = 0.15  # more allowed above the room per degC the run rose above it
     alpha1_range_per_s: tuple[float, float] = (-2.0, -0.005)  # cooling time constant 0.5 s .. 200 s
     alpha2_range_c_per_s: tuple[float, float] = (2.0, 400.0)  # heating rate at full duty
     min_duty_changes: int = 10  # random PWM changes level every few seconds; a few pulses do not identify the model
+    min_time_constants: float = 5.0  # the run must last this many cooling time constants, or T_amb is extrapolated
     min_rise_c: float = 25.0  # hottest sample above the room
     min_heating_share: float = 0.10  # of the held-out window's samples, heater on
     max_free_run_rmse_heating_c: float = 5.0  # held-out free-run error while heating
@@ -347,12 +353,17 @@ def plausibility_checks(fit: CalibrationResult, room_temp_c: float | None = None
     add("heats", lo2 <= m.alpha2 <= hi2,
         f"alpha2 {m.alpha2:.4g} degC/s at full duty; a heated wire has {lo2:g} to {hi2:g} degC/s",
         "check that this thermocouple sits on the driven wire, then " + _RECORD)
-    add("ambient", abs(m.t_amb_c - room) <= lim.room_tolerance_c,
-        f"fitted T_amb {m.t_amb_c:.1f} degC vs room {room:.1f} degC (allowed +-{lim.room_tolerance_c:g} degC)",
+    lo_amb = room - lim.room_below_c
+    hi_amb = room + lim.room_above_c + lim.room_above_per_c * max(0.0, d.t_max_seen_c - room)
+    add("ambient", lo_amb <= m.t_amb_c <= hi_amb,
+        f"fitted T_amb {m.t_amb_c:.1f} degC vs room {room:.1f} degC (allowed {lo_amb:.1f} to {hi_amb:.1f} degC)",
         "T_amb is only identified when the wire also cools toward the room: " + _RECORD
         + ", with a highest duty low enough that the wire is not held at the ceiling")
-    add("excitation", d.duty_changes >= lim.min_duty_changes and d.duty_span >= 0.1,
-        f"{d.duty_changes} duty changes over a duty span of {d.duty_span:.2f} (need {lim.min_duty_changes} and 0.1)",
+    duration_s = (fit.samples - 1) * m.dt_s
+    spans = duration_s * -m.alpha1  # run length in cooling time constants
+    add("excitation", d.duty_changes >= lim.min_duty_changes and d.duty_span >= 0.1 and spans >= lim.min_time_constants,
+        f"{d.duty_changes} duty changes over a duty span of {d.duty_span:.2f} in {duration_s:.0f} s, "
+        f"{spans:.1f} cooling time constants (need {lim.min_duty_changes}, 0.1 and {lim.min_time_constants:g})",
         "a few pulses do not identify the model: " + _RECORD)
     rise = d.t_max_seen_c - room
     add("heating", rise >= lim.min_rise_c and d.holdout_heating_share >= lim.min_heating_share,

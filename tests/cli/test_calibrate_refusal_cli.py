@@ -49,7 +49,7 @@ def test_a_refused_rig_calibration_stores_nothing_with_the_bundle(tmp_path, caps
     rc = main(["calibrate", "--rig", "sim", "--minutes", "3", "--sessions", str(tmp_path), "--bundle", "B07",
                "--room-temp-c", "80", "--save-model", str(model), "--session", "cal"])
     out, err = capsys.readouterr()
-    assert rc == 1 and "room 80.0 degC" in err and len(err.strip().splitlines()) == 1
+    assert rc == 1 and "room 80.0 degC (allowed 70.0 to" in err and len(err.strip().splitlines()) == 1
     assert not model.exists()
     rec = BundleRegistry(tmp_path).get("B07")
     assert rec.model is None and rec.state == "registered"

@@ -60,13 +60,27 @@ def test_a_few_pulses_are_refused_for_lack_of_excitation():
     assert line.startswith("calibration refused: ") and "random-PWM" in line and "\n" not in line
 
 
+def test_a_run_shorter_than_five_cooling_time_constants_is_refused():
+    # The paper's wire cools with a 12.7 s time constant: a minute of random PWM is 4.7 of them.
+    _, temp, duty = paper_run(n=300)
+    fit = calibrate(temp, duty)
+    assert failed(fit) == {"excitation"} and "4.7 cooling time constants" in fit.refusal()
+    _, temp, duty = paper_run(n=450)
+    assert calibrate(temp, duty).accepted
+
+
 def test_the_room_reading_is_compared_with_the_fitted_ambient():
-    _, temp, duty = paper_run()
-    fit = calibrate(temp, duty, room_temp_c=5.0)
+    _, temp, duty = paper_run()  # T_amb 35.2 degC
+    fit = calibrate(temp, duty, room_temp_c=50.0)
     assert failed(fit) == {"ambient"}
-    assert "room 5.0 degC" in fit.refusal()
+    assert "room 50.0 degC (allowed 40.0 to" in fit.refusal()
     # The bench service may re-check with the technician's own reading.
     assert check_plausible(fit, room_temp_c=35.0) == []
+    # A linear fit over a wide range sees a warmer ambient: more is allowed above the room, the hotter the run went.
+    rise = fit.t_max_seen_c - 20.0
+    assert check_plausible(fit, room_temp_c=20.0) == [] and 10.0 + 0.15 * rise > 15.2
+    narrow = replace(fit, data=replace(fit.data, t_max_seen_c=40.0))  # allowed up to 33 degC
+    assert "ambient" in {c.name for c in plausibility_checks(narrow, room_temp_c=20.0) if not c.ok}
 
 
 def test_a_run_that_never_gets_hot_is_refused():
@@ -134,6 +148,7 @@ def test_the_lab_35_s_log_is_refused_on_every_wire(method):
         data = read_calibration(LAB_LOG, wire=wire)
         fit = calibrate(data.temp_c, data.duty, dt_s=0.2, method=method)
         assert not fit.accepted, (wire, fit.to_json())
+        assert "excitation" in failed(fit)  # 35 s of staircase pulses
         assert 0.0 < fit.model.a1 < 1.0 and fit.model.a2 > 0.0
 
 
