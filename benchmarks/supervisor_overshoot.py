@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from smatui.control.calibration import calibrate, free_run_rmse_heating, peak_errors
-from smatui.control.clock import VirtualClock
+from smatui.core.clock import VirtualClock
 from smatui.control.generators import RandomPWMParams
-from smatui.control.model import ThermalModel
+from smatui.core.model import ThermalModel
 from smatui.procedures.calibration import run_calibration
 from smatui.procedures.fatigue import TrialSpec, run_trial
 from smatui.rig.sim import SIM_NOMINAL_MODEL, SimulatedRig

@@ -24,7 +24,8 @@ import numpy as np
 from scipy.optimize import least_squares, lsq_linear
 from scipy.signal import find_peaks, lfilter
 
-from .model import ModelError, ThermalModel
+from ..core.errors import CalibrationError
+from ..core.model import ModelError, ThermalModel
 
 FIT_METHODS = ("output_error", "equation_error")
 #: A sample counts as heating when the duty that led to it was at least this (the rest is idle or cooling).
@@ -35,10 +36,6 @@ _A2_MIN = 1e-6
 #: How much of the run the held-out window may heat more or less often than the whole run and still count as
 #: representative; among the windows that qualify the latest wins (the tail, as before, when it is fine).
 _HOLDOUT_SHARE_SLACK = 0.02
-
-
-class CalibrationError(ValueError):
-    """Data that cannot calibrate the model (message says what to do)."""
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ import pytest
 
 from smatui.cli import main
 from smatui.control.calibration import synthetic_run
-from smatui.control.model import ThermalModel
+from smatui.core.model import ThermalModel
 from smatui.store.bundles import BundleRecord, BundleRegistry
 from smatui.store.session import read_session
 

@@ -9,7 +9,7 @@ import pytest
 from smatui.control.calibration import (CalibrationResult, calibrate, check_plausible, choose_holdout,
                                         extrapolation_warning, peak_errors, plausibility_checks, random_pwm_duties,
                                         synthetic_run)
-from smatui.control.model import ThermalModel
+from smatui.core.model import ThermalModel
 
 LAB_LOG = Path("/work/shared/data/ezloophw_2limb_2023-4-4_172244.csv")
 

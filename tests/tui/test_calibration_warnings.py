@@ -1,6 +1,6 @@
 """The TUI warns when a trial's T_SET lies far above what the bundle's calibration saw."""
 
-from smatui.control.model import ThermalModel
+from smatui.core.model import ThermalModel
 from smatui.tui.app import SmaApp
 
 from .conftest import RigBox, make_settings, register, text

@@ -15,8 +15,10 @@ from textual.widgets import Button, Footer, Header, Input, Label, ProgressBar, S
 from textual_plotext import PlotextPlot
 
 from ...control.generators import RandomPWMParams
+from ...core.errors import CalibrationError
+from ...procedures import bench
 from ...procedures.calibration import run_calibration
-from ...store.session import default_session_name, read_session
+from ...store.session import SessionError, default_session_name, read_session
 from ..messages import ProcedureFinished
 from ..widgets.trace import Trace
 from .base import StepScreen, fmt_duration
@@ -131,7 +133,7 @@ class CalibrationScreen(StepScreen):
 
         def work(runner):
             fit, run_status, p = run_calibration(app.rig, app.clock, path, channel=channel, params=params, seed=seed,
-                                                 bundle=self.bundle_id, on_step=runner.on_step, on_loop=runner.on_loop)
+                                                 bundle=self.bundle_id, listener=runner)
             plot = measured_vs_predicted(p, fit.model, channel) if fit is not None else None
             return fit, run_status, plot
 
@@ -224,12 +226,15 @@ class CalibrationScreen(StepScreen):
     def action_accept(self) -> None:
         if self.phase != "fitted" or self.fit is None or not self.fit.accepted:
             return
-        rec = self.registry.get(self.bundle_id)
-        rec.model = {**self.fit.model.to_dict(), **self.fit.to_json(), "session": str(self.session_path),
-                     "channel": self.channel, "accepted_at": self.now_iso()}
-        if rec.state in ("registered", "checked"):
-            rec.state = "calibrated"
-        self.registry.save(rec)
+        try:
+            bench.accept_calibration(self.registry, self.bundle_id, self.fit, self.session_path, self.channel,
+                                     now=self.settings.now())
+        except CalibrationError as exc:  # the screen offers no accept for a refused fit; this guards the guard
+            self.notify(f"{exc}", severity="error")
+            return
+        except SessionError as exc:
+            self.notify(str(exc), severity="error")
+            return
         self.set_phase("accepted")
         self.query_one("#cal-status", Static).update(
             f"[green]Model accepted and stored with bundle {self.bundle_id}[/green]; the supervisor uses it from now on. "
