@@ -123,7 +123,9 @@ def test_duty_command_appears_in_the_timer_registers(tmp_path):
     rig = open_emulated_rig(trace=trace)
     try:
         want = [0.1, 0.25, 0.5, 0.9]
-        heat_until(rig, want, lambda s: all(abs(a - b) < 1e-3 for a, b in zip(rig.harness.stats()["duty"], want)))
+        # Wait for the telemetry too: under load its next frame can lag the timer registers (a race seen here).
+        heat_until(rig, want, lambda s: all(abs(a - b) < 1e-3 for a, b in zip(rig.harness.stats()["duty"], want))
+                   and rig.last_telemetry() is not None and [w.duty for w in rig.last_telemetry().wires] == [1000, 2500, 5000, 9000])
         duty = rig.harness.stats()["duty"]
         # OCRnx / TOP with TOP = 1999: the firmware's 1/10000 duty rounds to 1/2000 steps.
         assert duty == pytest.approx(want, abs=1 / 2000)
