@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .common import EXIT_OK, usage_errors
+from .common import EXIT_OK, EXIT_SOME_SKIPPED, usage_errors
 
 
 def add_parser(sub) -> None:
@@ -20,6 +20,7 @@ def add_parser(sub) -> None:
 
 
 def cmd_report(args) -> int:
+    """Exit 0: every file reported; 3: reported, but some files were skipped (each named); 2: bad input."""
     import json
 
     from ..analysis.commands import build_report
@@ -30,15 +31,17 @@ def cmd_report(args) -> int:
         outcome = build_report(args.paths, csv=args.csv, selection=args.selection, out=args.out)
     if args.json:
         print(json.dumps(outcome.doc, indent=2, allow_nan=False))
-        return EXIT_OK
-    print(render_text(outcome.report))
-    if outcome.lift is not None:
-        print()
-        print(outcome.lift.render_text())
+    else:
+        print(render_text(outcome.report))
+        if outcome.lift is not None:
+            print()
+            print(outcome.lift.render_text())
+        if args.out:
+            print(f"report written to {Path(args.out) / 'report.md'}")
     for s in outcome.skipped:
         print(f"skipped {s.path}: {s.why}", file=sys.stderr)
-    if args.out:
-        print(f"report written to {Path(args.out) / 'report.md'}")
-    return EXIT_OK
+    for s in outcome.flagged:
+        print(f"warning: {s.path}: {s.why}", file=sys.stderr)
+    return EXIT_SOME_SKIPPED if outcome.skipped else EXIT_OK
 
 

@@ -6,7 +6,19 @@ import sys
 from pathlib import Path
 
 from ..core.status import RunStatus
-from .common import EXIT_OK, EXIT_RUN_FAILED, LoopHolder, UsageError, add_rig_args, print_json, stop_on_signals, warn
+from .common import (
+    EXIT_OK,
+    EXIT_RUN_FAILED,
+    LoopHolder,
+    UsageError,
+    add_rig_args,
+    arg,
+    check_folder,
+    hold_bundle,
+    print_json,
+    stop_on_signals,
+    warn,
+)
 
 
 def add_parser(sub) -> None:
@@ -14,12 +26,13 @@ def add_parser(sub) -> None:
     add_rig_args(run)
     run.add_argument("--protocol", choices=("fatigue", "lift"), default="fatigue")
     run.add_argument("--controller", required=True, help="input generator: C1 (setpoint) or C2 (fixed time)")
-    run.add_argument("--t-set", type=float, required=True, help="temperature limit T_SET in degC")
-    run.add_argument("--cycles", type=int, default=None, help="heating cycles (default 100; 50 for the lift)")
+    run.add_argument("--t-set", type=arg("t_set_c"), required=True, help="temperature limit T_SET in degC")
+    run.add_argument("--cycles", type=arg("cycles"), default=None, help="heating cycles (default 100; 50 for the lift)")
     run.add_argument("--bundle", required=True, help="bundle id (a plain name such as B01)")
-    run.add_argument("--gamma", type=float, default=0.15, help="supervisor discount gamma (default 0.15)")
+    run.add_argument("--gamma", type=arg("gamma"), default=0.15, help="supervisor discount gamma (default 0.15)")
     run.add_argument("--model", help="thermal model JSON (as printed by 'smatui calibrate --json'); default: the bundle's accepted model, else the rig's nominal model")
-    run.add_argument("--hard-limit", type=float, default=250.0, help="highest T_SET accepted, degC (default 250)")
+    run.add_argument("--hard-limit", type=arg("hard_limit_c"), default=250.0,
+                     help="highest T_SET accepted, degC (default and highest: 250, the firmware cut-off)")
     run.add_argument("--session", help="session name (default: bundle, protocol, T_SET and time)")
     run.add_argument("--camera", help="lift protocol: camera device index or video file (default: synthetic camera on the simulated rig)")
     run.add_argument("--camera-calib", help="lift protocol: camera calibration file (default intrinsics otherwise, with a warning)")
@@ -72,17 +85,41 @@ def cmd_run(args) -> int:
                      hard_limit_c=args.hard_limit)
     try:
         spec.validate()
+    except TrialError as exc:
+        raise UsageError(f"{exc}") from None
+    check_folder(args.sessions)  # a file or read-only: one line before anything is opened
+    try:
         path = resolve_session_path(Path(args.sessions), args.session, spec)
     except TrialError as exc:
         raise UsageError(f"{exc}") from None
-    if args.protocol == "lift":
-        return cmd_run_lift(args, spec, path)
-    return _run_fatigue(args, spec, path)
+    from ..store.bundles import BundleRegistry
+
+    with hold_bundle(BundleRegistry(Path(args.sessions)), args.bundle):  # one trial per bundle at a time
+        if args.protocol == "lift":
+            return cmd_run_lift(args, spec, path)
+        return _run_fatigue(args, spec, path)
+
+
+def _check_space(args, spec, rig) -> None:
+    """Refuse a run the disk cannot hold (exit 2, with the figures); run_trial checks again for the TUI."""
+    from ..procedures.fatigue import expected_rows
+    from ..store.folder import expected_session_bytes
+
+    rows = expected_rows(spec) * (2 if spec.protocol == "lift" else 1)  # the lift's tracking series rides along
+    check_folder(args.sessions, expected_session_bytes(rows, rig.info.n_channels))
+
+
+def _registry_problem(problem: str, result) -> str:
+    """The registry warning, unless a full disk was already the run's one line."""
+    if any(kind in ("disk_full", "write_failed") for _, kind, _ in result.events):
+        return ""
+    return problem
 
 
 def _run_fatigue(args, spec, path: Path) -> int:
     from ..procedures import bench
     from ..procedures.fatigue import TrialError, TrialOptions, result_json, run_trial
+    from ..store.session import SessionError
 
     registry, clock, rig, record, choice = _open(args)
     holder = LoopHolder()
@@ -91,13 +128,17 @@ def _run_fatigue(args, spec, path: Path) -> int:
             spec.validate(rig.info.n_channels)
         except TrialError as exc:
             raise UsageError(f"{exc}") from None
+        _check_space(args, spec, rig)
         with stop_on_signals(holder):
             options = TrialOptions(model_source=choice.source, bundle_record=record.to_dict() if record else None)
-            result, path = run_trial(spec, rig, clock, choice.model, path, options=options, listener=holder)
+            try:
+                result, path = run_trial(spec, rig, clock, choice.model, path, options=options, listener=holder)
+            except SessionError as exc:  # the session could not be created (e.g. the loser of a name race)
+                raise UsageError(f"{exc}") from None
     finally:
         rig.close()
-    problem = bench.record_outcome(registry, args.bundle, path, result.cycles_completed, spec.t_set_c, spec.protocol,
-                                   rig)
+    problem = _registry_problem(bench.record_outcome(registry, args.bundle, path, result.cycles_completed,
+                                                     spec.t_set_c, spec.protocol, rig), result)
     if problem:
         warn(problem)
     doc = result_json(result, path, spec)
@@ -116,10 +157,12 @@ def cmd_run_lift(args, spec, path: Path) -> int:
     from ..procedures import bench
     from ..procedures.fatigue import TrialOptions, result_json
     from ..procedures.lift import LiftOptions, run_lift
+    from ..store.session import SessionError
 
     registry, clock, rig, record, choice = _open(args, lift=True)
     holder = LoopHolder()
     try:
+        _check_space(args, spec, rig)
         if record is None or not record.sessions:
             warn(f"bundle {args.bundle} has no fatigue history here; the lift compares fatigued bundles")
         with stop_on_signals(holder):
@@ -129,11 +172,12 @@ def cmd_run_lift(args, spec, path: Path) -> int:
                     lift=LiftOptions(camera=args.camera, camera_calib=args.camera_calib),
                     options=TrialOptions(model_source=choice.source, bundle_record=record.to_dict() if record else None),
                     listener=holder)
-            except ValueError as exc:
+            except (ValueError, SessionError) as exc:
                 raise UsageError(str(exc)) from None
     finally:
         rig.close()
-    problem = bench.record_outcome(registry, args.bundle, path, result.cycles_completed, spec.t_set_c, "lift", rig)
+    problem = _registry_problem(bench.record_outcome(registry, args.bundle, path, result.cycles_completed,
+                                                     spec.t_set_c, "lift", rig), result)
     if problem:
         warn(problem)
     doc = result_json(result, path, spec)

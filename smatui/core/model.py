@@ -42,11 +42,11 @@ class ThermalModel:
             raise ModelError(f"thermal model a2={self.a2:.5g} <= 0 cannot heat the wire; check the heater wiring and recalibrate")
 
     @classmethod
-    def from_continuous(cls, t_amb_c: float, alpha1: float, alpha2: float, dt_s: float = 0.2) -> "ThermalModel":
+    def from_continuous(cls, t_amb_c: float, alpha1: float, alpha2: float, dt_s: float = 0.2) -> ThermalModel:
         return cls(a1=1.0 + alpha1 * dt_s, a2=alpha2 * dt_s, a3=-alpha1 * t_amb_c * dt_s, dt_s=dt_s)
 
     @classmethod
-    def paper(cls) -> "ThermalModel":
+    def paper(cls) -> ThermalModel:
         """The coefficients the paper identified: T_amb 35.16 degC, alpha1 -0.079 /s, alpha2 29.22 degC/s, dt 0.2 s."""
         return cls.from_continuous(35.16, -0.079, 29.22, 0.2)
 
@@ -86,5 +86,19 @@ class ThermalModel:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "ThermalModel":
-        return cls(a1=float(d["a1"]), a2=float(d["a2"]), a3=float(d["a3"]), dt_s=float(d.get("dt_s", 0.2)))
+    def from_dict(cls, d: dict) -> ThermalModel:
+        """From JSON (``to_dict`` or ``smatui calibrate --json``); anything malformed raises ModelError."""
+        if not isinstance(d, dict):
+            raise ModelError(f"a thermal model is a JSON object with a1, a2, a3 and dt_s, not a {type(d).__name__}")
+        values = {}
+        for name in ("a1", "a2", "a3", "dt_s"):
+            raw = d.get(name, 0.2) if name == "dt_s" else d.get(name)
+            if raw is None:
+                raise ModelError(f"thermal model lacks '{name}' (or it is null): use a file written by 'smatui calibrate --save-model'")
+            if isinstance(raw, bool) or not isinstance(raw, (int, float, str)):
+                raise ModelError(f"thermal model '{name}' must be a number, not {raw!r}")
+            try:
+                values[name] = float(raw)
+            except ValueError:
+                raise ModelError(f"thermal model '{name}' must be a number, not {raw!r}") from None
+        return cls(**values)

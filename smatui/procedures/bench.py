@@ -16,7 +16,7 @@ from datetime import datetime
 from pathlib import Path
 
 from ..control.calibration import CalibrationResult
-from ..core.clock import Clock, RealClock, ScaledClock, VirtualClock
+from ..core.clock import AdvancesTime, Clock, RealClock, ScaledClock, VirtualClock
 from ..core.errors import CalibrationError, SmatuiError
 from ..core.model import ModelError, ThermalModel
 from ..rig.base import Rig, RigError
@@ -54,6 +54,12 @@ def make_clock(rig_kind: str, speed: float | str | None) -> Clock:
     if speed in (None, "max"):
         return VirtualClock()
     return ScaledClock(float(speed))
+
+
+def advance_idle(clock: Clock, dt_s: float) -> None:
+    """Between procedures simulated time follows the screen's polls (a real clock runs on by itself)."""
+    if clock.is_virtual and isinstance(clock, AdvancesTime):
+        clock.advance(dt_s)
 
 
 def open_rig(rig_kind: str, clock: Clock, *, seed: int = 0, port: str | None = None, bundle: str | None = None,
@@ -137,10 +143,14 @@ def bundle_on_rig(rig: Rig, registry: BundleRegistry, bundle_id: str | None) -> 
     try:
         yield
     finally:
-        record = registry.get(bundle_id)
-        if record is not None:
-            record.sim_state = rig.export_bundle_state()
-            registry.save(record)
+        state = rig.export_bundle_state()
+
+        def keep_aging(record):  # under the registry lock: a concurrent writer's changes are kept
+            if record is not None:
+                record.sim_state = state
+            return record
+
+        registry.update(bundle_id, keep_aging)
 
 
 @contextmanager
@@ -181,12 +191,14 @@ def accept_calibration(registry: BundleRegistry, bundle_id: str, fit: Calibratio
     """
     if not fit.accepted:
         raise CalibrationError(fit.refusal())
-    record = registry.get(bundle_id)
-    if record is None:
-        raise SessionError(f"bundle '{bundle_id}' is not registered: register it to keep its calibration")
-    record.model = {**fit.model.to_dict(), **fit.to_json(), "session": str(session_path), "channel": channel,
-                    "accepted_at": (now or datetime.now()).isoformat(timespec="seconds")}
-    if record.state in ("registered", "checked"):
-        record.state = "calibrated"
-    registry.save(record)
-    return record
+
+    def accept(record):  # read-modify-write under the registry lock
+        if record is None:
+            raise SessionError(f"bundle '{bundle_id}' is not registered: register it to keep its calibration")
+        record.model = {**fit.model.to_dict(), **fit.to_json(), "session": str(session_path), "channel": channel,
+                        "accepted_at": (now or datetime.now()).isoformat(timespec="seconds")}
+        if record.state in ("registered", "checked"):
+            record.state = "calibrated"
+        return record
+
+    return registry.update(bundle_id, accept)

@@ -9,12 +9,13 @@ import numpy as np
 
 from .. import __version__
 from ..control.calibration import CalibrationError, CalibrationResult, calibrate, room_reading
-from ..core.clock import Clock
-from ..core.status import RunStatus
 from ..control.generators import RandomPWMGenerator, RandomPWMParams
 from ..control.listener import RunListener
 from ..control.loop import ControlLoop, LoopConfig
-from ..rig.base import Rig
+from ..core.clock import Clock
+from ..core.limits import FIRMWARE_CUTOFF_C
+from ..core.status import RunStatus
+from ..rig.base import Rig, RigError
 from ..store.annotate import add_session_attrs
 from ..store.session import SessionWriter, read_session
 
@@ -41,6 +42,8 @@ def run_calibration(
     """
     generator = RandomPWMGenerator(params, seed=seed)
     info = rig.info
+    if not 0 <= channel < info.n_channels:  # before the session exists: a refused run leaves no file
+        raise RigError(f"channel {channel} does not exist: this rig has channels 0-{info.n_channels - 1}")
     meta = {
         "protocol": "calibration",
         "controller": "RANDOM",
@@ -56,10 +59,16 @@ def run_calibration(
         "smatui_version": __version__,
     }
     writer = SessionWriter(session_path, n_channels=info.n_channels, metadata=meta)
-    # The conservative limit lives in the generator; the loop's own overtemperature guard sits above it.
-    loop = ControlLoop(rig, clock, generator, None,
-                       LoopConfig(channel=channel, t_set_c=None, hard_limit_c=params.temp_limit_c + 25.0),
-                       writer=writer, listener=listener)
+    try:
+        # The conservative limit lives in the generator; the loop's own guard sits above it, never above the firmware's.
+        hard_limit_c = min(params.temp_limit_c + 25.0, FIRMWARE_CUTOFF_C)
+        loop = ControlLoop(rig, clock, generator, None,
+                           LoopConfig(channel=channel, t_set_c=None, hard_limit_c=hard_limit_c),
+                           writer=writer, listener=listener)
+    except BaseException:  # e.g. Ctrl+C before the loop started: the file must not stay 'running'
+        rig.all_off()
+        writer.close("aborted")
+        raise
     result = loop.run()
     if result.status != RunStatus.COMPLETED:
         return None, result.status, session_path

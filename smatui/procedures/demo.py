@@ -12,7 +12,10 @@ import numpy as np
 
 from ..core.clock import VirtualClock
 from ..core.errors import InputError
+from ..core.limits import max_jobs
 from ..store.bundles import BundleRecord, BundleRegistry
+from ..store.folder import check_sessions_folder
+from ..store.session import SessionError
 from .fatigue import TrialOptions, TrialSpec, run_trial
 from .lift import LIFT_DEFAULTS, run_lift
 
@@ -53,10 +56,18 @@ class DemoLift:
 def demo_folder(sessions: str | Path) -> Path:
     """The demo's folder, created; refuses one that already holds sessions (nothing is ever overwritten)."""
     folder = Path(sessions)
-    if folder.exists() and any(folder.glob("*.h5")):
+    if folder.is_dir() and any(folder.glob("*.h5")):
         raise InputError(f"{folder} already holds sessions: choose an empty folder with --sessions")
-    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        check_sessions_folder(folder)  # a file, read-only or no permission: one line
+    except SessionError as exc:
+        raise InputError(str(exc)) from None
     return folder
+
+
+def demo_workers(jobs: int) -> int:
+    """Worker processes for ``--jobs``: at least one, at most one per core (more only add memory and switching)."""
+    return max(1, min(jobs, max_jobs()))
 
 
 def demo_jobs(folder: Path, cycles: int) -> list[tuple]:
@@ -83,7 +94,7 @@ def run_demo_trials(folder: Path, cycles: int, jobs: int = 2) -> list[DemoTrial]
     """The campaign's trials, ``jobs`` side by side; each bundle is registered as fatigued."""
     if cycles < 1:
         raise InputError("--cycles must be a positive whole number")
-    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+    with ProcessPoolExecutor(max_workers=demo_workers(jobs)) as pool:
         results = list(pool.map(_demo_trial, demo_jobs(folder, cycles)))
     registry = BundleRegistry(folder)
     for r in results:

@@ -21,15 +21,16 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
-import sys
 import os
 import queue
 import signal
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
 from ..core.errors import SmatuiError
+from ..core.limits import check
 from .calibration import CameraIntrinsics
 from .cameras import Motion, SceneConfig, SyntheticCamera, VideoSource
 from .tracker import RestTracker, TagDetector, TagObservation, TrackPoint
@@ -230,6 +231,8 @@ class TrackerRunner:
                  max_queue: int = 3000, keep_truth: bool = False) -> None:
         if not tag_size_mm > 0:
             raise ValueError("tag size must be positive (mm)")
+        check("tag_size_mm", tag_size_mm, "tag size")
+        check("quad_decimate", quad_decimate, "quad_decimate")  # before a worker hands it to the C library
         self.spec = source
         self.tag_size_mm = float(tag_size_mm)
         self._cfg = _Config(float(tag_size_mm), float(quad_decimate),
@@ -263,7 +266,7 @@ class TrackerRunner:
         return self._cfg.epoch_perf_s
 
     # -- life cycle
-    def start(self, timeout_s: float = 30.0) -> "TrackerRunner":
+    def start(self, timeout_s: float = 30.0) -> TrackerRunner:
         """Start the child and wait until its camera and detector are ready; raises TrackingError."""
         if self._proc is not None:
             raise RuntimeError("tracking already started")
@@ -314,7 +317,7 @@ class TrackerRunner:
         self._drain(0.0)
         self._proc = None
 
-    def __enter__(self) -> "TrackerRunner":
+    def __enter__(self) -> TrackerRunner:
         if self._proc is None:
             self.start()
         return self

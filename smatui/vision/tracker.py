@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.limits import check
 from .calibration import CalibrationError, CameraIntrinsics
 from .cameras import Frame
 
@@ -56,7 +57,7 @@ def release_detector(det) -> None:
     det.tag_detector_ptr = None
 
 
-_LIVE: "weakref.WeakSet[TagDetector]" = weakref.WeakSet()
+_LIVE: weakref.WeakSet[TagDetector] = weakref.WeakSet()
 
 
 @atexit.register
@@ -93,6 +94,12 @@ class TagDetector:
                  min_decision_margin: float = 20.0) -> None:
         from pupil_apriltags import Detector
 
+        # The C library segfaults on some values (e.g. quad_decimate 400) and takes NaN: bound them here.
+        if families != "tag36h11":
+            raise ValueError(f"tag family {families!r} is not supported: smatui tracks tag36h11")
+        quad_decimate = check("quad_decimate", quad_decimate, "quad_decimate")
+        quad_sigma = check("quad_sigma", quad_sigma, "quad_sigma")
+        nthreads = check("detector_threads", nthreads, "nthreads")
         self.max_hamming = max_hamming
         self.min_decision_margin = min_decision_margin
         self._det = Detector(families=families, nthreads=nthreads, quad_decimate=quad_decimate,
@@ -143,7 +150,7 @@ class TagDetector:
         if det is not None:
             release_detector(det)
 
-    def __enter__(self) -> "TagDetector":
+    def __enter__(self) -> TagDetector:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -169,7 +176,7 @@ class RestPose:
     p_mm: np.ndarray  # rest centre on the rest plane, from the pixel ray (consistent with displacement)
 
     @classmethod
-    def from_observation(cls, obs: TagObservation, t_s: float, intrinsics: CameraIntrinsics) -> "RestPose":
+    def from_observation(cls, obs: TagObservation, t_s: float, intrinsics: CameraIntrinsics) -> RestPose:
         p = _ray_on_plane(obs.px, obs.py, intrinsics, obs.R[:, 2], obs.t_mm)
         return cls(t_s, obs.t_mm.copy(), obs.R.copy(), obs.px, obs.py, obs.t_mm.copy() if p is None else p)
 
@@ -293,7 +300,7 @@ class Tracker:
     def close(self) -> None:
         self.detector.close()
 
-    def __enter__(self) -> "Tracker":
+    def __enter__(self) -> Tracker:
         return self
 
     def __exit__(self, *exc) -> None:

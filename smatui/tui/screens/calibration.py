@@ -6,7 +6,6 @@ what to record instead, and offers only a repeat.
 
 from __future__ import annotations
 
-
 import numpy as np
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -16,6 +15,7 @@ from textual_plotext import PlotextPlot
 
 from ...control.generators import RandomPWMParams
 from ...core.errors import CalibrationError
+from ...core.limits import LimitError, parse
 from ...procedures import bench
 from ...procedures.calibration import run_calibration
 from ...store.session import SessionError, default_session_name, read_session
@@ -103,12 +103,12 @@ class CalibrationScreen(StepScreen):
         if self.phase != "setup":
             return
         status = self.query_one("#cal-status", Static)
-        try:
-            minutes = float(self.query_one("#minutes", Input).value)
-            channel = int(self.query_one("#channel", Input).value)
-            ceiling_c = float(self.query_one("#ceiling", Input).value)
-        except ValueError:
-            status.update("[red]Minutes and the ceiling must be numbers and the channel a whole number.[/red]")
+        try:  # the same ranges as the command line (core.limits), then the screen's own shorter choice
+            minutes = parse("minutes", self.query_one("#minutes", Input).value, "Minutes")
+            channel = parse("channel", self.query_one("#channel", Input).value, "Channel")
+            ceiling_c = parse("temp_limit_c", self.query_one("#ceiling", Input).value, "Ceiling")
+        except LimitError as exc:
+            status.update(f"[red]{exc}[/red]")
             return
         n = self.app.rig.info.n_channels
         if not 0.5 <= minutes <= 60:
@@ -116,9 +116,6 @@ class CalibrationScreen(StepScreen):
             return
         if not 0 <= channel < n:
             status.update(f"[red]Channel {channel} does not exist: this rig has channels 0-{n - 1}.[/red]")
-            return
-        if not 50.0 <= ceiling_c <= 250.0:
-            status.update("[red]Choose a ceiling of 50 to 250 degC: about the highest T_SET this bundle will run.[/red]")
             return
         self.duration_s, self.channel = minutes * 60.0, channel
         params = RandomPWMParams(duration_s=self.duration_s, temp_limit_c=ceiling_c)
@@ -187,7 +184,9 @@ class CalibrationScreen(StepScreen):
         self.show_fit(fit, plot)
 
     def record_session(self) -> None:
-        self.registry.record_session(self.bundle_id, self.session_path, 0, None, "calibration")
+        problem = bench.record_outcome(self.registry, self.bundle_id, self.session_path, 0, None, "calibration")
+        if problem:  # the session file is safe; only the registry entry is missing
+            self.notify(problem, severity="error")
 
     def show_fit(self, fit, plot) -> None:
         self.fit, self.plot_data = fit, plot

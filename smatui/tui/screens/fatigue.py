@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Iterable
+from collections.abc import Iterable
 
 from textual import work
 from textual.app import ComposeResult
@@ -20,15 +20,16 @@ from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Pro
 from ...analysis.fits import MIN_CYCLES, fit_decay
 from ...control.calibration import extrapolation_warning
 from ...control.generators import make_generator
-from ...core.phases import Phase
-from ...core.status import RunStatus
 from ...control.listener import ForwardingListener
 from ...core.clock import HasSpeed
 from ...core.faults import FaultRecord
-from ...procedures.fatigue import TrialError, TrialOptions, TrialSpec, resolve_session_path, run_trial
-from ...procedures.lift import LiftListener, LiftOptions, run_lift
+from ...core.limits import LimitError, parse
+from ...core.phases import Phase
+from ...core.status import RunStatus
 from ...procedures import bench
 from ...procedures.bench import ModelChoice
+from ...procedures.fatigue import TrialError, TrialOptions, TrialSpec, resolve_session_path, run_trial
+from ...procedures.lift import LiftListener, LiftOptions, run_lift
 from ...rig.capabilities import applied_duties
 from ...store.session import default_session_name
 from ..messages import CycleDone, FitUpdated, LoopEvent, ProcedureFinished
@@ -160,11 +161,11 @@ class FatigueScreen(StepScreen):
             t_set = float(self.query_one("#t-set", Input).value)
         except ValueError:
             raise TrialError("T_SET must be a number of degrees Celsius, e.g. 140") from None
-        try:
-            cycles = int(self.query_one("#cycles", Input).value)
-            channel = int(self.query_one("#channel", Input).value)
-        except ValueError:
-            raise TrialError("cycles and channel must be whole numbers") from None
+        try:  # the same ranges as the command line (core.limits)
+            cycles = parse("cycles", self.query_one("#cycles", Input).value, "cycles")
+            channel = parse("channel", self.query_one("#channel", Input).value, "channel")
+        except LimitError as exc:
+            raise TrialError(str(exc)) from None
         controller = self.query_one("#controller", Select).value
         spec = TrialSpec(controller=str(controller), t_set_c=t_set, cycles=cycles, bundle=self.bundle_id,
                          channel=channel, seed=self.settings.seed, protocol=self.protocol)
@@ -428,7 +429,7 @@ class FatigueScreen(StepScreen):
 class _LiftScreenListener(ForwardingListener, LiftListener):
     """The runner hears the run; the lift screen's buffer hears the tracked tip."""
 
-    def __init__(self, runner, screen: "LiftScreen") -> None:
+    def __init__(self, runner, screen: LiftScreen) -> None:
         super().__init__(runner)
         self.screen = screen
 
