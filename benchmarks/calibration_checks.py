@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from smatui.control.calibration import calibrate, random_pwm_duties, synthetic_run
-from smatui.core.clock import VirtualClock
 from smatui.control.generators import RandomPWMParams
+from smatui.core.clock import VirtualClock
 from smatui.core.model import ThermalModel
 from smatui.procedures.calibration import fit_session, run_calibration
 from smatui.rig.sim import SIM_NOMINAL_MODEL, SimulatedRig

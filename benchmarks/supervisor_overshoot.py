@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from smatui.control.calibration import calibrate, free_run_rmse_heating, peak_errors
-from smatui.core.clock import VirtualClock
 from smatui.control.generators import RandomPWMParams
+from smatui.core.clock import VirtualClock
 from smatui.core.model import ThermalModel
 from smatui.procedures.calibration import run_calibration
 from smatui.procedures.fatigue import TrialSpec, run_trial

@@ -6,9 +6,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smatui.control.calibration import (CalibrationResult, calibrate, check_plausible, choose_holdout,
-                                        extrapolation_warning, peak_errors, plausibility_checks, random_pwm_duties,
-                                        synthetic_run)
+from smatui.control.calibration import (
+    CalibrationResult,
+    calibrate,
+    check_plausible,
+    choose_holdout,
+    extrapolation_warning,
+    peak_errors,
+    plausibility_checks,
+    random_pwm_duties,
+    synthetic_run,
+)
 from smatui.core.model import ThermalModel
 
 LAB_LOG = Path("/work/shared/data/ezloophw_2limb_2023-4-4_172244.csv")

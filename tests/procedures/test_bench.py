@@ -5,8 +5,13 @@ from dataclasses import replace
 
 import pytest
 
-from smatui.control.calibration import (CalibrationResult, calibrate, plausibility_checks, random_pwm_duties,
-                                        synthetic_run)
+from smatui.control.calibration import (
+    CalibrationResult,
+    calibrate,
+    plausibility_checks,
+    random_pwm_duties,
+    synthetic_run,
+)
 from smatui.core.clock import RealClock, ScaledClock, VirtualClock
 from smatui.core.errors import CalibrationError, SmatuiError
 from smatui.core.model import ThermalModel
