@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
-from ..control.calibration import CalibrationResult, implausible
+from ..control.calibration import CalibrationResult
 from ..core.clock import AdvancesTime, Clock, RealClock, ScaledClock, VirtualClock
 from ..core.errors import CalibrationError, SmatuiError
 from ..core.model import ModelError, ThermalModel
@@ -37,6 +37,7 @@ class ModelChoice:
     model: ThermalModel
     source: str  # "file:<path>", "bundle:<id>", "nominal:<backend>" or "paper" (stored in the session)
     problem: str = ""  # why a better model was passed over (a stored model that is unusable)
+    doc: dict | None = None  # the model's JSON (file or bundle): its calibration's t_max_seen_c, checks, ...
 
     @property
     def kind(self) -> str:
@@ -80,10 +81,20 @@ def open_rig(rig_kind: str, clock: Clock, *, seed: int = 0, port: str | None = N
 
 def load_model_file(path: str | Path) -> ThermalModel:
     """A model JSON as ``smatui calibrate --json`` or ``--save-model`` writes it."""
+    return _read_model_file(path)[0]
+
+
+def _read_model_file(path: str | Path) -> tuple[ThermalModel, dict]:
     try:
-        return ThermalModel.from_dict(json.loads(Path(path).read_text()))
-    except (OSError, ValueError, KeyError) as exc:
+        doc = json.loads(Path(path).read_text())
+        model = ThermalModel.from_dict(doc)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         raise BenchError(f"cannot use model file {path}: {exc}") from None
+    if doc.get("accepted") is False:  # e.g. saved from a refused 'calibrate --json'; older files have no flag
+        failed = [str(c.get("detail", "?")) for c in doc.get("checks", []) if not c.get("ok", True)]
+        raise BenchError(f"model file {path} holds a refused calibration ({'; '.join(failed) or 'see its checks'}): "
+                         "recalibrate the wire")
+    return model, doc
 
 
 def choose_model(rig: Rig, record: BundleRecord | None, *, channel: int = 0, model_file: str | None = None,
@@ -95,10 +106,11 @@ def choose_model(rig: Rig, record: BundleRecord | None, *, channel: int = 0, mod
     shows it) the paper's model is chosen and ``problem`` says why.
     """
     if model_file:
-        return ModelChoice(load_model_file(model_file), f"file:{model_file}")
+        model, doc = _read_model_file(model_file)
+        return ModelChoice(model, f"file:{model_file}", doc=doc)
     if record is not None and record.model:
         try:
-            return ModelChoice(ThermalModel.from_dict(record.model), f"bundle:{record.id}")
+            return ModelChoice(ThermalModel.from_dict(record.model), f"bundle:{record.id}", doc=record.model)
         except ModelError as exc:
             if strict:
                 raise BenchError(f"bundle {record.id}'s stored model is unusable ({exc}): recalibrate it") from None
@@ -172,13 +184,13 @@ def record_outcome(registry: BundleRegistry, bundle_id: str, session_path: Path,
 
 def accept_calibration(registry: BundleRegistry, bundle_id: str, fit: CalibrationResult, session_path: Path | None,
                        channel: int, now: datetime | None = None) -> BundleRecord:
-    """Store a plausible fit as the bundle's model (the supervisor uses it from now on).
+    """Store an accepted fit as the bundle's model (the supervisor uses it from now on).
 
-    Raises CalibrationError when the fit is not plausible, SessionError when the bundle is not registered.
+    Raises CalibrationError when the fit failed a plausibility check (``fit.refusal()`` says why and what to record
+    instead), SessionError when the bundle is not registered.
     """
-    why = implausible(fit)
-    if why:
-        raise CalibrationError(f"the fit is not plausible: {why}; repeat with a longer run from room temperature")
+    if not fit.accepted:
+        raise CalibrationError(fit.refusal())
 
     def accept(record):  # read-modify-write under the registry lock
         if record is None:

@@ -19,6 +19,7 @@ from textual.markup import escape
 from textual.widgets import Button, DataTable, Footer, Header, Input, Label, ProgressBar, Select, Static
 
 from ...analysis.fits import MIN_CYCLES, fit_decay
+from ...control.calibration import extrapolation_warning
 from ...control.generators import make_generator
 from ...control.listener import ForwardingListener
 from ...core.clock import HasSpeed
@@ -217,7 +218,9 @@ class FatigueScreen(StepScreen):
         est.update(f"Expected duration: about [b]{fmt_duration(total)}[/b]{wall} "
                    f"({spec.cycles} cycles x about {per:.0f} s; hard limit {spec.hard_limit_c:g} degC). "
                    "Press [b]ctrl+s[/b] to start.")
-        self.query_one("#model-line", Static).update(self.choose_model(spec.channel)[1])
+        choice, line = self.choose_model(spec.channel)
+        warning = extrapolation_warning(choice.doc, spec.t_set_c)
+        self.query_one("#model-line", Static).update(f"{line}\n[yellow]Warning: {warning}.[/yellow]" if warning else line)
 
     # --- running ------------------------------------------------------------------------------------
     def action_start(self) -> None:
