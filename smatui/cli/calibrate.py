@@ -11,10 +11,13 @@ from .common import (
     EXIT_RUN_FAILED,
     LoopHolder,
     UsageError,
+    add_override_arg,
     add_rig_args,
+    announce,
     arg,
     check_folder,
     check_save_model,
+    heating_interlock,
     hold_bundle,
     print_json,
     stop_on_signals,
@@ -25,6 +28,7 @@ from .common import (
 def add_parser(sub) -> None:
     cal = sub.add_parser("calibrate", help="fit the thermal model from a random-PWM run or a CSV log")
     add_rig_args(cal)
+    add_override_arg(cal)
     cal.add_argument("--minutes", type=arg("minutes"), default=10.0, help="length of the random-PWM run (default 10)")
     cal.add_argument("--duty-max", type=arg("duty_max"), default=0.6, help="highest random duty (default 0.6)")
     cal.add_argument("--switch-min", type=arg("switch_s"), default=1.0, help="shortest hold of one duty level, s (default 1)")
@@ -73,7 +77,9 @@ def cmd_calibrate(args) -> int:
     registry = BundleRegistry(args.sessions)
     with hold_bundle(registry, args.bundle):
         try:
-            known = registry.get(args.bundle) is not None  # a corrupt registry is refused before the wire is heated
+            record = registry.get(args.bundle)
+            known = record is not None  # a corrupt registry is refused before the wire is heated
+            interlock = heating_interlock(args, record, "a calibration")
             clock = bench.make_clock(args.rig, args.speed)
             rig = bench.open_rig(args.rig, clock, seed=args.seed, port=args.port, bundle=args.bundle)
         except (bench.BenchError, SessionError) as exc:
@@ -83,10 +89,14 @@ def cmd_calibrate(args) -> int:
             if not 0 <= args.channel < rig.info.n_channels:
                 raise UsageError(f"channel {args.channel} does not exist: this rig has channels 0-{rig.info.n_channels - 1}")
             check_folder(args.sessions, expected_session_bytes(int(params.duration_s / 0.2) + 1, rig.info.n_channels))
+            announce(f"calibration of bundle {args.bundle} on channel {args.channel}: random duty up to "
+                     f"{args.duty_max:g} for {args.minutes:g} min, held under {args.temp_limit:g} degC, "
+                     f"on the {args.rig} rig", interlock)
             with stop_on_signals(holder):
                 fit, status, path = run_calibration(rig, clock, path, channel=args.channel, params=params,
                                                     seed=args.seed, bundle=args.bundle, method=args.method,
-                                                    listener=holder, room_temp_c=args.room_temp_c)
+                                                    listener=holder, room_temp_c=args.room_temp_c,
+                                                    extra_metadata=interlock.metadata or None)
         except (RigError, SessionError) as exc:  # refused before the loop heated anything
             raise UsageError(str(exc)) from None
         except CalibrationError as exc:

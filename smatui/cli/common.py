@@ -11,6 +11,7 @@ import signal
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 
 from ..control.listener import RunListener
 from ..core.errors import SmatuiError
@@ -172,3 +173,38 @@ def import_native_modules() -> None:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     if pending:
         raise KeyboardInterrupt
+
+
+def add_override_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--override", metavar="'NAME: REASON'",
+                   help="real rig only: heat a bundle whose hot-swap checks have not passed (who and why are "
+                        "recorded in the session)")
+
+
+@dataclass(frozen=True)
+class Interlock:
+    """The interlock's answer for one run: the session note (an override) and the warning to say before heating."""
+
+    metadata: dict
+    warning: str | None = None
+
+
+def heating_interlock(args, record, what: str) -> Interlock:
+    """The bench's interlock for the CLI: refuse now (exit 2, before any port is opened), or allow."""
+    from ..procedures.interlocks import InterlockError, parse_override
+    from ..procedures.interlocks import heating_interlock as check
+
+    try:
+        override = parse_override(args.override) if args.override else None
+        warning, stored = check(record, args.bundle, args.rig, what, override)
+    except InterlockError as exc:
+        raise UsageError(str(exc)) from None
+    return Interlock({"override": stored} if stored else {}, warning)
+
+
+def announce(summary: str, interlock: Interlock | None = None, quiet: bool = False) -> None:
+    """What is said just before heating starts, after every input check (stderr: --json output stays clean)."""
+    if interlock is not None and interlock.warning:
+        warn(interlock.warning)
+    if not quiet:
+        print(f"smatui: heating: {summary}", file=sys.stderr)

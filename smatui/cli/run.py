@@ -11,9 +11,12 @@ from .common import (
     EXIT_RUN_FAILED,
     LoopHolder,
     UsageError,
+    add_override_arg,
     add_rig_args,
+    announce,
     arg,
     check_folder,
+    heating_interlock,
     hold_bundle,
     print_json,
     stop_on_signals,
@@ -37,11 +40,13 @@ def add_parser(sub) -> None:
     run.add_argument("--camera", help="lift protocol: camera device index or video file (default: synthetic camera on the simulated rig)")
     run.add_argument("--camera-calib", help="lift protocol: camera calibration file (default intrinsics otherwise, with a warning)")
     run.add_argument("--json", action="store_true", help="print one JSON object with the outcome")
+    add_override_arg(run)
     run.set_defaults(handler=cmd_run)
 
 
 def _open(args, lift: bool = False):
-    """Clock, rig, the bundle's record and the model choice; the rig is closed again if a later step fails."""
+    """Clock, rig, the bundle's record, the model choice and the interlock's session note; the rig is closed again
+    if a later step fails. The interlock is decided before the rig is opened."""
     from ..procedures import bench
     from ..store.bundles import BundleRegistry
     from ..store.session import SessionError
@@ -49,12 +54,16 @@ def _open(args, lift: bool = False):
     registry = BundleRegistry(Path(args.sessions))
     with_usage = (bench.BenchError, SessionError)  # SessionError: an unreadable bundle registry
     try:
+        record = registry.get(args.bundle)
+    except with_usage as exc:
+        raise UsageError(str(exc)) from None
+    interlock = heating_interlock(args, record, "the lift" if lift else "a fatigue run")
+    try:
         clock = bench.make_clock(args.rig, args.speed)
         rig = bench.open_rig(args.rig, clock, seed=args.seed, port=args.port, bundle=args.bundle, lift=lift)
     except with_usage as exc:
         raise UsageError(str(exc)) from None
     try:
-        record = registry.get(args.bundle)
         choice = bench.choose_model(rig, record, channel=args.channel, model_file=args.model)
         bench.restore_bundle(rig, record)
     except BaseException as exc:
@@ -63,7 +72,7 @@ def _open(args, lift: bool = False):
             raise UsageError(str(exc)) from None
         raise
     _warn_if_extrapolated(choice, args.t_set)
-    return registry, clock, rig, record, choice
+    return registry, clock, rig, record, choice, interlock
 
 
 def _warn_if_extrapolated(choice, t_set_c: float) -> None:
@@ -73,6 +82,15 @@ def _warn_if_extrapolated(choice, t_set_c: float) -> None:
     message = extrapolation_warning(choice.doc, t_set_c)
     if message:
         warn(f"{message} (smatui calibrate --ceiling-c {t_set_c:g})")
+
+
+def _announce(args, spec, choice, interlock) -> None:
+    from ..procedures.fatigue import expected_duration_s
+    from ..procedures.interlocks import heating_summary
+
+    announce(heating_summary(bundle=spec.bundle, controller=spec.controller, t_set_c=spec.t_set_c, cycles=spec.cycles,
+                             expected_s=expected_duration_s(spec), model_source=choice.source, rig_kind=args.rig),
+             interlock, quiet=vars(args).get("quiet", False))
 
 
 def cmd_run(args) -> int:
@@ -121,7 +139,7 @@ def _run_fatigue(args, spec, path: Path) -> int:
     from ..procedures.fatigue import TrialError, TrialOptions, result_json, run_trial
     from ..store.session import SessionError
 
-    registry, clock, rig, record, choice = _open(args)
+    registry, clock, rig, record, choice, interlock = _open(args)
     holder = LoopHolder()
     try:
         try:
@@ -129,8 +147,10 @@ def _run_fatigue(args, spec, path: Path) -> int:
         except TrialError as exc:
             raise UsageError(f"{exc}") from None
         _check_space(args, spec, rig)
+        _announce(args, spec, choice, interlock)
         with stop_on_signals(holder):
-            options = TrialOptions(model_source=choice.source, bundle_record=record.to_dict() if record else None)
+            options = TrialOptions(model_source=choice.source, bundle_record=record.to_dict() if record else None,
+                                   extra_metadata=interlock.metadata or None, loop_options=choice.loop_options())
             try:
                 result, path = run_trial(spec, rig, clock, choice.model, path, options=options, listener=holder)
             except SessionError as exc:  # the session could not be created (e.g. the loser of a name race)
@@ -159,10 +179,11 @@ def cmd_run_lift(args, spec, path: Path) -> int:
     from ..procedures.lift import LiftOptions, run_lift
     from ..store.session import SessionError
 
-    registry, clock, rig, record, choice = _open(args, lift=True)
+    registry, clock, rig, record, choice, interlock = _open(args, lift=True)
     holder = LoopHolder()
     try:
         _check_space(args, spec, rig)
+        _announce(args, spec, choice, interlock)
         if record is None or not record.sessions:
             warn(f"bundle {args.bundle} has no fatigue history here; the lift compares fatigued bundles")
         with stop_on_signals(holder):
@@ -170,7 +191,8 @@ def cmd_run_lift(args, spec, path: Path) -> int:
                 result, path, outcome = run_lift(
                     spec, rig, clock, choice.model, path,
                     lift=LiftOptions(camera=args.camera, camera_calib=args.camera_calib),
-                    options=TrialOptions(model_source=choice.source, bundle_record=record.to_dict() if record else None),
+                    options=TrialOptions(model_source=choice.source, bundle_record=record.to_dict() if record else None,
+                                         extra_metadata=interlock.metadata or None, loop_options=choice.loop_options()),
                     listener=holder)
             except (ValueError, SessionError) as exc:
                 raise UsageError(str(exc)) from None

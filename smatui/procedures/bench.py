@@ -9,6 +9,7 @@ calibration for a bundle, and records a session's outcome in the registry. Nothi
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -38,6 +39,20 @@ class ModelChoice:
     source: str  # "file:<path>", "bundle:<id>", "nominal:<backend>" or "paper" (stored in the session)
     problem: str = ""  # why a better model was passed over (a stored model that is unusable)
     doc: dict | None = None  # the model's JSON (file or bundle): its calibration's t_max_seen_c, checks, ...
+
+    @property
+    def free_run_rmse_c(self) -> float | None:
+        """The calibration's held-out free-run error (the larger of overall and over the heating), when known."""
+        doc = self.doc or {}
+        errors = [doc.get(k) for k in ("free_run_rmse_c", "free_run_rmse_heating_c")]
+        errors = [float(e) for e in errors if isinstance(e, (int, float)) and math.isfinite(e) and e > 0]
+        return max(errors) if errors else None
+
+    def loop_options(self) -> dict:
+        """What the loop takes from the choice: the measured model error sets the response check's bound
+        (control/plausibility.py); without one the check uses its documented default."""
+        rmse = self.free_run_rmse_c
+        return {"free_run_rmse_c": rmse} if rmse is not None else {}
 
     @property
     def kind(self) -> str:

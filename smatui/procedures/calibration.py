@@ -32,6 +32,7 @@ def run_calibration(
     method: str = "output_error",
     listener: RunListener | None = None,
     room_temp_c: float | None = None,
+    extra_metadata: dict | None = None,
 ) -> tuple[CalibrationResult | None, str, Path]:
     """Record a random-PWM run into a session and fit the model on it.
 
@@ -57,6 +58,7 @@ def run_calibration(
                 "n_channels": info.n_channels, "details": info.details},
         "firmware_version": info.firmware_version,
         "smatui_version": __version__,
+        **(extra_metadata or {}),
     }
     writer = SessionWriter(session_path, n_channels=info.n_channels, metadata=meta)
     try:

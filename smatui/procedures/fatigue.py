@@ -88,6 +88,12 @@ def expected_rows(spec: TrialSpec, period_s: float = LOOP_PERIOD_S) -> int:
     return int(spec.cycles * generator.expected_cycle_s() * CYCLE_ESTIMATE_SAFETY / period_s) + 1
 
 
+def expected_duration_s(spec: TrialSpec) -> float:
+    """The generators' own estimate of a trial's length (the summary confirmed before heating)."""
+    generator = make_generator(spec.controller, spec.t_set_c, spec.cycles, **spec.generator_params)
+    return spec.cycles * generator.expected_cycle_s()
+
+
 def check_room(spec: TrialSpec, session_path: Path, n_channels: int) -> None:
     """Refuse (SessionError) a trial whose folder is not writable or cannot hold its expected size."""
     check_sessions_folder(Path(session_path).parent, expected_session_bytes(expected_rows(spec), n_channels))

@@ -40,10 +40,10 @@ def parse_override(text: str) -> Override:
     return Override(who, why)
 
 
-def checks_state(record) -> tuple[bool, str]:
+def checks_state(record, bundle_id: str = "") -> tuple[bool, str]:
     """(passed, what is missing) for a registry record (None: the bundle is not registered)."""
     if record is None:
-        return False, "the bundle is not registered, so it has no hot-swap checks"
+        return False, f"bundle {bundle_id or '?'} is not registered, so it has no hot-swap checks"
     if record.state == "registered":
         return False, f"bundle {record.id}'s hot-swap checks have not all passed yet"
     latest: dict[str, dict] = {}
@@ -62,7 +62,7 @@ def heating_interlock(record, bundle_id: str, rig_kind: str, what: str,
     Returns (warning or None, the override record to store in the session or None). Raises InterlockError
     when the rig is real, the checks have not passed and there is no override.
     """
-    passed, missing = checks_state(record)
+    passed, missing = checks_state(record, bundle_id)
     if passed:
         return None, None
     if rig_kind not in ENFORCING_RIGS:

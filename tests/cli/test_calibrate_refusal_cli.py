@@ -32,7 +32,7 @@ def test_a_refused_csv_fit_exits_1_with_one_line_and_writes_no_model(tmp_path, c
     out, err = capsys.readouterr()
     assert rc == 1
     assert not model.exists()
-    lines = err.strip().splitlines()
+    lines = _said(err)
     assert len(lines) == 1 and lines[0].startswith("smatui: error: calibration refused: ") and "random-PWM" in lines[0]
     doc = json.loads(out)
     assert doc["accepted"] is False
@@ -49,7 +49,7 @@ def test_a_refused_rig_calibration_stores_nothing_with_the_bundle(tmp_path, caps
     rc = main(["calibrate", "--rig", "sim", "--minutes", "3", "--sessions", str(tmp_path), "--bundle", "B07",
                "--room-temp-c", "80", "--save-model", str(model), "--session", "cal"])
     out, err = capsys.readouterr()
-    assert rc == 1 and "room 80.0 degC (allowed 70.0 to" in err and len(err.strip().splitlines()) == 1
+    assert rc == 1 and "room 80.0 degC (allowed 70.0 to" in err and len(_said(err)) == 1
     assert not model.exists()
     rec = BundleRegistry(tmp_path).get("B07")
     assert rec.model is None and rec.state == "registered"
@@ -93,3 +93,9 @@ def test_run_will_not_use_a_model_file_that_was_refused(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and "refused calibration" in err and "duty changes" in err
     assert not list((tmp_path / "s").glob("*.h5"))
+
+
+def _said(err: str) -> list[str]:
+    """stderr minus what is said before heating (the summary, the interlock's warning in simulation)."""
+    return [line for line in err.strip().splitlines()
+            if not line.startswith(("smatui: heating:", "smatui: warning: bundle"))]

@@ -117,7 +117,7 @@ def test_the_loser_of_two_runs_with_one_session_name_gets_one_line(tmp_path, cap
     monkeypatch.setattr(fatigue, "resolve_session_path", race)
     rc = main([*RUN, "--sessions", str(tmp_path / "s"), "--session", "same"])
     err = capsys.readouterr().err
-    assert rc == 2 and "already exists" in err and len(err.strip().splitlines()) == 1
+    assert rc == 2 and "already exists" in err and len(_said(err)) == 1
     assert taken.read_bytes() == b"the winner's session"
 
 
@@ -223,3 +223,9 @@ def test_python_dash_m_reports_subcommand_errors_as_one_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "smatui.cli", "report", "--csv", str(csv)], capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 2 and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def _said(err: str) -> list[str]:
+    """stderr minus what is said before heating (the summary, the interlock's warning in simulation)."""
+    return [line for line in err.strip().splitlines()
+            if not line.startswith(("smatui: heating:", "smatui: warning: bundle"))]
