@@ -56,11 +56,34 @@ def main(argv: list[str] | None = None) -> int:
         print(f"smatui: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:  # before a run started (during a run the loop turns it into 'aborted')
+        global _interrupted
+        _interrupted = True
         print("smatui: interrupted (Ctrl+C): heaters off, nothing more was run", file=sys.stderr)
         return EXIT_RUN_FAILED
     except BrokenPipeError:
         return EXIT_OK
 
 
+_interrupted = False
+
+
+def console_main() -> None:
+    """The ``smatui`` command (and ``python -m smatui.cli``): ``main()``, then its exit status.
+
+    A Ctrl+C that lands inside a compiled extension's import (numpy, scipy, h5py, cv2, loaded lazily) marks
+    the interpreter, which then kills itself with SIGINT at exit although ``main`` handled the interrupt
+    (status -2 instead of 1). After a handled interrupt there is nothing left to finalise (every heater is
+    off, every session closed on the way out), so the process ends with ``os._exit`` and the right status.
+    """
+    code = main()
+    if _interrupted:
+        import os
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

@@ -1,7 +1,5 @@
 """``python -m smatui.cli``: the same as the ``smatui`` command."""
 
-import sys
+from . import console_main
 
-from . import main
-
-sys.exit(main())
+console_main()
