@@ -108,15 +108,13 @@ def _optional_commands():
 
 # --- helpers ---------------------------------------------------------------------------------------------
 def make_clock(rig_kind: str, speed):
-    from .control.clock import RealClock, ScaledClock, VirtualClock
+    from .control.clock import RealClock, make_sim_clock
 
     if rig_kind != "sim":
         if speed not in (None, 1.0):
             raise UsageError(f"--speed only applies to the simulated rig; the {rig_kind} rig runs in real time")
         return RealClock()
-    if speed in (None, "max"):
-        return VirtualClock()
-    return ScaledClock(speed)
+    return make_sim_clock(speed)
 
 
 def open_rig_for(args, clock, **options):

@@ -11,7 +11,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Callable
 
-from ..control.clock import Clock, RealClock, ScaledClock, VirtualClock
+from ..control.clock import Clock, RealClock, make_sim_clock
 from ..procedures.checks import CheckParams
 from ..rig.base import Rig, RigError
 
@@ -48,9 +48,7 @@ class TuiSettings:
             if self.speed not in (None, 1, 1.0):
                 raise RigError(f"--speed only applies to the simulated rig; the {self.rig_kind} rig runs in real time")
             return RealClock()
-        if self.speed in (None, "max"):
-            return VirtualClock()
-        return ScaledClock(float(self.speed))
+        return make_sim_clock(self.speed)
 
     def open_rig(self, clock: Clock) -> Rig:
         if self.rig_factory is not None:

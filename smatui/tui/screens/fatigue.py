@@ -22,28 +22,13 @@ from ...control.generators import Phase, make_generator
 from ...control.model import ModelError, ThermalModel
 from ...procedures.fatigue import TrialError, TrialSpec, resolve_session_path, run_trial
 from ...store.session import default_session_name
+from ..faults import split_advice, word_fault
 from ..messages import CycleDone, FitUpdated, LoopEvent, ProcedureFinished
 from ..widgets.trace import Trace
 from .base import StepScreen, fmt_duration
 from .dialogs import FaultDialog
 
-FAULT_KINDS = {"sensor_fault", "overtemp", "sensor_stuck", "force_fault", "lost_link", "heat_timeout", "cool_timeout"}
-FAULT_TITLES = {
-    "sensor_fault": "Thermocouple fault", "overtemp": "Over-temperature", "sensor_stuck": "Frozen temperature reading",
-    "force_fault": "Load cell saturated", "lost_link": "Link to the rig lost", "heat_timeout": "Setpoint never reached",
-    "cool_timeout": "Wire did not cool down", "firmware_cutoff": "The board switched a heater off",
-    "watchdog": "The board's link watchdog tripped", "stale_data": "No fresh data from the rig",
-}
 BENIGN_EVENTS = {"start", "end", "heaters_off", "paused", "resumed", "force_saturated"}
-
-
-def split_advice(text: str) -> tuple[str, str]:
-    """'what happened: check X' -> ('what happened', 'check X') for the fault dialog."""
-    for sep in (": check", "; check", ": heaters off; check"):
-        i = text.find(sep)
-        if i >= 0:
-            return text[:i], text[i + len(sep) - len("check"):]
-    return text, ""
 
 
 class FatigueScreen(StepScreen):
@@ -414,8 +399,8 @@ class FatigueScreen(StepScreen):
         self.show_status()
         if result.status == "fault":
             kind, text = self.last_fault or ("", result.reason)
-            what, todo = split_advice(text)
-            self.app.push_screen(FaultDialog(FAULT_TITLES.get(kind, "Run stopped by a fault"), what, todo,
+            title, what, todo = word_fault(kind, *split_advice(text), self.app.rig.info.backend)
+            self.app.push_screen(FaultDialog(title, what, todo,
                                              "The run has stopped, heaters are off and the session is saved."))
 
     def action_report(self) -> None:
