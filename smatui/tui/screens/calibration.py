@@ -13,6 +13,7 @@ from textual_plotext import PlotextPlot
 from ...control.generators import RandomPWMParams
 from ...procedures.calibration import run_calibration
 from ...store.session import default_session_name, read_session
+from ..fields import FieldError, number, whole_number
 from ..messages import ProcedureFinished
 from ..widgets.trace import Trace
 from .base import StepScreen, fmt_duration
@@ -54,7 +55,7 @@ class CalibrationScreen(StepScreen):
                 yield Label("Minutes", classes="field-label")
                 yield Input(str(self.settings.calibration_minutes), id="minutes", type="number")
                 yield Label("Channel", classes="field-label")
-                yield Input("0", id="channel", type="integer")
+                yield Input("0", id="channel")  # not type="integer": that drops a typed "."
             yield Static("Start with the wire at room temperature. Press [b]ctrl+s[/b] to start.", id="cal-status", classes="hint")
             yield ProgressBar(id="cal-progress", show_eta=False)
             yield Trace("Temperature", "degC", id="cal-temp")
@@ -73,6 +74,7 @@ class CalibrationScreen(StepScreen):
         for inp in self.query(Input):
             inp.cursor_blink = self.settings.animations
         self.set_phase("setup")
+        self.query_one("#minutes", Input).focus()  # typed text goes to the form, not nowhere
 
     def set_phase(self, phase: str) -> None:
         self.phase = phase
@@ -96,10 +98,10 @@ class CalibrationScreen(StepScreen):
             return
         status = self.query_one("#cal-status", Static)
         try:
-            minutes = float(self.query_one("#minutes", Input).value)
-            channel = int(self.query_one("#channel", Input).value)
-        except ValueError:
-            status.update("[red]Minutes must be a number and the channel a whole number.[/red]")
+            minutes = number(self.query_one("#minutes", Input).value, "Minutes", "10")
+            channel = whole_number(self.query_one("#channel", Input).value, "Channel")
+        except FieldError as exc:
+            status.update(f"[red]{exc}.[/red]")
             return
         n = self.app.rig.info.n_channels
         if not 0.5 <= minutes <= 60:

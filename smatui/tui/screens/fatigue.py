@@ -22,6 +22,7 @@ from ...control.generators import Phase, make_generator
 from ...control.model import ModelError, ThermalModel
 from ...procedures.fatigue import TrialError, TrialSpec, resolve_session_path, run_trial
 from ...store.session import default_session_name
+from ..fields import FieldError, number, whole_number
 from ..faults import split_advice, word_fault
 from ..messages import CycleDone, FitUpdated, LoopEvent, ProcedureFinished
 from ..widgets.trace import Trace
@@ -71,10 +72,10 @@ class FatigueScreen(StepScreen):
             yield Input(f"{s.default_t_set_c:g}", id="t-set", type="number")
         with Horizontal(classes="field"):
             yield Label("Cycles", classes="field-label")
-            yield Input(str(s.default_cycles), id="cycles", type="integer")
+            yield Input(str(s.default_cycles), id="cycles")  # not type="integer": that drops a typed "."
         with Horizontal(classes="field"):
             yield Label("Channel", classes="field-label")
-            yield Input("0", id="channel", type="integer")
+            yield Input("0", id="channel")
 
     def title_text(self) -> str:
         return (f"[b]Fatigue run for bundle {self.bundle_id}[/b]: blocked-force cycles under the predictive "
@@ -117,6 +118,7 @@ class FatigueScreen(StepScreen):
         table.add_columns("Cycle", "F_max N", "T_max degC", "Limited %")
         self.set_phase("setup")
         self.update_estimate()
+        self.query_one("#setup Input", Input).focus()  # typed text goes to the form, not nowhere
 
     def set_phase(self, phase: str) -> None:
         self.phase = phase
@@ -140,17 +142,18 @@ class FatigueScreen(StepScreen):
         {"start": self.action_start, "pause": self.action_pause, "abort": self.action_abort}[event.button.id]()
 
     # --- set-up -------------------------------------------------------------------------------------
+    def form_values(self) -> tuple[str, float, int, int]:
+        """(controller, T_SET degC, cycles, channel) as typed; FieldError says what to fix."""
+        t_set = number(self.query_one("#t-set", Input).value, "T_SET", "140")
+        cycles = whole_number(self.query_one("#cycles", Input).value, "Cycles")
+        channel = whole_number(self.query_one("#channel", Input).value, "Channel")
+        return str(self.query_one("#controller", Select).value), t_set, cycles, channel
+
     def read_spec(self) -> TrialSpec:
         try:
-            t_set = float(self.query_one("#t-set", Input).value)
-        except ValueError:
-            raise TrialError("T_SET must be a number of degrees Celsius, e.g. 140") from None
-        try:
-            cycles = int(self.query_one("#cycles", Input).value)
-            channel = int(self.query_one("#channel", Input).value)
-        except ValueError:
-            raise TrialError("cycles and channel must be whole numbers") from None
-        controller = self.query_one("#controller", Select).value
+            controller, t_set, cycles, channel = self.form_values()
+        except FieldError as exc:
+            raise TrialError(str(exc)) from None
         spec = TrialSpec(controller=str(controller), t_set_c=t_set, cycles=cycles, bundle=self.bundle_id,
                          channel=channel, seed=self.settings.seed, protocol=self.protocol)
         spec.validate(self.app.rig.info.n_channels)
@@ -446,14 +449,15 @@ class LiftScreen(FatigueScreen):
 
     def setup_fields(self) -> ComposeResult:
         yield Static(id="lift-steps", classes="panel")
-        yield Select([("C1: temperature setpoint", "C1")], value="C1", allow_blank=False, id="controller", disabled=True)
+        yield Static(f"Fixed by the method: generator C1, T_SET {self.LIFT_T_SET_C:g} degC, "
+                     f"{self.settings.lift_cycles} cycles.", id="lift-fixed", classes="hint")
         with Horizontal(classes="field"):
-            yield Label("T_SET (degC)", classes="field-label")
-            yield Input(f"{self.LIFT_T_SET_C:g}", id="t-set", disabled=True)
-            yield Label("Cycles", classes="field-label")
-            yield Input(str(self.settings.lift_cycles), id="cycles", disabled=True)
             yield Label("Channel", classes="field-label")
-            yield Input("0", id="channel", type="integer")
+            yield Input("0", id="channel")
+
+    def form_values(self) -> tuple[str, float, int, int]:
+        channel = whole_number(self.query_one("#channel", Input).value, "Channel")
+        return "C1", self.LIFT_T_SET_C, self.settings.lift_cycles, channel
 
     def extra_run_widgets(self) -> ComposeResult:
         yield Trace("Tip displacement", "mm", ".1f", id="tr-disp")
