@@ -38,8 +38,9 @@ RIG_HINT = {
     "rig_pulse": "Each wire in turn is heated briefly (low duty, stopped early if it gets warm); keep hands clear.",
 }
 
-MARK = {"pending": "[dim][ ][/dim]", "current": "[b]>[/b]  ", "done": "[green][x][/green]",
-        "failed": "[red][!][/red]", "running": "[yellow][~][/yellow]"}
+# The marks are escaped: "[x]" unescaped is a markup tag and would vanish.
+MARK = {"pending": r"[dim]\[ ][/dim]", "current": "[b]>[/b]  ", "done": r"[green]\[x][/green]",
+        "failed": r"[red]\[!][/red]", "running": r"[yellow]\[~][/yellow]"}
 
 
 class ChecklistScreen(StepScreen):

@@ -26,6 +26,7 @@ from ..fields import FieldError, number, whole_number
 from ..faults import split_advice, word_fault
 from ..messages import CycleDone, FitUpdated, LoopEvent, ProcedureFinished
 from ..widgets.trace import Trace
+from .checklist import MARK
 from .base import StepScreen, fmt_duration
 from .dialogs import FaultDialog
 
@@ -471,7 +472,7 @@ class LiftScreen(FatigueScreen):
 
     def draw_steps(self) -> None:
         nxt = next((i for i, t in enumerate(self.ticked) if not t), None)
-        lines = [("[green][x][/green]" if t else ("[b]>[/b]  " if i == nxt else "[dim][ ][/dim]")) + f" {i + 1}. {s}"
+        lines = [(MARK["done"] if t else (MARK["current"] if i == nxt else MARK["pending"])) + f" {i + 1}. {s}"
                  for i, (s, t) in enumerate(zip(LIFT_STEPS, self.ticked))]
         lines.append("Press [b]enter[/b] to tick the marked step." if nxt is not None
                      else "[green]Set-up complete.[/green] Press [b]ctrl+s[/b] to start the lift.")
