@@ -278,12 +278,13 @@ class ControlLoop:
         else:
             step = self.generator.step(t, temp)
         if step.completed_cycle is not None:
-            self._end_cycle(step.completed_cycle, t)
+            completed = step.completed_cycle
+            self._end_cycle(completed, t)
             if not step.done and self._pause_requested.is_set():
                 self._paused = True
                 self.generator.restart_cycle()
                 step = GeneratorStep(0.0, step.cycle, Phase.IDLE)
-                self._event(t, "paused", f"after cycle {step.completed_cycle or self._cycle - 1}")
+                self._event(t, "paused", f"after cycle {completed}")
         self._cycle = step.cycle
 
         if step.done or step.timeout:
