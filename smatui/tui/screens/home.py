@@ -29,6 +29,30 @@ BACKEND_NAMES = {"sim": "simulated rig (no hardware)", "serial": "Arduino board 
                  "emulated": "emulated firmware (simavr)"}
 
 
+def latest_checks(checks: list[dict]) -> dict[str, dict]:
+    """Each checked item's latest outcome (a retried check is recorded twice; only the last one counts)."""
+    return {c.get("step", "?"): c for c in checks}
+
+
+def checks_cell(checks: list[dict]) -> str:
+    """The bundle table's Checks cell: 'passed', '2 failed' or '-' (not a count of stored records)."""
+    latest = latest_checks(checks)
+    if not latest:
+        return "-"
+    failed = sum(1 for c in latest.values() if not c.get("ok"))
+    return f"{failed} failed" if failed else "passed"
+
+
+def checks_sentence(checks: list[dict]) -> str:
+    latest = latest_checks(checks)
+    if not latest:
+        return ""
+    failed = [step for step, c in latest.items() if not c.get("ok")]
+    if failed:
+        return f"Checklist: {len(latest) - len(failed)} of {len(latest)} items passed; failing: {', '.join(failed)}."
+    return f"Checklist: all {len(latest)} items passed (manual steps and rig measurements)."
+
+
 class HomeScreen(Screen):
     BINDINGS = [
         Binding("n", "step('register')", "New bundle"),
@@ -126,10 +150,9 @@ class HomeScreen(Screen):
             self.query_one("#next-step", Static).update(f"[red]{exc}[/red]")
             bundles = {}
         for bid, rec in bundles.items():
-            passed = sum(1 for c in rec.checks if c.get("ok"))
             t.add_row(bid, rec.state, str(rec.cycles_done),
                       "-" if rec.highest_t_set_c is None else f"{rec.highest_t_set_c:g} degC",
-                      str(len(rec.sessions)), f"{passed}/{len(rec.checks)} ok" if rec.checks else "-",
+                      str(len(rec.sessions)), checks_cell(rec.checks),
                       "accepted" if rec.model else "-", rec.registered_at[:10] or "-", key=bid)
         if bundles:
             ids = list(bundles)
@@ -156,8 +179,9 @@ class HomeScreen(Screen):
             return
         rec = app.registry.get(app.selected_bundle)
         what, key = NEXT_STEP.get(rec.state, ("", ""))
+        checked = checks_sentence(rec.checks)
         hint.update(f"Selected [b]{rec.id}[/b] ({rec.state}). Next: {what}" + (f" (press [b]{key}[/b])" if key else "")
-                    + ".  n registers another bundle; ctrl+p lists every step.")
+                    + ".  n registers another bundle; ctrl+p lists every step." + (f"\n{checked}" if checked else ""))
 
     def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
         if event.data_table.id == "bundles" and event.row_key is not None and event.row_key.value:
