@@ -20,7 +20,7 @@ from .session import SessionError, check_plain_name
 REGISTRY_NAME = "bundles.json"
 DEFAULT_WIRE = "Dynalloy Flexinol HT 90 degC, 0.020 in, coiled"
 
-BUNDLE_STATES = ("registered", "checked", "calibrated", "fatigued", "retired")
+BUNDLE_STATES = ("registered", "checked", "calibrated", "lifted", "fatigued", "retired")
 
 
 @dataclass
@@ -88,6 +88,8 @@ class BundleRegistry:
                 rec.highest_t_set_c = max(t_set_c, rec.highest_t_set_c or t_set_c)
             if protocol == "fatigue" and cycles > 0:
                 rec.state = "fatigued"
+            elif protocol == "lift" and cycles > 0 and rec.state in ("registered", "checked", "calibrated"):
+                rec.state = "lifted"  # its wires have run cycles: no longer a fresh bundle for a trial
         if sim_state is not None:
             rec.sim_state = sim_state
         self.save(rec)

@@ -11,6 +11,8 @@ from smatui.tui.screens.checklist import STEPS, ChecklistScreen
 from smatui.tui.screens.dialogs import ConfirmDialog, FaultDialog
 from smatui.tui.screens.fatigue import FatigueScreen
 
+from smatui.tui.widgets.rig_bar import RigBar
+
 from .conftest import RigBox, make_settings, register, text, wait_for
 
 OFF = (0.0, 0.0, 0.0, 0.0)
@@ -97,6 +99,7 @@ async def test_abort_during_heating_leaves_duty_zero(tmp_path):
         await wait_for(pilot, lambda: screen.phase == "finished", what="abort", timeout_s=10)
         assert box.rig.applied_duties == OFF
         assert "Run aborted" in text(screen.query_one("#run-status"))
+        assert screen.query_one(RigBar).reading.source == "rig"  # live again from the rig, not the run's last step
         s = read_session(screen.session_path)
         assert s.status == "aborted"
         assert [e["kind"] for e in s.events][-2:] == ["heaters_off", "end"]

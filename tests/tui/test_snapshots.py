@@ -151,12 +151,8 @@ def test_fatigue_running(root, snap_compare):
         pilot.app.open_step("fatigue", "B01")
         await pilot.pause()
         s = pilot.app.screen
-        s.spec = TrialSpec("C1", 140.0, 100, "B01")
-        s.session_path = Path("sessions/B01_fatigue_C1_140C_20250314-090000.h5")
-        s.expected_cycle_s = 88.0
-        s.query_one("#tr-temp").set_ref(140.0, "T_SET")
-        s.query_one("#progress").update(total=100, progress=0)
-        s.set_phase("running")
+        s.show_running(TrialSpec("C1", 140.0, 100, "B01"), Path("sessions/B01_fatigue_C1_140C_20250314-090000.h5"),
+                       88.0)
         rng = np.random.default_rng(1)
         for v in range(1, 13):
             f = 1.2 + 0.4 * math.exp(-0.2 * v) + rng.normal(0, 0.01)
@@ -222,12 +218,8 @@ def test_lift_running(root, snap_compare):
         pilot.app.open_step("lift", "B01")
         await pilot.pause()
         s = pilot.app.screen
-        s.spec = TrialSpec("C1", 140.0, 50, "B01", protocol="lift")
-        s.session_path = Path("sessions/B01_lift_C1_140C_20250314-090000.h5")
-        s.expected_cycle_s = 70.0
-        s.query_one("#tr-temp").set_ref(140.0, "T_SET")
-        s.query_one("#progress").update(total=50, progress=0)
-        s.set_phase("running")
+        s.show_running(TrialSpec("C1", 140.0, 50, "B01", protocol="lift"),
+                       Path("sessions/B01_lift_C1_140C_20250314-090000.h5"), 70.0)
         for v in range(1, 4):
             s.on_cycle_done(CycleDone(CycleSummary(v, 70.0 * (v - 1), 70.0 * v, 140.5, math.nan, math.nan, 0, 0, 350, 0.3)))
         s.show_records(records(300, t0=210.0))

@@ -11,16 +11,9 @@ from textual.screen import Screen
 
 from ..messages import ProcedureFinished
 from ..runner import ProcedureRunner
+from ..widgets.rig_bar import RigBar
+from ..widgets.run_panel import fmt_duration  # noqa: F401  (the screens' one duration format)
 from .dialogs import ConfirmDialog
-
-
-def fmt_duration(seconds: float) -> str:
-    if seconds is None or seconds != seconds:
-        return "-"
-    seconds = max(0, int(round(seconds)))
-    h, rem = divmod(seconds, 3600)
-    m, s = divmod(rem, 60)
-    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
 
 
 class StepScreen(Screen):
@@ -86,6 +79,8 @@ class StepScreen(Screen):
         if self._tick is not None:
             self._tick.stop()
             self._tick = None
+        for bar in self.query(RigBar):
+            bar.poll()  # the rig is free again: live readings from the rig itself (a wire cooling after an abort)
         self.procedure_finished(message)
 
     def procedure_finished(self, message: ProcedureFinished) -> None:

@@ -16,6 +16,7 @@ from ...store.session import default_session_name, read_session
 from ..fields import FieldError, number, whole_number
 from ..messages import ProcedureFinished
 from ..widgets.trace import Trace
+from ..widgets.rig_bar import RigBar
 from .base import StepScreen, fmt_duration
 
 PLOT_POINTS = 240
@@ -48,6 +49,7 @@ class CalibrationScreen(StepScreen):
 
     def compose(self) -> ComposeResult:
         yield Header(show_clock=False)
+        yield RigBar(id="rig-bar")
         with VerticalScroll(id="calibration"):
             yield Static(f"[b]Calibrate bundle {self.bundle_id}[/b]: random PWM on one wire (duty 0-0.6, held below "
                          f"110 degC), then a fit of T[k+1] = a1 T[k] + a2 u[k] + a3.", classes="section")
@@ -146,6 +148,7 @@ class CalibrationScreen(StepScreen):
     def show_records(self, recs) -> None:
         """Live view from control steps (also used by tests with fixed data)."""
         ch = self.channel
+        self.query_one(RigBar).show_step(recs[-1])
         self.query_one("#cal-temp", Trace).push(r.temps_c[ch] for r in recs)
         self.query_one("#cal-duty", Trace).push(r.u for r in recs)
         t = recs[-1].t_s

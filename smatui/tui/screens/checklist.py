@@ -7,8 +7,6 @@ manual or measured, is stored in the bundle's record.
 
 from __future__ import annotations
 
-import math
-
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, VerticalScroll
@@ -16,6 +14,7 @@ from textual.widgets import Button, Footer, Header, Static
 
 from ...procedures.checks import CheckResult, check_heat_pulse, check_load_cell, check_thermocouples
 from ..messages import CheckDone, ProcedureFinished
+from ..widgets.rig_bar import RigBar
 from .base import StepScreen
 
 STEPS = [
@@ -61,12 +60,12 @@ class ChecklistScreen(StepScreen):
     def compose(self) -> ComposeResult:
         rec = self.registry.get(self.bundle_id)
         yield Header(show_clock=False)
+        yield RigBar(id="rig-bar")
         with VerticalScroll(id="checklist"):
             yield Static(f"[b]Hot-swap checklist for bundle {self.bundle_id}[/b]  ({len(rec.thermocouples)} wires: "
                          f"{', '.join(f'ch{i} {tc}' for i, tc in enumerate(rec.thermocouples))})", classes="section")
             yield Static(id="steps", classes="panel")
             yield Static(id="current", classes="panel current")
-            yield Static(id="live", classes="live")
             yield Static(id="results", classes="panel")
             with Horizontal(classes="buttons"):
                 yield Button("Done (enter)", id="confirm", variant="primary")
@@ -214,13 +213,8 @@ class ChecklistScreen(StepScreen):
 
     def pull_live(self) -> None:
         samples = self.runner.drain() if self.runner else []
-        if not samples:
-            return
-        s = samples[-1]
-        temps = "  ".join(f"ch{i} {t:5.1f}" if math.isfinite(t) else f"ch{i} fault" for i, t in enumerate(s.temps_c))
-        duties = getattr(self.app.rig, "applied_duties", None)
-        heat = "" if not duties or not any(duties) else "  [red]heating[/red] " + " ".join(f"{d:.2f}" for d in duties)
-        self.query_one("#live", Static).update(f"live: {temps} degC   force {s.force_n:+.3f} N{heat}")
+        if samples:
+            self.query_one(RigBar).show_step(samples[-1])  # the bar reads the rig itself again once the check ends
 
     def aborting(self) -> None:
         self.query_one("#current", Static).update("[yellow]Stopping the check: heaters off...[/yellow]")

@@ -1,8 +1,9 @@
-"""Fatigue run (and the validation lift): set-up with the expected duration, then the live run.
+"""Fatigue run and validation lift: each its own set-up, then the same live RunPanel.
 
-The control loop runs in a procedure thread; this screen pulls its bounded buffer at the UI rate and
-receives rare messages (cycle done, loop event, finished). The decay fit after each cycle runs in a
-worker thread too, never in the UI thread.
+The control loop runs in a procedure thread; the screen pulls its bounded buffer at the UI rate and
+receives rare messages (cycle done, loop event, finished). ``RunScreen`` holds what both runs share
+(start, pause, abort, the outcome and its fault dialog); each screen composes its own set-up and passes
+its extra views to the panel. The decay fit after each cycle runs in a worker thread, never in the UI.
 """
 
 from __future__ import annotations
@@ -15,25 +16,30 @@ from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical, VerticalScroll
-from textual.widgets import Button, DataTable, Footer, Header, Input, Label, ProgressBar, Select, Static
+from textual.widgets import Button, Footer, Header, Input, Label, Select, Static
 
 from ...analysis.fits import MIN_CYCLES, fit_decay
-from ...control.generators import Phase, make_generator
 from ...control.model import ModelError, ThermalModel
+from ...control.planning import planned_cycle_s
 from ...procedures.fatigue import TrialError, TrialSpec, resolve_session_path, run_trial
+from ...procedures.progress import RunProgress
 from ...store.session import default_session_name
-from ..fields import FieldError, number, whole_number
 from ..faults import split_advice, word_fault
+from ..fields import FieldError, number, whole_number
 from ..messages import CycleDone, FitUpdated, LoopEvent, ProcedureFinished
+from ..widgets.rig_bar import RigBar
+from ..widgets.run_panel import RunPanel, fmt_duration
 from ..widgets.trace import Trace
+from .base import StepScreen
 from .checklist import MARK
-from .base import StepScreen, fmt_duration
-from .dialogs import FaultDialog
+from .dialogs import ConfirmDialog, FaultDialog
 
 BENIGN_EVENTS = {"start", "end", "heaters_off", "paused", "resumed", "force_saturated"}
 
 
-class FatigueScreen(StepScreen):
+class RunScreen(StepScreen):
+    """A trial on one bundle. Subclasses give ``read_spec`` (their form) and ``run_procedure`` (the trial)."""
+
     protocol = "fatigue"
     BINDINGS = [
         Binding("ctrl+s", "start", "Start"),
@@ -50,81 +56,45 @@ class FatigueScreen(StepScreen):
         self.session_path = None
         self.cycle_nums: list[int] = []
         self.f_max: list[float] = []
-        self.last_cycle_end_s = 0.0
-        self.expected_cycle_s = 0.0
-        self.last_record = None
         self.pause_requested = False
         self.paused = False
-        self.fault_text = ""
-        self.fit_shown_n = 0
         self.last_fault: tuple[str, str] | None = None
-        self._fit_busy = False
-        self._fit_pending = False
+        self.result = None
 
-    # --- layout -------------------------------------------------------------------------------------
-    def setup_fields(self) -> ComposeResult:
-        s = self.settings
-        with Horizontal(classes="field"):
-            yield Label("Generator", classes="field-label")
-            yield Select([("C1: temperature setpoint", "C1"), ("C2: fixed time", "C2")], value="C1",
-                         allow_blank=False, id="controller")
-        with Horizontal(classes="field"):
-            yield Label("T_SET (degC)", classes="field-label")
-            yield Input(f"{s.default_t_set_c:g}", id="t-set", type="number")
-        with Horizontal(classes="field"):
-            yield Label("Cycles", classes="field-label")
-            yield Input(str(s.default_cycles), id="cycles")  # not type="integer": that drops a typed "."
-        with Horizontal(classes="field"):
-            yield Label("Channel", classes="field-label")
-            yield Input("0", id="channel")
+    # --- pieces both layouts use --------------------------------------------------------------------
+    def buttons(self) -> ComposeResult:
+        with Horizontal(classes="buttons"):
+            yield Button("Start (ctrl+s)", id="start", variant="primary")
+            yield Button("Pause/resume (p)", id="pause")
+            yield Button("Abort (a)", id="abort", variant="error")
 
-    def title_text(self) -> str:
-        return (f"[b]Fatigue run for bundle {self.bundle_id}[/b]: blocked-force cycles under the predictive "
-                "temperature supervisor.")
+    @property
+    def panel(self) -> RunPanel:
+        return self.query_one(RunPanel)
 
-    def compose(self) -> ComposeResult:
-        yield Header(show_clock=False)
-        with VerticalScroll(id="fatigue"):
-            yield Static(self.title_text(), classes="section")
-            with Vertical(id="setup"):
-                yield from self.setup_fields()
-                yield Static(id="estimate", classes="hint")
-                yield Static(id="model-line", classes="hint")
-                yield Static(id="setup-error", classes="error")
-            with Vertical(id="run"):
-                yield Static(id="run-status", classes="panel")
-                yield ProgressBar(id="progress", show_eta=False)
-                yield Trace("Temperature", "degC", id="tr-temp", ref_label="T_SET")
-                yield Trace("Force", "N", ".3f", id="tr-force")
-                yield Trace("Duty", "", ".2f", id="tr-duty", lo=0.0, hi=1.0)
-                yield from self.extra_run_widgets()
-                with Horizontal(id="run-lower"):
-                    yield DataTable(id="cycle-table", zebra_stripes=True)
-                    yield Static(id="fit", classes="panel")
-            with Horizontal(classes="buttons"):
-                yield Button("Start (ctrl+s)", id="start", variant="primary")
-                yield Button("Pause/resume (p)", id="pause")
-                yield Button("Abort (a)", id="abort", variant="error")
-        yield Footer()
+    @property
+    def last_record(self):
+        return self.panel.last_record
 
-    def extra_run_widgets(self) -> ComposeResult:
-        return iter(())
+    @property
+    def fault_text(self) -> str:
+        return self.panel.outcome_text
 
     def on_mount(self) -> None:
         for b in self.query(Button):
             b.can_focus = False
         for inp in self.query(Input):
             inp.cursor_blink = self.settings.animations
-        table = self.query_one("#cycle-table", DataTable)
-        table.add_columns("Cycle", "F_max N", "T_max degC", "Limited %")
         self.set_phase("setup")
         self.update_estimate()
-        self.query_one("#setup Input", Input).focus()  # typed text goes to the form, not nowhere
+        first = self.query("#setup Input")
+        if first:
+            first.first().focus()  # typed text goes to the form, not nowhere
 
     def set_phase(self, phase: str) -> None:
         self.phase = phase
         self.query_one("#setup").display = phase == "setup"
-        self.query_one("#run").display = phase != "setup"
+        self.panel.display = phase != "setup"
         self.query_one("#start", Button).display = phase == "setup"
         self.query_one("#pause", Button).display = phase == "running"
         self.query_one("#abort", Button).display = phase == "running"
@@ -144,36 +114,35 @@ class FatigueScreen(StepScreen):
 
     # --- set-up -------------------------------------------------------------------------------------
     def form_values(self) -> tuple[str, float, int, int]:
-        """(controller, T_SET degC, cycles, channel) as typed; FieldError says what to fix."""
-        t_set = number(self.query_one("#t-set", Input).value, "T_SET", "140")
-        cycles = whole_number(self.query_one("#cycles", Input).value, "Cycles")
-        channel = whole_number(self.query_one("#channel", Input).value, "Channel")
-        return str(self.query_one("#controller", Select).value), t_set, cycles, channel
+        raise NotImplementedError
 
     def read_spec(self) -> TrialSpec:
         try:
             controller, t_set, cycles, channel = self.form_values()
         except FieldError as exc:
             raise TrialError(str(exc)) from None
-        spec = TrialSpec(controller=str(controller), t_set_c=t_set, cycles=cycles, bundle=self.bundle_id,
+        spec = TrialSpec(controller=controller, t_set_c=t_set, cycles=cycles, bundle=self.bundle_id,
                          channel=channel, seed=self.settings.seed, protocol=self.protocol)
         spec.validate(self.app.rig.info.n_channels)
         return spec
 
-    def choose_model(self, channel: int) -> tuple[ThermalModel, str, str]:
+    def choose_model(self, channel: int) -> tuple[ThermalModel, str, str, str]:
+        """(model, source, what to say about it, 'ok' or 'warning' for its CSS class)."""
         rec = self.registry.get(self.bundle_id)
         if rec is not None and rec.model:
             try:
                 m = ThermalModel.from_dict(rec.model)
                 return m, f"bundle:{self.bundle_id}", (f"Model: bundle {self.bundle_id}'s accepted calibration "
-                                                       f"(T_amb {m.t_amb_c:.1f} degC, alpha1 {m.alpha1:.4f} /s, alpha2 {m.alpha2:.1f} degC/s).")
+                                                       f"(T_amb {m.t_amb_c:.1f} degC, alpha1 {m.alpha1:.4f} /s, "
+                                                       f"alpha2 {m.alpha2:.1f} degC/s)."), "ok"
             except ModelError as exc:
-                return ThermalModel.paper(), "paper", f"[red]The stored model is unusable ({exc}): recalibrate.[/red]"
+                return ThermalModel.paper(), "paper", f"The stored model is unusable ({exc}): recalibrate.", "error"
         nominal = getattr(self.app.rig, "nominal_model", None)
         if nominal is not None:
             return (nominal(channel), f"nominal:{self.app.rig.info.backend}",
-                    "[yellow]Model: the rig's nominal model: this bundle is not calibrated yet (home: k).[/yellow]")
-        return ThermalModel.paper(), "paper", "[yellow]Model: the paper's coefficients: calibrate this bundle first (home: k).[/yellow]"
+                    "Model: the rig's nominal model: this bundle is not calibrated yet (home: k).", "warning")
+        return (ThermalModel.paper(), "paper", "Model: the paper's coefficients: calibrate this bundle first (home: k).",
+                "warning")
 
     def on_input_changed(self, event: Input.Changed) -> None:
         self.update_estimate()
@@ -181,20 +150,26 @@ class FatigueScreen(StepScreen):
     def on_select_changed(self, event: Select.Changed) -> None:
         self.update_estimate()
 
+    def set_line(self, wid: str, text: str, kind: str = "") -> None:
+        """A hint line whose colour comes from a CSS class (-ok, -warning, -error), never from markup."""
+        line = self.query_one(wid, Static)
+        line.update(text)
+        line.display = bool(text)  # an empty line takes no room (80x24)
+        for k in ("ok", "warning", "error"):
+            line.set_class(k == kind, f"-{k}")
+
     def update_estimate(self) -> None:
         if self.phase != "setup":
             return
-        err = self.query_one("#setup-error", Static)
-        est = self.query_one("#estimate", Static)
         try:
             spec = self.read_spec()
         except TrialError as exc:
-            err.update(f"[b]Cannot start:[/b] {exc}")
-            est.update("")
+            self.set_line("#setup-error", f"Cannot start: {exc}", "error")
+            self.set_line("#estimate", "")
             return
-        err.update("")
-        gen = make_generator(spec.controller, spec.t_set_c, spec.cycles, **spec.generator_params)
-        per = gen.expected_cycle_s()
+        self.set_line("#setup-error", "")
+        model, _, model_text, model_kind = self.choose_model(spec.channel)
+        per = planned_cycle_s(spec.controller, spec.t_set_c, model, **spec.generator_params)
         total = per * spec.cycles
         clock = self.app.clock
         wall = ""
@@ -202,10 +177,19 @@ class FatigueScreen(StepScreen):
             wall = " of simulated time (the simulated rig runs it as fast as it can)"
         elif getattr(clock, "speed", 1.0) != 1.0:
             wall = f" of rig time, {fmt_duration(total / clock.speed)} at {clock.speed:g}x"
-        est.update(f"Expected duration: about [b]{fmt_duration(total)}[/b]{wall} "
-                   f"({spec.cycles} cycles x about {per:.0f} s; hard limit {spec.hard_limit_c:g} degC). "
-                   "Press [b]ctrl+s[/b] to start.")
-        self.query_one("#model-line", Static).update(self.choose_model(spec.channel)[2])
+        self.set_line("#estimate", f"Expected duration: about {fmt_duration(total)}{wall} ({spec.cycles} cycles x "
+                      f"about {per:.0f} s, planned with the model; hard limit {spec.hard_limit_c:g} degC). "
+                      "Press ctrl+s to start.")
+        self.set_line("#model-line", model_text, model_kind)
+        self.set_line("#bundle-line", *self.bundle_warning())
+
+    def bundle_warning(self) -> tuple[str, str]:
+        """Each trial uses a fresh bundle: say so when this one has already run cycles."""
+        rec = self.registry.get(self.bundle_id)
+        if rec is None or rec.cycles_done == 0:
+            return "", ""
+        return (f"Bundle {self.bundle_id} has already run {rec.cycles_done} cycles ({rec.state}): the method uses a "
+                "fresh bundle per trial, so this run will not be comparable with a fresh one.", "warning")
 
     # --- running ------------------------------------------------------------------------------------
     def action_start(self) -> None:
@@ -217,96 +201,187 @@ class FatigueScreen(StepScreen):
                                         now=self.settings.now())
             path = resolve_session_path(self.settings.sessions_dir, name, spec)
         except TrialError as exc:
-            self.query_one("#setup-error", Static).update(f"[b]Cannot start:[/b] {exc}")
+            self.set_line("#setup-error", f"Cannot start: {exc}", "error")
             return
-        model, source, _ = self.choose_model(spec.channel)
+        warning, _ = self.bundle_warning()
+        if not warning:
+            self.begin(spec, path)
+            return
+
+        def answer(yes: bool | None) -> None:
+            if yes and self.phase == "setup":
+                self.begin(spec, path)
+
+        self.app.push_screen(ConfirmDialog(f"{warning} Run it anyway?", "Run anyway", "Cancel", danger=False), answer)
+
+    def begin(self, spec: TrialSpec, path) -> None:
+        model, source, _, _ = self.choose_model(spec.channel)
         rec = self.registry.get(self.bundle_id)
-        self.spec, self.session_path = spec, path
-        self.expected_cycle_s = make_generator(spec.controller, spec.t_set_c, spec.cycles).expected_cycle_s()
         app = self.app
 
         def work(runner):
             return self.run_procedure(runner, app.rig, app.clock, spec, model, source, path, rec)
 
-        self.query_one("#tr-temp", Trace).set_ref(spec.t_set_c, "T_SET")
-        self.query_one("#progress", ProgressBar).update(total=spec.cycles, progress=0)
-        self.set_phase("running")
-        self.set_focus(None)  # p and a must reach the screen, not a hidden field
-        self.show_status()
+        self.show_running(spec, path, planned_cycle_s(spec.controller, spec.t_set_c, model))
         self.start_runner(self.protocol, work)
 
+    def show_running(self, spec: TrialSpec, path, per_cycle_s: float) -> None:
+        """The panel for a run of ``spec`` (also how tests show a run without a thread)."""
+        self.spec, self.session_path = spec, path
+        clock = self.app.clock
+        simulated = getattr(clock, "is_virtual", False) or getattr(clock, "speed", 1.0) != 1.0
+        self.panel.begin(spec, path.name, RunProgress(spec.cycles, per_cycle_s), simulated)
+        self.set_phase("running")
+        self.set_focus(None)  # p and a must reach the screen, not a hidden field
+
     def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
-        """In the procedure thread (never touches widgets): the trial itself."""
-        result, _ = run_trial(spec, rig, clock, model, path, model_source=source,
-                              bundle_record=rec.to_dict() if rec else None, on_step=runner.on_step,
-                              on_cycle=runner.on_cycle, on_event=runner.on_event, on_loop=runner.on_loop)
-        return result
+        """In the procedure thread (never touches widgets)."""
+        raise NotImplementedError
 
     def pull_live(self) -> None:
         recs = self.runner.drain() if self.runner else []
-        if recs:
-            self.show_records(recs)
+        self.show_records(recs)
 
     def show_records(self, recs) -> None:
-        """Redraw from control steps (the UI pull; tests call it with fixed data)."""
-        ch = self.spec.channel if self.spec else 0
-        self.query_one("#tr-temp", Trace).push(r.temps_c[ch] for r in recs)
-        self.query_one("#tr-force", Trace).push(r.force_n for r in recs)
-        self.query_one("#tr-duty", Trace).push(r.u for r in recs)
-        self.last_record = recs[-1]
-        self.show_status()
-
-    def time_left_s(self) -> float:
-        spec, rec = self.spec, self.last_record
-        if spec is None:
-            return math.nan
-        t = rec.t_s if rec is not None else 0.0
-        done = len(self.cycle_nums)
-        per = self.last_cycle_end_s / done if done else self.expected_cycle_s
-        return max(0.0, per * spec.cycles - t)
-
-    def show_status(self) -> None:
-        spec, rec = self.spec, self.last_record
-        if spec is None:
-            return
-        state = {"running": "[green]running[/green]", "finished": "finished"}.get(self.phase, self.phase)
-        if self.phase == "running" and self.paused:
-            state = "[yellow]paused, heaters off: p resumes[/yellow]"
-        elif self.phase == "running" and self.pause_requested:
-            state = "[yellow]pausing at the end of this cycle (p cancels)[/yellow]"
-        cycle = rec.cycle if rec is not None else 1
-        phase = Phase(rec.phase).name if rec is not None else "-"
-        temp = f"{rec.temps_c[spec.channel]:.1f} degC" if rec is not None else "-"
-        sim = " (simulated time)" if getattr(self.app.clock, "is_virtual", False) else ""
-        lines = [f"{spec.controller} at T_SET {spec.t_set_c:g} degC on ch{spec.channel}   cycle [b]{min(cycle, spec.cycles)}[/b] of "
-                 f"{spec.cycles}   phase [b]{phase}[/b]   {temp}   {state}",
-                 f"elapsed {fmt_duration(rec.t_s if rec else 0)}   time left about {fmt_duration(self.time_left_s())}{sim}   "
-                 f"session {self.session_path.name if self.session_path else '-'}"]
-        if self.phase == "running":
-            lines.append("[dim]p pause at the end of the cycle / resume   a abort (heaters off at once)   ctrl+q quit[/dim]")
-        elif self.fault_text:
-            lines.append(self.fault_text)
-        self.query_one("#run-status", Static).update("\n".join(lines))
+        if recs:
+            self.panel.show_records(recs)
+            self.query_one(RigBar).show_step(recs[-1])
 
     def on_cycle_done(self, message: CycleDone) -> None:
         c = message.summary
         self.cycle_nums.append(c.cycle)
         self.f_max.append(c.f_max_n)
-        self.last_cycle_end_s = c.t_end_s
-        self.query_one("#cycle-table", DataTable).add_row(
-            str(c.cycle), "-" if not math.isfinite(c.f_max_n) else f"{c.f_max_n:.3f}", f"{c.max_temp_c:.1f}",
-            f"{100 * c.limited_fraction:.0f}")
-        self.query_one("#cycle-table", DataTable).move_cursor(row=len(self.cycle_nums) - 1)
-        self.query_one("#progress", ProgressBar).update(progress=len(self.cycle_nums))
-        self.after_cycle()
-        self.show_status()
+        self.panel.add_cycle(c)
+        self.cycle_ended()
 
-    def after_cycle(self) -> None:
-        """The panel beside the cycle table: the decay fit (the lift shows its displacement peaks instead)."""
+    def cycle_ended(self) -> None:
+        """What the side panel shows after a cycle (the fit; the lift's peaks)."""
+
+    def on_loop_event(self, message: LoopEvent) -> None:
+        kind = message.kind
+        if kind == "paused":
+            self.paused = True
+        elif kind == "resumed":
+            self.paused = False
+            self.pause_requested = False
+        elif kind == "force_saturated":
+            self.notify(message.text, severity="warning")
+        elif kind not in BENIGN_EVENTS:
+            self.last_fault = (kind, message.text)  # shown in a dialog once the run has stopped (heaters off)
+        self.show_state()
+
+    def show_state(self) -> None:
+        if self.phase == "running":
+            self.panel.state = "paused" if self.paused else "pausing" if self.pause_requested else "running"
+
+    def action_pause(self) -> None:
+        loop = self.runner.loop if self.runner else None
+        if self.phase != "running" or loop is None:
+            return
+        if self.pause_requested or self.paused:
+            loop.resume()
+            self.pause_requested = False
+        else:
+            loop.request_pause()
+            self.pause_requested = True
+        self.show_state()
+
+    def action_abort(self) -> None:
+        self.ask_abort()
+
+    def aborting(self) -> None:
+        self.panel.state = "aborting"
+
+    def procedure_finished(self, message: ProcedureFinished) -> None:
+        self.set_phase("finished")
+        self.result = result = message.result
+        spec = self.spec
+        if message.error is not None:
+            self.panel.finish("error", f"The run stopped on an error: {message.error}. Heaters are off.")
+            self.app.push_screen(FaultDialog("Run stopped on an error", str(message.error),
+                                             "note what was happening, check the rig connection, then start a new run"))
+            return
+        try:
+            self.registry.record_session(self.bundle_id, self.session_path, result.cycles_completed, spec.t_set_c,
+                                         spec.protocol)
+        except Exception as exc:  # the session file is safe; only the registry entry is missing
+            self.notify(f"bundle registry not updated: {exc}", severity="error")
+        duties = getattr(self.app.rig, "applied_duties", None)
+        off = "heaters off" + (f" (duties {', '.join(f'{d:g}' for d in duties)})" if duties is not None else "")
+        what = (f"{result.cycles_completed} cycles" if result.status == "completed"
+                else f"{result.reason}; {result.cycles_completed} cycles done")
+        outcome = {"completed": "Run completed", "aborted": "Run aborted",
+                   "fault": "Run stopped by a fault"}.get(result.status, result.status)
+        self.panel.finish(result.status, f"{outcome}: {what}, {off}. Saved to {self.session_path}.\n"
+                                         "Press r for the report or escape for home.")
+        if result.status == "fault":
+            kind, text = self.last_fault or ("", result.reason)
+            title, what, todo = word_fault(kind, *split_advice(text), self.app.rig.info.backend)
+            self.app.push_screen(FaultDialog(title, what, todo,
+                                             "The run has stopped, heaters are off and the session is saved."))
+
+    def action_report(self) -> None:
+        if self.phase == "finished":
+            self.app.pop_screen()
+            self.app.open_step("report")
+
+
+class FatigueScreen(RunScreen):
+    protocol = "fatigue"
+
+    def __init__(self, bundle_id: str) -> None:
+        super().__init__(bundle_id)
+        self.fit_shown_n = 0
+        self._fit_busy = False
+        self._fit_pending = False
+
+    def compose(self) -> ComposeResult:
+        s = self.settings
+        yield Header(show_clock=False)
+        yield RigBar(id="rig-bar")
+        with VerticalScroll(id="fatigue"):
+            yield Static(f"[b]Fatigue run for bundle {self.bundle_id}[/b]: blocked-force cycles under the "
+                         "predictive temperature supervisor.", classes="section")
+            with Vertical(id="setup"):
+                with Horizontal(classes="field"):
+                    yield Label("Generator", classes="field-label")
+                    yield Select([("C1: temperature setpoint", "C1"), ("C2: fixed time", "C2")], value="C1",
+                                 allow_blank=False, id="controller")
+                with Horizontal(classes="field"):
+                    yield Label("T_SET (degC)", classes="field-label")
+                    yield Input(f"{s.default_t_set_c:g}", id="t-set", type="number")
+                with Horizontal(classes="field"):
+                    yield Label("Cycles", classes="field-label")
+                    yield Input(str(s.default_cycles), id="cycles")  # not type="integer": that drops a typed "."
+                with Horizontal(classes="field"):
+                    yield Label("Channel", classes="field-label")
+                    yield Input("0", id="channel")
+                yield Static(id="setup-error", classes="line")
+                yield Static(id="bundle-line", classes="line")
+                yield Static(id="estimate", classes="hint")
+                yield Static(id="model-line", classes="line")
+            yield RunPanel(id="run")
+            yield from self.buttons()
+        yield Footer()
+
+    def form_values(self) -> tuple[str, float, int, int]:
+        """(controller, T_SET degC, cycles, channel) as typed; FieldError says what to fix."""
+        t_set = number(self.query_one("#t-set", Input).value, "T_SET", "140")
+        cycles = whole_number(self.query_one("#cycles", Input).value, "Cycles")
+        channel = whole_number(self.query_one("#channel", Input).value, "Channel")
+        return str(self.query_one("#controller", Select).value), t_set, cycles, channel
+
+    def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
+        result, _ = run_trial(spec, rig, clock, model, path, model_source=source,
+                              bundle_record=rec.to_dict() if rec else None, on_step=runner.on_step,
+                              on_cycle=runner.on_cycle, on_event=runner.on_event, on_loop=runner.on_loop)
+        return result
+
+    # --- the decay fit beside the cycle table -------------------------------------------------------
+    def cycle_ended(self) -> None:
         n_ok = sum(1 for f in self.f_max if math.isfinite(f))
         if n_ok < MIN_CYCLES:
-            self.query_one("#fit", Static).update(
-                f"[b]Decay fit[/b]\nneeds {MIN_CYCLES} cycles with a force peak ({n_ok} so far)")
+            self.panel.set_side(f"[b]Decay fit[/b]\nneeds {MIN_CYCLES} cycles with a force peak ({n_ok} so far)")
         else:
             self.request_fit()
 
@@ -336,81 +411,13 @@ class FatigueScreen(StepScreen):
             return  # an older fit finishing late
         self.fit_shown_n = message.n_cycles
         fit = message.fit
-        box = self.query_one("#fit", Static)
         if fit.ok:
             lo, hi = fit.f_inf_ci_n
-            box.update(f"[b]Decay fit after {message.n_cycles} cycles[/b] ({fit.model} exponential)\n"
-                       f"F_inf = c = [b]{fit.f_inf_n:.3f} N[/b]\n95 % interval [{lo:.3f}, {hi:.3f}] N\n"
-                       f"RMSE {fit.rmse_n:.4f} N" + (f"\n[dim]{fit.message}[/dim]" if fit.message else ""))
+            self.panel.set_side(f"[b]Decay fit after {message.n_cycles} cycles[/b] ({fit.model} exponential)\n"
+                                f"F_inf = c = [b]{fit.f_inf_n:.3f} N[/b]\n95 % interval [{lo:.3f}, {hi:.3f}] N\n"
+                                f"RMSE {fit.rmse_n:.4f} N" + (f"\n[dim]{fit.message}[/dim]" if fit.message else ""))
         else:
-            box.update(f"[b]Decay fit after {message.n_cycles} cycles[/b]\n{fit.message}")
-
-    def on_loop_event(self, message: LoopEvent) -> None:
-        kind = message.kind
-        if kind == "paused":
-            self.paused = True
-        elif kind == "resumed":
-            self.paused = False
-            self.pause_requested = False
-        elif kind == "force_saturated":
-            self.notify(message.text, severity="warning")
-        elif kind not in BENIGN_EVENTS:
-            self.last_fault = (kind, message.text)  # shown in a dialog once the run has stopped (heaters off)
-        self.show_status()
-
-    def action_pause(self) -> None:
-        loop = self.runner.loop if self.runner else None
-        if self.phase != "running" or loop is None:
-            return
-        if self.pause_requested or self.paused:
-            loop.resume()
-            self.pause_requested = False
-        else:
-            loop.request_pause()
-            self.pause_requested = True
-        self.show_status()
-
-    def action_abort(self) -> None:
-        self.ask_abort()
-
-    def aborting(self) -> None:
-        self.fault_text = "[yellow]Aborting: heaters off...[/yellow]"
-        self.show_status()
-
-    def procedure_finished(self, message: ProcedureFinished) -> None:
-        self.set_phase("finished")
-        result = message.result
-        spec = self.spec
-        if message.error is not None:
-            self.fault_text = f"[red]The run stopped on an error: {message.error}[/red] Heaters are off."
-            self.app.push_screen(FaultDialog("Run stopped on an error", str(message.error),
-                                             "note what was happening, check the rig connection, then start a new run"))
-            self.show_status()
-            return
-        try:
-            self.registry.record_session(self.bundle_id, self.session_path, result.cycles_completed, spec.t_set_c,
-                                         spec.protocol)
-        except Exception as exc:  # the session file is safe; only the registry entry is missing
-            self.notify(f"bundle registry not updated: {exc}", severity="error")
-        outcome = {"completed": "[green]Run completed[/green]", "aborted": "[yellow]Run aborted[/yellow]",
-                   "fault": "[red]Run stopped by a fault[/red]"}.get(result.status, result.status)
-        duties = getattr(self.app.rig, "applied_duties", None)
-        off = "heaters off" + (f" (duties {', '.join(f'{d:g}' for d in duties)})" if duties is not None else "")
-        what = (f"{result.cycles_completed} cycles" if result.status == "completed"
-                else f"{result.reason}; {result.cycles_completed} cycles done")
-        self.fault_text = (f"{outcome}: {what}, {off}. Saved to "
-                           f"{self.session_path}.\nPress [b]r[/b] for the report or escape for home.")
-        self.show_status()
-        if result.status == "fault":
-            kind, text = self.last_fault or ("", result.reason)
-            title, what, todo = word_fault(kind, *split_advice(text), self.app.rig.info.backend)
-            self.app.push_screen(FaultDialog(title, what, todo,
-                                             "The run has stopped, heaters are off and the session is saved."))
-
-    def action_report(self) -> None:
-        if self.phase == "finished":
-            self.app.pop_screen()
-            self.app.open_step("report")
+            self.panel.set_side(f"[b]Decay fit after {message.n_cycles} cycles[/b]\n{fit.message}")
 
 
 LIFT_STEPS = [
@@ -423,7 +430,7 @@ LIFT_STEPS = [
 ]
 
 
-class LiftScreen(FatigueScreen):
+class LiftScreen(RunScreen):
     """The 50 g validation lift: its set-up checklist, then a C1 run with a displacement view.
 
     The run is ``procedures.lift.run_lift``: the AprilTag tracker runs in its own process (the synthetic
@@ -434,7 +441,7 @@ class LiftScreen(FatigueScreen):
     protocol = "lift"
     AUTO_FOCUS = None  # enter ticks the set-up steps
     LIFT_T_SET_C = 140.0
-    BINDINGS = [Binding("enter", "tick", "Tick step")] + FatigueScreen.BINDINGS
+    BINDINGS = [Binding("enter", "tick", "Tick step")] + RunScreen.BINDINGS
 
     def __init__(self, bundle_id: str) -> None:
         super().__init__(bundle_id)
@@ -442,28 +449,40 @@ class LiftScreen(FatigueScreen):
         self.displacement: deque[tuple] = deque(maxlen=2048)
         self.tracker_seen = False
         self.peaks: dict[int, float] = {}  # cycle -> largest tracked displacement so far (mm)
+        self.lift_outcome = None
 
-    def title_text(self) -> str:
-        return (f"[b]Validation lift for bundle {self.bundle_id}[/b]: 50 g at the tip, C1 at 140 degC, "
-                f"{self.settings.lift_cycles} cycles, "
-                "tip tracked with AprilTags.")
-
-    def setup_fields(self) -> ComposeResult:
-        yield Static(id="lift-steps", classes="panel")
-        yield Static(f"Fixed by the method: generator C1, T_SET {self.LIFT_T_SET_C:g} degC, "
-                     f"{self.settings.lift_cycles} cycles.", id="lift-fixed", classes="hint")
-        with Horizontal(classes="field"):
-            yield Label("Channel", classes="field-label")
-            yield Input("0", id="channel")
+    def compose(self) -> ComposeResult:
+        yield Header(show_clock=False)
+        yield RigBar(id="rig-bar")
+        with VerticalScroll(id="fatigue"):
+            yield Static(f"[b]Validation lift for bundle {self.bundle_id}[/b]: 50 g at the tip, C1 at 140 degC, "
+                         f"{self.settings.lift_cycles} cycles, tip tracked with AprilTags.", classes="section")
+            with Vertical(id="setup"):
+                yield Static(id="lift-steps", classes="panel")
+                yield Static(f"Fixed by the method: generator C1, T_SET {self.LIFT_T_SET_C:g} degC, "
+                             f"{self.settings.lift_cycles} cycles.", id="lift-fixed", classes="hint")
+                with Horizontal(classes="field"):
+                    yield Label("Channel", classes="field-label")
+                    yield Input("0", id="channel")
+                yield Static(id="setup-error", classes="line")
+                yield Static(id="bundle-line", classes="line")
+                yield Static(id="estimate", classes="hint")
+                yield Static(id="model-line", classes="line")
+            yield RunPanel(Trace("Tip displacement", "mm", ".1f", id="tr-disp"),
+                           Static("waiting for tracker: the AprilTag tracker is starting (a few seconds)",
+                                  id="disp-status", classes="line -warning"), id="run")
+            yield from self.buttons()
+        yield Footer()
 
     def form_values(self) -> tuple[str, float, int, int]:
         channel = whole_number(self.query_one("#channel", Input).value, "Channel")
         return "C1", self.LIFT_T_SET_C, self.settings.lift_cycles, channel
 
-    def extra_run_widgets(self) -> ComposeResult:
-        yield Trace("Tip displacement", "mm", ".1f", id="tr-disp")
-        yield Static("[yellow]waiting for tracker[/yellow]: the AprilTag tracker is starting (a few seconds)",
-                     id="disp-status")
+    def bundle_warning(self) -> tuple[str, str]:
+        rec = self.registry.get(self.bundle_id)
+        if rec is None or not any("_lift_" in str(p) for p in rec.sessions):
+            return "", ""
+        return f"Bundle {self.bundle_id} has already been lifted: a second lift ages it further.", "warning"
 
     def on_mount(self) -> None:
         super().on_mount()
@@ -475,14 +494,12 @@ class LiftScreen(FatigueScreen):
         lines = [(MARK["done"] if t else (MARK["current"] if i == nxt else MARK["pending"])) + f" {i + 1}. {s}"
                  for i, (s, t) in enumerate(zip(LIFT_STEPS, self.ticked))]
         lines.append("Press [b]enter[/b] to tick the marked step." if nxt is not None
-                     else "[green]Set-up complete.[/green] Press [b]ctrl+s[/b] to start the lift.")
+                     else "Set-up complete. Press [b]ctrl+s[/b] to start the lift.")
         self.query_one("#lift-steps", Static).update("\n".join(lines))
 
     def check_action(self, action: str, parameters) -> bool | None:
         if action == "tick":
             return self.phase == "setup" and not all(self.ticked)
-        if action == "start":
-            return self.phase == "setup"
         return super().check_action(action, parameters)
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
@@ -497,7 +514,7 @@ class LiftScreen(FatigueScreen):
 
     def action_start(self) -> None:
         if not all(self.ticked):
-            self.query_one("#setup-error", Static).update("[b]Cannot start:[/b] tick every set-up step first (enter).")
+            self.set_line("#setup-error", "Cannot start: tick every set-up step first (enter).", "error")
             return
         super().action_start()
 
@@ -526,22 +543,21 @@ class LiftScreen(FatigueScreen):
         """(t_s, displacement_mm[, cycle]) from the tip tracker. Safe from any thread (a bounded deque)."""
         self.displacement.extend(samples)
 
-    def after_cycle(self) -> None:
+    def cycle_ended(self) -> None:
         self.show_peaks()
 
     def show_peaks(self) -> None:
-        """No force plate in the lift: the panel shows each cycle's peak tip displacement."""
+        """No force plate in the lift: the side panel shows each cycle's peak tip displacement."""
         done = [c for c in sorted(self.peaks) if c in set(self.cycle_nums)]
-        box = self.query_one("#fit", Static)
         if not done:
-            box.update("[b]Peak tip displacement[/b]\nshown per cycle once a cycle with tracking has ended")
+            self.panel.set_side("[b]Peak tip displacement[/b]\nshown per cycle once a cycle with tracking has ended")
             return
         values = [self.peaks[c] for c in done]
         mean = sum(values) / len(values)
         sd = (sum((v - mean) ** 2 for v in values) / (len(values) - 1)) ** 0.5 if len(values) > 1 else 0.0
         last = "  ".join(f"{c}: {self.peaks[c]:.1f}" for c in done[-6:])
-        box.update(f"[b]Peak tip displacement[/b] over {len(values)} cycles\nmean [b]{mean:.1f} mm[/b], sd {sd:.1f} mm\n"
-                   f"[dim]last cycles (mm): {last}[/dim]")
+        self.panel.set_side(f"[b]Peak tip displacement[/b] over {len(values)} cycles\nmean [b]{mean:.1f} mm[/b], "
+                            f"sd {sd:.1f} mm\n[dim]last cycles (mm): {last}[/dim]")
 
     def pull_live(self) -> None:
         super().pull_live()
@@ -552,7 +568,9 @@ class LiftScreen(FatigueScreen):
             if not self.tracker_seen:
                 self.tracker_seen = True
                 self.query_one("#tr-disp").display = True
-                self.query_one("#disp-status", Static).update("tracker connected")
+                status = self.query_one("#disp-status", Static)
+                status.update("tracker connected")
+                status.set_class(False, "-warning")
             self.query_one("#tr-disp", Trace).push(item[1] for item in new)
             for item in new:
                 if len(item) > 2 and item[2] >= 1 and math.isfinite(item[1]):

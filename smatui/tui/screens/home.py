@@ -20,7 +20,8 @@ NEXT_STEP = {
     "registered": ("the hot-swap checklist", "c"),
     "checked": ("calibration", "k"),
     "calibrated": ("a fatigue run", "f"),
-    "fatigued": ("the report, or another fatigue run", "r / f"),
+    "lifted": ("the report with its lift results; a fatigue trial needs a fresh bundle", "r"),
+    "fatigued": ("the report; another trial needs a fresh bundle", "r"),
     "retired": ("nothing: this bundle is retired", ""),
 }
 

@@ -17,8 +17,12 @@ BLOCKS = " ▁▂▃▄▅▆▇█"
 
 
 class Trace(Widget):
+    # Colours come from the theme through component classes, not from colour names in the code.
+    COMPONENT_CLASSES = {"trace--ref", "trace--line"}
     DEFAULT_CSS = """
     Trace { height: 4; }
+    Trace > .trace--ref { color: $warning; }
+    Trace > .trace--line { color: $accent; }
     """
 
     def __init__(self, label: str, unit: str, fmt: str = ".1f", *, maxlen: int = 300, ref: float | None = None,
@@ -52,6 +56,8 @@ class Trace(Widget):
     def render(self) -> Text:
         width = max(self.size.width, 1)
         rows = max(self.size.height - 1, 1)
+        ref_style = self.get_component_rich_style("trace--ref", partial=True)
+        line_style = self.get_component_rich_style("trace--line", partial=True)
         head = Text()
         head.append(f"{self.label} ", style="bold")
         if self.values:
@@ -59,7 +65,7 @@ class Trace(Widget):
         else:
             head.append("waiting for data", style="dim")
         if self.ref is not None:
-            head.append(f"   {self.ref_label or 'ref'} {format(self.ref, self.fmt)} {self.unit}", style="yellow")
+            head.append(f"   {self.ref_label or 'ref'} {format(self.ref, self.fmt)} {self.unit}", style=ref_style)
         cols = self._columns(width)
         if cols:
             lo = min(cols) if self.lo is None else self.lo
@@ -86,9 +92,9 @@ class Trace(Widget):
             if ref_row == r:
                 for i, ch in enumerate(line):
                     if ch == " ":
-                        out.append("┈", style="yellow")
+                        out.append("┈", style=ref_style)
                     else:
                         out.append(ch, style="bold")
             else:
-                out.append("".join(line), style="cyan")
+                out.append("".join(line), style=line_style)
         return out
