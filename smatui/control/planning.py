@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from .generators import make_generator
-from .model import ThermalModel
+from ..core.model import ThermalModel
 from .supervisor import Supervisor
 
 MAX_PLAN_S = 3600.0  # a cycle the model says never ends falls back to the rule of thumb

@@ -1,6 +1,7 @@
 """A run's fault, worded for the rig in use: the simulated board has no USB cable to check.
 
-The loop's fault events carry "what happened: check ..." text written for the real board. On the
+The loop's fault records (core.faults.FaultRecord) carry what happened and what to do, written for the
+real board. On the
 simulated rig the same kinds have other causes (the host falling behind the simulation, an injected
 fault), so the title and the advice are replaced there.
 """
@@ -26,15 +27,6 @@ SIM_WORDING = {
     "firmware_cutoff": ("The simulated board switched a heater off",
                         "the simulated wire passed the board's cut-off: check the model used, then start again"),
 }
-
-
-def split_advice(text: str) -> tuple[str, str]:
-    """'what happened: check X' -> ('what happened', 'check X') for the fault dialog."""
-    for sep in (": check", "; check", ": heaters off; check"):
-        i = text.find(sep)
-        if i >= 0:
-            return text[:i], text[i + len(sep) - len("check"):]
-    return text, ""
 
 
 def word_fault(kind: str, what: str, todo: str, backend: str) -> tuple[str, str, str]:

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from ..core.errors import SmatuiError
 
-class FieldError(ValueError):
+
+class FieldError(SmatuiError, ValueError):
     """A form field holds something else than asked for; the message says what to type."""
 
 

@@ -4,7 +4,7 @@ import time
 
 import pytest
 
-from smatui.control.clock import PacedClock, ScaledClock, VirtualClock, make_sim_clock
+from smatui.core.clock import PacedClock, ScaledClock, VirtualClock, make_sim_clock
 from smatui.control.generators import C2Generator, C2Params
 from smatui.control.loop import ControlLoop, LoopConfig
 from smatui.control.supervisor import Supervisor

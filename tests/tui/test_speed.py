@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import time
 
-from smatui.control.clock import PacedClock
+from smatui.core.clock import PacedClock
 from smatui.rig.sim import SimulatedRig
 from smatui.tui.app import SmaApp
-from smatui.tui.faults import split_advice, word_fault
+from smatui.core.faults import FaultRecord
+from smatui.tui.faults import word_fault
 from smatui.tui.screens.fatigue import FatigueScreen
 
 from .conftest import make_settings, register, text, wait_for
@@ -51,10 +52,10 @@ async def test_a_200x_fatigue_run_completes_through_a_host_stall(tmp_path):
 
 
 def test_the_watchdog_is_worded_for_the_simulated_rig():
-    loop_text = ("the board's link watchdog switched every heater off (commands arrived too late): "
-                 "check the USB link and host load")
-    title, what, todo = word_fault("watchdog", *split_advice(loop_text), "sim")
+    fault = FaultRecord("watchdog", "the board's link watchdog switched every heater off (commands arrived too late)",
+                        "check the USB link and host load")
+    title, what, todo = word_fault(fault.kind, fault.what, fault.todo, "sim")
     assert "simulated" in title and "USB" not in todo and "--speed" in todo
-    assert what.startswith("the board's link watchdog switched every heater off")
-    title, what, todo = word_fault("watchdog", *split_advice(loop_text), "serial")
+    assert what == fault.what
+    title, what, todo = word_fault(fault.kind, fault.what, fault.todo, "serial")
     assert title == "The board's link watchdog tripped" and todo == "check the USB link and host load"

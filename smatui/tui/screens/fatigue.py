@@ -19,12 +19,19 @@ from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import Button, Footer, Header, Input, Label, Select, Static
 
 from ...analysis.fits import MIN_CYCLES, fit_decay
-from ...control.model import ModelError, ThermalModel
+from ...control.listener import ForwardingListener
 from ...control.planning import planned_cycle_s
-from ...procedures.fatigue import TrialError, TrialSpec, resolve_session_path, run_trial
+from ...core.clock import HasSpeed
+from ...core.faults import FaultRecord
+from ...core.status import RunStatus
+from ...procedures import bench
+from ...procedures.bench import ModelChoice
+from ...procedures.fatigue import TrialError, TrialOptions, TrialSpec, resolve_session_path, run_trial
+from ...procedures.lift import LiftListener, LiftOptions, run_lift
 from ...procedures.progress import RunProgress
+from ...rig.capabilities import applied_duties
 from ...store.session import default_session_name
-from ..faults import split_advice, word_fault
+from ..faults import word_fault
 from ..fields import FieldError, number, whole_number
 from ..messages import CycleDone, FitUpdated, LoopEvent, ProcedureFinished
 from ..widgets.rig_bar import RigBar
@@ -58,7 +65,7 @@ class RunScreen(StepScreen):
         self.f_max: list[float] = []
         self.pause_requested = False
         self.paused = False
-        self.last_fault: tuple[str, str] | None = None
+        self.last_fault: FaultRecord | None = None
         self.result = None
 
     # --- pieces both layouts use --------------------------------------------------------------------
@@ -126,23 +133,18 @@ class RunScreen(StepScreen):
         spec.validate(self.app.rig.info.n_channels)
         return spec
 
-    def choose_model(self, channel: int) -> tuple[ThermalModel, str, str, str]:
-        """(model, source, what to say about it, 'ok' or 'warning' for its CSS class)."""
-        rec = self.registry.get(self.bundle_id)
-        if rec is not None and rec.model:
-            try:
-                m = ThermalModel.from_dict(rec.model)
-                return m, f"bundle:{self.bundle_id}", (f"Model: bundle {self.bundle_id}'s accepted calibration "
-                                                       f"(T_amb {m.t_amb_c:.1f} degC, alpha1 {m.alpha1:.4f} /s, "
-                                                       f"alpha2 {m.alpha2:.1f} degC/s)."), "ok"
-            except ModelError as exc:
-                return ThermalModel.paper(), "paper", f"The stored model is unusable ({exc}): recalibrate.", "error"
-        nominal = getattr(self.app.rig, "nominal_model", None)
-        if nominal is not None:
-            return (nominal(channel), f"nominal:{self.app.rig.info.backend}",
-                    "Model: the rig's nominal model: this bundle is not calibrated yet (home: k).", "warning")
-        return (ThermalModel.paper(), "paper", "Model: the paper's coefficients: calibrate this bundle first (home: k).",
-                "warning")
+    def choose_model(self, channel: int) -> tuple[ModelChoice, str, str]:
+        """The bench's choice of model, the line that tells the technician about it, and that line's CSS class."""
+        choice = bench.choose_model(self.app.rig, self.registry.get(self.bundle_id), channel=channel, strict=False)
+        m = choice.model
+        if choice.problem:
+            return choice, f"The {choice.problem}.", "error"
+        if choice.kind == "bundle":
+            return choice, (f"Model: bundle {self.bundle_id}'s accepted calibration (T_amb {m.t_amb_c:.1f} degC, "
+                            f"alpha1 {m.alpha1:.4f} /s, alpha2 {m.alpha2:.1f} degC/s)."), "ok"
+        if choice.kind == "nominal":
+            return choice, "Model: the rig's nominal model: this bundle is not calibrated yet (home: k).", "warning"
+        return choice, "Model: the paper's coefficients: calibrate this bundle first (home: k).", "warning"
 
     def on_input_changed(self, event: Input.Changed) -> None:
         self.update_estimate()
@@ -168,14 +170,14 @@ class RunScreen(StepScreen):
             self.set_line("#estimate", "")
             return
         self.set_line("#setup-error", "")
-        model, _, model_text, model_kind = self.choose_model(spec.channel)
-        per = planned_cycle_s(spec.controller, spec.t_set_c, model, **spec.generator_params)
+        choice, model_text, model_kind = self.choose_model(spec.channel)
+        per = planned_cycle_s(spec.controller, spec.t_set_c, choice.model, **spec.generator_params)
         total = per * spec.cycles
         clock = self.app.clock
         wall = ""
-        if getattr(clock, "is_virtual", False):
+        if clock.is_virtual:
             wall = " of simulated time (the simulated rig runs it as fast as it can)"
-        elif getattr(clock, "speed", 1.0) != 1.0:
+        elif isinstance(clock, HasSpeed) and clock.speed != 1.0:
             wall = f" of rig time, {fmt_duration(total / clock.speed)} at {clock.speed:g}x"
         self.set_line("#estimate", f"Expected duration: about {fmt_duration(total)}{wall} ({spec.cycles} cycles x "
                       f"about {per:.0f} s, planned with the model; hard limit {spec.hard_limit_c:g} degC). "
@@ -215,21 +217,21 @@ class RunScreen(StepScreen):
         self.app.push_screen(ConfirmDialog(f"{warning} Run it anyway?", "Run anyway", "Cancel", danger=False), answer)
 
     def begin(self, spec: TrialSpec, path) -> None:
-        model, source, _, _ = self.choose_model(spec.channel)
+        choice, _, _ = self.choose_model(spec.channel)
         rec = self.registry.get(self.bundle_id)
         app = self.app
 
         def work(runner):
-            return self.run_procedure(runner, app.rig, app.clock, spec, model, source, path, rec)
+            return self.run_procedure(runner, app.rig, app.clock, spec, choice.model, choice.source, path, rec)
 
-        self.show_running(spec, path, planned_cycle_s(spec.controller, spec.t_set_c, model))
+        self.show_running(spec, path, planned_cycle_s(spec.controller, spec.t_set_c, choice.model))
         self.start_runner(self.protocol, work)
 
     def show_running(self, spec: TrialSpec, path, per_cycle_s: float) -> None:
         """The panel for a run of ``spec`` (also how tests show a run without a thread)."""
         self.spec, self.session_path = spec, path
         clock = self.app.clock
-        simulated = getattr(clock, "is_virtual", False) or getattr(clock, "speed", 1.0) != 1.0
+        simulated = clock.is_virtual or (isinstance(clock, HasSpeed) and clock.speed != 1.0)
         self.panel.begin(spec, path.name, RunProgress(spec.cycles, per_cycle_s), simulated)
         self.set_phase("running")
         self.set_focus(None)  # p and a must reach the screen, not a hidden field
@@ -267,7 +269,8 @@ class RunScreen(StepScreen):
         elif kind == "force_saturated":
             self.notify(message.text, severity="warning")
         elif kind not in BENIGN_EVENTS:
-            self.last_fault = (kind, message.text)  # shown in a dialog once the run has stopped (heaters off)
+            # shown in a dialog once the run has stopped (heaters off)
+            self.last_fault = message.fault or FaultRecord(kind, message.text, "")
         self.show_state()
 
     def show_state(self) -> None:
@@ -301,22 +304,21 @@ class RunScreen(StepScreen):
             self.app.push_screen(FaultDialog("Run stopped on an error", str(message.error),
                                              "note what was happening, check the rig connection, then start a new run"))
             return
-        try:
-            self.registry.record_session(self.bundle_id, self.session_path, result.cycles_completed, spec.t_set_c,
-                                         spec.protocol)
-        except Exception as exc:  # the session file is safe; only the registry entry is missing
-            self.notify(f"bundle registry not updated: {exc}", severity="error")
-        duties = getattr(self.app.rig, "applied_duties", None)
+        problem = bench.record_outcome(self.registry, self.bundle_id, self.session_path, result.cycles_completed,
+                                       spec.t_set_c, spec.protocol)
+        if problem:  # the session file is safe; only the registry entry is missing
+            self.notify(problem, severity="error")
+        duties = applied_duties(self.app.rig)
         off = "heaters off" + (f" (duties {', '.join(f'{d:g}' for d in duties)})" if duties is not None else "")
-        what = (f"{result.cycles_completed} cycles" if result.status == "completed"
+        what = (f"{result.cycles_completed} cycles" if result.status == RunStatus.COMPLETED
                 else f"{result.reason}; {result.cycles_completed} cycles done")
-        outcome = {"completed": "Run completed", "aborted": "Run aborted",
-                   "fault": "Run stopped by a fault"}.get(result.status, result.status)
-        self.panel.finish(result.status, f"{outcome}: {what}, {off}. Saved to {self.session_path}.\n"
+        outcome = {RunStatus.COMPLETED: "Run completed", RunStatus.ABORTED: "Run aborted",
+                   RunStatus.FAULT: "Run stopped by a fault"}.get(result.status, str(result.status))
+        self.panel.finish(str(result.status), f"{outcome}: {what}, {off}. Saved to {self.session_path}.\n"
                                          "Press r for the report or escape for home.")
-        if result.status == "fault":
-            kind, text = self.last_fault or ("", result.reason)
-            title, what, todo = word_fault(kind, *split_advice(text), self.app.rig.info.backend)
+        if result.status == RunStatus.FAULT:
+            fault = self.last_fault or FaultRecord("", result.reason, "")
+            title, what, todo = word_fault(fault.kind, fault.what, fault.todo, self.app.rig.info.backend)
             self.app.push_screen(FaultDialog(title, what, todo,
                                              "The run has stopped, heaters are off and the session is saved."))
 
@@ -372,9 +374,8 @@ class FatigueScreen(RunScreen):
         return str(self.query_one("#controller", Select).value), t_set, cycles, channel
 
     def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
-        result, _ = run_trial(spec, rig, clock, model, path, model_source=source,
-                              bundle_record=rec.to_dict() if rec else None, on_step=runner.on_step,
-                              on_cycle=runner.on_cycle, on_event=runner.on_event, on_loop=runner.on_loop)
+        options = TrialOptions(model_source=source, bundle_record=rec.to_dict() if rec else None)
+        result, _ = run_trial(spec, rig, clock, model, path, options=options, listener=runner)
         return result
 
     # --- the decay fit beside the cycle table -------------------------------------------------------
@@ -418,6 +419,17 @@ class FatigueScreen(RunScreen):
                                 f"RMSE {fit.rmse_n:.4f} N" + (f"\n[dim]{fit.message}[/dim]" if fit.message else ""))
         else:
             self.panel.set_side(f"[b]Decay fit after {message.n_cycles} cycles[/b]\n{fit.message}")
+
+
+class _LiftScreenListener(ForwardingListener, LiftListener):
+    """The runner hears the run; the lift screen's buffer hears the tracked tip."""
+
+    def __init__(self, runner, screen: "LiftScreen") -> None:
+        super().__init__(runner)
+        self.screen = screen
+
+    def on_displacement(self, point, cycle: int) -> None:
+        self.screen.add_displacement([(point.t_s, point.d_mm, cycle)])
 
 
 LIFT_STEPS = [
@@ -519,22 +531,11 @@ class LiftScreen(RunScreen):
         super().action_start()
 
     def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
-        from ...procedures.lift import run_lift
-
-        lift_load = None
-        if hasattr(rig, "lift") and rig.lift is None:
-            from ...rig.plant import LiftLoad, LiftParams
-
-            lift_load = rig.lift = LiftLoad(LiftParams())  # the limb on its side: free motion, no force plate
-        try:
+        with bench.lift_load(rig):  # the limb on its side: free motion, no force plate
             result, _, outcome = run_lift(
-                spec, rig, clock, model, path, model_source=source, bundle_record=rec.to_dict() if rec else None,
-                camera=self.settings.camera, on_step=runner.on_step, on_loop=runner.on_loop,
-                on_cycle=runner.on_cycle, on_event=runner.on_event,
-                on_displacement=lambda p, cycle: self.add_displacement([(p.t_s, p.d_mm, cycle)]))
-        finally:
-            if lift_load is not None:
-                rig.lift = None
+                spec, rig, clock, model, path, lift=LiftOptions(camera=self.settings.camera),
+                options=TrialOptions(model_source=source, bundle_record=rec.to_dict() if rec else None),
+                listener=_LiftScreenListener(runner, self))
         self.lift_outcome = outcome
         return result
 

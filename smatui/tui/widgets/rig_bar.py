@@ -13,7 +13,10 @@ from dataclasses import dataclass
 from textual.reactive import reactive
 from textual.widgets import Static
 
+from ...control.loop import StepRecord
+from ...core.clock import AdvancesTime, FollowsWallWhenIdle
 from ...rig.base import RigError
+from ...rig.capabilities import applied_duties
 
 
 @dataclass(frozen=True)
@@ -29,9 +32,9 @@ def advance_idle_clock(clock, poll_hz: float) -> None:
     ``poll_hz`` 0 means a single reading (tests): time stays where it is."""
     if poll_hz <= 0:
         return
-    if getattr(clock, "is_virtual", False) and hasattr(clock, "advance"):
+    if clock.is_virtual and isinstance(clock, AdvancesTime):
         clock.advance(1.0 / poll_hz)
-    elif hasattr(clock, "advance_idle"):
+    elif isinstance(clock, FollowsWallWhenIdle):
         clock.advance_idle()
 
 
@@ -61,7 +64,7 @@ class RigBar(Static):
         try:
             advance_idle_clock(app.clock, app.settings.rig_poll_hz)
             s = app.rig.read_sample()
-            duties = getattr(app.rig, "applied_duties", None)
+            duties = applied_duties(app.rig)
             heating = bool(duties) and any(duties)
             self.error = ""
             self.reading = RigReading(tuple(s.temps_c), s.force_n, heating, "rig")
@@ -72,12 +75,11 @@ class RigBar(Static):
 
     def show_step(self, record) -> None:
         """The running procedure's latest step: a control step (with its duty u) or a bare rig sample."""
-        u = getattr(record, "u", None)
-        if u is None:
-            duties = getattr(self.app.rig, "applied_duties", None)
+        if isinstance(record, StepRecord):
+            heating = record.u > 0
+        else:  # a check's rig sample carries no duty
+            duties = applied_duties(self.app.rig)
             heating = bool(duties) and any(duties)
-        else:
-            heating = u > 0
         self.error = ""
         self.reading = RigReading(tuple(record.temps_c), record.force_n, heating, "run")
 

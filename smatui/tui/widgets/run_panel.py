@@ -20,7 +20,7 @@ from textual.reactive import reactive
 from textual.widget import Widget
 from textual.widgets import DataTable, ProgressBar, Static
 
-from ...control.generators import Phase
+from ...core.phases import Phase
 from ...procedures.progress import RunProgress
 from .trace import Trace
 

@@ -9,7 +9,7 @@ fast as the CPU allows and is deterministic; ``ScaledClock`` runs N times faster
 from __future__ import annotations
 
 import time
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 
 class Clock(Protocol):
@@ -23,6 +23,27 @@ class Clock(Protocol):
 
     @property
     def is_virtual(self) -> bool: ...
+
+
+@runtime_checkable
+class AdvancesTime(Protocol):
+    """A clock whose time the caller moves on (the virtual clock): an idle screen advances it to keep it going."""
+
+    def advance(self, dt_s: float) -> None: ...
+
+
+@runtime_checkable
+class FollowsWallWhenIdle(Protocol):
+    """A paced clock: while no loop drives it, an idle screen lets its time catch up with the wall clock."""
+
+    def advance_idle(self) -> None: ...
+
+
+@runtime_checkable
+class HasSpeed(Protocol):
+    """A wall clock running ``speed`` times real time (1.0 for the real clock)."""
+
+    speed: float
 
 
 class VirtualClock:
