@@ -24,6 +24,8 @@ def add_parser(sub) -> None:
     run.add_argument("--camera", help="lift protocol: camera device index or video file (default: synthetic camera on the simulated rig)")
     run.add_argument("--camera-calib", help="lift protocol: camera calibration file (default intrinsics otherwise, with a warning)")
     run.add_argument("--json", action="store_true", help="print one JSON object with the outcome")
+    run.add_argument("--quiet", action="store_true",
+                     help="no progress on stderr (default: one line per cycle, or a bar on a terminal)")
     run.set_defaults(handler=cmd_run)
 
 
@@ -70,12 +72,25 @@ def cmd_run(args) -> int:
     return _run_fatigue(args, spec, path)
 
 
+def _listener(args, spec, clock, choice):
+    """Progress on stderr unless --quiet; either way the listener keeps the loop for the signal handler."""
+    if args.quiet:
+        return LoopHolder()
+    from ..control.planning import planned_cycle_s
+    from ..core.clock import HasSpeed
+    from .progress import ProgressPrinter
+
+    simulated = clock.is_virtual or (isinstance(clock, HasSpeed) and clock.speed != 1.0)
+    return ProgressPrinter(spec.cycles, planned_cycle_s(spec.controller, spec.t_set_c, choice.model),
+                           simulated=simulated)
+
+
 def _run_fatigue(args, spec, path: Path) -> int:
     from ..procedures import bench
     from ..procedures.fatigue import TrialError, TrialOptions, result_json, run_trial
 
     registry, clock, rig, record, choice = _open(args)
-    holder = LoopHolder()
+    holder = _listener(args, spec, clock, choice)
     try:
         try:
             spec.validate(rig.info.n_channels)
@@ -108,7 +123,7 @@ def cmd_run_lift(args, spec, path: Path) -> int:
     from ..procedures.lift import LiftOptions, run_lift
 
     registry, clock, rig, record, choice = _open(args, lift=True)
-    holder = LoopHolder()
+    holder = _listener(args, spec, clock, choice)
     try:
         if record is None or not record.sessions:
             warn(f"bundle {args.bundle} has no fatigue history here; the lift compares fatigued bundles")
