@@ -11,13 +11,13 @@ import argparse
 import sys
 
 from .. import __version__
-from . import calibrate, camera_calib, demo, import_, report, run, track
+from . import calibrate, camera_calib, demo, export, import_, report, run, track
 from .common import DEFAULT_SESSIONS, EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE, OneLineParser, UsageError, parse_speed
 from .tui import cmd_tui
 
 __all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_RUN_FAILED", "EXIT_USAGE"]
 
-SUBCOMMANDS = (run, calibrate, report, import_, demo, track, camera_calib)
+SUBCOMMANDS = (run, calibrate, report, export, import_, demo, track, camera_calib)
 
 
 def build_parser() -> argparse.ArgumentParser:
