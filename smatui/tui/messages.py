@@ -1,49 +1,61 @@
-"""Messages a procedure thread posts to its screen. Rare ones only: samples go through a bounded buffer.
+"""Messages a procedure or worker thread posts to its screen. Rare ones only: samples go through a bounded buffer.
 
-``post_message`` is thread-safe and does not block the control loop (``call_from_thread`` would).
+``post_message`` is thread-safe and does not block the control loop (``call_from_thread`` would). Each
+message is a dataclass (Textual's Message sets itself up in ``__post_init__``).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from textual.message import Message
 
 
+@dataclass
 class CycleDone(Message):
-    def __init__(self, summary) -> None:
-        super().__init__()
-        self.summary = summary  # control.loop.CycleSummary
+    summary: Any  # control.loop.CycleSummary
 
 
+@dataclass
 class LoopEvent(Message):
-    def __init__(self, t_s: float, kind: str, text: str, fault=None) -> None:
-        super().__init__()
-        self.t_s, self.kind, self.text = t_s, kind, text
-        self.fault = fault  # core.faults.FaultRecord when the event ends the run
+    t_s: float
+    kind: str
+    text: str
+    fault: Any = None  # core.faults.FaultRecord when the event ends the run
 
 
+@dataclass
 class CheckDone(Message):
-    def __init__(self, result) -> None:
-        super().__init__()
-        self.result = result  # procedures.checks.CheckResult
+    result: Any  # procedures.checks.CheckResult
 
 
+@dataclass
 class ProcedureFinished(Message):
     """The thread has ended, heaters are off and the rig is free. ``error`` is the exception, if any."""
 
-    def __init__(self, runner, result: Any, error: BaseException | None) -> None:
-        super().__init__()
-        self.runner, self.result, self.error = runner, result, error
+    runner: Any
+    result: Any
+    error: BaseException | None
 
 
+@dataclass
 class FitUpdated(Message):
-    def __init__(self, n_cycles: int, fit) -> None:
-        super().__init__()
-        self.n_cycles, self.fit = n_cycles, fit
+    n_cycles: int
+    fit: Any  # analysis.fits.DecayFit
 
 
+@dataclass
 class ReportReady(Message):
-    def __init__(self, report, text: str, skipped: list) -> None:
-        super().__init__()
-        self.report, self.text, self.skipped = report, text, skipped
+    report: Any  # analysis.report.Report
+    text: str
+    skipped: list = field(default_factory=list)
+    lift_text: str = ""  # the validation lift's comparison, when lift sessions were ticked
+    error: str = ""  # why there is no report (nothing usable was ticked)
+
+
+@dataclass
+class ExportDone(Message):
+    paths: list[Path] | None
+    error: str = ""

@@ -22,7 +22,7 @@ class TuiSettings:
     rig_kind: str = "sim"
     port: str | None = None
     sessions_dir: Path = Path("sessions")
-    reports_dir: Path = Path("reports")
+    reports_dir: Path | None = None  # None: a "reports" folder beside the sessions folder
     speed: float | str | None = None  # simulated rig only: None or "max" = as fast as the CPU allows
     seed: int = 0
     now: Callable[[], datetime] = datetime.now  # wall-clock time shown on screen and used in names
@@ -40,7 +40,9 @@ class TuiSettings:
 
     def __post_init__(self) -> None:
         self.sessions_dir = Path(self.sessions_dir)
-        self.reports_dir = Path(self.reports_dir)
+        # Beside the sessions, not wherever the program was started; absolute, so the screen shows where.
+        self.reports_dir = (Path(self.reports_dir) if self.reports_dir is not None
+                            else self.sessions_dir.absolute().parent / "reports").absolute()
 
     def make_clock(self) -> Clock:
         if self.clock_factory is not None:

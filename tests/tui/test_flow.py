@@ -108,7 +108,8 @@ async def test_register_check_calibrate_fatigue_report(tmp_path):
         assert isinstance(app.screen, ReportScreen)
         await pilot.press("ctrl+r")
         await wait_for(pilot, lambda: app.screen.report is not None, what="report")
-        assert session_path.name in text(app.screen.query_one("#report-text"))
+        table = app.screen.query_one("#trial-table")
+        assert table.row_count == 1 and table.get_row_at(0)[0] == session_path.stem
         assert "No maximum-life temperature" in text(app.screen.query_one("#recommend"))
         await pilot.press("ctrl+e")
         await wait_for(pilot, lambda: "Exported" in text(app.screen.query_one("#report-status")), what="export")

@@ -193,6 +193,7 @@ def test_report(root, snap_compare):
         pilot.app.open_step("report")
         await pilot.pause()
         pilot.app.screen.show_report(report, render_text(report))
+        pilot.app.screen.query_one("#out-dir").value = "/lab/smatui/reports"  # the real default is the tmp path
         await pilot.pause()
 
     assert snap_compare(app_for(root), terminal_size=(160, 60), run_before=before)
