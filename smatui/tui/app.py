@@ -19,6 +19,7 @@ from textual.command import DiscoveryHit, Hit, Provider
 
 from ..core.errors import SmatuiError
 from ..store.bundles import BundleRegistry
+from .layout import HORIZONTAL_BREAKPOINTS, VERTICAL_BREAKPOINTS
 from .screens.dialogs import ConfirmDialog, HelpScreen
 from .settings import TuiSettings
 
@@ -63,6 +64,8 @@ class SmaApp(App):
     TITLE = "smatui"
     SUB_TITLE = "SMA muscle fatigue bench"
     COMMANDS = App.COMMANDS | {StepCommands}
+    HORIZONTAL_BREAKPOINTS = HORIZONTAL_BREAKPOINTS
+    VERTICAL_BREAKPOINTS = VERTICAL_BREAKPOINTS
     BINDINGS = [
         Binding("f1,question_mark", "help", "Help"),
         Binding("ctrl+q", "quit", "Quit", priority=True),

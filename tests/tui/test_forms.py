@@ -71,3 +71,17 @@ def test_whole_number_refuses_what_is_not_one(typed):
 
 def test_whole_number_reads_whole_numbers():
     assert whole_number(" 25 ", "Cycles") == 25
+
+
+async def test_register_error_is_on_screen_at_80x24(tmp_path):
+    app = SmaApp(make_settings(tmp_path, RigBox()))
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.press("n")
+        await pilot.pause()
+        await pilot.press("ctrl+s")
+        await pilot.pause()
+        error = app.screen.query_one("#form-error")
+        assert "Cannot save" in text(error)
+        footer = app.screen.query_one("Footer")
+        assert error.region.height >= 1 and error.region.bottom <= footer.region.y  # visible, not under the footer
+        assert all(field.compact for field in app.screen.query("Input"))  # one line per field at 24 rows

@@ -244,3 +244,91 @@ def test_quit_confirmation(root, snap_compare):
         await pilot.pause()
 
     assert snap_compare(app_for(root), terminal_size=SIZE, run_before=before)
+
+
+# --- every screen usable at 80x24 (issue 13.16) ------------------------------------------------------------
+SMALL = (80, 24)
+
+
+def test_small_home(root, snap_compare):
+    register(root)
+    assert snap_compare(app_for(root), terminal_size=SMALL)
+
+
+def test_small_register_error_is_visible(root, snap_compare):
+    assert snap_compare(app_for(root), press=["n", "ctrl+s"], terminal_size=SMALL)
+
+
+def test_small_checklist(root, snap_compare):
+    register(root)
+
+    async def before(pilot):
+        pilot.app.open_step("checklist", "B01")
+        await pilot.pause()
+
+    assert snap_compare(app_for(root), terminal_size=SMALL, run_before=before)
+
+
+def test_small_calibration_setup(root, snap_compare):
+    register(root)
+
+    async def before(pilot):
+        pilot.app.open_step("calibrate", "B01")
+        await pilot.pause()
+
+    assert snap_compare(app_for(root), terminal_size=SMALL, run_before=before)
+
+
+def test_small_fatigue_setup(root, snap_compare):
+    register(root)
+
+    async def before(pilot):
+        pilot.app.open_step("fatigue", "B01")
+        await pilot.pause()
+
+    assert snap_compare(app_for(root), terminal_size=SMALL, run_before=before)
+
+
+def test_small_fatigue_running(root, snap_compare):
+    register(root)
+
+    async def before(pilot):
+        pilot.app.open_step("fatigue", "B01")
+        await pilot.pause()
+        s = pilot.app.screen
+        s.show_running(TrialSpec("C1", 140.0, 100, "B01"), Path("sessions/B01_fatigue_C1_140C_20250314-090000.h5"),
+                       88.0)
+        for v in range(1, 10):
+            f = 1.2 + 0.4 * math.exp(-0.2 * v)
+            s.on_cycle_done(CycleDone(CycleSummary(v, 60.0 * (v - 1), 60.0 * v, 141.0, f, 60.0 * v - 20, 0, 0, 300, 0.3)))
+        s.show_records(records(300, t0=540.0))
+        await wait_for(pilot, lambda: s.fit_shown_n == 9, what="decay fit")
+
+    assert snap_compare(app_for(root), terminal_size=SMALL, run_before=before)
+
+
+def test_small_lift_setup(root, snap_compare):
+    register(root)
+
+    async def before(pilot):
+        pilot.app.open_step("lift", "B01")
+        await pilot.pause()
+
+    assert snap_compare(app_for(root), terminal_size=SMALL, run_before=before)
+
+
+def test_small_report(root, snap_compare):
+    report = analyse(_trials())
+
+    async def before(pilot):
+        pilot.app.open_step("report")
+        await pilot.pause()
+        pilot.app.screen.show_report(report, render_text(report))
+        pilot.app.screen.query_one("#out-dir").value = "/lab/smatui/reports"
+        await pilot.pause()
+
+    assert snap_compare(app_for(root), terminal_size=SMALL, run_before=before)
+
+
+def test_small_help(root, snap_compare):
+    assert snap_compare(app_for(root), press=["f1"], terminal_size=SMALL)

@@ -10,6 +10,7 @@ from textual.binding import Binding
 from textual.screen import Screen
 
 from ...procedures.bench import bundle_on_rig
+from ..layout import fit_to_terminal
 from ..messages import ProcedureFinished
 from ..runner import ProcedureRunner
 from ..widgets.rig_bar import RigBar
@@ -33,6 +34,12 @@ class StepScreen(Screen):
     @property
     def registry(self):
         return self.app.registry
+
+    def on_resize(self, event) -> None:
+        fit_to_terminal(self)
+
+    def on_screen_resume(self) -> None:
+        fit_to_terminal(self)
 
     def now_iso(self) -> str:
         return self.settings.now().isoformat(timespec="seconds")

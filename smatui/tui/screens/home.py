@@ -16,6 +16,7 @@ from ...rig.base import LinkLost, RigError
 from ...rig.capabilities import Reconnects, applied_duties
 from ...store.session import SessionError
 from ...store.catalog import recent_sessions
+from ..layout import fit_to_terminal
 from ..widgets.rig_bar import advance_idle_clock
 
 NEXT_STEP = {
@@ -58,10 +59,10 @@ def checks_sentence(checks: list[dict]) -> str:
 
 class HomeScreen(Screen):
     BINDINGS = [
-        Binding("n", "step('register')", "New bundle"),
+        Binding("n", "step('register')", "New"),  # short words: Quit and Help must fit the footer at 80 columns
         Binding("c", "step('checklist')", "Checklist"),
         Binding("k", "step('calibrate')", "Calibrate"),
-        Binding("f", "step('fatigue')", "Fatigue run"),
+        Binding("f", "step('fatigue')", "Fatigue"),
         Binding("l", "step('lift')", "Lift"),
         Binding("r", "step('report')", "Report"),
     ]
@@ -89,7 +90,11 @@ class HomeScreen(Screen):
             self.set_interval(1.0 / hz, self.poll_rig)
 
     def on_screen_resume(self) -> None:
+        fit_to_terminal(self)
         self.reload()
+
+    def on_resize(self, event) -> None:
+        fit_to_terminal(self)
 
     # --- live rig reading (only while no procedure holds the rig) ----------------------------------
     def poll_rig(self, first: bool = False) -> None:

@@ -45,15 +45,17 @@ class RegisterScreen(StepScreen):
                     yield Label(label, classes="field-label")
                     yield Input(value=defaults.get(fid, ""), placeholder=help_text, id=fid,
                                 tooltip=help_text)
-            yield Static("", id="form-error", classes="error")
             with Horizontal(classes="buttons"):
                 yield Button("Save and continue (ctrl+s)", id="save", variant="primary")
                 yield Button("Cancel (esc)", id="cancel")
+        # Outside the scrolling form, just above the footer: seen whatever the terminal's height.
+        yield Static("", id="form-error", classes="error")
         yield Footer()
 
     def on_mount(self) -> None:
         for inp in self.query(Input):
             inp.cursor_blink = self.settings.animations
+        self.query_one("#form-error").display = False
 
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
@@ -69,7 +71,9 @@ class RegisterScreen(StepScreen):
         return self.query_one(f"#{fid}", Input).value.strip()
 
     def fail(self, fid: str, message: str) -> None:
-        self.query_one("#form-error", Static).update(f"[b]Cannot save:[/b] {message}")
+        error = self.query_one("#form-error", Static)
+        error.update(f"[b]Cannot save:[/b] {message}")
+        error.display = True
         self.query_one(f"#{fid}", Input).focus()
 
     def validate(self) -> BundleRecord | None:
