@@ -151,7 +151,7 @@ class PacedClock:
             self._anchor_sim, self._anchor_wall = self._now, time.perf_counter()
 
 
-def make_sim_clock(speed) -> "VirtualClock | ScaledClock | PacedClock":
+def make_sim_clock(speed) -> VirtualClock | ScaledClock | PacedClock:
     """The simulated rig's clock for a --speed value: None/"max" virtual, 1 real time, else paced."""
     if speed in (None, "max"):
         return VirtualClock()

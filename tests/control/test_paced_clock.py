@@ -4,10 +4,10 @@ import time
 
 import pytest
 
-from smatui.core.clock import PacedClock, ScaledClock, VirtualClock, make_sim_clock
 from smatui.control.generators import C2Generator, C2Params
 from smatui.control.loop import ControlLoop, LoopConfig
 from smatui.control.supervisor import Supervisor
+from smatui.core.clock import PacedClock, ScaledClock, VirtualClock, make_sim_clock
 from smatui.rig.sim import SIM_NOMINAL_MODEL, SimulatedRig
 
 

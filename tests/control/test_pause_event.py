@@ -2,11 +2,11 @@
 
 import pytest
 
-from smatui.core.clock import VirtualClock
 from smatui.control.generators import C2Generator, C2Params
 from smatui.control.listener import RunListener
 from smatui.control.loop import ControlLoop, LoopConfig
 from smatui.control.supervisor import Supervisor
+from smatui.core.clock import VirtualClock
 from smatui.rig.sim import SIM_NOMINAL_MODEL, SimulatedRig
 
 

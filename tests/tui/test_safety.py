@@ -10,7 +10,6 @@ from smatui.tui.app import SmaApp
 from smatui.tui.screens.checklist import STEPS, ChecklistScreen
 from smatui.tui.screens.dialogs import ConfirmDialog, FaultDialog
 from smatui.tui.screens.fatigue import FatigueScreen
-
 from smatui.tui.widgets.rig_bar import RigBar
 
 from .conftest import RigBox, make_settings, register, text, wait_for

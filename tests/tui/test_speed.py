@@ -5,9 +5,9 @@ from __future__ import annotations
 import time
 
 from smatui.core.clock import PacedClock
+from smatui.core.faults import FaultRecord
 from smatui.rig.sim import SimulatedRig
 from smatui.tui.app import SmaApp
-from smatui.core.faults import FaultRecord
 from smatui.tui.faults import word_fault
 from smatui.tui.screens.fatigue import FatigueScreen
 

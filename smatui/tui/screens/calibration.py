@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -10,16 +9,16 @@ from textual.containers import Horizontal, VerticalScroll
 from textual.widgets import Button, Footer, Header, Input, Label, ProgressBar, Static
 from textual_plotext import PlotextPlot
 
-from ...control.generators import RandomPWMParams
 from ...control.calibration import implausible
+from ...control.generators import RandomPWMParams
 from ...core.errors import CalibrationError
 from ...procedures import bench
 from ...procedures.calibration import run_calibration
 from ...store.session import SessionError, default_session_name, read_session
 from ..fields import FieldError, number, whole_number
 from ..messages import ProcedureFinished
-from ..widgets.trace import Trace
 from ..widgets.rig_bar import RigBar
+from ..widgets.trace import Trace
 from .base import StepScreen, fmt_duration
 
 PLOT_POINTS = 240

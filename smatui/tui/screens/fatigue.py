@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Iterable
+from collections.abc import Iterable
 
 from textual import work
 from textual.app import ComposeResult
@@ -424,7 +424,7 @@ class FatigueScreen(RunScreen):
 class _LiftScreenListener(ForwardingListener, LiftListener):
     """The runner hears the run; the lift screen's buffer hears the tracked tip."""
 
-    def __init__(self, runner, screen: "LiftScreen") -> None:
+    def __init__(self, runner, screen: LiftScreen) -> None:
         super().__init__(runner)
         self.screen = screen
 

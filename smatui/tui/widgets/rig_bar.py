@@ -13,8 +13,8 @@ from dataclasses import dataclass
 from textual.reactive import reactive
 from textual.widgets import Static
 
-from ...control.loop import StepRecord
-from ...core.clock import AdvancesTime, FollowsWallWhenIdle
+from ...control.records import StepRecord
+from ...procedures import bench
 from ...rig.base import RigError
 from ...rig.capabilities import applied_duties
 
@@ -28,14 +28,10 @@ class RigReading:
 
 
 def advance_idle_clock(clock, poll_hz: float) -> None:
-    """Simulated time follows the screen while nobody drives it (a real clock needs nothing).
-    ``poll_hz`` 0 means a single reading (tests): time stays where it is."""
-    if poll_hz <= 0:
-        return
-    if clock.is_virtual and isinstance(clock, AdvancesTime):
-        clock.advance(1.0 / poll_hz)
-    elif isinstance(clock, FollowsWallWhenIdle):
-        clock.advance_idle()
+    """Simulated time follows the screen while nobody drives it. ``poll_hz`` 0 means a single reading
+    (tests): time stays where it is."""
+    if poll_hz > 0:
+        bench.advance_idle(clock, 1.0 / poll_hz)
 
 
 class RigBar(Static):

@@ -12,7 +12,7 @@ watchers; nothing outside sets the status text by hand.
 from __future__ import annotations
 
 import math
-from typing import Iterable
+from collections.abc import Iterable
 
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
