@@ -4,7 +4,8 @@ Plain functions (no Textual): the TUI's checklist and any script call the same c
 ``CheckResult`` whose ``detail`` says what was measured and whose ``what_to_do`` says how to fix a
 failure, in one sentence each. Every function leaves every heater off on every way out.
 
-* ``check_thermocouples``: each wire's thermocouple reads a plausible, steady room temperature.
+* ``check_thermocouples``: each wire's thermocouple reads a plausible, steady room temperature, level with
+  the rig's other thermocouples (a wire still cooling after a run is told to wait, not to check its bond).
 * ``check_load_cell``: the load cell reads zero (within a tolerance) and does not wander.
 * ``check_heat_pulse``: a short, supervised heat pulse on one wire must warm that wire's own thermocouple
   and not the others' (catches swapped heater/thermocouple wiring and open heater circuits); the force
@@ -17,6 +18,8 @@ import math
 import statistics
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from ..core.clock import Clock
 from ..rig.base import Rig, RigStatus, Sample
@@ -44,6 +47,8 @@ class CheckParams:
     room_min_c: float = 10.0
     room_max_c: float = 40.0
     tc_steady_c: float = 1.0  # peak-to-peak over the window
+    tc_level_c: float = 3.0  # largest difference from the other thermocouples' median reading
+    tc_cooling_c_per_s: float = 0.03  # a reading falling at least this fast is a wire still cooling
     lc_duration_s: float = 3.0
     lc_zero_tol_n: float = 0.10
     lc_steady_n: float = 0.08  # standard deviation of the readings once glitches are set aside
@@ -103,8 +108,17 @@ def check_thermocouples(rig: Rig, clock: Clock, channels: Sequence[int], params:
             continue
         mean = statistics.fmean(temps)
         ptp = max(temps) - min(temps)
-        data = {"mean_c": round(mean, 3), "ptp_c": round(ptp, 3), "samples": len(temps)}
-        if not params.room_min_c <= mean <= params.room_max_c:
+        rate = _slope_c_per_s(samples, ch)
+        reference = _reference_c(samples, ch, params)
+        data = {"mean_c": round(mean, 3), "ptp_c": round(ptp, 3), "samples": len(temps),
+                "rate_c_per_s": round(rate, 4), "reference_c": None if reference is None else round(reference, 3)}
+        others = f" (the other thermocouples read {reference:.1f} degC)" if reference is not None else ""
+        warm = mean > (reference if reference is not None else params.room_max_c) + params.tc_level_c
+        if rate <= -params.tc_cooling_c_per_s and (warm or ptp > params.tc_steady_c):
+            results.append(CheckResult(
+                step, False, f"still cooling: {mean:.1f} degC and falling {-rate:.2f} degC/s{others}",
+                "wait a minute or two for the wire to reach room temperature, then retry", data))
+        elif not params.room_min_c <= mean <= params.room_max_c:
             results.append(CheckResult(
                 step, False, f"reads {mean:.1f} degC, not a room temperature ({params.room_min_c:g}-{params.room_max_c:g})",
                 f"let the wire cool, and check thermocouple ch{ch}'s type (K) and polarity, then retry", data))
@@ -112,9 +126,38 @@ def check_thermocouples(rig: Rig, clock: Clock, channels: Sequence[int], params:
             results.append(CheckResult(
                 step, False, f"reading wanders by {ptp:.2f} degC in {params.tc_duration_s:g} s (limit {params.tc_steady_c:g})",
                 f"check thermocouple ch{ch}'s bond and its connector for a loose contact, then retry", data))
+        elif reference is not None and abs(mean - reference) > params.tc_level_c:
+            results.append(CheckResult(
+                step, False, f"reads {mean:.1f} degC, {mean - reference:+.1f} degC from the others{others}",
+                f"check thermocouple ch{ch}'s type (K), polarity and bond, and that no heat source is near it, then retry",
+                data))
         else:
-            results.append(CheckResult(step, True, f"{mean:.1f} degC, steady within {ptp:.2f} degC", "", data))
+            results.append(CheckResult(step, True, f"{mean:.1f} degC, steady within {ptp:.2f} degC" + (
+                f", level with the others ({mean - reference:+.1f} degC)" if reference is not None else ""), "", data))
     return results
+
+
+def _slope_c_per_s(samples: list[Sample], ch: int) -> float:
+    """Least-squares slope of one channel's reading over the window (0 when it cannot be told)."""
+    pts = [(s.t_s, s.temps_c[ch]) for s in samples if math.isfinite(s.temps_c[ch])]
+    if len(pts) < 3 or pts[-1][0] <= pts[0][0]:
+        return 0.0
+    t, y = np.array(pts).T
+    return float(np.polyfit(t, y, 1)[0])
+
+
+def _reference_c(samples: list[Sample], ch: int, params: CheckParams) -> float | None:
+    """The median of the other channels' mean readings that are room temperatures: the room as the rig
+    sees it (a wire that is itself warm or faulty is no reference)."""
+    n = len(samples[0].temps_c) if samples else 0
+    means = []
+    for other in range(n):
+        if other == ch:
+            continue
+        vals = [s.temps_c[other] for s in samples if math.isfinite(s.temps_c[other])]
+        if vals and params.room_min_c <= statistics.fmean(vals) <= params.room_max_c:
+            means.append(statistics.fmean(vals))
+    return statistics.median(means) if means else None
 
 
 def check_load_cell(rig: Rig, clock: Clock, params: CheckParams = CheckParams(), on_sample=None, stop=None) -> CheckResult:

@@ -142,3 +142,26 @@ def test_one_load_cell_glitch_is_ignored_but_several_fail():
     assert one.ok and "1 glitch ignored" in one.detail
     many = check_load_cell(Glitchy({3, 7, 11}), c)
     assert not many.ok and "glitches" in many.detail and "cable" in many.what_to_do
+
+
+def test_a_thermocouple_off_level_with_the_others_fails():
+    # 27.5 degC against 24.0 on the others: steady and a room temperature, but not the room's (issue 13.6).
+    r = FixedRig([24.0, 27.5, 24.0, 24.1])
+    res = check_thermocouples(r, VirtualClock(), [0, 1, 2, 3])
+    assert [x.ok for x in res] == [True, False, True, True]
+    assert "+3.5 degC from the others" in res[1].detail and "polarity" in res[1].what_to_do
+    assert res[1].data["reference_c"] == 24.0
+
+
+def test_a_wire_still_cooling_after_a_run_is_told_to_wait():
+    r, c = rig()
+    for k in range(100):  # 20 s of heating, commands every period as the loop sends them
+        c.sleep_until(0.2 * k)
+        r.read_sample()
+        r.set_duties([0.5, 0.0, 0.0, 0.0])
+    r.all_off()
+    c.sleep_until(60.0)  # 40 s later the wire is cooling, not yet at room temperature
+    res = check_thermocouples(r, c, [0, 1])
+    assert not res[0].ok and res[1].ok
+    assert res[0].detail.startswith("still cooling") and "wait" in res[0].what_to_do
+    assert "bond" not in res[0].what_to_do
