@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict
+import math
+import statistics
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -63,6 +65,77 @@ def run_calibration(
     fit = fit_session(session_path, method=method)
     add_session_attrs(session_path, {"calibration": fit.to_json()})
     return fit, result.status, session_path
+
+
+ROOM_MIN_C, ROOM_MAX_C = 10.0, 40.0  # other channels outside this are no measure of the room
+NEAR_ROOM_C = 3.0  # a calibration starts with its wire at most this far above the room
+COOL_TIMEOUT_S = 900.0
+PERIOD_S = 0.2
+
+
+@dataclass(frozen=True)
+class CoolState:
+    """One reading while waiting: the wire, the room (the other channels' median) and whether it is there."""
+
+    t_s: float
+    temp_c: float
+    room_c: float | None
+    ready: bool
+
+
+def room_temperature_c(temps_c, channel: int) -> float | None:
+    """The median of the other channels' readings that are room temperatures (None when there is none)."""
+    others = [t for i, t in enumerate(temps_c) if i != channel and math.isfinite(t) and ROOM_MIN_C <= t <= ROOM_MAX_C]
+    return statistics.median(others) if others else None
+
+
+def wait_for_room_temperature(rig: Rig, clock: Clock, channel: int, *, within_c: float = NEAR_ROOM_C,
+                              timeout_s: float = COOL_TIMEOUT_S, on_state=None, on_sample=None,
+                              stop=None) -> CoolState:
+    """Heaters off until ``channel`` reads within ``within_c`` of the room (or ROOM_MAX_C without other
+    channels to compare with). Returns the last state: ``ready`` False after ``timeout_s`` or a stop."""
+    rig.all_off()
+    t0 = clock.now()
+    k = 0
+    while True:
+        s = rig.read_sample()
+        if on_sample is not None:
+            on_sample(s)
+        temp = s.temps_c[channel]
+        room = room_temperature_c(s.temps_c, channel)
+        target = (room + within_c) if room is not None else ROOM_MAX_C
+        state = CoolState(clock.now() - t0, temp, room, math.isfinite(temp) and temp <= target)
+        if on_state is not None:
+            on_state(state)
+        if state.ready or state.t_s >= timeout_s or (stop is not None and stop()):
+            return state
+        k += 1
+        clock.sleep_until(t0 + k * PERIOD_S)
+
+
+@dataclass(frozen=True)
+class LimitSummary:
+    """How a calibration run kept to its temperature limit, from the recorded samples."""
+
+    limit_c: float
+    peak_c: float
+    above_fraction: float  # share of the samples above the limit
+
+    @property
+    def text(self) -> str:
+        if self.above_fraction == 0:
+            return f"peak {self.peak_c:.1f} degC, below the {self.limit_c:g} degC limit"
+        return (f"peak {self.peak_c:.1f} degC: heating stops at {self.limit_c:g} degC but the wire ran on past it "
+                f"({100 * self.above_fraction:.0f} % of the samples above)")
+
+
+def limit_summary(path: Path, limit_c: float) -> LimitSummary:
+    session = read_session(path)
+    temp = session.samples["temp_c"][:, int(session.meta("channel", 0))].astype(float)
+    temp = temp[np.isfinite(temp)]
+    if not temp.size:
+        return LimitSummary(limit_c, math.nan, 0.0)
+    return LimitSummary(limit_c, float(temp.max()), float(np.mean(temp > limit_c)))
 
 
 def fit_session(path: Path, method: str = "output_error") -> CalibrationResult:

@@ -11,9 +11,11 @@ from textual_plotext import PlotextPlot
 
 from ...control.calibration import implausible
 from ...control.generators import RandomPWMParams
+from ...control.records import StepRecord
 from ...core.errors import CalibrationError
+from ...core.status import RunStatus
 from ...procedures import bench
-from ...procedures.calibration import run_calibration
+from ...procedures.calibration import limit_summary, room_temperature_c, run_calibration, wait_for_room_temperature
 from ...store.session import SessionError, default_session_name, read_session
 from ..fields import FieldError, number, whole_number
 from ..messages import ProcedureFinished
@@ -53,8 +55,8 @@ class CalibrationScreen(StepScreen):
         yield Header(show_clock=False)
         yield RigBar(id="rig-bar")
         with VerticalScroll(id="calibration"):
-            yield Static(f"[b]Calibrate bundle {self.bundle_id}[/b]: random PWM on one wire (duty 0-0.6, held below "
-                         f"110 degC), then a fit of T[k+1] = a1 T[k] + a2 u[k] + a3.", classes="section")
+            yield Static(f"[b]Calibrate bundle {self.bundle_id}[/b]: random PWM on one wire (duty 0-0.6, heating "
+                         f"stops at 110 degC), then a fit of T[k+1] = a1 T[k] + a2 u[k] + a3.", classes="section")
             with Horizontal(classes="field", id="cal-setup"):
                 yield Label("Minutes", classes="field-label")
                 yield Input(str(self.settings.calibration_minutes), id="minutes", type="number")
@@ -126,10 +128,17 @@ class CalibrationScreen(StepScreen):
         seed = self.settings.seed
 
         def work(runner):
+            # The fit needs the wire to start at room temperature: wait for it, heaters off, showing the reading.
+            cool = wait_for_room_temperature(app.rig, app.clock, channel, on_sample=runner.on_step,
+                                             stop=runner.stop_requested)
+            if not cool.ready:
+                why = ("stopped while waiting for the wire to cool" if runner.stop_requested() else
+                       f"the wire was still at {cool.temp_c:.1f} degC after {fmt_duration(cool.t_s)}")
+                return None, why, None, None
             fit, run_status, p = run_calibration(app.rig, app.clock, path, channel=channel, params=params, seed=seed,
                                                  bundle=self.bundle_id, listener=runner)
             plot = measured_vs_predicted(p, fit.model, channel) if fit is not None else None
-            return fit, run_status, plot
+            return fit, run_status, plot, limit_summary(p, params.temp_limit_c) if fit is not None else None
 
         bar = self.query_one("#cal-progress", ProgressBar)
         bar.update(total=self.duration_s, progress=0)
@@ -151,9 +160,18 @@ class CalibrationScreen(StepScreen):
         """Live view from control steps (also used by tests with fixed data)."""
         ch = self.channel
         self.query_one(RigBar).show_step(recs[-1])
-        self.query_one("#cal-temp", Trace).push(r.temps_c[ch] for r in recs)
-        self.query_one("#cal-duty", Trace).push(r.u for r in recs)
-        t = recs[-1].t_s
+        steps = [r for r in recs if isinstance(r, StepRecord)]
+        if not steps:  # still waiting for the wire to cool: bare rig samples
+            temp = recs[-1].temps_c[ch]
+            room = room_temperature_c(recs[-1].temps_c, ch)
+            room_text = f"room {room:.1f} degC (the other channels)" if room is not None else "no other channel to compare"
+            self.query_one("#cal-status", Static).update(
+                f"Waiting for the wire to cool to room temperature before calibrating: ch{ch} {temp:.1f} degC, "
+                f"{room_text}; heaters off (escape aborts)")
+            return
+        self.query_one("#cal-temp", Trace).push(r.temps_c[ch] for r in steps)
+        self.query_one("#cal-duty", Trace).push(r.u for r in steps)
+        t = steps[-1].t_s
         self.query_one("#cal-progress", ProgressBar).update(progress=min(t, self.duration_s))
         if self.phase == "running":
             self.query_one("#cal-status", Static).update(
@@ -171,7 +189,12 @@ class CalibrationScreen(StepScreen):
             status.update("[red]Calibration did not finish.[/red] Heaters are off.")
             result.update(f"[red]{type(message.error).__name__}: {message.error}[/red]\nPress [b]r[/b] to repeat.")
             return
-        fit, run_status, plot = message.result
+        fit, run_status, plot, limit = message.result
+        if fit is None and run_status not in set(RunStatus):  # never started: the wire did not cool
+            self.set_phase("failed")
+            status.update(f"[red]Calibration not started: {run_status}.[/red] Heaters are off.")
+            result.update("Press [b]r[/b] to try again once the wire has cooled (check the airflow).")
+            return
         if fit is None:
             self.set_phase("failed")
             status.update(f"[red]Calibration run ended '{run_status}' before it finished.[/red] Heaters are off; the "
@@ -179,12 +202,12 @@ class CalibrationScreen(StepScreen):
             result.update("Press [b]r[/b] to repeat (let the wire cool first).")
             return
         self.record_session()
-        self.show_fit(fit, plot)
+        self.show_fit(fit, plot, limit)
 
     def record_session(self) -> None:
         self.registry.record_session(self.bundle_id, self.session_path, 0, None, "calibration")
 
-    def show_fit(self, fit, plot) -> None:
+    def show_fit(self, fit, plot, limit=None) -> None:
         self.fit, self.plot_data = fit, plot
         m = fit.model
         self.set_phase("fitted")
@@ -198,7 +221,8 @@ class CalibrationScreen(StepScreen):
             f"[b]Fitted model[/b] ({fit.method}, {fit.samples} samples, scored on the last {fit.test_samples})\n"
             f"  T_amb {m.t_amb_c:.2f} degC   alpha1 {m.alpha1:.4f} /s   alpha2 {m.alpha2:.2f} degC/s   "
             f"(a1 {m.a1:.5f}, a2 {m.a2:.4f}, a3 {m.a3:.4f}, dt {m.dt_s:g} s)\n"
-            f"  one-step error {fit.one_step_rmse_c:.3f} degC RMS   free-run error {fit.free_run_rmse_c:.3f} degC RMS")
+            f"  one-step error {fit.one_step_rmse_c:.3f} degC RMS   free-run error {fit.free_run_rmse_c:.3f} degC RMS"
+            + (f"\n  {limit.text}" if limit is not None else ""))
         plot_widget = self.query_one("#cal-plot", PlotextPlot)
         plt = plot_widget.plt
         plt.clear_data()
