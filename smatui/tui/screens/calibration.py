@@ -56,7 +56,8 @@ class CalibrationScreen(StepScreen):
         yield RigBar(id="rig-bar")
         with VerticalScroll(id="calibration"):
             yield Static(f"[b]Calibrate bundle {self.bundle_id}[/b]: random PWM on one wire (duty 0-0.6, heating "
-                         f"stops at 110 degC), then a fit of T[k+1] = a1 T[k] + a2 u[k] + a3.", classes="section")
+                         f"stops at 110 degC), then a fit of T\\[k+1] = a1 T\\[k] + a2 u\\[k] + a3.",  # [k] escaped: it is markup
+                         classes="section")
             with Horizontal(classes="field", id="cal-setup"):
                 yield Label("Minutes", classes="field-label")
                 yield Input(str(self.settings.calibration_minutes), id="minutes", type="number")
