@@ -146,6 +146,18 @@ class SmaApp(App):
         self.push_screen(ConfirmDialog("A run is in progress. Stop it, turn every heater off, close the session and quit?",
                                        "Stop and quit", "Keep running"), answer)
 
+    def stop_heating(self, reason: str) -> None:
+        """Every heater off now, from any screen: running procedures stop (heaters off at their next period)
+        and the rig is told directly. The place for issue 10's "one key stops heating on every screen":
+        bind it here, at the App, so every screen has it."""
+        for r in list(self.runners):
+            r.stop(reason)  # the loop turns every heater off itself at its next period
+        if self.rig_lock.acquire(blocking=False):  # nobody else is talking to the rig: tell it directly
+            try:
+                self.rig.all_off()
+            finally:
+                self.rig_lock.release()
+
     def stop_procedures(self, reason: str, timeout_s: float = 15.0) -> None:
         for r in list(self.runners):
             r.stop(reason)

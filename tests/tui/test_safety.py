@@ -146,3 +146,16 @@ async def test_sensor_fault_shows_the_modal_and_stops_the_run(tmp_path):
         assert "stopped by a fault" in text(screen.query_one("#run-status"))
         assert box.rig.applied_duties == OFF
         assert read_session(screen.session_path).status == "fault"
+
+
+async def test_stop_heating_from_the_app_ends_a_run_with_heaters_off(tmp_path):
+    register(tmp_path)
+    box = RigBox()
+    app = SmaApp(make_settings(tmp_path, box, speed=1.0))
+    async with app.run_test(size=(120, 50)) as pilot:
+        screen = await _start_run(pilot, app)
+        await wait_for(pilot, lambda: box.rig.applied_duties[0] > 0, what="heating")
+        app.stop_heating("heaters stopped by the operator")
+        await wait_for(pilot, lambda: screen.phase == "finished", what="stop", timeout_s=10)
+        assert box.rig.applied_duties == OFF
+        assert read_session(screen.session_path).status == "aborted"
