@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.limits import LimitError, check
+from ..store.folder import check_sessions_folder
 from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
 
 
@@ -21,45 +23,53 @@ class ReportOutcome:
     report: object  # analysis.report.Report
     doc: dict  # the `smatui report --json` contract
     lift: object | None = None  # analysis.lift comparison, when lift sessions were given
-    skipped: list = field(default_factory=list)  # analysis.sessions.Skipped
+    skipped: list = field(default_factory=list)  # analysis.sessions.Skipped: files left out, with the reason
     written: list[Path] = field(default_factory=list)
+    flagged: list = field(default_factory=list)  # analysis.sessions.Skipped: reported, with a warning
 
 
 def build_report(paths: list[str], *, csv: str | None = None, selection: str = "rmse",
-                 out: str | None = None) -> ReportOutcome:
+                 out: str | None = None, rule: str = "curve") -> ReportOutcome:
     """Fit the decays of the named sessions (or a per-cycle CSV) and recommend T_SET; ``out`` also writes files."""
     from .importers.common import ImportFormatError
     from .report import analyse, to_json, write_report
-    from .sessions import load_trials
+    from .sessions import Loaded, load_sessions
 
-    skipped, others = [], []
+    loaded = Loaded()
     try:
         if csv:
             from .importers.percycle import read_percycle_csv
 
-            trials = read_percycle_csv(csv)
+            loaded.trials = read_percycle_csv(csv)
         elif paths:
-            trials, skipped, others = load_trials(paths, protocols=("fatigue",))
+            loaded = load_sessions(paths, protocols=("fatigue",))  # one bad file is skipped, never fatal
         else:
             raise InputError("name session files or folders, or --csv FILE")
-    except (ImportFormatError, SessionError, ValueError) as exc:
+    except (ImportFormatError, SessionError, ValueError, OSError) as exc:
         raise InputError(str(exc)) from None
+    trials, skipped, others = loaded.trials, loaded.skipped, loaded.others
     if not trials and not any(s.meta("protocol") == "lift" for s in others):
-        raise InputError("no fatigue sessions found in " + ", ".join(paths or [csv]))
-    report = analyse(trials, selection=selection)
+        why = f" ({len(skipped)} skipped; first: {skipped[0].path}: {skipped[0].why})" if skipped else ""
+        raise InputError("no fatigue sessions found in " + ", ".join(paths or [csv]) + why)
+    report = analyse(trials, selection=selection, rule=rule)
     lift = _lift_comparison(others, report)
     doc = to_json(report)
     if lift is not None:
         doc["lift"] = lift.to_json()
     if skipped:
         doc["skipped"] = [{"path": s.path, "why": s.why} for s in skipped]
+    if loaded.flagged:
+        doc["flagged"] = [{"path": s.path, "why": s.why} for s in loaded.flagged]
     written: list[Path] = []
     if out:
-        written = write_report(report, out)
-        if lift is not None:
-            written += lift.write(Path(out), report)
+        try:
+            written = write_report(report, out)
+            if lift is not None:
+                written += lift.write(Path(out), report)
+        except OSError as exc:
+            raise InputError(f"cannot write the report into {out}: {exc.strerror or exc}") from None
         doc["files"] = [str(p) for p in written]
-    return ReportOutcome(report, doc, lift, skipped, written)
+    return ReportOutcome(report, doc, lift, skipped, written, loaded.flagged)
 
 
 def _lift_comparison(sessions, report):
@@ -95,6 +105,7 @@ def write_imported_session(path: Path, series, metadata: dict, tags: dict | None
 def _new_session_path(sessions: str, name: str) -> Path:
     try:
         check_plain_name(name, "session name")
+        check_sessions_folder(sessions)  # a file, read-only or missing permission: one line, before any reading
     except SessionError as exc:
         raise InputError(str(exc)) from None
     path = Path(sessions) / f"{name}.h5"
@@ -128,7 +139,10 @@ def import_timeseries(file: str, *, controller: str, t_set_c: float, bundle: str
     meta = {"protocol": "fatigue", "controller": controller, "t_set_c": t_set_c, "bundle_id": bundle,
             "bundle": {"id": bundle}, "channel": 0,
             "source": {"format": "timeseries-csv", "file": str(Path(file).resolve()), "cycles": series.cycle_source}}
-    n = write_imported_session(path, series, meta)
+    try:
+        n = write_imported_session(path, series, meta)
+    except SessionError as exc:
+        raise InputError(str(exc)) from None
     return ImportedSession(path, n, int(series.cycle.max()), series.cycle_source)
 
 
@@ -150,6 +164,11 @@ def import_ezloophw(file: str, *, sessions: str, mapping: str = "", controller: 
     for wire in wires:
         name = f"{prefix}_{wire.wire}"
         planned.append((wire, _new_session_path(sessions, name), name))  # check all before writing any
+        if t_set_c is None and wire.temp_limit_c is not None and np.isfinite(wire.temp_limit_c).any():
+            try:  # the log's own limit becomes the session's T_SET: it must be one
+                check("t_set_c", float(np.nanmax(wire.temp_limit_c)), f"{Path(file).name}: temp_limit of {wire.wire}")
+            except LimitError as exc:
+                raise InputError(f"{exc}; give the T_SET with --t-set") from None
     done = []
     for wire, path, name in planned:
         series = wire.to_timeseries()
@@ -163,7 +182,10 @@ def import_ezloophw(file: str, *, sessions: str, mapping: str = "", controller: 
                            "pwm_column": wire.pwm_column, "temp_column": wire.temp_column,
                            "mapping": {"source": wire.mapping.source, "score": _finite(wire.mapping.score),
                                        "lag_s": _finite(wire.mapping.lag_s)}}}
-        n = write_imported_session(path, series, meta, tags=wire.tags)
+        try:
+            n = write_imported_session(path, series, meta, tags=wire.tags)
+        except SessionError as exc:
+            raise InputError(str(exc)) from None
         how = "given" if wire.mapping.source == "override" else f"detected, score {wire.mapping.score:.1f}"
         done.append(ImportedSession(path, n, wire=wire.wire, temp_column=wire.temp_column, mapping=how))
     return done, list(log.warnings)

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import signal
 import sys
 from collections.abc import Iterator
@@ -15,9 +14,11 @@ from contextlib import contextmanager
 
 from ..control.listener import RunListener
 from ..core.errors import SmatuiError
+from ..core.limits import LimitError, parse
 
 DEFAULT_SESSIONS = "sessions"
 EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE = 0, 1, 2
+EXIT_SOME_SKIPPED = 3  # report, sessions reindex: done, but some files were skipped (each named on stderr)
 
 
 class UsageError(SmatuiError):
@@ -29,16 +30,29 @@ class OneLineParser(argparse.ArgumentParser):
         raise UsageError(f"{message} (see '{self.prog} --help')")
 
 
+def arg(name: str):
+    """An argparse ``type=`` for the named range of ``core.limits`` (NaN, inf and out-of-range values exit 2).
+
+    argparse starts the message with 'argument --flag:', so the value leads it here.
+    """
+
+    def convert(text: str):
+        try:
+            return parse(name, text, "")
+        except LimitError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    convert.__name__ = name  # argparse names the type in some messages
+    return convert
+
+
 def parse_speed(value: str):
     if value == "max":
         return "max"
     try:
-        speed = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--speed takes 'max' or a positive number, not '{value}'") from None
-    if not speed > 0 or not math.isfinite(speed):
-        raise argparse.ArgumentTypeError(f"--speed must be positive, not '{value}'")
-    return speed
+        return parse("speed", value, "")
+    except LimitError as exc:
+        raise argparse.ArgumentTypeError(f"{exc} (or 'max')") from None
 
 
 def add_rig_args(p: argparse.ArgumentParser) -> None:
@@ -47,9 +61,9 @@ def add_rig_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rig", choices=RIG_KINDS, default="sim", help="rig backend (default: sim)")
     p.add_argument("--port", help="serial port of the board (--rig serial); found automatically when omitted")
     p.add_argument("--speed", type=parse_speed, default=None, help="simulated rig only: 'max' (default) or N times real time")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated rig and the random PWM (default 0)")
+    p.add_argument("--seed", type=arg("seed"), default=0, help="seed of the simulated rig and the random PWM (default 0)")
     p.add_argument("--sessions", default=DEFAULT_SESSIONS, help=f"folder for session files (default: {DEFAULT_SESSIONS}/)")
-    p.add_argument("--channel", type=int, default=0, help="wire (channel) to drive (default 0)")
+    p.add_argument("--channel", type=arg("channel"), default=0, help="wire (channel) to drive (default 0)")
 
 
 @contextmanager
@@ -94,3 +108,67 @@ def stop_on_signals(holder: LoopHolder):
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+@contextmanager
+def hold_bundle(registry, bundle_id: str):
+    """One run per bundle and folder: a second one is refused (exit 2) before anything is opened."""
+    from ..store.session import SessionError
+
+    held = registry.bundle_in_use(bundle_id)
+    try:
+        held.__enter__()
+    except SessionError as exc:
+        raise UsageError(f"{exc}") from None
+    try:
+        yield
+    finally:
+        held.__exit__(None, None, None)
+
+
+def check_folder(sessions, need_bytes: int = 0) -> None:
+    """The sessions folder takes files and has ``need_bytes`` free, else a one-line UsageError."""
+    from ..store.folder import check_sessions_folder
+    from ..store.session import SessionError
+
+    try:
+        check_sessions_folder(sessions, need_bytes)
+    except SessionError as exc:
+        raise UsageError(f"{exc}") from None
+
+
+def check_save_model(target: str | None) -> None:
+    """--save-model must be writable before a run of many minutes, not after it."""
+    import os
+    from pathlib import Path
+
+    if not target:
+        return
+    out = Path(target)
+    if out.is_dir():
+        raise UsageError(f"--save-model {out} is a folder: name a file such as {out / 'model.json'}")
+    if not out.parent.is_dir():
+        raise UsageError(f"folder {out.parent} for --save-model does not exist: create it or pick another path")
+    if not os.access(out.parent, os.W_OK):
+        raise UsageError(f"folder {out.parent} for --save-model is not writable: pick another path")
+
+
+def import_native_modules() -> None:
+    """Import the Cython-built libraries with Ctrl+C held back, then honour it.
+
+    A KeyboardInterrupt raised inside such a module's initialisation marks the interpreter, which then
+    kills itself with SIGINT at exit even though main() handled the interrupt (exit -2 instead of 1).
+    """
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        return  # SIGINT ignored or handled by an embedding program: leave it alone
+    pending: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
+    try:
+        import numpy  # noqa: F401
+        import scipy.optimize  # noqa: F401
+
+        from ..store import session  # noqa: F401  (h5py, through the store that owns it)
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if pending:
+        raise KeyboardInterrupt

@@ -12,19 +12,24 @@ import math
 import threading
 from dataclasses import dataclass
 
-from ..core.clock import Clock
+from ..core.clock import Clock, HasSpeed
 from ..core.faults import FaultRecord
-from ..core.limits import DEFAULT_HARD_LIMIT_C
+from ..core.limits import DEFAULT_HARD_LIMIT_C, FIRMWARE_CUTOFF_C
 from ..core.phases import Phase
 from ..core.status import RunStatus
 from ..core.windows import paper_window
 from ..rig.base import ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
 from ..rig.capabilities import applied_duties
+from ..store.session import SessionWriteError
 from .generators import GeneratorStep
 from .listener import RunListener
+from .loop_watchdog import DEFAULT_MARGIN_S, LoopWatchdog
+from .plausibility import CycleModelError, ResponseCheck, ResponseMonitor
 from .realtime import prepare_process, raise_thread_priority, restore_thread_priority
 from .records import CycleSummary, RunResult, StepRecord
 from .supervisor import Supervisor
+
+_FORCE_LOST = int(RigStatus.FORCE_STUCK | RigStatus.FORCE_MISSING)
 
 
 @dataclass(frozen=True)
@@ -36,8 +41,14 @@ class LoopConfig:
     hard_limit_c: float = DEFAULT_HARD_LIMIT_C  # fault above this whatever T_SET is
     stuck_after_s: float = 10.0  # heating with a reading that never changes for this long is a sensor fault
     force_saturated_after_s: float = 1.0
+    force_required: bool = True  # a run that measures force faults when the load cell gives none for a while
+    force_lost_after_s: float = 1.0  # HX711 stuck or missing for this long (a 10 Hz module settles in 0.4 s)
     stale_after_s: float = 1.0
     realtime: bool = True  # on a real clock: GC frozen, SCHED_FIFO where allowed (see control/realtime.py)
+    # A thread switches every heater off when a period is late by more than this (wall seconds; real clocks only).
+    loop_watchdog_margin_s: float | None = DEFAULT_MARGIN_S
+    check_response: bool = True  # fault when the reading does not respond to the heat (see control/plausibility.py)
+    free_run_rmse_c: float | None = None  # the model's measured free-run error, which sets the response bound
     keep_lateness: bool = False  # keep every period's lateness in RunResult (benchmarks)
 
 
@@ -81,6 +92,9 @@ class ControlLoop:
         if not 0 <= config.channel < self.n_channels:
             raise RigError(f"channel {config.channel} does not exist: this rig has channels 0-{self.n_channels - 1}")
         limit = config.hard_limit_c
+        if not (math.isfinite(limit) and limit <= FIRMWARE_CUTOFF_C):
+            # NaN would switch the guard off (every comparison is False); above the cut-off it guards nothing.
+            raise RigError(f"hard limit {limit} degC is not a temperature up to the firmware cut-off ({FIRMWARE_CUTOFF_C:g} degC)")
         if config.t_set_c is not None:
             limit = min(limit, config.t_set_c + config.overtemp_margin_c)
         self.overtemp_limit_c = limit
@@ -94,11 +108,17 @@ class ControlLoop:
         self._stuck_value = math.nan
         self._stuck_since = 0.0
         self._saturated_since: float | None = None
+        self._force_lost_since: float | None = None
         self._stale_since: float | None = None
         self._t0 = 0.0
         self._k = 0
         self._cycle = 1
         self._last_u = 0.0
+        model = supervisor.model if supervisor is not None else None
+        self._response = (ResponseMonitor(model, ResponseCheck.for_model(model, config.free_run_rmse_c))
+                          if model is not None and config.check_response else None)
+        self._model_error = CycleModelError(model) if model is not None else None
+        self._watchdog: LoopWatchdog | None = None
 
     # --- control from other threads -----------------------------------------------------------------
     def request_stop(self, reason: str = "aborted by operator") -> None:
@@ -130,12 +150,22 @@ class ControlLoop:
         if realtime:
             prepare_process()
             priority = raise_thread_priority()
+        if not self.clock.is_virtual and self.config.loop_watchdog_margin_s:
+            speed = self.clock.speed if isinstance(self.clock, HasSpeed) else 1.0
+            self._watchdog = LoopWatchdog(self.rig.all_off, self.config.period_s / speed,
+                                          self.config.loop_watchdog_margin_s).start()
         self._t0 = self.clock.now()
         self._cycle_start_t = 0.0
-        self._event(0.0, "start", f"{getattr(self.generator, 'name', '?')} on channel {self.config.channel}; {priority}")
         try:
+            try:
+                self._event(0.0, "start", f"{getattr(self.generator, 'name', '?')} on channel {self.config.channel}; {priority}")
+            except SessionWriteError as exc:
+                self._finish(RunStatus.FAULT, str(exc))
+                return res
             return self._run(res)
         finally:
+            if self._watchdog is not None:
+                self._watchdog.stop()
             if realtime:
                 restore_thread_priority()
 
@@ -153,6 +183,11 @@ class ControlLoop:
         except LinkLost as exc:
             status, reason = RunStatus.FAULT, f"link lost: {exc}"
             self._fault(self._now(), FaultRecord.from_message("lost_link", str(exc)))
+        except SessionWriteError as exc:
+            # The record can no longer be kept: a run that is not recorded must not go on heating.
+            self._safe_off()
+            status, reason = RunStatus.FAULT, str(exc)
+            self._event(self._now(), "disk_full" if exc.disk_full else "write_failed", str(exc))
         except BaseException as exc:  # KeyboardInterrupt included: heaters go off below, then re-raise
             status, reason = (RunStatus.ABORTED, "interrupted (Ctrl+C)") if isinstance(exc, KeyboardInterrupt) else (
                 RunStatus.FAULT,
@@ -178,7 +213,11 @@ class ControlLoop:
             finally:
                 self._event(res.duration_s, "end", f"{status}: {reason}")
                 if self.writer is not None:
-                    self.writer.close(status.value)
+                    try:
+                        self.writer.close(status.value)
+                    except SessionWriteError as exc:  # the end of the record failed: the run is not complete
+                        if res.status == RunStatus.COMPLETED:
+                            res.status, res.reason = RunStatus.FAULT, str(exc)
 
     def _now(self) -> float:
         return self.clock.now() - self._t0
@@ -186,7 +225,11 @@ class ControlLoop:
     def _event(self, t_s: float, kind: str, message: str, fault: FaultRecord | None = None) -> None:
         self._result.events.append((t_s, kind, message))
         if self.writer is not None and not self.writer.closed:
-            self.writer.event(t_s, kind, message)
+            try:
+                self.writer.event(t_s, kind, message)
+            except SessionWriteError:
+                if kind not in ("disk_full", "write_failed", "heaters_off", "end"):
+                    raise
         self.listener.on_event(t_s, kind, message, fault)
 
     def _fault(self, t_s: float, fault: FaultRecord) -> None:
@@ -202,9 +245,18 @@ class ControlLoop:
         lateness = now - deadline
         t = deadline - self._t0
         sample = self.rig.read_sample()
+        if len(sample.temps_c) != self.n_channels or len(sample.channel_status) != self.n_channels:
+            raise LinkLost(f"the rig sent {len(sample.temps_c)} channels, the run started with {self.n_channels}: "
+                           "check the board's configuration, then reconnect")
         temp = sample.temps_c[ch]
+        wd = self._watchdog
+        if wd is not None:
+            wd.feed()
 
         fault = self._check_sample(sample, t, temp)
+        if fault is None and wd is not None and wd.tripped:
+            fault = FaultRecord("loop_stalled", f"the control loop stalled for {wd.late_by_s:.2f} s and the host "
+                                "switched every heater off", "check what else loads the host computer, then restart the run")
         if fault is not None:
             self._safe_off()
             self._record(sample, t, 0.0, 0.0, False, self._cycle, Phase.IDLE, lateness)
@@ -246,6 +298,10 @@ class ControlLoop:
         duties = [0.0] * self.n_channels
         duties[ch] = u
         self.rig.set_duties(duties)
+        if self._response is not None:
+            self._response.applied(u)
+        if wd is not None:
+            wd.feed()
         self._record(sample, t, step.u_hat, u, limited, step.cycle, step.phase, lateness)
         return None
 
@@ -271,13 +327,24 @@ class ControlLoop:
                                    "check the USB cable and the board")
         else:
             self._stale_since = None
+        if temp != self._stuck_value:
+            self._stuck_value, self._stuck_since = temp, t
+        if self._response is not None:
+            verdict = self._response.observe(temp)
+            if verdict.detached and t - self._stuck_since >= self._response.check.window_steps * cfg.period_s:
+                return FaultRecord("sensor_stuck", f"channel {ch} has read exactly {temp:.2f} degC for "
+                                   f"{t - self._stuck_since:.1f} s while heating", "check the thermocouple amplifier")
+            if verdict.detached:
+                return FaultRecord(
+                    "tc_detached",
+                    f"channel {ch} reads {temp:.1f} degC, {verdict.deficit_c:.0f} degC below what the heat put in must "
+                    f"give (bound {self._response.check.bound_c:.0f} degC): the thermocouple has probably come off the wire",
+                    "check its bond, then restart the run", sep="; ")
         if temp > self.overtemp_limit_c:
             return FaultRecord("overtemp", f"channel {ch} at {temp:.1f} degC, above the {self.overtemp_limit_c:.0f} degC "
                                "limit: heaters off", "check the model and the thermocouple bond", sep="; ")
         # A reading that never changes while heating: a frozen sensor would let the wire run away.
-        if temp != self._stuck_value:
-            self._stuck_value, self._stuck_since = temp, t
-        elif t - self._stuck_since >= cfg.stuck_after_s and self._last_u > 0.05:
+        if t - self._stuck_since >= cfg.stuck_after_s and temp == self._stuck_value and self._last_u > 0.05:
             return FaultRecord("sensor_stuck", f"channel {ch} has read exactly {temp:.2f} degC for "
                                f"{cfg.stuck_after_s:.0f} s while heating", "check the thermocouple amplifier")
         if sample.status & RigStatus.FORCE_SATURATED:
@@ -289,6 +356,16 @@ class ControlLoop:
                                    "check the foot and the load-cell zero, then restart")
         else:
             self._saturated_since = None
+        if cfg.force_required and (sample.status & _FORCE_LOST or not math.isfinite(sample.force_n)):
+            if self._force_lost_since is None:
+                self._force_lost_since = t
+            elif t - self._force_lost_since >= cfg.force_lost_after_s:
+                stuck = sample.status & RigStatus.FORCE_STUCK
+                what = "stuck (its data line reads the same value every time)" if stuck else "not answering"
+                return FaultRecord("force_fault", f"the load cell has been {what} for {cfg.force_lost_after_s:g} s, "
+                                   "so no force is being measured", "check the HX711's wiring and supply, then restart")
+        else:
+            self._force_lost_since = None
         return None
 
     def _safe_off(self) -> None:
@@ -305,6 +382,8 @@ class ControlLoop:
         if self.config.keep_lateness:
             res.lateness_s.append(lateness)
         self._last_u = u
+        if self._model_error is not None:
+            self._model_error.update(temp, u)
         if not self._paused:
             self._cycle_buf.add(t, temp, sample.force_n, int(phase), limited)
         if self.writer is not None:
@@ -327,6 +406,7 @@ class ControlLoop:
             w0, w1 = buf.t[start], buf.t[end - 1]
         else:
             f_max = t_f_max = w0 = w1 = math.nan
+        model_rmse, model_max = self._model_error.take() if self._model_error is not None else (math.nan, math.nan)
         summary = CycleSummary(
             cycle=cycle,
             t_start_s=buf.t[0] if buf.t else t_end,
@@ -338,6 +418,8 @@ class ControlLoop:
             window_end_s=w1,
             n_samples=len(buf.t),
             limited_fraction=buf.limited / len(buf.t) if buf.t else 0.0,
+            model_rmse_c=model_rmse,
+            model_max_err_c=model_max,
         )
         self._result.cycles.append(summary)
         self._result.cycles_completed += 1

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from ..core.status import RunStatus
@@ -37,6 +38,8 @@ class CycleSummary:
     window_end_s: float
     n_samples: int
     limited_fraction: float
+    model_rmse_c: float = math.nan  # one-step error of the thermal model over the cycle (model-drift watchdog)
+    model_max_err_c: float = math.nan
 
 
 @dataclass

@@ -17,11 +17,12 @@ from ..control.records import RunResult
 from ..control.supervisor import Supervisor
 from ..core.clock import Clock, HasSpeed
 from ..core.errors import SmatuiError
-from ..core.limits import DEFAULT_HARD_LIMIT_C, GAMMA_MAX, GAMMA_MIN, T_SET_MIN_C
+from ..core.limits import DEFAULT_HARD_LIMIT_C, GAMMA_MAX, GAMMA_MIN, T_SET_MIN_C, LimitError, check
 from ..core.model import ThermalModel
 from ..rig.base import Rig
 from ..rig.capabilities import ClearsFaults, HasLinkStats
 from ..store.annotate import add_session_attrs
+from ..store.folder import check_sessions_folder, expected_session_bytes
 from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
 
 
@@ -38,29 +39,58 @@ class TrialSpec:
     channel: int = 0
     gamma: float = 0.15
     seed: int = 0
-    protocol: str = "fatigue"  # or "lift"
+    protocol: str = "fatigue"  # or "lift", or "drill" (procedures/drills.py)
     hard_limit_c: float = DEFAULT_HARD_LIMIT_C
     generator_params: dict = field(default_factory=dict)
 
     def validate(self, n_channels: int | None = None) -> None:
         if self.controller not in CONTROLLERS:
             raise TrialError(f"unknown controller '{self.controller}': use C1 or C2")
-        if not math.isfinite(self.t_set_c) or self.t_set_c <= T_SET_MIN_C:
+        for name, value, what in (("hard_limit_c", self.hard_limit_c, "hard limit"), ("seed", self.seed, "seed"),
+                                  ("channel", self.channel, "channel")):
+            try:
+                check(name, value, what)
+            except LimitError as exc:
+                raise TrialError(str(exc)) from None
+        if isinstance(self.t_set_c, bool) or not isinstance(self.t_set_c, (int, float)) or not math.isfinite(self.t_set_c):
+            raise TrialError(f"T_SET must be a finite number of degrees Celsius, not {self.t_set_c!r}")
+        if self.t_set_c <= T_SET_MIN_C:
             raise TrialError(f"T_SET {self.t_set_c} degC is too low: it must be above {T_SET_MIN_C:g} degC (the cool-down target is 35)")
         if self.t_set_c > self.hard_limit_c:
             raise TrialError(
                 f"T_SET {self.t_set_c:g} degC is above the hard limit of {self.hard_limit_c:g} degC: choose a lower setpoint"
             )
-        if self.cycles < 1:
+        if not isinstance(self.cycles, int) or self.cycles < 1:
             raise TrialError(f"cycles must be a positive whole number (got {self.cycles})")
         if not GAMMA_MIN < self.gamma <= GAMMA_MAX:
             raise TrialError(f"gamma {self.gamma} must be in ({GAMMA_MIN:g}, {GAMMA_MAX:g}]")
+        for name, value, what in (("cycles", self.cycles, "cycles"), ("gamma", self.gamma, "gamma"),
+                                  ("t_set_c", self.t_set_c, "T_SET")):
+            try:
+                check(name, value, what)
+            except LimitError as exc:
+                raise TrialError(str(exc)) from None
         try:
             check_plain_name(self.bundle)
         except SessionError as exc:
             raise TrialError(str(exc)) from None
         if n_channels is not None and not 0 <= self.channel < n_channels:
             raise TrialError(f"channel {self.channel} does not exist: this rig has channels 0-{n_channels - 1}")
+
+
+LOOP_PERIOD_S = 0.2
+CYCLE_ESTIMATE_SAFETY = 1.5  # the generators' cycle estimates are rough (measured C1 cycles ran 0.7-0.8x of them)
+
+
+def expected_rows(spec: TrialSpec, period_s: float = LOOP_PERIOD_S) -> int:
+    """Sample rows a trial is expected to write, on the safe side (for the free-space check before it starts)."""
+    generator = make_generator(spec.controller, spec.t_set_c, spec.cycles, **spec.generator_params)
+    return int(spec.cycles * generator.expected_cycle_s() * CYCLE_ESTIMATE_SAFETY / period_s) + 1
+
+
+def check_room(spec: TrialSpec, session_path: Path, n_channels: int) -> None:
+    """Refuse (SessionError) a trial whose folder is not writable or cannot hold its expected size."""
+    check_sessions_folder(Path(session_path).parent, expected_session_bytes(expected_rows(spec), n_channels))
 
 
 def resolve_session_path(sessions_dir: Path, name: str | None, spec: TrialSpec) -> Path:
@@ -116,6 +146,7 @@ class TrialOptions:
     extra_metadata: dict | None = None  # more session attributes (the lift's camera, ...)
     extra_series: dict | None = None  # more session series {name: dtype} (the lift's tracking)
     keep_lateness: bool = False  # keep every period's lateness in the result (benchmarks)
+    loop_options: dict | None = None  # more LoopConfig fields (a drill turns the host's loop watchdog off)
 
 
 def run_trial(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, session_path: Path, *,
@@ -128,19 +159,25 @@ def run_trial(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, sess
     meta = trial_metadata(spec, rig, model, opt.model_source, supervisor, generator, clock, opt.bundle_record,
                           opt.extra_metadata)
     try:
+        check_room(spec, session_path, rig.info.n_channels)  # before anything is written or heated
         writer = SessionWriter(session_path, n_channels=rig.info.n_channels, metadata=meta,
                                extra_series=opt.extra_series)
     except BaseException:
         rig.all_off()
         raise
-    loop = ControlLoop(
-        rig, clock, generator, supervisor,
-        LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c,
-                   keep_lateness=opt.keep_lateness),
-        writer=writer, listener=listener,
-    )
-    if isinstance(rig, ClearsFaults):
-        rig.clear_faults()  # a watchdog trip latched while the rig sat idle is not this run's fault
+    try:
+        loop = ControlLoop(
+            rig, clock, generator, supervisor,
+            LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c,
+                       keep_lateness=opt.keep_lateness, **(opt.loop_options or {})),
+            writer=writer, listener=listener,
+        )
+        if isinstance(rig, ClearsFaults):
+            rig.clear_faults()  # a watchdog trip latched while the rig sat idle is not this run's fault
+    except BaseException:  # e.g. Ctrl+C before the loop started: the file must not stay 'running'
+        rig.all_off()
+        writer.close("aborted")
+        raise
     try:
         result = loop.run()
     finally:

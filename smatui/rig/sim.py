@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import random
+import threading
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
@@ -67,14 +68,17 @@ class SimulatedRig:
         heater_map: Sequence[int] | None = None,
         bundle_key: str | None = None,
         lift: LiftParams | None = None,
+        draw_seed: int | None = None,
     ) -> None:
         self.clock = clock if clock is not None else VirtualClock()
         self.params = params or PlantParams()
         self.seed = seed
         # Sensor noise and spikes: their own stream per bundle, so two trials never share a noise pattern.
         self._rng = random.Random(seed if bundle_key is None else f"noise-{seed}-{bundle_key}")
-        # Each physical bundle (bundle_key) draws its own properties from the spread.
-        bundle_rng = random.Random(f"bundle-{bundle_key if bundle_key is not None else seed}")
+        # Each physical bundle (bundle_key) draws its own properties from the spread; ``draw_seed`` picks
+        # another draw for the same names (the demo's --seed), None keeps the draws bundles always had.
+        self.draw_seed = draw_seed
+        bundle_rng = self._bundle_rng(bundle_key if bundle_key is not None else seed)
         self.wires = [
             WirePlant(self.params, draw_bundle(self.params, bundle_rng), random.Random(f"wire-{seed}-{i}"))
             for i in range(n_channels)
@@ -98,10 +102,12 @@ class SimulatedRig:
         self._rebooted = False  # a board reset happened: LinkLost until reconnect()
         self._seq = 0
         self.closed = False
+        # The host's loop watchdog may call all_off from its own thread: one thread at a time moves the plant.
+        self._lock = threading.RLock()
         self._info = RigInfo(
             backend="sim",
             n_channels=n_channels,
-            details={"seed": seed, "bundle_key": bundle_key, "plant": asdict(self.params), "watchdog_s": watchdog_s,
+            details={"seed": seed, "bundle_key": bundle_key, "draw_seed": draw_seed, "plant": asdict(self.params), "watchdog_s": watchdog_s,
                      "load": "lift" if lift is not None else "blocked", "lift": asdict(lift) if lift is not None else None},
         )
 
@@ -111,6 +117,10 @@ class SimulatedRig:
         return self._info
 
     def read_sample(self) -> Sample:
+        with self._lock:
+            return self._read_sample()
+
+    def _read_sample(self) -> Sample:
         self._advance_to(self.clock.now())
         self._check_link()
         p = self.params
@@ -147,6 +157,10 @@ class SimulatedRig:
         return Sample(self._t, tuple(temps), force, tuple(flags), int(status), self._seq)
 
     def set_duties(self, duties: Sequence[float]) -> None:
+        with self._lock:
+            self._set_duties(duties)
+
+    def _set_duties(self, duties: Sequence[float]) -> None:
         self._advance_to(self.clock.now())
         self._check_link()
         if len(duties) != len(self.wires):
@@ -156,8 +170,13 @@ class SimulatedRig:
         self._watchdog_tripped = False
 
     def all_off(self) -> None:
-        # The plant's own MOSFETs: always reachable in simulation, even when the "link" is down.
-        self._duties = [0.0] * len(self.wires)
+        # The plant's own MOSFETs: always reachable in simulation, even when the "link" is down. The plant first
+        # catches up with the clock, so heat applied until now (say, during a stalled loop) is not lost.
+        with self._lock:
+            try:
+                self._advance_to(self.clock.now())
+            finally:
+                self._duties = [0.0] * len(self.wires)
 
     def close(self) -> None:
         self.all_off()
@@ -172,8 +191,9 @@ class SimulatedRig:
 
     def true_temp_c(self, channel: int) -> float:
         """The plant's real temperature of the wire behind ``channel`` (whatever its thermocouple says)."""
-        self._advance_to(self.clock.now())
-        return self.wires[self.heater_map[channel]].state.temp_c
+        with self._lock:
+            self._advance_to(self.clock.now())
+            return self.wires[self.heater_map[channel]].state.temp_c
 
     def reconnect(self) -> None:
         """Like SerialRig.reconnect after a board reset: the link is back, every heater still off."""
@@ -188,6 +208,13 @@ class SimulatedRig:
 
     def _open(self, channel: int) -> bool:
         return any(self._active(kind, channel) is not None for kind in _OPEN_KINDS)
+
+    def true_state(self) -> tuple[float, tuple[float, ...], tuple[float, ...]]:
+        """(rig time, the heaters' real duties, the wires' real temperatures) now: what a drill watches."""
+        with self._lock:
+            self._advance_to(self.clock.now())
+            temps = tuple(self.wires[self.heater_map[c]].state.temp_c for c in range(len(self.wires)))
+            return self._t, tuple(self._wire_duties_applied()), temps
 
     def inject(self, fault: Fault) -> None:
         self.faults.append(fault)
@@ -214,13 +241,16 @@ class SimulatedRig:
         if bundle_key == self._bundle_key:
             return
         self._advance_to(self.clock.now())
-        bundle_rng = random.Random(f"bundle-{bundle_key}")
+        bundle_rng = self._bundle_rng(bundle_key)
         self.wires = [WirePlant(self.params, draw_bundle(self.params, bundle_rng), random.Random(f"wire-{bundle_key}-{i}"))
                       for i in range(len(self.wires))]
         if state:
             self.restore_bundle_state(state)
         self._bundle_key = bundle_key
         self._info.details["bundle_key"] = bundle_key
+
+    def _bundle_rng(self, key) -> random.Random:
+        return random.Random(f"bundle-{key}" if self.draw_seed is None else f"bundle-{self.draw_seed}-{key}")
 
     def export_bundle_state(self) -> list[dict]:
         return [w.export_state() for w in self.wires]

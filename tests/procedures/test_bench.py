@@ -5,7 +5,13 @@ from dataclasses import replace
 
 import pytest
 
-from smatui.control.calibration import CalibrationResult
+from smatui.control.calibration import (
+    CalibrationResult,
+    calibrate,
+    plausibility_checks,
+    random_pwm_duties,
+    synthetic_run,
+)
 from smatui.core.clock import RealClock, ScaledClock, VirtualClock
 from smatui.core.errors import CalibrationError, SmatuiError
 from smatui.core.model import ThermalModel
@@ -49,6 +55,18 @@ def test_choose_model_says_where_it_came_from(tmp_path):
     assert bench.choose_model(rig, _record(model=stored), model_file=str(path)).source == f"file:{path}"
     with pytest.raises(bench.BenchError, match="cannot use model file"):
         bench.choose_model(rig, None, model_file=str(tmp_path / "missing.json"))
+
+
+def test_choose_model_carries_the_models_json_and_refuses_a_refused_file(tmp_path):
+    rig = SimulatedRig(VirtualClock())
+    doc = {**ThermalModel.paper().to_dict(), "t_max_seen_c": 110.0, "accepted": True}
+    assert bench.choose_model(rig, _record(model=doc)).doc["t_max_seen_c"] == 110.0
+    assert bench.choose_model(rig, None).doc is None  # the nominal model has no calibration record
+    path = tmp_path / "refused.json"
+    path.write_text(json.dumps({**doc, "accepted": False, "checks": [{"name": "ambient", "ok": False,
+                                                                       "detail": "fitted T_amb 93 degC"}]}))
+    with pytest.raises(bench.BenchError, match="refused calibration .fitted T_amb 93 degC"):
+        bench.choose_model(rig, None, model_file=str(path))
 
 
 def test_an_unusable_stored_model_is_refused_or_replaced_by_the_paper():
@@ -100,17 +118,22 @@ def test_record_outcome_is_guarded(tmp_path, monkeypatch):
         "bundle registry not updated: disk full"
 
 
-def _fit(**kw):
-    fit = CalibrationResult(model=SIM_NOMINAL_MODEL, method="output_error", one_step_rmse_c=0.1, free_run_rmse_c=1.0,
-                            samples=900, train_samples=600, test_samples=300)
-    return replace(fit, **kw)
+def _fit(room_temp_c=None):
+    """A checked fit of planted data (the paper's model); a room far from its T_amb makes it refused."""
+    duty = random_pwm_duties(1500, duty_max=0.5, seed=2)
+    fit = calibrate(synthetic_run(ThermalModel.paper(), duty, 0.3, seed=3), duty)
+    return replace(fit, checks=tuple(plausibility_checks(fit, room_temp_c=room_temp_c)))
 
 
 def test_accept_calibration_checks_plausibility_and_stores_the_channel(tmp_path):
     registry = BundleRegistry(tmp_path)
     registry.register(BundleRecord(id="B04"))
-    with pytest.raises(CalibrationError, match="free-run error 9.0 degC"):
-        bench.accept_calibration(registry, "B04", _fit(free_run_rmse_c=9.0), tmp_path / "c.h5", 2)
+    with pytest.raises(CalibrationError, match="calibration refused: fitted T_amb 3[45].* vs room 80.0 degC"):
+        bench.accept_calibration(registry, "B04", _fit(room_temp_c=80.0), tmp_path / "c.h5", 2)
+    unchecked = CalibrationResult(model=SIM_NOMINAL_MODEL, method="output_error", one_step_rmse_c=0.1,
+                                  free_run_rmse_c=1.0, samples=900, train_samples=600, test_samples=300)
+    with pytest.raises(CalibrationError, match="not checked"):
+        bench.accept_calibration(registry, "B04", unchecked, tmp_path / "c.h5", 2)
     assert registry.get("B04").model is None
     rec = bench.accept_calibration(registry, "B04", _fit(), tmp_path / "c.h5", 2)
     assert rec.state == "calibrated" and registry.get("B04").model["channel"] == 2

@@ -13,7 +13,7 @@ from .conftest import RigBox, make_settings, register, text, wait_for
 async def test_a_warm_wire_is_left_to_cool_then_calibrated(tmp_path):
     register(tmp_path)
     box = RigBox()
-    app = SmaApp(make_settings(tmp_path, box, calibration_minutes=1))
+    app = SmaApp(make_settings(tmp_path, box))
     async with app.run_test(size=(120, 50)) as pilot:
         rig, clock = box.rig, app.clock
         for _ in range(100):  # a run just ended on ch0: the wire is hot

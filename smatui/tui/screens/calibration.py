@@ -1,4 +1,8 @@
-"""Calibration: a random-PWM run on one wire, then the fitted model; accept (stored) or repeat."""
+"""Calibration: a random-PWM run on one wire, then the fitted model; accept (stored) or repeat.
+
+A fit that fails a plausibility check (``control.calibration.check_plausible``) is refused: the screen says why and
+what to record instead, and offers only a repeat.
+"""
 
 from __future__ import annotations
 
@@ -9,15 +13,14 @@ from textual.containers import Horizontal, VerticalScroll
 from textual.widgets import Button, Footer, Header, Input, Label, ProgressBar, Static
 from textual_plotext import PlotextPlot
 
-from ...control.calibration import implausible
 from ...control.generators import RandomPWMParams
 from ...control.records import StepRecord
 from ...core.errors import CalibrationError
+from ...core.limits import LimitError, parse
 from ...core.status import RunStatus
 from ...procedures import bench
-from ...procedures.calibration import limit_summary, room_temperature_c, run_calibration, wait_for_room_temperature
+from ...procedures.calibration import room_temperature_c, run_calibration, wait_for_room_temperature
 from ...store.session import SessionError, default_session_name, read_session
-from ..fields import FieldError, number, whole_number
 from ..messages import ProcedureFinished
 from ..widgets.rig_bar import RigBar
 from ..widgets.trace import Trace
@@ -55,14 +58,16 @@ class CalibrationScreen(StepScreen):
         yield Header(show_clock=False)
         yield RigBar(id="rig-bar")
         with VerticalScroll(id="calibration"):
-            yield Static(f"[b]Calibrate bundle {self.bundle_id}[/b]: random PWM on one wire (duty 0-0.6, heating "
-                         f"stops at 110 degC), then a fit of T\\[k+1] = a1 T\\[k] + a2 u\\[k] + a3.",  # [k] escaped: it is markup
+            yield Static(f"[b]Calibrate bundle {self.bundle_id}[/b]: random PWM on one wire (duty 0-0.6, held below "
+                         f"the ceiling), then a fit of T\\[k+1] = a1 T\\[k] + a2 u\\[k] + a3.",  # [k] escaped: it is markup
                          classes="section")
             with Horizontal(classes="field", id="cal-setup"):
                 yield Label("Minutes", classes="field-label")
                 yield Input(str(self.settings.calibration_minutes), id="minutes", type="number")
                 yield Label("Channel", classes="field-label")
                 yield Input("0", id="channel")  # not type="integer": that drops a typed "."
+                yield Label("Ceiling degC", classes="field-label")
+                yield Input(f"{RandomPWMParams().temp_limit_c:g}", id="ceiling", type="number")
             yield Static("Start with the wire at room temperature. Press [b]ctrl+s[/b] to start.", id="cal-status", classes="hint")
             yield ProgressBar(id="cal-progress", show_eta=False)
             yield Trace("Temperature", "degC", id="cal-temp")
@@ -89,10 +94,10 @@ class CalibrationScreen(StepScreen):
         self.query_one("#cal-setup").display = phase == "setup"
         self.query_one("#start", Button).display = phase == "setup"
         self.query_one("#accept", Button).display = phase == "fitted"
-        self.query_one("#repeat", Button).display = phase in ("fitted", "failed")
-        self.query_one("#cal-plot").display = phase == "fitted"
-        self.query_one("#cal-result").display = phase in ("fitted", "failed", "accepted")
-        live = phase in ("running", "fitted", "failed", "accepted")
+        self.query_one("#repeat", Button).display = phase in ("fitted", "refused", "failed")
+        self.query_one("#cal-plot").display = phase in ("fitted", "refused")
+        self.query_one("#cal-result").display = phase in ("fitted", "refused", "failed", "accepted")
+        live = phase in ("running", "fitted", "refused", "failed", "accepted")
         for wid in ("#cal-progress", "#cal-temp", "#cal-duty"):
             self.query_one(wid).display = live
 
@@ -104,11 +109,12 @@ class CalibrationScreen(StepScreen):
         if self.phase != "setup":
             return
         status = self.query_one("#cal-status", Static)
-        try:
-            minutes = number(self.query_one("#minutes", Input).value, "Minutes", "10")
-            channel = whole_number(self.query_one("#channel", Input).value, "Channel")
-        except FieldError as exc:
-            status.update(f"[red]{exc}.[/red]")
+        try:  # the same ranges as the command line (core.limits), then the screen's own shorter choice
+            minutes = parse("minutes", self.query_one("#minutes", Input).value, "Minutes")
+            channel = parse("channel", self.query_one("#channel", Input).value, "Channel")
+            ceiling_c = parse("temp_limit_c", self.query_one("#ceiling", Input).value, "Ceiling")
+        except LimitError as exc:
+            status.update(f"[red]{exc}[/red]")
             return
         n = self.app.rig.info.n_channels
         if not 0.5 <= minutes <= 60:
@@ -118,7 +124,7 @@ class CalibrationScreen(StepScreen):
             status.update(f"[red]Channel {channel} does not exist: this rig has channels 0-{n - 1}.[/red]")
             return
         self.duration_s, self.channel = minutes * 60.0, channel
-        params = RandomPWMParams(duration_s=self.duration_s)
+        params = RandomPWMParams(duration_s=self.duration_s, temp_limit_c=ceiling_c)
         name = default_session_name(self.bundle_id, "calibration", None, now=self.settings.now())
         path = self.settings.sessions_dir / f"{name}.h5"
         if path.exists():
@@ -133,13 +139,12 @@ class CalibrationScreen(StepScreen):
             cool = wait_for_room_temperature(app.rig, app.clock, channel, on_sample=runner.on_step,
                                              stop=runner.stop_requested)
             if not cool.ready:
-                why = ("stopped while waiting for the wire to cool" if runner.stop_requested() else
-                       f"the wire was still at {cool.temp_c:.1f} degC after {fmt_duration(cool.t_s)}")
-                return None, why, None, None
+                return None, ("stopped while waiting for the wire to cool" if runner.stop_requested() else
+                              f"the wire was still at {cool.temp_c:.1f} degC after {fmt_duration(cool.t_s)}"), None
             fit, run_status, p = run_calibration(app.rig, app.clock, path, channel=channel, params=params, seed=seed,
                                                  bundle=self.bundle_id, listener=runner)
             plot = measured_vs_predicted(p, fit.model, channel) if fit is not None else None
-            return fit, run_status, plot, limit_summary(p, params.temp_limit_c) if fit is not None else None
+            return fit, run_status, plot
 
         bar = self.query_one("#cal-progress", ProgressBar)
         bar.update(total=self.duration_s, progress=0)
@@ -190,7 +195,7 @@ class CalibrationScreen(StepScreen):
             status.update("[red]Calibration did not finish.[/red] Heaters are off.")
             result.update(f"[red]{type(message.error).__name__}: {message.error}[/red]\nPress [b]r[/b] to repeat.")
             return
-        fit, run_status, plot, limit = message.result
+        fit, run_status, plot = message.result
         if fit is None and run_status not in set(RunStatus):  # never started: the wire did not cool
             self.set_phase("failed")
             status.update(f"[red]Calibration not started: {run_status}.[/red] Heaters are off.")
@@ -203,27 +208,34 @@ class CalibrationScreen(StepScreen):
             result.update("Press [b]r[/b] to repeat (let the wire cool first).")
             return
         self.record_session()
-        self.show_fit(fit, plot, limit)
+        self.show_fit(fit, plot)
 
     def record_session(self) -> None:
-        self.registry.record_session(self.bundle_id, self.session_path, 0, None, "calibration")
+        problem = bench.record_outcome(self.registry, self.bundle_id, self.session_path, 0, None, "calibration")
+        if problem:  # the session file is safe; only the registry entry is missing
+            self.notify(problem, severity="error")
 
-    def show_fit(self, fit, plot, limit=None) -> None:
+    def show_fit(self, fit, plot) -> None:
         self.fit, self.plot_data = fit, plot
         m = fit.model
-        self.set_phase("fitted")
+        self.set_phase("fitted" if fit.accepted else "refused")
         self.query_one("#cal-progress", ProgressBar).update(total=self.duration_s or 1, progress=self.duration_s or 1)
-        why = implausible(fit)
+        failed = [c for c in fit.checks if not c.ok]
         self.query_one("#cal-status", Static).update(
-            f"[red]Calibration finished, but the fit is not plausible: {why}.[/red] Heaters are off. Press [b]r[/b] to "
-            "repeat with a longer run (10 minutes) starting with the wire at room temperature." if why else
+            f"[red]Calibration refused: {failed[0].detail}.[/red] Heaters are off. Press [b]r[/b] to repeat: "
+            f"{failed[0].todo}." if failed else
             "[green]Calibration finished.[/green] Heaters are off. Check the fit, then [b]a[/b] accepts it or [b]r[/b] repeats the run.")
-        self.query_one("#cal-result", Static).update(
-            f"[b]Fitted model[/b] ({fit.method}, {fit.samples} samples, scored on the last {fit.test_samples})\n"
+        lines = [
+            f"[b]Fitted model[/b] ({fit.method}, {fit.samples} samples, scored on {fit.test_samples} held out)",
             f"  T_amb {m.t_amb_c:.2f} degC   alpha1 {m.alpha1:.4f} /s   alpha2 {m.alpha2:.2f} degC/s   "
-            f"(a1 {m.a1:.5f}, a2 {m.a2:.4f}, a3 {m.a3:.4f}, dt {m.dt_s:g} s)\n"
-            f"  one-step error {fit.one_step_rmse_c:.3f} degC RMS   free-run error {fit.free_run_rmse_c:.3f} degC RMS"
-            + (f"\n  {limit.text}" if limit is not None else ""))
+            f"(a1 {m.a1:.5f}, a2 {m.a2:.4f}, a3 {m.a3:.4f}, dt {m.dt_s:g} s)",
+            f"  one-step error {fit.one_step_rmse_c:.3f} degC RMS   free-run error {fit.free_run_rmse_c:.3f} degC RMS, "
+            f"{_c(fit.free_run_rmse_heating_c)} while heating",
+            f"  peaks: worst predicted {_c(fit.peak_underprediction_c)} too cool ({fit.peaks_scored} peaks); "
+            f"hottest sample {_c(fit.t_max_seen_c)}",
+        ]
+        lines += [f"  [red]x {c.name}[/red]: {c.detail}" for c in failed]
+        self.query_one("#cal-result", Static).update("\n".join(lines))
         plot_widget = self.query_one("#cal-plot", PlotextPlot)
         plt = plot_widget.plt
         plt.clear_data()
@@ -238,13 +250,13 @@ class CalibrationScreen(StepScreen):
         plot_widget.refresh()
 
     def action_accept(self) -> None:
-        if self.phase != "fitted" or self.fit is None:
+        if self.phase != "fitted" or self.fit is None or not self.fit.accepted:
             return
         try:
             bench.accept_calibration(self.registry, self.bundle_id, self.fit, self.session_path, self.channel,
                                      now=self.settings.now())
-        except CalibrationError:
-            self.notify("This fit is not plausible: repeat the calibration (r).", severity="error")
+        except CalibrationError as exc:  # the screen offers no accept for a refused fit; this guards the guard
+            self.notify(f"{exc}", severity="error")
             return
         except SessionError as exc:
             self.notify(str(exc), severity="error")
@@ -255,13 +267,13 @@ class CalibrationScreen(StepScreen):
             "Next: a fatigue run (press [b]f[/b]) or escape for home.")
 
     def action_repeat(self) -> None:
-        if self.phase in ("fitted", "failed"):
+        if self.phase in ("fitted", "refused", "failed"):
             self.fit = None
             self.set_phase("setup")
             self.query_one("#cal-status", Static).update("Let the wire cool, then press [b]ctrl+s[/b] to start again.")
 
     def check_action(self, action: str, parameters) -> bool | None:
-        allowed = {"fatigue": ("accepted",), "start": ("setup",), "accept": ("fitted",), "repeat": ("fitted", "failed")}
+        allowed = {"fatigue": ("accepted",), "start": ("setup",), "accept": ("fitted",), "repeat": ("fitted", "refused", "failed")}
         return self.phase in allowed[action] if action in allowed else True
 
     BINDINGS = BINDINGS + [Binding("f", "fatigue", "Fatigue run")]
@@ -270,3 +282,7 @@ class CalibrationScreen(StepScreen):
         if self.phase == "accepted":
             self.app.pop_screen()
             self.app.open_step("fatigue", self.bundle_id)
+
+
+def _c(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.2f} degC"

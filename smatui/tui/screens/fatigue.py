@@ -16,13 +16,16 @@ from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.markup import escape
 from textual.widgets import Button, Footer, Header, Input, Label, Select, Static
 
 from ...analysis.fits import MIN_CYCLES, fit_decay
+from ...control.calibration import extrapolation_warning
 from ...control.listener import ForwardingListener
 from ...control.planning import planned_cycle_s
 from ...core.clock import HasSpeed
 from ...core.faults import FaultRecord
+from ...core.limits import LimitError, parse
 from ...core.status import RunStatus
 from ...procedures import bench
 from ...procedures.bench import ModelChoice
@@ -126,7 +129,7 @@ class RunScreen(StepScreen):
     def read_spec(self) -> TrialSpec:
         try:
             controller, t_set, cycles, channel = self.form_values()
-        except FieldError as exc:
+        except (FieldError, LimitError) as exc:
             raise TrialError(str(exc)) from None
         spec = TrialSpec(controller=controller, t_set_c=t_set, cycles=cycles, bundle=self.bundle_id,
                          channel=channel, seed=self.settings.seed, protocol=self.protocol)
@@ -182,6 +185,9 @@ class RunScreen(StepScreen):
         self.set_line("#estimate", f"Expected duration: about {fmt_duration(total)}{wall} ({spec.cycles} cycles x "
                       f"about {per:.0f} s, planned with the model; hard limit {spec.hard_limit_c:g} degC). "
                       "Press ctrl+s to start.")
+        warning = extrapolation_warning(choice.doc, spec.t_set_c)
+        if warning:
+            model_text, model_kind = f"{model_text}\nWarning: {warning}.", "warning"
         self.set_line("#model-line", model_text, model_kind)
         self.set_line("#bundle-line", *self.bundle_warning())
 
@@ -369,8 +375,9 @@ class FatigueScreen(RunScreen):
     def form_values(self) -> tuple[str, float, int, int]:
         """(controller, T_SET degC, cycles, channel) as typed; FieldError says what to fix."""
         t_set = number(self.query_one("#t-set", Input).value, "T_SET", "140")
-        cycles = whole_number(self.query_one("#cycles", Input).value, "Cycles")
-        channel = whole_number(self.query_one("#channel", Input).value, "Channel")
+        # Strict whole numbers first (core.limits reads "1e2" as 100), then the command line's ranges.
+        cycles = parse("cycles", str(whole_number(self.query_one("#cycles", Input).value, "Cycles")), "Cycles")
+        channel = parse("channel", str(whole_number(self.query_one("#channel", Input).value, "Channel")), "Channel")
         return str(self.query_one("#controller", Select).value), t_set, cycles, channel
 
     def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
@@ -416,9 +423,14 @@ class FatigueScreen(RunScreen):
             lo, hi = fit.f_inf_ci_n
             self.panel.set_side(f"[b]Decay fit after {message.n_cycles} cycles[/b] ({fit.model} exponential)\n"
                                 f"F_inf = c = [b]{fit.f_inf_n:.3f} N[/b]\n95 % interval [{lo:.3f}, {hi:.3f}] N\n"
-                                f"RMSE {fit.rmse_n:.4f} N" + (f"\n[dim]{fit.message}[/dim]" if fit.message else ""))
+                                f"RMSE {fit.rmse_n:.4f} N" + (f"\n[dim]{escape(fit.message)}[/dim]" if fit.message else ""))
+        elif fit.has_fit:  # numbers exist but are not to be trusted yet: say so first
+            lo, hi = fit.f_inf_ci_n
+            self.panel.set_side(f"[b]Decay fit after {message.n_cycles} cycles[/b] ({fit.model} exponential)\n"
+                                f"[b]{fit.status.replace('_', ' ')}[/b]: {escape(fit.message)}\n"
+                                f"[dim]F_inf so far {fit.f_inf_n:.3f} N, 95 % interval [{lo:.3f}, {hi:.3f}] N[/dim]")
         else:
-            self.panel.set_side(f"[b]Decay fit after {message.n_cycles} cycles[/b]\n{fit.message}")
+            self.panel.set_side(f"[b]Decay fit after {message.n_cycles} cycles[/b]\n{escape(fit.message)}")
 
 
 class _LiftScreenListener(ForwardingListener, LiftListener):
