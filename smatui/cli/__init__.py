@@ -11,7 +11,7 @@ import argparse
 import sys
 
 from .. import __version__
-from . import calibrate, camera_calib, demo, drill, import_, report, run, sessions, track
+from . import calibrate, camera_calib, demo, drill, export, import_, report, run, sessions, track
 from .common import (
     DEFAULT_SESSIONS,
     EXIT_OK,
@@ -26,7 +26,7 @@ from .tui import cmd_tui
 
 __all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_RUN_FAILED", "EXIT_USAGE"]
 
-SUBCOMMANDS = (run, calibrate, report, import_, demo, track, camera_calib, sessions, drill)
+SUBCOMMANDS = (run, calibrate, report, export, import_, demo, track, camera_calib, sessions, drill)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..control.planning import planned_cycle_s
+from ..core.clock import HasSpeed
 from ..core.status import RunStatus
 from .common import (
     EXIT_OK,
@@ -22,6 +24,7 @@ from .common import (
     stop_on_signals,
     warn,
 )
+from .progress import ProgressPrinter  # imported up front: a Ctrl+C must not land inside an import mid-run
 
 
 def add_parser(sub) -> None:
@@ -40,6 +43,8 @@ def add_parser(sub) -> None:
     run.add_argument("--camera", help="lift protocol: camera device index or video file (default: synthetic camera on the simulated rig)")
     run.add_argument("--camera-calib", help="lift protocol: camera calibration file (default intrinsics otherwise, with a warning)")
     run.add_argument("--json", action="store_true", help="print one JSON object with the outcome")
+    run.add_argument("--quiet", action="store_true",
+                     help="no progress on stderr (default: one line per cycle, or a bar on a terminal)")
     add_override_arg(run)
     run.set_defaults(handler=cmd_run)
 
@@ -134,13 +139,22 @@ def _registry_problem(problem: str, result) -> str:
     return problem
 
 
+def _listener(args, spec, clock, choice):
+    """Progress on stderr unless --quiet; either way the listener keeps the loop for the signal handler."""
+    if args.quiet:
+        return LoopHolder()
+    simulated = clock.is_virtual or (isinstance(clock, HasSpeed) and clock.speed != 1.0)
+    return ProgressPrinter(spec.cycles, planned_cycle_s(spec.controller, spec.t_set_c, choice.model),
+                           simulated=simulated)
+
+
 def _run_fatigue(args, spec, path: Path) -> int:
     from ..procedures import bench
     from ..procedures.fatigue import TrialError, TrialOptions, result_json, run_trial
     from ..store.session import SessionError
 
     registry, clock, rig, record, choice, interlock = _open(args)
-    holder = LoopHolder()
+    holder = _listener(args, spec, clock, choice)
     try:
         try:
             spec.validate(rig.info.n_channels)
@@ -180,7 +194,7 @@ def cmd_run_lift(args, spec, path: Path) -> int:
     from ..store.session import SessionError
 
     registry, clock, rig, record, choice, interlock = _open(args, lift=True)
-    holder = LoopHolder()
+    holder = _listener(args, spec, clock, choice)
     try:
         _check_space(args, spec, rig)
         _announce(args, spec, choice, interlock)

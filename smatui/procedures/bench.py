@@ -17,7 +17,7 @@ from datetime import datetime
 from pathlib import Path
 
 from ..control.calibration import CalibrationResult
-from ..core.clock import AdvancesTime, Clock, RealClock, ScaledClock, VirtualClock
+from ..core.clock import AdvancesTime, Clock, FollowsWallWhenIdle, RealClock, make_sim_clock
 from ..core.errors import CalibrationError, SmatuiError
 from ..core.model import ModelError, ThermalModel
 from ..rig.base import Rig, RigError
@@ -61,20 +61,22 @@ class ModelChoice:
 
 
 def make_clock(rig_kind: str, speed: float | str | None) -> Clock:
-    """The loop's clock: virtual ("max" or None) or N times real time on the simulated rig, else real time."""
+    """The loop's clock: virtual ("max" or None), real time (1) or paced N times real time on the simulated rig,
+    else real time."""
     if rig_kind != "sim":
         if speed not in (None, 1, 1.0):
             raise BenchError(f"--speed only applies to the simulated rig; the {rig_kind} rig runs in real time")
         return RealClock()
-    if speed in (None, "max"):
-        return VirtualClock()
-    return ScaledClock(float(speed))
+    return make_sim_clock(speed)  # paced at a speed factor: host stalls cannot trip the simulated watchdog
 
 
 def advance_idle(clock: Clock, dt_s: float) -> None:
-    """Between procedures simulated time follows the screen's polls (a real clock runs on by itself)."""
+    """Between procedures simulated time follows the screen's polls (a real clock runs on by itself): the
+    virtual clock by ``dt_s``, a paced one up to the wall clock (a wire seen cooling keeps cooling)."""
     if clock.is_virtual and isinstance(clock, AdvancesTime):
         clock.advance(dt_s)
+    elif isinstance(clock, FollowsWallWhenIdle):
+        clock.advance_idle()
 
 
 def open_rig(rig_kind: str, clock: Clock, *, seed: int = 0, port: str | None = None, bundle: str | None = None,

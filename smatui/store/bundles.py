@@ -33,7 +33,7 @@ _TMP_PREFIX = ".bundles-"
 REGISTRY_NAME = "bundles.json"
 DEFAULT_WIRE = "Dynalloy Flexinol HT 90 degC, 0.020 in, coiled"
 
-BUNDLE_STATES = ("registered", "checked", "calibrated", "fatigued", "retired")
+BUNDLE_STATES = ("registered", "checked", "calibrated", "lifted", "fatigued", "retired")
 
 
 @dataclass
@@ -197,3 +197,5 @@ def _add_history(rec: BundleRecord, session: str, cycles: int, t_set_c: float | 
             rec.highest_t_set_c = max(t_set_c, rec.highest_t_set_c or t_set_c)
         if protocol == "fatigue" and cycles > 0:
             rec.state = "fatigued"
+        elif protocol == "lift" and cycles > 0 and rec.state in ("registered", "checked", "calibrated"):
+            rec.state = "lifted"  # its wires have run cycles: no longer a fresh bundle for a trial

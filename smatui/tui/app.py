@@ -19,6 +19,7 @@ from textual.command import DiscoveryHit, Hit, Provider
 
 from ..core.errors import SmatuiError
 from ..store.bundles import BundleRegistry
+from .layout import HORIZONTAL_BREAKPOINTS, VERTICAL_BREAKPOINTS
 from .screens.dialogs import ConfirmDialog, HelpScreen
 from .settings import TuiSettings
 
@@ -63,6 +64,8 @@ class SmaApp(App):
     TITLE = "smatui"
     SUB_TITLE = "SMA muscle fatigue bench"
     COMMANDS = App.COMMANDS | {StepCommands}
+    HORIZONTAL_BREAKPOINTS = HORIZONTAL_BREAKPOINTS
+    VERTICAL_BREAKPOINTS = VERTICAL_BREAKPOINTS
     BINDINGS = [
         Binding("f1,question_mark", "help", "Help"),
         Binding("ctrl+q", "quit", "Quit", priority=True),
@@ -142,6 +145,18 @@ class SmaApp(App):
 
         self.push_screen(ConfirmDialog("A run is in progress. Stop it, turn every heater off, close the session and quit?",
                                        "Stop and quit", "Keep running"), answer)
+
+    def stop_heating(self, reason: str) -> None:
+        """Every heater off now, from any screen: running procedures stop (heaters off at their next period)
+        and the rig is told directly. The place for issue 10's "one key stops heating on every screen":
+        bind it here, at the App, so every screen has it."""
+        for r in list(self.runners):
+            r.stop(reason)  # the loop turns every heater off itself at its next period
+        if self.rig_lock.acquire(blocking=False):  # nobody else is talking to the rig: tell it directly
+            try:
+                self.rig.all_off()
+            finally:
+                self.rig_lock.release()
 
     def stop_procedures(self, reason: str, timeout_s: float = 15.0) -> None:
         for r in list(self.runners):

@@ -10,6 +10,7 @@ from smatui.tui.app import SmaApp
 from smatui.tui.screens.checklist import STEPS, ChecklistScreen
 from smatui.tui.screens.dialogs import ConfirmDialog, FaultDialog
 from smatui.tui.screens.fatigue import FatigueScreen
+from smatui.tui.widgets.rig_bar import RigBar
 
 from .conftest import RigBox, make_settings, register, text, wait_for
 
@@ -97,6 +98,7 @@ async def test_abort_during_heating_leaves_duty_zero(tmp_path):
         await wait_for(pilot, lambda: screen.phase == "finished", what="abort", timeout_s=10)
         assert box.rig.applied_duties == OFF
         assert "Run aborted" in text(screen.query_one("#run-status"))
+        assert screen.query_one(RigBar).reading.source == "rig"  # live again from the rig, not the run's last step
         s = read_session(screen.session_path)
         assert s.status == "aborted"
         assert [e["kind"] for e in s.events][-2:] == ["heaters_off", "end"]
@@ -144,3 +146,16 @@ async def test_sensor_fault_shows_the_modal_and_stops_the_run(tmp_path):
         assert "stopped by a fault" in text(screen.query_one("#run-status"))
         assert box.rig.applied_duties == OFF
         assert read_session(screen.session_path).status == "fault"
+
+
+async def test_stop_heating_from_the_app_ends_a_run_with_heaters_off(tmp_path):
+    register(tmp_path)
+    box = RigBox()
+    app = SmaApp(make_settings(tmp_path, box, speed=1.0))
+    async with app.run_test(size=(120, 50)) as pilot:
+        screen = await _start_run(pilot, app)
+        await wait_for(pilot, lambda: box.rig.applied_duties[0] > 0, what="heating")
+        app.stop_heating("heaters stopped by the operator")
+        await wait_for(pilot, lambda: screen.phase == "finished", what="stop", timeout_s=10)
+        assert box.rig.applied_duties == OFF
+        assert read_session(screen.session_path).status == "aborted"

@@ -10,18 +10,12 @@ from textual.binding import Binding
 from textual.screen import Screen
 
 from ...procedures.bench import bundle_on_rig
+from ..layout import fit_to_terminal
 from ..messages import ProcedureFinished
 from ..runner import ProcedureRunner
+from ..widgets.rig_bar import RigBar
+from ..widgets.run_panel import fmt_duration  # noqa: F401  (the screens' one duration format)
 from .dialogs import ConfirmDialog
-
-
-def fmt_duration(seconds: float) -> str:
-    if seconds is None or seconds != seconds:
-        return "-"
-    seconds = max(0, int(round(seconds)))
-    h, rem = divmod(seconds, 3600)
-    m, s = divmod(rem, 60)
-    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
 
 
 class StepScreen(Screen):
@@ -40,6 +34,12 @@ class StepScreen(Screen):
     @property
     def registry(self):
         return self.app.registry
+
+    def on_resize(self, event) -> None:
+        fit_to_terminal(self)
+
+    def on_screen_resume(self) -> None:
+        fit_to_terminal(self)
 
     def now_iso(self) -> str:
         return self.settings.now().isoformat(timespec="seconds")
@@ -77,6 +77,8 @@ class StepScreen(Screen):
         if self._tick is not None:
             self._tick.stop()
             self._tick = None
+        for bar in self.query(RigBar):
+            bar.poll()  # the rig is free again: live readings from the rig itself (a wire cooling after an abort)
         self.procedure_finished(message)
 
     def procedure_finished(self, message: ProcedureFinished) -> None:

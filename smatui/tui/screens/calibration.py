@@ -14,12 +14,15 @@ from textual.widgets import Button, Footer, Header, Input, Label, ProgressBar, S
 from textual_plotext import PlotextPlot
 
 from ...control.generators import RandomPWMParams
+from ...control.records import StepRecord
 from ...core.errors import CalibrationError
 from ...core.limits import LimitError, parse
+from ...core.status import RunStatus
 from ...procedures import bench
-from ...procedures.calibration import run_calibration
+from ...procedures.calibration import room_temperature_c, run_calibration, wait_for_room_temperature
 from ...store.session import SessionError, default_session_name, read_session
 from ..messages import ProcedureFinished
+from ..widgets.rig_bar import RigBar
 from ..widgets.trace import Trace
 from .base import StepScreen, fmt_duration
 
@@ -53,14 +56,16 @@ class CalibrationScreen(StepScreen):
 
     def compose(self) -> ComposeResult:
         yield Header(show_clock=False)
+        yield RigBar(id="rig-bar")
         with VerticalScroll(id="calibration"):
             yield Static(f"[b]Calibrate bundle {self.bundle_id}[/b]: random PWM on one wire (duty 0-0.6, held below "
-                         f"the ceiling), then a fit of T[k+1] = a1 T[k] + a2 u[k] + a3.", classes="section")
+                         f"the ceiling), then a fit of T\\[k+1] = a1 T\\[k] + a2 u\\[k] + a3.",  # [k] escaped: it is markup
+                         classes="section")
             with Horizontal(classes="field", id="cal-setup"):
                 yield Label("Minutes", classes="field-label")
                 yield Input(str(self.settings.calibration_minutes), id="minutes", type="number")
                 yield Label("Channel", classes="field-label")
-                yield Input("0", id="channel", type="integer")
+                yield Input("0", id="channel")  # not type="integer": that drops a typed "."
                 yield Label("Ceiling degC", classes="field-label")
                 yield Input(f"{RandomPWMParams().temp_limit_c:g}", id="ceiling", type="number")
             yield Static("Start with the wire at room temperature. Press [b]ctrl+s[/b] to start.", id="cal-status", classes="hint")
@@ -81,6 +86,7 @@ class CalibrationScreen(StepScreen):
         for inp in self.query(Input):
             inp.cursor_blink = self.settings.animations
         self.set_phase("setup")
+        self.query_one("#minutes", Input).focus()  # typed text goes to the form, not nowhere
 
     def set_phase(self, phase: str) -> None:
         self.phase = phase
@@ -129,6 +135,12 @@ class CalibrationScreen(StepScreen):
         seed = self.settings.seed
 
         def work(runner):
+            # The fit needs the wire to start at room temperature: wait for it, heaters off, showing the reading.
+            cool = wait_for_room_temperature(app.rig, app.clock, channel, on_sample=runner.on_step,
+                                             stop=runner.stop_requested)
+            if not cool.ready:
+                return None, ("stopped while waiting for the wire to cool" if runner.stop_requested() else
+                              f"the wire was still at {cool.temp_c:.1f} degC after {fmt_duration(cool.t_s)}"), None
             fit, run_status, p = run_calibration(app.rig, app.clock, path, channel=channel, params=params, seed=seed,
                                                  bundle=self.bundle_id, listener=runner)
             plot = measured_vs_predicted(p, fit.model, channel) if fit is not None else None
@@ -153,9 +165,19 @@ class CalibrationScreen(StepScreen):
     def show_records(self, recs) -> None:
         """Live view from control steps (also used by tests with fixed data)."""
         ch = self.channel
-        self.query_one("#cal-temp", Trace).push(r.temps_c[ch] for r in recs)
-        self.query_one("#cal-duty", Trace).push(r.u for r in recs)
-        t = recs[-1].t_s
+        self.query_one(RigBar).show_step(recs[-1])
+        steps = [r for r in recs if isinstance(r, StepRecord)]
+        if not steps:  # still waiting for the wire to cool: bare rig samples
+            temp = recs[-1].temps_c[ch]
+            room = room_temperature_c(recs[-1].temps_c, ch)
+            room_text = f"room {room:.1f} degC (the other channels)" if room is not None else "no other channel to compare"
+            self.query_one("#cal-status", Static).update(
+                f"Waiting for the wire to cool to room temperature before calibrating: ch{ch} {temp:.1f} degC, "
+                f"{room_text}; heaters off (escape aborts)")
+            return
+        self.query_one("#cal-temp", Trace).push(r.temps_c[ch] for r in steps)
+        self.query_one("#cal-duty", Trace).push(r.u for r in steps)
+        t = steps[-1].t_s
         self.query_one("#cal-progress", ProgressBar).update(progress=min(t, self.duration_s))
         if self.phase == "running":
             self.query_one("#cal-status", Static).update(
@@ -174,6 +196,11 @@ class CalibrationScreen(StepScreen):
             result.update(f"[red]{type(message.error).__name__}: {message.error}[/red]\nPress [b]r[/b] to repeat.")
             return
         fit, run_status, plot = message.result
+        if fit is None and run_status not in set(RunStatus):  # never started: the wire did not cool
+            self.set_phase("failed")
+            status.update(f"[red]Calibration not started: {run_status}.[/red] Heaters are off.")
+            result.update("Press [b]r[/b] to try again once the wire has cooled (check the airflow).")
+            return
         if fit is None:
             self.set_phase("failed")
             status.update(f"[red]Calibration run ended '{run_status}' before it finished.[/red] Heaters are off; the "

@@ -17,12 +17,14 @@ from ...rig.base import LinkLost, RigError
 from ...rig.capabilities import Reconnects, applied_duties
 from ...store.catalog import recent_sessions
 from ...store.session import SessionError
+from ..layout import fit_to_terminal
 
 NEXT_STEP = {
     "registered": ("the hot-swap checklist", "c"),
     "checked": ("calibration", "k"),
     "calibrated": ("a fatigue run", "f"),
-    "fatigued": ("the report, or another fatigue run", "r / f"),
+    "lifted": ("the report with its lift results; a fatigue trial needs a fresh bundle", "r"),
+    "fatigued": ("the report; another trial needs a fresh bundle", "r"),
     "retired": ("nothing: this bundle is retired", ""),
 }
 
@@ -31,12 +33,36 @@ BACKEND_NAMES = {"sim": "simulated rig (no hardware)", "serial": "Arduino board 
                  "emulated": "emulated firmware (simavr)"}
 
 
+def latest_checks(checks: list[dict]) -> dict[str, dict]:
+    """Each checked item's latest outcome (a retried check is recorded twice; only the last one counts)."""
+    return {c.get("step", "?"): c for c in checks}
+
+
+def checks_cell(checks: list[dict]) -> str:
+    """The bundle table's Checks cell: 'passed', '2 failed' or '-' (not a count of stored records)."""
+    latest = latest_checks(checks)
+    if not latest:
+        return "-"
+    failed = sum(1 for c in latest.values() if not c.get("ok"))
+    return f"{failed} failed" if failed else "passed"
+
+
+def checks_sentence(checks: list[dict]) -> str:
+    latest = latest_checks(checks)
+    if not latest:
+        return ""
+    failed = [step for step, c in latest.items() if not c.get("ok")]
+    if failed:
+        return f"Checklist: {len(latest) - len(failed)} of {len(latest)} items passed; failing: {', '.join(failed)}."
+    return f"Checklist: all {len(latest)} items passed (manual steps and rig measurements)."
+
+
 class HomeScreen(Screen):
     BINDINGS = [
-        Binding("n", "step('register')", "New bundle"),
+        Binding("n", "step('register')", "New"),  # short words: Quit and Help must fit the footer at 80 columns
         Binding("c", "step('checklist')", "Checklist"),
         Binding("k", "step('calibrate')", "Calibrate"),
-        Binding("f", "step('fatigue')", "Fatigue run"),
+        Binding("f", "step('fatigue')", "Fatigue"),
         Binding("l", "step('lift')", "Lift"),
         Binding("r", "step('report')", "Report"),
     ]
@@ -64,7 +90,11 @@ class HomeScreen(Screen):
             self.set_interval(1.0 / hz, self.poll_rig)
 
     def on_screen_resume(self) -> None:
+        fit_to_terminal(self)
         self.reload()
+
+    def on_resize(self, event) -> None:
+        fit_to_terminal(self)
 
     # --- live rig reading (only while no procedure holds the rig) ----------------------------------
     def poll_rig(self, first: bool = False) -> None:
@@ -127,10 +157,9 @@ class HomeScreen(Screen):
             self.query_one("#next-step", Static).update(f"[red]{exc}[/red]")
             bundles = {}
         for bid, rec in bundles.items():
-            passed = sum(1 for c in rec.checks if c.get("ok"))
             t.add_row(bid, rec.state, str(rec.cycles_done),
                       "-" if rec.highest_t_set_c is None else f"{rec.highest_t_set_c:g} degC",
-                      str(len(rec.sessions)), f"{passed}/{len(rec.checks)} ok" if rec.checks else "-",
+                      str(len(rec.sessions)), checks_cell(rec.checks),
                       "accepted" if rec.model else "-", rec.registered_at[:10] or "-", key=bid)
         if bundles:
             ids = list(bundles)
@@ -157,8 +186,9 @@ class HomeScreen(Screen):
             return
         rec = app.registry.get(app.selected_bundle)
         what, key = NEXT_STEP.get(rec.state, ("", ""))
+        checked = checks_sentence(rec.checks)
         hint.update(f"Selected [b]{rec.id}[/b] ({rec.state}). Next: {what}" + (f" (press [b]{key}[/b])" if key else "")
-                    + ".  n registers another bundle; ctrl+p lists every step.")
+                    + ".  n registers another bundle; ctrl+p lists every step." + (f"\n{checked}" if checked else ""))
 
     def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
         if event.data_table.id == "bundles" and event.row_key is not None and event.row_key.value:
