@@ -30,11 +30,17 @@ STEPS = [
     ("rig_lc", "Load cell zeroed and steady", True),
     ("rig_pulse", "A short heat pulse on each wire warms only that wire; force shown", True),
 ]
+#: The safe fault drills, on rigs that run in real time: a hung control loop and a silent host each get every
+#: heater off within 0.6 s (procedures/drills.py; the outcome is kept with the bundle's checks).
+DRILL_STEP = ("rig_drills", "Safety drills: a stalled control loop and a silent host switch the heaters off", True)
+DRILL_RIGS = ("serial", "emulated")
 
 RIG_HINT = {
     "rig_tc": "Heaters stay off; each thermocouple is read for a few seconds.",
     "rig_lc": "Heaters stay off; the load cell is read for a few seconds. Do not touch the limb or the plate.",
     "rig_pulse": "Each wire in turn is heated briefly (low duty, stopped early if it gets warm); keep hands clear.",
+    "rig_drills": "Wire 0 is heated to 140 degC twice; each time the control loop is made to stall or go silent, and "
+                  "the heaters must be off within 0.6 s. About a minute; keep hands clear.",
 }
 
 # The marks are escaped: "[x]" unescaped is a markup tag and would vanish.
@@ -52,10 +58,25 @@ class ChecklistScreen(StepScreen):
 
     def __init__(self, bundle_id: str) -> None:
         super().__init__(bundle_id)
-        self.status = ["pending"] * len(STEPS)
+        self._steps: list | None = None
+        self._status: list[str] | None = None
         self.index = 0
         self.results: list[str] = []
         self.failure: CheckResult | None = None
+
+    @property
+    def steps(self) -> list:
+        """The checklist; on a rig that runs in real time (the board, the emulator) the safe fault drills are a
+        step of their own (read once the screen belongs to the app, which knows the rig)."""
+        if self._steps is None:
+            self._steps = STEPS + ([DRILL_STEP] if self.settings.rig_kind in DRILL_RIGS else [])
+        return self._steps
+
+    @property
+    def status(self) -> list[str]:
+        if self._status is None:
+            self._status = ["pending"] * len(self.steps)
+        return self._status
 
     def compose(self) -> ComposeResult:
         rec = self.registry.get(self.bundle_id)
@@ -83,7 +104,7 @@ class ChecklistScreen(StepScreen):
     def redraw(self) -> None:
         self.refresh_bindings()
         lines = []
-        for i, (_key, text, rig) in enumerate(STEPS):
+        for i, (_key, text, rig) in enumerate(self.steps):
             tag = " [cyan](rig check)[/cyan]" if rig else ""
             lines.append(f"{MARK[self.status[i]]} {i + 1:2d}. {text}{tag}")
         self.query_one("#steps", Static).update("\n".join(lines))
@@ -104,10 +125,10 @@ class ChecklistScreen(StepScreen):
             cur.update(f"[red][b]Check failed: {f.step}[/b][/red]: {f.detail}\n[b]What to do:[/b] {f.what_to_do}\n"
                        "The next step stays blocked until this check passes. Press [b]r[/b] to run it again.")
         elif self.status[self.index] == "running":
-            cur.update(f"[yellow]Running: {STEPS[self.index][1]}[/yellow]\n{RIG_HINT[STEPS[self.index][0]]}  "
+            cur.update(f"[yellow]Running: {self.steps[self.index][1]}[/yellow]\n{RIG_HINT[self.steps[self.index][0]]}  "
                        "(escape aborts, heaters off)")
         else:
-            key, text, rig = STEPS[self.index]
+            key, text, rig = self.steps[self.index]
             if rig:
                 confirm.label = "Run check (enter)"
                 cur.update(f"Step {self.index + 1} (rig check): [b]{text}[/b]\n{RIG_HINT[key]}\nPress [b]enter[/b] to run the check.")
@@ -139,7 +160,7 @@ class ChecklistScreen(StepScreen):
         if self.failure is not None:
             self.action_retry()
             return
-        key, text, rig = STEPS[self.index]
+        key, text, rig = self.steps[self.index]
         if rig:
             self.start_check(key)
         else:
@@ -150,7 +171,7 @@ class ChecklistScreen(StepScreen):
         if self.failure is None or self.running:
             return
         self.failure = None
-        self.start_check(STEPS[self.index][0])
+        self.start_check(self.steps[self.index][0])
 
     def action_calibrate(self) -> None:
         if self.complete:
@@ -159,7 +180,7 @@ class ChecklistScreen(StepScreen):
 
     def advance(self) -> None:
         self.status[self.index] = "done"
-        if self.index + 1 < len(STEPS):
+        if self.index + 1 < len(self.steps):
             self.index += 1
             self.status[self.index] = "current"
         else:
@@ -181,7 +202,7 @@ class ChecklistScreen(StepScreen):
         params = self.settings.check_params
         channels = list(range(len(self.registry.get(self.bundle_id).thermocouples)))
         self.status[self.index] = "running"
-        self.results.append(f"[b]{STEPS[self.index][1]}[/b]")
+        self.results.append(f"[b]{self.steps[self.index][1]}[/b]")
 
         def work(runner) -> list[CheckResult]:
             stop, on_sample = runner.stop_requested, runner.on_step
@@ -189,6 +210,8 @@ class ChecklistScreen(StepScreen):
                 return check_thermocouples(app.rig, app.clock, channels, params, on_sample, stop)
             if key == "rig_lc":
                 return [check_load_cell(app.rig, app.clock, params, on_sample, stop)]
+            if key == "rig_drills":
+                return self._drills(runner)
             out = []
             for ch in channels:
                 if stop():
@@ -202,6 +225,32 @@ class ChecklistScreen(StepScreen):
 
         self.start_runner(f"check-{key}", work)
         self.redraw()
+
+    def _drills(self, runner) -> list[CheckResult]:
+        """The safe drills (procedures/drills.py) on this bundle, each a check result kept with the bundle."""
+        from ...procedures import bench
+        from ...procedures.drills import DRILLS, run_drill
+        from ...procedures.fatigue import TrialSpec, resolve_session_path
+
+        app = self.app
+        record = self.registry.get(self.bundle_id)
+        model = bench.choose_model(app.rig, record, strict=False).model
+        out = []
+        for fault in (name for name, info in DRILLS.items() if info.safe_on_board):
+            if runner.stop_requested():
+                break
+            spec = TrialSpec("C1", 140.0, 3, self.bundle_id, protocol="drill")
+            path = resolve_session_path(self.settings.sessions_dir, None, spec)
+            res = run_drill(fault, app.rig, app.clock, model, path, bundle=self.bundle_id,
+                            rig_kind=self.settings.rig_kind, bundle_record=record.to_dict() if record else None)
+            r = CheckResult(f"drill {fault}", res.passed, res.why,
+                            "" if res.passed else "do not leave the rig unattended until this drill passes",
+                            res.to_json())
+            runner.target.post_message(CheckDone(r))
+            out.append(r)
+            if not r.ok:
+                break
+        return out
 
     def on_check_done(self, message: CheckDone) -> None:
         self.results.append(self._line(message.result))
@@ -220,20 +269,21 @@ class ChecklistScreen(StepScreen):
         self.query_one("#current", Static).update("[yellow]Stopping the check: heaters off...[/yellow]")
 
     def procedure_finished(self, message: ProcedureFinished) -> None:
-        key = STEPS[self.index][0]
+        key = self.steps[self.index][0]
         if message.error is not None:
-            results = [CheckResult(STEPS[self.index][1], False, f"the check stopped: {message.error}",
+            results = [CheckResult(self.steps[self.index][1], False, f"the check stopped: {message.error}",
                                    "check the rig connection (cable, power), then retry")]
         else:
             results = list(message.result or [])
             if message.runner.stop_requested():
-                results.append(CheckResult(STEPS[self.index][1], False, "stopped by the operator before it finished",
+                results.append(CheckResult(self.steps[self.index][1], False, "stopped by the operator before it finished",
                                            "press r to run the check again"))
-        if key != "rig_pulse" or message.error is not None or message.runner.stop_requested():
-            new = results if key != "rig_pulse" else results[-1:]
+        stepwise = ("rig_pulse", "rig_drills")  # these post each result as it comes
+        if key not in stepwise or message.error is not None or message.runner.stop_requested():
+            new = results if key not in stepwise else results[-1:]
             self.results.extend(self._line(r) for r in new)
         if key == "rig_pulse" and len(results) < len(self.registry.get(self.bundle_id).thermocouples) and all(r.ok for r in results):
-            results.append(CheckResult(STEPS[self.index][1], False, "not every wire was pulsed", "press r to run it again"))
+            results.append(CheckResult(self.steps[self.index][1], False, "not every wire was pulsed", "press r to run it again"))
         self.store(results)
         failed = next((r for r in results if not r.ok), None)
         if failed is None and results:
