@@ -118,47 +118,73 @@ class WirePlant:
         self._loss_slow = 0.0
         self._cycle_factor = 1.0
         self.cycles_seen = 0
+        self.at_rest = False  # True once undriven at room temperature: advancing it with no duty changes nothing
+        self._step_cache: tuple | None = None  # (dt_s, substeps, h, thermocouple gain, t50 heat, t50 cool)
 
     @property
     def health(self) -> float:
         return self._h
 
     def advance(self, duty: float, dt_s: float) -> None:
+        # Hot path (every wire, every period): parameters and state live in locals for the inner loop, the
+        # thermocouple lag factor is cached per step length, and the logistic is inlined. Same arithmetic,
+        # in the same order, as the plain version, so a seed gives the same data.
         p, s = self.p, self.state
-        if duty == 0.0 and s.xi == 0.0 and abs(s.temp_c - p.t_room_c) < 1e-6 and abs(s.tc_c - s.temp_c) < 1e-6:
-            return  # an idle wire at room temperature stays there (keeps undriven channels cheap)
-        n = max(1, int(round(p.substeps * dt_s / p.dt_s)))
-        h = dt_s / n
-        t50_h = p.xi_t50_heat_c + self.bundle.t50_shift_c
-        t50_c = p.xi_t50_cool_c + self.bundle.t50_shift_c
+        t_room = p.t_room_c
+        temp, xi, tc = s.temp_c, s.xi, s.tc_c
+        if duty == 0.0 and xi == 0.0 and abs(temp - t_room) < 1e-6 and abs(tc - temp) < 1e-6:
+            self.at_rest = True  # an idle wire at room temperature stays there (keeps undriven channels cheap)
+            return
+        self.at_rest = False
+        cached = self._step_cache
+        if cached is None or cached[0] != dt_s:
+            cached = self._step_cache = self._make_step_cache(dt_s)
+        _, n, h, tc_gain, t50_h, t50_c = cached
+        q = p.q_heat_c_per_s * duty
+        r_drop, k_conv, k_nl, latent = p.r_drop, p.k_conv_per_s, p.k_nl_per_c, p.latent_c
+        w_heat, w_cool = p.xi_width_heat_c, p.xi_width_cool_c
+        peak, xi_peak, hot_s, was_hot = s.peak_c, s.xi_peak, s.hot_s, s.was_hot
+        exp = math.exp
         for _ in range(n):
-            dtr = s.temp_c - p.t_room_c
-            power = p.q_heat_c_per_s * duty / (1.0 - p.r_drop * s.xi)
-            cooling = p.k_conv_per_s * dtr * (1.0 + p.k_nl_per_c * max(dtr, 0.0))
-            temp = s.temp_c + h * (power - cooling)
+            dtr = temp - t_room
+            power = q / (1.0 - r_drop * xi)
+            cooling = k_conv * dtr * (1.0 + k_nl * (dtr if dtr > 0.0 else 0.0))
+            new_temp = temp + h * (power - cooling)
             # Transformation with hysteresis: xi only rises along the heating curve, falls along the cooling one.
-            xi_heat = _logistic((temp - t50_h) / p.xi_width_heat_c)
-            xi_cool = _logistic((temp - t50_c) / p.xi_width_cool_c)
-            xi = s.xi
-            if xi_heat > xi:
-                xi = xi_heat
-            elif xi_cool < xi:
-                xi = xi_cool
-            temp -= p.latent_c * (xi - s.xi)
-            s.xi = xi
-            s.temp_c = temp
-            s.tc_c += (temp - s.tc_c) * (1.0 - math.exp(-h / p.tc_tau_s))
-            if temp > s.peak_c:
-                s.peak_c = temp
-            if xi > s.xi_peak:
-                s.xi_peak = xi
-            s.hot_s += xi * h  # time spent transformed, weighted by how much
+            x = (new_temp - t50_h) / w_heat
+            xi_heat = 0.0 if x < -40.0 else 1.0 if x > 40.0 else 1.0 / (1.0 + exp(-x))
+            x = (new_temp - t50_c) / w_cool
+            xi_cool = 0.0 if x < -40.0 else 1.0 if x > 40.0 else 1.0 / (1.0 + exp(-x))
+            new_xi = xi
+            if xi_heat > new_xi:
+                new_xi = xi_heat
+            elif xi_cool < new_xi:
+                new_xi = xi_cool
+            new_temp -= latent * (new_xi - xi)
+            xi = new_xi
+            temp = new_temp
+            tc += (temp - tc) * tc_gain
+            if temp > peak:
+                peak = temp
+            if xi > xi_peak:
+                xi_peak = xi
+            hot_s += xi * h  # time spent transformed, weighted by how much
             # A cycle ends when the wire has transformed noticeably and gone back to martensite.
             if xi > 0.15:
-                s.was_hot = True
-            elif s.was_hot and xi < 0.05:
+                was_hot = True
+            elif was_hot and xi < 0.05:
+                s.temp_c, s.xi, s.tc_c, s.peak_c, s.xi_peak, s.hot_s = temp, xi, tc, peak, xi_peak, hot_s
                 self._end_cycle()
-                s.was_hot = False
+                peak, xi_peak, hot_s = s.peak_c, s.xi_peak, s.hot_s
+                was_hot = False
+        s.temp_c, s.xi, s.tc_c, s.peak_c, s.xi_peak, s.hot_s, s.was_hot = temp, xi, tc, peak, xi_peak, hot_s, was_hot
+
+    def _make_step_cache(self, dt_s: float) -> tuple:
+        p = self.p
+        n = max(1, int(round(p.substeps * dt_s / p.dt_s)))
+        h = dt_s / n
+        return (dt_s, n, h, 1.0 - math.exp(-h / p.tc_tau_s),
+                p.xi_t50_heat_c + self.bundle.t50_shift_c, p.xi_t50_cool_c + self.bundle.t50_shift_c)
 
     def _end_cycle(self) -> None:
         """Functional fatigue from the cycle just finished (its peak temperature and time spent hot)."""

@@ -20,6 +20,13 @@ from .plant import LiftLoad, LiftParams, PlantParams, WirePlant, draw_bundle
 
 FAULT_KINDS = ("open_tc", "stuck", "force_saturation", "lost_link")
 
+_TWOPI = 2.0 * math.pi
+_sqrt, _log, _cos, _sin = math.sqrt, math.log, math.cos, math.sin
+# Status bits as plain ints for the per-sample hot path.
+_TC_OPEN = int(ChannelStatus.TC_OPEN)
+_FORCE_SATURATED = int(RigStatus.FORCE_SATURATED)
+_WATCHDOG_TRIPPED = int(RigStatus.WATCHDOG_TRIPPED)
+
 #: The linear model fitted to the default plant by ``smatui calibrate --rig sim --json`` (10 min, seed 0,
 #: output-error fit: T_amb 31.2 degC, alpha1 -0.0634 /s, alpha2 41.4 degC/s). The supervisor uses it on the
 #: simulated rig until the technician calibrates a bundle; tests/control/test_calibration.py checks it still fits.
@@ -35,6 +42,27 @@ class Fault:
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
             raise ValueError(f"unknown fault '{self.kind}': use one of {', '.join(FAULT_KINDS)}")
+
+
+def standard_normals(rng: random.Random, k: int) -> list[float]:
+    """The next ``k`` values of ``rng.gauss(0.0, 1.0)``, batched: the same numbers in the same order.
+
+    The stdlib draws normals in pairs (Box-Muller) and keeps the second for the next call in ``gauss_next``;
+    this follows that bookkeeping exactly (tests/rig/test_sim_speed_paths.py checks it against ``gauss``),
+    at a fraction of the per-call cost.
+    """
+    out: list[float] = []
+    z = rng.gauss_next
+    if z is not None:
+        out.append(z)
+    rand = rng.random
+    while len(out) < k:
+        x2pi = rand() * _TWOPI
+        g2rad = _sqrt(-2.0 * _log(1.0 - rand()))
+        out.append(_cos(x2pi) * g2rad)
+        out.append(_sin(x2pi) * g2rad)
+    rng.gauss_next = out.pop() if len(out) > k else None
+    return out
 
 
 class SimulatedRig:
@@ -62,6 +90,7 @@ class SimulatedRig:
             for i in range(n_channels)
         ]
         self._duties = [0.0] * n_channels
+        self._no_flags = (0,) * n_channels
         # heater_map[i] is the wire that duty channel i actually heats: a miswired bundle for the hot-swap checks.
         self.heater_map = list(heater_map) if heater_map is not None else list(range(n_channels))
         if sorted(self.heater_map) != list(range(n_channels)):
@@ -91,41 +120,58 @@ class SimulatedRig:
         return self._info
 
     def read_sample(self) -> Sample:
-        self._advance_to(self.clock.now())
-        if self._active("lost_link") is not None:
+        # Hot path: every period. Plain ints for the status bits (IntFlag arithmetic costs microseconds) and
+        # the same random draws, in the same order, as ever, so a seed gives the same data.
+        t = self.clock.now()
+        if t > self._t:
+            self._advance_to(t)
+        faults = self.faults
+        if faults and self._active("lost_link") is not None:
             raise LinkLost("simulated link lost: check the USB cable, then reconnect the rig")
         p = self.params
-        temps, flags = [], []
-        for i, wire in enumerate(self.wires):
-            reading = wire.state.tc_c + self._rng.gauss(0.0, p.tc_noise_c)
-            reading = round(reading / p.tc_step_c) * p.tc_step_c
-            flag = 0
-            if self._active("open_tc", i) is not None:
-                reading, flag = math.nan, int(ChannelStatus.TC_OPEN)
-            elif self._active("stuck", i) is not None:
-                reading = self._stuck.setdefault(i, reading)
-            temps.append(reading)
-            flags.append(flag)
+        wires = self.wires
+        z = standard_normals(self._rng, len(wires) + 1)  # one per thermocouple, then the load cell's
+        noise, step = p.tc_noise_c, p.tc_step_c
+        if not faults:
+            temps = tuple([round((w.state.tc_c + zi * noise) / step) * step for w, zi in zip(wires, z)])
+            flags = self._no_flags
+        else:
+            temps_l, flags_l = [], []
+            for i, wire in enumerate(wires):
+                reading = round((wire.state.tc_c + z[i] * noise) / step) * step
+                flag = 0
+                if self._active("open_tc", i) is not None:
+                    reading, flag = math.nan, _TC_OPEN
+                elif self._active("stuck", i) is not None:
+                    reading = self._stuck.setdefault(i, reading)
+                temps_l.append(reading)
+                flags_l.append(flag)
+            temps, flags = tuple(temps_l), tuple(flags_l)
         force = self._wire_force() if self.lift is None else 0.0
-        force += self._rng.gauss(0.0, p.force_noise_n)
-        if self._rng.random() < p.spike_prob:
-            force += self._rng.choice((-1.0, 1.0)) * p.spike_n * (0.5 + self._rng.random())
+        force += z[-1] * p.force_noise_n
+        rand = self._rng.random
+        if rand() < p.spike_prob:
+            force += self._rng.choice((-1.0, 1.0)) * p.spike_n * (0.5 + rand())
         status = 0
-        if self._active("force_saturation") is not None or abs(force) >= p.force_full_scale_n:
-            force = math.copysign(p.force_full_scale_n, force if force else 1.0)
-            status |= RigStatus.FORCE_SATURATED
+        full = p.force_full_scale_n
+        if (faults and self._active("force_saturation") is not None) or abs(force) >= full:
+            force = math.copysign(full, force if force else 1.0)
+            status |= _FORCE_SATURATED
         if self._watchdog_tripped:
-            status |= RigStatus.WATCHDOG_TRIPPED
+            status |= _WATCHDOG_TRIPPED
         self._seq += 1
-        return Sample(self._t, tuple(temps), force, tuple(flags), int(status), self._seq)
+        return Sample(self._t, temps, force, flags, status, self._seq)
 
     def set_duties(self, duties: Sequence[float]) -> None:
-        self._advance_to(self.clock.now())
-        if self._active("lost_link") is not None:
+        t = self.clock.now()
+        if t > self._t:
+            self._advance_to(t)
+        if self.faults and self._active("lost_link") is not None:
             raise LinkLost("simulated link lost: check the USB cable, then reconnect the rig")
         if len(duties) != len(self.wires):
             raise ValueError(f"expected {len(self.wires)} duties, got {len(duties)}")
-        self._duties = [clamp_duty(d) for d in duties]
+        # Floats already in [0, 1] pass as they are; anything else goes through clamp_duty (NaN fails the test).
+        self._duties = [d if d.__class__ is float and 0.0 <= d <= 1.0 else clamp_duty(d) for d in duties]
         self._last_command_t = self._t
         self._watchdog_tripped = False
 
@@ -183,7 +229,8 @@ class SimulatedRig:
             wire.restore_state(st)
 
     def _wire_force(self) -> float:
-        return sum(w.force_n() for w in self.wires)
+        # A wire at rest has xi = 0 and adds exactly 0.0: leaving it out changes no bit of the sum.
+        return sum([w.force_n() for w in self.wires if not w.at_rest])
 
     def nominal_model(self, channel: int = 0) -> ThermalModel:
         return SIM_NOMINAL_MODEL
@@ -211,7 +258,8 @@ class SimulatedRig:
             self._duties = [0.0] * len(self.wires)
             self._watchdog_tripped = True
         for w, u in zip(self.wires, self._wire_duties()):
-            w.advance(u, dt)
+            if u != 0.0 or not w.at_rest:
+                w.advance(u, dt)
         if self.lift is not None:
             self.lift.advance(self._wire_force(), dt)
         self._t = t_s
