@@ -17,7 +17,13 @@ from ..control.loop import ControlLoop, LoopConfig, RunResult
 from ..control.model import ThermalModel
 from ..control.supervisor import Supervisor
 from ..rig.base import Rig
-from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
+from ..store.session import (
+    SessionError,
+    SessionWriter,
+    check_plain_name,
+    default_session_name,
+)
+from .checkpoints import chain, rig_state_series, state_checkpoint_hook
 
 DEFAULT_HARD_LIMIT_C = 250.0
 
@@ -127,11 +133,14 @@ def run_trial(
     generator = make_generator(spec.controller, spec.t_set_c, spec.cycles, **spec.generator_params)
     supervisor = Supervisor(model, spec.t_set_c, spec.gamma)
     meta = trial_metadata(spec, rig, model, model_source, supervisor, generator, clock, bundle_record, extra_metadata)
+    series = {**rig_state_series(rig), **(extra_series or {})} if spec.protocol == "fatigue" else extra_series
     try:
-        writer = SessionWriter(session_path, n_channels=rig.info.n_channels, metadata=meta, extra_series=extra_series)
+        writer = SessionWriter(session_path, n_channels=rig.info.n_channels, metadata=meta, extra_series=series)
     except BaseException:
         rig.all_off()
         raise
+    if spec.protocol == "fatigue":  # the simulated bundle's state at every cycle end, for a resume after a crash
+        on_cycle = chain(state_checkpoint_hook(rig, writer), on_cycle)
     loop = ControlLoop(
         rig, clock, generator, supervisor,
         LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c),

@@ -1,0 +1,107 @@
+"""Resume a fatigue trial that died (host crash, SIGKILL, power cut) at the cycle after its last completed one.
+
+A resumed run is a new session file linked to the one before it (attributes ``resumed_from`` and
+``cycle_offset``: how many of the trial's cycles came before this file). Its cycle numbers start again at 1;
+the trial's cycle number is ``cycle_offset + cycle`` (``analysis.sessions`` joins the pieces into one trial).
+
+On the simulated rig the plant's fatigue state must follow the trial, so every fatigue session keeps the
+rig's bundle state at each cycle end (``series/rig_state``, written with the cycle row, so a file cut by a
+kill holds the state of exactly its last completed cycle). The wire itself is cold after a crash: the
+resumed run starts it at room temperature.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from ..control.clock import Clock
+from ..control.loop import RunResult
+from ..control.model import ThermalModel
+from ..rig.base import Rig
+from ..store.session import SessionError, read_session
+from .checkpoints import RIG_STATE_SERIES
+from .fatigue import TrialError, TrialSpec, run_trial
+
+
+@dataclass(frozen=True)
+class ResumePoint:
+    """Where a dead (or stopped) trial goes on: its spec, the cycles already done, the rig state after them."""
+
+    path: Path
+    spec: TrialSpec  # with the trial's full planned cycle count
+    cycles_done: int  # cycles of the whole trial completed before the resumed run
+    sim_state: list | None  # the simulated bundle's state after cycle ``cycles_done`` (None on a real rig)
+    metadata: dict
+
+    @property
+    def cycles_left(self) -> int:
+        return self.spec.cycles - self.cycles_done
+
+    def resumed_spec(self) -> TrialSpec:
+        return replace(self.spec, cycles=self.cycles_left)
+
+    def extra_metadata(self) -> dict:
+        return {"resumed_from": str(self.path), "cycle_offset": self.cycles_done}
+
+
+def resume_point(path: str | Path) -> ResumePoint:
+    """Read a session (a dead writer's file included) and say where its trial goes on."""
+    path = Path(path)
+    try:
+        session = read_session(path)  # opens with SWMR: the only way a killed writer's file opens
+    except SessionError as exc:
+        raise TrialError(f"cannot resume from {path}: {exc}") from None
+    meta = session.attrs
+    if meta.get("protocol") != "fatigue":
+        raise TrialError(f"{path} is a '{meta.get('protocol')}' session: only fatigue trials can be resumed")
+    if session.status == "completed":
+        raise TrialError(f"{path} completed its trial: nothing to resume; start a new trial instead")
+    offset = int(meta.get("cycle_offset", 0))
+    local_done = int(session.cycles["cycle"].max()) if len(session.cycles) else 0
+    planned_total = int(meta["cycles_planned"]) + offset
+    sim_state = None
+    if meta.get("rig", {}).get("backend") == "sim":
+        # The plant must go on from a cycle whose state was saved: the last cycle with both rows on disk.
+        states = session.series.get(RIG_STATE_SERIES)
+        saved = set() if states is None else {int(c) for c in states["cycle"]}
+        with_state = [int(c) for c in session.cycles["cycle"] if int(c) in saved]
+        local_done = max(with_state, default=0)
+        if local_done:
+            row = states[states["cycle"] == local_done][-1]
+            sim_state = json.loads(row["state"].decode())
+        else:
+            sim_state = (meta.get("bundle") or {}).get("sim_state")
+    done = offset + local_done
+    if done >= planned_total:
+        raise TrialError(f"{path} already holds all {planned_total} cycles of its trial: nothing to resume")
+    gen = dict(meta.get("generator") or {})
+    for key in ("controller", "t_set_c", "cycles"):
+        gen.pop(key, None)
+    spec = TrialSpec(controller=str(meta["controller"]), t_set_c=float(meta["t_set_c"]), cycles=planned_total,
+                     bundle=str(meta["bundle_id"]), channel=int(meta.get("channel", 0)),
+                     gamma=float((meta.get("supervisor") or {}).get("gamma", 0.15)), seed=int(meta.get("seed", 0)),
+                     hard_limit_c=float(meta.get("hard_limit_c", 250.0)), generator_params=gen)
+    return ResumePoint(path, spec, done, sim_state, meta)
+
+
+def resumed_event_message(point: ResumePoint) -> str:
+    return f"resumed from {point.path.name} after cycle {point.cycles_done} of {point.spec.cycles}"
+
+
+def run_resumed_trial(point: ResumePoint, rig: Rig, clock: Clock, model: ThermalModel, session_path: Path,
+                      **options) -> tuple[RunResult, Path]:
+    """Run the rest of ``point``'s trial into a new session linked to it (options as for ``run_trial``)."""
+    if point.sim_state and hasattr(rig, "restore_bundle_state"):
+        rig.restore_bundle_state(point.sim_state)
+    outer_on_loop = options.pop("on_loop", None)
+
+    def on_loop(loop) -> None:
+        loop.writer.event(0.0, "resumed", resumed_event_message(point))
+        if outer_on_loop is not None:
+            outer_on_loop(loop)
+
+    extra = {**(options.pop("extra_metadata", None) or {}), **point.extra_metadata()}
+    return run_trial(point.resumed_spec(), rig, clock, model, session_path, on_loop=on_loop, extra_metadata=extra,
+                     **options)

@@ -1,0 +1,93 @@
+"""A trial killed mid-cycle (SIGKILL) resumes at the next cycle in a linked session; the report sees one trial."""
+
+import json
+import signal
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from smatui.analysis.sessions import load_trials
+from smatui.control.clock import VirtualClock
+from smatui.procedures.fatigue import TrialError, TrialSpec, run_trial
+from smatui.procedures.resume import resume_point, run_resumed_trial
+from smatui.rig.sim import SimulatedRig
+from smatui.store.session import read_session
+
+CYCLES = 8
+
+# Runs an 8-cycle trial and kills itself half-way through cycle 5. After cycle 4 it waits a little over the
+# writer's one-second flush interval, so cycles 1-4 are on disk as they would be on a real rig (60 s cycles).
+CHILD = textwrap.dedent("""
+    import os, signal, sys, time
+    from pathlib import Path
+    from smatui.control.clock import VirtualClock
+    from smatui.procedures.fatigue import TrialSpec, run_trial
+    from smatui.rig.sim import SimulatedRig
+
+    def on_cycle(summary):
+        if summary.cycle == 4:
+            time.sleep(1.2)
+
+    def on_step(rec):
+        if rec.cycle == 5 and rec.t_s > 4 * 110.0 + 30.0:
+            os.kill(os.getpid(), signal.SIGKILL)
+
+    clock = VirtualClock()
+    rig = SimulatedRig(clock, seed=4, bundle_key="B9")
+    run_trial(TrialSpec("C2", 150.0, {cycles}, "B9", seed=4), rig, clock, rig.nominal_model(), Path(sys.argv[1]),
+              on_cycle=on_cycle, on_step=on_step)
+""").format(cycles=CYCLES)
+
+
+@pytest.fixture(scope="module")
+def killed(tmp_path_factory):
+    path = tmp_path_factory.mktemp("killed") / "first.h5"
+    out = subprocess.run([sys.executable, "-c", CHILD, str(path)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == -signal.SIGKILL, out.stderr
+    return path
+
+
+def test_killed_session_reads_running_with_its_completed_cycles(killed):
+    s = read_session(killed)
+    assert s.status == "running"
+    assert list(s.cycles["cycle"]) == [1, 2, 3, 4]
+    assert list(s.series["rig_state"]["cycle"]) == [1, 2, 3, 4]
+
+
+def test_resume_continues_at_the_next_cycle_with_the_fatigue_state(killed, tmp_path):
+    point = resume_point(killed)
+    assert (point.cycles_done, point.cycles_left, point.spec.controller, point.spec.t_set_c) == (4, 4, "C2", 150.0)
+    assert point.sim_state is not None
+    clock = VirtualClock()
+    rig = SimulatedRig(clock, seed=4, bundle_key="B9")
+    res, second = run_resumed_trial(point, rig, clock, rig.nominal_model(), tmp_path / "second.h5")
+    assert res.status == "completed" and res.cycles_completed == 4
+    s2 = read_session(second)
+    assert s2.meta("resumed_from") == str(killed) and s2.meta("cycle_offset") == 4
+    assert any(e["kind"] == "resumed" and "after cycle 4 of 8" in e["message"] for e in s2.events)
+    # The plant went on from cycle 4: its wire had seen 4 cycles before the resumed run began.
+    assert json.loads(s2.series["rig_state"]["state"][-1].decode())[0]["cycles_seen"] == 8
+
+    # The uninterrupted trial, for comparison: the resumed cycles fatigue like cycles 5-8, not like a fresh bundle.
+    clock = VirtualClock()
+    rig = SimulatedRig(clock, seed=4, bundle_key="B9")
+    full, _ = run_trial(TrialSpec("C2", 150.0, CYCLES, "B9", seed=4), rig, clock, rig.nominal_model(), tmp_path / "full.h5")
+    f_full = np.array([c.f_max_n for c in full.cycles])
+    f_resumed = np.array([c.f_max_n for c in res.cycles])
+    assert np.allclose(f_resumed, f_full[4:], rtol=0.03)
+    assert not np.allclose(f_resumed[0], f_full[0], rtol=0.03)  # a fresh bundle would start as cycle 1 did
+
+    trials, skipped, _ = load_trials([killed.parent, tmp_path / "second.h5"])
+    assert not skipped and len(trials) == 1
+    assert list(trials[0].cycles) == list(range(1, CYCLES + 1))
+
+
+def test_resuming_a_completed_trial_is_refused(tmp_path):
+    clock = VirtualClock()
+    rig = SimulatedRig(clock, seed=1)
+    _, path = run_trial(TrialSpec("C2", 140.0, 2, "B1"), rig, clock, rig.nominal_model(), tmp_path / "done.h5")
+    with pytest.raises(TrialError, match="completed its trial"):
+        resume_point(path)
