@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Callable
 
 from .. import __version__
+from ..analysis.stopping import StopRule
 from ..control.clock import Clock
 from ..control.generators import CONTROLLERS, make_generator
 from ..control.loop import ControlLoop, LoopConfig, RunResult
@@ -24,6 +25,7 @@ from ..store.session import (
     default_session_name,
 )
 from .checkpoints import chain, rig_state_series, state_checkpoint_hook
+from .early_stop import EarlyStop
 
 DEFAULT_HARD_LIMIT_C = 250.0
 
@@ -127,11 +129,20 @@ def run_trial(
     extra_series: dict | None = None,
     keep_lateness: bool = False,
     on_finish: Callable[[], None] | None = None,
+    stop_rule: StopRule | None = None,
 ) -> tuple[RunResult, Path]:
-    """Run one trial to the end and close its session. Heaters are off when this returns or raises."""
+    """Run one trial to the end and close its session. Heaters are off when this returns or raises.
+
+    With ``stop_rule`` the trial ends, completed, at the first cycle end where F_inf has settled
+    (``analysis.stopping``); a ``settled`` event says so, in the session and in the result's events.
+    """
     spec.validate(rig.info.n_channels)
     generator = make_generator(spec.controller, spec.t_set_c, spec.cycles, **spec.generator_params)
     supervisor = Supervisor(model, spec.t_set_c, spec.gamma)
+    watcher = None
+    if stop_rule is not None:
+        watcher = EarlyStop(stop_rule, spec.controller, spec.t_set_c, spec.channel)
+        extra_metadata = {**(extra_metadata or {}), "stop_rule": stop_rule.to_dict()}
     meta = trial_metadata(spec, rig, model, model_source, supervisor, generator, clock, bundle_record, extra_metadata)
     series = {**rig_state_series(rig), **(extra_series or {})} if spec.protocol == "fatigue" else extra_series
     try:
@@ -141,6 +152,15 @@ def run_trial(
         raise
     if spec.protocol == "fatigue":  # the simulated bundle's state at every cycle end, for a resume after a crash
         on_cycle = chain(state_checkpoint_hook(rig, writer), on_cycle)
+    settled_events: list[tuple[float, str, str]] = []
+    if watcher is not None:
+        def on_settled(t_s: float, settled) -> None:
+            settled_events.append((t_s, "settled", settled.message()))
+            writer.event(t_s, "settled", settled.message())
+
+        watcher.on_settled = on_settled
+        generator = watcher.wrap(generator)
+        on_step = chain(watcher.on_step, on_step)
     loop = ControlLoop(
         rig, clock, generator, supervisor,
         LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c),
@@ -156,6 +176,7 @@ def run_trial(
         result = loop.run()
     finally:
         _store_final_rig_details(rig, session_path)
+    result.events.extend(settled_events)
     return result, session_path
 
 

@@ -1,0 +1,139 @@
+"""End-of-test rule: stop a fatigue trial once its long-life force F_inf is known.
+
+Commercial fatigue testers stop on a force drop; here the quantity that matters is F_inf, the plateau of the
+decay fit (``analysis.fits``). The rule, checked every ``check_every`` cycles from ``min_cycles`` on:
+
+* the decay fit of the cycles so far converges and its 95 % interval of F_inf is at most ``max_width_n`` wide;
+* the same holds, with the same model (single or double), at each of the previous ``stable_checks`` checks;
+* none of those earlier estimates lies further than ``drift_share`` of the current half-width from the
+  current F_inf: the estimate has stopped moving as cycles were added;
+* the force itself has stopped falling: over the last ``trend_cycles`` cycles the least-squares slope of
+  F_max is not negative by more than two standard errors.
+
+Why these guards: on a double-exponential decay the first 25-40 cycles are fitted well by a single
+exponential whose interval is narrow and wrong (it takes the slow decay for the plateau), and with C1's
+short hot time the slow decay can fool the fit up to cycle 60. A fixed minimum, a model that must stay the
+same, an estimate that must stay put over 20 cycles and a force that must have stopped falling guard
+against those false plateaus. On 21 simulated 100-cycle trials (both generators, 100-230 degC) the rule
+stopped 4 of them at 75-85 cycles, each with the full trial's F_inf inside its interval, and let the rest
+run: this plant's slow decay rarely settles sooner (tests/analysis/test_stopping.py, planted and simulated).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .fits import fit_decay
+
+
+@dataclass(frozen=True)
+class StopRule:
+    min_cycles: int = 50  # never stop before this many completed cycles
+    check_every: int = 5  # cycles between checks (a fit costs 20-40 ms)
+    max_width_n: float = 0.03  # widest acceptable 95 % interval of F_inf
+    stable_checks: int = 4  # earlier checks that must agree (4 x 5 = the last 20 cycles)
+    drift_share: float = 1.0  # earlier F_inf within this share of the current half-width
+    trend_cycles: int = 20  # the force must have stopped falling over this many last cycles
+
+    def __post_init__(self) -> None:
+        if self.min_cycles < 10 or self.check_every < 1 or self.stable_checks < 1 or self.trend_cycles < 5:
+            raise ValueError("stop rule: min_cycles >= 10, check_every >= 1, stable_checks >= 1 and trend_cycles >= 5 "
+                             "are needed")
+        if not self.max_width_n > 0 or not self.drift_share > 0:
+            raise ValueError("stop rule: max_width_n and drift_share must be positive")
+
+    def to_dict(self) -> dict:
+        return {"min_cycles": self.min_cycles, "check_every": self.check_every, "max_width_n": self.max_width_n,
+                "stable_checks": self.stable_checks, "drift_share": self.drift_share, "trend_cycles": self.trend_cycles}
+
+
+@dataclass(frozen=True)
+class Check:
+    cycles: int
+    ok: bool
+    model: str | None
+    f_inf_n: float
+    ci_n: tuple[float, float] | None
+
+    @property
+    def width_n(self) -> float:
+        return self.ci_n[1] - self.ci_n[0] if self.ci_n else math.inf
+
+
+@dataclass(frozen=True)
+class Settled:
+    """The trial's answer is known after ``cycles`` cycles."""
+
+    cycles: int
+    f_inf_n: float
+    ci_n: tuple[float, float]
+    model: str
+
+    def message(self) -> str:
+        return (f"F_inf settled at {self.f_inf_n:.3f} N [{self.ci_n[0]:.3f}, {self.ci_n[1]:.3f}] "
+                f"after {self.cycles} cycles ({self.model} decay)")
+
+
+@dataclass
+class SettleTracker:
+    """Feed it each completed cycle's maximum force; it says when the rule is met."""
+
+    rule: StopRule = field(default_factory=StopRule)
+    cycles: list[int] = field(default_factory=list)
+    f_max_n: list[float] = field(default_factory=list)
+    checks: list[Check] = field(default_factory=list)
+    settled: Settled | None = None
+
+    def add(self, cycle: int, f_max_n: float) -> Settled | None:
+        self.cycles.append(int(cycle))
+        self.f_max_n.append(float(f_max_n))
+        n = len(self.cycles)
+        if self.settled is not None or n < self._first_check() or (n - self._first_check()) % self.rule.check_every:
+            return self.settled
+        fit = fit_decay(self.cycles, self.f_max_n)
+        check = Check(n, fit.ok, fit.model, fit.f_inf_n if fit.ok else math.nan, fit.f_inf_ci_n if fit.ok else None)
+        self.checks.append(check)
+        if (n >= self.rule.min_cycles and self._agrees(check, self.checks[-1 - self.rule.stable_checks:-1])
+                and not still_falling(self.cycles[-self.rule.trend_cycles:], self.f_max_n[-self.rule.trend_cycles:])):
+            self.settled = Settled(n, check.f_inf_n, check.ci_n, check.model)
+        return self.settled
+
+    def _first_check(self) -> int:
+        # Earlier checks only serve as the history the first real check compares with.
+        return max(10, self.rule.min_cycles - self.rule.stable_checks * self.rule.check_every)
+
+    def _agrees(self, now: Check, before: list[Check]) -> bool:
+        r = self.rule
+        if not now.ok or now.width_n > r.max_width_n or len(before) < r.stable_checks:
+            return False
+        reach = r.drift_share * now.width_n / 2.0
+        return all(c.ok and c.model == now.model and c.width_n <= r.max_width_n and abs(c.f_inf_n - now.f_inf_n) <= reach
+                   for c in before)
+
+
+def still_falling(cycles, f_max_n) -> bool:
+    """True when the least-squares slope of F_max over these cycles is negative by more than 2 standard errors."""
+    v = np.asarray(cycles, dtype=float)
+    y = np.asarray(f_max_n, dtype=float)
+    ok = np.isfinite(v) & np.isfinite(y)
+    v, y = v[ok], y[ok]
+    if v.size < 5:
+        return True  # too few cycles to tell
+    vc = v - v.mean()
+    sxx = float(vc @ vc)
+    slope = float(vc @ (y - y.mean())) / sxx
+    resid = y - y.mean() - slope * vc
+    se = math.sqrt(float(resid @ resid) / (v.size - 2) / sxx)
+    return slope + 2.0 * se < 0.0
+
+
+def settle_cycle(cycles, f_max_n, rule: StopRule = StopRule()) -> Settled | None:
+    """Where the rule would have stopped a finished trial (None: it would have run every cycle)."""
+    tracker = SettleTracker(rule)
+    for c, f in zip(np.asarray(cycles).tolist(), np.asarray(f_max_n, dtype=float).tolist()):
+        if tracker.add(c, f) is not None:
+            return tracker.settled
+    return None

@@ -1,0 +1,62 @@
+"""The end-of-test rule: stops when F_inf is known, agrees with the full trial, never stops a falling force."""
+
+import numpy as np
+import pytest
+
+from smatui.analysis.fits import fit_decay
+from smatui.analysis.stopping import SettleTracker, StopRule, settle_cycle, still_falling
+
+
+def planted(n=100, c=1.2, a=0.25, b=0.35, d=0.0, g=0.05, noise=0.006, seed=0):
+    rng = np.random.default_rng(seed)
+    v = np.arange(1, n + 1, dtype=float)
+    return v, c + a * np.exp(-b * v) + d * np.exp(-g * v) + rng.normal(0.0, noise, n)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_planted_fast_decay_stops_early_and_agrees_with_the_full_trial(seed):
+    v, f = planted(seed=seed)
+    stop = settle_cycle(v, f)
+    assert stop is not None and StopRule().min_cycles <= stop.cycles < 100
+    full = fit_decay(v, f)
+    assert stop.ci_n[0] <= full.f_inf_n <= stop.ci_n[1]
+    assert stop.ci_n[0] <= 1.2 <= stop.ci_n[1] or abs(stop.f_inf_n - 1.2) < 0.005
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_planted_double_decay_stops_only_once_the_slow_part_is_known(seed):
+    v, f = planted(d=0.15, g=0.06, seed=seed)
+    stop = settle_cycle(v, f)
+    full = fit_decay(v, f)
+    assert stop is not None and stop.model == "double" and stop.cycles >= 60
+    assert stop.ci_n[0] <= full.f_inf_n <= stop.ci_n[1]
+
+
+def test_a_force_still_falling_never_stops():
+    v, f = planted(a=0.0, d=0.4, g=0.008, noise=0.004)  # a 125-cycle time constant: far from its plateau
+    assert settle_cycle(v, f) is None
+
+
+def test_never_before_the_minimum_cycles():
+    v, f = planted(noise=0.001)  # settled almost at once
+    rule = StopRule(min_cycles=40)
+    tracker = SettleTracker(rule)
+    stops = [tracker.add(c, x) for c, x in zip(v, f)]
+    first = next(i for i, s in enumerate(stops) if s is not None)
+    assert 40 <= first + 1 <= 50 and (first + 1) % rule.check_every == 0
+    loose = SettleTracker(StopRule(min_cycles=10, stable_checks=1))  # the same data, a lower minimum: sooner
+    assert next(i for i, (c, x) in enumerate(zip(v, f)) if loose.add(c, x) is not None) + 1 < 40
+
+
+def test_still_falling_sees_a_slope_and_not_noise():
+    rng = np.random.default_rng(1)
+    v = np.arange(60, 80, dtype=float)
+    assert still_falling(v, 1.5 - 0.002 * v + rng.normal(0, 0.004, v.size))
+    assert not still_falling(v, 1.5 + rng.normal(0, 0.004, v.size))
+
+
+def test_bad_rules_are_refused():
+    with pytest.raises(ValueError, match="min_cycles"):
+        StopRule(min_cycles=3)
+    with pytest.raises(ValueError, match="max_width_n"):
+        StopRule(max_width_n=0.0)
