@@ -1,0 +1,491 @@
+"""A campaign: the trials that answer "which T_SET gives the longest life", planned, run and resumed.
+
+The plan is a TOML file in the sessions folder (``<sessions>/<NAME>.campaign.toml``): the trials in order,
+the bundle each needs and the seed of the simulated bundles' draws. The trials' sessions go to
+``<sessions>/<NAME>/`` with names ``tNN_<controller>_<T>C.h5`` (resumed pieces ``..._r1.h5``, ``_r2``...).
+What has been done is never stored twice: the status is read from those session files, so a campaign killed
+at any point goes on where it stopped (a trial cut short resumes at its next cycle, ``procedures.resume``).
+
+Adaptive campaigns (``adaptive = true``) hold only the trials chosen so far; after each trial the next T_SET
+comes from ``analysis.adaptive`` and is appended to the plan. They stop every trial once F_inf has settled
+(``analysis.stopping``).
+
+On the simulated rig the campaign runs every trial it can (independent grid trials in parallel worker
+processes); on a real rig it runs one trial and stops for the hot swap: "fit bundle X next".
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import tomllib
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Callable
+
+from ..analysis import maxlife
+from ..analysis.adaptive import AdaptiveRule, bracket, next_temperature
+from ..analysis.stopping import StopRule
+from ..control.generators import CONTROLLERS, make_generator
+from ..store.session import SessionError, check_plain_name, read_session
+from ..store.toml_write import dumps
+from .fatigue import TrialError, TrialSpec, run_trial
+from .resume import resume_point, run_resumed_trial
+
+PLAN_FORMAT = "smatui-campaign"
+PLAN_VERSION = 1
+PLAN_SUFFIX = ".campaign.toml"
+PAPER_GRID = (("C1", (100.0, 118.0, 130.0, 140.0, 160.0, 175.0, 200.0, 230.0)),
+              ("C2", (100.0, 120.0, 140.0, 160.0, 190.0, 220.0)))
+
+
+class CampaignError(TrialError):
+    """A campaign cannot be planned, read or run as asked (exit status 2 on the CLI)."""
+
+
+@dataclass
+class PlannedTrial:
+    index: int  # 1-based order
+    controller: str
+    t_set_c: float
+    bundle: str
+    chosen_by: str = "plan"  # 'plan', or 'adaptive' with the reason in ``why``
+    why: str = ""
+
+    def stem(self) -> str:
+        return f"t{self.index:02d}_{self.controller}_{self.t_set_c:g}C"
+
+
+@dataclass
+class CampaignPlan:
+    name: str
+    cycles: int = 100
+    seed: int = 0
+    adaptive: bool = False
+    stop_when_settled: bool = False
+    controllers: list[str] = field(default_factory=lambda: list(CONTROLLERS))
+    grid: str = "paper"
+    trials: list[PlannedTrial] = field(default_factory=list)
+    created_utc: str = ""
+    rule: AdaptiveRule = field(default_factory=AdaptiveRule)
+
+    def bundle_for(self, index: int, controller: str, t_set_c: float) -> str:
+        return check_plain_name(f"{self.name}-{index:02d}-{controller}-{t_set_c:g}")
+
+    def add_trial(self, controller: str, t_set_c: float, chosen_by: str = "plan", why: str = "") -> PlannedTrial:
+        i = len(self.trials) + 1
+        trial = PlannedTrial(i, controller, float(t_set_c), self.bundle_for(i, controller, t_set_c), chosen_by, why)
+        self.trials.append(trial)
+        return trial
+
+    def stop_rule(self) -> StopRule | None:
+        return StopRule() if self.stop_when_settled else None
+
+    def to_doc(self) -> dict:
+        rule = self.rule.to_dict()
+        return {"format": PLAN_FORMAT, "format_version": PLAN_VERSION, "name": self.name, "created_utc": self.created_utc,
+                "cycles": self.cycles, "seed": self.seed, "adaptive": self.adaptive,
+                "stop_when_settled": self.stop_when_settled, "controllers": list(self.controllers), "grid": self.grid,
+                **{f"adaptive_{k}": v for k, v in rule.items()},
+                "trial": [{"index": t.index, "controller": t.controller, "t_set_c": t.t_set_c, "bundle": t.bundle,
+                           "chosen_by": t.chosen_by, "why": t.why} for t in self.trials]}
+
+    @classmethod
+    def from_doc(cls, doc: dict) -> "CampaignPlan":
+        if doc.get("format") != PLAN_FORMAT:
+            raise CampaignError(f"not a smatui campaign plan (no format = \"{PLAN_FORMAT}\")")
+        if int(doc.get("format_version", 0)) > PLAN_VERSION:
+            raise CampaignError(f"campaign plan format {doc['format_version']} is newer than this smatui: upgrade smatui")
+        rule_keys = AdaptiveRule.__dataclass_fields__
+        rule = {k[len("adaptive_"):]: v for k, v in doc.items() if k.startswith("adaptive_") and k[9:] in rule_keys}
+        if "seeds_c" in rule:
+            rule["seeds_c"] = tuple(float(x) for x in rule["seeds_c"])
+        trials = [PlannedTrial(int(t["index"]), str(t["controller"]), float(t["t_set_c"]), str(t["bundle"]),
+                               str(t.get("chosen_by", "plan")), str(t.get("why", ""))) for t in doc.get("trial", [])]
+        return cls(name=str(doc["name"]), cycles=int(doc["cycles"]), seed=int(doc["seed"]), adaptive=bool(doc["adaptive"]),
+                   stop_when_settled=bool(doc.get("stop_when_settled", doc["adaptive"])),
+                   controllers=[str(c) for c in doc.get("controllers", CONTROLLERS)], grid=str(doc.get("grid", "")),
+                   trials=trials, created_utc=str(doc.get("created_utc", "")), rule=AdaptiveRule(**rule))
+
+
+# --- plan files ------------------------------------------------------------------------------------------
+def plan_path(sessions_dir: str | os.PathLike, name: str) -> Path:
+    return Path(sessions_dir) / f"{name}{PLAN_SUFFIX}"
+
+
+def trial_dir(sessions_dir: str | os.PathLike, name: str) -> Path:
+    return Path(sessions_dir) / name
+
+
+def parse_grid(grid: str, controllers: list[str]) -> list[tuple[str, float]]:
+    """(controller, T_SET) pairs: 'paper' is the paper's 14 trials; 'T1,T2,...' runs each T on each controller."""
+    if grid == "paper":
+        return [(c, t) for c, temps in PAPER_GRID if c in controllers for t in temps]
+    try:
+        temps = [float(x) for x in grid.split(",") if x.strip()]
+    except ValueError:
+        raise CampaignError(f"--grid takes 'paper' or temperatures like 100,140,180, not '{grid}'") from None
+    if not temps:
+        raise CampaignError("--grid needs at least one temperature")
+    return [(c, t) for c in controllers for t in temps]
+
+
+def new_campaign(name: str, sessions_dir, *, grid: str = "paper", controllers=CONTROLLERS, cycles: int = 100,
+                 adaptive: bool = False, seed: int = 0, stop_when_settled: bool | None = None,
+                 rule: AdaptiveRule | None = None) -> CampaignPlan:
+    """Write a new plan (refusing to overwrite one) and return it."""
+    try:
+        check_plain_name(name, "campaign name")
+    except SessionError as exc:
+        raise CampaignError(str(exc)) from None
+    controllers = [c.strip().upper() for c in controllers]
+    bad = [c for c in controllers if c not in CONTROLLERS]
+    if bad or not controllers:
+        raise CampaignError(f"unknown controller {', '.join(bad) or '(none)'}: use C1, C2 or C1,C2")
+    if cycles < 1:
+        raise CampaignError(f"cycles must be a positive whole number (got {cycles})")
+    path = plan_path(sessions_dir, name)
+    if path.exists():
+        raise CampaignError(f"campaign {name} already exists ({path}): choose another name, or run it")
+    plan = CampaignPlan(name=name, cycles=cycles, seed=seed, adaptive=adaptive,
+                        stop_when_settled=adaptive if stop_when_settled is None else stop_when_settled,
+                        controllers=controllers, grid="adaptive" if adaptive else grid,
+                        created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"), rule=rule or AdaptiveRule())
+    if not adaptive:
+        for controller, t in parse_grid(grid, controllers):
+            plan.add_trial(controller, t)
+    for t in plan.trials:
+        TrialSpec(t.controller, t.t_set_c, cycles, t.bundle).validate()
+    save_plan(plan, sessions_dir)
+    return plan
+
+
+def save_plan(plan: CampaignPlan, sessions_dir) -> Path:
+    """Write the plan atomically (a crash mid-write leaves the old plan)."""
+    path = plan_path(sessions_dir, plan.name)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = "# smatui campaign plan: edit with care; trial sessions are in ./" + plan.name + "/\n" + dumps(plan.to_doc())
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{plan.name}-", suffix=".toml")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_plan(sessions_dir, name: str) -> CampaignPlan:
+    path = plan_path(sessions_dir, name)
+    if not path.is_file():
+        raise CampaignError(f"no campaign {name} in {Path(sessions_dir)}: create it with 'smatui campaign new {name}'")
+    try:
+        return CampaignPlan.from_doc(tomllib.loads(path.read_text()))
+    except (tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise CampaignError(f"campaign plan {path} is unreadable ({exc}): restore it or start a new campaign") from None
+
+
+# --- status ----------------------------------------------------------------------------------------------
+@dataclass
+class TrialStatus:
+    trial: PlannedTrial
+    state: str  # 'planned', 'done', or the last piece's status: 'running' (or killed), 'aborted', 'fault'
+    sessions: list[Path]
+    cycles_completed: int = 0
+    stopped_early: bool = False
+    rig_s: float = 0.0
+    reason: str = ""
+
+    def to_json(self) -> dict:
+        return {"index": self.trial.index, "session": str(self.sessions[0]) if self.sessions else None,
+                "sessions": [str(p) for p in self.sessions], "controller": self.trial.controller,
+                "t_set_c": self.trial.t_set_c, "bundle": self.trial.bundle, "state": self.state,
+                "cycles_completed": self.cycles_completed, "stopped_early": self.stopped_early,
+                "rig_s": round(self.rig_s, 1), "chosen_by": self.trial.chosen_by, "why": self.trial.why}
+
+
+def _pieces(folder: Path, trial: PlannedTrial) -> list[Path]:
+    first = folder / f"{trial.stem()}.h5"
+    if not first.exists():
+        return []
+    pieces, k = [first], 1
+    while (folder / f"{trial.stem()}_r{k}.h5").exists():
+        pieces.append(folder / f"{trial.stem()}_r{k}.h5")
+        k += 1
+    return pieces
+
+
+def next_piece_path(sessions_dir, plan: CampaignPlan, trial: PlannedTrial) -> Path:
+    folder = trial_dir(sessions_dir, plan.name)
+    n = len(_pieces(folder, trial))
+    return folder / (f"{trial.stem()}.h5" if n == 0 else f"{trial.stem()}_r{n}.h5")
+
+
+def trial_status(sessions_dir, plan: CampaignPlan, trial: PlannedTrial) -> TrialStatus:
+    pieces = _pieces(trial_dir(sessions_dir, plan.name), trial)
+    if not pieces:
+        return TrialStatus(trial, "planned", [])
+    cycles, rig_s, early, state, reason = 0, 0.0, False, "planned", ""
+    for p in pieces:
+        s = read_session(p)
+        if s.status == "running":
+            # A dead writer's last partial cycle does not count: the resumed piece runs it again.
+            cycles = int(s.meta("cycle_offset", 0)) + (int(s.cycles["cycle"].max()) if len(s.cycles) else 0)
+        else:
+            cycles = int(s.meta("cycle_offset", 0)) + len(s.cycles)
+        rig_s += float(s.samples["t_s"][-1]) if len(s.samples) else 0.0
+        early = early or any(e["kind"] == "settled" for e in s.events)
+        state = s.status
+        ends = [e["message"] for e in s.events if e["kind"] == "end"]
+        reason = ends[-1] if ends else "no end recorded: the run was killed or is still going"
+    return TrialStatus(trial, "done" if state == "completed" else state, pieces, cycles, early, rig_s, reason)
+
+
+def expected_trial_s(controller: str, t_set_c: float, cycles: int) -> float:
+    return cycles * make_generator(controller, t_set_c, cycles).expected_cycle_s()
+
+
+@dataclass
+class CampaignStatus:
+    plan: CampaignPlan
+    trials: list[TrialStatus]
+    next_trial: PlannedTrial | None
+    next_why: str
+    rig_s_spent: float
+    rig_s_left: float
+    recommended_c: float | None
+    recommended_ci_c: tuple[float, float] | None
+    recommendation: str
+    points: dict = field(default_factory=dict)  # controller -> [(T_SET, F_inf, half-width)]
+
+    @property
+    def done(self) -> list[TrialStatus]:
+        return [t for t in self.trials if t.state == "done"]
+
+    @property
+    def running(self) -> list[TrialStatus]:
+        return [t for t in self.trials if t.state not in ("done", "planned")]
+
+    @property
+    def finished(self) -> bool:
+        return self.next_trial is None and not self.running
+
+    def to_json(self) -> dict:
+        nxt = self.next_trial
+        return {"campaign": self.plan.name, "adaptive": self.plan.adaptive, "cycles": self.plan.cycles,
+                "seed": self.plan.seed, "trials": [t.to_json() for t in self.trials],
+                "done": [t.trial.index for t in self.done], "running": [t.trial.index for t in self.running],
+                "next": None if nxt is None else {"index": nxt.index, "controller": nxt.controller,
+                                                  "t_set_c": nxt.t_set_c, "bundle": nxt.bundle, "why": self.next_why},
+                "next_why": self.next_why, "finished": self.finished,
+                "rig_s_spent": round(self.rig_s_spent, 1), "rig_s_left": round(self.rig_s_left, 1),
+                "rig_hours": round(self.rig_s_spent / 3600.0, 3), "rig_hours_left": round(self.rig_s_left / 3600.0, 3),
+                "recommended_c": self.recommended_c,
+                "recommended_ci_c": list(self.recommended_ci_c) if self.recommended_ci_c else None,
+                "recommendation": self.recommendation,
+                "points": {g: [list(p) for p in pts] for g, pts in self.points.items()}}
+
+
+def _analysis(sessions_dir, plan: CampaignPlan, statuses: list[TrialStatus]):
+    """The report over the campaign's finished trials: (report or None, points per generator)."""
+    from ..analysis.report import analyse
+    from ..analysis.sessions import load_trials
+
+    paths = [p for t in statuses if t.state == "done" for p in t.sessions]
+    if not paths:
+        return None, {}
+    trials, _skipped, _others = load_trials(paths)
+    report = analyse(trials)
+    points = {}
+    for ta in report.trials:
+        if ta.fit.ok:
+            lo, hi = ta.fit.f_inf_ci_n
+            points.setdefault(ta.record.controller, []).append((ta.record.t_set_c, ta.fit.f_inf_n, (hi - lo) / 2.0))
+    return report, {g: sorted(v) for g, v in points.items()}
+
+
+def _long_life_points(points: list) -> tuple[maxlife.LongLifePoint, ...]:
+    return maxlife.long_life_points([p[0] for p in points], [p[1] for p in points],
+                                    [(p[1] - p[2], p[1] + p[2]) for p in points])
+
+
+def adaptive_controller(plan: CampaignPlan, t_set_c: float) -> str:
+    """The generator of an adaptive campaign's trials: the allowed one with the shorter expected cycle."""
+    return min(plan.controllers, key=lambda c: make_generator(c, t_set_c, 1).expected_cycle_s())
+
+
+def campaign_status(sessions_dir, plan: CampaignPlan, *, choose_next: bool = True) -> CampaignStatus:
+    statuses = [trial_status(sessions_dir, plan, t) for t in plan.trials]
+    report, points = _analysis(sessions_dir, plan, statuses)
+    pending = [s for s in statuses if s.state != "done"]
+    nxt, why = (pending[0].trial, "resume where it stopped" if pending[0].sessions else "next in the plan") if pending \
+        else (None, "every planned trial is done")
+    if nxt is None and plan.adaptive and choose_next:
+        gen = plan.controllers[0] if len(plan.controllers) == 1 else None
+        tested = [t.t_set_c for t in plan.trials]
+        gen_points = points.get(gen or adaptive_controller(plan, plan.rule.seeds_c[0]), [])
+        choice = next_temperature(tested, _long_life_points(gen_points), plan.rule)
+        why = choice.why
+        if choice.t_set_c is not None:
+            ctrl = gen or adaptive_controller(plan, choice.t_set_c)
+            nxt = PlannedTrial(len(plan.trials) + 1, ctrl, choice.t_set_c,
+                               plan.bundle_for(len(plan.trials) + 1, ctrl, choice.t_set_c), "adaptive", choice.why)
+    spent = sum(s.rig_s for s in statuses)
+    left = sum(expected_trial_s(s.trial.controller, s.trial.t_set_c, plan.cycles - s.cycles_completed) for s in pending
+               if s.cycles_completed < plan.cycles)
+    if nxt is not None and not pending:
+        left += expected_trial_s(nxt.controller, nxt.t_set_c, plan.cycles)
+    if report is None:
+        rec, ci, msg = None, None, "no finished trial yet"
+    else:
+        rec, msg = report.max_life.recommended_c, report.max_life.message
+        ci = getattr(report, "recommended_ci_c", None)
+        if ci is None and rec is not None and plan.adaptive:
+            # Without an interval from the analysis, the bracket the tested temperatures leave around the knee.
+            gen_points = points.get(plan.controllers[0] if len(plan.controllers) == 1 else
+                                    adaptive_controller(plan, plan.rule.seeds_c[0]), [])
+            status, br = bracket(_long_life_points(gen_points), plan.rule)
+            ci = br if status == "ok" else None
+        ci = tuple(float(x) for x in ci) if ci else None
+    return CampaignStatus(plan, statuses, nxt, why, spent, left, rec, ci, msg, points)
+
+
+# --- running ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TrialJob:
+    """Everything one trial needs, picklable for a worker process."""
+
+    sessions_dir: str
+    plan_name: str
+    trial: PlannedTrial
+    cycles: int
+    seed: int
+    rig: str
+    speed: object  # None / 'max' / float
+    port: str | None
+    stop_rule: StopRule | None
+    session_path: str
+    resume_from: str | None
+
+
+def sim_bundle_key(bundle: str, seed: int) -> str:
+    """The simulated bundle a trial gets: its own draw, set by the campaign's seed."""
+    return f"{bundle}@seed{seed}"
+
+
+def run_job(job: TrialJob) -> dict:
+    """Run (or resume) one campaign trial; returns what the parent records. Heaters are off when it returns."""
+    from ..control.clock import RealClock, ScaledClock, VirtualClock
+    from ..control.model import ThermalModel
+    from ..rig.factory import open_rig
+
+    if job.rig == "sim":
+        clock = VirtualClock() if job.speed in (None, "max") else ScaledClock(float(job.speed))
+    else:
+        clock = RealClock()
+    rig = open_rig(job.rig, clock=clock, seed=job.seed, port=job.port,
+                   bundle_key=sim_bundle_key(job.trial.bundle, job.seed))
+    try:
+        nominal = getattr(rig, "nominal_model", None)
+        model, source = (nominal(0), f"nominal:{rig.info.backend}") if nominal else (ThermalModel.paper(), "paper")
+        extra = {"campaign": job.plan_name, "campaign_trial": job.trial.index}
+        path = Path(job.session_path)
+        if job.resume_from:
+            point = resume_point(job.resume_from)
+            result, path = run_resumed_trial(point, rig, clock, model, path, model_source=source, extra_metadata=extra,
+                                             stop_rule=job.stop_rule)
+            cycles = point.cycles_done + result.cycles_completed
+        else:
+            spec = TrialSpec(job.trial.controller, job.trial.t_set_c, job.cycles, job.trial.bundle, seed=job.seed)
+            result, path = run_trial(spec, rig, clock, model, path, model_source=source, extra_metadata=extra,
+                                     stop_rule=job.stop_rule)
+            cycles = result.cycles_completed
+        export = getattr(rig, "export_bundle_state", None)
+        return {"index": job.trial.index, "session": str(path), "status": result.status, "reason": result.reason,
+                "cycles_new": result.cycles_completed, "cycles": cycles, "sim_state": export() if export else None}
+    finally:
+        rig.close()
+
+
+@dataclass
+class CampaignRun:
+    status: CampaignStatus
+    ran: list[dict]
+    stopped_for: str  # '' when finished; else why it stopped (hot swap, a failed trial)
+
+
+def _job(sessions_dir, plan: CampaignPlan, st: TrialStatus, rig: str, speed, port) -> TrialJob:
+    resume_from = str(st.sessions[-1]) if st.sessions else None
+    return TrialJob(str(sessions_dir), plan.name, st.trial, plan.cycles, plan.seed, rig, speed, port, plan.stop_rule(),
+                    str(next_piece_path(sessions_dir, plan, st.trial)), resume_from)
+
+
+def _record(sessions_dir, plan: CampaignPlan, out: dict) -> None:
+    from ..store.bundles import BundleRegistry
+
+    trial = plan.trials[out["index"] - 1]
+    BundleRegistry(sessions_dir).record_session(trial.bundle, Path(out["session"]), out["cycles_new"], trial.t_set_c,
+                                                "fatigue", sim_state=out["sim_state"])
+
+
+def run_campaign(sessions_dir, name: str, *, rig: str = "sim", speed=None, port: str | None = None, workers: int = 1,
+                 on_trial: Callable[[dict], None] | None = None) -> CampaignRun:
+    """Run the campaign's next trials: all of them on the simulated rig, one (then the hot swap) on a real rig."""
+    plan = load_plan(sessions_dir, name)
+    ran: list[dict] = []
+
+    def finished(out: dict) -> None:
+        _record(sessions_dir, plan, out)
+        ran.append(out)
+        if on_trial is not None:
+            on_trial(out)
+
+    while True:
+        status = campaign_status(sessions_dir, plan)
+        pending = [s for s in status.trials if s.state != "done"]
+        if not pending and status.next_trial is not None:  # adaptive: the rule chose the next trial
+            t = status.next_trial
+            plan.add_trial(t.controller, t.t_set_c, t.chosen_by, t.why)
+            save_plan(plan, sessions_dir)
+            continue
+        if not pending:
+            return CampaignRun(status, ran, "")
+        if rig != "sim" and ran:
+            t = pending[0].trial
+            return CampaignRun(status, ran, f"fit bundle {t.bundle} next ({t.controller} at {t.t_set_c:g} degC), "
+                                            f"then run 'smatui campaign run {plan.name}' again")
+        failed = [o for o in ran if o["status"] == "fault"]
+        if failed:
+            o = failed[-1]
+            return CampaignRun(status, ran, f"trial {o['index']} ended in a fault ({o['reason']}): fix it, then run "
+                                            "the campaign again (the trial resumes at its next cycle)")
+        if rig == "sim" and not plan.adaptive and workers > 1 and len(pending) > 1:
+            jobs = [_job(sessions_dir, plan, s, rig, speed, port) for s in pending]
+            with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+                for out in pool.map(run_job, jobs):
+                    finished(out)
+        else:
+            finished(run_job(_job(sessions_dir, plan, pending[0], rig, speed, port)))
+        if ran and ran[-1]["status"] == "aborted":
+            return CampaignRun(campaign_status(sessions_dir, plan), ran, "stopped by the operator: run the campaign "
+                                                                          "again to resume")
+
+
+def plant_recommended_c(status: CampaignStatus) -> float | None:
+    """The simulated plant's own answer over the campaign's tested range (needs the analysis' plant curve)."""
+    try:
+        from .demo import plant_recommended_c as plant_answer  # from the maximum-life analysis work
+        from ..rig.plant import PlantParams
+    except ImportError:
+        return None
+    temps = [t.trial.t_set_c for t in status.trials]
+    if not temps:
+        return None
+    value, _tol = plant_answer(PlantParams(), min(temps), max(temps))
+    return value if value is None or math.isfinite(value) else None
