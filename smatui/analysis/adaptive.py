@@ -71,13 +71,15 @@ def next_temperature(tested_c: list[float], points: tuple[LongLifePoint, ...], r
     for seed in rule.seeds_c:
         if round(seed, 1) not in tested:
             return Choice(seed, f"seed temperature {seed:g} degC")
-    if len(tested_c) >= rule.max_trials:
-        return Choice(None, f"trial budget of {rule.max_trials} spent")
     status, br = bracket(points, rule)
+    spent = len(tested_c) >= rule.max_trials
+    budget = Choice(None, f"trial budget of {rule.max_trials} spent", br)
     if status == "still_rising":
         hottest = max(p.t_set_c for p in points)
         if hottest >= rule.safe_max_c:
             return Choice(None, f"F_inf still rises at the safe maximum {rule.safe_max_c:g} degC: no answer below it")
+        if spent:
+            return budget
         t = min(rule.safe_max_c, hottest + rule.step_c)
         return Choice(t, f"F_inf still rises at {hottest:g} degC: test hotter")
     if status != "ok":
@@ -85,6 +87,8 @@ def next_temperature(tested_c: list[float], points: tuple[LongLifePoint, ...], r
     lo, hi = br
     if hi - lo <= rule.target_width_c:
         return Choice(None, f"the knee lies in ({lo:g}, {hi:g}] degC, within {rule.target_width_c:g} degC", br)
+    if spent:
+        return budget
     mid = float(round((lo + hi) / 2.0))
     if round(mid, 1) in tested:
         return Choice(None, f"the knee lies in ({lo:g}, {hi:g}] degC and its midpoint is already tested", br)

@@ -1,0 +1,109 @@
+"""Campaign plans, status from the sessions, running, the hot-swap stop, resuming a killed campaign, adaptive."""
+
+import signal
+import subprocess
+import sys
+import textwrap
+import tomllib
+
+import pytest
+
+from smatui.analysis.adaptive import AdaptiveRule
+from smatui.procedures import campaign as cp
+from smatui.store.bundles import BundleRegistry
+
+
+def test_paper_grid_plan_has_the_papers_fourteen_trials(tmp_path):
+    plan = cp.new_campaign("paper", tmp_path, seed=3)
+    got = [(t.controller, t.t_set_c) for t in plan.trials]
+    assert got == [("C1", t) for t in (100, 118, 130, 140, 160, 175, 200, 230)] + \
+                  [("C2", t) for t in (100, 120, 140, 160, 190, 220)]
+    assert len({t.bundle for t in plan.trials}) == 14
+    doc = tomllib.loads((tmp_path / "paper.campaign.toml").read_text())
+    assert doc["seed"] == 3 and len(doc["trial"]) == 14
+    assert cp.load_plan(tmp_path, "paper").trials == plan.trials
+    with pytest.raises(cp.CampaignError, match="already exists"):
+        cp.new_campaign("paper", tmp_path)
+
+
+@pytest.mark.parametrize("kwargs, msg", [({"controllers": ["C3"]}, "unknown controller"), ({"grid": "1x0"}, "--grid"),
+                                         ({"cycles": 0}, "positive"), ({"grid": "30"}, "too low")])
+def test_bad_plans_are_refused_and_nothing_is_written(tmp_path, kwargs, msg):
+    with pytest.raises(cp.CampaignError if msg != "too low" else ValueError, match=msg):
+        cp.new_campaign("bad", tmp_path, **kwargs)
+    assert not (tmp_path / "bad.campaign.toml").exists()
+
+
+def test_run_then_status_then_nothing_left(tmp_path):
+    cp.new_campaign("small", tmp_path, grid="120,160", controllers=["C2"], cycles=3, seed=1)
+    st = cp.campaign_status(tmp_path, cp.load_plan(tmp_path, "small"))
+    assert st.next_trial.index == 1 and st.rig_s_spent == 0 and st.rig_s_left == pytest.approx(2 * 3 * 110.0)
+    run = cp.run_campaign(tmp_path, "small", workers=2)
+    assert run.stopped_for == "" and [o["cycles"] for o in run.ran] == [3, 3]
+    doc = run.status.to_json()
+    assert doc["done"] == [1, 2] and doc["next"] is None and doc["finished"]
+    for t in doc["trials"]:
+        assert set(t) >= {"session", "controller", "t_set_c", "cycles_completed", "stopped_early", "rig_s"}
+        assert t["cycles_completed"] == 3 and t["rig_s"] == pytest.approx(330.0, abs=1.0)
+    assert doc["rig_hours"] == pytest.approx(660.0 / 3600, abs=1e-3)
+    assert BundleRegistry(tmp_path).get("small-01-C2-120").cycles_done == 3
+    assert cp.run_campaign(tmp_path, "small").ran == []  # done is done
+
+
+def test_a_real_rig_stops_after_one_trial_for_the_hot_swap(tmp_path, monkeypatch):
+    cp.new_campaign("swap", tmp_path, grid="120,160", controllers=["C2"], cycles=2)
+    real_run_job = cp.run_job
+    monkeypatch.setattr(cp, "run_job", lambda job: real_run_job(cp.TrialJob(**{**job.__dict__, "rig": "sim"})))
+    run = cp.run_campaign(tmp_path, "swap", rig="serial")
+    assert len(run.ran) == 1 and run.stopped_for.startswith("fit bundle swap-02-C2-160 next")
+    run = cp.run_campaign(tmp_path, "swap", rig="serial")
+    assert len(run.ran) == 1 and run.stopped_for == ""
+
+
+# Runs the campaign and kills itself in trial 1's cycle 4, after cycle 3 is surely flushed to disk.
+CHILD = textwrap.dedent("""
+    import os, signal, sys, time
+    from smatui.procedures import campaign as cp
+    from smatui.procedures import fatigue
+
+    real = fatigue.run_trial
+    def run_trial(*a, **kw):
+        def on_cycle(s):
+            if s.cycle == 3:
+                time.sleep(1.2)
+        def on_step(rec):
+            if rec.cycle == 4 and rec.phase == 3:
+                os.kill(os.getpid(), signal.SIGKILL)
+        return real(*a, on_cycle=on_cycle, on_step=on_step, **kw)
+    cp.run_trial = run_trial
+    cp.run_campaign(sys.argv[1], "killed")
+""")
+
+
+def test_a_killed_campaign_resumes_where_it_stopped(tmp_path):
+    cp.new_campaign("killed", tmp_path, grid="140", controllers=["C2"], cycles=6, seed=2)
+    out = subprocess.run([sys.executable, "-c", CHILD, str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == -signal.SIGKILL, out.stderr
+    plan = cp.load_plan(tmp_path, "killed")
+    st = cp.campaign_status(tmp_path, plan)
+    assert st.trials[0].state == "running" and st.trials[0].cycles_completed == 3
+    assert st.next_trial.index == 1 and st.next_why == "resume where it stopped"
+    run = cp.run_campaign(tmp_path, "killed")
+    t = run.status.trials[0]
+    assert t.state == "done" and t.cycles_completed == 6 and len(t.sessions) == 2
+    assert t.sessions[1].name == "t01_C2_140C_r1.h5"
+
+
+def test_an_adaptive_campaign_bisects_and_stops(tmp_path):
+    rule = AdaptiveRule(seeds_c=(100.0, 160.0), target_width_c=30.0, max_trials=4)
+    cp.new_campaign("adapt", tmp_path, adaptive=True, cycles=25, seed=0, rule=rule)
+    run = cp.run_campaign(tmp_path, "adapt")
+    temps = [t.trial.t_set_c for t in run.status.trials]
+    assert temps == [100.0, 160.0, 190.0, 130.0]  # 160 was the hottest: still rising until 190 said otherwise
+    assert all(t.trial.controller == "C1" for t in run.status.trials)  # C1's cycles are the shorter
+    assert run.status.trials[2].trial.chosen_by == "adaptive" and "test hotter" in run.status.trials[2].trial.why
+    assert "bisect" in run.status.trials[3].trial.why
+    assert "within 30" in run.status.next_why
+    assert run.status.recommended_c in (130.0, 160.0)
+    plan = cp.load_plan(tmp_path, "adapt")
+    assert [t.t_set_c for t in plan.trials] == temps and plan.stop_when_settled
