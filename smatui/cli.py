@@ -100,10 +100,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _optional_commands():
     """Subcommands that live beside their own code (analysis, importers, demo, vision)."""
+    from . import campaign_cli
     from .analysis import commands as analysis_commands
     from .vision import calib_cli, track_cli
 
-    return [analysis_commands.add_parsers, track_cli.add_parser, calib_cli.add_parser]
+    return [analysis_commands.add_parsers, track_cli.add_parser, calib_cli.add_parser, campaign_cli.add_parser]
 
 
 # --- helpers ---------------------------------------------------------------------------------------------

@@ -1,0 +1,167 @@
+"""`smatui campaign new|status|run`: the CLI face of ``procedures.campaign`` (registered by the CLI).
+
+Errors a user can cause print one line and exit 2; a campaign that stops on a failed trial exits 1.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+def _speed(value: str):
+    import argparse
+
+    if value == "max":
+        return "max"
+    try:
+        speed = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--speed takes 'max' or a positive number, not '{value}'") from None
+    if not speed > 0 or not math.isfinite(speed):
+        raise argparse.ArgumentTypeError(f"--speed must be positive, not '{value}'")
+    return speed
+
+
+def add_parser(sub) -> None:
+    from .rig.factory import RIG_KINDS
+
+    camp = sub.add_parser("campaign", help="plan, run and follow a campaign of fatigue trials")
+    verbs = camp.add_subparsers(dest="campaign_command", parser_class=type(camp))
+    new = verbs.add_parser("new", help="write a campaign plan (TOML) in the sessions folder")
+    new.add_argument("name", help="campaign name (a plain name such as paper14)")
+    new.add_argument("--grid", default="paper", help="'paper' (the paper's 14 trials) or temperatures T1,T2,... degC")
+    new.add_argument("--controllers", default="C1,C2", help="input generators, e.g. C1,C2 (default) or C2")
+    new.add_argument("--cycles", type=int, default=100, help="cycles per trial (default 100)")
+    new.add_argument("--adaptive", action="store_true",
+                     help="choose each next T_SET from the data (docs/campaigns.md); stops trials once F_inf settles")
+    new.add_argument("--seed", type=int, default=0, help="seed of the simulated bundles' draws (default 0)")
+    new.add_argument("--sessions", default="sessions", help="sessions folder (default: sessions/)")
+    new.add_argument("--json", action="store_true", help="print the plan as JSON")
+    st = verbs.add_parser("status", help="done, running, next, rig time and the current recommendation")
+    st.add_argument("name")
+    st.add_argument("--sessions", default="sessions")
+    st.add_argument("--json", action="store_true")
+    run = verbs.add_parser("run", help="run the next trials (on a real rig: one, then the hot swap)")
+    run.add_argument("name")
+    run.add_argument("--rig", choices=RIG_KINDS, default="sim", help="rig backend (default: sim)")
+    run.add_argument("--port", help="serial port of the board (--rig serial)")
+    run.add_argument("--speed", type=_speed, default=None, help="simulated rig only: 'max' (default) or N times real time")
+    run.add_argument("--workers", type=int, default=2,
+                     help="simulated grid campaigns: trials run at once in worker processes (default 2)")
+    run.add_argument("--sessions", default="sessions")
+    run.add_argument("--json", action="store_true", help="print one JSON object with the outcome")
+    camp.set_defaults(handler=cmd_campaign)
+
+
+def _print_json(doc: dict) -> None:
+    print(json.dumps(doc, indent=2, allow_nan=False, default=str))
+
+
+def cmd_campaign(args) -> int:
+    from .procedures.campaign import CampaignError
+
+    try:
+        if args.campaign_command == "new":
+            return _new(args)
+        if args.campaign_command == "status":
+            return _status(args)
+        if args.campaign_command == "run":
+            return _run(args)
+    except (CampaignError, ValueError) as exc:
+        print(f"smatui: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print("smatui: error: campaign needs a verb: new, status or run (see 'smatui campaign --help')", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _new(args) -> int:
+    from .procedures.campaign import new_campaign, plan_path
+
+    plan = new_campaign(args.name, args.sessions, grid=args.grid, controllers=args.controllers.split(","),
+                        cycles=args.cycles, adaptive=args.adaptive, seed=args.seed)
+    if args.json:
+        _print_json({**plan.to_doc(), "plan_file": str(plan_path(args.sessions, plan.name))})
+        return EXIT_OK
+    what = "adaptive: trials are chosen as results come in" if plan.adaptive else f"{len(plan.trials)} trials"
+    print(f"campaign {plan.name}: {what}, {plan.cycles} cycles each -> {plan_path(args.sessions, plan.name)}")
+    if plan.trials:
+        t = plan.trials[0]
+        print(f"first: fit bundle {t.bundle} ({t.controller} at {t.t_set_c:g} degC)")
+    return EXIT_OK
+
+
+def _status_text(st) -> str:
+    lines = [f"campaign {st.plan.name}: {len(st.done)} of {len(st.trials)} trials done"
+             + (" (adaptive)" if st.plan.adaptive else "")]
+    for t in st.trials:
+        extra = " (stopped early: F_inf settled)" if t.stopped_early else ""
+        lines.append(f"  {t.trial.index:2d} {t.trial.controller} {t.trial.t_set_c:6g} degC  {t.state:8s} "
+                     f"{t.cycles_completed:3d} cycles  {t.rig_s / 3600:6.2f} rig-h{extra}")
+    lines.append(f"rig time: {st.rig_s_spent / 3600:.2f} h spent, about {st.rig_s_left / 3600:.2f} h left")
+    if st.recommended_c is not None:
+        ci = f" [{st.recommended_ci_c[0]:g}, {st.recommended_ci_c[1]:g}]" if st.recommended_ci_c else ""
+        lines.append(f"recommended: {st.recommended_c:g} degC{ci}")
+    else:
+        lines.append(f"recommended: none yet ({st.recommendation})")
+    nxt = st.next_trial
+    lines.append(f"next: fit a fresh bundle {nxt.bundle} for {nxt.controller} at {nxt.t_set_c:g} degC ({st.next_why})"
+                 if nxt is not None else f"next: nothing ({st.next_why})")
+    return "\n".join(lines)
+
+
+def _status(args) -> int:
+    from .procedures.campaign import campaign_status, load_plan
+
+    st = campaign_status(args.sessions, load_plan(args.sessions, args.name))
+    if args.json:
+        _print_json(st.to_json())
+    else:
+        print(_status_text(st))
+    return EXIT_OK
+
+
+def run_json(run, rig: str) -> dict:
+    """The `smatui campaign run --json` contract."""
+    from .procedures.campaign import plant_recommended_c
+
+    st = run.status
+    doc = {"campaign": st.plan.name, "trials": [t.to_json() for t in st.trials],
+           "rig_hours": round(st.rig_s_spent / 3600.0, 3), "recommended_c": st.recommended_c,
+           "recommended_ci_c": list(st.recommended_ci_c) if st.recommended_ci_c else None,
+           "recommendation": st.recommendation, "ran": [o["index"] for o in run.ran], "finished": st.finished,
+           "stopped_for": run.stopped_for or None,
+           "next": None if st.next_trial is None else {"index": st.next_trial.index, "bundle": st.next_trial.bundle,
+                                                       "controller": st.next_trial.controller,
+                                                       "t_set_c": st.next_trial.t_set_c}}
+    if rig == "sim":
+        doc["plant_recommended_c"] = plant_recommended_c(st)
+    return doc
+
+
+def _run(args) -> int:
+    from .procedures.campaign import run_campaign
+
+    if args.rig != "sim" and args.speed not in (None, 1.0):
+        raise ValueError(f"--speed only applies to the simulated rig; the {args.rig} rig runs in real time")
+    if args.workers < 1:
+        raise ValueError("--workers must be at least 1")
+
+    def progress(out: dict) -> None:
+        if not args.json:
+            print(f"trial {out['index']}: {out['status']} ({out['reason']}), {out['cycles']} cycles -> {out['session']}",
+                  flush=True)
+
+    run = run_campaign(args.sessions, args.name, rig=args.rig, speed=args.speed, port=args.port, workers=args.workers,
+                       on_trial=progress)
+    failed = any(o["status"] == "fault" for o in run.ran)
+    if args.json:
+        _print_json(run_json(run, args.rig))
+    else:
+        print(_status_text(run.status))
+        if run.stopped_for:
+            print(run.stopped_for)
+    return EXIT_RUN_FAILED if failed else EXIT_OK

@@ -1,0 +1,46 @@
+"""`smatui campaign new|status|run`: options, JSON fields of the issue, one-line errors with exit 2."""
+
+import json
+
+from smatui.cli import main
+
+
+def _json(capsys):
+    return json.loads(capsys.readouterr().out)
+
+
+def test_new_status_run_json(tmp_path, capsys):
+    d = str(tmp_path)
+    assert main(["campaign", "new", "c", "--grid", "120,150", "--controllers", "C2", "--cycles", "3", "--seed", "4",
+                 "--sessions", d, "--json"]) == 0
+    plan = _json(capsys)
+    assert plan["seed"] == 4 and [t["t_set_c"] for t in plan["trial"]] == [120.0, 150.0]
+    assert main(["campaign", "status", "c", "--sessions", d, "--json"]) == 0
+    st = _json(capsys)
+    assert st["next"]["index"] == 1 and st["done"] == [] and st["rig_s_left"] > 0
+    assert main(["campaign", "run", "c", "--sessions", d, "--json", "--speed", "max"]) == 0
+    doc = _json(capsys)
+    assert set(doc) >= {"campaign", "trials", "rig_hours", "recommended_c", "recommended_ci_c", "plant_recommended_c"}
+    assert doc["campaign"] == "c" and len(doc["trials"]) == 2
+    for t in doc["trials"]:
+        assert {"session", "controller", "t_set_c", "cycles_completed", "stopped_early", "rig_s"} <= set(t)
+        assert t["cycles_completed"] == 3 and t["stopped_early"] is False
+    assert main(["campaign", "status", "c", "--sessions", d]) == 0
+    assert "2 of 2 trials done" in capsys.readouterr().out
+
+
+def test_paper_grid_text(tmp_path, capsys):
+    assert main(["campaign", "new", "p", "--sessions", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "14 trials" in out and "fit bundle p-01-C1-100" in out
+
+
+def test_errors_are_one_line_with_exit_2(tmp_path, capsys):
+    d = str(tmp_path)
+    assert main(["campaign", "status", "missing", "--sessions", d]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "smatui campaign new missing" in err
+    assert main(["campaign", "new", "x", "--controllers", "C9", "--sessions", d]) == 2
+    assert "unknown controller" in capsys.readouterr().err
+    assert main(["campaign", "run", "x", "--rig", "serial", "--speed", "5", "--sessions", d]) == 2
+    assert "--speed only applies" in capsys.readouterr().err
