@@ -26,8 +26,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .fits import fit_decay
-
 
 @dataclass(frozen=True)
 class StopRule:
@@ -93,6 +91,8 @@ class SettleTracker:
         n = len(self.cycles)
         if self.settled is not None or n < self._first_check() or (n - self._first_check()) % self.rule.check_every:
             return self.settled
+        from .fits import fit_decay  # scipy loads when a rule first checks, not when a run starts
+
         fit = fit_decay(self.cycles, self.f_max_n)
         check = Check(n, fit.ok, fit.model, fit.f_inf_n if fit.ok else math.nan, fit.f_inf_ci_n if fit.ok else None)
         self.checks.append(check)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..analysis.cycles import cycle_maxima
 from ..analysis.stopping import Settled, SettleTracker, StopRule
 from ..control.generators import GeneratorStep, Phase
 
@@ -50,6 +49,8 @@ class EarlyStop:
 
     def cycle_done(self, cycle: int) -> Settled | None:
         """Feed the finished cycle's maximum force to the rule; the settled answer once the rule is met."""
+        from ..analysis.cycles import cycle_maxima  # scipy: loaded at the first cycle end, not at start-up
+
         buf = self._buf.pop(cycle, None)
         f_max = float("nan")
         if buf is not None and buf.t_s:

@@ -25,7 +25,6 @@ from ..store.session import (
     default_session_name,
 )
 from .checkpoints import chain, rig_state_series, state_checkpoint_hook
-from .early_stop import EarlyStop
 
 DEFAULT_HARD_LIMIT_C = 250.0
 
@@ -141,6 +140,8 @@ def run_trial(
     supervisor = Supervisor(model, spec.t_set_c, spec.gamma)
     watcher = None
     if stop_rule is not None:
+        from .early_stop import EarlyStop
+
         watcher = EarlyStop(stop_rule, spec.controller, spec.t_set_c, spec.channel)
         extra_metadata = {**(extra_metadata or {}), "stop_rule": stop_rule.to_dict()}
     meta = trial_metadata(spec, rig, model, model_source, supervisor, generator, clock, bundle_record, extra_metadata)
