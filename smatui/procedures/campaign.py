@@ -227,24 +227,45 @@ def next_piece_path(sessions_dir, plan: CampaignPlan, trial: PlannedTrial) -> Pa
     return folder / (f"{trial.stem()}.h5" if n == 0 else f"{trial.stem()}_r{n}.h5")
 
 
+@dataclass(frozen=True)
+class _Piece:
+    status: str
+    cycles: int  # the trial's cycles completed up to the end of this piece
+    rig_s: float
+    settled: bool
+    reason: str
+
+
+_PIECES: dict[tuple, _Piece] = {}  # (path, mtime, size) -> summary: a finished file is read once per process
+
+
+def _piece(path: Path) -> _Piece:
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    hit = _PIECES.get(key)
+    if hit is not None:
+        return hit
+    s = read_session(path)
+    offset = int(s.meta("cycle_offset", 0))
+    # A dead writer's last partial cycle does not count: the resumed piece runs it again.
+    done = int(s.cycles["cycle"].max()) if len(s.cycles) else 0
+    ends = [e["message"] for e in s.events if e["kind"] == "end"]
+    piece = _Piece(s.status, offset + done, float(s.samples["t_s"][-1]) if len(s.samples) else 0.0,
+                   any(e["kind"] == "settled" for e in s.events),
+                   ends[-1] if ends else "no end recorded: the run was killed or is still going")
+    if s.status != "running":
+        _PIECES[key] = piece
+    return piece
+
+
 def trial_status(sessions_dir, plan: CampaignPlan, trial: PlannedTrial) -> TrialStatus:
     pieces = _pieces(trial_dir(sessions_dir, plan.name), trial)
     if not pieces:
         return TrialStatus(trial, "planned", [])
-    cycles, rig_s, early, state, reason = 0, 0.0, False, "planned", ""
-    for p in pieces:
-        s = read_session(p)
-        if s.status == "running":
-            # A dead writer's last partial cycle does not count: the resumed piece runs it again.
-            cycles = int(s.meta("cycle_offset", 0)) + (int(s.cycles["cycle"].max()) if len(s.cycles) else 0)
-        else:
-            cycles = int(s.meta("cycle_offset", 0)) + len(s.cycles)
-        rig_s += float(s.samples["t_s"][-1]) if len(s.samples) else 0.0
-        early = early or any(e["kind"] == "settled" for e in s.events)
-        state = s.status
-        ends = [e["message"] for e in s.events if e["kind"] == "end"]
-        reason = ends[-1] if ends else "no end recorded: the run was killed or is still going"
-    return TrialStatus(trial, "done" if state == "completed" else state, pieces, cycles, early, rig_s, reason)
+    summaries = [_piece(p) for p in pieces]
+    last = summaries[-1]
+    return TrialStatus(trial, "done" if last.status == "completed" else last.status, pieces, last.cycles,
+                       any(p.settled for p in summaries), sum(p.rig_s for p in summaries), last.reason)
 
 
 def expected_trial_s(controller: str, t_set_c: float, cycles: int) -> float:
@@ -320,9 +341,11 @@ def adaptive_controller(plan: CampaignPlan, t_set_c: float) -> str:
     return min(plan.controllers, key=lambda c: make_generator(c, t_set_c, 1).expected_cycle_s())
 
 
-def campaign_status(sessions_dir, plan: CampaignPlan, *, choose_next: bool = True) -> CampaignStatus:
+def campaign_status(sessions_dir, plan: CampaignPlan, *, choose_next: bool = True,
+                    analyse: bool = True) -> CampaignStatus:
+    """Where the campaign stands; ``analyse=False`` skips the fits (no recommendation; adaptive choices need them)."""
     statuses = [trial_status(sessions_dir, plan, t) for t in plan.trials]
-    report, points = _analysis(sessions_dir, plan, statuses)
+    report, points = _analysis(sessions_dir, plan, statuses) if analyse or plan.adaptive else (None, {})
     pending = [s for s in statuses if s.state != "done"]
     nxt, why = (pending[0].trial, "resume where it stopped" if pending[0].sessions else "next in the plan") if pending \
         else (None, "every planned trial is done")
@@ -342,7 +365,7 @@ def campaign_status(sessions_dir, plan: CampaignPlan, *, choose_next: bool = Tru
     if nxt is not None and not pending:
         left += expected_trial_s(nxt.controller, nxt.t_set_c, plan.cycles)
     if report is None:
-        rec, ci, msg = None, None, "no finished trial yet"
+        rec, ci, msg = None, None, "no finished trial yet" if analyse else "not analysed"
     else:
         rec, msg = report.max_life.recommended_c, report.max_life.message
         ci = getattr(report, "recommended_ci_c", None)
@@ -447,7 +470,7 @@ def run_campaign(sessions_dir, name: str, *, rig: str = "sim", speed=None, port:
             on_trial(out)
 
     while True:
-        status = campaign_status(sessions_dir, plan)
+        status = campaign_status(sessions_dir, plan, analyse=False)  # grid campaigns are analysed once, at the end
         pending = [s for s in status.trials if s.state != "done"]
         if not pending and status.next_trial is not None:  # adaptive: the rule chose the next trial
             t = status.next_trial
@@ -455,15 +478,15 @@ def run_campaign(sessions_dir, name: str, *, rig: str = "sim", speed=None, port:
             save_plan(plan, sessions_dir)
             continue
         if not pending:
-            return CampaignRun(status, ran, "")
+            return CampaignRun(campaign_status(sessions_dir, plan), ran, "")
         if rig != "sim" and ran:
             t = pending[0].trial
-            return CampaignRun(status, ran, f"fit bundle {t.bundle} next ({t.controller} at {t.t_set_c:g} degC), "
+            return CampaignRun(campaign_status(sessions_dir, plan), ran, f"fit bundle {t.bundle} next ({t.controller} at {t.t_set_c:g} degC), "
                                             f"then run 'smatui campaign run {plan.name}' again")
         failed = [o for o in ran if o["status"] == "fault"]
         if failed:
             o = failed[-1]
-            return CampaignRun(status, ran, f"trial {o['index']} ended in a fault ({o['reason']}): fix it, then run "
+            return CampaignRun(campaign_status(sessions_dir, plan), ran, f"trial {o['index']} ended in a fault ({o['reason']}): fix it, then run "
                                             "the campaign again (the trial resumes at its next cycle)")
         if rig == "sim" and not plan.adaptive and workers > 1 and len(pending) > 1:
             jobs = [_job(sessions_dir, plan, s, rig, speed, port) for s in pending]
