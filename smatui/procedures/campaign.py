@@ -32,7 +32,7 @@ from ..analysis.stopping import StopRule
 from ..control.generators import CONTROLLERS, make_generator
 from ..store.session import SessionError, check_plain_name, read_session
 from ..store.toml_write import dumps
-from .fatigue import TrialError, TrialSpec, run_trial
+from .fatigue import TrialError, TrialOptions, TrialSpec, run_trial
 from .resume import resume_point, run_resumed_trial
 
 PLAN_FORMAT = "smatui-campaign"
@@ -404,34 +404,25 @@ def sim_bundle_key(bundle: str, seed: int) -> str:
 
 def run_job(job: TrialJob) -> dict:
     """Run (or resume) one campaign trial; returns what the parent records. Heaters are off when it returns."""
-    from ..control.clock import RealClock, ScaledClock, VirtualClock
-    from ..control.model import ThermalModel
-    from ..rig.factory import open_rig
+    from . import bench
 
-    if job.rig == "sim":
-        clock = VirtualClock() if job.speed in (None, "max") else ScaledClock(float(job.speed))
-    else:
-        clock = RealClock()
-    rig = open_rig(job.rig, clock=clock, seed=job.seed, port=job.port,
-                   bundle_key=sim_bundle_key(job.trial.bundle, job.seed))
+    clock = bench.make_clock(job.rig, job.speed)
+    rig = bench.open_rig(job.rig, clock, seed=job.seed, port=job.port, bundle=sim_bundle_key(job.trial.bundle, job.seed))
     try:
-        nominal = getattr(rig, "nominal_model", None)
-        model, source = (nominal(0), f"nominal:{rig.info.backend}") if nominal else (ThermalModel.paper(), "paper")
-        extra = {"campaign": job.plan_name, "campaign_trial": job.trial.index}
+        choice = bench.choose_model(rig, None)  # each trial's bundle is fresh: the rig's nominal model, else the paper's
+        options = TrialOptions(model_source=choice.source, stop_rule=job.stop_rule,
+                               extra_metadata={"campaign": job.plan_name, "campaign_trial": job.trial.index})
         path = Path(job.session_path)
         if job.resume_from:
             point = resume_point(job.resume_from)
-            result, path = run_resumed_trial(point, rig, clock, model, path, model_source=source, extra_metadata=extra,
-                                             stop_rule=job.stop_rule)
+            result, path = run_resumed_trial(point, rig, clock, choice.model, path, options=options)
             cycles = point.cycles_done + result.cycles_completed
         else:
             spec = TrialSpec(job.trial.controller, job.trial.t_set_c, job.cycles, job.trial.bundle, seed=job.seed)
-            result, path = run_trial(spec, rig, clock, model, path, model_source=source, extra_metadata=extra,
-                                     stop_rule=job.stop_rule)
+            result, path = run_trial(spec, rig, clock, choice.model, path, options=options)
             cycles = result.cycles_completed
-        export = getattr(rig, "export_bundle_state", None)
-        return {"index": job.trial.index, "session": str(path), "status": result.status, "reason": result.reason,
-                "cycles_new": result.cycles_completed, "cycles": cycles, "sim_state": export() if export else None}
+        return {"index": job.trial.index, "session": str(path), "status": str(result.status), "reason": result.reason,
+                "cycles_new": result.cycles_completed, "cycles": cycles, "sim_state": bench.bundle_state(rig)}
     finally:
         rig.close()
 
@@ -453,8 +444,11 @@ def _record(sessions_dir, plan: CampaignPlan, out: dict) -> None:
     from ..store.bundles import BundleRegistry
 
     trial = plan.trials[out["index"] - 1]
-    BundleRegistry(sessions_dir).record_session(trial.bundle, Path(out["session"]), out["cycles_new"], trial.t_set_c,
-                                                "fatigue", sim_state=out["sim_state"])
+    try:
+        BundleRegistry(sessions_dir).record_session(trial.bundle, Path(out["session"]), out["cycles_new"],
+                                                    trial.t_set_c, "fatigue", sim_state=out["sim_state"])
+    except (SessionError, OSError) as exc:
+        out["warning"] = f"bundle registry not updated: {exc}"  # the session file is safe; the history is not
 
 
 def run_campaign(sessions_dir, name: str, *, rig: str = "sim", speed=None, port: str | None = None, workers: int = 1,

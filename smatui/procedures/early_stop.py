@@ -12,7 +12,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..analysis.stopping import Settled, SettleTracker, StopRule
-from ..control.generators import GeneratorStep, Phase
+from ..control.generators import GeneratorStep
+from ..control.listener import ForwardingListener, RunListener
+from ..core.phases import Phase
 
 
 @dataclass
@@ -23,10 +25,12 @@ class _CycleSamples:
     phase: list
 
 
-class EarlyStop:
-    """Watches one trial: ``on_step`` gets every StepRecord, ``wrap`` wraps the trial's generator."""
+class EarlyStop(ForwardingListener):
+    """Watches one trial as its listener (then passes everything on); ``wrap`` wraps the trial's generator."""
 
-    def __init__(self, rule: StopRule, controller: str, t_set_c: float, channel: int = 0) -> None:
+    def __init__(self, rule: StopRule, controller: str, t_set_c: float, channel: int = 0,
+                 inner: RunListener | None = None) -> None:
+        super().__init__(inner)
         self.tracker = SettleTracker(rule)
         self.controller = controller
         self.t_set_c = t_set_c
@@ -46,6 +50,7 @@ class EarlyStop:
         buf.temp_c.append(rec.temps_c[self.channel])
         buf.force_n.append(rec.force_n)
         buf.phase.append(rec.phase)
+        super().on_step(rec)
 
     def cycle_done(self, cycle: int) -> Settled | None:
         """Feed the finished cycle's maximum force to the rule; the settled answer once the rule is met."""

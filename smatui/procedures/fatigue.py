@@ -8,28 +8,27 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from .. import __version__
-from ..analysis.stopping import StopRule
-from ..control.clock import Clock
+from ..core.clock import Clock, HasSpeed
 from ..control.generators import CONTROLLERS, make_generator
+from ..control.listener import RunListener
 from ..control.loop import ControlLoop, LoopConfig, RunResult
-from ..control.model import ThermalModel
+from ..core.errors import SmatuiError
+from ..core.limits import DEFAULT_HARD_LIMIT_C, GAMMA_MAX, GAMMA_MIN, T_SET_MIN_C
+from ..core.model import ThermalModel
 from ..control.supervisor import Supervisor
 from ..rig.base import Rig
-from ..store.session import (
-    SessionError,
-    SessionWriter,
-    check_plain_name,
-    default_session_name,
-)
-from .checkpoints import chain, rig_state_series, state_checkpoint_hook
-
-DEFAULT_HARD_LIMIT_C = 250.0
+from ..rig.capabilities import ClearsFaults, HasLinkStats
+from ..store.annotate import add_session_attrs
+from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
+from ..analysis.stopping import StopRule
+from ..rig.capabilities import SimulatedBundle
+from .checkpoints import CheckpointListener, rig_state_series
 
 
-class TrialError(ValueError):
+
+class TrialError(SmatuiError, ValueError):
     """Parameters a trial cannot run with (exit status 2 on the CLI; nothing is written)."""
 
 
@@ -49,16 +48,16 @@ class TrialSpec:
     def validate(self, n_channels: int | None = None) -> None:
         if self.controller not in CONTROLLERS:
             raise TrialError(f"unknown controller '{self.controller}': use C1 or C2")
-        if not math.isfinite(self.t_set_c) or self.t_set_c <= 40.0:
-            raise TrialError(f"T_SET {self.t_set_c} degC is too low: it must be above 40 degC (the cool-down target is 35)")
+        if not math.isfinite(self.t_set_c) or self.t_set_c <= T_SET_MIN_C:
+            raise TrialError(f"T_SET {self.t_set_c} degC is too low: it must be above {T_SET_MIN_C:g} degC (the cool-down target is 35)")
         if self.t_set_c > self.hard_limit_c:
             raise TrialError(
                 f"T_SET {self.t_set_c:g} degC is above the hard limit of {self.hard_limit_c:g} degC: choose a lower setpoint"
             )
         if self.cycles < 1:
             raise TrialError(f"cycles must be a positive whole number (got {self.cycles})")
-        if not 0.0 < self.gamma <= 1.0:
-            raise TrialError(f"gamma {self.gamma} must be in (0, 1]")
+        if not GAMMA_MIN < self.gamma <= GAMMA_MAX:
+            raise TrialError(f"gamma {self.gamma} must be in ({GAMMA_MIN:g}, {GAMMA_MAX:g}]")
         try:
             check_plain_name(self.bundle)
         except SessionError as exc:
@@ -103,7 +102,7 @@ def trial_metadata(spec: TrialSpec, rig: Rig, model: ThermalModel, model_source:
         "rig": {"backend": info.backend, "port": info.port, "firmware_version": info.firmware_version,
                 "n_channels": info.n_channels, "details": info.details},
         "firmware_version": info.firmware_version,
-        "clock": {"virtual": bool(getattr(clock, "is_virtual", False)), "speed": getattr(clock, "speed", None)},
+        "clock": {"virtual": bool(clock.is_virtual), "speed": clock.speed if isinstance(clock, HasSpeed) else None},
         "smatui_version": __version__,
     }
     if extra:
@@ -111,68 +110,65 @@ def trial_metadata(spec: TrialSpec, rig: Rig, model: ThermalModel, model_source:
     return meta
 
 
-def run_trial(
-    spec: TrialSpec,
-    rig: Rig,
-    clock: Clock,
-    model: ThermalModel,
-    session_path: Path,
-    *,
-    model_source: str = "given",
-    bundle_record: dict | None = None,
-    on_step: Callable | None = None,
-    on_cycle: Callable | None = None,
-    on_event: Callable | None = None,
-    on_loop: Callable[[ControlLoop], None] | None = None,
-    extra_metadata: dict | None = None,
-    extra_series: dict | None = None,
-    keep_lateness: bool = False,
-    on_finish: Callable[[], None] | None = None,
-    stop_rule: StopRule | None = None,
-) -> tuple[RunResult, Path]:
+@dataclass
+class TrialOptions:
+    """How a trial is recorded, beside what it runs (``TrialSpec``)."""
+
+    model_source: str = "given"  # where the model came from: "file:...", "bundle:B01", "nominal:sim", "paper"
+    bundle_record: dict | None = None  # the registry's record of the bundle, stored in the session
+    extra_metadata: dict | None = None  # more session attributes (the lift's camera, ...)
+    extra_series: dict | None = None  # more session series {name: dtype} (the lift's tracking)
+    keep_lateness: bool = False  # keep every period's lateness in the result (benchmarks)
+    stop_rule: StopRule | None = None  # end the trial, completed, once F_inf has settled (analysis.stopping)
+
+
+def run_trial(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, session_path: Path, *,
+              options: TrialOptions | None = None, listener: RunListener | None = None) -> tuple[RunResult, Path]:
     """Run one trial to the end and close its session. Heaters are off when this returns or raises.
 
-    With ``stop_rule`` the trial ends, completed, at the first cycle end where F_inf has settled
-    (``analysis.stopping``); a ``settled`` event says so, in the session and in the result's events.
+    A fatigue trial on the simulated rig keeps the bundle's state at every cycle end (``series/rig_state``),
+    so a killed trial can resume (``procedures.resume``). With ``options.stop_rule`` the trial ends, completed,
+    at the first cycle end where F_inf has settled; a ``settled`` event says so, in the session and the result.
     """
+    opt = options if options is not None else TrialOptions()
     spec.validate(rig.info.n_channels)
     generator = make_generator(spec.controller, spec.t_set_c, spec.cycles, **spec.generator_params)
     supervisor = Supervisor(model, spec.t_set_c, spec.gamma)
-    watcher = None
-    if stop_rule is not None:
-        from .early_stop import EarlyStop
-
-        watcher = EarlyStop(stop_rule, spec.controller, spec.t_set_c, spec.channel)
-        extra_metadata = {**(extra_metadata or {}), "stop_rule": stop_rule.to_dict()}
-    meta = trial_metadata(spec, rig, model, model_source, supervisor, generator, clock, bundle_record, extra_metadata)
-    series = {**rig_state_series(rig), **(extra_series or {})} if spec.protocol == "fatigue" else extra_series
+    extra_metadata = opt.extra_metadata
+    if opt.stop_rule is not None:
+        extra_metadata = {**(extra_metadata or {}), "stop_rule": opt.stop_rule.to_dict()}
+    meta = trial_metadata(spec, rig, model, opt.model_source, supervisor, generator, clock, opt.bundle_record,
+                          extra_metadata)
+    series = opt.extra_series
+    if spec.protocol == "fatigue":
+        series = {**rig_state_series(rig), **(series or {})}
     try:
         writer = SessionWriter(session_path, n_channels=rig.info.n_channels, metadata=meta, extra_series=series)
     except BaseException:
         rig.all_off()
         raise
-    if spec.protocol == "fatigue":  # the simulated bundle's state at every cycle end, for a resume after a crash
-        on_cycle = chain(state_checkpoint_hook(rig, writer), on_cycle)
+    if spec.protocol == "fatigue" and isinstance(rig, SimulatedBundle):
+        listener = CheckpointListener(rig, writer, listener)
     settled_events: list[tuple[float, str, str]] = []
-    if watcher is not None:
+    if opt.stop_rule is not None:
+        from .early_stop import EarlyStop  # the rule's fits need scipy: loaded only when asked for
+
         def on_settled(t_s: float, settled) -> None:
             settled_events.append((t_s, "settled", settled.message()))
             writer.event(t_s, "settled", settled.message())
 
+        watcher = EarlyStop(opt.stop_rule, spec.controller, spec.t_set_c, spec.channel, listener)
         watcher.on_settled = on_settled
         generator = watcher.wrap(generator)
-        on_step = chain(watcher.on_step, on_step)
+        listener = watcher
     loop = ControlLoop(
         rig, clock, generator, supervisor,
-        LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c),
-        writer=writer, on_step=on_step, on_cycle=on_cycle, on_event=on_event, keep_lateness=keep_lateness,
-        on_finish=on_finish,
+        LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c,
+                   keep_lateness=opt.keep_lateness),
+        writer=writer, listener=listener,
     )
-    if on_loop is not None:
-        on_loop(loop)
-    clear = getattr(rig, "clear_faults", None)
-    if clear is not None:
-        clear()  # a watchdog trip latched while the rig sat idle is not this run's fault
+    if isinstance(rig, ClearsFaults):
+        rig.clear_faults()  # a watchdog trip latched while the rig sat idle is not this run's fault
     try:
         result = loop.run()
     finally:
@@ -183,16 +179,10 @@ def run_trial(
 
 def _store_final_rig_details(rig: Rig, session_path: Path) -> None:
     """Link statistics change during the run: keep the figures at its end beside the ones at its start."""
-    stats = getattr(rig, "link_stats", None)
-    if stats is None:
+    if not isinstance(rig, HasLinkStats):
         return
-    import json
-
-    import h5py
-
     try:
-        with h5py.File(session_path, "a") as f:
-            f.attrs["link_stats_final"] = json.dumps(stats(), sort_keys=True, default=str)
+        add_session_attrs(session_path, {"link_stats_final": rig.link_stats()})
     except (OSError, RuntimeError):
         pass  # the samples are safe; only this summary is missing
 

@@ -16,13 +16,15 @@ import json
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from ..control.clock import Clock
+from ..control.listener import ForwardingListener, RunListener
 from ..control.loop import RunResult
-from ..control.model import ThermalModel
+from ..core.clock import Clock
+from ..core.model import ThermalModel
 from ..rig.base import Rig
+from ..rig.capabilities import SimulatedBundle
 from ..store.session import SessionError, read_session
 from .checkpoints import RIG_STATE_SERIES
-from .fatigue import TrialError, TrialSpec, run_trial
+from .fatigue import TrialError, TrialOptions, TrialSpec, run_trial
 
 
 @dataclass(frozen=True)
@@ -90,18 +92,25 @@ def resumed_event_message(point: ResumePoint) -> str:
     return f"resumed from {point.path.name} after cycle {point.cycles_done} of {point.spec.cycles}"
 
 
-def run_resumed_trial(point: ResumePoint, rig: Rig, clock: Clock, model: ThermalModel, session_path: Path,
-                      **options) -> tuple[RunResult, Path]:
+class _ResumedListener(ForwardingListener):
+    """Writes the ``resumed`` event before the run's own ``start``."""
+
+    def __init__(self, point: ResumePoint, inner: RunListener | None) -> None:
+        super().__init__(inner)
+        self.point = point
+
+    def on_loop(self, loop) -> None:
+        loop.writer.event(0.0, "resumed", resumed_event_message(self.point))
+        super().on_loop(loop)
+
+
+def run_resumed_trial(point: ResumePoint, rig: Rig, clock: Clock, model: ThermalModel, session_path: Path, *,
+                      options: TrialOptions | None = None,
+                      listener: RunListener | None = None) -> tuple[RunResult, Path]:
     """Run the rest of ``point``'s trial into a new session linked to it (options as for ``run_trial``)."""
-    if point.sim_state and hasattr(rig, "restore_bundle_state"):
+    if point.sim_state and isinstance(rig, SimulatedBundle):
         rig.restore_bundle_state(point.sim_state)
-    outer_on_loop = options.pop("on_loop", None)
-
-    def on_loop(loop) -> None:
-        loop.writer.event(0.0, "resumed", resumed_event_message(point))
-        if outer_on_loop is not None:
-            outer_on_loop(loop)
-
-    extra = {**(options.pop("extra_metadata", None) or {}), **point.extra_metadata()}
-    return run_trial(point.resumed_spec(), rig, clock, model, session_path, on_loop=on_loop, extra_metadata=extra,
-                     **options)
+    opt = replace(options) if options is not None else TrialOptions()
+    opt.extra_metadata = {**(opt.extra_metadata or {}), **point.extra_metadata()}
+    return run_trial(point.resumed_spec(), rig, clock, model, session_path, options=opt,
+                     listener=_ResumedListener(point, listener))

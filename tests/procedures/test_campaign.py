@@ -63,19 +63,21 @@ def test_a_real_rig_stops_after_one_trial_for_the_hot_swap(tmp_path, monkeypatch
 # Runs the campaign and kills itself in trial 1's cycle 4, after cycle 3 is surely flushed to disk.
 CHILD = textwrap.dedent("""
     import os, signal, sys, time
+    from smatui.control.listener import RunListener
     from smatui.procedures import campaign as cp
     from smatui.procedures import fatigue
 
-    real = fatigue.run_trial
-    def run_trial(*a, **kw):
-        def on_cycle(s):
+    class Killer(RunListener):
+        def on_cycle(self, s):
             if s.cycle == 3:
                 time.sleep(1.2)
-        def on_step(rec):
+
+        def on_step(self, rec):
             if rec.cycle == 4 and rec.phase == 3:
                 os.kill(os.getpid(), signal.SIGKILL)
-        return real(*a, on_cycle=on_cycle, on_step=on_step, **kw)
-    cp.run_trial = run_trial
+
+    real = fatigue.run_trial
+    cp.run_trial = lambda *a, **kw: real(*a, **{**kw, "listener": Killer()})
     cp.run_campaign(sys.argv[1], "killed")
 """)
 

@@ -3,8 +3,8 @@
 from smatui.analysis.fits import fit_decay
 from smatui.analysis.sessions import trial_record
 from smatui.analysis.stopping import StopRule
-from smatui.control.clock import VirtualClock
-from smatui.procedures.fatigue import TrialSpec, run_trial
+from smatui.core.clock import VirtualClock
+from smatui.procedures.fatigue import TrialOptions, TrialSpec, run_trial
 from smatui.rig.sim import SimulatedRig
 from smatui.store.session import read_session
 
@@ -13,7 +13,7 @@ def _run(tmp_path, name, stop_rule):
     clock = VirtualClock()
     rig = SimulatedRig(clock, seed=1, bundle_key="C2-190")
     return run_trial(TrialSpec("C2", 190.0, 100, "B1", seed=1), rig, clock, rig.nominal_model(), tmp_path / name,
-                     stop_rule=stop_rule)
+                     options=TrialOptions(stop_rule=stop_rule))
 
 
 def test_a_settled_trial_stops_early_and_agrees_with_the_full_one(tmp_path):

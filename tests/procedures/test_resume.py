@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from smatui.analysis.sessions import load_trials
-from smatui.control.clock import VirtualClock
+from smatui.core.clock import VirtualClock
 from smatui.procedures.fatigue import TrialError, TrialSpec, run_trial
 from smatui.procedures.resume import resume_point, run_resumed_trial
 from smatui.rig.sim import SimulatedRig
@@ -23,22 +23,24 @@ CYCLES = 8
 CHILD = textwrap.dedent("""
     import os, signal, sys, time
     from pathlib import Path
-    from smatui.control.clock import VirtualClock
+    from smatui.control.listener import RunListener
+    from smatui.core.clock import VirtualClock
     from smatui.procedures.fatigue import TrialSpec, run_trial
     from smatui.rig.sim import SimulatedRig
 
-    def on_cycle(summary):
-        if summary.cycle == 4:
-            time.sleep(1.2)
+    class Killer(RunListener):
+        def on_cycle(self, summary):
+            if summary.cycle == 4:
+                time.sleep(1.2)
 
-    def on_step(rec):
-        if rec.cycle == 5 and rec.t_s > 4 * 110.0 + 30.0:
-            os.kill(os.getpid(), signal.SIGKILL)
+        def on_step(self, rec):
+            if rec.cycle == 5 and rec.t_s > 4 * 110.0 + 30.0:
+                os.kill(os.getpid(), signal.SIGKILL)
 
     clock = VirtualClock()
     rig = SimulatedRig(clock, seed=4, bundle_key="B9")
     run_trial(TrialSpec("C2", 150.0, {cycles}, "B9", seed=4), rig, clock, rig.nominal_model(), Path(sys.argv[1]),
-              on_cycle=on_cycle, on_step=on_step)
+              listener=Killer())
 """).format(cycles=CYCLES)
 
 

@@ -4,7 +4,7 @@ import hashlib
 import math
 import random
 
-from smatui.control.clock import VirtualClock
+from smatui.core.clock import VirtualClock
 from smatui.procedures.fatigue import TrialSpec, run_trial
 from smatui.rig.plant import Bundle, PlantParams, WirePlant
 from smatui.rig.sim import SimulatedRig, standard_normals

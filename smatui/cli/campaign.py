@@ -1,33 +1,17 @@
-"""`smatui campaign new|status|run`: the CLI face of ``procedures.campaign`` (registered by the CLI).
+"""`smatui campaign new|status|run`: the CLI face of ``procedures.campaign``.
 
 Errors a user can cause print one line and exit 2; a campaign that stops on a failed trial exits 1.
 """
 
 from __future__ import annotations
 
-import json
-import math
 import sys
 
-EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE = 0, 1, 2
-
-
-def _speed(value: str):
-    import argparse
-
-    if value == "max":
-        return "max"
-    try:
-        speed = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--speed takes 'max' or a positive number, not '{value}'") from None
-    if not speed > 0 or not math.isfinite(speed):
-        raise argparse.ArgumentTypeError(f"--speed must be positive, not '{value}'")
-    return speed
+from .common import DEFAULT_SESSIONS, EXIT_OK, EXIT_RUN_FAILED, UsageError, parse_speed, print_json
 
 
 def add_parser(sub) -> None:
-    from .rig.factory import RIG_KINDS
+    from ..rig.factory import RIG_KINDS
 
     camp = sub.add_parser("campaign", help="plan, run and follow a campaign of fatigue trials")
     verbs = camp.add_subparsers(dest="campaign_command", parser_class=type(camp))
@@ -39,52 +23,44 @@ def add_parser(sub) -> None:
     new.add_argument("--adaptive", action="store_true",
                      help="choose each next T_SET from the data (docs/campaigns.md); stops trials once F_inf settles")
     new.add_argument("--seed", type=int, default=0, help="seed of the simulated bundles' draws (default 0)")
-    new.add_argument("--sessions", default="sessions", help="sessions folder (default: sessions/)")
+    new.add_argument("--sessions", default=DEFAULT_SESSIONS, help="sessions folder (default: sessions/)")
     new.add_argument("--json", action="store_true", help="print the plan as JSON")
     st = verbs.add_parser("status", help="done, running, next, rig time and the current recommendation")
     st.add_argument("name")
-    st.add_argument("--sessions", default="sessions")
+    st.add_argument("--sessions", default=DEFAULT_SESSIONS)
     st.add_argument("--json", action="store_true")
     run = verbs.add_parser("run", help="run the next trials (on a real rig: one, then the hot swap)")
     run.add_argument("name")
     run.add_argument("--rig", choices=RIG_KINDS, default="sim", help="rig backend (default: sim)")
     run.add_argument("--port", help="serial port of the board (--rig serial)")
-    run.add_argument("--speed", type=_speed, default=None, help="simulated rig only: 'max' (default) or N times real time")
+    run.add_argument("--speed", type=parse_speed, default=None, help="simulated rig only: 'max' (default) or N times real time")
     run.add_argument("--workers", type=int, default=2,
                      help="simulated grid campaigns: trials run at once in worker processes (default 2)")
-    run.add_argument("--sessions", default="sessions")
+    run.add_argument("--sessions", default=DEFAULT_SESSIONS)
     run.add_argument("--json", action="store_true", help="print one JSON object with the outcome")
     camp.set_defaults(handler=cmd_campaign)
 
 
-def _print_json(doc: dict) -> None:
-    print(json.dumps(doc, indent=2, allow_nan=False, default=str))
-
-
 def cmd_campaign(args) -> int:
-    from .procedures.campaign import CampaignError
+    from ..procedures.bench import BenchError
+    from ..procedures.campaign import CampaignError
 
+    verbs = {"new": _new, "status": _status, "run": _run}
+    if args.campaign_command not in verbs:
+        raise UsageError("campaign needs a verb: new, status or run (see 'smatui campaign --help')")
     try:
-        if args.campaign_command == "new":
-            return _new(args)
-        if args.campaign_command == "status":
-            return _status(args)
-        if args.campaign_command == "run":
-            return _run(args)
-    except (CampaignError, ValueError) as exc:
-        print(f"smatui: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    print("smatui: error: campaign needs a verb: new, status or run (see 'smatui campaign --help')", file=sys.stderr)
-    return EXIT_USAGE
+        return verbs[args.campaign_command](args)
+    except (CampaignError, BenchError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _new(args) -> int:
-    from .procedures.campaign import new_campaign, plan_path
+    from ..procedures.campaign import new_campaign, plan_path
 
     plan = new_campaign(args.name, args.sessions, grid=args.grid, controllers=args.controllers.split(","),
                         cycles=args.cycles, adaptive=args.adaptive, seed=args.seed)
     if args.json:
-        _print_json({**plan.to_doc(), "plan_file": str(plan_path(args.sessions, plan.name))})
+        print_json({**plan.to_doc(), "plan_file": str(plan_path(args.sessions, plan.name))})
         return EXIT_OK
     what = "adaptive: trials are chosen as results come in" if plan.adaptive else f"{len(plan.trials)} trials"
     print(f"campaign {plan.name}: {what}, {plan.cycles} cycles each -> {plan_path(args.sessions, plan.name)}")
@@ -114,11 +90,11 @@ def _status_text(st) -> str:
 
 
 def _status(args) -> int:
-    from .procedures.campaign import campaign_status, load_plan
+    from ..procedures.campaign import campaign_status, load_plan
 
     st = campaign_status(args.sessions, load_plan(args.sessions, args.name))
     if args.json:
-        _print_json(st.to_json())
+        print_json(st.to_json())
     else:
         print(_status_text(st))
     return EXIT_OK
@@ -126,7 +102,7 @@ def _status(args) -> int:
 
 def run_json(run, rig: str) -> dict:
     """The `smatui campaign run --json` contract."""
-    from .procedures.campaign import plant_recommended_c
+    from ..procedures.campaign import plant_recommended_c
 
     st = run.status
     doc = {"campaign": st.plan.name, "trials": [t.to_json() for t in st.trials],
@@ -143,7 +119,7 @@ def run_json(run, rig: str) -> dict:
 
 
 def _run(args) -> int:
-    from .procedures.campaign import run_campaign
+    from ..procedures.campaign import run_campaign
 
     if args.rig != "sim" and args.speed not in (None, 1.0):
         raise ValueError(f"--speed only applies to the simulated rig; the {args.rig} rig runs in real time")
@@ -159,7 +135,7 @@ def _run(args) -> int:
                        on_trial=progress)
     failed = any(o["status"] == "fault" for o in run.ran)
     if args.json:
-        _print_json(run_json(run, args.rig))
+        print_json(run_json(run, args.rig))
     else:
         print(_status_text(run.status))
         if run.stopped_for:
