@@ -13,10 +13,10 @@ def add_parser(sub) -> None:
     run = sub.add_parser("run", help="run a fatigue trial (or the validation lift) headless")
     add_rig_args(run)
     run.add_argument("--protocol", choices=("fatigue", "lift"), default="fatigue")
-    run.add_argument("--controller", required=True, help="input generator: C1 (setpoint) or C2 (fixed time)")
-    run.add_argument("--t-set", type=float, required=True, help="temperature limit T_SET in degC")
+    run.add_argument("--controller", help="input generator: C1 (setpoint) or C2 (fixed time); required unless --resume")
+    run.add_argument("--t-set", type=float, help="temperature limit T_SET in degC; required unless --resume")
     run.add_argument("--cycles", type=int, default=None, help="heating cycles (default 100; 50 for the lift)")
-    run.add_argument("--bundle", required=True, help="bundle id (a plain name such as B01)")
+    run.add_argument("--bundle", help="bundle id (a plain name such as B01); required unless --resume")
     run.add_argument("--gamma", type=float, default=0.15, help="supervisor discount gamma (default 0.15)")
     run.add_argument("--model", help="thermal model JSON (as printed by 'smatui calibrate --json'); default: the bundle's accepted model, else the rig's nominal model")
     run.add_argument("--hard-limit", type=float, default=250.0, help="highest T_SET accepted, degC (default 250)")
@@ -24,6 +24,11 @@ def add_parser(sub) -> None:
     run.add_argument("--camera", help="lift protocol: camera device index or video file (default: synthetic camera on the simulated rig)")
     run.add_argument("--camera-calib", help="lift protocol: camera calibration file (default intrinsics otherwise, with a warning)")
     run.add_argument("--json", action="store_true", help="print one JSON object with the outcome")
+    run.add_argument("--resume", metavar="SESSION_FILE",
+                     help="continue the trial of this session (killed, aborted or faulted) at its next cycle, in a new "
+                          "session linked to it; the trial's parameters come from the file")
+    run.add_argument("--stop-when-settled", action="store_true",
+                     help="end the trial, completed, once F_inf has settled (docs/campaigns.md); off by default")
     run.set_defaults(handler=cmd_run)
 
 
@@ -55,6 +60,14 @@ def _open(args, lift: bool = False):
 def cmd_run(args) -> int:
     from ..procedures.fatigue import TrialError, TrialSpec, resolve_session_path
 
+    if args.resume:
+        return _run_resumed(args)
+    missing = [flag for flag, value in (("--controller", args.controller), ("--t-set", args.t_set),
+                                        ("--bundle", args.bundle)) if value is None]
+    if missing:
+        raise UsageError(f"the following arguments are required: {', '.join(missing)} (or --resume SESSION_FILE)")
+    if args.stop_when_settled and args.protocol != "fatigue":
+        raise UsageError("--stop-when-settled applies to fatigue trials, not the lift")
     if args.cycles is None:
         args.cycles = 50 if args.protocol == "lift" else 100
     spec = TrialSpec(controller=args.controller, t_set_c=args.t_set, cycles=args.cycles, bundle=args.bundle,
@@ -82,7 +95,8 @@ def _run_fatigue(args, spec, path: Path) -> int:
         except TrialError as exc:
             raise UsageError(f"{exc}") from None
         with stop_on_signals(holder):
-            options = TrialOptions(model_source=choice.source, bundle_record=record.to_dict() if record else None)
+            options = TrialOptions(model_source=choice.source, bundle_record=record.to_dict() if record else None,
+                                   stop_rule=_stop_rule(args))
             result, path = run_trial(spec, rig, clock, choice.model, path, options=options, listener=holder)
     finally:
         rig.close()
@@ -96,6 +110,60 @@ def _run_fatigue(args, spec, path: Path) -> int:
     else:
         print(f"{result.status}: {result.reason}; {result.cycles_completed} cycles, {result.samples} samples, "
               f"max {doc['max_temp_c']} degC -> {path}")
+    return EXIT_OK if result.status == RunStatus.COMPLETED else EXIT_RUN_FAILED
+
+
+def _stop_rule(args):
+    from ..analysis.stopping import StopRule
+
+    return StopRule() if args.stop_when_settled else None
+
+
+def _run_resumed(args) -> int:
+    """`smatui run --resume SESSION_FILE`: the rest of that trial, in a new session linked to it."""
+    from ..procedures import bench
+    from ..procedures.fatigue import TrialError, TrialOptions, result_json
+    from ..procedures.resume import resume_point, resumed_session_path, run_resumed_trial
+
+    given = [flag for flag, value in (("--controller", args.controller), ("--t-set", args.t_set),
+                                      ("--bundle", args.bundle), ("--cycles", args.cycles)) if value is not None]
+    if given:
+        raise UsageError(f"--resume takes the trial's parameters from the session: drop {', '.join(given)}")
+    try:
+        point = resume_point(args.resume)
+        path = resumed_session_path(point, Path(args.sessions), args.session)
+    except TrialError as exc:
+        raise UsageError(str(exc)) from None
+    spec = point.spec
+    args.bundle, args.seed, args.channel = spec.bundle, spec.seed, spec.channel
+    registry, clock, rig, record, choice = _open(args)
+    holder = LoopHolder()
+    try:
+        if point.metadata.get("rig", {}).get("backend") != rig.info.backend:
+            raise UsageError(f"{args.resume} ran on the {point.metadata.get('rig', {}).get('backend')} rig: resume it "
+                             f"there (--rig), not on the {rig.info.backend} rig")
+        # The dead run never reached the registry: its completed cycles go in now, so each counts once.
+        problem = bench.record_outcome(registry, spec.bundle, point.path, point.cycles_done_here, spec.t_set_c,
+                                       "fatigue")
+        if problem:
+            warn(problem)
+        with stop_on_signals(holder):
+            options = TrialOptions(model_source=choice.source, bundle_record=record.to_dict() if record else None,
+                                   stop_rule=_stop_rule(args))
+            result, path = run_resumed_trial(point, rig, clock, choice.model, path, options=options, listener=holder)
+    finally:
+        rig.close()
+    problem = bench.record_outcome(registry, spec.bundle, path, result.cycles_completed, spec.t_set_c, "fatigue", rig)
+    if problem:
+        warn(problem)
+    doc = result_json(result, path, point.resumed_spec())
+    doc.update({"resumed_from": str(point.path), "cycle_offset": point.cycles_done,
+                "trial_cycles_completed": point.cycles_done + result.cycles_completed})
+    if args.json:
+        print_json(doc)
+    else:
+        print(f"{result.status}: {result.reason}; cycles {point.cycles_done + 1}-{point.cycles_done + result.cycles_completed}"
+              f" of {spec.cycles} (resumed from {point.path.name}) -> {path}")
     return EXIT_OK if result.status == RunStatus.COMPLETED else EXIT_RUN_FAILED
 
 

@@ -201,6 +201,7 @@ def result_json(result: RunResult, session_path: Path, spec: TrialSpec) -> dict:
         "samples": result.samples,
         "max_temp_c": None if not math.isfinite(result.max_temp_c) else round(result.max_temp_c, 3),
         "duration_s": round(result.duration_s, 3),
+        "stopped_early": any(e[1] == "settled" for e in result.events),  # the end-of-test rule ended it
         "cycles": [
             {"cycle": c.cycle, "f_max_n": None if not math.isfinite(c.f_max_n) else round(c.f_max_n, 4),
              "max_temp_c": round(c.max_temp_c, 3)}

@@ -13,6 +13,7 @@ resumed run starts it at room temperature.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -22,7 +23,7 @@ from ..core.clock import Clock
 from ..core.model import ThermalModel
 from ..rig.base import Rig
 from ..rig.capabilities import SimulatedBundle
-from ..store.session import SessionError, read_session
+from ..store.session import SessionError, check_plain_name, read_session
 from .checkpoints import RIG_STATE_SERIES
 from .fatigue import TrialError, TrialOptions, TrialSpec, run_trial
 
@@ -36,6 +37,11 @@ class ResumePoint:
     cycles_done: int  # cycles of the whole trial completed before the resumed run
     sim_state: list | None  # the simulated bundle's state after cycle ``cycles_done`` (None on a real rig)
     metadata: dict
+
+    @property
+    def cycles_done_here(self) -> int:
+        """The cycles this file itself completed (the trial's before it are in earlier files)."""
+        return self.cycles_done - int(self.metadata.get("cycle_offset", 0))
 
     @property
     def cycles_left(self) -> int:
@@ -86,6 +92,28 @@ def resume_point(path: str | Path) -> ResumePoint:
                      gamma=float((meta.get("supervisor") or {}).get("gamma", 0.15)), seed=int(meta.get("seed", 0)),
                      hard_limit_c=float(meta.get("hard_limit_c", 250.0)), generator_params=gen)
     return ResumePoint(path, spec, done, sim_state, meta)
+
+
+_PIECE_RE = re.compile(r"^(?P<stem>.+?)_r(?P<k>[0-9]+)$")
+
+
+def resumed_session_path(point: ResumePoint, sessions_dir: Path, name: str | None = None) -> Path:
+    """Where the resumed piece goes: ``name``, else ``<first piece>_r<k>`` with the first free k."""
+    if name is not None:
+        name = name[:-3] if name.endswith(".h5") else name
+        try:
+            check_plain_name(name, "session name")
+        except SessionError as exc:
+            raise TrialError(str(exc)) from None
+        path = Path(sessions_dir) / f"{name}.h5"
+        if path.exists():
+            raise TrialError(f"session {path} already exists: choose another --session name")
+        return path
+    m = _PIECE_RE.match(point.path.stem)
+    stem, k = (m["stem"], int(m["k"]) + 1) if m else (point.path.stem, 1)
+    while (Path(sessions_dir) / f"{stem}_r{k}.h5").exists():
+        k += 1
+    return Path(sessions_dir) / f"{stem}_r{k}.h5"
 
 
 def resumed_event_message(point: ResumePoint) -> str:

@@ -1,0 +1,87 @@
+"""`smatui run --resume SESSION_FILE` after a SIGKILLed `smatui run`, and `--stop-when-settled`."""
+
+import json
+import signal
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from smatui.cli import main
+from smatui.store.bundles import BundleRegistry
+from smatui.store.session import read_session
+
+
+# `smatui run` as a lab would start it, killed (SIGKILL) in cycle 4 once cycles 1-3 are on disk (the writer
+# flushes within a second of wall time; the virtual clock would otherwise outrun it).
+CHILD = textwrap.dedent("""
+    import os, signal, sys, time
+    from smatui.cli import main
+    from smatui.control.listener import RunListener
+    from smatui.procedures import fatigue
+
+    class Killer(RunListener):
+        def on_cycle(self, s):
+            if s.cycle == 3:
+                time.sleep(1.2)
+
+        def on_step(self, rec):
+            if rec.cycle == 4 and rec.phase == 3:
+                os.kill(os.getpid(), signal.SIGKILL)
+
+    real = fatigue.run_trial
+    fatigue.run_trial = lambda *a, **kw: real(*a, **{**kw, "listener": Killer()})
+    main(["run", "--controller", "C2", "--t-set", "140", "--bundle", "B5", "--cycles", "6",
+          "--sessions", sys.argv[1], "--session", "first"])
+""")
+
+
+def test_a_killed_run_resumes_at_its_next_cycle(tmp_path, capsys):
+    first = tmp_path / "first.h5"
+    out = subprocess.run([sys.executable, "-c", CHILD, str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == -signal.SIGKILL, out.stderr
+    dead = read_session(first)
+    assert dead.status == "running"
+    done_before = len(dead.cycles)
+    assert done_before == 3
+
+    assert main(["run", "--resume", str(first), "--sessions", str(tmp_path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["resumed_from"] == str(first) and doc["cycle_offset"] == done_before
+    assert doc["trial_cycles_completed"] == 6 and doc["cycles_completed"] == 6 - done_before
+    second = read_session(doc["session"])
+    assert second.path.name == "first_r1.h5"
+    assert second.meta("resumed_from") == str(first) and second.meta("controller") == "C2"
+    assert [e["kind"] for e in second.events][:2] == ["resumed", "start"]
+    assert BundleRegistry(tmp_path).get("B5").cycles_done == 6  # each cycle counted once
+    assert main(["report", str(tmp_path), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert len(report["trials"]) == 1
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["run", "--t-set", "140", "--bundle", "B1"], "--controller"),
+    (["run", "--resume", "nope.h5"], "no session file"),
+])
+def test_bad_run_arguments_are_one_line_errors(tmp_path, capsys, argv, msg):
+    assert main(argv + ["--sessions", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert msg in err and err.count("\n") == 1
+
+
+def test_resume_refuses_parameters_and_finished_trials(tmp_path, capsys):
+    assert main(["run", "--controller", "C2", "--t-set", "140", "--bundle", "B1", "--cycles", "1",
+                 "--sessions", str(tmp_path), "--session", "done"]) == 0
+    capsys.readouterr()
+    assert main(["run", "--resume", str(tmp_path / "done.h5"), "--t-set", "150", "--sessions", str(tmp_path)]) == 2
+    assert "drop --t-set" in capsys.readouterr().err
+    assert main(["run", "--resume", str(tmp_path / "done.h5"), "--sessions", str(tmp_path)]) == 2
+    assert "completed its trial" in capsys.readouterr().err
+
+
+def test_stop_when_settled_ends_a_run_early(tmp_path, capsys):
+    assert main(["run", "--controller", "C2", "--t-set", "190", "--bundle", "C2-190", "--seed", "1",
+                 "--stop-when-settled", "--sessions", str(tmp_path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["stopped_early"] is True and doc["status"] == "completed" and 50 <= doc["cycles_completed"] < 100
