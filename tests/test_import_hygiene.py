@@ -136,3 +136,14 @@ def test_lower_layers_never_print_nor_parse_arguments():
             if any(t.split(".")[0] == "argparse" for t in _imported(node, package)):
                 bad.append(f"{rel}:{node.lineno} imports argparse")
     assert not bad, "only the front ends (cli, tui) print and parse arguments:\n" + "\n".join(bad)
+
+
+def test_smatui_run_does_not_import_scipy_or_matplotlib(tmp_path):
+    # Startup time: scipy and matplotlib cost about a second of imports; a plain run needs neither.
+    code = ("import sys; from smatui.cli import main; "
+            f"rc = main(['run', '--controller', 'C2', '--t-set', '140', '--bundle', 'B1', '--cycles', '1', "
+            f"'--sessions', {str(tmp_path)!r}]); "
+            "print(rc, sorted({m.split('.')[0] for m in sys.modules} & {'scipy', 'matplotlib'}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "0 []"

@@ -14,8 +14,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ..control.calibration import CalibrationResult, implausible
 from ..core.clock import Clock, RealClock, ScaledClock, VirtualClock
 from ..core.errors import CalibrationError, SmatuiError
 from ..core.model import ModelError, ThermalModel
@@ -24,6 +24,9 @@ from ..rig.capabilities import HasNominalModel, HasSimulatedTip, SimulatedBundle
 from ..rig.factory import open_rig as _open_backend
 from ..store.bundles import BundleRecord, BundleRegistry
 from ..store.session import SessionError
+
+if TYPE_CHECKING:  # control.calibration needs scipy (a second of imports): `smatui run` must not pay for it
+    from ..control.calibration import CalibrationResult
 
 
 class BenchError(SmatuiError, ValueError):
@@ -166,6 +169,8 @@ def accept_calibration(registry: BundleRegistry, bundle_id: str, fit: Calibratio
 
     Raises CalibrationError when the fit is not plausible, SessionError when the bundle is not registered.
     """
+    from ..control.calibration import implausible
+
     why = implausible(fit)
     if why:
         raise CalibrationError(f"the fit is not plausible: {why}; repeat with a longer run from room temperature")
