@@ -26,6 +26,13 @@ from .realtime import prepare_process, raise_thread_priority, restore_thread_pri
 from .supervisor import Supervisor
 
 
+# Status bits as plain ints: IntFlag arithmetic costs microseconds, and this runs every period.
+_FIRMWARE_OFF = int(ChannelStatus.OVERTEMP_CUTOFF | ChannelStatus.HEATER_DISABLED)
+_WATCHDOG = int(RigStatus.WATCHDOG_TRIPPED)
+_STALE = int(RigStatus.STALE)
+_SATURATED = int(RigStatus.FORCE_SATURATED)
+
+
 @dataclass(frozen=True)
 class LoopConfig:
     channel: int = 0
@@ -121,6 +128,8 @@ class ControlLoop:
         self.config = config
         self.writer = writer
         self.listener = listener if listener is not None else RunListener()
+        # A listener that keeps RunListener's no-op on_step gets no StepRecord built for it (every period counts).
+        self._wants_steps = type(self.listener).on_step is not RunListener.on_step
         self.n_channels = rig.info.n_channels
         if not 0 <= config.channel < self.n_channels:
             raise RigError(f"channel {config.channel} does not exist: this rig has channels 0-{self.n_channels - 1}")
@@ -299,14 +308,14 @@ class ControlLoop:
         if bits:
             return FaultRecord("sensor_fault", f"thermocouple on channel {ch} reports {bits!r}",
                                "check its connection, then restart the run")
-        firmware_off = sample.channel_status[ch] & (ChannelStatus.OVERTEMP_CUTOFF | ChannelStatus.HEATER_DISABLED)
+        firmware_off = sample.channel_status[ch] & _FIRMWARE_OFF
         if firmware_off:
             return FaultRecord("firmware_cutoff", f"the board switched channel {ch} off ({ChannelStatus(firmware_off)!r})",
                                "check the wire and thermocouple, then clear the fault")
-        if sample.status & RigStatus.WATCHDOG_TRIPPED and self._k > 1:
+        if sample.status & _WATCHDOG and self._k > 1:
             return FaultRecord("watchdog", "the board's link watchdog switched every heater off (commands arrived too late)",
                                "check the USB link and host load")
-        if sample.status & RigStatus.STALE:
+        if sample.status & _STALE:
             if self._stale_since is None:
                 self._stale_since = t
             elif t - self._stale_since >= cfg.stale_after_s:
@@ -323,7 +332,7 @@ class ControlLoop:
         elif t - self._stuck_since >= cfg.stuck_after_s and self._last_u > 0.05:
             return FaultRecord("sensor_stuck", f"channel {ch} has read exactly {temp:.2f} degC for "
                                f"{cfg.stuck_after_s:.0f} s while heating", "check the thermocouple amplifier")
-        if sample.status & RigStatus.FORCE_SATURATED:
+        if sample.status & _SATURATED:
             if self._saturated_since is None:
                 self._saturated_since = t
                 self._event(t, "force_saturated", "load cell at full scale: check the foot and the load-cell zero")
@@ -339,26 +348,25 @@ class ControlLoop:
         self._last_u = 0.0
 
     def _record(self, sample: Sample, t: float, u_hat: float, u: float, limited: bool, cycle: int, phase, lateness: float) -> None:
-        ch = self.config.channel
-        temp = sample.temps_c[ch]
+        config = self.config
+        temps, force = sample.temps_c, sample.force_n
+        temp = temps[config.channel]
+        phase = int(phase)
         res = self._result
         res.samples += 1
         if temp > res.max_temp_c:
             res.max_temp_c = temp
-        if self.config.keep_lateness:
+        if config.keep_lateness:
             res.lateness_s.append(lateness)
         self._last_u = u
         if not self._paused:
-            self._cycle_buf.add(t, temp, sample.force_n, int(phase), limited)
+            self._cycle_buf.add(t, temp, force, phase, limited)
         if self.writer is not None:
-            self.writer.append_sample(
-                t, sample.temps_c, sample.force_n, u_hat, u, limited, cycle, int(phase), lateness,
-                sample.channel_status, sample.status, sample.seq,
-            )
-        self.listener.on_step(
-            StepRecord(t, sample.temps_c, sample.force_n, u_hat, u, limited, cycle, int(phase), lateness,
-                       sample.channel_status, sample.status, sample.seq)
-        )
+            self.writer.append_sample(t, temps, force, u_hat, u, limited, cycle, phase, lateness,
+                                      sample.channel_status, sample.status, sample.seq)
+        if self._wants_steps:
+            self.listener.on_step(StepRecord(t, temps, force, u_hat, u, limited, cycle, phase, lateness,
+                                             sample.channel_status, sample.status, sample.seq))
 
     def _end_cycle(self, cycle: int, t_end: float) -> None:
         buf = self._cycle_buf

@@ -15,7 +15,8 @@ from ..control.listener import ForwardingListener, RunListener
 from ..rig.capabilities import SimulatedBundle
 
 RIG_STATE_SERIES = "rig_state"
-RIG_STATE_DTYPE = np.dtype([("cycle", "<i4"), ("state", "S4096")])
+# 1 kB holds four wires' state (about 450 bytes of compact JSON); the series' 512-row chunks stay at 0.5 MB.
+RIG_STATE_DTYPE = np.dtype([("cycle", "<i4"), ("state", "S1024")])
 
 
 def rig_state_series(rig) -> dict:
@@ -35,7 +36,7 @@ class CheckpointListener(ForwardingListener):
         self.writer = writer
 
     def on_cycle(self, summary) -> None:
-        state = json.dumps(self.rig.export_bundle_state()).encode()
+        state = json.dumps(self.rig.export_bundle_state(), separators=(",", ":")).encode()
         if len(state) > RIG_STATE_DTYPE["state"].itemsize:
             raise ValueError(f"rig state of {len(state)} bytes does not fit the session's rig_state series")
         self.writer.append_series(RIG_STATE_SERIES, (summary.cycle, state))

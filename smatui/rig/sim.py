@@ -51,16 +51,13 @@ def standard_normals(rng: random.Random, k: int) -> list[float]:
     this follows that bookkeeping exactly (tests/rig/test_sim_speed_paths.py checks it against ``gauss``),
     at a fraction of the per-call cost.
     """
-    out: list[float] = []
     z = rng.gauss_next
-    if z is not None:
-        out.append(z)
+    out = [] if z is None else [z]
     rand = rng.random
-    while len(out) < k:
+    for _ in range((k - len(out) + 1) // 2):
         x2pi = rand() * _TWOPI
         g2rad = _sqrt(-2.0 * _log(1.0 - rand()))
-        out.append(_cos(x2pi) * g2rad)
-        out.append(_sin(x2pi) * g2rad)
+        out += (_cos(x2pi) * g2rad, _sin(x2pi) * g2rad)
     rng.gauss_next = out.pop() if len(out) > k else None
     return out
 
