@@ -5,8 +5,6 @@ Errors a user can cause print one line and exit 2; a campaign that stops on a fa
 
 from __future__ import annotations
 
-import sys
-
 from .common import DEFAULT_SESSIONS, EXIT_OK, EXIT_RUN_FAILED, UsageError, parse_speed, print_json
 
 

@@ -20,11 +20,11 @@ import math
 import os
 import tempfile
 import tomllib
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Callable
 
 from ..analysis import maxlife
 from ..analysis.adaptive import AdaptiveRule, bracket, next_temperature
@@ -94,7 +94,7 @@ class CampaignPlan:
                            "chosen_by": t.chosen_by, "why": t.why} for t in self.trials]}
 
     @classmethod
-    def from_doc(cls, doc: dict) -> "CampaignPlan":
+    def from_doc(cls, doc: dict) -> CampaignPlan:
         if doc.get("format") != PLAN_FORMAT:
             raise CampaignError(f"not a smatui campaign plan (no format = \"{PLAN_FORMAT}\")")
         if int(doc.get("format_version", 0)) > PLAN_VERSION:
@@ -153,7 +153,7 @@ def new_campaign(name: str, sessions_dir, *, grid: str = "paper", controllers=CO
     plan = CampaignPlan(name=name, cycles=cycles, seed=seed, adaptive=adaptive,
                         stop_when_settled=adaptive if stop_when_settled is None else stop_when_settled,
                         controllers=controllers, grid="adaptive" if adaptive else grid,
-                        created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"), rule=rule or AdaptiveRule())
+                        created_utc=datetime.now(UTC).isoformat(timespec="seconds"), rule=rule or AdaptiveRule())
     if not adaptive:
         for controller, t in parse_grid(grid, controllers):
             plan.add_trial(controller, t)
@@ -497,8 +497,8 @@ def run_campaign(sessions_dir, name: str, *, rig: str = "sim", speed=None, port:
 def plant_recommended_c(status: CampaignStatus) -> float | None:
     """The simulated plant's own answer over the campaign's tested range (needs the analysis' plant curve)."""
     try:
-        from .demo import plant_recommended_c as plant_answer  # from the maximum-life analysis work
         from ..rig.plant import PlantParams
+        from .demo import plant_recommended_c as plant_answer  # from the maximum-life analysis work
     except ImportError:
         return None
     temps = [t.trial.t_set_c for t in status.trials]

@@ -69,7 +69,7 @@ class EarlyStop(ForwardingListener):
             self.on_settled(buf.t_s[-1] if buf is not None and buf.t_s else 0.0, settled)
         return settled
 
-    def wrap(self, generator) -> "StoppableGenerator":
+    def wrap(self, generator) -> StoppableGenerator:
         return StoppableGenerator(generator, self)
 
 

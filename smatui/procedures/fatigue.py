@@ -10,22 +10,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import __version__
-from ..core.clock import Clock, HasSpeed
+from ..analysis.stopping import StopRule
 from ..control.generators import CONTROLLERS, make_generator
 from ..control.listener import RunListener
 from ..control.loop import ControlLoop, LoopConfig, RunResult
+from ..control.supervisor import Supervisor
+from ..core.clock import Clock, HasSpeed
 from ..core.errors import SmatuiError
 from ..core.limits import DEFAULT_HARD_LIMIT_C, GAMMA_MAX, GAMMA_MIN, T_SET_MIN_C
 from ..core.model import ThermalModel
-from ..control.supervisor import Supervisor
 from ..rig.base import Rig
-from ..rig.capabilities import ClearsFaults, HasLinkStats
+from ..rig.capabilities import ClearsFaults, HasLinkStats, SimulatedBundle
 from ..store.annotate import add_session_attrs
 from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
-from ..analysis.stopping import StopRule
-from ..rig.capabilities import SimulatedBundle
 from .checkpoints import CheckpointListener, rig_state_series
-
 
 
 class TrialError(SmatuiError, ValueError):

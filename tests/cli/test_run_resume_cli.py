@@ -12,7 +12,6 @@ from smatui.cli import main
 from smatui.store.bundles import BundleRegistry
 from smatui.store.session import read_session
 
-
 # `smatui run` as a lab would start it, killed (SIGKILL) in cycle 4 once cycles 1-3 are on disk (the writer
 # flushes within a second of wall time; the virtual clock would otherwise outrun it).
 CHILD = textwrap.dedent("""
