@@ -13,7 +13,8 @@ from .. import __version__
 from ..analysis.stopping import StopRule
 from ..control.generators import CONTROLLERS, make_generator
 from ..control.listener import RunListener
-from ..control.loop import ControlLoop, LoopConfig, RunResult
+from ..control.loop import ControlLoop, LoopConfig
+from ..control.records import RunResult
 from ..control.supervisor import Supervisor
 from ..core.clock import Clock, HasSpeed
 from ..core.errors import SmatuiError
