@@ -409,7 +409,11 @@ def run_job(job: TrialJob) -> dict:
     clock = bench.make_clock(job.rig, job.speed)
     rig = bench.open_rig(job.rig, clock, seed=job.seed, port=job.port, bundle=sim_bundle_key(job.trial.bundle, job.seed))
     try:
-        choice = bench.choose_model(rig, None)  # each trial's bundle is fresh: the rig's nominal model, else the paper's
+        # The bundle's accepted calibration (a real rig's technician calibrates each fresh bundle after the hot
+        # swap), else the rig's nominal model, else the paper's.
+        from ..store.bundles import BundleRegistry
+
+        choice = bench.choose_model(rig, BundleRegistry(job.sessions_dir).get(job.trial.bundle))
         options = TrialOptions(model_source=choice.source, stop_rule=job.stop_rule,
                                extra_metadata={"campaign": job.plan_name, "campaign_trial": job.trial.index})
         path = Path(job.session_path)
