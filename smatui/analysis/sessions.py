@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from ..core.limits import LimitError, check
 from ..store.session import Session, SessionError, read_session
 from .report import TrialRecord, record_from_samples
 
@@ -77,39 +78,83 @@ def join_pieces(pieces: list[tuple[int, TrialRecord]]) -> TrialRecord:
     return replace(first, cycles=np.concatenate(cycles), f_max_n=np.concatenate(f_max), removed=removed or None)
 
 
-def load_trials(paths, protocols=("fatigue",)) -> tuple[list[TrialRecord], list[Skipped], list[Session]]:
-    """(trials, skipped files with the reason, sessions of other protocols such as the lift).
+@dataclass
+class Loaded:
+    """What a folder of sessions gave: trials, files skipped (with why), other protocols, and flagged files."""
+
+    trials: list[TrialRecord] = field(default_factory=list)
+    skipped: list[Skipped] = field(default_factory=list)
+    others: list[Session] = field(default_factory=list)
+    flagged: list[Skipped] = field(default_factory=list)  # reported, but with a warning (e.g. writer died)
+
+
+def fatigue_problem(session: Session) -> str | None:
+    """Why a fatigue session cannot enter the report (None: it can)."""
+    if session.meta("controller") not in ("C1", "C2"):
+        return f"controller {session.meta('controller')!r} is neither C1 nor C2"
+    t_set = session.meta("t_set_c")
+    if t_set is None:
+        return "t_set_c is missing from its metadata"
+    try:
+        check("t_set_c", t_set, "t_set_c")
+    except LimitError as exc:
+        return str(exc)
+    n_channels = session.samples["temp_c"].shape[1] if session.samples["temp_c"].ndim == 2 else 1
+    channel = session.meta("channel", 0)
+    if isinstance(channel, bool) or not isinstance(channel, int) or not 0 <= channel < n_channels:
+        return f"channel {channel!r} is not one of its {n_channels} recorded channels (0-{n_channels - 1})"
+    if session.zero_rows_from is not None:
+        return (f"sample rows from {session.zero_rows_from} of {len(session.samples)} read as zeros: the file was "
+                "copied half-way or its disk filled up; copy it again from the original")
+    if len(session.cycles) == 0 and not (session.samples["cycle"] > 0).any():
+        return "no completed cycle"
+    return None
+
+
+def load_sessions(paths, protocols=("fatigue",)) -> Loaded:
+    """Every session named or found; one bad file is skipped with its reason, never aborting the rest.
 
     Pieces of a resumed trial (``resumed_from``/``cycle_offset``) come back as one trial, named by its first file.
     """
-    trials, skipped, others = [], [], []
-    pieces: dict[str, list[tuple[int, TrialRecord]]] = {}
-    fatigue: list[Session] = []
+    out = Loaded()
+    fatigue: list[tuple[Session, TrialRecord]] = []
     for path in session_paths(paths):
         try:
             session = read_session(path)
         except SessionError as exc:
-            skipped.append(Skipped(str(path), str(exc)))
+            out.skipped.append(Skipped(str(path), str(exc)))
             continue
-        protocol = session.meta("protocol")
-        if protocol not in protocols:
-            others.append(session)
+        if session.meta("protocol") not in protocols:
+            out.others.append(session)
             continue
-        if session.meta("controller") not in ("C1", "C2"):
-            skipped.append(Skipped(str(path), f"controller {session.meta('controller')!r} is neither C1 nor C2"))
+        problem = fatigue_problem(session)
+        if problem is not None:
+            out.skipped.append(Skipped(str(path), problem))
             continue
-        if len(session.cycles) == 0 and not (session.samples["cycle"] > 0).any():
-            skipped.append(Skipped(str(path), "no completed cycle"))
+        try:
+            out.trials.append(trial_record(session))
+        except (ValueError, TypeError, KeyError, IndexError, ArithmeticError) as exc:
+            out.skipped.append(Skipped(str(path), f"cannot analyse its samples: {exc}"))
             continue
-        fatigue.append(session)
-    by_path = {str(s.path.resolve()): s for s in fatigue}
-    order: list[str] = []
-    for session in fatigue:
-        root = _chain_root(session, by_path)
-        if root not in pieces:
-            order.append(root)
-        pieces.setdefault(root, []).append((int(session.meta("cycle_offset", 0) or 0), trial_record(session)))
-    for root in order:
-        group = pieces[root]
-        trials.append(group[0][1] if len(group) == 1 else join_pieces(group))
-    return trials, skipped, others
+        fatigue.append((session, out.trials[-1]))
+        if session.interrupted:
+            out.flagged.append(Skipped(str(path), "status is 'running': its writer never closed it (crash, kill or "
+                                                  "still running); the rows up to its last flush are reported"))
+    out.trials = _join_resumed(fatigue)
+    resumed = {str(Path(s.meta("resumed_from")).resolve()) for s, _ in fatigue if s.meta("resumed_from")}
+    out.flagged = [f for f in out.flagged if str(Path(f.path).resolve()) not in resumed]  # a resumed piece is fine
+    return out
+
+
+def _join_resumed(fatigue: list[tuple[Session, TrialRecord]]) -> list[TrialRecord]:
+    by_path = {str(s.path.resolve()): s for s, _ in fatigue}
+    pieces: dict[str, list[tuple[int, TrialRecord]]] = {}
+    for session, record in fatigue:
+        pieces.setdefault(_chain_root(session, by_path), []).append((int(session.meta("cycle_offset", 0) or 0), record))
+    return [group[0][1] if len(group) == 1 else join_pieces(group) for group in pieces.values()]
+
+
+def load_trials(paths, protocols=("fatigue",)) -> tuple[list[TrialRecord], list[Skipped], list[Session]]:
+    """(trials, skipped files with the reason, sessions of other protocols such as the lift)."""
+    loaded = load_sessions(paths, protocols)
+    return loaded.trials, loaded.skipped, loaded.others

@@ -11,13 +11,22 @@ import argparse
 import sys
 
 from .. import __version__
-from . import calibrate, camera_calib, campaign, demo, import_, report, run, track
-from .common import DEFAULT_SESSIONS, EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE, OneLineParser, UsageError, parse_speed
+from . import calibrate, camera_calib, campaign, demo, drill, import_, report, run, sessions, track
+from .common import (
+    DEFAULT_SESSIONS,
+    EXIT_OK,
+    EXIT_RUN_FAILED,
+    EXIT_USAGE,
+    OneLineParser,
+    UsageError,
+    import_native_modules,
+    parse_speed,
+)
 from .tui import cmd_tui
 
 __all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_RUN_FAILED", "EXIT_USAGE"]
 
-SUBCOMMANDS = (run, calibrate, report, import_, demo, track, camera_calib, campaign)
+SUBCOMMANDS = (run, calibrate, report, import_, demo, track, camera_calib, sessions, drill, campaign)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -38,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     try:
+        import_native_modules()
         args = build_parser().parse_args(argv)
         if args.command is None:
             return cmd_tui(args)
@@ -45,6 +55,9 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exc:
         print(f"smatui: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:  # before a run started (during a run the loop turns it into 'aborted')
+        print("smatui: interrupted (Ctrl+C): heaters off, nothing more was run", file=sys.stderr)
+        return EXIT_RUN_FAILED
     except BrokenPipeError:
         return EXIT_OK
 

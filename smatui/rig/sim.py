@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import random
+import threading
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
@@ -126,6 +127,8 @@ class SimulatedRig:
         self._rebooted = False  # a board reset happened: LinkLost until reconnect()
         self._seq = 0
         self.closed = False
+        # The host's loop watchdog may call all_off from its own thread: one thread at a time moves the plant.
+        self._lock = threading.RLock()
         self._info = RigInfo(
             backend="sim",
             n_channels=n_channels,
@@ -139,6 +142,10 @@ class SimulatedRig:
         return self._info
 
     def read_sample(self) -> Sample:
+        with self._lock:
+            return self._read_sample()
+
+    def _read_sample(self) -> Sample:
         # Hot path: every period. Without injected faults the draws are batched (the same numbers in the same
         # order as one gauss() per channel) and the status bits are plain ints; with faults, the plain code.
         self._advance_to(self.clock.now())
@@ -191,6 +198,10 @@ class SimulatedRig:
         return Sample(self._t, temps, force, flags, status, self._seq)
 
     def set_duties(self, duties: Sequence[float]) -> None:
+        with self._lock:
+            self._set_duties(duties)
+
+    def _set_duties(self, duties: Sequence[float]) -> None:
         self._advance_to(self.clock.now())
         if self.faults or self._rebooted:
             self._check_link()
@@ -202,8 +213,13 @@ class SimulatedRig:
         self._watchdog_tripped = False
 
     def all_off(self) -> None:
-        # The plant's own MOSFETs: always reachable in simulation, even when the "link" is down.
-        self._duties = [0.0] * len(self.wires)
+        # The plant's own MOSFETs: always reachable in simulation, even when the "link" is down. The plant first
+        # catches up with the clock, so heat applied until now (say, during a stalled loop) is not lost.
+        with self._lock:
+            try:
+                self._advance_to(self.clock.now())
+            finally:
+                self._duties = [0.0] * len(self.wires)
 
     def close(self) -> None:
         self.all_off()
@@ -218,8 +234,9 @@ class SimulatedRig:
 
     def true_temp_c(self, channel: int) -> float:
         """The plant's real temperature of the wire behind ``channel`` (whatever its thermocouple says)."""
-        self._advance_to(self.clock.now())
-        return self.wires[self.heater_map[channel]].state.temp_c
+        with self._lock:
+            self._advance_to(self.clock.now())
+            return self.wires[self.heater_map[channel]].state.temp_c
 
     def reconnect(self) -> None:
         """Like SerialRig.reconnect after a board reset: the link is back, every heater still off."""
@@ -234,6 +251,13 @@ class SimulatedRig:
 
     def _open(self, channel: int) -> bool:
         return any(self._active(kind, channel) is not None for kind in _OPEN_KINDS)
+
+    def true_state(self) -> tuple[float, tuple[float, ...], tuple[float, ...]]:
+        """(rig time, the heaters' real duties, the wires' real temperatures) now: what a drill watches."""
+        with self._lock:
+            self._advance_to(self.clock.now())
+            temps = tuple(self.wires[self.heater_map[c]].state.temp_c for c in range(len(self.wires)))
+            return self._t, tuple(self._wire_duties_applied()), temps
 
     def inject(self, fault: Fault) -> None:
         self.faults.append(fault)

@@ -447,3 +447,16 @@ def test_tare_is_the_mean_of_many_conversions(board):
         assert board.config[p.P_HX_TARE] == 84015
     finally:
         rig.close()
+
+
+def test_telemetry_that_changes_its_wire_count_mid_run_is_a_lost_link(board):
+    # Issue 11: the loop then wrote rows of the wrong width (a traceback); now it is one line, a lost link.
+    rig = open_rig(board)
+    try:
+        assert len(rig.read_sample().temps_c) == 4
+        board.n_wires = 2
+        assert wait_until(lambda: not rig.link_ok)
+        with pytest.raises(LinkLost, match="from 4 to 2 wires"):
+            rig.read_sample()
+    finally:
+        rig.close()

@@ -4,11 +4,16 @@ import hashlib
 import math
 import random
 
+from numpy.lib import recfunctions as rfn
+
 from smatui.core.clock import VirtualClock
 from smatui.procedures.fatigue import TrialSpec, run_trial
 from smatui.rig.plant import Bundle, PlantParams, WirePlant
 from smatui.rig.sim import SimulatedRig, standard_normals
 from smatui.store.session import read_session
+
+OLD_CYCLE_FIELDS = ("cycle", "t_start_s", "t_end_s", "max_temp_c", "f_max_n", "t_f_max_s", "window_start_s",
+                    "window_end_s", "n_samples", "limited_fraction")
 
 
 def test_standard_normals_match_gauss_call_for_call():
@@ -84,4 +89,6 @@ def test_same_seed_gives_the_same_session_as_before_the_speed_work(tmp_path):
     s = read_session(path)
     assert res.samples == 2751
     assert hashlib.sha256(s.samples.tobytes()).hexdigest()[:16] == "0a7c3365b7e5ffbc"
-    assert hashlib.sha256(s.cycles.tobytes()).hexdigest()[:16] == "346e3d7bcc6ea10a"
+    # The cycle fields of that time (later columns, e.g. the model error, are new and not part of the fingerprint).
+    old = rfn.repack_fields(s.cycles[list(OLD_CYCLE_FIELDS)])
+    assert hashlib.sha256(old.tobytes()).hexdigest()[:16] == "346e3d7bcc6ea10a"

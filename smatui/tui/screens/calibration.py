@@ -12,6 +12,7 @@ from textual_plotext import PlotextPlot
 from ...control.calibration import implausible
 from ...control.generators import RandomPWMParams
 from ...core.errors import CalibrationError
+from ...core.limits import LimitError, parse
 from ...procedures import bench
 from ...procedures.calibration import run_calibration
 from ...store.session import SessionError, default_session_name, read_session
@@ -97,11 +98,11 @@ class CalibrationScreen(StepScreen):
         if self.phase != "setup":
             return
         status = self.query_one("#cal-status", Static)
-        try:
-            minutes = float(self.query_one("#minutes", Input).value)
-            channel = int(self.query_one("#channel", Input).value)
-        except ValueError:
-            status.update("[red]Minutes must be a number and the channel a whole number.[/red]")
+        try:  # the same ranges as the command line (core.limits), then the screen's own shorter choice
+            minutes = parse("minutes", self.query_one("#minutes", Input).value, "Minutes")
+            channel = parse("channel", self.query_one("#channel", Input).value, "Channel")
+        except LimitError as exc:
+            status.update(f"[red]{exc}[/red]")
             return
         n = self.app.rig.info.n_channels
         if not 0.5 <= minutes <= 60:
@@ -177,7 +178,9 @@ class CalibrationScreen(StepScreen):
         self.show_fit(fit, plot)
 
     def record_session(self) -> None:
-        self.registry.record_session(self.bundle_id, self.session_path, 0, None, "calibration")
+        problem = bench.record_outcome(self.registry, self.bundle_id, self.session_path, 0, None, "calibration")
+        if problem:  # the session file is safe; only the registry entry is missing
+            self.notify(problem, severity="error")
 
     def show_fit(self, fit, plot) -> None:
         self.fit, self.plot_data = fit, plot
