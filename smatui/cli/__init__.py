@@ -20,6 +20,7 @@ from .common import (
     OneLineParser,
     UsageError,
     import_native_modules,
+    needs_scipy,
     parse_speed,
 )
 from .tui import cmd_tui
@@ -47,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     try:
-        import_native_modules()
+        import_native_modules(with_scipy=needs_scipy(sys.argv[1:] if argv is None else list(argv)))
         args = build_parser().parse_args(argv)
         if args.command is None:
             return cmd_tui(args)

@@ -153,11 +153,12 @@ def check_save_model(target: str | None) -> None:
         raise UsageError(f"folder {out.parent} for --save-model is not writable: pick another path")
 
 
-def import_native_modules() -> None:
+def import_native_modules(with_scipy: bool = True) -> None:
     """Import the Cython-built libraries with Ctrl+C held back, then honour it.
 
     A KeyboardInterrupt raised inside such a module's initialisation marks the interpreter, which then
     kills itself with SIGINT at exit even though main() handled the interrupt (exit -2 instead of 1).
+    ``with_scipy=False`` for a command that never needs it (a plain ``smatui run``: a second less of start-up).
     """
     if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
         return  # SIGINT ignored or handled by an embedding program: leave it alone
@@ -165,10 +166,17 @@ def import_native_modules() -> None:
     signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
     try:
         import numpy  # noqa: F401
-        import scipy.optimize  # noqa: F401
+
+        if with_scipy:
+            import scipy.optimize  # noqa: F401
 
         from ..store import session  # noqa: F401  (h5py, through the store that owns it)
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     if pending:
         raise KeyboardInterrupt
+
+
+def needs_scipy(argv: list[str]) -> bool:
+    """False for a plain `smatui run` (no fit during the run); True for everything else."""
+    return not ("run" in argv and "--stop-when-settled" not in argv)

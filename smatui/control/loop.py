@@ -12,7 +12,7 @@ import math
 import threading
 from dataclasses import dataclass
 
-from ..core.clock import Clock
+from ..core.clock import Clock, HasSpeed
 from ..core.faults import FaultRecord
 from ..core.limits import DEFAULT_HARD_LIMIT_C, FIRMWARE_CUTOFF_C
 from ..core.phases import Phase
@@ -93,8 +93,6 @@ class ControlLoop:
         self.config = config
         self.writer = writer
         self.listener = listener if listener is not None else RunListener()
-        # A listener that keeps RunListener's no-op on_step gets no StepRecord built for it (every period counts).
-        self._wants_steps = type(self.listener).on_step is not RunListener.on_step
         self.n_channels = rig.info.n_channels
         if not 0 <= config.channel < self.n_channels:
             raise RigError(f"channel {config.channel} does not exist: this rig has channels 0-{self.n_channels - 1}")
@@ -127,6 +125,16 @@ class ControlLoop:
         self._model_error = CycleModelError(model) if model is not None else None
         self._watchdog: LoopWatchdog | None = None
 
+    @property
+    def listener(self) -> RunListener:
+        return self._listener
+
+    @listener.setter
+    def listener(self, listener: RunListener) -> None:
+        self._listener = listener
+        # A listener that keeps RunListener's no-op on_step gets no StepRecord built for it (every period counts).
+        self._wants_steps = type(listener).on_step is not RunListener.on_step
+
     # --- control from other threads -----------------------------------------------------------------
     def request_stop(self, reason: str = "aborted by operator") -> None:
         """End the run at the next period (heaters off). Safe from any thread or a signal handler."""
@@ -157,8 +165,8 @@ class ControlLoop:
         if realtime:
             prepare_process()
             priority = raise_thread_priority()
-        if not getattr(self.clock, "is_virtual", False) and self.config.loop_watchdog_margin_s:
-            speed = getattr(self.clock, "speed", 1.0) or 1.0
+        if not self.clock.is_virtual and self.config.loop_watchdog_margin_s:
+            speed = (self.clock.speed if isinstance(self.clock, HasSpeed) else 1.0) or 1.0
             self._watchdog = LoopWatchdog(self.rig.all_off, self.config.period_s / speed,
                                           self.config.loop_watchdog_margin_s).start()
         self._t0 = self.clock.now()
