@@ -29,7 +29,11 @@ def add_parser(sub) -> None:
     cal.add_argument("--duty-max", type=arg("duty_max"), default=0.6, help="highest random duty (default 0.6)")
     cal.add_argument("--switch-min", type=arg("switch_s"), default=1.0, help="shortest hold of one duty level, s (default 1)")
     cal.add_argument("--switch-max", type=arg("switch_s"), default=8.0, help="longest hold of one duty level, s (default 8)")
-    cal.add_argument("--temp-limit", type=arg("temp_limit_c"), default=110.0, help="conservative limit during calibration, degC (default 110)")
+    cal.add_argument("--temp-limit", "--ceiling-c", dest="temp_limit", type=arg("temp_limit_c"), default=110.0,
+                     help="ceiling the calibration run holds the wire under, degC (default 110); calibrate up to about "
+                          "the T_SET you will run, or the model is extrapolated there")
+    cal.add_argument("--room-temp-c", type=float, default=None,
+                     help="room temperature to check the fitted T_amb against (default: the samples before heating)")
     cal.add_argument("--method", choices=("output_error", "equation_error"), default="output_error")
     cal.add_argument("--from-csv", help="fit from a CSV log instead (t_s,temp_c,duty or the ezloophw logger format)")
     cal.add_argument("--wire", help="--from-csv with an ezloophw log that drove several wires: the wire to fit, e.g. limb0_fwd")
@@ -82,7 +86,7 @@ def cmd_calibrate(args) -> int:
             with stop_on_signals(holder):
                 fit, status, path = run_calibration(rig, clock, path, channel=args.channel, params=params,
                                                     seed=args.seed, bundle=args.bundle, method=args.method,
-                                                    listener=holder)
+                                                    listener=holder, room_temp_c=args.room_temp_c)
         except (RigError, SessionError) as exc:  # refused before the loop heated anything
             raise UsageError(str(exc)) from None
         except CalibrationError as exc:
@@ -93,7 +97,7 @@ def cmd_calibrate(args) -> int:
         if fit is None:
             print(f"smatui: calibration run ended '{status}' before it finished; see {path}", file=sys.stderr)
             return EXIT_RUN_FAILED
-        if known:
+        if known and fit.accepted:  # a refused model is kept in the session only
             try:
                 bench.accept_calibration(registry, args.bundle, fit, path, args.channel)
             except (CalibrationError, SessionError) as exc:
@@ -111,7 +115,7 @@ def _calibrate_from_csv(args) -> int:
     try:
         data = read_calibration(args.from_csv, wire=args.wire)
         dt = round(float(np.median(np.diff(data.t_s))), 3)
-        fit = calibrate(data.temp_c, data.duty, dt_s=dt, method=args.method)
+        fit = calibrate(data.temp_c, data.duty, dt_s=dt, method=args.method, room_temp_c=args.room_temp_c)
     except (CalibrationError, ImportFormatError, WireMappingError, ValueError, OSError) as exc:
         raise UsageError(f"{exc}") from None
     return _report_fit(args, fit, None, source=data)
@@ -123,7 +127,8 @@ def _report_fit(args, fit, path, source=None) -> int:
         doc["session"] = str(path)
     if source is not None:
         doc["source"] = {"file": args.from_csv, "format": source.source, "wire": source.wire, "channel": source.channel}
-    if args.save_model:
+    refused = fit.refusal()
+    if args.save_model and not refused:  # a refused model is never written where a run could pick it up
         try:
             Path(args.save_model).write_text(json.dumps(doc, indent=2) + "\n")
         except OSError as exc:
@@ -136,4 +141,14 @@ def _report_fit(args, fit, path, source=None) -> int:
               f"(a1 {doc['a1']:.5f}, a2 {doc['a2']:.4f}, a3 {doc['a3']:.4f}, dt {doc['dt_s']} s)")
         print(f"held-out error: one-step {doc['one_step_rmse_c']:.3f} degC, free-run {doc['free_run_rmse_c']:.3f} degC "
               f"over {doc['test_samples']} of {doc['samples']} samples ({doc['method']} fit)")
+        print(f"while heating: free-run {_fmt_c(doc['free_run_rmse_heating_c'])}; peaks: median error "
+              f"{_fmt_c(doc['peak_error_c'])}, worst underprediction {_fmt_c(doc['peak_underprediction_c'])} "
+              f"over {doc['peaks_scored']} peaks; hottest sample {doc['t_max_seen_c']:.1f} degC")
+    if refused:
+        print(f"smatui: error: {refused}", file=sys.stderr)
+        return EXIT_RUN_FAILED
     return EXIT_OK
+
+
+def _fmt_c(x) -> str:
+    return "n/a" if x is None else f"{x:.2f} degC"

@@ -67,7 +67,19 @@ def _open(args, lift: bool = False):
         if isinstance(exc, with_usage):
             raise UsageError(str(exc)) from None
         raise
+    _warn_if_extrapolated(choice, args.t_set)
     return registry, clock, rig, record, choice
+
+
+def _warn_if_extrapolated(choice, t_set_c: float) -> None:
+    """T_SET far above the hottest temperature the model's calibration saw: the model is extrapolated there."""
+    if (choice.doc or {}).get("t_max_seen_c") is None:
+        return  # no calibrated range to compare with (nominal or paper model): spare the scipy import
+    from ..control.calibration import extrapolation_warning
+
+    message = extrapolation_warning(choice.doc, t_set_c)
+    if message:
+        warn(f"{message} (smatui calibrate --ceiling-c {t_set_c:g})")
 
 
 def cmd_run(args) -> int:

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..control.calibration import CalibrationError, CalibrationResult, calibrate
+from ..control.calibration import CalibrationError, CalibrationResult, calibrate, room_reading
 from ..control.generators import RandomPWMGenerator, RandomPWMParams
 from ..control.listener import RunListener
 from ..control.loop import ControlLoop, LoopConfig
@@ -31,11 +31,14 @@ def run_calibration(
     bundle: str = "unregistered",
     method: str = "output_error",
     listener: RunListener | None = None,
+    room_temp_c: float | None = None,
 ) -> tuple[CalibrationResult | None, str, Path]:
     """Record a random-PWM run into a session and fit the model on it.
 
-    Returns (result or None when the run did not finish, run status, session path). The fit is also
-    stored in the session's ``calibration`` attribute.
+    Returns (result or None when the run did not finish, run status, session path). The fit, with its
+    plausibility checks and whether it was accepted, is also stored in the session's ``calibration`` attribute;
+    storing it with the bundle is the caller's decision, and only an accepted fit (``result.accepted``) may be.
+    ``params.temp_limit_c`` is the ceiling the run holds the wire under.
     """
     generator = RandomPWMGenerator(params, seed=seed)
     info = rig.info
@@ -69,12 +72,12 @@ def run_calibration(
     result = loop.run()
     if result.status != RunStatus.COMPLETED:
         return None, result.status, session_path
-    fit = fit_session(session_path, method=method)
+    fit = fit_session(session_path, method=method, room_temp_c=room_temp_c)
     add_session_attrs(session_path, {"calibration": fit.to_json()})
     return fit, result.status, session_path
 
 
-def fit_session(path: Path, method: str = "output_error") -> CalibrationResult:
+def fit_session(path: Path, method: str = "output_error", room_temp_c: float | None = None) -> CalibrationResult:
     session = read_session(path)
     channel = int(session.meta("channel", 0))
     s = session.samples
@@ -83,7 +86,22 @@ def fit_session(path: Path, method: str = "output_error") -> CalibrationResult:
     temp = s["temp_c"][:, channel].astype(float)
     duty = s["u"].astype(float)
     dt = float(np.median(np.diff(s["t_s"])))
-    return calibrate(temp, duty, dt_s=round(dt, 4), method=method)
+    if room_temp_c is None:
+        room_temp_c = room_from_session(s["temp_c"], channel, temp, duty, dt)
+    return calibrate(temp, duty, dt_s=round(dt, 4), method=method, room_temp_c=room_temp_c)
+
+
+def room_from_session(temps_c: np.ndarray, channel: int, temp: np.ndarray, duty: np.ndarray, dt_s: float) -> float:
+    """The room as the rig saw it at the start: the driven wire before it heated, or the idle channels if cooler.
+
+    A wire that was heated just before (a check, a previous run) starts warm; the bundle's other thermocouples,
+    not driven, read the room. Heating only raises temperatures, so the lower reading is the better one.
+    """
+    own = room_reading(temp, duty, dt_s)
+    first = temps_c[: max(1, int(round(1.0 / dt_s)))].astype(float)
+    others = np.delete(first, channel, axis=1)
+    others = others[np.isfinite(others)]
+    return float(min(own, np.median(others))) if others.size else own
 
 
 def params_dict(params: RandomPWMParams) -> dict:

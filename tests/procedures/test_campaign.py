@@ -98,7 +98,7 @@ def test_a_killed_campaign_resumes_where_it_stopped(tmp_path):
 
 def test_an_adaptive_campaign_bisects_and_stops(tmp_path):
     rule = AdaptiveRule(seeds_c=(100.0, 160.0), target_width_c=30.0, max_trials=4)
-    cp.new_campaign("adapt", tmp_path, adaptive=True, cycles=25, seed=0, rule=rule)
+    cp.new_campaign("adapt", tmp_path, adaptive=True, cycles=100, seed=0, rule=rule)  # fits settle by 100 cycles
     run = cp.run_campaign(tmp_path, "adapt")
     temps = [t.trial.t_set_c for t in run.status.trials]
     assert temps == [100.0, 160.0, 190.0, 130.0]  # 160 was the hottest: still rising until 190 said otherwise
@@ -106,6 +106,6 @@ def test_an_adaptive_campaign_bisects_and_stops(tmp_path):
     assert run.status.trials[2].trial.chosen_by == "adaptive" and "test hotter" in run.status.trials[2].trial.why
     assert "bisect" in run.status.trials[3].trial.why
     assert "within 30" in run.status.next_why
-    assert run.status.recommended_c in (130.0, 160.0)
+    assert [p[0] for p in run.status.points["C1"]] == [100.0, 130.0, 160.0, 190.0]  # every trial settled
     plan = cp.load_plan(tmp_path, "adapt")
     assert [t.t_set_c for t in plan.trials] == temps and plan.stop_when_settled

@@ -1,4 +1,8 @@
-"""Calibration: a random-PWM run on one wire, then the fitted model; accept (stored) or repeat."""
+"""Calibration: a random-PWM run on one wire, then the fitted model; accept (stored) or repeat.
+
+A fit that fails a plausibility check (``control.calibration.check_plausible``) is refused: the screen says why and
+what to record instead, and offers only a repeat.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +13,6 @@ from textual.containers import Horizontal, VerticalScroll
 from textual.widgets import Button, Footer, Header, Input, Label, ProgressBar, Static
 from textual_plotext import PlotextPlot
 
-from ...control.calibration import implausible
 from ...control.generators import RandomPWMParams
 from ...core.errors import CalibrationError
 from ...core.limits import LimitError, parse
@@ -52,12 +55,14 @@ class CalibrationScreen(StepScreen):
         yield Header(show_clock=False)
         with VerticalScroll(id="calibration"):
             yield Static(f"[b]Calibrate bundle {self.bundle_id}[/b]: random PWM on one wire (duty 0-0.6, held below "
-                         f"110 degC), then a fit of T[k+1] = a1 T[k] + a2 u[k] + a3.", classes="section")
+                         f"the ceiling), then a fit of T[k+1] = a1 T[k] + a2 u[k] + a3.", classes="section")
             with Horizontal(classes="field", id="cal-setup"):
                 yield Label("Minutes", classes="field-label")
                 yield Input(str(self.settings.calibration_minutes), id="minutes", type="number")
                 yield Label("Channel", classes="field-label")
                 yield Input("0", id="channel", type="integer")
+                yield Label("Ceiling degC", classes="field-label")
+                yield Input(f"{RandomPWMParams().temp_limit_c:g}", id="ceiling", type="number")
             yield Static("Start with the wire at room temperature. Press [b]ctrl+s[/b] to start.", id="cal-status", classes="hint")
             yield ProgressBar(id="cal-progress", show_eta=False)
             yield Trace("Temperature", "degC", id="cal-temp")
@@ -83,10 +88,10 @@ class CalibrationScreen(StepScreen):
         self.query_one("#cal-setup").display = phase == "setup"
         self.query_one("#start", Button).display = phase == "setup"
         self.query_one("#accept", Button).display = phase == "fitted"
-        self.query_one("#repeat", Button).display = phase in ("fitted", "failed")
-        self.query_one("#cal-plot").display = phase == "fitted"
-        self.query_one("#cal-result").display = phase in ("fitted", "failed", "accepted")
-        live = phase in ("running", "fitted", "failed", "accepted")
+        self.query_one("#repeat", Button).display = phase in ("fitted", "refused", "failed")
+        self.query_one("#cal-plot").display = phase in ("fitted", "refused")
+        self.query_one("#cal-result").display = phase in ("fitted", "refused", "failed", "accepted")
+        live = phase in ("running", "fitted", "refused", "failed", "accepted")
         for wid in ("#cal-progress", "#cal-temp", "#cal-duty"):
             self.query_one(wid).display = live
 
@@ -101,6 +106,7 @@ class CalibrationScreen(StepScreen):
         try:  # the same ranges as the command line (core.limits), then the screen's own shorter choice
             minutes = parse("minutes", self.query_one("#minutes", Input).value, "Minutes")
             channel = parse("channel", self.query_one("#channel", Input).value, "Channel")
+            ceiling_c = parse("temp_limit_c", self.query_one("#ceiling", Input).value, "Ceiling")
         except LimitError as exc:
             status.update(f"[red]{exc}[/red]")
             return
@@ -112,7 +118,7 @@ class CalibrationScreen(StepScreen):
             status.update(f"[red]Channel {channel} does not exist: this rig has channels 0-{n - 1}.[/red]")
             return
         self.duration_s, self.channel = minutes * 60.0, channel
-        params = RandomPWMParams(duration_s=self.duration_s)
+        params = RandomPWMParams(duration_s=self.duration_s, temp_limit_c=ceiling_c)
         name = default_session_name(self.bundle_id, "calibration", None, now=self.settings.now())
         path = self.settings.sessions_dir / f"{name}.h5"
         if path.exists():
@@ -185,18 +191,24 @@ class CalibrationScreen(StepScreen):
     def show_fit(self, fit, plot) -> None:
         self.fit, self.plot_data = fit, plot
         m = fit.model
-        self.set_phase("fitted")
+        self.set_phase("fitted" if fit.accepted else "refused")
         self.query_one("#cal-progress", ProgressBar).update(total=self.duration_s or 1, progress=self.duration_s or 1)
-        why = implausible(fit)
+        failed = [c for c in fit.checks if not c.ok]
         self.query_one("#cal-status", Static).update(
-            f"[red]Calibration finished, but the fit is not plausible: {why}.[/red] Heaters are off. Press [b]r[/b] to "
-            "repeat with a longer run (10 minutes) starting with the wire at room temperature." if why else
+            f"[red]Calibration refused: {failed[0].detail}.[/red] Heaters are off. Press [b]r[/b] to repeat: "
+            f"{failed[0].todo}." if failed else
             "[green]Calibration finished.[/green] Heaters are off. Check the fit, then [b]a[/b] accepts it or [b]r[/b] repeats the run.")
-        self.query_one("#cal-result", Static).update(
-            f"[b]Fitted model[/b] ({fit.method}, {fit.samples} samples, scored on the last {fit.test_samples})\n"
+        lines = [
+            f"[b]Fitted model[/b] ({fit.method}, {fit.samples} samples, scored on {fit.test_samples} held out)",
             f"  T_amb {m.t_amb_c:.2f} degC   alpha1 {m.alpha1:.4f} /s   alpha2 {m.alpha2:.2f} degC/s   "
-            f"(a1 {m.a1:.5f}, a2 {m.a2:.4f}, a3 {m.a3:.4f}, dt {m.dt_s:g} s)\n"
-            f"  one-step error {fit.one_step_rmse_c:.3f} degC RMS   free-run error {fit.free_run_rmse_c:.3f} degC RMS")
+            f"(a1 {m.a1:.5f}, a2 {m.a2:.4f}, a3 {m.a3:.4f}, dt {m.dt_s:g} s)",
+            f"  one-step error {fit.one_step_rmse_c:.3f} degC RMS   free-run error {fit.free_run_rmse_c:.3f} degC RMS, "
+            f"{_c(fit.free_run_rmse_heating_c)} while heating",
+            f"  peaks: worst predicted {_c(fit.peak_underprediction_c)} too cool ({fit.peaks_scored} peaks); "
+            f"hottest sample {_c(fit.t_max_seen_c)}",
+        ]
+        lines += [f"  [red]x {c.name}[/red]: {c.detail}" for c in failed]
+        self.query_one("#cal-result", Static).update("\n".join(lines))
         plot_widget = self.query_one("#cal-plot", PlotextPlot)
         plt = plot_widget.plt
         plt.clear_data()
@@ -211,13 +223,13 @@ class CalibrationScreen(StepScreen):
         plot_widget.refresh()
 
     def action_accept(self) -> None:
-        if self.phase != "fitted" or self.fit is None:
+        if self.phase != "fitted" or self.fit is None or not self.fit.accepted:
             return
         try:
             bench.accept_calibration(self.registry, self.bundle_id, self.fit, self.session_path, self.channel,
                                      now=self.settings.now())
-        except CalibrationError:
-            self.notify("This fit is not plausible: repeat the calibration (r).", severity="error")
+        except CalibrationError as exc:  # the screen offers no accept for a refused fit; this guards the guard
+            self.notify(f"{exc}", severity="error")
             return
         except SessionError as exc:
             self.notify(str(exc), severity="error")
@@ -228,13 +240,13 @@ class CalibrationScreen(StepScreen):
             "Next: a fatigue run (press [b]f[/b]) or escape for home.")
 
     def action_repeat(self) -> None:
-        if self.phase in ("fitted", "failed"):
+        if self.phase in ("fitted", "refused", "failed"):
             self.fit = None
             self.set_phase("setup")
             self.query_one("#cal-status", Static).update("Let the wire cool, then press [b]ctrl+s[/b] to start again.")
 
     def check_action(self, action: str, parameters) -> bool | None:
-        allowed = {"fatigue": ("accepted",), "start": ("setup",), "accept": ("fitted",), "repeat": ("fitted", "failed")}
+        allowed = {"fatigue": ("accepted",), "start": ("setup",), "accept": ("fitted",), "repeat": ("fitted", "refused", "failed")}
         return self.phase in allowed[action] if action in allowed else True
 
     BINDINGS = BINDINGS + [Binding("f", "fatigue", "Fatigue run")]
@@ -243,3 +255,7 @@ class CalibrationScreen(StepScreen):
         if self.phase == "accepted":
             self.app.pop_screen()
             self.app.open_step("fatigue", self.bundle_id)
+
+
+def _c(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.2f} degC"

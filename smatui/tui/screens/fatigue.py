@@ -15,9 +15,11 @@ from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.markup import escape
 from textual.widgets import Button, DataTable, Footer, Header, Input, Label, ProgressBar, Select, Static
 
 from ...analysis.fits import MIN_CYCLES, fit_decay
+from ...control.calibration import extrapolation_warning
 from ...control.generators import make_generator
 from ...control.listener import ForwardingListener
 from ...core.clock import HasSpeed
@@ -216,7 +218,9 @@ class FatigueScreen(StepScreen):
         est.update(f"Expected duration: about [b]{fmt_duration(total)}[/b]{wall} "
                    f"({spec.cycles} cycles x about {per:.0f} s; hard limit {spec.hard_limit_c:g} degC). "
                    "Press [b]ctrl+s[/b] to start.")
-        self.query_one("#model-line", Static).update(self.choose_model(spec.channel)[1])
+        choice, line = self.choose_model(spec.channel)
+        warning = extrapolation_warning(choice.doc, spec.t_set_c)
+        self.query_one("#model-line", Static).update(f"{line}\n[yellow]Warning: {warning}.[/yellow]" if warning else line)
 
     # --- running ------------------------------------------------------------------------------------
     def action_start(self) -> None:
@@ -352,9 +356,14 @@ class FatigueScreen(StepScreen):
             lo, hi = fit.f_inf_ci_n
             box.update(f"[b]Decay fit after {message.n_cycles} cycles[/b] ({fit.model} exponential)\n"
                        f"F_inf = c = [b]{fit.f_inf_n:.3f} N[/b]\n95 % interval [{lo:.3f}, {hi:.3f}] N\n"
-                       f"RMSE {fit.rmse_n:.4f} N" + (f"\n[dim]{fit.message}[/dim]" if fit.message else ""))
+                       f"RMSE {fit.rmse_n:.4f} N" + (f"\n[dim]{escape(fit.message)}[/dim]" if fit.message else ""))
+        elif fit.has_fit:  # numbers exist but are not to be trusted yet: say so first
+            lo, hi = fit.f_inf_ci_n
+            box.update(f"[b]Decay fit after {message.n_cycles} cycles[/b] ({fit.model} exponential)\n"
+                       f"[b]{fit.status.replace('_', ' ')}[/b]: {escape(fit.message)}\n"
+                       f"[dim]F_inf so far {fit.f_inf_n:.3f} N, 95 % interval [{lo:.3f}, {hi:.3f}] N[/dim]")
         else:
-            box.update(f"[b]Decay fit after {message.n_cycles} cycles[/b]\n{fit.message}")
+            box.update(f"[b]Decay fit after {message.n_cycles} cycles[/b]\n{escape(fit.message)}")
 
     def on_loop_event(self, message: LoopEvent) -> None:
         kind = message.kind
