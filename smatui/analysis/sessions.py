@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+
+import numpy as np
 
 from ..core.limits import LimitError, check
 from ..store.session import Session, SessionError, read_session
@@ -42,6 +44,40 @@ def trial_record(session: Session, channel: int | None = None) -> TrialRecord:
     )
 
 
+def _chain_root(session: Session, by_path: dict[str, Session]) -> str:
+    """The first piece of a resumed trial (the session itself when it was never resumed)."""
+    seen = set()
+    key = str(session.path.resolve())
+    while True:
+        parent = by_path[key].meta("resumed_from")
+        if not parent:
+            return key
+        parent_key = str(Path(parent).resolve())
+        if parent_key not in by_path or parent_key in seen:
+            return key  # the earlier piece is not among the files read: this piece starts what we have
+        seen.add(key)
+        key = parent_key
+
+
+def join_pieces(pieces: list[tuple[int, TrialRecord]]) -> TrialRecord:
+    """One trial from its resumed pieces, each given with its ``cycle_offset``: every cycle counted once.
+
+    A piece owns the trial's cycles ``offset + 1`` up to the next piece's offset: a piece killed mid-cycle
+    may hold a partial cycle that the next piece ran again in full.
+    """
+    pieces = sorted(pieces, key=lambda p: p[0])
+    cycles, f_max, removed = [], [], {}
+    for k, (offset, rec) in enumerate(pieces):
+        end = pieces[k + 1][0] if k + 1 < len(pieces) else np.inf
+        glob = rec.cycles.astype(int) + offset
+        keep = glob <= end
+        cycles.append(glob[keep])
+        f_max.append(rec.f_max_n[keep])
+        removed.update({c + offset: idx for c, idx in (rec.removed or {}).items() if c + offset <= end})
+    first = pieces[0][1]
+    return replace(first, cycles=np.concatenate(cycles), f_max_n=np.concatenate(f_max), removed=removed or None)
+
+
 @dataclass
 class Loaded:
     """What a folder of sessions gave: trials, files skipped (with why), other protocols, and flagged files."""
@@ -76,8 +112,12 @@ def fatigue_problem(session: Session) -> str | None:
 
 
 def load_sessions(paths, protocols=("fatigue",)) -> Loaded:
-    """Every session named or found; one bad file is skipped with its reason, never aborting the rest."""
+    """Every session named or found; one bad file is skipped with its reason, never aborting the rest.
+
+    Pieces of a resumed trial (``resumed_from``/``cycle_offset``) come back as one trial, named by its first file.
+    """
     out = Loaded()
+    fatigue: list[tuple[Session, TrialRecord]] = []
     for path in session_paths(paths):
         try:
             session = read_session(path)
@@ -96,10 +136,22 @@ def load_sessions(paths, protocols=("fatigue",)) -> Loaded:
         except (ValueError, TypeError, KeyError, IndexError, ArithmeticError) as exc:
             out.skipped.append(Skipped(str(path), f"cannot analyse its samples: {exc}"))
             continue
+        fatigue.append((session, out.trials[-1]))
         if session.interrupted:
             out.flagged.append(Skipped(str(path), "status is 'running': its writer never closed it (crash, kill or "
                                                   "still running); the rows up to its last flush are reported"))
+    out.trials = _join_resumed(fatigue)
+    resumed = {str(Path(s.meta("resumed_from")).resolve()) for s, _ in fatigue if s.meta("resumed_from")}
+    out.flagged = [f for f in out.flagged if str(Path(f.path).resolve()) not in resumed]  # a resumed piece is fine
     return out
+
+
+def _join_resumed(fatigue: list[tuple[Session, TrialRecord]]) -> list[TrialRecord]:
+    by_path = {str(s.path.resolve()): s for s, _ in fatigue}
+    pieces: dict[str, list[tuple[int, TrialRecord]]] = {}
+    for session, record in fatigue:
+        pieces.setdefault(_chain_root(session, by_path), []).append((int(session.meta("cycle_offset", 0) or 0), record))
+    return [group[0][1] if len(group) == 1 else join_pieces(group) for group in pieces.values()]
 
 
 def load_trials(paths, protocols=("fatigue",)) -> tuple[list[TrialRecord], list[Skipped], list[Session]]:

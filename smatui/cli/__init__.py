@@ -11,7 +11,7 @@ import argparse
 import sys
 
 from .. import __version__
-from . import calibrate, camera_calib, demo, drill, export, import_, report, run, sessions, track
+from . import calibrate, camera_calib, campaign, demo, drill, export, import_, report, run, sessions, track
 from .common import (
     DEFAULT_SESSIONS,
     EXIT_OK,
@@ -20,13 +20,14 @@ from .common import (
     OneLineParser,
     UsageError,
     import_native_modules,
+    needs_scipy,
     parse_speed,
 )
 from .tui import cmd_tui
 
 __all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_RUN_FAILED", "EXIT_USAGE"]
 
-SUBCOMMANDS = (run, calibrate, report, export, import_, demo, track, camera_calib, sessions, drill)
+SUBCOMMANDS = (run, calibrate, report, export, import_, demo, track, camera_calib, sessions, drill, campaign)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     try:
-        import_native_modules()
+        import_native_modules(with_scipy=needs_scipy(sys.argv[1:] if argv is None else list(argv)))
         args = build_parser().parse_args(argv)
         if args.command is None:
             return cmd_tui(args)

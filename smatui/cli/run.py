@@ -31,10 +31,10 @@ def add_parser(sub) -> None:
     run = sub.add_parser("run", help="run a fatigue trial (or the validation lift) headless")
     add_rig_args(run)
     run.add_argument("--protocol", choices=("fatigue", "lift"), default="fatigue")
-    run.add_argument("--controller", required=True, help="input generator: C1 (setpoint) or C2 (fixed time)")
-    run.add_argument("--t-set", type=arg("t_set_c"), required=True, help="temperature limit T_SET in degC")
+    run.add_argument("--controller", help="input generator: C1 (setpoint) or C2 (fixed time); required unless --resume")
+    run.add_argument("--t-set", type=arg("t_set_c"), help="temperature limit T_SET in degC; required unless --resume")
     run.add_argument("--cycles", type=arg("cycles"), default=None, help="heating cycles (default 100; 50 for the lift)")
-    run.add_argument("--bundle", required=True, help="bundle id (a plain name such as B01)")
+    run.add_argument("--bundle", help="bundle id (a plain name such as B01); required unless --resume")
     run.add_argument("--gamma", type=arg("gamma"), default=0.15, help="supervisor discount gamma (default 0.15)")
     run.add_argument("--model", help="thermal model JSON (as printed by 'smatui calibrate --json'); default: the bundle's accepted model, else the rig's nominal model")
     run.add_argument("--hard-limit", type=arg("hard_limit_c"), default=250.0,
@@ -46,6 +46,11 @@ def add_parser(sub) -> None:
     run.add_argument("--quiet", action="store_true",
                      help="no progress on stderr (default: one line per cycle, or a bar on a terminal)")
     add_override_arg(run)
+    run.add_argument("--resume", metavar="SESSION_FILE",
+                     help="continue the trial of this session (killed, aborted or faulted) at its next cycle, in a new "
+                          "session linked to it; the trial's parameters come from the file")
+    run.add_argument("--stop-when-settled", action="store_true",
+                     help="end the trial, completed, once F_inf has settled (docs/campaigns.md); off by default")
     run.set_defaults(handler=cmd_run)
 
 
@@ -82,6 +87,8 @@ def _open(args, lift: bool = False):
 
 def _warn_if_extrapolated(choice, t_set_c: float) -> None:
     """T_SET far above the hottest temperature the model's calibration saw: the model is extrapolated there."""
+    if (choice.doc or {}).get("t_max_seen_c") is None:
+        return  # no calibrated range to compare with (nominal or paper model): spare the scipy import
     from ..control.calibration import extrapolation_warning
 
     message = extrapolation_warning(choice.doc, t_set_c)
@@ -101,6 +108,14 @@ def _announce(args, spec, choice, interlock) -> None:
 def cmd_run(args) -> int:
     from ..procedures.fatigue import TrialError, TrialSpec, resolve_session_path
 
+    if args.resume:
+        return _run_resumed(args)
+    missing = [flag for flag, value in (("--controller", args.controller), ("--t-set", args.t_set),
+                                        ("--bundle", args.bundle)) if value is None]
+    if missing:
+        raise UsageError(f"the following arguments are required: {', '.join(missing)} (or --resume SESSION_FILE)")
+    if args.stop_when_settled and args.protocol != "fatigue":
+        raise UsageError("--stop-when-settled applies to fatigue trials, not the lift")
     if args.cycles is None:
         args.cycles = 50 if args.protocol == "lift" else 100
     spec = TrialSpec(controller=args.controller, t_set_c=args.t_set, cycles=args.cycles, bundle=args.bundle,
@@ -164,7 +179,8 @@ def _run_fatigue(args, spec, path: Path) -> int:
         _announce(args, spec, choice, interlock)
         with stop_on_signals(holder):
             options = TrialOptions(model_source=choice.source, bundle_record=record.to_dict() if record else None,
-                                   extra_metadata=interlock.metadata or None, loop_options=choice.loop_options())
+                                   extra_metadata=interlock.metadata or None, loop_options=choice.loop_options(),
+                                   stop_rule=_stop_rule(args))
             try:
                 result, path = run_trial(spec, rig, clock, choice.model, path, options=options, listener=holder)
             except SessionError as exc:  # the session could not be created (e.g. the loser of a name race)
@@ -181,6 +197,79 @@ def _run_fatigue(args, spec, path: Path) -> int:
     else:
         print(f"{result.status}: {result.reason}; {result.cycles_completed} cycles, {result.samples} samples, "
               f"max {doc['max_temp_c']} degC -> {path}")
+    return EXIT_OK if result.status == RunStatus.COMPLETED else EXIT_RUN_FAILED
+
+
+def _stop_rule(args):
+    from ..analysis.stopping import StopRule
+
+    return StopRule() if args.stop_when_settled else None
+
+
+def _run_resumed(args) -> int:
+    """`smatui run --resume SESSION_FILE`: the rest of that trial, in a new session linked to it."""
+    from ..procedures.fatigue import TrialError
+    from ..procedures.resume import resume_point, resumed_session_path
+
+    given = [flag for flag, value in (("--controller", args.controller), ("--t-set", args.t_set),
+                                      ("--bundle", args.bundle), ("--cycles", args.cycles)) if value is not None]
+    if given:
+        raise UsageError(f"--resume takes the trial's parameters from the session: drop {', '.join(given)}")
+    try:
+        point = resume_point(args.resume)
+        path = resumed_session_path(point, Path(args.sessions), args.session)
+    except TrialError as exc:
+        raise UsageError(str(exc)) from None
+    spec = point.spec
+    args.bundle, args.seed, args.channel, args.t_set = spec.bundle, spec.seed, spec.channel, spec.t_set_c
+    check_folder(args.sessions)
+    from ..store.bundles import BundleRegistry
+
+    with hold_bundle(BundleRegistry(Path(args.sessions)), spec.bundle):  # one trial per bundle at a time
+        return _run_resumed_held(args, point, path)
+
+
+def _run_resumed_held(args, point, path: Path) -> int:
+    from ..procedures import bench
+    from ..procedures.fatigue import TrialOptions, result_json
+    from ..procedures.resume import run_resumed_trial
+    from ..store.session import SessionError
+
+    spec = point.spec
+    registry, clock, rig, record, choice, interlock = _open(args)
+    holder = LoopHolder()
+    try:
+        if point.metadata.get("rig", {}).get("backend") != rig.info.backend:
+            raise UsageError(f"{args.resume} ran on the {point.metadata.get('rig', {}).get('backend')} rig: resume it "
+                             f"there (--rig), not on the {rig.info.backend} rig")
+        # The dead run never reached the registry: its completed cycles go in now, so each counts once.
+        problem = bench.record_outcome(registry, spec.bundle, point.path, point.cycles_done_here, spec.t_set_c,
+                                       "fatigue")
+        if problem:
+            warn(problem)
+        _announce(args, point.resumed_spec(), choice, interlock)
+        with stop_on_signals(holder):
+            options = TrialOptions(model_source=choice.source, bundle_record=record.to_dict() if record else None,
+                                   extra_metadata=interlock.metadata or None, loop_options=choice.loop_options(),
+                                   stop_rule=_stop_rule(args))
+            try:
+                result, path = run_resumed_trial(point, rig, clock, choice.model, path, options=options,
+                                                 listener=holder)
+            except SessionError as exc:
+                raise UsageError(f"{exc}") from None
+    finally:
+        rig.close()
+    problem = bench.record_outcome(registry, spec.bundle, path, result.cycles_completed, spec.t_set_c, "fatigue", rig)
+    if problem:
+        warn(problem)
+    doc = result_json(result, path, point.resumed_spec())
+    doc.update({"resumed_from": str(point.path), "cycle_offset": point.cycles_done,
+                "trial_cycles_completed": point.cycles_done + result.cycles_completed})
+    if args.json:
+        print_json(doc)
+    else:
+        print(f"{result.status}: {result.reason}; cycles {point.cycles_done + 1}-{point.cycles_done + result.cycles_completed}"
+              f" of {spec.cycles} (resumed from {point.path.name}) -> {path}")
     return EXIT_OK if result.status == RunStatus.COMPLETED else EXIT_RUN_FAILED
 
 

@@ -29,6 +29,11 @@ from .realtime import prepare_process, raise_thread_priority, restore_thread_pri
 from .records import CycleSummary, RunResult, StepRecord
 from .supervisor import Supervisor
 
+# Status bits as plain ints: IntFlag arithmetic costs microseconds, and this runs every period.
+_FIRMWARE_OFF = int(ChannelStatus.OVERTEMP_CUTOFF | ChannelStatus.HEATER_DISABLED)
+_WATCHDOG = int(RigStatus.WATCHDOG_TRIPPED)
+_STALE = int(RigStatus.STALE)
+_SATURATED = int(RigStatus.FORCE_SATURATED)
 _FORCE_LOST = int(RigStatus.FORCE_STUCK | RigStatus.FORCE_MISSING)
 
 
@@ -120,6 +125,16 @@ class ControlLoop:
         self._model_error = CycleModelError(model) if model is not None else None
         self._watchdog: LoopWatchdog | None = None
 
+    @property
+    def listener(self) -> RunListener:
+        return self._listener
+
+    @listener.setter
+    def listener(self, listener: RunListener) -> None:
+        self._listener = listener
+        # A listener that keeps RunListener's no-op on_step gets no StepRecord built for it (every period counts).
+        self._wants_steps = type(listener).on_step is not RunListener.on_step
+
     # --- control from other threads -----------------------------------------------------------------
     def request_stop(self, reason: str = "aborted by operator") -> None:
         """End the run at the next period (heaters off). Safe from any thread or a signal handler."""
@@ -151,7 +166,7 @@ class ControlLoop:
             prepare_process()
             priority = raise_thread_priority()
         if not self.clock.is_virtual and self.config.loop_watchdog_margin_s:
-            speed = self.clock.speed if isinstance(self.clock, HasSpeed) else 1.0
+            speed = (self.clock.speed if isinstance(self.clock, HasSpeed) else 1.0) or 1.0
             self._watchdog = LoopWatchdog(self.rig.all_off, self.config.period_s / speed,
                                           self.config.loop_watchdog_margin_s).start()
         self._t0 = self.clock.now()
@@ -312,14 +327,14 @@ class ControlLoop:
         if bits:
             return FaultRecord("sensor_fault", f"thermocouple on channel {ch} reports {bits!r}",
                                "check its connection, then restart the run")
-        firmware_off = sample.channel_status[ch] & (ChannelStatus.OVERTEMP_CUTOFF | ChannelStatus.HEATER_DISABLED)
+        firmware_off = sample.channel_status[ch] & _FIRMWARE_OFF
         if firmware_off:
             return FaultRecord("firmware_cutoff", f"the board switched channel {ch} off ({ChannelStatus(firmware_off)!r})",
                                "check the wire and thermocouple, then clear the fault")
-        if sample.status & RigStatus.WATCHDOG_TRIPPED and self._k > 1:
+        if sample.status & _WATCHDOG and self._k > 1:
             return FaultRecord("watchdog", "the board's link watchdog switched every heater off (commands arrived too late)",
                                "check the USB link and host load")
-        if sample.status & RigStatus.STALE:
+        if sample.status & _STALE:
             if self._stale_since is None:
                 self._stale_since = t
             elif t - self._stale_since >= cfg.stale_after_s:
@@ -347,7 +362,7 @@ class ControlLoop:
         if t - self._stuck_since >= cfg.stuck_after_s and temp == self._stuck_value and self._last_u > 0.05:
             return FaultRecord("sensor_stuck", f"channel {ch} has read exactly {temp:.2f} degC for "
                                f"{cfg.stuck_after_s:.0f} s while heating", "check the thermocouple amplifier")
-        if sample.status & RigStatus.FORCE_SATURATED:
+        if sample.status & _SATURATED:
             if self._saturated_since is None:
                 self._saturated_since = t
                 self._event(t, "force_saturated", "load cell at full scale: check the foot and the load-cell zero")
@@ -373,28 +388,27 @@ class ControlLoop:
         self._last_u = 0.0
 
     def _record(self, sample: Sample, t: float, u_hat: float, u: float, limited: bool, cycle: int, phase, lateness: float) -> None:
-        ch = self.config.channel
-        temp = sample.temps_c[ch]
+        config = self.config
+        temps, force = sample.temps_c, sample.force_n
+        temp = temps[config.channel]
+        phase = int(phase)
         res = self._result
         res.samples += 1
         if temp > res.max_temp_c:
             res.max_temp_c = temp
-        if self.config.keep_lateness:
+        if config.keep_lateness:
             res.lateness_s.append(lateness)
         self._last_u = u
         if self._model_error is not None:
             self._model_error.update(temp, u)
         if not self._paused:
-            self._cycle_buf.add(t, temp, sample.force_n, int(phase), limited)
+            self._cycle_buf.add(t, temp, force, phase, limited)
         if self.writer is not None:
-            self.writer.append_sample(
-                t, sample.temps_c, sample.force_n, u_hat, u, limited, cycle, int(phase), lateness,
-                sample.channel_status, sample.status, sample.seq,
-            )
-        self.listener.on_step(
-            StepRecord(t, sample.temps_c, sample.force_n, u_hat, u, limited, cycle, int(phase), lateness,
-                       sample.channel_status, sample.status, sample.seq)
-        )
+            self.writer.append_sample(t, temps, force, u_hat, u, limited, cycle, phase, lateness,
+                                      sample.channel_status, sample.status, sample.seq)
+        if self._wants_steps:
+            self.listener.on_step(StepRecord(t, temps, force, u_hat, u, limited, cycle, phase, lateness,
+                                             sample.channel_status, sample.status, sample.seq))
 
     def _end_cycle(self, cycle: int, t_end: float) -> None:
         buf = self._cycle_buf

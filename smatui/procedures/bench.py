@@ -15,8 +15,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ..control.calibration import CalibrationResult
 from ..core.clock import AdvancesTime, Clock, FollowsWallWhenIdle, RealClock, make_sim_clock
 from ..core.errors import CalibrationError, SmatuiError
 from ..core.model import ModelError, ThermalModel
@@ -25,6 +25,9 @@ from ..rig.capabilities import HasNominalModel, HasSimulatedTip, SimulatedBundle
 from ..rig.factory import open_rig as _open_backend
 from ..store.bundles import BundleRecord, BundleRegistry
 from ..store.session import SessionError
+
+if TYPE_CHECKING:  # control.calibration needs scipy (a second of imports): `smatui run` must not pay for it
+    from ..control.calibration import CalibrationResult
 
 
 class BenchError(SmatuiError, ValueError):

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import __version__
+from ..analysis.stopping import StopRule
 from ..control.generators import CONTROLLERS, make_generator
 from ..control.listener import RunListener
 from ..control.loop import ControlLoop, LoopConfig
@@ -20,10 +21,11 @@ from ..core.errors import SmatuiError
 from ..core.limits import DEFAULT_HARD_LIMIT_C, GAMMA_MAX, GAMMA_MIN, T_SET_MIN_C, LimitError, check
 from ..core.model import ThermalModel
 from ..rig.base import Rig
-from ..rig.capabilities import ClearsFaults, HasLinkStats
+from ..rig.capabilities import ClearsFaults, HasLinkStats, SimulatedBundle
 from ..store.annotate import add_session_attrs
 from ..store.folder import check_sessions_folder, expected_session_bytes
 from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
+from .checkpoints import CheckpointListener, rig_state_series
 
 
 class TrialError(SmatuiError, ValueError):
@@ -153,25 +155,50 @@ class TrialOptions:
     extra_series: dict | None = None  # more session series {name: dtype} (the lift's tracking)
     keep_lateness: bool = False  # keep every period's lateness in the result (benchmarks)
     loop_options: dict | None = None  # more LoopConfig fields (a drill turns the host's loop watchdog off)
+    stop_rule: StopRule | None = None  # end the trial, completed, once F_inf has settled (analysis.stopping)
 
 
 def run_trial(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, session_path: Path, *,
               options: TrialOptions | None = None, listener: RunListener | None = None) -> tuple[RunResult, Path]:
-    """Run one trial to the end and close its session. Heaters are off when this returns or raises."""
+    """Run one trial to the end and close its session. Heaters are off when this returns or raises.
+
+    A fatigue trial on the simulated rig keeps the bundle's state at every cycle end (``series/rig_state``),
+    so a killed trial can resume (``procedures.resume``). With ``options.stop_rule`` the trial ends, completed,
+    at the first cycle end where F_inf has settled; a ``settled`` event says so, in the session and the result.
+    """
     opt = options if options is not None else TrialOptions()
     spec.validate(rig.info.n_channels)
     generator = make_generator(spec.controller, spec.t_set_c, spec.cycles, **spec.generator_params)
     supervisor = Supervisor(model, spec.t_set_c, spec.gamma)
+    extra_metadata = opt.extra_metadata
+    if opt.stop_rule is not None:
+        extra_metadata = {**(extra_metadata or {}), "stop_rule": opt.stop_rule.to_dict()}
     meta = trial_metadata(spec, rig, model, opt.model_source, supervisor, generator, clock, opt.bundle_record,
-                          opt.extra_metadata)
+                          extra_metadata)
+    series = opt.extra_series
+    if spec.protocol == "fatigue":
+        series = {**rig_state_series(rig), **(series or {})}
     try:
         check_room(spec, session_path, rig.info.n_channels)  # before anything is written or heated
-        writer = SessionWriter(session_path, n_channels=rig.info.n_channels, metadata=meta,
-                               extra_series=opt.extra_series)
+        writer = SessionWriter(session_path, n_channels=rig.info.n_channels, metadata=meta, extra_series=series)
     except BaseException:
         rig.all_off()
         raise
+    settled_events: list[tuple[float, str, str]] = []
     try:
+        if spec.protocol == "fatigue" and isinstance(rig, SimulatedBundle):
+            listener = CheckpointListener(rig, writer, listener)
+        if opt.stop_rule is not None:
+            from .early_stop import EarlyStop  # the rule's fits need scipy: loaded only when asked for
+
+            def on_settled(t_s: float, settled) -> None:
+                settled_events.append((t_s, "settled", settled.message()))
+                writer.event(t_s, "settled", settled.message())
+
+            watcher = EarlyStop(opt.stop_rule, spec.controller, spec.t_set_c, spec.channel, listener)
+            watcher.on_settled = on_settled
+            generator = watcher.wrap(generator)
+            listener = watcher
         loop = ControlLoop(
             rig, clock, generator, supervisor,
             LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c,
@@ -188,6 +215,7 @@ def run_trial(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, sess
         result = loop.run()
     finally:
         _store_final_rig_details(rig, session_path)
+    result.events.extend(settled_events)
     return result, session_path
 
 
@@ -215,6 +243,7 @@ def result_json(result: RunResult, session_path: Path, spec: TrialSpec) -> dict:
         "samples": result.samples,
         "max_temp_c": None if not math.isfinite(result.max_temp_c) else round(result.max_temp_c, 3),
         "duration_s": round(result.duration_s, 3),
+        "stopped_early": any(e[1] == "settled" for e in result.events),  # the end-of-test rule ended it
         "cycles": [
             {"cycle": c.cycle, "f_max_n": None if not math.isfinite(c.f_max_n) else round(c.f_max_n, 4),
              "max_temp_c": round(c.max_temp_c, 3)}

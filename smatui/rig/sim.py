@@ -36,6 +36,15 @@ FAULT_KINDS = (
 _OPEN_KINDS = ("open_tc", "tc_open")
 DETACHED_NOISE_C = 0.25  # what a loose junction reads around room temperature
 
+_TWOPI = 2.0 * math.pi
+_sqrt, _log, _cos, _sin = math.sqrt, math.log, math.cos, math.sin
+# Status bits as plain ints for the per-sample hot path.
+_TC_OPEN_OFF = int(ChannelStatus.TC_OPEN | ChannelStatus.HEATER_DISABLED)
+_SENSOR_MISSING_OFF = int(ChannelStatus.SENSOR_MISSING | ChannelStatus.HEATER_DISABLED)
+_FORCE_SATURATED = int(RigStatus.FORCE_SATURATED)
+_FORCE_STUCK_MISSING = int(RigStatus.FORCE_STUCK | RigStatus.FORCE_MISSING)
+_WATCHDOG_HEAT_EXPIRED = int(RigStatus.WATCHDOG_TRIPPED | RigStatus.HEAT_EXPIRED)
+
 #: The linear model fitted to the default plant by ``smatui calibrate --rig sim --json`` (10 min, seed 0,
 #: output-error fit: T_amb 31.2 degC, alpha1 -0.0634 /s, alpha2 41.4 degC/s). The supervisor uses it on the
 #: simulated rig until the technician calibrates a bundle; tests/control/test_calibration.py checks it still fits.
@@ -54,6 +63,24 @@ class Fault:
             raise ValueError(f"unknown fault '{self.kind}': use one of {', '.join(FAULT_KINDS)}")
         if self.duration_s is not None and not self.duration_s > 0:
             raise ValueError(f"fault duration {self.duration_s} s must be positive (or None for until removed)")
+
+
+def standard_normals(rng: random.Random, k: int) -> list[float]:
+    """The next ``k`` values of ``rng.gauss(0.0, 1.0)``, batched: the same numbers in the same order.
+
+    The stdlib draws normals in pairs (Box-Muller) and keeps the second for the next call in ``gauss_next``;
+    this follows that bookkeeping exactly (tests/rig/test_sim_speed_paths.py checks it against ``gauss``),
+    at a fraction of the per-call cost.
+    """
+    z = rng.gauss_next
+    out = [] if z is None else [z]
+    rand = rng.random
+    for _ in range((k - len(out) + 1) // 2):
+        x2pi = rand() * _TWOPI
+        g2rad = _sqrt(-2.0 * _log(1.0 - rand()))
+        out += (_cos(x2pi) * g2rad, _sin(x2pi) * g2rad)
+    rng.gauss_next = out.pop() if len(out) > k else None
+    return out
 
 
 class SimulatedRig:
@@ -84,6 +111,7 @@ class SimulatedRig:
             for i in range(n_channels)
         ]
         self._duties = [0.0] * n_channels
+        self._no_flags = (0,) * n_channels
         # heater_map[i] is the wire that duty channel i actually heats: a miswired bundle for the hot-swap checks.
         self.heater_map = list(heater_map) if heater_map is not None else list(range(n_channels))
         if sorted(self.heater_map) != list(range(n_channels)):
@@ -121,40 +149,56 @@ class SimulatedRig:
             return self._read_sample()
 
     def _read_sample(self) -> Sample:
+        # Hot path: every period. Without injected faults the draws are batched (the same numbers in the same
+        # order as one gauss() per channel) and the status bits are plain ints; with faults, the plain code.
         self._advance_to(self.clock.now())
-        self._check_link()
+        faults = self.faults
+        if faults or self._rebooted:
+            self._check_link()
         p = self.params
-        temps, flags = [], []
-        bus_stuck = self._active("i2c_stuck") is not None
-        for i, wire in enumerate(self.wires):
-            reading = wire.state.tc_c + self._rng.gauss(0.0, p.tc_noise_c)
-            if self._active("detached_tc", i) is not None:
-                reading = p.t_room_c + self._rng.gauss(0.0, DETACHED_NOISE_C)
-            reading = round(reading / p.tc_step_c) * p.tc_step_c
-            flag = 0
-            if bus_stuck:
-                reading, flag = math.nan, int(ChannelStatus.SENSOR_MISSING | ChannelStatus.HEATER_DISABLED)
-            elif self._open(i):
-                reading, flag = math.nan, int(ChannelStatus.TC_OPEN | ChannelStatus.HEATER_DISABLED)
-            elif self._active("stuck", i) is not None:
-                reading = self._stuck.setdefault(i, reading)
-            temps.append(reading)
-            flags.append(flag)
+        wires = self.wires
+        if not faults:
+            z = standard_normals(self._rng, len(wires) + 1)  # one per thermocouple, then the load cell's
+            noise, step = p.tc_noise_c, p.tc_step_c
+            temps = tuple([round((w.state.tc_c + zi * noise) / step) * step for w, zi in zip(wires, z)])
+            flags = self._no_flags
+            force_noise = z[-1] * p.force_noise_n
+        else:
+            temps_l, flags_l = [], []
+            bus_stuck = self._active("i2c_stuck") is not None
+            for i, wire in enumerate(wires):
+                reading = wire.state.tc_c + self._rng.gauss(0.0, p.tc_noise_c)
+                if self._active("detached_tc", i) is not None:
+                    reading = p.t_room_c + self._rng.gauss(0.0, DETACHED_NOISE_C)
+                reading = round(reading / p.tc_step_c) * p.tc_step_c
+                flag = 0
+                if bus_stuck:
+                    reading, flag = math.nan, _SENSOR_MISSING_OFF
+                elif self._open(i):
+                    reading, flag = math.nan, _TC_OPEN_OFF
+                elif self._active("stuck", i) is not None:
+                    reading = self._stuck.setdefault(i, reading)
+                temps_l.append(reading)
+                flags_l.append(flag)
+            temps, flags = tuple(temps_l), tuple(flags_l)
+            force_noise = self._rng.gauss(0.0, p.force_noise_n)
         force = self._wire_force() if self.lift is None else 0.0
-        force += self._rng.gauss(0.0, p.force_noise_n)
-        if self._rng.random() < p.spike_prob:
-            force += self._rng.choice((-1.0, 1.0)) * p.spike_n * (0.5 + self._rng.random())
+        force += force_noise
+        rand = self._rng.random
+        if rand() < p.spike_prob:
+            force += self._rng.choice((-1.0, 1.0)) * p.spike_n * (0.5 + rand())
         status = 0
-        if self._active("load_cell_stuck") is not None:
+        full = p.force_full_scale_n
+        if faults and self._active("load_cell_stuck") is not None:
             force = math.nan
-            status |= RigStatus.FORCE_STUCK | RigStatus.FORCE_MISSING
-        elif self._active("force_saturation") is not None or abs(force) >= p.force_full_scale_n:
-            force = math.copysign(p.force_full_scale_n, force if force else 1.0)
-            status |= RigStatus.FORCE_SATURATED
+            status |= _FORCE_STUCK_MISSING
+        elif (faults and self._active("force_saturation") is not None) or abs(force) >= full:
+            force = math.copysign(full, force if force else 1.0)
+            status |= _FORCE_SATURATED
         if self._watchdog_tripped:
-            status |= RigStatus.WATCHDOG_TRIPPED | RigStatus.HEAT_EXPIRED
+            status |= _WATCHDOG_HEAT_EXPIRED
         self._seq += 1
-        return Sample(self._t, tuple(temps), force, tuple(flags), int(status), self._seq)
+        return Sample(self._t, temps, force, flags, status, self._seq)
 
     def set_duties(self, duties: Sequence[float]) -> None:
         with self._lock:
@@ -162,10 +206,12 @@ class SimulatedRig:
 
     def _set_duties(self, duties: Sequence[float]) -> None:
         self._advance_to(self.clock.now())
-        self._check_link()
+        if self.faults or self._rebooted:
+            self._check_link()
         if len(duties) != len(self.wires):
             raise ValueError(f"expected {len(self.wires)} duties, got {len(duties)}")
-        self._duties = [clamp_duty(d) for d in duties]
+        # Floats already in [0, 1] pass as they are; anything else goes through clamp_duty (NaN fails the test).
+        self._duties = [d if d.__class__ is float and 0.0 <= d <= 1.0 else clamp_duty(d) for d in duties]
         self._last_command_t = self._t
         self._watchdog_tripped = False
 
@@ -260,7 +306,8 @@ class SimulatedRig:
             wire.restore_state(st)
 
     def _wire_force(self) -> float:
-        return sum(w.force_n() for w in self.wires)
+        # A wire at rest has xi = 0 and adds exactly 0.0: leaving it out changes no bit of the sum.
+        return sum([w.force_n() for w in self.wires if not w.at_rest])
 
     def nominal_model(self, channel: int = 0) -> ThermalModel:
         return SIM_NOMINAL_MODEL
@@ -298,7 +345,8 @@ class SimulatedRig:
             self._duties = [0.0] * len(self.wires)
             self._watchdog_tripped = True
         for w, u in zip(self.wires, self._wire_duties()):
-            w.advance(u, dt)
+            if u != 0.0 or not w.at_rest:
+                w.advance(u, dt)
         if self.lift is not None:
             self.lift.advance(self._wire_force(), dt)
         self._t = t_s
