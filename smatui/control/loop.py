@@ -107,6 +107,8 @@ class ControlLoop:
         self._stop_reason = "aborted by operator"
         self._pause_requested = threading.Event()
         self._paused = False
+        self._hold = threading.Event()  # the operator's heat-off key: heaters off at once, the run waits
+        self._held = False
         self._result = RunResult(RunStatus.RUNNING, "", 0, 0, -math.inf)
         self._cycle_buf = _CycleBuffer()
         self._cycle_start_t = 0.0
@@ -144,6 +146,19 @@ class ControlLoop:
     def request_pause(self) -> None:
         """Pause at the end of the current cycle (heaters off while paused)."""
         self._pause_requested.set()
+
+    def hold_heat(self) -> None:
+        """Every heater off from now on, without ending the run (the operator's heat-off key). Safe from any
+        thread. The run waits with the heaters off until ``release_heat`` (the interrupted cycle then starts
+        again, so no cycle mixes two heatings) or a stop."""
+        self._hold.set()
+
+    def release_heat(self) -> None:
+        self._hold.clear()
+
+    @property
+    def heat_held(self) -> bool:
+        return self._hold.is_set()
 
     def resume(self) -> None:
         self._pause_requested.clear()
@@ -278,10 +293,19 @@ class ControlLoop:
             self._fault(t, fault)
             return RunStatus.FAULT, fault.text
 
+        if self._hold.is_set():
+            if not self._held:
+                self._held = True
+                self.generator.restart_cycle()
+                self._cycle_buf = _CycleBuffer()  # the interrupted cycle is run again from its start
+                self._event(t, "heat_held", f"every heater off by the operator in cycle {self._cycle}")
+        elif self._held:
+            self._held = False
+            self._event(t, "heat_released", f"heating again: cycle {self._cycle} starts over")
         if self._paused and not self._pause_requested.is_set():
             self._paused = False
             self._event(t, "resumed", f"cycle {self._cycle}")
-        if self._paused:
+        if self._paused or self._held:
             step = GeneratorStep(0.0, self._cycle, Phase.IDLE)
         else:
             step = self.generator.step(t, temp)
@@ -401,7 +425,7 @@ class ControlLoop:
         self._last_u = u
         if self._model_error is not None:
             self._model_error.update(temp, u)
-        if not self._paused:
+        if not (self._paused or self._held):
             self._cycle_buf.add(t, temp, force, phase, limited)
         if self.writer is not None:
             self.writer.append_sample(t, temps, force, u_hat, u, limited, cycle, phase, lateness,

@@ -67,6 +67,8 @@ class SmaApp(App):
     HORIZONTAL_BREAKPOINTS = HORIZONTAL_BREAKPOINTS
     VERTICAL_BREAKPOINTS = VERTICAL_BREAKPOINTS
     BINDINGS = [
+        # The one key that stops heating on every screen: no question first, the question comes after.
+        Binding("f2", "heat_off", "HEAT OFF", priority=True),
         Binding("f1,question_mark", "help", "Help"),
         Binding("ctrl+q", "quit", "Quit", priority=True),
     ]
@@ -145,6 +147,33 @@ class SmaApp(App):
 
         self.push_screen(ConfirmDialog("A run is in progress. Stop it, turn every heater off, close the session and quit?",
                                        "Stop and quit", "Keep running"), answer)
+
+    def action_heat_off(self) -> None:
+        """F2: every heater off at once; a run then waits, heaters off, and is asked whether to end."""
+        held = [r for r in self.runners if r.running and r.loop is not None]
+        for r in list(self.runners):
+            if r.running and r.loop is None:
+                r.stop("heating stopped by the operator (F2)")  # a check or a set-up step: it just ends
+        for r in held:
+            r.loop.hold_heat()  # from its next period on, whatever happens, its duty is 0
+        try:
+            self.rig.all_off()  # and now, not only at the next period (every backend allows it from any thread)
+        except Exception:  # noqa: BLE001 - all_off must never raise; the loop's own hold follows within a period
+            pass
+        if not held:
+            self.notify("Every heater is off.", title="Heat off", severity="warning")
+            return
+
+        def answer(resume: bool | None) -> None:  # escape or "no" ends the run: the safe way out
+            for r in held:
+                if resume:
+                    r.loop.release_heat()
+                else:
+                    r.stop("ended by the operator after the heat-off key (F2)")
+
+        self.push_screen(ConfirmDialog("Every heater is off. Resume heating (the interrupted cycle starts over)? "
+                                       "No ends the run; everything recorded so far is kept.",
+                                       "Resume heating", "End the run", danger=False), answer)
 
     def stop_heating(self, reason: str) -> None:
         """Every heater off now, from any screen: running procedures stop (heaters off at their next period)

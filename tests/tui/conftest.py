@@ -50,6 +50,7 @@ class RigBox:
 
 def make_settings(root: Path, rig_box: RigBox | None = None, step_s: float = 1.0, **kw) -> TuiSettings:
     kw.setdefault("calibration_minutes", 3)
+    kw.setdefault("confirm_heating", False)  # the summary dialog has tests of its own (test_heat_off.py)
     return TuiSettings(sessions_dir=root / "sessions", reports_dir=root / "reports", now=FakeNow(step_s=step_s),
                        animations=False, rig_poll_hz=0, rig_factory=rig_box, **kw)
 

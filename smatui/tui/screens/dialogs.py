@@ -6,7 +6,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.screen import ModalScreen
-from textual.widgets import Button, Markdown, Static
+from textual.widgets import Button, Input, Markdown, Static
 
 
 class ConfirmDialog(ModalScreen[bool]):
@@ -33,6 +33,37 @@ class ConfirmDialog(ModalScreen[bool]):
 
     def action_answer(self, value: bool) -> None:
         self.dismiss(value)
+
+
+class OverrideDialog(ModalScreen[str | None]):
+    """The interlock refused a run on the real rig: dismisses 'NAME: REASON' to override it, or None."""
+
+    BINDINGS = [Binding("escape", "cancel", "Cancel")]
+
+    def __init__(self, refusal: str) -> None:
+        super().__init__()
+        self.refusal = refusal
+
+    def compose(self) -> ComposeResult:
+        with Vertical(id="dialog", classes="dialog"):
+            yield Static(self.refusal, id="question", markup=False)
+            yield Static("To heat it anyway, say who you are and why (kept in the session):")
+            yield Input(placeholder="NAME: REASON", id="override")
+            with Horizontal(classes="buttons"):
+                yield Button("Override and continue", id="yes", variant="error")
+                yield Button("Cancel (escape)", id="no")
+
+    def on_mount(self) -> None:
+        self.query_one("#override", Input).focus()
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        self.dismiss(event.value.strip() or None)
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        self.dismiss(self.query_one("#override", Input).value.strip() or None if event.button.id == "yes" else None)
+
+    def action_cancel(self) -> None:
+        self.dismiss(None)
 
 
 class FaultDialog(ModalScreen[None]):

@@ -42,9 +42,9 @@ from ..widgets.run_panel import RunPanel, fmt_duration
 from ..widgets.trace import Trace
 from .base import StepScreen
 from .checklist import MARK
-from .dialogs import ConfirmDialog, FaultDialog
+from .dialogs import ConfirmDialog, FaultDialog, OverrideDialog
 
-BENIGN_EVENTS = {"start", "end", "heaters_off", "paused", "resumed", "force_saturated"}
+BENIGN_EVENTS = {"start", "end", "heaters_off", "paused", "resumed", "force_saturated", "heat_held", "heat_released"}
 
 
 class RunScreen(StepScreen):
@@ -62,6 +62,8 @@ class RunScreen(StepScreen):
     def __init__(self, bundle_id: str) -> None:
         super().__init__(bundle_id)
         self.phase = "setup"
+        self.session_meta: dict = {}  # the interlock's override, stored in the session
+        self.loop_options: dict = {}  # from the model choice (its measured error sets the response check)
         self.spec: TrialSpec | None = None
         self.session_path = None
         self.cycle_nums: list[int] = []
@@ -213,19 +215,66 @@ class RunScreen(StepScreen):
             return
         warning, _ = self.bundle_warning()
         if not warning:
-            self.begin(spec, path)
+            self.gate(spec, path)
             return
 
         def answer(yes: bool | None) -> None:
             if yes and self.phase == "setup":
-                self.begin(spec, path)
+                self.gate(spec, path)
 
         self.app.push_screen(ConfirmDialog(f"{warning} Run it anyway?", "Run anyway", "Cancel", danger=False), answer)
 
-    def begin(self, spec: TrialSpec, path) -> None:
+    def gate(self, spec: TrialSpec, path) -> None:
+        """The bench's interlock (the real rig heats only a checked bundle, or with an override), then the
+        summary of what will heat, confirmed, then the run."""
+        from ...procedures.interlocks import InterlockError, heating_interlock, parse_override
+
+        rec = self.registry.get(self.bundle_id)
+        what = "the lift" if self.protocol == "lift" else "a fatigue run"
+        try:
+            warning, stored = heating_interlock(rec, self.bundle_id, self.settings.rig_kind, what)
+        except InterlockError as refusal:
+            def overridden(text: str | None) -> None:
+                if text is None or self.phase != "setup":
+                    return
+                try:
+                    again = heating_interlock(rec, self.bundle_id, self.settings.rig_kind, what, parse_override(text))
+                except InterlockError as exc:
+                    self.set_line("#setup-error", f"Cannot start: {exc}", "error")
+                    return
+                self.confirm_heating(spec, path, *again)
+
+            self.app.push_screen(OverrideDialog(str(refusal)), overridden)
+            return
+        self.confirm_heating(spec, path, warning, stored)
+
+    def confirm_heating(self, spec: TrialSpec, path, warning: str | None, override: dict | None) -> None:
+        from ...procedures.interlocks import heating_summary
+
+        meta = {"override": override} if override else {}
+        if not self.settings.confirm_heating:
+            self.begin(spec, path, meta)
+            return
+        choice, _, _ = self.choose_model(spec.channel)
+        per = planned_cycle_s(spec.controller, spec.t_set_c, choice.model, **spec.generator_params)
+        summary = heating_summary(bundle=spec.bundle, controller=spec.controller, t_set_c=spec.t_set_c,
+                                  cycles=spec.cycles, expected_s=per * spec.cycles, model_source=choice.source,
+                                  rig_kind=self.settings.rig_kind)
+        note = f"\n\nNote: {warning}." if warning else ""
+
+        def answer(yes: bool | None) -> None:
+            if yes and self.phase == "setup":
+                self.begin(spec, path, meta)
+
+        self.app.push_screen(ConfirmDialog(f"Start heating?\n\n{summary}.{note}", "Start heating", "Cancel",
+                                           danger=False), answer)
+
+    def begin(self, spec: TrialSpec, path, session_meta: dict | None = None) -> None:
         choice, _, _ = self.choose_model(spec.channel)
         rec = self.registry.get(self.bundle_id)
         app = self.app
+        self.session_meta = dict(session_meta or {})  # read by run_procedure in its thread, set before it starts
+        self.loop_options = choice.loop_options()
 
         def work(runner):
             return self.run_procedure(runner, app.rig, app.clock, spec, choice.model, choice.source, path, rec)
@@ -381,7 +430,8 @@ class FatigueScreen(RunScreen):
         return str(self.query_one("#controller", Select).value), t_set, cycles, channel
 
     def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
-        options = TrialOptions(model_source=source, bundle_record=rec.to_dict() if rec else None)
+        options = TrialOptions(model_source=source, bundle_record=rec.to_dict() if rec else None,
+                               extra_metadata=self.session_meta or None, loop_options=self.loop_options)
         result, _ = run_trial(spec, rig, clock, model, path, options=options, listener=runner)
         return result
 
@@ -546,7 +596,8 @@ class LiftScreen(RunScreen):
         with bench.lift_load(rig):  # the limb on its side: free motion, no force plate
             result, _, outcome = run_lift(
                 spec, rig, clock, model, path, lift=LiftOptions(camera=self.settings.camera),
-                options=TrialOptions(model_source=source, bundle_record=rec.to_dict() if rec else None),
+                options=TrialOptions(model_source=source, bundle_record=rec.to_dict() if rec else None,
+                                     extra_metadata=self.session_meta or None, loop_options=self.loop_options),
                 listener=_LiftScreenListener(runner, self))
         self.lift_outcome = outcome
         return result

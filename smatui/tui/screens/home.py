@@ -59,9 +59,9 @@ def checks_sentence(checks: list[dict]) -> str:
 
 class HomeScreen(Screen):
     BINDINGS = [
-        Binding("n", "step('register')", "New"),  # short words: Quit and Help must fit the footer at 80 columns
-        Binding("c", "step('checklist')", "Checklist"),
-        Binding("k", "step('calibrate')", "Calibrate"),
+        Binding("n", "step('register')", "New"),  # short words: Quit, HEAT OFF and Help must fit at 80 columns
+        Binding("c", "step('checklist')", "Checks"),
+        Binding("k", "step('calibrate')", "Calib"),
         Binding("f", "step('fatigue')", "Fatigue"),
         Binding("l", "step('lift')", "Lift"),
         Binding("r", "step('report')", "Report"),
@@ -76,7 +76,7 @@ class HomeScreen(Screen):
             yield Static(id="next-step", classes="hint")
             yield Static("[b]Recent sessions[/b]", classes="section")
             yield DataTable(id="sessions", cursor_type="row", zebra_stripes=True)
-        yield Footer()
+        yield Footer(compact=True)  # compact: every key, HEAT OFF included, fits at 80 columns
 
     def on_mount(self) -> None:
         t = self.query_one("#bundles", DataTable)
