@@ -34,8 +34,9 @@ def planted(minutes: float, seed: int, method: str):
 def simulated(minutes: float, seed: int, folder: Path) -> Path:
     clock = VirtualClock()
     rig = SimulatedRig(clock, seed=seed)
-    _, _, path = run_calibration(rig, clock, folder / f"cal_{minutes:g}_{seed}.h5",
-                                 params=RandomPWMParams(duration_s=minutes * 60.0), seed=seed)
+    _, _, path = run_calibration(
+        rig, clock, folder / f"cal_{minutes:g}_{seed}.h5", params=RandomPWMParams(duration_s=minutes * 60.0), seed=seed
+    )
     return path
 
 
@@ -45,9 +46,11 @@ def summarise(label: str, fits, ref: ThermalModel) -> None:
     a2 = np.array([100 * (f.model.alpha2 / ref.alpha2 - 1) for f in fits])
     err = np.array([f.free_run_rmse_heating_c for f in fits if f.free_run_rmse_heating_c is not None])
     why = collections.Counter(c.name for f in fits for c in f.checks if not c.ok)
-    print(f"{label:34s} {len(acc):2d}/{len(fits):<2d} accepted  T_amb median {np.median(t_amb):7.1f} "
-          f"[{t_amb.min():8.1f}, {t_amb.max():8.1f}] (ref {ref.t_amb_c:.1f})  alpha2 {np.median(a2):+6.1f} % "
-          f"[{a2.min():+6.1f}, {a2.max():+6.1f}]  rmse heating {np.median(err):5.2f}  refused by {dict(why) or '-'}")
+    print(
+        f"{label:34s} {len(acc):2d}/{len(fits):<2d} accepted  T_amb median {np.median(t_amb):7.1f} "
+        f"[{t_amb.min():8.1f}, {t_amb.max():8.1f}] (ref {ref.t_amb_c:.1f})  alpha2 {np.median(a2):+6.1f} % "
+        f"[{a2.min():+6.1f}, {a2.max():+6.1f}]  rmse heating {np.median(err):5.2f}  refused by {dict(why) or '-'}"
+    )
 
 
 def main() -> None:

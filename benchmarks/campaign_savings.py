@@ -22,9 +22,15 @@ def one_seed(job: tuple) -> dict:
         t0 = time.perf_counter()
         new_campaign(kind, folder, adaptive=kind == "adaptive", seed=seed, cycles=cycles)
         st = run_campaign(folder, kind, workers=1).status
-        out[kind] = {"rig_h": st.rig_s_spent / 3600.0, "rec_c": st.recommended_c, "ci_c": st.recommended_ci_c,
-                     "trials": len(st.trials), "early": sum(t.stopped_early for t in st.trials),
-                     "wall_s": time.perf_counter() - t0, "plant_c": plant_recommended_c(st)}
+        out[kind] = {
+            "rig_h": st.rig_s_spent / 3600.0,
+            "rec_c": st.recommended_c,
+            "ci_c": st.recommended_ci_c,
+            "trials": len(st.trials),
+            "early": sum(t.stopped_early for t in st.trials),
+            "wall_s": time.perf_counter() - t0,
+            "plant_c": plant_recommended_c(st),
+        }
     return out
 
 
@@ -53,11 +59,16 @@ def main() -> None:
         dg = None if plant is None or g["rec_c"] is None else g["rec_c"] - plant
         da = None if plant is None or a["rec_c"] is None else a["rec_c"] - plant
         ok += dg is not None and da is not None and abs(dg) <= 10 and abs(da) <= 10 and share <= 0.30
-        print(f"{r['seed']:4d}  {g['rig_h']:6.2f}  {_fmt(g['rec_c']):>6}  {a['rig_h']:7.2f}  {share:5.0%}  "
-              f"{_fmt(a['rec_c']):>7}  {a['trials']:6d}  {a['early']:5d}  {_fmt(plant):>7}  {_fmt(dg):>10}  {_fmt(da):>11}")
-    print(f"adaptive rig time: median {statistics.median(shares):.0%} of the grid's (max {max(shares):.0%}); "
-          f"seeds meeting the goal (both within 10 degC of the plant, adaptive <= 30 %): {ok} of {len(rows)}; "
-          f"wall {time.perf_counter() - t0:.0f} s")
+        print(
+            f"{r['seed']:4d}  {g['rig_h']:6.2f}  {_fmt(g['rec_c']):>6}  {a['rig_h']:7.2f}  {share:5.0%}  "
+            f"{_fmt(a['rec_c']):>7}  {a['trials']:6d}  {a['early']:5d}  {_fmt(plant):>7}  {_fmt(dg):>10}  "
+            f"{_fmt(da):>11}"
+        )
+    print(
+        f"adaptive rig time: median {statistics.median(shares):.0%} of the grid's (max {max(shares):.0%}); "
+        f"seeds meeting the goal (both within 10 degC of the plant, adaptive <= 30 %): {ok} of {len(rows)}; "
+        f"wall {time.perf_counter() - t0:.0f} s"
+    )
     if all(r["grid"]["plant_c"] is None for r in rows):
         print("note: the plant's own answer needs the maximum-life analysis' plant curve (procedures.demo); not found")
 

@@ -52,8 +52,9 @@ def write_csv(path: str, rows: int, chunk: int = 500_000) -> None:
 
 
 def child(path: str, fit: bool) -> tuple[int, float, int]:
-    out = subprocess.run([sys.executable, "-c", CHILD, path, "fit" if fit else "read"], capture_output=True,
-                         text=True, check=True).stdout.split()
+    out = subprocess.run(
+        [sys.executable, "-c", CHILD, path, "fit" if fit else "read"], capture_output=True, text=True, check=True
+    ).stdout.split()
     return int(out[0]), float(out[1]), int(out[2])
 
 
@@ -72,8 +73,10 @@ def main() -> None:
         n, secs, peak = child(path, args.fit)
         extra = peak - base
         print(f"read {n:,} rows in {secs:.1f} s{' (with the fit)' if args.fit else ''}")
-        print(f"peak RSS {peak / 1e6:.0f} MB; imports alone {base / 1e6:.0f} MB; "
-              f"for the data {extra / 1e6:.0f} MB = {extra / size:.2f}x the file size (target < 4x)")
+        print(
+            f"peak RSS {peak / 1e6:.0f} MB; imports alone {base / 1e6:.0f} MB; "
+            f"for the data {extra / 1e6:.0f} MB = {extra / size:.2f}x the file size (target < 4x)"
+        )
 
 
 if __name__ == "__main__":

@@ -29,10 +29,16 @@ def main() -> None:
         print(f"smatui demo (14 fatigue trials of 100 cycles, 2 lifts of {args.lift_cycles} cycles): {demo_s:.1f} s")
         fatigue_only = timed(["demo", "--sessions", str(Path(d) / "demo2"), "--lift-cycles", "0"])
         print(f"smatui demo --lift-cycles 0 (the 14 fatigue trials only): {fatigue_only:.1f} s")
-        for label, extra in (("terminal", []), ("--json", ["--json"]), ("--out (Markdown + PNG)", ["--out", str(Path(d) / "r")])):
+        for label, extra in (
+            ("terminal", []),
+            ("--json", ["--json"]),
+            ("--out (Markdown + PNG)", ["--out", str(Path(d) / "r")]),
+        ):
             times = [timed(["report", str(sessions), *extra]) for _ in range(args.repeat)]
-            print(f"smatui report over 14 trials + 2 lifts, {label}: median {statistics.median(times):.2f} s "
-                  f"(min {min(times):.2f}); target < 2 s")
+            print(
+                f"smatui report over 14 trials + 2 lifts, {label}: median {statistics.median(times):.2f} s "
+                f"(min {min(times):.2f}); target < 2 s"
+            )
 
 
 if __name__ == "__main__":

@@ -83,10 +83,13 @@ def ping_flood() -> None:
         st1 = rig.harness.stats()
         tel = [t for _, t in rig.telemetry_history()[n0:]]
         span_s = (tel[-1].t_ms - tel[0].t_ms) / 1000 if len(tel) > 1 else float("nan")
-        print(f"ping flood: {st1['host_frames'] - st0['host_frames']} PINGs in 2 s; telemetry {(len(tel) - 1) / span_s:.1f} "
-              f"frames/s (period 100 ms); answers dropped {tel[-1].tx_dropped}; board resets "
-              f"{'none' if rig.link_ok else rig.link_stats()['link_lost_reason']}; loop busy max "
-              f"{st1['busy_cycles_max'] / 16e3:.1f} ms per 100 ms")
+        print(
+            f"ping flood: {st1['host_frames'] - st0['host_frames']} PINGs in 2 s; telemetry "
+            f"{(len(tel) - 1) / span_s:.1f} "
+            f"frames/s (period 100 ms); answers dropped {tel[-1].tx_dropped}; board resets "
+            f"{'none' if rig.link_ok else rig.link_stats()['link_lost_reason']}; loop busy max "
+            f"{st1['busy_cycles_max'] / 16e3:.1f} ms per 100 ms"
+        )
     finally:
         stop.set()
         rig.close()
@@ -102,12 +105,16 @@ def sda_and_chip_reset_and_hx() -> None:
         t1 = rig.harness.stats()["t_s"]
         until(lambda: rig.read_sample().channel_status == (0, 0, 0, 0))
         t2 = rig.harness.stats()["t_s"]
-        print(f"stuck SDA: bus recovered within {t1 - t0:.3f} s (as seen by the host), all wires healthy again "
-              f"{t2 - t0:.3f} s after the fault")
+        print(
+            f"stuck SDA: bus recovered within {t1 - t0:.3f} s (as seen by the host), all wires healthy again "
+            f"{t2 - t0:.3f} s after the fault"
+        )
         t0 = rig.harness.stats()["t_s"]
         rig.harness.reset_chip(2)
         until(lambda: rig.last_telemetry().chip_resets[2] >= 1)
-        print(f"chip reset to 18-bit: re-configured within {rig.harness.stats()['t_s'] - t0:.3f} s (re-check round 1 s)")
+        print(
+            f"chip reset to 18-bit: re-configured within {rig.harness.stats()['t_s'] - t0:.3f} s (re-check round 1 s)"
+        )
         t0 = rig.harness.stats()["t_s"]
         rig.harness.set_hx_stuck_low(True)
         until(lambda: rig.read_sample().status & RigStatus.FORCE_STUCK)

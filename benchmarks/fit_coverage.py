@@ -42,8 +42,10 @@ def main() -> None:
     ap.add_argument("--families", nargs="+", choices=FAMILIES, default=list(FAMILIES))
     args = ap.parse_args()
     print(f"{args.repeats} repeats per family, seed {args.seed}, interval: {args.ci}")
-    print(f"{'family':9s} {'ok':>6s} | {'cover':>7s}  {'bias':>7s}  {'max err':>7s}  {'half N':>7s} (ok trials)"
-          f" | {'cover':>7s}  {'bias':>7s}  {'max err':>7s}  {'half N':>7s} (all with numbers) | statuses")
+    print(
+        f"{'family':9s} {'ok':>6s} | {'cover':>7s}  {'bias':>7s}  {'max err':>7s}  {'half N':>7s} (ok trials)"
+        f" | {'cover':>7s}  {'bias':>7s}  {'max err':>7s}  {'half N':>7s} (all with numbers) | statuses"
+    )
     for name in args.families:
         rng = np.random.default_rng(args.seed)
         statuses, ok_rows, all_rows = Counter(), [], []
@@ -58,8 +60,10 @@ def main() -> None:
                 if f.ok:
                     ok_rows.append(row)
         ms = (time.perf_counter() - t0) / args.repeats * 1e3
-        print(f"{name:9s} {len(ok_rows) / args.repeats:6.1%} | {summary(ok_rows)}            | {summary(all_rows)}"
-              f"                     | {dict(statuses)} ({ms:.0f} ms/fit)")
+        print(
+            f"{name:9s} {len(ok_rows) / args.repeats:6.1%} | {summary(ok_rows)}            | {summary(all_rows)}"
+            f"                     | {dict(statuses)} ({ms:.0f} ms/fit)"
+        )
 
 
 if __name__ == "__main__":

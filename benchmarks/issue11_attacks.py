@@ -51,8 +51,10 @@ def main():
     print("== 1. full disk")
     tiny = tmp / "tiny"
     if mount(tiny, "size=1m"):
-        show("100-cycle run into a 1 MB tmpfs", *smatui(*RUN[:-4], "--cycles", "100", "--bundle", "B1",
-                                                       "--sessions", tiny / "s"))
+        show(
+            "100-cycle run into a 1 MB tmpfs",
+            *smatui(*RUN[:-4], "--cycles", "100", "--bundle", "B1", "--sessions", tiny / "s"),
+        )
         # The free-space check refuses it before it starts; to fill the disk during a run, start small runs
         # into a disk with 40 kB left until one hits the end of it.
         (tiny / "s").mkdir(exist_ok=True)
@@ -60,20 +62,42 @@ def main():
         (tiny / "filler").write_bytes(b"\0" * max(0, free - 600_000))
 
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
-        code = ("import smatui.store.folder as f; f.SESSION_MARGIN_BYTES = 0; f.ROW_SAFETY = 0.01; "
-                "import sys; from smatui.cli import main; sys.exit(main(sys.argv[1:]))")
+        code = (
+            "import smatui.store.folder as f; f.SESSION_MARGIN_BYTES = 0; f.ROW_SAFETY = 0.01; "
+            "import sys; from smatui.cli import main; sys.exit(main(sys.argv[1:]))"
+        )
         t0 = time.perf_counter()
-        r = subprocess.run([sys.executable, "-c", code, *RUN[:-4], "--cycles", "100", "--bundle", "B2",
-                            "--sessions", str(tiny / "s"), "--session", "full", "--json"],
-                           capture_output=True, text=True, env=env, timeout=300)
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                code,
+                *RUN[:-4],
+                "--cycles",
+                "100",
+                "--bundle",
+                "B2",
+                "--sessions",
+                str(tiny / "s"),
+                "--session",
+                "full",
+                "--json",
+            ],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=300,
+        )
         show("disk fills during the run", r.returncode, time.perf_counter() - t0, r.stdout, r.stderr)
         from smatui.store.session import read_session
 
         if (tiny / "s" / "full.h5").exists():
             s = read_session(tiny / "s" / "full.h5")
             kinds = [e["kind"] for e in s.events]
-            print(f"   file: status {s.status!r}, {len(s.samples)} rows, zero rows from {s.zero_rows_from}, "
-                  f"events {kinds[-4:]}; JSON status {json.loads(r.stdout)['status'] if r.stdout else None}")
+            print(
+                f"   file: status {s.status!r}, {len(s.samples)} rows, zero rows from {s.zero_rows_from}, "
+                f"events {kinds[-4:]}; JSON status {json.loads(r.stdout)['status'] if r.stdout else None}"
+            )
         subprocess.run(["umount", "-l", str(tiny)])
     else:
         print("   (cannot mount a tmpfs: not root)")
@@ -109,21 +133,44 @@ def main():
         f["status"][()] = np.array(b"running".ljust(16), dtype="S16")
     rc, secs, out, err = smatui("report", bad, "--json")
     doc = json.loads(out) if out else {}
-    show("report: abc, no t_set, ch 9, mark only", rc, secs, out, err,
-         f" | {len(doc.get('trials', []))} trials, skipped {len(doc.get('skipped', []))}, flagged "
-         f"{[Path(f['path']).name for f in doc.get('flagged', [])]}")
+    show(
+        "report: abc, no t_set, ch 9, mark only",
+        rc,
+        secs,
+        out,
+        err,
+        f" | {len(doc.get('trials', []))} trials, skipped {len(doc.get('skipped', []))}, flagged "
+        f"{[Path(f['path']).name for f in doc.get('flagged', [])]}",
+    )
     for line in err.strip().splitlines():
         print("   " + line[:160])
 
     print("== 4. values that switch protection off")
-    for name, extra in (("--hard-limit nan", ["--hard-limit", "nan"]), ("--hard-limit 1000", ["--hard-limit", "1000"]),
-                        ("--hard-limit inf", ["--hard-limit", "inf"])):
+    for name, extra in (
+        ("--hard-limit nan", ["--hard-limit", "nan"]),
+        ("--hard-limit 1000", ["--hard-limit", "1000"]),
+        ("--hard-limit inf", ["--hard-limit", "inf"]),
+    ):
         show(name, *smatui(*RUN, *extra, "--sessions", tmp / "p4"))
     show("calibrate --temp-limit nan", *smatui("calibrate", "--temp-limit", "nan", "--sessions", tmp / "p4"))
     show("calibrate --minutes inf", *smatui("calibrate", "--minutes", "inf", "--sessions", tmp / "p4"))
     for v in ("-300", "nan", "inf"):
-        show(f"import --t-set {v}", *smatui("import", "timeseries", "x.csv", "--controller", "C1", "--t-set", v,
-                                            "--bundle", "B1", "--sessions", tmp / "p4"))
+        show(
+            f"import --t-set {v}",
+            *smatui(
+                "import",
+                "timeseries",
+                "x.csv",
+                "--controller",
+                "C1",
+                "--t-set",
+                v,
+                "--bundle",
+                "B1",
+                "--sessions",
+                tmp / "p4",
+            ),
+        )
     csv = tmp / "per.csv"
     csv.write_text("controller,t_set_c,cycle,f_max_n\nC9,140,1,1.5\n")
     show("report --csv controller C9", *smatui("report", "--csv", csv))
@@ -132,15 +179,26 @@ def main():
 
     print("== 5. eight concurrent runs into one folder")
     shared = tmp / "shared"
-    procs = [subprocess.Popen([*SMATUI, *RUN[:-2], "--bundle", f"C{i}", "--sessions", str(shared)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for i in range(8)]
+    procs = [
+        subprocess.Popen(
+            [*SMATUI, *RUN[:-2], "--bundle", f"C{i}", "--sessions", str(shared)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(8)
+    ]
     rcs = [p.wait() for p in procs]
     reg = json.loads((shared / "bundles.json").read_text())["bundles"]
     mode = oct(os.stat(shared / "bundles.json").st_mode & 0o777)
     temps = [p.name for p in shared.glob(".bundles-*")]
     print(f"   exits {rcs}; bundles in bundles.json: {len(reg)} of 8; mode {mode}; temp files left {temps}")
-    p1 = subprocess.Popen([*SMATUI, *RUN[:-4], "--cycles", "30", "--bundle", "SAME", "--sessions", str(shared),
-                           "--speed", "5"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    p1 = subprocess.Popen(
+        [*SMATUI, *RUN[:-4], "--cycles", "30", "--bundle", "SAME", "--sessions", str(shared), "--speed", "5"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     time.sleep(4)
     show("second run on a bundle in use", *smatui(*RUN[:-2], "--bundle", "SAME", "--sessions", shared))
     p1.send_signal(signal.SIGKILL)
@@ -158,27 +216,47 @@ def main():
     if mount(ro, "ro,size=1m"):
         show("--sessions on a read-only fs", *smatui(*RUN, "--sessions", ro / "s"))
         subprocess.run(["umount", "-l", str(ro)])
-    show("calibrate --channel 9", *smatui("calibrate", "--minutes", "1", "--channel", "9", "--sessions", tmp / "p6"),
-         note=f" | files left: {len(list((tmp / 'p6').glob('*.h5')))}")
-    show("--save-model into a missing folder", *smatui("calibrate", "--minutes", "1", "--save-model",
-                                                      tmp / "nope" / "m.json", "--sessions", tmp / "p6"))
+    show(
+        "calibrate --channel 9",
+        *smatui("calibrate", "--minutes", "1", "--channel", "9", "--sessions", tmp / "p6"),
+        note=f" | files left: {len(list((tmp / 'p6').glob('*.h5')))}",
+    )
+    show(
+        "--save-model into a missing folder",
+        *smatui("calibrate", "--minutes", "1", "--save-model", tmp / "nope" / "m.json", "--sessions", tmp / "p6"),
+    )
     (tmp / "list.json").write_text("[1, 2]")
     show("--model is a JSON list", *smatui(*RUN, "--model", tmp / "list.json", "--sessions", tmp / "p6"))
     (tmp / "null.json").write_text('{"a1": 0.98, "a2": 5, "a3": 0.7, "dt_s": null}')
     show("--model with dt_s null", *smatui(*RUN, "--model", tmp / "null.json", "--sessions", tmp / "p6"))
-    two = [subprocess.Popen([*SMATUI, *RUN, "--bundle", f"T{i}", "--sessions", str(tmp / "p6"), "--session", "same"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for i in range(2)]
+    two = [
+        subprocess.Popen(
+            [*SMATUI, *RUN, "--bundle", f"T{i}", "--sessions", str(tmp / "p6"), "--session", "same"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(2)
+    ]
     outs = [(p.wait(), p.stderr.read().strip()) for p in two]
-    print(f"   two runs, one --session name: exits {[o[0] for o in outs]}; loser says: "
-          f"{[o[1][:110] for o in outs if o[0]][:1]}")
+    print(
+        f"   two runs, one --session name: exits {[o[0] for o in outs]}; loser says: "
+        f"{[o[1][:110] for o in outs if o[0]][:1]}"
+    )
     csv.write_text("controller,t_set_c,cycle,f_max_n\nC1,140,1e20,1.5\n")
     show("CSV cycle 1e20", *smatui("report", "--csv", csv))
     show("--speed 1e-300", *smatui(*RUN, "--speed", "1e-300", "--sessions", tmp / "p6"))
-    show("camera-calib --board 99999x99999", *smatui("camera-calib", "x.png", "--board", "99999x99999",
-                                                    "--square-mm", "20", "--out", tmp / "c.json"))
+    show(
+        "camera-calib --board 99999x99999",
+        *smatui("camera-calib", "x.png", "--board", "99999x99999", "--square-mm", "20", "--out", tmp / "c.json"),
+    )
     for delay in (0.3, 0.6, 1.2):
-        p = subprocess.Popen([*SMATUI, *RUN, "--sessions", str(tmp / f"sig{delay}"), "--speed", "20"],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        p = subprocess.Popen(
+            [*SMATUI, *RUN, "--sessions", str(tmp / f"sig{delay}"), "--speed", "20"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         time.sleep(delay)
         p.send_signal(signal.SIGINT)
         out, err = p.communicate()
@@ -198,11 +276,19 @@ def main():
     print("== 8. names and limits")
     show("bundle 's1\\n'", *smatui(*RUN[:-2], "--bundle", "s1\n", "--sessions", tmp / "p8"))
     rc, secs, out, err = smatui(*RUN[:-2], "--bundle", "B" + "x" * 40, "--sessions", tmp / "p8", "--json")
-    show("bundle id of 41 characters", rc, secs, out, err, f" | session {Path(json.loads(out)['session']).name}"
-         if rc == 0 else "")
+    show(
+        "bundle id of 41 characters",
+        rc,
+        secs,
+        out,
+        err,
+        f" | session {Path(json.loads(out)['session']).name}" if rc == 0 else "",
+    )
     show("demo --jobs 0", *smatui("demo", "--jobs", "0", "--sessions", tmp / "demo0"))
-    show("demo --jobs 100000 --cycles 1", *smatui("demo", "--jobs", "100000", "--cycles", "1", "--lift-cycles", "0",
-                                                   "--sessions", tmp / "demo1"))
+    show(
+        "demo --jobs 100000 --cycles 1",
+        *smatui("demo", "--jobs", "100000", "--cycles", "1", "--lift-cycles", "0", "--sessions", tmp / "demo1"),
+    )
     print(f"(work folder {tmp})")
     if not args.keep:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -31,14 +31,20 @@ def pct(values, q):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pings", type=int, default=300)
-    ap.add_argument("--seconds", type=float, default=3.0, help="how long to drive the heaters for the loop-time figures")
+    ap.add_argument(
+        "--seconds", type=float, default=3.0, help="how long to drive the heaters for the loop-time figures"
+    )
     args = ap.parse_args()
 
     ensure_built()
-    size = subprocess.run(["make", "-C", str(firmware_dir()), "-s", "size"], capture_output=True, text=True, check=True).stdout
+    size = subprocess.run(
+        ["make", "-C", str(firmware_dir()), "-s", "size"], capture_output=True, text=True, check=True
+    ).stdout
     m = re.search(r"flash (\d+) bytes.*RAM (\d+) bytes", size)
-    print(f"firmware: flash {int(m.group(1))} bytes of 65536 budget (ATmega2560 has 262144), "
-          f"static RAM {int(m.group(2))} bytes of 4096 budget (chip has 8192)")
+    print(
+        f"firmware: flash {int(m.group(1))} bytes of 65536 budget (ATmega2560 has 262144), "
+        f"static RAM {int(m.group(2))} bytes of 4096 budget (chip has 8192)"
+    )
 
     rig = open_emulated_rig()
     try:
@@ -48,8 +54,10 @@ def main() -> None:
         for _ in range(args.pings):
             rtts.append(rig.ping() * 1000)
             time.sleep(0.005)
-        print(f"link round trip (PING -> ACK, {len(rtts)} pings): median {statistics.median(rtts):.2f} ms, "
-              f"p95 {pct(rtts, 95):.2f} ms, p99 {pct(rtts, 99):.2f} ms, max {max(rtts):.2f} ms")
+        print(
+            f"link round trip (PING -> ACK, {len(rtts)} pings): median {statistics.median(rtts):.2f} ms, "
+            f"p95 {pct(rtts, 95):.2f} ms, p99 {pct(rtts, 99):.2f} ms, max {max(rtts):.2f} ms"
+        )
 
         before = rig.harness.stats()
         t_end = time.monotonic() + args.seconds
@@ -70,15 +78,26 @@ def main() -> None:
     for key in ("busy_cycles_mean", "awake_cycles_mean"):
         st[key] = (st[key] * st["windows"] - before[key] * before["windows"]) / max(1, n)
     st["windows"] = n
-    print(f"firmware loop time per {st['window_s'] * 1000:.0f} ms period ({period_cycles:.0f} cycles at 16 MHz), "
-          f"over {st['windows']} periods:")
-    print(f"  main-loop work (busy pin): mean {st['busy_cycles_mean']:.0f} cycles ({100 * st['busy_cycles_mean'] / period_cycles:.1f}%), "
-          f"max {st['busy_cycles_max']:.0f} cycles ({100 * st['busy_cycles_max'] / period_cycles:.1f}%)")
-    print(f"  CPU awake (work + interrupts): mean {st['awake_cycles_mean']:.0f} cycles ({100 * st['awake_cycles_mean'] / period_cycles:.1f}%), "
-          f"max {st['awake_cycles_max']:.0f} cycles")
+    print(
+        f"firmware loop time per {st['window_s'] * 1000:.0f} ms period ({period_cycles:.0f} cycles at 16 MHz), "
+        f"over {st['windows']} periods:"
+    )
+    print(
+        f"  main-loop work (busy pin): mean {st['busy_cycles_mean']:.0f} cycles "
+        f"({100 * st['busy_cycles_mean'] / period_cycles:.1f}%), "
+        f"max {st['busy_cycles_max']:.0f} cycles ({100 * st['busy_cycles_max'] / period_cycles:.1f}%)"
+    )
+    print(
+        f"  CPU awake (work + interrupts): mean {st['awake_cycles_mean']:.0f} cycles "
+        f"({100 * st['awake_cycles_mean'] / period_cycles:.1f}%), "
+        f"max {st['awake_cycles_max']:.0f} cycles"
+    )
     print(f"  longest single loop pass: {st['busy_pulse_max']} cycles ({st['busy_pulse_max'] / 16:.0f} us)")
-    print(f"emulator pace: {st['realtime_factor']:.3f}x real time; frames host->MCU {st['host_frames'] - before['host_frames']} "
-          f"in {args.seconds:.0f} s; link: {link['crc_errors']} CRC errors, {link['lost_frames']} lost frames")
+    print(
+        f"emulator pace: {st['realtime_factor']:.3f}x real time; frames host->MCU "
+        f"{st['host_frames'] - before['host_frames']} "
+        f"in {args.seconds:.0f} s; link: {link['crc_errors']} CRC errors, {link['lost_frames']} lost frames"
+    )
 
 
 if __name__ == "__main__":

@@ -38,8 +38,15 @@ def measure(periods: int) -> np.ndarray:
     gen = C2Generator(140.0, cycles, C2Params(heat_s=10.0, cool_s=10.0))
     with tempfile.TemporaryDirectory() as d:
         writer = SessionWriter(Path(d) / "lat.h5", n_channels=4, metadata={"protocol": "benchmark"})
-        loop = ControlLoop(rig, clock, gen, Supervisor(rig.nominal_model(), 140.0),
-                           LoopConfig(t_set_c=140.0, keep_lateness=True), writer=writer, listener=_StopAfter(periods))
+        loop = ControlLoop(
+            rig,
+            clock,
+            gen,
+            Supervisor(rig.nominal_model(), 140.0),
+            LoopConfig(t_set_c=140.0, keep_lateness=True),
+            writer=writer,
+            listener=_StopAfter(periods),
+        )
         res = loop.run()
     return np.array(res.lateness_s[:periods]) * 1e3
 
@@ -49,8 +56,11 @@ def main() -> None:
     ap.add_argument("--periods", type=int, default=600)
     args = ap.parse_args()
     lat = measure(args.periods)
-    print(f"{len(lat)} periods at 5 Hz: lateness p50 {np.percentile(lat, 50):.3f} ms, p99 {np.percentile(lat, 99):.3f} ms, "
-          f"max {lat.max():.3f} ms; target p99 < 1 ms")
+    print(
+        f"{len(lat)} periods at 5 Hz: lateness p50 {np.percentile(lat, 50):.3f} ms, p99 {np.percentile(lat, 99):.3f} "
+        "ms, "
+        f"max {lat.max():.3f} ms; target p99 < 1 ms"
+    )
 
 
 if __name__ == "__main__":

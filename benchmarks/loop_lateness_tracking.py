@@ -50,8 +50,10 @@ def _load() -> str:
 
 
 def summary(lat_ms: np.ndarray) -> str:
-    return (f"{len(lat_ms)} periods: lateness p50 {np.percentile(lat_ms, 50):.3f} ms, "
-            f"p99 {np.percentile(lat_ms, 99):.3f} ms, max {lat_ms.max():.3f} ms")
+    return (
+        f"{len(lat_ms)} periods: lateness p50 {np.percentile(lat_ms, 50):.3f} ms, "
+        f"p99 {np.percentile(lat_ms, 99):.3f} ms, max {lat_ms.max():.3f} ms"
+    )
 
 
 def main() -> int:
@@ -60,8 +62,11 @@ def main() -> int:
     ap.add_argument("--size", default="640x480", help="synthetic camera frame size WxH")
     ap.add_argument("--fps", type=float, default=30.0)
     ap.add_argument("--no-baseline", action="store_true", help="no interleaved blocks with tracking paused")
-    ap.add_argument("--normal-priority", action="store_true",
-                    help="skip what ControlLoop does on a real clock (GC freeze, SCHED_FIFO where allowed)")
+    ap.add_argument(
+        "--normal-priority",
+        action="store_true",
+        help="skip what ControlLoop does on a real clock (GC freeze, SCHED_FIFO where allowed)",
+    )
     args = ap.parse_args()
     policy = "normal priority (--normal-priority)"
     if not args.normal_priority:
@@ -113,8 +118,10 @@ def main() -> int:
     det = sum(p.detected for p in points)
     rate = len(points) / wall_on if wall_on else float("nan")
     print(f"tracking {w}x{h} at {args.fps:g} fps in a child process: {summary(np.array(on))}")
-    print(f"  tracked {len(points)} frames ({rate:.1f} fps while on, {det / max(len(points), 1):.0%} detected), "
-          f"tracker CPU {100 * cpu_on / wall_on:.0f} % of one core while on")
+    print(
+        f"  tracked {len(points)} frames ({rate:.1f} fps while on, {det / max(len(points), 1):.0%} detected), "
+        f"tracker CPU {100 * cpu_on / wall_on:.0f} % of one core while on"
+    )
     if off:
         print(f"same run, tracking paused (baseline): {summary(np.array(off))}")
     print(f"after: {_load()}; target with tracking: p99 < 2 ms, max < 10 ms")

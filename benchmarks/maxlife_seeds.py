@@ -29,9 +29,16 @@ def one_seed(seed: int, cycles: int, jobs: int, root: Path) -> dict:
     analyse_s = time.perf_counter() - t0
     cmp = compare_with_plant(report)
     paper = analyse(trials, rule="paper").max_life.recommended_c
-    return {"seed": seed, "rec": cmp.recommended_c, "ci": cmp.recommended_ci_c, "plant": cmp.plant_recommended_c,
-            "paper": paper, "suspects": [Path(s).stem for s in report.suspect_sessions],
-            "status": report.curve.status, "analyse_s": analyse_s}
+    return {
+        "seed": seed,
+        "rec": cmp.recommended_c,
+        "ci": cmp.recommended_ci_c,
+        "plant": cmp.plant_recommended_c,
+        "paper": paper,
+        "suspects": [Path(s).stem for s in report.suspect_sessions],
+        "status": report.curve.status,
+        "analyse_s": analyse_s,
+    }
 
 
 def main() -> None:
@@ -40,7 +47,10 @@ def main() -> None:
     ap.add_argument("--cycles", type=int, default=100)
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
-    print(f"{'seed':>4} {'curve C':>8} {'95% CI C':>12} {'plant C':>8} {'diff':>6} {'paper C':>8} {'analyse s':>9}  suspects")
+    print(
+        f"{'seed':>4} {'curve C':>8} {'95% CI C':>12} {'plant C':>8} {'diff':>6} {'paper C':>8} {'analyse s':>9}  "
+        "suspects"
+    )
     worst = 0.0
     with tempfile.TemporaryDirectory() as d:
         for seed in args.seeds:
@@ -49,9 +59,15 @@ def main() -> None:
             worst = max(worst, abs(diff) if diff is not None else float("inf"))
             ci = f"[{r['ci'][0]:g}, {r['ci'][1]:g}]" if r["ci"] else "-"
             rec = f"{r['rec']:g}" if r["rec"] is not None else r["status"]
-            print(f"{seed:>4} {rec:>8} {ci:>12} {r['plant']!s:>8} {diff if diff is not None else '-'!s:>6} "
-                  f"{r['paper']!s:>8} {r['analyse_s']:>9.2f}  {', '.join(r['suspects']) or '-'}", flush=True)
-    print(f"worst |recommended - plant| = {worst:g} degC (target <= {TARGET_C:g}): {'PASS' if worst <= TARGET_C else 'FAIL'}")
+            print(
+                f"{seed:>4} {rec:>8} {ci:>12} {r['plant']!s:>8} {diff if diff is not None else '-'!s:>6} "
+                f"{r['paper']!s:>8} {r['analyse_s']:>9.2f}  {', '.join(r['suspects']) or '-'}",
+                flush=True,
+            )
+    print(
+        f"worst |recommended - plant| = {worst:g} degC (target <= {TARGET_C:g}): "
+        f"{'PASS' if worst <= TARGET_C else 'FAIL'}"
+    )
 
 
 if __name__ == "__main__":

@@ -33,8 +33,14 @@ def main() -> None:
         for k in range(args.repeat):
             rig_s, wall_s, size = one_run(args.cycles, Path(d), k)
             rates.append(rig_s / wall_s)
-            print(f"run {k + 1}: {rig_s:.0f} rig-s in {wall_s:.2f} wall-s = {rig_s / wall_s:.0f} rig-s/s, file {size / 1e6:.1f} MB")
-    print(f"rig-seconds per wall-second: median {statistics.median(rates):.0f} (min {min(rates):.0f}, max {max(rates):.0f}); target >= 5000")
+            print(
+                f"run {k + 1}: {rig_s:.0f} rig-s in {wall_s:.2f} wall-s = {rig_s / wall_s:.0f} rig-s/s, file "
+                f"{size / 1e6:.1f} MB"
+            )
+    print(
+        f"rig-seconds per wall-second: median {statistics.median(rates):.0f} (min {min(rates):.0f}, max "
+        f"{max(rates):.0f}); target >= 5000"
+    )
 
 
 if __name__ == "__main__":

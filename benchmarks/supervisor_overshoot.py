@@ -62,19 +62,30 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--t-set", type=float, nargs="+", default=[120.0, 150.0, 180.0])
     ap.add_argument("--gamma", type=float, default=0.15)
-    ap.add_argument("--errors", type=float, nargs="+", default=[-20, -10, 0, 10, 20, 30, 40, 50],
-                    help="heating underprediction in percent (a2 scaled by 1 - x/100); negative overpredicts")
+    ap.add_argument(
+        "--errors",
+        type=float,
+        nargs="+",
+        default=[-20, -10, 0, 10, 20, 30, 40, 50],
+        help="heating underprediction in percent (a2 scaled by 1 - x/100); negative overpredicts",
+    )
     args = ap.parse_args()
     base = SIM_NOMINAL_MODEL
     rows = [(f"{x:+.0f} %", ThermalModel(base.a1, base.a2 * (1 - x / 100.0), base.a3, base.dt_s)) for x in args.errors]
     paper = ThermalModel.paper()
     rows.append((f"paper ({100 * (1 - paper.a2 / base.a2):+.0f} %)", paper))
-    print(f"C1, {args.cycles} cycles, gamma {args.gamma:g}, seeds 0-{args.seeds - 1}, T_SET {args.t_set}; "
-          f"base model: the simulated rig's calibration (alpha2 {base.alpha2:.1f} degC/s)")
-    print(f"{'a2 underpredicted by':>36} {'measured overshoot degC':>24} {'wire overshoot degC':>20}   "
-          f"{'calibration checks see, degC':>30}")
-    print(f"{'':>36} {'mean':>11} {'worst':>12} {'mean':>9} {'worst':>10}   {'rmse heating':>12} {'peak median':>11} "
-          f"{'worst under':>11}")
+    print(
+        f"C1, {args.cycles} cycles, gamma {args.gamma:g}, seeds 0-{args.seeds - 1}, T_SET {args.t_set}; "
+        f"base model: the simulated rig's calibration (alpha2 {base.alpha2:.1f} degC/s)"
+    )
+    print(
+        f"{'a2 underpredicted by':>36} {'measured overshoot degC':>24} {'wire overshoot degC':>20}   "
+        f"{'calibration checks see, degC':>30}"
+    )
+    print(
+        f"{'':>36} {'mean':>11} {'worst':>12} {'mean':>9} {'worst':>10}   {'rmse heating':>12} {'peak median':>11} "
+        f"{'worst under':>11}"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         temp, duty = calibration_run(Path(tmp))
         for method in ("output_error", "equation_error"):
@@ -82,11 +93,18 @@ def main() -> None:
             verdict = "accepted" if fit.accepted else "refused"
             rows.append((f"{method} fit ({100 * (1 - fit.model.a2 / base.a2):+.0f} %, {verdict})", fit.model))
         for label, model in rows:
-            res = np.array([overshoot(model, t, s, args.cycles, args.gamma, Path(tmp), label.split()[0])
-                            for t in args.t_set for s in range(args.seeds)])
+            res = np.array(
+                [
+                    overshoot(model, t, s, args.cycles, args.gamma, Path(tmp), label.split()[0])
+                    for t in args.t_set
+                    for s in range(args.seeds)
+                ]
+            )
             rmse, peak, under = what_the_checks_see(model, temp, duty)
-            print(f"{label:>36} {res[:, 0].mean():11.1f} {res[:, 0].max():12.1f} {res[:, 1].mean():9.1f} "
-                  f"{res[:, 1].max():10.1f}   {rmse:12.2f} {peak:11.2f} {under:11.2f}")
+            print(
+                f"{label:>36} {res[:, 0].mean():11.1f} {res[:, 0].max():12.1f} {res[:, 1].mean():9.1f} "
+                f"{res[:, 1].max():10.1f}   {rmse:12.2f} {peak:11.2f} {under:11.2f}"
+            )
 
 
 if __name__ == "__main__":

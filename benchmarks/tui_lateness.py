@@ -133,18 +133,25 @@ def main() -> int:
     for _ in range(5):
         out = subprocess.run([sys.executable, "-c", STARTUP_SNIPPET], capture_output=True, text=True, check=True)
         starts.append(float(out.stdout.strip().splitlines()[-1]))
-    print(f"start-up to first screen (fresh interpreter, imports included): median {statistics.median(starts) * 1000:.0f} ms, "
-          f"min {min(starts) * 1000:.0f} ms, max {max(starts) * 1000:.0f} ms over 5")
+    print(
+        "start-up to first screen (fresh interpreter, imports included): median "
+        f"{statistics.median(starts) * 1000:.0f} ms, "
+        f"min {min(starts) * 1000:.0f} ms, max {max(starts) * 1000:.0f} ms over 5"
+    )
 
     before, peak, after, wall, second = asyncio.run(memory_run(args.cycles))
-    print(f"RSS around a {args.cycles}-cycle C1 140 degC full-speed run in the TUI: before {before:.1f} MB, "
-          f"peak {peak:.1f} MB, after {after:.1f} MB (run took {wall:.1f} s of wall time); "
-          f"after a second {args.cycles}-cycle run {second:.1f} MB")
+    print(
+        f"RSS around a {args.cycles}-cycle C1 140 degC full-speed run in the TUI: before {before:.1f} MB, "
+        f"peak {peak:.1f} MB, after {after:.1f} MB (run took {wall:.1f} s of wall time); "
+        f"after a second {args.cycles}-cycle run {second:.1f} MB"
+    )
 
     if not args.skip_lateness:
         lat = asyncio.run(lateness(args.periods)) * 1000.0
-        print(f"control-loop lateness over {len(lat)} real-time periods at 5 Hz, TUI headless and redrawing: "
-              f"p50 {np.percentile(lat, 50):.3f} ms, p99 {np.percentile(lat, 99):.3f} ms, max {lat.max():.3f} ms")
+        print(
+            f"control-loop lateness over {len(lat)} real-time periods at 5 Hz, TUI headless and redrawing: "
+            f"p50 {np.percentile(lat, 50):.3f} ms, p99 {np.percentile(lat, 99):.3f} ms, max {lat.max():.3f} ms"
+        )
     return 0
 
 

@@ -6,11 +6,25 @@ import sys
 import pytest
 
 CORE = [
-    "smatui.control.loop", "smatui.control.calibration", "smatui.rig.sim", "smatui.rig.factory", "smatui.rig.serial_rig",
-    "smatui.rig.emulated", "smatui.store.session", "smatui.store.bundles", "smatui.analysis.report",
-    "smatui.analysis.commands", "smatui.analysis.lift", "smatui.procedures.fatigue", "smatui.procedures.lift",
-    "smatui.procedures.checks", "smatui.vision.runner", "smatui.vision.video_track",
-    "smatui.vision.board_calib", "smatui.procedures.bench", "smatui.procedures.demo",
+    "smatui.control.loop",
+    "smatui.control.calibration",
+    "smatui.rig.sim",
+    "smatui.rig.factory",
+    "smatui.rig.serial_rig",
+    "smatui.rig.emulated",
+    "smatui.store.session",
+    "smatui.store.bundles",
+    "smatui.analysis.report",
+    "smatui.analysis.commands",
+    "smatui.analysis.lift",
+    "smatui.procedures.fatigue",
+    "smatui.procedures.lift",
+    "smatui.procedures.checks",
+    "smatui.vision.runner",
+    "smatui.vision.video_track",
+    "smatui.vision.board_calib",
+    "smatui.procedures.bench",
+    "smatui.procedures.demo",
 ]
 
 
@@ -23,8 +37,10 @@ def test_core_module_does_not_import_textual(module):
 
 
 def test_headless_cli_commands_do_not_load_textual():
-    code = ("import sys; from smatui import cli; cli.build_parser(); "
-            "print([m for m in sys.modules if m.startswith('textual')])")
+    code = (
+        "import sys; from smatui import cli; cli.build_parser(); "
+        "print([m for m in sys.modules if m.startswith('textual')])"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.stdout.strip() == "[]", out.stderr
 
@@ -39,8 +55,13 @@ def test_only_the_store_opens_hdf5_files():
         if path.relative_to(root).parts[0] == "store":
             continue
         for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else []
+            )
             if any(n.split(".")[0] == "h5py" for n in names):
                 offenders.append(f"{path.relative_to(root)}:{node.lineno}")
     assert not offenders, "HDF5 belongs to smatui/store/: " + ", ".join(offenders)
@@ -50,8 +71,18 @@ def test_only_the_store_opens_hdf5_files():
 # front ends (cli, tui) -> procedures -> control, analysis, vision -> rig, store -> core (and smatui's version).
 # A package may import its own modules and any lower layer; peers of one layer stay apart, except that the
 # CLI starts the TUI.
-LAYER = {"smatui": 0, "core": 0, "rig": 1, "store": 1, "control": 2, "analysis": 2, "vision": 2, "procedures": 3,
-         "cli": 4, "tui": 4}
+LAYER = {
+    "smatui": 0,
+    "core": 0,
+    "rig": 1,
+    "store": 1,
+    "control": 2,
+    "analysis": 2,
+    "vision": 2,
+    "procedures": 3,
+    "cli": 4,
+    "tui": 4,
+}
 ALLOWED_PEERS = {("cli", "tui")}
 QUIET = ("analysis", "vision", "procedures", "control", "rig", "store", "core")  # never print, no argparse
 
@@ -74,7 +105,7 @@ def _imported(node, package) -> list[str]:
         return [a.name for a in node.names]
     if isinstance(node, ast.ImportFrom):
         if node.level:
-            base = package[:len(package) - node.level + 1]
+            base = package[: len(package) - node.level + 1]
             return [".".join(base + ([node.module] if node.module else []))]
         return [node.module or ""]
     return []
@@ -114,10 +145,18 @@ def test_the_direction_check_catches_what_the_code_used_to_do():
 
     then = [  # analysis/commands.py took UsageError from the CLI; control/loop.py the window rule from analysis;
         # rig/sim.py the model from control (all inside or outside functions)
-        (Path("analysis/commands.py"), ["smatui", "analysis"], ast.parse("def f():\n    from ..cli import UsageError\n")),
+        (
+            Path("analysis/commands.py"),
+            ["smatui", "analysis"],
+            ast.parse("def f():\n    from ..cli import UsageError\n"),
+        ),
         (Path("control/loop.py"), ["smatui", "control"], ast.parse("from ..analysis.cycles import window_c1\n")),
         (Path("rig/sim.py"), ["smatui", "rig"], ast.parse("import smatui.control.model\n")),
-        (Path("cli/__init__.py"), ["smatui", "cli"], ast.parse("from .tui import cmd_tui\nfrom ..core import errors\n")),
+        (
+            Path("cli/__init__.py"),
+            ["smatui", "cli"],
+            ast.parse("from .tui import cmd_tui\nfrom ..core import errors\n"),
+        ),
     ]
     found = upward_imports(then)
     assert [f.split(":")[0] for f in found] == ["analysis/commands.py", "control/loop.py", "rig/sim.py"]
@@ -140,10 +179,12 @@ def test_lower_layers_never_print_nor_parse_arguments():
 
 def test_smatui_run_does_not_import_scipy_or_matplotlib(tmp_path):
     # Startup time: scipy and matplotlib cost about a second of imports; a plain run needs neither.
-    code = ("import sys; from smatui.cli import main; "
-            f"rc = main(['run', '--controller', 'C2', '--t-set', '140', '--bundle', 'B1', '--cycles', '1', "
-            f"'--sessions', {str(tmp_path)!r}]); "
-            "print(rc, sorted({m.split('.')[0] for m in sys.modules} & {'scipy', 'matplotlib'}))")
+    code = (
+        "import sys; from smatui.cli import main; "
+        f"rc = main(['run', '--controller', 'C2', '--t-set', '140', '--bundle', 'B1', '--cycles', '1', "
+        f"'--sessions', {str(tmp_path)!r}]); "
+        "print(rc, sorted({m.split('.')[0] for m in sys.modules} & {'scipy', 'matplotlib'}))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "0 []"

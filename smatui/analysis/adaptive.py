@@ -37,14 +37,22 @@ class AdaptiveRule:
         if not self.safe_min_c < self.safe_max_c:
             raise ValueError("adaptive rule: the safe range needs safe_min_c < safe_max_c")
         if any(not self.safe_min_c <= t <= self.safe_max_c for t in self.seeds_c) or not self.seeds_c:
-            raise ValueError(f"adaptive rule: seed temperatures {self.seeds_c} must lie in the safe range "
-                             f"{self.safe_min_c:g}-{self.safe_max_c:g} degC")
+            raise ValueError(
+                f"adaptive rule: seed temperatures {self.seeds_c} must lie in the safe range "
+                f"{self.safe_min_c:g}-{self.safe_max_c:g} degC"
+            )
         if not self.target_width_c > 0 or self.max_trials < len(self.seeds_c):
             raise ValueError("adaptive rule: target_width_c must be positive and max_trials at least the seeds")
 
     def to_dict(self) -> dict:
-        return {"seeds_c": list(self.seeds_c), "safe_min_c": self.safe_min_c, "safe_max_c": self.safe_max_c,
-                "target_width_c": self.target_width_c, "step_c": self.step_c, "max_trials": self.max_trials}
+        return {
+            "seeds_c": list(self.seeds_c),
+            "safe_min_c": self.safe_min_c,
+            "safe_max_c": self.safe_max_c,
+            "target_width_c": self.target_width_c,
+            "step_c": self.step_c,
+            "max_trials": self.max_trials,
+        }
 
 
 @dataclass(frozen=True)

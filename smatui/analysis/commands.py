@@ -28,8 +28,9 @@ class ReportOutcome:
     flagged: list = field(default_factory=list)  # analysis.sessions.Skipped: reported, with a warning
 
 
-def build_report(paths: list[str], *, csv: str | None = None, selection: str = "rmse",
-                 out: str | None = None, rule: str = "curve") -> ReportOutcome:
+def build_report(
+    paths: list[str], *, csv: str | None = None, selection: str = "rmse", out: str | None = None, rule: str = "curve"
+) -> ReportOutcome:
     """Fit the decays of the named sessions (or a per-cycle CSV) and recommend T_SET; ``out`` also writes files."""
     from .importers.common import ImportFormatError
     from .report import analyse, to_json, write_report
@@ -91,9 +92,18 @@ def write_imported_session(path: Path, series, metadata: dict, tags: dict | None
         for k in range(n):
             temp = float(series.temp_c[k])
             w.append_sample(
-                float(series.t_s[k]), (temp,), float(series.force_n[k]), float(nominal[k]), float(series.duty[k]),
-                int(series.duty[k] < nominal[k] - 1e-9), int(series.cycle[k]), int(series.phase[k]), 0.0,
-                (0x01 if not np.isfinite(temp) else 0,), 0, k,
+                float(series.t_s[k]),
+                (temp,),
+                float(series.force_n[k]),
+                float(nominal[k]),
+                float(series.duty[k]),
+                int(series.duty[k] < nominal[k] - 1e-9),
+                int(series.cycle[k]),
+                int(series.phase[k]),
+                0.0,
+                (0x01 if not np.isfinite(temp) else 0,),
+                0,
+                k,
             )
         for tag_id, (xs, ys) in (tags or {}).items():
             for k in range(n):  # every row, so missed detections stay in the record as NaN
@@ -125,8 +135,9 @@ class ImportedSession:
     mapping: str = ""  # "given" or "detected, score 12.3"
 
 
-def import_timeseries(file: str, *, controller: str, t_set_c: float, bundle: str, sessions: str,
-                      session: str | None = None) -> ImportedSession:
+def import_timeseries(
+    file: str, *, controller: str, t_set_c: float, bundle: str, sessions: str, session: str | None = None
+) -> ImportedSession:
     """One session from a CSV t_s,temp_c,force_n,duty[,duty_nominal,cycle]."""
     from .importers import ImportFormatError, read_timeseries_csv
 
@@ -136,9 +147,15 @@ def import_timeseries(file: str, *, controller: str, t_set_c: float, bundle: str
     except (ImportFormatError, SessionError, OSError) as exc:
         raise InputError(str(exc)) from None
     path = _new_session_path(sessions, session or default_session_name(bundle, f"import_{controller}", t_set_c))
-    meta = {"protocol": "fatigue", "controller": controller, "t_set_c": t_set_c, "bundle_id": bundle,
-            "bundle": {"id": bundle}, "channel": 0,
-            "source": {"format": "timeseries-csv", "file": str(Path(file).resolve()), "cycles": series.cycle_source}}
+    meta = {
+        "protocol": "fatigue",
+        "controller": controller,
+        "t_set_c": t_set_c,
+        "bundle_id": bundle,
+        "bundle": {"id": bundle},
+        "channel": 0,
+        "source": {"format": "timeseries-csv", "file": str(Path(file).resolve()), "cycles": series.cycle_source},
+    }
     try:
         n = write_imported_session(path, series, meta)
     except SessionError as exc:
@@ -146,8 +163,15 @@ def import_timeseries(file: str, *, controller: str, t_set_c: float, bundle: str
     return ImportedSession(path, n, int(series.cycle.max()), series.cycle_source)
 
 
-def import_ezloophw(file: str, *, sessions: str, mapping: str = "", controller: str = "imported",
-                    t_set_c: float | None = None, bundle: str | None = None) -> tuple[list[ImportedSession], list[str]]:
+def import_ezloophw(
+    file: str,
+    *,
+    sessions: str,
+    mapping: str = "",
+    controller: str = "imported",
+    t_set_c: float | None = None,
+    bundle: str | None = None,
+) -> tuple[list[ImportedSession], list[str]]:
     """One session per driven wire of an ezloophw logger CSV; returns them and the reader's warnings."""
     from .importers import ImportFormatError, WireMappingError, parse_mapping, read_ezloophw
 
@@ -175,13 +199,28 @@ def import_ezloophw(file: str, *, sessions: str, mapping: str = "", controller: 
         limit = t_set_c
         if limit is None and wire.temp_limit_c is not None and np.isfinite(wire.temp_limit_c).any():
             limit = float(np.nanmax(wire.temp_limit_c))
-        meta = {"protocol": "fatigue" if controller in ("C1", "C2") else "imported", "controller": controller,
-                "t_set_c": limit, "bundle_id": name, "bundle": {"id": name}, "channel": 0,
-                "ctrl_params": wire.params, "logger_started": wire.started,
-                "source": {"format": "ezloophw", "file": str(Path(file).resolve()), "wire": wire.wire,
-                           "pwm_column": wire.pwm_column, "temp_column": wire.temp_column,
-                           "mapping": {"source": wire.mapping.source, "score": _finite(wire.mapping.score),
-                                       "lag_s": _finite(wire.mapping.lag_s)}}}
+        meta = {
+            "protocol": "fatigue" if controller in ("C1", "C2") else "imported",
+            "controller": controller,
+            "t_set_c": limit,
+            "bundle_id": name,
+            "bundle": {"id": name},
+            "channel": 0,
+            "ctrl_params": wire.params,
+            "logger_started": wire.started,
+            "source": {
+                "format": "ezloophw",
+                "file": str(Path(file).resolve()),
+                "wire": wire.wire,
+                "pwm_column": wire.pwm_column,
+                "temp_column": wire.temp_column,
+                "mapping": {
+                    "source": wire.mapping.source,
+                    "score": _finite(wire.mapping.score),
+                    "lag_s": _finite(wire.mapping.lag_s),
+                },
+            },
+        }
         try:
             n = write_imported_session(path, series, meta, tags=wire.tags)
         except SessionError as exc:

@@ -95,7 +95,7 @@ def rolling_median(f: np.ndarray, size: int) -> np.ndarray:
     left = head_b + head_m * np.arange(-h, 0)
     right = tail_b + tail_m * (size - 1 + np.arange(1, h + 1))
     padded = np.concatenate((left, f, right))
-    return median_filter(padded, size=size, mode="nearest")[h:h + f.size]
+    return median_filter(padded, size=size, mode="nearest")[h : h + f.size]
 
 
 def outlier_mask(force_n: np.ndarray, rule: OutlierRule = OutlierRule()) -> np.ndarray:
@@ -150,8 +150,18 @@ def _cycle_bounds(cycle: np.ndarray) -> dict[int, tuple[int, int]]:
     return {int(cycle[s]): (int(s), int(e)) for s, e in zip(starts, stops) if cycle[s] >= 1}
 
 
-def cycle_maxima(t_s, temp_c, force_n, cycle, phase, *, controller: str, t_set_c: float | None = None,
-                 outliers: OutlierRule = OutlierRule(), below_c: float = C1_BELOW_SET_C) -> list[CycleMax]:
+def cycle_maxima(
+    t_s,
+    temp_c,
+    force_n,
+    cycle,
+    phase,
+    *,
+    controller: str,
+    t_set_c: float | None = None,
+    outliers: OutlierRule = OutlierRule(),
+    below_c: float = C1_BELOW_SET_C,
+) -> list[CycleMax]:
     """F_max^v for every cycle v >= 1 of one trial.
 
     ``controller`` is 'C1' or 'C2' (case-insensitive); C1 needs ``t_set_c``. ``cycle`` is the
@@ -179,8 +189,11 @@ def cycle_maxima(t_s, temp_c, force_n, cycle, phase, *, controller: str, t_set_c
     for v, (lo, hi) in _cycle_bounds(cyc).items():
         win = window_c2(ph, lo, hi) if gen == "C2" else window_c1(temp, lo, hi, float(t_set_c), below_c)
         if win is None:
-            why = "no heating phase in the trajectory" if gen == "C2" else \
-                f"temperature never above T_SET - {below_c:g} degC"
+            why = (
+                "no heating phase in the trajectory"
+                if gen == "C2"
+                else f"temperature never above T_SET - {below_c:g} degC"
+            )
             results.append(CycleMax(v, np.nan, np.nan, lo, lo, (), "no_window", why))
             continue
         start, stop = win
@@ -193,8 +206,9 @@ def cycle_maxima(t_s, temp_c, force_n, cycle, phase, *, controller: str, t_set_c
         bad = outlier_mask(force[idx], outliers)
         keep = idx[~bad]
         best = int(keep[np.argmax(force[keep])])
-        results.append(CycleMax(v, float(force[best]), float(t[best]), start, stop,
-                                tuple(int(i) for i in idx[bad]), "ok"))
+        results.append(
+            CycleMax(v, float(force[best]), float(t[best]), start, stop, tuple(int(i) for i in idx[bad]), "ok")
+        )
     return results
 
 

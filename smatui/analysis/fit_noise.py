@@ -67,7 +67,7 @@ def noise_model(v, resid, n_params: int) -> NoiseModel:
     v = np.asarray(v, dtype=float)
     resid = np.asarray(resid, dtype=float)
     n = resid.size
-    sd = math.sqrt(float(np.sum(resid ** 2)) / max(n - n_params, 1))
+    sd = math.sqrt(float(np.sum(resid**2)) / max(n - n_params, 1))
     return NoiseModel(sd, lag1_rho(v, resid, n_params), n, n_params)
 
 
@@ -76,7 +76,7 @@ def ar1_covariance(v, jac: np.ndarray, noise: NoiseModel) -> np.ndarray:
     v = np.asarray(v, dtype=float)
     corr = noise.rho ** np.abs(v[:, None] - v[None, :]) if noise.rho > 0 else np.eye(v.size)
     bread = np.linalg.pinv(jac.T @ jac, rcond=1e-12, hermitian=True)
-    meat = jac.T @ (corr * noise.sd_n ** 2) @ jac
+    meat = jac.T @ (corr * noise.sd_n**2) @ jac
     return bread @ meat @ bread
 
 

@@ -94,18 +94,34 @@ def _robust_curve(v: np.ndarray, y: np.ndarray, scale: float) -> np.ndarray:
     a, b, c = _best_rate(v0, median_filter(y, size=5, mode="mirror"), np.geomspace(rate_min, RATE_MAX_ROBUST, 12))
     fast, slow = min(RATE_MAX_ROBUST, 5 * b), max(rate_min, b / 5)
     tries = [(_single, _single_jac, [a, b, c], [-amp, rate_min, 0.0], [amp, RATE_MAX_ROBUST, c_hi])]
-    tries += [(_double, _double_jac, p0, [-amp, rate_min, -amp, rate_min, 0.0],
-               [amp, RATE_MAX_ROBUST, amp, RATE_MAX_ROBUST, c_hi])
-              for p0 in ([0.3 * a, fast, 0.7 * a, b, c], [0.7 * a, b, 0.3 * a, slow, c])]
+    tries += [
+        (
+            _double,
+            _double_jac,
+            p0,
+            [-amp, rate_min, -amp, rate_min, 0.0],
+            [amp, RATE_MAX_ROBUST, amp, RATE_MAX_ROBUST, c_hi],
+        )
+        for p0 in ([0.3 * a, fast, 0.7 * a, b, c], [0.7 * a, b, 0.3 * a, slow, c])
+    ]
     best = None
     for func, jac, p0, lo, hi in tries:
         lo, hi = np.array(lo), np.array(hi)
         p0 = np.clip(np.array(p0, dtype=float), lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", OptimizeWarning)
-            res = least_squares(lambda p, f=func: f(p, v0) - y, p0, jac=lambda p, j=jac: j(p, v0), bounds=(lo, hi),
-                                loss="cauchy", f_scale=scale, method="trf", max_nfev=100,
-                                ftol=1e-6, xtol=1e-6)
+            res = least_squares(
+                lambda p, f=func: f(p, v0) - y,
+                p0,
+                jac=lambda p, j=jac: j(p, v0),
+                bounds=(lo, hi),
+                loss="cauchy",
+                f_scale=scale,
+                method="trf",
+                max_nfev=100,
+                ftol=1e-6,
+                xtol=1e-6,
+            )
         if np.all(np.isfinite(res.x)) and (best is None or res.cost < best[0]):
             best = (res.cost, func(res.x, v0))
     return best[1]

@@ -176,8 +176,7 @@ def _grid_starts(model: str, v: np.ndarray, y: np.ndarray, rates: np.ndarray, n_
         keep = rates[bi] >= 1.5 * rates[gi]  # fast term clearly faster: avoids two copies of one decay
         combos = np.column_stack((rates[bi[keep]], rates[gi[keep]]))
     # design matrices (P, n, m): exponentials for each rate, then the constant
-    x = np.concatenate((np.exp(-combos[:, None, :] * v[None, :, None]), np.ones((combos.shape[0], v.size, 1))),
-                       axis=2)
+    x = np.concatenate((np.exp(-combos[:, None, :] * v[None, :, None]), np.ones((combos.shape[0], v.size, 1))), axis=2)
     xtx = np.einsum("pni,pnj->pij", x, x)
     xty = np.einsum("pni,n->pi", x, y)
     xtx += np.eye(xtx.shape[1]) * 1e-12  # keeps near-collinear grid points solvable
@@ -204,8 +203,10 @@ def _bounds(model: str, y: np.ndarray, rate_min: float):
     c_hi = 10.0 * max(float(np.max(np.abs(y))), 1e-3)
     if model == "single":
         return np.array([-amp, rate_min, 0.0]), np.array([amp, RATE_MAX_PER_CYCLE, c_hi])
-    return (np.array([-amp, rate_min, -amp, rate_min, 0.0]),
-            np.array([amp, RATE_MAX_PER_CYCLE, amp, RATE_MAX_PER_CYCLE, c_hi]))
+    return (
+        np.array([-amp, rate_min, -amp, rate_min, 0.0]),
+        np.array([amp, RATE_MAX_PER_CYCLE, amp, RATE_MAX_PER_CYCLE, c_hi]),
+    )
 
 
 def _polish(model, v, y, start, lo, hi):
@@ -213,8 +214,9 @@ def _polish(model, v, y, start, lo, hi):
     start = np.clip(start, lo + 1e-12 * (hi - lo), hi - 1e-12 * (hi - lo))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OptimizeWarning)
-        p, cov = curve_fit(func, v, y, p0=start, bounds=(lo, hi), jac=jac, method="trf", maxfev=2000,
-                           ftol=1e-7, xtol=1e-7, gtol=1e-7)  # 1e-7 relative is far below the force noise
+        p, cov = curve_fit(
+            func, v, y, p0=start, bounds=(lo, hi), jac=jac, method="trf", maxfev=2000, ftol=1e-7, xtol=1e-7, gtol=1e-7
+        )  # 1e-7 relative is far below the force noise
     if model == "double" and p[3] > p[1]:  # keep a/b as the fast term
         p = p[[2, 3, 0, 1, 4]]
         cov = cov[np.ix_([2, 3, 0, 1, 4], [2, 3, 0, 1, 4])]
@@ -259,19 +261,33 @@ def fit_model(model: str, cycles, f_max_n, *, n_starts: int = 2, rate_min: float
     if params["c"] <= 1e-9:
         notes.append("c is at its lower bound 0")
     if not math.isfinite(se["c"]):
-        return ModelFit(model, "not_identifiable", "parameters not identifiable (covariance not finite)",
-                        params, se, rmse, aicc)
+        return ModelFit(
+            model, "not_identifiable", "parameters not identifiable (covariance not finite)", params, se, rmse, aicc
+        )
     if model == "double":
         short = [a for a, r in (("a", "b"), ("d", "g")) if _term_support(v, params[r]) < MIN_TERM_CYCLES]
         if short:
-            return ModelFit(model, "not_identifiable",
-                            f"term {'/'.join(short)} decays within fewer than {MIN_TERM_CYCLES} cycles "
-                            "(it fits one or two points)", params, se, rmse, aicc)
+            return ModelFit(
+                model,
+                "not_identifiable",
+                f"term {'/'.join(short)} decays within fewer than {MIN_TERM_CYCLES} cycles (it fits one or two points)",
+                params,
+                se,
+                rmse,
+                aicc,
+            )
         weak = [a for a in ("a", "d") if abs(params[a]) < MIN_AMPLITUDE_SE * se[a]]
         if weak:
-            return ModelFit(model, "not_identifiable",
-                            f"term {'/'.join(weak)} is within {MIN_AMPLITUDE_SE:g} standard errors of zero "
-                            "(the data show one decay)", params, se, rmse, aicc)
+            return ModelFit(
+                model,
+                "not_identifiable",
+                f"term {'/'.join(weak)} is within {MIN_AMPLITUDE_SE:g} standard errors of zero "
+                "(the data show one decay)",
+                params,
+                se,
+                rmse,
+                aicc,
+            )
     return ModelFit(model, "ok", "; ".join(notes), params, se, rmse, aicc)
 
 
@@ -316,8 +332,11 @@ def _bootstrap_ci(model, v, y, params, noise: NoiseModel, n_boot: int, seed: int
 def _settle_cycle(model: str, params: dict[str, float], tol_n: float) -> float:
     """First cycle number at which the decay terms together are within ``tol_n`` of c (from the fit)."""
     terms = [("a", "b")] if model == "single" else [("a", "b"), ("d", "g")]
-    needed = [math.log(len(terms) * abs(params[a]) / tol_n) / params[r] for a, r in terms
-              if abs(params[a]) * len(terms) > tol_n]
+    needed = [
+        math.log(len(terms) * abs(params[a]) / tol_n) / params[r]
+        for a, r in terms
+        if abs(params[a]) * len(terms) > tol_n
+    ]
     return max(needed, default=-math.inf)
 
 
@@ -339,12 +358,21 @@ def _flattening_t(v, y, noise: NoiseModel) -> float:
     if head.sum() < TAIL_MIN_CYCLES or tail.sum() < TAIL_MIN_CYCLES:
         return 0.0
     h, t = tail_slope(v[head], y[head], noise), tail_slope(v[tail], y[tail], noise)
-    return float((h.slope_per_cycle - t.slope_per_cycle) * np.sign(h.slope_per_cycle) / max(math.hypot(h.se, t.se),
-                                                                                              1e-12))
+    return float(
+        (h.slope_per_cycle - t.slope_per_cycle) * np.sign(h.slope_per_cycle) / max(math.hypot(h.se, t.se), 1e-12)
+    )
 
 
-def _assess(model: str, params: dict[str, float], rate_min: float, v: np.ndarray, y: np.ndarray,
-            half_n: float, cov: np.ndarray, noise: NoiseModel) -> tuple[str, list[str], int | None, dict[str, float]]:
+def _assess(
+    model: str,
+    params: dict[str, float],
+    rate_min: float,
+    v: np.ndarray,
+    y: np.ndarray,
+    half_n: float,
+    cov: np.ndarray,
+    noise: NoiseModel,
+) -> tuple[str, list[str], int | None, dict[str, float]]:
     """Status of a fit that converged: has the decay visibly finished, and is c pinned to 5 %?
 
     In order: the rate at its lower bound; the fitted decay still to come after the last cycle, and
@@ -368,42 +396,98 @@ def _assess(model: str, params: dict[str, float], rate_min: float, v: np.ndarray
         tail = np.arange(v.size) >= v.size - TAIL_MIN_CYCLES
     # the slope the fitted decay does not explain: residuals, not data (a finishing decay still slopes a little)
     drift = tail_slope(v[tail], (y - decay_curve(model, params, v))[tail], noise)
-    checks = {"remaining_n": remaining, "remaining_hi_n": remaining_hi, "trend_t": trend.t, "flatten_t": flatten_t,
-              "tail_drift_n_per_cycle": drift.slope_per_cycle, "tail_drift_t": drift.t, "half_width_n": half_n}
+    checks = {
+        "remaining_n": remaining,
+        "remaining_hi_n": remaining_hi,
+        "trend_t": trend.t,
+        "flatten_t": flatten_t,
+        "tail_drift_n_per_cycle": drift.slope_per_cycle,
+        "tail_drift_t": drift.t,
+        "half_width_n": half_n,
+    }
     rates = ("b",) if model == "single" else ("b", "g")
     if any(params[r] <= rate_min * 1.001 for r in rates):
         need = need_model or math.ceil(span)
-        return "unfinished", [f"decay not finished: its rate is at the lower bound (time constant >= the {span:.0f}-cycle "
-                              f"trial), so F_inf is an extrapolation; at least {_cycles(need)} needed"], need, checks
+        return (
+            "unfinished",
+            [
+                f"decay not finished: its rate is at the lower bound (time constant >= the {span:.0f}-cycle "
+                f"trial), so F_inf is an extrapolation; at least {_cycles(need)} needed"
+            ],
+            need,
+            checks,
+        )
     if remaining > tol:
-        return "unfinished", [f"decay not finished: the fit still changes by {remaining:.3f} N after cycle {v_last:.0f} "
-                              f"(more than {SETTLE_REL:.0%} of F_inf); about {_cycles(need_model)} needed"], \
-            need_model, checks
+        return (
+            "unfinished",
+            [
+                f"decay not finished: the fit still changes by {remaining:.3f} N after cycle {v_last:.0f} "
+                f"(more than {SETTLE_REL:.0%} of F_inf); about {_cycles(need_model)} needed"
+            ],
+            need_model,
+            checks,
+        )
     if remaining_hi > SETTLE_HI_REL * max(abs(c), 1e-9):
         need = need_model or max(1, math.ceil(span / 2))
-        return "unfinished", [f"plateau not shown: up to {remaining_hi:.3f} N of decay may still follow cycle "
-                              f"{v_last:.0f} (95 % bound; more than {SETTLE_HI_REL:.0%} of F_inf), so F_inf is an "
-                              f"extrapolation; about {_cycles(need)} needed"], need, checks
+        return (
+            "unfinished",
+            [
+                f"plateau not shown: up to {remaining_hi:.3f} N of decay may still follow cycle "
+                f"{v_last:.0f} (95 % bound; more than {SETTLE_HI_REL:.0%} of F_inf), so F_inf is an "
+                f"extrapolation; about {_cycles(need)} needed"
+            ],
+            need,
+            checks,
+        )
     if abs(trend.t) > TAIL_T and flatten_t < TAIL_T:
         need = math.ceil(span)
-        return "no_plateau", [f"no plateau: the force changes by {trend.slope_per_cycle:+.4f} N per cycle and the last "
-                              f"third does not flatten out (t = {flatten_t:.1f}); a decay's end cannot be extrapolated "
-                              f"from a trend; record at least {_cycles(need)}"], need, checks
+        return (
+            "no_plateau",
+            [
+                f"no plateau: the force changes by {trend.slope_per_cycle:+.4f} N per cycle and the last "
+                f"third does not flatten out (t = {flatten_t:.1f}); a decay's end cannot be extrapolated "
+                f"from a trend; record at least {_cycles(need)}"
+            ],
+            need,
+            checks,
+        )
     if abs(drift.t) > TAIL_T and abs(drift.slope_per_cycle) * drift.span > tol:
         need = max(need_model or 0, math.ceil(span))
-        return "unfinished", [f"not settled: the last {int(tail.sum())} cycles drift by "
-                              f"{drift.slope_per_cycle * drift.span:+.3f} N away from the fitted decay "
-                              f"(slope t = {drift.t:.1f}); record at least {_cycles(need)}"], need, checks
+        return (
+            "unfinished",
+            [
+                f"not settled: the last {int(tail.sum())} cycles drift by "
+                f"{drift.slope_per_cycle * drift.span:+.3f} N away from the fitted decay "
+                f"(slope t = {drift.t:.1f}); record at least {_cycles(need)}"
+            ],
+            need,
+            checks,
+        )
     if half_n > PRECISION_REL * abs(c):
         need = math.ceil(v.size * ((half_n / (PRECISION_REL * abs(c))) ** 2 - 1.0))
-        return "imprecise", [f"F_inf too uncertain: 95 % half-width {half_n:.3f} N is more than {PRECISION_REL:.0%} of "
-                             f"F_inf; about {_cycles(need)} needed"], need, checks
+        return (
+            "imprecise",
+            [
+                f"F_inf too uncertain: 95 % half-width {half_n:.3f} N is more than {PRECISION_REL:.0%} of "
+                f"F_inf; about {_cycles(need)} needed"
+            ],
+            need,
+            checks,
+        )
     return "ok", [], None, checks
 
 
-def fit_decay(cycles, f_max_n, *, selection: str = "rmse", min_cycles: int = MIN_CYCLES,
-              ci: str = "covariance", n_boot: int = 200, seed: int = 0,
-              outliers: CycleOutlierRule = CycleOutlierRule()) -> DecayFit:
+def fit_decay(
+    cycles,
+    f_max_n,
+    *,
+    selection: str = "rmse",
+    min_cycles: int = MIN_CYCLES,
+    ci: str = "covariance",
+    n_boot: int = 200,
+    seed: int = 0,
+    outliers: CycleOutlierRule = CycleOutlierRule(),
+) -> DecayFit:
     """Fit both models to one trial's (cycle, F_max) and choose one by ``selection`` ('rmse' or 'aicc').
 
     Outlier cycles (``fit_outliers``) are left out first; the status then says whether the decay has
@@ -420,15 +504,23 @@ def fit_decay(cycles, f_max_n, *, selection: str = "rmse", min_cycles: int = MIN
     v, y = v[ok], y[ok]
     n = int(v.size)
     if n < min_cycles:
-        return DecayFit("too_few_cycles", f"{n} valid cycles, at least {min_cycles} needed for a decay fit",
-                        selection, n, ci_method=ci, cycles_needed=min_cycles - n)
+        return DecayFit(
+            "too_few_cycles",
+            f"{n} valid cycles, at least {min_cycles} needed for a decay fit",
+            selection,
+            n,
+            ci_method=ci,
+            cycles_needed=min_cycles - n,
+        )
     order = np.argsort(v)
     v, y = v[order], y[order]
     found = find_cycle_outliers(v, y, outliers)
     off_decay = None
     if found.too_many:
-        off_decay = (f"{found.count} of {n} cycles lie more than {outliers.k:g} robust SDs off the best decay "
-                     "curve: the series does not follow an exponential decay (a step or a drift?)")
+        off_decay = (
+            f"{found.count} of {n} cycles lie more than {outliers.k:g} robust SDs off the best decay "
+            "curve: the series does not follow an exponential decay (a step or a drift?)"
+        )
         keep = np.ones(n, dtype=bool)
     else:
         keep = ~found.mask
@@ -438,9 +530,15 @@ def fit_decay(cycles, f_max_n, *, selection: str = "rmse", min_cycles: int = MIN
     extra = dict(outlier_cycles=out_cycles, outlier_f_max_n=out_forces, ci_method=ci)
     out_note = [f"{len(out_cycles)} outlier cycle(s) left out: {', '.join(map(str, out_cycles))}"] if out_cycles else []
     if v.size < min_cycles:
-        return DecayFit("too_few_cycles", f"{v.size} valid cycles after leaving out {len(out_cycles)} outliers, "
-                        f"at least {min_cycles} needed for a decay fit", selection, int(v.size),
-                        cycles_needed=min_cycles - int(v.size), **extra)
+        return DecayFit(
+            "too_few_cycles",
+            f"{v.size} valid cycles after leaving out {len(out_cycles)} outliers, "
+            f"at least {min_cycles} needed for a decay fit",
+            selection,
+            int(v.size),
+            cycles_needed=min_cycles - int(v.size),
+            **extra,
+        )
     n = int(v.size)
     cands = {m: fit_model(m, v, y) for m in ("single", "double")}
     eligible = [c for c in cands.values() if c.status == "ok"]
@@ -462,8 +560,9 @@ def fit_decay(cycles, f_max_n, *, selection: str = "rmse", min_cycles: int = MIN
     else:
         interval = _bootstrap_ci(model, v, y, params, noise, n_boot, seed)
         if interval is None:
-            return DecayFit("no_convergence", "bootstrap refits failed for most resamples", selection, n,
-                            candidates=cands, **extra)
+            return DecayFit(
+                "no_convergence", "bootstrap refits failed for most resamples", selection, n, candidates=cands, **extra
+            )
         half = 0.5 * (interval[1] - interval[0])
     rate_min = 1.0 / max(float(np.ptp(v)), 1.0)
     status, msgs, need, checks = _assess(model, params, rate_min, v, y, half, cov, noise)
@@ -473,6 +572,19 @@ def fit_decay(cycles, f_max_n, *, selection: str = "rmse", min_cycles: int = MIN
     others = [f"{m.model}: {m.message}" for m in cands.values() if m.status != "ok"]
     notes = [m for m in [chosen.message] if m and "lower bound (time" not in m]  # the rate bound is in msgs
     msg = "; ".join(filter(None, msgs + out_note + notes + others))
-    return DecayFit(status, msg, selection, n, model, params, chosen.rmse_n, c,
-                    (float(interval[0]), float(interval[1])), candidates=cands, cycles_needed=need, noise=noise,
-                    checks=checks, **extra)
+    return DecayFit(
+        status,
+        msg,
+        selection,
+        n,
+        model,
+        params,
+        chosen.rmse_n,
+        c,
+        (float(interval[0]), float(interval[1])),
+        candidates=cands,
+        cycles_needed=need,
+        noise=noise,
+        checks=checks,
+        **extra,
+    )

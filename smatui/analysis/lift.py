@@ -70,21 +70,33 @@ class LiftComparison:
             return None if x is None or not math.isfinite(x) else round(float(x), nd)
 
         return {
-            "bundles": [{
-                "bundle": b.bundle, "session": b.session, "cycles": len(b.peaks),
-                "peak_mm_mean": num(b.mean_mm), "peak_mm_std": num(b.std_mm),
-                "ratio_to_best": num(ratios[b.bundle]),
-                "missing_cycles": [c for c, p in b.peaks if not math.isfinite(p)],
-                "peaks_mm": [{"cycle": c, "peak_mm": num(p)} for c, p in b.peaks],
-                "fatigue": b.fatigue,
-            } for b in self.bundles],
-            "rule": "peak = largest tracked displacement of the cycle from its rest pose; ratio = bundle mean / largest mean",
+            "bundles": [
+                {
+                    "bundle": b.bundle,
+                    "session": b.session,
+                    "cycles": len(b.peaks),
+                    "peak_mm_mean": num(b.mean_mm),
+                    "peak_mm_std": num(b.std_mm),
+                    "ratio_to_best": num(ratios[b.bundle]),
+                    "missing_cycles": [c for c, p in b.peaks if not math.isfinite(p)],
+                    "peaks_mm": [{"cycle": c, "peak_mm": num(p)} for c, p in b.peaks],
+                    "fatigue": b.fatigue,
+                }
+                for b in self.bundles
+            ],
+            "rule": (
+                "peak = largest tracked displacement of the cycle from its rest pose; "
+                "ratio = bundle mean / largest mean"
+            ),
         }
 
     def render_text(self) -> str:
         ratios = self.ratios()
-        lines = ["Validation lift (50 g, C1 at 140 degC): peak tip displacement per cycle",
-                 f"{'Bundle':<12} {'Fatigued at':<14} {'F_inf N':>8} {'Cycles':>6} {'Peak mm mean':>12} {'sd':>6} {'Ratio':>6}"]
+        lines = [
+            "Validation lift (50 g, C1 at 140 degC): peak tip displacement per cycle",
+            f"{'Bundle':<12} {'Fatigued at':<14} {'F_inf N':>8} {'Cycles':>6} {'Peak mm mean':>12} {'sd':>6} "
+            f"{'Ratio':>6}",
+        ]
         for b in self.bundles:
             fat = b.fatigue or {}
             at = f"{fat.get('controller', '?')} {fat['t_set_c']:g} C" if fat.get("t_set_c") is not None else "-"
@@ -129,8 +141,11 @@ class LiftComparison:
             ax2.plot(cyc, pk, "o", ms=3.5, color=colour, label=f"{b.bundle}: mean {b.mean_mm:.1f} mm")
             if math.isfinite(b.mean_mm):
                 ax2.axhline(b.mean_mm, color=colour, lw=1.2, ls="--")
-        ax1.set(xlabel="time in cycle (s)", ylabel="tip displacement (mm)",
-                title="Three representative cycles per bundle (solid: mean)")
+        ax1.set(
+            xlabel="time in cycle (s)",
+            ylabel="tip displacement (mm)",
+            title="Three representative cycles per bundle (solid: mean)",
+        )
         ax2.set(xlabel="lift cycle", ylabel="peak displacement (mm)", title="Peak displacement per cycle, 50 g load")
         for ax in (ax1, ax2):
             ax.grid(alpha=0.3)
@@ -175,7 +190,11 @@ def compare_lifts(sessions, report=None) -> LiftComparison:
         fatigue = None
         if bid in fits:
             ta = fits[bid]
-            fatigue = {"session": ta.record.session, "controller": ta.record.controller, "t_set_c": ta.record.t_set_c,
-                       "f_inf_n": ta.fit.f_inf_n if ta.fit.ok else None}
+            fatigue = {
+                "session": ta.record.session,
+                "controller": ta.record.controller,
+                "t_set_c": ta.record.t_set_c,
+                "f_inf_n": ta.fit.f_inf_n if ta.fit.ok else None,
+            }
         bundles.append(BundleLift(bid, str(s.path), peaks_from_session(s), t_rel, d, fatigue))
     return LiftComparison(bundles)

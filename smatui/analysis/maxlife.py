@@ -82,44 +82,59 @@ def long_life_points(t_set_c, f_inf_n, ci_n=None) -> tuple[LongLifePoint, ...]:
     points = []
     for temp in sorted(groups):
         idx = groups[temp]
-        points.append(LongLifePoint(temp, float(np.mean(f[idx])), float(math.sqrt(np.sum(h[idx] ** 2)) / len(idx)),
-                                    len(idx)))
+        points.append(
+            LongLifePoint(temp, float(np.mean(f[idx])), float(math.sqrt(np.sum(h[idx] ** 2)) / len(idx)), len(idx))
+        )
     return tuple(points)
 
 
-def inflection_temperature(points, controller: str = "", *, tol_abs_n: float = TOL_ABS_N,
-                           tol_rel: float = TOL_REL) -> GeneratorLimit:
+def inflection_temperature(
+    points, controller: str = "", *, tol_abs_n: float = TOL_ABS_N, tol_rel: float = TOL_REL
+) -> GeneratorLimit:
     """T* for one generator by the module's rule; ``points`` as from ``long_life_points``."""
     pts = tuple(sorted(points, key=lambda p: p.t_set_c))
     if not pts:
         return GeneratorLimit(controller, "no_data", None, f"{controller or 'generator'}: no trial with a fit", pts)
     if len(pts) < 2:
-        return GeneratorLimit(controller, "too_few_trials", None,
-                              f"{controller}: only T_SET {pts[0].t_set_c:g} degC has a fit; "
-                              "at least two temperatures are needed", pts)
+        return GeneratorLimit(
+            controller,
+            "too_few_trials",
+            None,
+            f"{controller}: only T_SET {pts[0].t_set_c:g} degC has a fit; at least two temperatures are needed",
+            pts,
+        )
     tol = max(tol_abs_n, tol_rel * max(p.f_inf_n for p in pts))
 
     def improves(j: LongLifePoint, i: LongLifePoint) -> bool:
         return j.f_inf_n - i.f_inf_n > max(tol, math.hypot(i.half_width_n, j.half_width_n))
 
     for k, p in enumerate(pts):
-        if not any(improves(q, p) for q in pts[k + 1:]):
+        if not any(improves(q, p) for q in pts[k + 1 :]):
             break
     if k == len(pts) - 1:
-        return GeneratorLimit(controller, "still_rising", None,
-                              f"{controller}: F_inf still rises up to the highest T_SET tested "
-                              f"({p.t_set_c:g} degC); no inflection point, test hotter", pts, tol)
+        return GeneratorLimit(
+            controller,
+            "still_rising",
+            None,
+            f"{controller}: F_inf still rises up to the highest T_SET tested "
+            f"({p.t_set_c:g} degC); no inflection point, test hotter",
+            pts,
+            tol,
+        )
     note = f"{controller}: F_inf stops rising at {p.t_set_c:g} degC (tolerance {tol:.3f} N)"
     if k == 0:
         note += "; it is the lowest T_SET tested, the inflection may lie lower"
     return GeneratorLimit(controller, "ok", p.t_set_c, note, pts, tol)
 
 
-def max_life_temperature(by_generator: dict[str, tuple[LongLifePoint, ...]], *, tol_abs_n: float = TOL_ABS_N,
-                         tol_rel: float = TOL_REL) -> MaxLifeResult:
+def max_life_temperature(
+    by_generator: dict[str, tuple[LongLifePoint, ...]], *, tol_abs_n: float = TOL_ABS_N, tol_rel: float = TOL_REL
+) -> MaxLifeResult:
     """Per-generator T* and the recommended maximum-life temperature (lower of the generators' T*)."""
-    gens = {name: inflection_temperature(pts, name, tol_abs_n=tol_abs_n, tol_rel=tol_rel)
-            for name, pts in sorted(by_generator.items())}
+    gens = {
+        name: inflection_temperature(pts, name, tol_abs_n=tol_abs_n, tol_rel=tol_rel)
+        for name, pts in sorted(by_generator.items())
+    }
     found = {name: g for name, g in gens.items() if g.status == "ok"}
     notes = [g.message for g in gens.values()]
     if not found:
@@ -129,9 +144,13 @@ def max_life_temperature(by_generator: dict[str, tuple[LongLifePoint, ...]], *, 
     blockers = [g for g in gens.values() if g.status == "still_rising" and g.highest_tested_c < best.t_c]
     if blockers:
         b = blockers[0]
-        return MaxLifeResult(gens, None, None,
-                             f"no maximum-life temperature: {b.controller} still rises at {b.highest_tested_c:g} degC, "
-                             f"below {name}'s {best.t_c:g} degC, so its inflection could be the lower one")
+        return MaxLifeResult(
+            gens,
+            None,
+            None,
+            f"no maximum-life temperature: {b.controller} still rises at {b.highest_tested_c:g} degC, "
+            f"below {name}'s {best.t_c:g} degC, so its inflection could be the lower one",
+        )
     missing = [g.controller for g in gens.values() if g.status in ("no_data", "too_few_trials")]
     msg = f"recommended maximum-life temperature {best.t_c:g} degC, the lower inflection point (from {name})"
     if missing:

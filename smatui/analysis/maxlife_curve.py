@@ -125,7 +125,9 @@ def curve(t_c, plateau_n, rise_centre_c, rise_width_c, knee_c, fall_n_per_c):
     """The rise-plateau-fall model (see module docstring)."""
     t = np.asarray(t_c, dtype=float)
     d = KNEE_SMOOTH_C
-    return plateau_n * expit((t - rise_centre_c) / rise_width_c) - fall_n_per_c * d * np.logaddexp(0.0, (t - knee_c) / d)
+    return plateau_n * expit((t - rise_centre_c) / rise_width_c) - fall_n_per_c * d * np.logaddexp(
+        0.0, (t - knee_c) / d
+    )
 
 
 def plateau_onset(t_grid_c, f_grid_n, *, tol_abs_n: float = TOL_ABS_N, tol_rel: float = TOL_REL):
@@ -152,7 +154,7 @@ def _slope(t, p) -> np.ndarray:
 
 def _sigma(trials) -> np.ndarray:
     se = np.array([tr.half_width_n for tr in trials], dtype=float) / 1.96
-    return np.sqrt(se ** 2 + TAU_N ** 2)
+    return np.sqrt(se**2 + TAU_N**2)
 
 
 def _bounds(t: np.ndarray, f: np.ndarray):
@@ -179,12 +181,20 @@ def _jac(t, plateau_n, rise_centre_c, rise_width_c, knee_c, fall_n_per_c):
     u = expit((t - rise_centre_c) / rise_width_c)
     du = plateau_n * u * (1.0 - u) / rise_width_c
     v = (t - knee_c) / KNEE_SMOOTH_C
-    return np.column_stack((u, -du, -du * (t - rise_centre_c) / rise_width_c, fall_n_per_c * expit(v),
-                            -KNEE_SMOOTH_C * np.logaddexp(0.0, v)))
+    return np.column_stack(
+        (
+            u,
+            -du,
+            -du * (t - rise_centre_c) / rise_width_c,
+            fall_n_per_c * expit(v),
+            -KNEE_SMOOTH_C * np.logaddexp(0.0, v),
+        )
+    )
 
 
 def _fit(t, f, sigma, starts, lower, upper, max_nfev: int = 200):
     """Best robust fit over the starts; (params, cost) or None."""
+
     def resid(p):
         r = (f - curve(t, *p)) / sigma
         return np.append(r, math.log(p[2] / RISE_WIDTH_PRIOR_C) / RISE_WIDTH_PRIOR_LOG_SD) if RISE_WIDTH_PRIOR_C else r
@@ -199,8 +209,9 @@ def _fit(t, f, sigma, starts, lower, upper, max_nfev: int = 200):
     for p0 in starts:
         p0 = np.clip(p0, lower + 1e-9 * (upper - lower), upper - 1e-9 * (upper - lower))
         try:
-            sol = least_squares(resid, p0, jac=jac, bounds=(lower, upper), loss=LOSS, f_scale=1.0,
-                                x_scale="jac", max_nfev=max_nfev)
+            sol = least_squares(
+                resid, p0, jac=jac, bounds=(lower, upper), loss=LOSS, f_scale=1.0, x_scale="jac", max_nfev=max_nfev
+            )
         except ValueError:
             continue
         if np.all(np.isfinite(sol.x)) and (best is None or sol.cost < best[1]):
@@ -208,16 +219,25 @@ def _fit(t, f, sigma, starts, lower, upper, max_nfev: int = 200):
     return best
 
 
-def fit_curve(trials, *, tol_abs_n: float = TOL_ABS_N, tol_rel: float = TOL_REL, n_boot: int = N_BOOT,
-              seed: int = 0) -> CurveResult:
+def fit_curve(
+    trials, *, tol_abs_n: float = TOL_ABS_N, tol_rel: float = TOL_REL, n_boot: int = N_BOOT, seed: int = 0
+) -> CurveResult:
     """Fit the curve to settled trials (both generators), apply the rule, bootstrap its interval."""
-    trials = tuple(tr for tr in trials if math.isfinite(tr.t_set_c) and math.isfinite(tr.f_inf_n)
-                   and math.isfinite(tr.half_width_n))
+    trials = tuple(
+        tr
+        for tr in trials
+        if math.isfinite(tr.t_set_c) and math.isfinite(tr.f_inf_n) and math.isfinite(tr.half_width_n)
+    )
     temps = sorted({round(tr.t_set_c, 1) for tr in trials})
     if len(trials) < MIN_TRIALS or len(temps) < MIN_TEMPS:
-        return CurveResult("too_few_trials", None, None,
-                           f"{len(trials)} settled trials at {len(temps)} temperatures; the curve needs at least "
-                           f"{MIN_TRIALS} trials at {MIN_TEMPS} temperatures: run more trials", trials=trials)
+        return CurveResult(
+            "too_few_trials",
+            None,
+            None,
+            f"{len(trials)} settled trials at {len(temps)} temperatures; the curve needs at least "
+            f"{MIN_TRIALS} trials at {MIN_TEMPS} temperatures: run more trials",
+            trials=trials,
+        )
     t = np.array([tr.t_set_c for tr in trials])
     f = np.array([tr.f_inf_n for tr in trials])
     sigma = _sigma(trials)
@@ -229,7 +249,7 @@ def fit_curve(trials, *, tol_abs_n: float = TOL_ABS_N, tol_rel: float = TOL_REL,
     if T_SPREAD_C > 0:
         # Effective variance: a bundle whose transformation sits a few degC off moves F_inf by the curve's
         # slope times that shift, so trials on the steep rise carry less weight; refit once with it.
-        sigma = np.sqrt(sigma ** 2 + (_slope(t, p) * T_SPREAD_C) ** 2)
+        sigma = np.sqrt(sigma**2 + (_slope(t, p) * T_SPREAD_C) ** 2)
         again = _fit(t, f, sigma, [p], lower, upper)
         p = again[0] if again is not None else p
     grid = np.arange(temps[0], temps[-1] + GRID_STEP_C / 2, GRID_STEP_C)
@@ -239,8 +259,11 @@ def fit_curve(trials, *, tol_abs_n: float = TOL_ABS_N, tol_rel: float = TOL_REL,
     z = (f - curve(t, *p)) / sigma
     spread = 1.4826 * float(np.median(np.abs(z - np.median(z))))  # robust scale of the scaled residuals
     scale = max(1.0, spread)
-    suspects = tuple(Suspect(tr.session, tr.controller, tr.t_set_c, tr.f_inf_n, float(curve(tr.t_set_c, *p)),
-                             float(zi)) for tr, zi in zip(trials, z) if abs(zi) > SUSPECT_Z * scale)
+    suspects = tuple(
+        Suspect(tr.session, tr.controller, tr.t_set_c, tr.f_inf_n, float(curve(tr.t_set_c, *p)), float(zi))
+        for tr, zi in zip(trials, z)
+        if abs(zi) > SUSPECT_Z * scale
+    )
     # Parametric bootstrap: each trial keeps its T_SET and gets noise of its own sigma; refitted, same rule.
     fitted = curve(t, *p)
     noise_sd = sigma * max(1.0, spread)
@@ -256,40 +279,80 @@ def fit_curve(trials, *, tol_abs_n: float = TOL_ABS_N, tol_rel: float = TOL_REL,
         onsets.append(grid[-1] if rb else ob)  # still rising in this resample: at or above the top
         curves.append(fb)
     params = dict(zip(PARAM_NAMES, map(float, p)))
-    common = dict(tol_n=tol, params=params, t_grid_c=grid, f_grid_n=f_grid, suspects=suspects, trials=trials,
-                  n_boot_used=len(onsets), scatter=spread)
+    common = dict(
+        tol_n=tol,
+        params=params,
+        t_grid_c=grid,
+        f_grid_n=f_grid,
+        suspects=suspects,
+        trials=trials,
+        n_boot_used=len(onsets),
+        scatter=spread,
+    )
     names = ", ".join(s.session for s in suspects)
     notes = (f"suspect trials (worth repeating with a fresh bundle): {names}",) if suspects else ()
     if n_boot <= 0:  # no interval asked for (per-generator curves): the rule's reading only
         status = "still_rising" if rising else "ok"
-        return CurveResult(status, None if rising else float(round(onset)), None,
-                           f"curve: {'still rising at the highest T_SET' if rising else f'plateau from {onset:.0f} degC'}",
-                           curve_t_c=float(round(onset)), notes=notes, **common)
+        return CurveResult(
+            status,
+            None if rising else float(round(onset)),
+            None,
+            f"curve: {'still rising at the highest T_SET' if rising else f'plateau from {onset:.0f} degC'}",
+            curve_t_c=float(round(onset)),
+            notes=notes,
+            **common,
+        )
     if len(onsets) < max(10, n_boot // 2):
-        return CurveResult("no_fit", None, None, "the curve could not be refitted to most bootstrap resamples, so "
-                           "its temperature has no interval: run more trials", curve_t_c=round(onset), notes=notes,
-                           **common)
+        return CurveResult(
+            "no_fit",
+            None,
+            None,
+            "the curve could not be refitted to most bootstrap resamples, so "
+            "its temperature has no interval: run more trials",
+            curve_t_c=round(onset),
+            notes=notes,
+            **common,
+        )
     band = (np.percentile(curves, 2.5, axis=0), np.percentile(curves, 97.5, axis=0))
     ci = (float(np.round(np.percentile(onsets, 2.5))), float(np.round(np.percentile(onsets, 97.5))))
     common.update(band_n=band, curve_t_c=float(round(onset)))
     if rising:
-        return CurveResult("still_rising", None, ci,
-                           f"the long-life force still rises over the highest {RISE_SPAN_C:g} degC tested "
-                           f"(up to {temps[-1]:g} degC): no plateau yet, test hotter", notes=notes, **common)
+        return CurveResult(
+            "still_rising",
+            None,
+            ci,
+            f"the long-life force still rises over the highest {RISE_SPAN_C:g} degC tested "
+            f"(up to {temps[-1]:g} degC): no plateau yet, test hotter",
+            notes=notes,
+            **common,
+        )
     if spread > MAX_SCATTER:
-        return CurveResult("uncertain", None, ci,
-                           f"the trials scatter {spread:.1f} times more about the curve than their intervals and the "
-                           f"bundle spread allow (at most {MAX_SCATTER:g}): the curve does not describe them, so its "
-                           f"{onset:.0f} degC is not a recommendation; check the trials and repeat the suspects",
-                           notes=notes, **common)
+        return CurveResult(
+            "uncertain",
+            None,
+            ci,
+            f"the trials scatter {spread:.1f} times more about the curve than their intervals and the "
+            f"bundle spread allow (at most {MAX_SCATTER:g}): the curve does not describe them, so its "
+            f"{onset:.0f} degC is not a recommendation; check the trials and repeat the suspects",
+            notes=notes,
+            **common,
+        )
     if ci[1] - ci[0] > MAX_CI_WIDTH_C:
-        return CurveResult("uncertain", None, ci,
-                           f"the data do not place the temperature: the curve gives {onset:.0f} degC but its 95 % "
-                           f"interval [{ci[0]:g}, {ci[1]:g}] degC is wider than {MAX_CI_WIDTH_C:g} degC; repeat the "
-                           "suspect trials or add trials near the rise", notes=notes, **common)
+        return CurveResult(
+            "uncertain",
+            None,
+            ci,
+            f"the data do not place the temperature: the curve gives {onset:.0f} degC but its 95 % "
+            f"interval [{ci[0]:g}, {ci[1]:g}] degC is wider than {MAX_CI_WIDTH_C:g} degC; repeat the "
+            "suspect trials or add trials near the rise",
+            notes=notes,
+            **common,
+        )
     rec = float(round(onset))
-    msg = (f"recommended maximum-life temperature {rec:g} degC [{ci[0]:g}, {ci[1]:g}] from the F_inf curve of "
-           f"{len(trials)} trials: hotter gains less than {tol:.3f} N")
+    msg = (
+        f"recommended maximum-life temperature {rec:g} degC [{ci[0]:g}, {ci[1]:g}] from the F_inf curve of "
+        f"{len(trials)} trials: hotter gains less than {tol:.3f} N"
+    )
     if onset <= temps[0]:
         msg += f"; the plateau is reached at the lowest T_SET tested ({temps[0]:g} degC), it may start lower"
     return CurveResult("ok", rec, ci, msg, notes=notes, **common)

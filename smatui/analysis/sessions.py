@@ -39,8 +39,15 @@ def trial_record(session: Session, channel: int | None = None) -> TrialRecord:
         s = s[s["cycle"] <= int(session.cycles["cycle"].max())]
     ch = int(session.meta("channel", 0) if channel is None else channel)
     return record_from_samples(
-        str(session.path), session.meta("bundle_id"), str(session.meta("controller")), float(session.meta("t_set_c")),
-        s["t_s"], s["temp_c"][:, ch], s["force_n"], s["cycle"], s["phase"],
+        str(session.path),
+        session.meta("bundle_id"),
+        str(session.meta("controller")),
+        float(session.meta("t_set_c")),
+        s["t_s"],
+        s["temp_c"][:, ch],
+        s["force_n"],
+        s["cycle"],
+        s["phase"],
     )
 
 
@@ -104,8 +111,10 @@ def fatigue_problem(session: Session) -> str | None:
     if isinstance(channel, bool) or not isinstance(channel, int) or not 0 <= channel < n_channels:
         return f"channel {channel!r} is not one of its {n_channels} recorded channels (0-{n_channels - 1})"
     if session.zero_rows_from is not None:
-        return (f"sample rows from {session.zero_rows_from} of {len(session.samples)} read as zeros: the file was "
-                "copied half-way or its disk filled up; copy it again from the original")
+        return (
+            f"sample rows from {session.zero_rows_from} of {len(session.samples)} read as zeros: the file was "
+            "copied half-way or its disk filled up; copy it again from the original"
+        )
     if len(session.cycles) == 0 and not (session.samples["cycle"] > 0).any():
         return "no completed cycle"
     return None
@@ -138,8 +147,13 @@ def load_sessions(paths, protocols=("fatigue",)) -> Loaded:
             continue
         fatigue.append((session, out.trials[-1]))
         if session.interrupted:
-            out.flagged.append(Skipped(str(path), "status is 'running': its writer never closed it (crash, kill or "
-                                                  "still running); the rows up to its last flush are reported"))
+            out.flagged.append(
+                Skipped(
+                    str(path),
+                    "status is 'running': its writer never closed it (crash, kill or "
+                    "still running); the rows up to its last flush are reported",
+                )
+            )
     out.trials = _join_resumed(fatigue)
     resumed = {str(Path(s.meta("resumed_from")).resolve()) for s, _ in fatigue if s.meta("resumed_from")}
     out.flagged = [f for f in out.flagged if str(Path(f.path).resolve()) not in resumed]  # a resumed piece is fine

@@ -38,14 +38,21 @@ class StopRule:
 
     def __post_init__(self) -> None:
         if self.min_cycles < 10 or self.check_every < 1 or self.stable_checks < 1 or self.trend_cycles < 5:
-            raise ValueError("stop rule: min_cycles >= 10, check_every >= 1, stable_checks >= 1 and trend_cycles >= 5 "
-                             "are needed")
+            raise ValueError(
+                "stop rule: min_cycles >= 10, check_every >= 1, stable_checks >= 1 and trend_cycles >= 5 are needed"
+            )
         if not self.max_width_n > 0 or not self.drift_share > 0:
             raise ValueError("stop rule: max_width_n and drift_share must be positive")
 
     def to_dict(self) -> dict:
-        return {"min_cycles": self.min_cycles, "check_every": self.check_every, "max_width_n": self.max_width_n,
-                "stable_checks": self.stable_checks, "drift_share": self.drift_share, "trend_cycles": self.trend_cycles}
+        return {
+            "min_cycles": self.min_cycles,
+            "check_every": self.check_every,
+            "max_width_n": self.max_width_n,
+            "stable_checks": self.stable_checks,
+            "drift_share": self.drift_share,
+            "trend_cycles": self.trend_cycles,
+        }
 
 
 @dataclass(frozen=True)
@@ -71,8 +78,10 @@ class Settled:
     model: str
 
     def message(self) -> str:
-        return (f"F_inf settled at {self.f_inf_n:.3f} N [{self.ci_n[0]:.3f}, {self.ci_n[1]:.3f}] "
-                f"after {self.cycles} cycles ({self.model} decay)")
+        return (
+            f"F_inf settled at {self.f_inf_n:.3f} N [{self.ci_n[0]:.3f}, {self.ci_n[1]:.3f}] "
+            f"after {self.cycles} cycles ({self.model} decay)"
+        )
 
 
 @dataclass
@@ -96,8 +105,11 @@ class SettleTracker:
         fit = fit_decay(self.cycles, self.f_max_n)
         check = Check(n, fit.ok, fit.model, fit.f_inf_n if fit.ok else math.nan, fit.f_inf_ci_n if fit.ok else None)
         self.checks.append(check)
-        if (n >= self.rule.min_cycles and self._agrees(check, self.checks[-1 - self.rule.stable_checks:-1])
-                and not still_falling(self.cycles[-self.rule.trend_cycles:], self.f_max_n[-self.rule.trend_cycles:])):
+        if (
+            n >= self.rule.min_cycles
+            and self._agrees(check, self.checks[-1 - self.rule.stable_checks : -1])
+            and not still_falling(self.cycles[-self.rule.trend_cycles :], self.f_max_n[-self.rule.trend_cycles :])
+        ):
             self.settled = Settled(n, check.f_inf_n, check.ci_n, check.model)
         return self.settled
 
@@ -110,8 +122,10 @@ class SettleTracker:
         if not now.ok or now.width_n > r.max_width_n or len(before) < r.stable_checks:
             return False
         reach = r.drift_share * now.width_n / 2.0
-        return all(c.ok and c.model == now.model and c.width_n <= r.max_width_n and abs(c.f_inf_n - now.f_inf_n) <= reach
-                   for c in before)
+        return all(
+            c.ok and c.model == now.model and c.width_n <= r.max_width_n and abs(c.f_inf_n - now.f_inf_n) <= reach
+            for c in before
+        )
 
 
 def still_falling(cycles, f_max_n) -> bool:

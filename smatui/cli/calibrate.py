@@ -31,16 +31,32 @@ def add_parser(sub) -> None:
     add_override_arg(cal)
     cal.add_argument("--minutes", type=arg("minutes"), default=10.0, help="length of the random-PWM run (default 10)")
     cal.add_argument("--duty-max", type=arg("duty_max"), default=0.6, help="highest random duty (default 0.6)")
-    cal.add_argument("--switch-min", type=arg("switch_s"), default=1.0, help="shortest hold of one duty level, s (default 1)")
-    cal.add_argument("--switch-max", type=arg("switch_s"), default=8.0, help="longest hold of one duty level, s (default 8)")
-    cal.add_argument("--temp-limit", "--ceiling-c", dest="temp_limit", type=arg("temp_limit_c"), default=110.0,
-                     help="ceiling the calibration run holds the wire under, degC (default 110); calibrate up to about "
-                          "the T_SET you will run, or the model is extrapolated there")
-    cal.add_argument("--room-temp-c", type=float, default=None,
-                     help="room temperature to check the fitted T_amb against (default: the samples before heating)")
+    cal.add_argument(
+        "--switch-min", type=arg("switch_s"), default=1.0, help="shortest hold of one duty level, s (default 1)"
+    )
+    cal.add_argument(
+        "--switch-max", type=arg("switch_s"), default=8.0, help="longest hold of one duty level, s (default 8)"
+    )
+    cal.add_argument(
+        "--temp-limit",
+        "--ceiling-c",
+        dest="temp_limit",
+        type=arg("temp_limit_c"),
+        default=110.0,
+        help="ceiling the calibration run holds the wire under, degC (default 110); calibrate up to about "
+        "the T_SET you will run, or the model is extrapolated there",
+    )
+    cal.add_argument(
+        "--room-temp-c",
+        type=float,
+        default=None,
+        help="room temperature to check the fitted T_amb against (default: the samples before heating)",
+    )
     cal.add_argument("--method", choices=("output_error", "equation_error"), default="output_error")
     cal.add_argument("--from-csv", help="fit from a CSV log instead (t_s,temp_c,duty or the ezloophw logger format)")
-    cal.add_argument("--wire", help="--from-csv with an ezloophw log that drove several wires: the wire to fit, e.g. limb0_fwd")
+    cal.add_argument(
+        "--wire", help="--from-csv with an ezloophw log that drove several wires: the wire to fit, e.g. limb0_fwd"
+    )
     cal.add_argument("--bundle", default="unregistered", help="bundle id; the fit is stored with a registered bundle")
     cal.add_argument("--session", help="session name for the recorded run")
     cal.add_argument("--save-model", help="also write the fitted model as JSON to this file")
@@ -62,8 +78,13 @@ def cmd_calibrate(args) -> int:
     if args.from_csv:
         return _calibrate_from_csv(args)
     try:
-        params = RandomPWMParams(duration_s=args.minutes * 60.0, duty_max=args.duty_max, switch_min_s=args.switch_min,
-                                 switch_max_s=args.switch_max, temp_limit_c=args.temp_limit)
+        params = RandomPWMParams(
+            duration_s=args.minutes * 60.0,
+            duty_max=args.duty_max,
+            switch_min_s=args.switch_min,
+            switch_max_s=args.switch_max,
+            temp_limit_c=args.temp_limit,
+        )
         RandomPWMGenerator(params)  # validates the ranges before anything is opened
         check_plain_name(args.bundle)
         name = args.session or default_session_name(args.bundle, "calibration", None)
@@ -87,16 +108,30 @@ def cmd_calibrate(args) -> int:
         holder = LoopHolder()
         try:
             if not 0 <= args.channel < rig.info.n_channels:
-                raise UsageError(f"channel {args.channel} does not exist: this rig has channels 0-{rig.info.n_channels - 1}")
+                raise UsageError(
+                    f"channel {args.channel} does not exist: this rig has channels 0-{rig.info.n_channels - 1}"
+                )
             check_folder(args.sessions, expected_session_bytes(int(params.duration_s / 0.2) + 1, rig.info.n_channels))
-            announce(f"calibration of bundle {args.bundle} on channel {args.channel}: random duty up to "
-                     f"{args.duty_max:g} for {args.minutes:g} min, held under {args.temp_limit:g} degC, "
-                     f"on the {args.rig} rig", interlock)
+            announce(
+                f"calibration of bundle {args.bundle} on channel {args.channel}: random duty up to "
+                f"{args.duty_max:g} for {args.minutes:g} min, held under {args.temp_limit:g} degC, "
+                f"on the {args.rig} rig",
+                interlock,
+            )
             with stop_on_signals(holder):
-                fit, status, path = run_calibration(rig, clock, path, channel=args.channel, params=params,
-                                                    seed=args.seed, bundle=args.bundle, method=args.method,
-                                                    listener=holder, room_temp_c=args.room_temp_c,
-                                                    extra_metadata=interlock.metadata or None)
+                fit, status, path = run_calibration(
+                    rig,
+                    clock,
+                    path,
+                    channel=args.channel,
+                    params=params,
+                    seed=args.seed,
+                    bundle=args.bundle,
+                    method=args.method,
+                    listener=holder,
+                    room_temp_c=args.room_temp_c,
+                    extra_metadata=interlock.metadata or None,
+                )
         except (RigError, SessionError) as exc:  # refused before the loop heated anything
             raise UsageError(str(exc)) from None
         except CalibrationError as exc:
@@ -147,13 +182,19 @@ def _report_fit(args, fit, path, source=None) -> int:
     if args.json:
         print_json(doc)
     else:
-        print(f"T_amb {doc['t_amb_c']:.2f} degC  alpha1 {doc['alpha1']:.4f} /s  alpha2 {doc['alpha2']:.3f} degC/s  "
-              f"(a1 {doc['a1']:.5f}, a2 {doc['a2']:.4f}, a3 {doc['a3']:.4f}, dt {doc['dt_s']} s)")
-        print(f"held-out error: one-step {doc['one_step_rmse_c']:.3f} degC, free-run {doc['free_run_rmse_c']:.3f} degC "
-              f"over {doc['test_samples']} of {doc['samples']} samples ({doc['method']} fit)")
-        print(f"while heating: free-run {_fmt_c(doc['free_run_rmse_heating_c'])}; peaks: median error "
-              f"{_fmt_c(doc['peak_error_c'])}, worst underprediction {_fmt_c(doc['peak_underprediction_c'])} "
-              f"over {doc['peaks_scored']} peaks; hottest sample {doc['t_max_seen_c']:.1f} degC")
+        print(
+            f"T_amb {doc['t_amb_c']:.2f} degC  alpha1 {doc['alpha1']:.4f} /s  alpha2 {doc['alpha2']:.3f} degC/s  "
+            f"(a1 {doc['a1']:.5f}, a2 {doc['a2']:.4f}, a3 {doc['a3']:.4f}, dt {doc['dt_s']} s)"
+        )
+        print(
+            f"held-out error: one-step {doc['one_step_rmse_c']:.3f} degC, free-run {doc['free_run_rmse_c']:.3f} degC "
+            f"over {doc['test_samples']} of {doc['samples']} samples ({doc['method']} fit)"
+        )
+        print(
+            f"while heating: free-run {_fmt_c(doc['free_run_rmse_heating_c'])}; peaks: median error "
+            f"{_fmt_c(doc['peak_error_c'])}, worst underprediction {_fmt_c(doc['peak_underprediction_c'])} "
+            f"over {doc['peaks_scored']} peaks; hottest sample {doc['t_max_seen_c']:.1f} degC"
+        )
     if refused:
         print(f"smatui: error: {refused}", file=sys.stderr)
         return EXIT_RUN_FAILED

@@ -9,12 +9,18 @@ from .common import EXIT_OK, usage_errors
 
 def add_parser(sub) -> None:
     p = sub.add_parser(
-        "camera-calib", help="calibrate the camera from checkerboard photos or a video",
+        "camera-calib",
+        help="calibrate the camera from checkerboard photos or a video",
         description="Calibrate the tracking camera from 5 or more views of a printed checkerboard "
-                    "(whole board visible, tilted in several directions).")
+        "(whole board visible, tilted in several directions).",
+    )
     p.add_argument("inputs", nargs="+", metavar="IMAGE|VIDEO", help="photos (.png, .jpg) or video files")
-    p.add_argument("--board", required=True, metavar="COLSxROWS",
-                   help="inner corners of the checkerboard, e.g. 9x6 for a board of 10x7 squares")
+    p.add_argument(
+        "--board",
+        required=True,
+        metavar="COLSxROWS",
+        help="inner corners of the checkerboard, e.g. 9x6 for a board of 10x7 squares",
+    )
     p.add_argument("--square-mm", type=float, required=True, metavar="S", help="edge of one square in mm")
     p.add_argument("--out", required=True, metavar="FILE", help="where to save the calibration (JSON)")
     p.add_argument("--every", type=int, default=10, metavar="N", help="videos: use every Nth frame (default 10)")
@@ -31,6 +37,8 @@ def cmd_camera_calib(args) -> int:
     if args.json:
         print(json.dumps(intr.to_dict()))
     else:
-        print(f"saved {args.out}: fx {intr.fx:.1f} px, fy {intr.fy:.1f} px, centre ({intr.cx:.1f}, {intr.cy:.1f}) px, "
-              f"{intr.width}x{intr.height}, reprojection error {intr.rms_px:.3f} px from {intr.n_views} views")
+        print(
+            f"saved {args.out}: fx {intr.fx:.1f} px, fy {intr.fy:.1f} px, centre ({intr.cx:.1f}, {intr.cy:.1f}) px, "
+            f"{intr.width}x{intr.height}, reprojection error {intr.rms_px:.3f} px from {intr.n_views} views"
+        )
     return EXIT_OK

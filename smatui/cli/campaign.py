@@ -18,8 +18,11 @@ def add_parser(sub) -> None:
     new.add_argument("--grid", default="paper", help="'paper' (the paper's 14 trials) or temperatures T1,T2,... degC")
     new.add_argument("--controllers", default="C1,C2", help="input generators, e.g. C1,C2 (default) or C2")
     new.add_argument("--cycles", type=int, default=100, help="cycles per trial (default 100)")
-    new.add_argument("--adaptive", action="store_true",
-                     help="choose each next T_SET from the data (docs/campaigns.md); stops trials once F_inf settles")
+    new.add_argument(
+        "--adaptive",
+        action="store_true",
+        help="choose each next T_SET from the data (docs/campaigns.md); stops trials once F_inf settles",
+    )
     new.add_argument("--seed", type=int, default=0, help="seed of the simulated bundles' draws (default 0)")
     new.add_argument("--sessions", default=DEFAULT_SESSIONS, help="sessions folder (default: sessions/)")
     new.add_argument("--json", action="store_true", help="print the plan as JSON")
@@ -31,9 +34,15 @@ def add_parser(sub) -> None:
     run.add_argument("name")
     run.add_argument("--rig", choices=RIG_KINDS, default="sim", help="rig backend (default: sim)")
     run.add_argument("--port", help="serial port of the board (--rig serial)")
-    run.add_argument("--speed", type=parse_speed, default=None, help="simulated rig only: 'max' (default) or N times real time")
-    run.add_argument("--workers", type=int, default=2,
-                     help="simulated grid campaigns: trials run at once in worker processes (default 2)")
+    run.add_argument(
+        "--speed", type=parse_speed, default=None, help="simulated rig only: 'max' (default) or N times real time"
+    )
+    run.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="simulated grid campaigns: trials run at once in worker processes (default 2)",
+    )
     run.add_argument("--sessions", default=DEFAULT_SESSIONS)
     run.add_argument("--json", action="store_true", help="print one JSON object with the outcome")
     camp.set_defaults(handler=cmd_campaign)
@@ -55,8 +64,15 @@ def cmd_campaign(args) -> int:
 def _new(args) -> int:
     from ..procedures.campaign import new_campaign, plan_path
 
-    plan = new_campaign(args.name, args.sessions, grid=args.grid, controllers=args.controllers.split(","),
-                        cycles=args.cycles, adaptive=args.adaptive, seed=args.seed)
+    plan = new_campaign(
+        args.name,
+        args.sessions,
+        grid=args.grid,
+        controllers=args.controllers.split(","),
+        cycles=args.cycles,
+        adaptive=args.adaptive,
+        seed=args.seed,
+    )
     if args.json:
         print_json({**plan.to_doc(), "plan_file": str(plan_path(args.sessions, plan.name))})
         return EXIT_OK
@@ -69,12 +85,16 @@ def _new(args) -> int:
 
 
 def _status_text(st) -> str:
-    lines = [f"campaign {st.plan.name}: {len(st.done)} of {len(st.trials)} trials done"
-             + (" (adaptive)" if st.plan.adaptive else "")]
+    lines = [
+        f"campaign {st.plan.name}: {len(st.done)} of {len(st.trials)} trials done"
+        + (" (adaptive)" if st.plan.adaptive else "")
+    ]
     for t in st.trials:
         extra = " (stopped early: F_inf settled)" if t.stopped_early else ""
-        lines.append(f"  {t.trial.index:2d} {t.trial.controller} {t.trial.t_set_c:6g} degC  {t.state:8s} "
-                     f"{t.cycles_completed:3d} cycles  {t.rig_s / 3600:6.2f} rig-h{extra}")
+        lines.append(
+            f"  {t.trial.index:2d} {t.trial.controller} {t.trial.t_set_c:6g} degC  {t.state:8s} "
+            f"{t.cycles_completed:3d} cycles  {t.rig_s / 3600:6.2f} rig-h{extra}"
+        )
     lines.append(f"rig time: {st.rig_s_spent / 3600:.2f} h spent, about {st.rig_s_left / 3600:.2f} h left")
     if st.recommended_c is not None:
         ci = f" [{st.recommended_ci_c[0]:g}, {st.recommended_ci_c[1]:g}]" if st.recommended_ci_c else ""
@@ -82,8 +102,11 @@ def _status_text(st) -> str:
     else:
         lines.append(f"recommended: none yet ({st.recommendation})")
     nxt = st.next_trial
-    lines.append(f"next: fit a fresh bundle {nxt.bundle} for {nxt.controller} at {nxt.t_set_c:g} degC ({st.next_why})"
-                 if nxt is not None else f"next: nothing ({st.next_why})")
+    lines.append(
+        f"next: fit a fresh bundle {nxt.bundle} for {nxt.controller} at {nxt.t_set_c:g} degC ({st.next_why})"
+        if nxt is not None
+        else f"next: nothing ({st.next_why})"
+    )
     return "\n".join(lines)
 
 
@@ -103,14 +126,25 @@ def run_json(run, rig: str) -> dict:
     from ..procedures.campaign import plant_recommended_c
 
     st = run.status
-    doc = {"campaign": st.plan.name, "trials": [t.to_json() for t in st.trials],
-           "rig_hours": round(st.rig_s_spent / 3600.0, 3), "recommended_c": st.recommended_c,
-           "recommended_ci_c": list(st.recommended_ci_c) if st.recommended_ci_c else None,
-           "recommendation": st.recommendation, "ran": [o["index"] for o in run.ran], "finished": st.finished,
-           "stopped_for": run.stopped_for or None,
-           "next": None if st.next_trial is None else {"index": st.next_trial.index, "bundle": st.next_trial.bundle,
-                                                       "controller": st.next_trial.controller,
-                                                       "t_set_c": st.next_trial.t_set_c}}
+    doc = {
+        "campaign": st.plan.name,
+        "trials": [t.to_json() for t in st.trials],
+        "rig_hours": round(st.rig_s_spent / 3600.0, 3),
+        "recommended_c": st.recommended_c,
+        "recommended_ci_c": list(st.recommended_ci_c) if st.recommended_ci_c else None,
+        "recommendation": st.recommendation,
+        "ran": [o["index"] for o in run.ran],
+        "finished": st.finished,
+        "stopped_for": run.stopped_for or None,
+        "next": None
+        if st.next_trial is None
+        else {
+            "index": st.next_trial.index,
+            "bundle": st.next_trial.bundle,
+            "controller": st.next_trial.controller,
+            "t_set_c": st.next_trial.t_set_c,
+        },
+    }
     if rig == "sim":
         doc["plant_recommended_c"] = plant_recommended_c(st)
     return doc
@@ -126,11 +160,20 @@ def _run(args) -> int:
 
     def progress(out: dict) -> None:
         if not args.json:
-            print(f"trial {out['index']}: {out['status']} ({out['reason']}), {out['cycles']} cycles -> {out['session']}",
-                  flush=True)
+            print(
+                f"trial {out['index']}: {out['status']} ({out['reason']}), {out['cycles']} cycles -> {out['session']}",
+                flush=True,
+            )
 
-    run = run_campaign(args.sessions, args.name, rig=args.rig, speed=args.speed, port=args.port, workers=args.workers,
-                       on_trial=progress)
+    run = run_campaign(
+        args.sessions,
+        args.name,
+        rig=args.rig,
+        speed=args.speed,
+        port=args.port,
+        workers=args.workers,
+        on_trial=progress,
+    )
     failed = any(o["status"] == "fault" for o in run.ran)
     if args.json:
         print_json(run_json(run, args.rig))

@@ -61,9 +61,15 @@ def add_rig_args(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--rig", choices=RIG_KINDS, default="sim", help="rig backend (default: sim)")
     p.add_argument("--port", help="serial port of the board (--rig serial); found automatically when omitted")
-    p.add_argument("--speed", type=parse_speed, default=None, help="simulated rig only: 'max' (default) or N times real time")
-    p.add_argument("--seed", type=arg("seed"), default=0, help="seed of the simulated rig and the random PWM (default 0)")
-    p.add_argument("--sessions", default=DEFAULT_SESSIONS, help=f"folder for session files (default: {DEFAULT_SESSIONS}/)")
+    p.add_argument(
+        "--speed", type=parse_speed, default=None, help="simulated rig only: 'max' (default) or N times real time"
+    )
+    p.add_argument(
+        "--seed", type=arg("seed"), default=0, help="seed of the simulated rig and the random PWM (default 0)"
+    )
+    p.add_argument(
+        "--sessions", default=DEFAULT_SESSIONS, help=f"folder for session files (default: {DEFAULT_SESSIONS}/)"
+    )
     p.add_argument("--channel", type=arg("channel"), default=0, help="wire (channel) to drive (default 0)")
 
 
@@ -96,6 +102,7 @@ class LoopHolder(RunListener):
 @contextmanager
 def stop_on_signals(holder: LoopHolder):
     """SIGINT and SIGTERM end the run at the next period (heaters off), instead of killing it mid-step."""
+
     def handler(signum, frame):
         loop = holder.loop
         if loop is not None:
@@ -179,9 +186,12 @@ def import_native_modules(with_scipy: bool = True) -> None:
 
 
 def add_override_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--override", metavar="'NAME: REASON'",
-                   help="real rig only: heat a bundle whose hot-swap checks have not passed (who and why are "
-                        "recorded in the session)")
+    p.add_argument(
+        "--override",
+        metavar="'NAME: REASON'",
+        help="real rig only: heat a bundle whose hot-swap checks have not passed (who and why are "
+        "recorded in the session)",
+    )
 
 
 @dataclass(frozen=True)
@@ -211,6 +221,8 @@ def announce(summary: str, interlock: Interlock | None = None, quiet: bool = Fal
         warn(interlock.warning)
     if not quiet:
         print(f"smatui: heating: {summary}", file=sys.stderr)
+
+
 def needs_scipy(argv: list[str]) -> bool:
     """False for a plain `smatui run` (no fit during the run); True for everything else."""
     return not ("run" in argv and "--stop-when-settled" not in argv)

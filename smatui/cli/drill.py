@@ -14,9 +14,17 @@ def add_parser(sub) -> None:
     p = sub.add_parser("drill", help="make one fault happen on purpose during a supervised run and report the reaction")
     p.add_argument("--rig", choices=RIG_KINDS, default="sim", help="rig backend (default: sim)")
     p.add_argument("--port", help="serial port of the board (--rig serial); found automatically when omitted")
-    p.add_argument("--fault", required=True, choices=tuple(DRILLS), metavar="NAME",
-                   help="the fault: " + ", ".join(DRILLS) + " (on --rig serial only the safe ones: "
-                        + ", ".join(k for k, v in DRILLS.items() if v.safe_on_board) + ")")
+    p.add_argument(
+        "--fault",
+        required=True,
+        choices=tuple(DRILLS),
+        metavar="NAME",
+        help="the fault: "
+        + ", ".join(DRILLS)
+        + " (on --rig serial only the safe ones: "
+        + ", ".join(k for k, v in DRILLS.items() if v.safe_on_board)
+        + ")",
+    )
     p.add_argument("--t-set", type=float, default=140.0, help="T_SET of the drill's C1 run, degC (default 140)")
     p.add_argument("--channel", type=int, default=0, help="wire (channel) to drive (default 0)")
     p.add_argument("--bundle", default="drill", help="bundle in the rig (default: drill)")
@@ -55,17 +63,34 @@ def cmd_drill(args) -> int:
             spec.validate(rig.info.n_channels)
         except TrialError as exc:
             raise UsageError(str(exc)) from None
-        result = run_drill(args.fault, rig, clock, choice.model, path, t_set_c=args.t_set, channel=args.channel,
-                           bundle=args.bundle, rig_kind=args.rig, model_source=choice.source,
-                           bundle_record=record.to_dict() if record else None)
+        result = run_drill(
+            args.fault,
+            rig,
+            clock,
+            choice.model,
+            path,
+            t_set_c=args.t_set,
+            channel=args.channel,
+            bundle=args.bundle,
+            rig_kind=args.rig,
+            model_source=choice.source,
+            bundle_record=record.to_dict() if record else None,
+        )
     except (DrillError, SessionError, bench.BenchError) as exc:
         raise UsageError(str(exc)) from None
     finally:
         rig.close()
     if record is not None:
-        record.checks.append({"step": f"drill {args.fault}", "ok": result.passed, "detail": result.why,
-                              "what_to_do": "" if result.passed else "do not run unattended until this drill passes",
-                              "data": result.to_json(), "at": _now()})
+        record.checks.append(
+            {
+                "step": f"drill {args.fault}",
+                "ok": result.passed,
+                "detail": result.why,
+                "what_to_do": "" if result.passed else "do not run unattended until this drill passes",
+                "data": result.to_json(),
+                "at": _now(),
+            }
+        )
         try:
             registry.save(record)
         except (SessionError, OSError) as exc:

@@ -9,8 +9,9 @@ from .common import EXIT_OK, UsageError, usage_errors
 
 def add_parser(sub) -> None:
     exp = sub.add_parser("export", help="write sessions' samples, cycles and events as CSV (units in the column names)")
-    exp.add_argument("sessions_in", nargs="+", metavar="SESSION",
-                     help="session files, or names of sessions in --sessions")
+    exp.add_argument(
+        "sessions_in", nargs="+", metavar="SESSION", help="session files, or names of sessions in --sessions"
+    )
     exp.add_argument("--csv", required=True, metavar="DIR", help="folder for the CSV files (made if missing)")
     exp.add_argument("--sessions", default="sessions", help="folder to look names up in (default: sessions/)")
     exp.set_defaults(handler=cmd_export)

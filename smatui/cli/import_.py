@@ -20,7 +20,9 @@ def add_parser(sub) -> None:
     ts.set_defaults(handler=cmd_import_timeseries)
     ez = kinds.add_parser("ezloophw", help="the lab's ezloophw logger CSV: one session per driven wire")
     ez.add_argument("file")
-    ez.add_argument("--map", default="", help="override the detected thermocouples, e.g. limb0_fwd=MCPtemp_1,limb1_fwd=2")
+    ez.add_argument(
+        "--map", default="", help="override the detected thermocouples, e.g. limb0_fwd=MCPtemp_1,limb1_fwd=2"
+    )
     ez.add_argument("--controller", default="imported", help="generator that drove the log, if it was C1 or C2")
     ez.add_argument("--t-set", type=arg("t_set_c"), help="T_SET of the log (default: its temp_limit column)")
     ez.add_argument("--bundle", help="bundle id prefix (default: the file name)")
@@ -33,8 +35,14 @@ def cmd_import_timeseries(args) -> int:
     from ..core.errors import InputError
 
     with usage_errors(InputError):
-        done = import_timeseries(args.file, controller=args.controller, t_set_c=args.t_set, bundle=args.bundle,
-                                 sessions=args.sessions, session=args.session)
+        done = import_timeseries(
+            args.file,
+            controller=args.controller,
+            t_set_c=args.t_set,
+            bundle=args.bundle,
+            sessions=args.sessions,
+            session=args.session,
+        )
     print(f"imported {done.samples} samples, {done.cycles} cycles ({done.cycle_source}) -> {done.path}")
     return EXIT_OK
 
@@ -44,8 +52,14 @@ def cmd_import_ezloophw(args) -> int:
     from ..core.errors import InputError
 
     with usage_errors(InputError):
-        done, warnings = import_ezloophw(args.file, sessions=args.sessions, mapping=args.map,
-                                         controller=args.controller, t_set_c=args.t_set, bundle=args.bundle)
+        done, warnings = import_ezloophw(
+            args.file,
+            sessions=args.sessions,
+            mapping=args.map,
+            controller=args.controller,
+            t_set_c=args.t_set,
+            bundle=args.bundle,
+        )
     for s in done:
         print(f"{s.wire}: thermocouple {s.temp_column} ({s.mapping}); {s.samples} samples -> {s.path}")
     for w in warnings:

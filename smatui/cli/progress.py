@@ -30,8 +30,15 @@ def fmt_duration(seconds: float) -> str:
 class ProgressPrinter(LoopHolder):
     """The run's listener: keeps the loop (signals stop it) and reports each cycle on ``stream``."""
 
-    def __init__(self, cycles_total: int, planned_cycle_s: float, *, simulated: bool = False,
-                 stream: TextIO | None = None, bar: bool | None = None) -> None:
+    def __init__(
+        self,
+        cycles_total: int,
+        planned_cycle_s: float,
+        *,
+        simulated: bool = False,
+        stream: TextIO | None = None,
+        bar: bool | None = None,
+    ) -> None:
         self.stream = stream if stream is not None else sys.stderr
         self.bar = self.stream.isatty() if bar is None else bar
         self.progress = RunProgress(cycles_total, planned_cycle_s)
@@ -52,7 +59,7 @@ class ProgressPrinter(LoopHolder):
         wall = p.wall_left_s(summary.t_end_s)
         if self.simulated and math.isfinite(wall):
             when += f" (wall clock {fmt_duration(wall)})"
-        text = (f"cycle {summary.cycle}/{p.cycles_total}  F_max {f_max}  peak {summary.max_temp_c:.1f} degC  {when}")
+        text = f"cycle {summary.cycle}/{p.cycles_total}  F_max {f_max}  peak {summary.max_temp_c:.1f} degC  {when}"
         if self.bar:
             done = p.cycles_done / p.cycles_total if p.cycles_total else 1.0
             filled = int(round(BAR_WIDTH * min(done, 1.0)))

@@ -14,11 +14,19 @@ def add_parser(sub) -> None:
     rep.add_argument("--csv", help="per-cycle CSV (controller,t_set_c,cycle,f_max_n[,bundle]) instead of sessions")
     rep.add_argument("--json", action="store_true", help="print one JSON object")
     rep.add_argument("--out", help="write report.md and PNG figures into this folder")
-    rep.add_argument("--selection", choices=("rmse", "aicc"), default="rmse",
-                     help="single vs double exponential: lower RMSE (the paper's rule, default) or lower AICc")
-    rep.add_argument("--rule", choices=("curve", "paper"), default="curve",
-                     help="maximum-life temperature: one robust curve over all trials (default) or the paper's "
-                          "lowest inflection per generator (docs/analysis.md)")
+    rep.add_argument(
+        "--selection",
+        choices=("rmse", "aicc"),
+        default="rmse",
+        help="single vs double exponential: lower RMSE (the paper's rule, default) or lower AICc",
+    )
+    rep.add_argument(
+        "--rule",
+        choices=("curve", "paper"),
+        default="curve",
+        help="maximum-life temperature: one robust curve over all trials (default) or the paper's "
+        "lowest inflection per generator (docs/analysis.md)",
+    )
     rep.set_defaults(handler=cmd_report)
 
 
@@ -46,5 +54,3 @@ def cmd_report(args) -> int:
     for s in outcome.flagged:
         print(f"warning: {s.path}: {s.why}", file=sys.stderr)
     return EXIT_SOME_SKIPPED if outcome.skipped else EXIT_OK
-
-

@@ -36,21 +36,43 @@ def add_parser(sub) -> None:
     run.add_argument("--cycles", type=arg("cycles"), default=None, help="heating cycles (default 100; 50 for the lift)")
     run.add_argument("--bundle", help="bundle id (a plain name such as B01); required unless --resume")
     run.add_argument("--gamma", type=arg("gamma"), default=0.15, help="supervisor discount gamma (default 0.15)")
-    run.add_argument("--model", help="thermal model JSON (as printed by 'smatui calibrate --json'); default: the bundle's accepted model, else the rig's nominal model")
-    run.add_argument("--hard-limit", type=arg("hard_limit_c"), default=250.0,
-                     help="highest T_SET accepted, degC (default and highest: 250, the firmware cut-off)")
+    run.add_argument(
+        "--model",
+        help="thermal model JSON (as printed by 'smatui calibrate --json'); default: the bundle's accepted model, "
+        "else the rig's nominal model",
+    )
+    run.add_argument(
+        "--hard-limit",
+        type=arg("hard_limit_c"),
+        default=250.0,
+        help="highest T_SET accepted, degC (default and highest: 250, the firmware cut-off)",
+    )
     run.add_argument("--session", help="session name (default: bundle, protocol, T_SET and time)")
-    run.add_argument("--camera", help="lift protocol: camera device index or video file (default: synthetic camera on the simulated rig)")
-    run.add_argument("--camera-calib", help="lift protocol: camera calibration file (default intrinsics otherwise, with a warning)")
+    run.add_argument(
+        "--camera",
+        help="lift protocol: camera device index or video file (default: synthetic camera on the simulated rig)",
+    )
+    run.add_argument(
+        "--camera-calib", help="lift protocol: camera calibration file (default intrinsics otherwise, with a warning)"
+    )
     run.add_argument("--json", action="store_true", help="print one JSON object with the outcome")
-    run.add_argument("--quiet", action="store_true",
-                     help="no progress on stderr (default: one line per cycle, or a bar on a terminal)")
+    run.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress on stderr (default: one line per cycle, or a bar on a terminal)",
+    )
     add_override_arg(run)
-    run.add_argument("--resume", metavar="SESSION_FILE",
-                     help="continue the trial of this session (killed, aborted or faulted) at its next cycle, in a new "
-                          "session linked to it; the trial's parameters come from the file")
-    run.add_argument("--stop-when-settled", action="store_true",
-                     help="end the trial, completed, once F_inf has settled (docs/campaigns.md); off by default")
+    run.add_argument(
+        "--resume",
+        metavar="SESSION_FILE",
+        help="continue the trial of this session (killed, aborted or faulted) at its next cycle, in a new "
+        "session linked to it; the trial's parameters come from the file",
+    )
+    run.add_argument(
+        "--stop-when-settled",
+        action="store_true",
+        help="end the trial, completed, once F_inf has settled (docs/campaigns.md); off by default",
+    )
     run.set_defaults(handler=cmd_run)
 
 
@@ -100,9 +122,19 @@ def _announce(args, spec, choice, interlock) -> None:
     from ..procedures.fatigue import expected_duration_s
     from ..procedures.interlocks import heating_summary
 
-    announce(heating_summary(bundle=spec.bundle, controller=spec.controller, t_set_c=spec.t_set_c, cycles=spec.cycles,
-                             expected_s=expected_duration_s(spec), model_source=choice.source, rig_kind=args.rig),
-             interlock, quiet=vars(args).get("quiet", False))
+    announce(
+        heating_summary(
+            bundle=spec.bundle,
+            controller=spec.controller,
+            t_set_c=spec.t_set_c,
+            cycles=spec.cycles,
+            expected_s=expected_duration_s(spec),
+            model_source=choice.source,
+            rig_kind=args.rig,
+        ),
+        interlock,
+        quiet=vars(args).get("quiet", False),
+    )
 
 
 def cmd_run(args) -> int:
@@ -110,17 +142,28 @@ def cmd_run(args) -> int:
 
     if args.resume:
         return _run_resumed(args)
-    missing = [flag for flag, value in (("--controller", args.controller), ("--t-set", args.t_set),
-                                        ("--bundle", args.bundle)) if value is None]
+    missing = [
+        flag
+        for flag, value in (("--controller", args.controller), ("--t-set", args.t_set), ("--bundle", args.bundle))
+        if value is None
+    ]
     if missing:
         raise UsageError(f"the following arguments are required: {', '.join(missing)} (or --resume SESSION_FILE)")
     if args.stop_when_settled and args.protocol != "fatigue":
         raise UsageError("--stop-when-settled applies to fatigue trials, not the lift")
     if args.cycles is None:
         args.cycles = 50 if args.protocol == "lift" else 100
-    spec = TrialSpec(controller=args.controller, t_set_c=args.t_set, cycles=args.cycles, bundle=args.bundle,
-                     channel=args.channel, gamma=args.gamma, seed=args.seed, protocol=args.protocol,
-                     hard_limit_c=args.hard_limit)
+    spec = TrialSpec(
+        controller=args.controller,
+        t_set_c=args.t_set,
+        cycles=args.cycles,
+        bundle=args.bundle,
+        channel=args.channel,
+        gamma=args.gamma,
+        seed=args.seed,
+        protocol=args.protocol,
+        hard_limit_c=args.hard_limit,
+    )
     try:
         spec.validate()
     except TrialError as exc:
@@ -159,8 +202,9 @@ def _listener(args, spec, clock, choice):
     if args.quiet:
         return LoopHolder()
     simulated = clock.is_virtual or (isinstance(clock, HasSpeed) and clock.speed != 1.0)
-    return ProgressPrinter(spec.cycles, planned_cycle_s(spec.controller, spec.t_set_c, choice.model),
-                           simulated=simulated)
+    return ProgressPrinter(
+        spec.cycles, planned_cycle_s(spec.controller, spec.t_set_c, choice.model), simulated=simulated
+    )
 
 
 def _run_fatigue(args, spec, path: Path) -> int:
@@ -178,25 +222,33 @@ def _run_fatigue(args, spec, path: Path) -> int:
         _check_space(args, spec, rig)
         _announce(args, spec, choice, interlock)
         with stop_on_signals(holder):
-            options = TrialOptions(model_source=choice.source, bundle_record=record.to_dict() if record else None,
-                                   extra_metadata=interlock.metadata or None, loop_options=choice.loop_options(),
-                                   stop_rule=_stop_rule(args))
+            options = TrialOptions(
+                model_source=choice.source,
+                bundle_record=record.to_dict() if record else None,
+                extra_metadata=interlock.metadata or None,
+                loop_options=choice.loop_options(),
+                stop_rule=_stop_rule(args),
+            )
             try:
                 result, path = run_trial(spec, rig, clock, choice.model, path, options=options, listener=holder)
             except SessionError as exc:  # the session could not be created (e.g. the loser of a name race)
                 raise UsageError(f"{exc}") from None
     finally:
         rig.close()
-    problem = _registry_problem(bench.record_outcome(registry, args.bundle, path, result.cycles_completed,
-                                                     spec.t_set_c, spec.protocol, rig), result)
+    problem = _registry_problem(
+        bench.record_outcome(registry, args.bundle, path, result.cycles_completed, spec.t_set_c, spec.protocol, rig),
+        result,
+    )
     if problem:
         warn(problem)
     doc = result_json(result, path, spec)
     if args.json:
         print_json(doc)
     else:
-        print(f"{result.status}: {result.reason}; {result.cycles_completed} cycles, {result.samples} samples, "
-              f"max {doc['max_temp_c']} degC -> {path}")
+        print(
+            f"{result.status}: {result.reason}; {result.cycles_completed} cycles, {result.samples} samples, "
+            f"max {doc['max_temp_c']} degC -> {path}"
+        )
     return EXIT_OK if result.status == RunStatus.COMPLETED else EXIT_RUN_FAILED
 
 
@@ -211,8 +263,16 @@ def _run_resumed(args) -> int:
     from ..procedures.fatigue import TrialError
     from ..procedures.resume import resume_point, resumed_session_path
 
-    given = [flag for flag, value in (("--controller", args.controller), ("--t-set", args.t_set),
-                                      ("--bundle", args.bundle), ("--cycles", args.cycles)) if value is not None]
+    given = [
+        flag
+        for flag, value in (
+            ("--controller", args.controller),
+            ("--t-set", args.t_set),
+            ("--bundle", args.bundle),
+            ("--cycles", args.cycles),
+        )
+        if value is not None
+    ]
     if given:
         raise UsageError(f"--resume takes the trial's parameters from the session: drop {', '.join(given)}")
     try:
@@ -240,21 +300,29 @@ def _run_resumed_held(args, point, path: Path) -> int:
     holder = LoopHolder()
     try:
         if point.metadata.get("rig", {}).get("backend") != rig.info.backend:
-            raise UsageError(f"{args.resume} ran on the {point.metadata.get('rig', {}).get('backend')} rig: resume it "
-                             f"there (--rig), not on the {rig.info.backend} rig")
+            raise UsageError(
+                f"{args.resume} ran on the {point.metadata.get('rig', {}).get('backend')} rig: resume it "
+                f"there (--rig), not on the {rig.info.backend} rig"
+            )
         # The dead run never reached the registry: its completed cycles go in now, so each counts once.
-        problem = bench.record_outcome(registry, spec.bundle, point.path, point.cycles_done_here, spec.t_set_c,
-                                       "fatigue")
+        problem = bench.record_outcome(
+            registry, spec.bundle, point.path, point.cycles_done_here, spec.t_set_c, "fatigue"
+        )
         if problem:
             warn(problem)
         _announce(args, point.resumed_spec(), choice, interlock)
         with stop_on_signals(holder):
-            options = TrialOptions(model_source=choice.source, bundle_record=record.to_dict() if record else None,
-                                   extra_metadata=interlock.metadata or None, loop_options=choice.loop_options(),
-                                   stop_rule=_stop_rule(args))
+            options = TrialOptions(
+                model_source=choice.source,
+                bundle_record=record.to_dict() if record else None,
+                extra_metadata=interlock.metadata or None,
+                loop_options=choice.loop_options(),
+                stop_rule=_stop_rule(args),
+            )
             try:
-                result, path = run_resumed_trial(point, rig, clock, choice.model, path, options=options,
-                                                 listener=holder)
+                result, path = run_resumed_trial(
+                    point, rig, clock, choice.model, path, options=options, listener=holder
+                )
             except SessionError as exc:
                 raise UsageError(f"{exc}") from None
     finally:
@@ -263,13 +331,21 @@ def _run_resumed_held(args, point, path: Path) -> int:
     if problem:
         warn(problem)
     doc = result_json(result, path, point.resumed_spec())
-    doc.update({"resumed_from": str(point.path), "cycle_offset": point.cycles_done,
-                "trial_cycles_completed": point.cycles_done + result.cycles_completed})
+    doc.update(
+        {
+            "resumed_from": str(point.path),
+            "cycle_offset": point.cycles_done,
+            "trial_cycles_completed": point.cycles_done + result.cycles_completed,
+        }
+    )
     if args.json:
         print_json(doc)
     else:
-        print(f"{result.status}: {result.reason}; cycles {point.cycles_done + 1}-{point.cycles_done + result.cycles_completed}"
-              f" of {spec.cycles} (resumed from {point.path.name}) -> {path}")
+        print(
+            f"{result.status}: {result.reason}; cycles "
+            f"{point.cycles_done + 1}-{point.cycles_done + result.cycles_completed}"
+            f" of {spec.cycles} (resumed from {point.path.name}) -> {path}"
+        )
     return EXIT_OK if result.status == RunStatus.COMPLETED else EXIT_RUN_FAILED
 
 
@@ -292,23 +368,37 @@ def cmd_run_lift(args, spec, path: Path) -> int:
         with stop_on_signals(holder):
             try:
                 result, path, outcome = run_lift(
-                    spec, rig, clock, choice.model, path,
+                    spec,
+                    rig,
+                    clock,
+                    choice.model,
+                    path,
                     lift=LiftOptions(camera=args.camera, camera_calib=args.camera_calib),
-                    options=TrialOptions(model_source=choice.source, bundle_record=record.to_dict() if record else None,
-                                         extra_metadata=interlock.metadata or None, loop_options=choice.loop_options()),
-                    listener=holder)
+                    options=TrialOptions(
+                        model_source=choice.source,
+                        bundle_record=record.to_dict() if record else None,
+                        extra_metadata=interlock.metadata or None,
+                        loop_options=choice.loop_options(),
+                    ),
+                    listener=holder,
+                )
             except (ValueError, SessionError) as exc:
                 raise UsageError(str(exc)) from None
     finally:
         rig.close()
-    problem = _registry_problem(bench.record_outcome(registry, args.bundle, path, result.cycles_completed,
-                                                     spec.t_set_c, "lift", rig), result)
+    problem = _registry_problem(
+        bench.record_outcome(registry, args.bundle, path, result.cycles_completed, spec.t_set_c, "lift", rig), result
+    )
     if problem:
         warn(problem)
     doc = result_json(result, path, spec)
     doc["protocol"] = "lift"
-    doc["tracking"] = {"frames": outcome.points, "detected": outcome.detected, "error": outcome.tracker_error,
-                       "intrinsics_warning": outcome.intrinsics_warning}
+    doc["tracking"] = {
+        "frames": outcome.points,
+        "detected": outcome.detected,
+        "error": outcome.tracker_error,
+        "intrinsics_warning": outcome.intrinsics_warning,
+    }
     doc["peaks"] = outcome.peaks
     if outcome.intrinsics_warning and not args.json:
         print(f"warning: {outcome.intrinsics_warning}", file=sys.stderr)
@@ -317,6 +407,8 @@ def cmd_run_lift(args, spec, path: Path) -> int:
     else:
         finite = [p["peak_mm"] for p in outcome.peaks if p["peak_mm"] is not None]
         mean = f"{np.mean(finite):.1f} mm" if finite else "n/a"
-        print(f"{result.status}: {result.reason}; {result.cycles_completed} lift cycles, mean peak displacement {mean}, "
-              f"{outcome.detected}/{outcome.points} frames detected -> {path}")
+        print(
+            f"{result.status}: {result.reason}; {result.cycles_completed} lift cycles, mean peak displacement {mean}, "
+            f"{outcome.detected}/{outcome.points} frames detected -> {path}"
+        )
     return EXIT_OK if result.status == RunStatus.COMPLETED else EXIT_RUN_FAILED

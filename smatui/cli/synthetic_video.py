@@ -27,10 +27,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"smatui: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     if args.truth:
-        Path(args.truth).write_text(json.dumps({"fps": cam.fps, "tag_size_mm": cam.config.tag_size_mm,
-                                                "tip_mm": truth}) + "\n")
-    print(f"wrote {args.out}: {args.frames} frames at {cam.fps:g} fps, tag36h11 id {cam.config.tag_id}, "
-          f"{cam.config.tag_size_mm:g} mm tag at {cam.config.distance_mm:g} mm")
+        Path(args.truth).write_text(
+            json.dumps({"fps": cam.fps, "tag_size_mm": cam.config.tag_size_mm, "tip_mm": truth}) + "\n"
+        )
+    print(
+        f"wrote {args.out}: {args.frames} frames at {cam.fps:g} fps, tag36h11 id {cam.config.tag_id}, "
+        f"{cam.config.tag_size_mm:g} mm tag at {cam.config.distance_mm:g} mm"
+    )
     return EXIT_OK
 
 

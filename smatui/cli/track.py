@@ -15,18 +15,27 @@ from .common import EXIT_OK, usage_errors, warn
 
 def add_parser(sub) -> None:
     p = sub.add_parser(
-        "track", help="track an AprilTag (tag36h11) in a video and print the tip displacement in mm",
+        "track",
+        help="track an AprilTag (tag36h11) in a video and print the tip displacement in mm",
         description="Track a tag36h11 AprilTag through a video file. Displacement is in mm from the first "
-                    "frame where the tag is seen, along the tag's own axes (dy towards the tag's top).")
+        "frame where the tag is seen, along the tag's own axes (dy towards the tag's top).",
+    )
     p.add_argument("video", metavar="VIDEO", help="video file (.avi, .mp4)")
-    p.add_argument("--tag-size-mm", type=float, required=True, metavar="S",
-                   help="edge of the tag's black square in mm")
-    p.add_argument("--camera-calib", metavar="FILE",
-                   help="camera calibration JSON (without it default intrinsics are used, with a warning)")
+    p.add_argument("--tag-size-mm", type=float, required=True, metavar="S", help="edge of the tag's black square in mm")
+    p.add_argument(
+        "--camera-calib",
+        metavar="FILE",
+        help="camera calibration JSON (without it default intrinsics are used, with a warning)",
+    )
     p.add_argument("--tag-id", type=int, metavar="N", help="track this tag id (default: the first tag seen)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-    p.add_argument("--quad-decimate", type=float, default=2.0, metavar="F",
-                   help="detector decimation: 1.0 is slower and finds smaller tags (default 2.0)")
+    p.add_argument(
+        "--quad-decimate",
+        type=float,
+        default=2.0,
+        metavar="F",
+        help="detector decimation: 1.0 is slower and finds smaller tags (default 2.0)",
+    )
     p.set_defaults(handler=cmd_track)
 
 
@@ -39,8 +48,13 @@ def cmd_track(args) -> int:
     from ..vision.video_track import track_video
 
     with usage_errors(ValueError, SmatuiError):
-        run = track_video(args.video, args.tag_size_mm, camera_calib=args.camera_calib, tag_id=args.tag_id,
-                          quad_decimate=args.quad_decimate)
+        run = track_video(
+            args.video,
+            args.tag_size_mm,
+            camera_calib=args.camera_calib,
+            tag_id=args.tag_id,
+            quad_decimate=args.quad_decimate,
+        )
     for w in run.warnings:
         warn(w)
     if args.json:
@@ -50,7 +64,10 @@ def cmd_track(args) -> int:
     tag = "-" if run.tag_id is None else str(run.tag_id)
     print(f"{'t_s':>9} {'tag':>4} {'dx_mm':>8} {'dy_mm':>8} {'px':>9} {'py':>9}")
     for p in run.points:
-        print(f"{p.t_s:9.3f} {tag:>4} {_fmt(p.dx_mm, 3):>8} {_fmt(p.dy_mm, 3):>8} "
-              f"{_fmt(p.px, 2):>9} {_fmt(p.py, 2):>9}")
-    print(f"{len(run.points)} frames, tag {tag} seen in {run.n_detected}, missing in {len(run.points) - run.n_detected}")
+        print(
+            f"{p.t_s:9.3f} {tag:>4} {_fmt(p.dx_mm, 3):>8} {_fmt(p.dy_mm, 3):>8} {_fmt(p.px, 2):>9} {_fmt(p.py, 2):>9}"
+        )
+    print(
+        f"{len(run.points)} frames, tag {tag} seen in {run.n_detected}, missing in {len(run.points) - run.n_detected}"
+    )
     return EXIT_OK

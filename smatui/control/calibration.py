@@ -172,8 +172,14 @@ def free_run_rmse_heating(model: ThermalModel, temp_c: np.ndarray, duty: np.ndar
     return float(np.sqrt(np.mean((sim[1:][heating] - temp_c[1:][heating]) ** 2)))
 
 
-def peak_errors(model: ThermalModel, temp_c: np.ndarray, duty: np.ndarray, dt_s: float,
-                prominence_c: float = 5.0, window_s: float = 2.0) -> np.ndarray:
+def peak_errors(
+    model: ThermalModel,
+    temp_c: np.ndarray,
+    duty: np.ndarray,
+    dt_s: float,
+    prominence_c: float = 5.0,
+    window_s: float = 2.0,
+) -> np.ndarray:
     """Predicted minus measured temperature at each clear peak of the measurement (negative: predicted too cool).
 
     The prediction's maximum within ``window_s`` of the measured peak is used: the thermocouple lags the wire.
@@ -181,7 +187,7 @@ def peak_errors(model: ThermalModel, temp_c: np.ndarray, duty: np.ndarray, dt_s:
     sim = _simulate(model.a1, model.a2, model.a3, temp_c[0], duty[:-1])
     peaks, _ = find_peaks(temp_c, prominence=prominence_c)
     w = max(1, int(round(window_s / dt_s)))
-    return np.array([sim[max(0, p - w): p + w + 1].max() - temp_c[p] for p in peaks])
+    return np.array([sim[max(0, p - w) : p + w + 1].max() - temp_c[p] for p in peaks])
 
 
 def _simulate(a1: float, a2: float, a3: float, t0: float, duty: np.ndarray) -> np.ndarray:
@@ -279,9 +285,13 @@ def calibrate(
         temp_c, duty = _longest_finite_run(temp_c, duty, ok)
     n = len(temp_c)
     if n < 100:
-        raise CalibrationError(f"only {n} usable samples: record at least 100 (20 s at 0.2 s), the paper used 10 minutes")
+        raise CalibrationError(
+            f"only {n} usable samples: record at least 100 (20 s at 0.2 s), the paper used 10 minutes"
+        )
     if np.ptp(duty) < 0.05 or np.ptp(temp_c) < 5.0:
-        raise CalibrationError("the duty or temperature barely changes: the run did not excite the wire; check the heater")
+        raise CalibrationError(
+            "the duty or temperature barely changes: the run did not excite the wire; check the heater"
+        )
     n_test = n - int(round(n * (1.0 - holdout)))
     if n_test < 10:
         start, train = 0, [(temp_c, duty)]
@@ -330,8 +340,9 @@ def calibrate(
 _RECORD = "record a 10-minute random-PWM calibration starting with the wire at room temperature"
 
 
-def plausibility_checks(fit: CalibrationResult, room_temp_c: float | None = None,
-                        limits: Limits = DEFAULT_LIMITS) -> list[Check]:
+def plausibility_checks(
+    fit: CalibrationResult, room_temp_c: float | None = None, limits: Limits = DEFAULT_LIMITS
+) -> list[Check]:
     """Every check, passed or not, with its numbers; ``room_temp_c`` overrides the room reading taken from the data."""
     m, d, lim = fit.model, fit.data, limits
     if d is None:
@@ -343,44 +354,68 @@ def plausibility_checks(fit: CalibrationResult, room_temp_c: float | None = None
         out.append(Check(name, bool(ok), detail, "" if ok else todo))
 
     lo1, hi1 = lim.alpha1_range_per_s
-    add("stable", lo1 <= m.alpha1 <= hi1,
-        f"alpha1 {m.alpha1:.4g} /s (cooling time constant {_tau_text(m.alpha1)}); a wire in air has {lo1:g} to {hi1:g} /s",
-        "the data do not show the wire cooling on its own: " + _RECORD + " with pauses of several seconds")
+    add(
+        "stable",
+        lo1 <= m.alpha1 <= hi1,
+        f"alpha1 {m.alpha1:.4g} /s (cooling time constant {_tau_text(m.alpha1)}); a wire in air has {lo1:g} to "
+        f"{hi1:g} /s",
+        "the data do not show the wire cooling on its own: " + _RECORD + " with pauses of several seconds",
+    )
     lo2, hi2 = lim.alpha2_range_c_per_s
-    add("heats", lo2 <= m.alpha2 <= hi2,
+    add(
+        "heats",
+        lo2 <= m.alpha2 <= hi2,
         f"alpha2 {m.alpha2:.4g} degC/s at full duty; a heated wire has {lo2:g} to {hi2:g} degC/s",
-        "check that this thermocouple sits on the driven wire, then " + _RECORD)
+        "check that this thermocouple sits on the driven wire, then " + _RECORD,
+    )
     lo_amb = room - lim.room_below_c
     hi_amb = room + lim.room_above_c + lim.room_above_per_c * max(0.0, d.t_max_seen_c - room)
-    add("ambient", lo_amb <= m.t_amb_c <= hi_amb,
+    add(
+        "ambient",
+        lo_amb <= m.t_amb_c <= hi_amb,
         f"fitted T_amb {m.t_amb_c:.1f} degC vs room {room:.1f} degC (allowed {lo_amb:.1f} to {hi_amb:.1f} degC)",
-        "T_amb is only identified when the wire also cools toward the room: " + _RECORD
-        + ", with a highest duty low enough that the wire is not held at the ceiling")
+        "T_amb is only identified when the wire also cools toward the room: "
+        + _RECORD
+        + ", with a highest duty low enough that the wire is not held at the ceiling",
+    )
     duration_s = (fit.samples - 1) * m.dt_s
     spans = duration_s * -m.alpha1  # run length in cooling time constants
-    add("excitation", d.duty_changes >= lim.min_duty_changes and d.duty_span >= 0.1 and spans >= lim.min_time_constants,
+    add(
+        "excitation",
+        d.duty_changes >= lim.min_duty_changes and d.duty_span >= 0.1 and spans >= lim.min_time_constants,
         f"{d.duty_changes} duty changes over a duty span of {d.duty_span:.2f} in {duration_s:.0f} s, "
         f"{spans:.1f} cooling time constants (need {lim.min_duty_changes}, 0.1 and {lim.min_time_constants:g})",
-        "a few pulses do not identify the model: " + _RECORD)
+        "a few pulses do not identify the model: " + _RECORD,
+    )
     rise = d.t_max_seen_c - room
-    add("heating", rise >= lim.min_rise_c and d.holdout_heating_share >= lim.min_heating_share,
+    add(
+        "heating",
+        rise >= lim.min_rise_c and d.holdout_heating_share >= lim.min_heating_share,
         f"hottest sample {rise:.1f} degC above room (need {lim.min_rise_c:g}); heater on in "
         f"{100 * d.holdout_heating_share:.0f} % of the held-out window (need {100 * lim.min_heating_share:.0f} %)",
-        "raise the highest duty or the ceiling and " + _RECORD)
+        "raise the highest duty or the ceiling and " + _RECORD,
+    )
     err = fit.free_run_rmse_heating_c
-    add("held_out_error", err is not None and err <= lim.max_free_run_rmse_heating_c,
+    add(
+        "held_out_error",
+        err is not None and err <= lim.max_free_run_rmse_heating_c,
         f"held-out free-run error while heating {_c(err)} (bound {lim.max_free_run_rmse_heating_c:g} degC)",
-        "the linear model does not follow this wire: " + _RECORD + ", with the default output_error method")
+        "the linear model does not follow this wire: " + _RECORD + ", with the default output_error method",
+    )
     under = fit.peak_underprediction_c
-    add("peaks", under is None or under <= lim.max_peak_underprediction_c,
+    add(
+        "peaks",
+        under is None or under <= lim.max_peak_underprediction_c,
         f"worst held-out peak predicted {_c(under)} too cool over {fit.peaks_scored} peaks "
         f"(bound {lim.max_peak_underprediction_c:g} degC)",
-        "a model that underpredicts heating lets the wire overshoot T_SET: " + _RECORD)
+        "a model that underpredicts heating lets the wire overshoot T_SET: " + _RECORD,
+    )
     return out
 
 
-def check_plausible(fit: CalibrationResult, room_temp_c: float | None = None,
-                    limits: Limits = DEFAULT_LIMITS) -> list[str]:
+def check_plausible(
+    fit: CalibrationResult, room_temp_c: float | None = None, limits: Limits = DEFAULT_LIMITS
+) -> list[str]:
     """Why the fit must be refused (empty when it may be used): one line per failed check, with what to do."""
     return [f"{c.detail}; {c.todo}" for c in plausibility_checks(fit, room_temp_c, limits) if not c.ok]
 
@@ -403,8 +438,10 @@ def extrapolation_warning(model_doc: dict | None, t_set_c: float, margin_c: floa
     seen = (model_doc or {}).get("t_max_seen_c")
     if seen is None or not math.isfinite(float(seen)) or t_set_c <= float(seen) + margin_c:
         return ""
-    return (f"T_SET {t_set_c:g} degC is {t_set_c - float(seen):.0f} degC above the hottest temperature the calibration "
-            f"saw ({float(seen):.0f} degC): the model is extrapolated there; recalibrate with a ceiling of {t_set_c:g} degC")
+    return (
+        f"T_SET {t_set_c:g} degC is {t_set_c - float(seen):.0f} degC above the hottest temperature the calibration "
+        f"saw ({float(seen):.0f} degC): the model is extrapolated there; recalibrate with a ceiling of {t_set_c:g} degC"
+    )
 
 
 def _longest_finite_run(temp_c: np.ndarray, duty: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -420,7 +457,9 @@ def _longest_finite_run(temp_c: np.ndarray, duty: np.ndarray, ok: np.ndarray) ->
     return temp_c[a:b], duty[a:b]
 
 
-def synthetic_run(model: ThermalModel, duty: np.ndarray, noise_c: float, seed: int = 0, t0_c: float | None = None) -> np.ndarray:
+def synthetic_run(
+    model: ThermalModel, duty: np.ndarray, noise_c: float, seed: int = 0, t0_c: float | None = None
+) -> np.ndarray:
     """The model's response to ``duty`` plus white measurement noise (for tests and benchmarks)."""
     rng = np.random.default_rng(seed)
     t0 = model.t_amb_c if t0_c is None else t0_c
@@ -428,8 +467,14 @@ def synthetic_run(model: ThermalModel, duty: np.ndarray, noise_c: float, seed: i
     return clean + rng.normal(0.0, noise_c, len(clean)) if noise_c > 0 else clean
 
 
-def random_pwm_duties(n: int, dt_s: float = 0.2, duty_max: float = 0.6, switch_min_s: float = 1.0,
-                      switch_max_s: float = 8.0, seed: int = 0) -> np.ndarray:
+def random_pwm_duties(
+    n: int,
+    dt_s: float = 0.2,
+    duty_max: float = 0.6,
+    switch_min_s: float = 1.0,
+    switch_max_s: float = 8.0,
+    seed: int = 0,
+) -> np.ndarray:
     """An open-loop random-PWM sequence like the generator's (for synthetic data)."""
     rng = np.random.default_rng(seed)
     out = np.empty(n)

@@ -99,7 +99,9 @@ class ControlLoop:
         limit = config.hard_limit_c
         if not (math.isfinite(limit) and limit <= FIRMWARE_CUTOFF_C):
             # NaN would switch the guard off (every comparison is False); above the cut-off it guards nothing.
-            raise RigError(f"hard limit {limit} degC is not a temperature up to the firmware cut-off ({FIRMWARE_CUTOFF_C:g} degC)")
+            raise RigError(
+                f"hard limit {limit} degC is not a temperature up to the firmware cut-off ({FIRMWARE_CUTOFF_C:g} degC)"
+            )
         if config.t_set_c is not None:
             limit = min(limit, config.t_set_c + config.overtemp_margin_c)
         self.overtemp_limit_c = limit
@@ -122,8 +124,11 @@ class ControlLoop:
         self._cycle = 1
         self._last_u = 0.0
         model = supervisor.model if supervisor is not None else None
-        self._response = (ResponseMonitor(model, ResponseCheck.for_model(model, config.free_run_rmse_c))
-                          if model is not None and config.check_response else None)
+        self._response = (
+            ResponseMonitor(model, ResponseCheck.for_model(model, config.free_run_rmse_c))
+            if model is not None and config.check_response
+            else None
+        )
         self._model_error = CycleModelError(model) if model is not None else None
         self._watchdog: LoopWatchdog | None = None
 
@@ -182,13 +187,16 @@ class ControlLoop:
             priority = raise_thread_priority()
         if not self.clock.is_virtual and self.config.loop_watchdog_margin_s:
             speed = (self.clock.speed if isinstance(self.clock, HasSpeed) else 1.0) or 1.0
-            self._watchdog = LoopWatchdog(self.rig.all_off, self.config.period_s / speed,
-                                          self.config.loop_watchdog_margin_s).start()
+            self._watchdog = LoopWatchdog(
+                self.rig.all_off, self.config.period_s / speed, self.config.loop_watchdog_margin_s
+            ).start()
         self._t0 = self.clock.now()
         self._cycle_start_t = 0.0
         try:
             try:
-                self._event(0.0, "start", f"{getattr(self.generator, 'name', '?')} on channel {self.config.channel}; {priority}")
+                self._event(
+                    0.0, "start", f"{getattr(self.generator, 'name', '?')} on channel {self.config.channel}; {priority}"
+                )
             except SessionWriteError as exc:
                 self._finish(RunStatus.FAULT, str(exc))
                 return res
@@ -219,9 +227,13 @@ class ControlLoop:
             status, reason = RunStatus.FAULT, str(exc)
             self._event(self._now(), "disk_full" if exc.disk_full else "write_failed", str(exc))
         except BaseException as exc:  # KeyboardInterrupt included: heaters go off below, then re-raise
-            status, reason = (RunStatus.ABORTED, "interrupted (Ctrl+C)") if isinstance(exc, KeyboardInterrupt) else (
-                RunStatus.FAULT,
-                f"{type(exc).__name__}: {exc}",
+            status, reason = (
+                (RunStatus.ABORTED, "interrupted (Ctrl+C)")
+                if isinstance(exc, KeyboardInterrupt)
+                else (
+                    RunStatus.FAULT,
+                    f"{type(exc).__name__}: {exc}",
+                )
             )
             self._finish(status, reason)
             raise
@@ -276,8 +288,10 @@ class ControlLoop:
         t = deadline - self._t0
         sample = self.rig.read_sample()
         if len(sample.temps_c) != self.n_channels or len(sample.channel_status) != self.n_channels:
-            raise LinkLost(f"the rig sent {len(sample.temps_c)} channels, the run started with {self.n_channels}: "
-                           "check the board's configuration, then reconnect")
+            raise LinkLost(
+                f"the rig sent {len(sample.temps_c)} channels, the run started with {self.n_channels}: "
+                "check the board's configuration, then reconnect"
+            )
         temp = sample.temps_c[ch]
         wd = self._watchdog
         if wd is not None:
@@ -285,8 +299,11 @@ class ControlLoop:
 
         fault = self._check_sample(sample, t, temp)
         if fault is None and wd is not None and wd.tripped:
-            fault = FaultRecord("loop_stalled", f"the control loop stalled for {wd.late_by_s:.2f} s and the host "
-                                "switched every heater off", "check what else loads the host computer, then restart the run")
+            fault = FaultRecord(
+                "loop_stalled",
+                f"the control loop stalled for {wd.late_by_s:.2f} s and the host switched every heater off",
+                "check what else loads the host computer, then restart the run",
+            )
         if fault is not None:
             self._safe_off()
             self._record(sample, t, 0.0, 0.0, False, self._cycle, Phase.IDLE, lateness)
@@ -323,9 +340,18 @@ class ControlLoop:
             self._safe_off()
             self._record(sample, t, 0.0, 0.0, False, step.cycle, step.phase, lateness)
             if step.timeout:
-                what = "the setpoint was never reached" if step.timeout == "heat_timeout" else "the wire never cooled down"
-                self._fault(t, FaultRecord(step.timeout, f"cycle {step.cycle}: {what}",
-                                           "check the heater, thermocouple and airflow", sep="; "))
+                what = (
+                    "the setpoint was never reached" if step.timeout == "heat_timeout" else "the wire never cooled down"
+                )
+                self._fault(
+                    t,
+                    FaultRecord(
+                        step.timeout,
+                        f"cycle {step.cycle}: {what}",
+                        "check the heater, thermocouple and airflow",
+                        sep="; ",
+                    ),
+                )
                 return RunStatus.FAULT, f"{step.timeout} in cycle {step.cycle}"
             return RunStatus.COMPLETED, f"{self._result.cycles_completed} cycles"
 
@@ -349,21 +375,33 @@ class ControlLoop:
         ch = cfg.channel
         bits = sample.sensor_fault(ch)
         if bits:
-            return FaultRecord("sensor_fault", f"thermocouple on channel {ch} reports {bits!r}",
-                               "check its connection, then restart the run")
+            return FaultRecord(
+                "sensor_fault",
+                f"thermocouple on channel {ch} reports {bits!r}",
+                "check its connection, then restart the run",
+            )
         firmware_off = sample.channel_status[ch] & _FIRMWARE_OFF
         if firmware_off:
-            return FaultRecord("firmware_cutoff", f"the board switched channel {ch} off ({ChannelStatus(firmware_off)!r})",
-                               "check the wire and thermocouple, then clear the fault")
+            return FaultRecord(
+                "firmware_cutoff",
+                f"the board switched channel {ch} off ({ChannelStatus(firmware_off)!r})",
+                "check the wire and thermocouple, then clear the fault",
+            )
         if sample.status & _WATCHDOG and self._k > 1:
-            return FaultRecord("watchdog", "the board's link watchdog switched every heater off (commands arrived too late)",
-                               "check the USB link and host load")
+            return FaultRecord(
+                "watchdog",
+                "the board's link watchdog switched every heater off (commands arrived too late)",
+                "check the USB link and host load",
+            )
         if sample.status & _STALE:
             if self._stale_since is None:
                 self._stale_since = t
             elif t - self._stale_since >= cfg.stale_after_s:
-                return FaultRecord("stale_data", f"no fresh telemetry for {cfg.stale_after_s:.0f} s",
-                                   "check the USB cable and the board")
+                return FaultRecord(
+                    "stale_data",
+                    f"no fresh telemetry for {cfg.stale_after_s:.0f} s",
+                    "check the USB cable and the board",
+                )
         else:
             self._stale_since = None
         if temp != self._stuck_value:
@@ -371,28 +409,44 @@ class ControlLoop:
         if self._response is not None:
             verdict = self._response.observe(temp)
             if verdict.detached and t - self._stuck_since >= self._response.check.window_steps * cfg.period_s:
-                return FaultRecord("sensor_stuck", f"channel {ch} has read exactly {temp:.2f} degC for "
-                                   f"{t - self._stuck_since:.1f} s while heating", "check the thermocouple amplifier")
+                return FaultRecord(
+                    "sensor_stuck",
+                    f"channel {ch} has read exactly {temp:.2f} degC for {t - self._stuck_since:.1f} s while heating",
+                    "check the thermocouple amplifier",
+                )
             if verdict.detached:
                 return FaultRecord(
                     "tc_detached",
                     f"channel {ch} reads {temp:.1f} degC, {verdict.deficit_c:.0f} degC below what the heat put in must "
-                    f"give (bound {self._response.check.bound_c:.0f} degC): the thermocouple has probably come off the wire",
-                    "check its bond, then restart the run", sep="; ")
+                    f"give (bound {self._response.check.bound_c:.0f} degC): the thermocouple has probably come off "
+                    "the wire",
+                    "check its bond, then restart the run",
+                    sep="; ",
+                )
         if temp > self.overtemp_limit_c:
-            return FaultRecord("overtemp", f"channel {ch} at {temp:.1f} degC, above the {self.overtemp_limit_c:.0f} degC "
-                               "limit: heaters off", "check the model and the thermocouple bond", sep="; ")
+            return FaultRecord(
+                "overtemp",
+                f"channel {ch} at {temp:.1f} degC, above the {self.overtemp_limit_c:.0f} degC limit: heaters off",
+                "check the model and the thermocouple bond",
+                sep="; ",
+            )
         # A reading that never changes while heating: a frozen sensor would let the wire run away.
         if t - self._stuck_since >= cfg.stuck_after_s and temp == self._stuck_value and self._last_u > 0.05:
-            return FaultRecord("sensor_stuck", f"channel {ch} has read exactly {temp:.2f} degC for "
-                               f"{cfg.stuck_after_s:.0f} s while heating", "check the thermocouple amplifier")
+            return FaultRecord(
+                "sensor_stuck",
+                f"channel {ch} has read exactly {temp:.2f} degC for {cfg.stuck_after_s:.0f} s while heating",
+                "check the thermocouple amplifier",
+            )
         if sample.status & _SATURATED:
             if self._saturated_since is None:
                 self._saturated_since = t
                 self._event(t, "force_saturated", "load cell at full scale: check the foot and the load-cell zero")
             elif t - self._saturated_since >= cfg.force_saturated_after_s:
-                return FaultRecord("force_fault", "load cell saturated for over a second",
-                                   "check the foot and the load-cell zero, then restart")
+                return FaultRecord(
+                    "force_fault",
+                    "load cell saturated for over a second",
+                    "check the foot and the load-cell zero, then restart",
+                )
         else:
             self._saturated_since = None
         if cfg.force_required and (sample.status & _FORCE_LOST or not math.isfinite(sample.force_n)):
@@ -401,8 +455,11 @@ class ControlLoop:
             elif t - self._force_lost_since >= cfg.force_lost_after_s:
                 stuck = sample.status & RigStatus.FORCE_STUCK
                 what = "stuck (its data line reads the same value every time)" if stuck else "not answering"
-                return FaultRecord("force_fault", f"the load cell has been {what} for {cfg.force_lost_after_s:g} s, "
-                                   "so no force is being measured", "check the HX711's wiring and supply, then restart")
+                return FaultRecord(
+                    "force_fault",
+                    f"the load cell has been {what} for {cfg.force_lost_after_s:g} s, so no force is being measured",
+                    "check the HX711's wiring and supply, then restart",
+                )
         else:
             self._force_lost_since = None
         return None
@@ -411,7 +468,9 @@ class ControlLoop:
         self.rig.all_off()
         self._last_u = 0.0
 
-    def _record(self, sample: Sample, t: float, u_hat: float, u: float, limited: bool, cycle: int, phase, lateness: float) -> None:
+    def _record(
+        self, sample: Sample, t: float, u_hat: float, u: float, limited: bool, cycle: int, phase, lateness: float
+    ) -> None:
         config = self.config
         temps, force = sample.temps_c, sample.force_n
         temp = temps[config.channel]
@@ -428,11 +487,37 @@ class ControlLoop:
         if not (self._paused or self._held):
             self._cycle_buf.add(t, temp, force, phase, limited)
         if self.writer is not None:
-            self.writer.append_sample(t, temps, force, u_hat, u, limited, cycle, phase, lateness,
-                                      sample.channel_status, sample.status, sample.seq)
+            self.writer.append_sample(
+                t,
+                temps,
+                force,
+                u_hat,
+                u,
+                limited,
+                cycle,
+                phase,
+                lateness,
+                sample.channel_status,
+                sample.status,
+                sample.seq,
+            )
         if self._wants_steps:
-            self.listener.on_step(StepRecord(t, temps, force, u_hat, u, limited, cycle, phase, lateness,
-                                             sample.channel_status, sample.status, sample.seq))
+            self.listener.on_step(
+                StepRecord(
+                    t,
+                    temps,
+                    force,
+                    u_hat,
+                    u,
+                    limited,
+                    cycle,
+                    phase,
+                    lateness,
+                    sample.channel_status,
+                    sample.status,
+                    sample.seq,
+                )
+            )
 
     def _end_cycle(self, cycle: int, t_end: float) -> None:
         buf = self._cycle_buf

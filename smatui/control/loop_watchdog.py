@@ -21,8 +21,14 @@ DEFAULT_MARGIN_S = 0.2  # wall seconds beyond one period: with the 0.2 s period,
 
 
 class LoopWatchdog:
-    def __init__(self, all_off: Callable[[], None], period_wall_s: float, margin_s: float = DEFAULT_MARGIN_S,
-                 on_trip: Callable[[float], None] | None = None, now: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        all_off: Callable[[], None],
+        period_wall_s: float,
+        margin_s: float = DEFAULT_MARGIN_S,
+        on_trip: Callable[[float], None] | None = None,
+        now: Callable[[], float] = time.monotonic,
+    ) -> None:
         if not period_wall_s > 0 or not margin_s > 0:
             raise ValueError("the loop watchdog needs a positive period and margin")
         self._all_off = all_off

@@ -16,8 +16,9 @@ from .supervisor import Supervisor
 MAX_PLAN_S = 3600.0  # a cycle the model says never ends falls back to the rule of thumb
 
 
-def planned_cycle_s(controller: str, t_set_c: float, model: ThermalModel | None, start_temp_c: float | None = None,
-                    **generator_params) -> float:
+def planned_cycle_s(
+    controller: str, t_set_c: float, model: ThermalModel | None, start_temp_c: float | None = None, **generator_params
+) -> float:
     """Seconds one cycle of ``controller`` takes on a wire following ``model`` (from ``start_temp_c``,
     default the model's ambient temperature)."""
     gen = make_generator(controller, t_set_c, 2, **generator_params)

@@ -46,10 +46,31 @@ class Limit:
 
 _TABLE = (
     # name            unit      low     high               why
-    Limit("t_set_c", "degC", T_SET_MIN_C, FIRMWARE_CUTOFF_C, "above the 35 degC cool-down target, at most the hard limit (the firmware cut-off)", low_open=True),
-    Limit("hard_limit_c", "degC", T_SET_MIN_C, FIRMWARE_CUTOFF_C, "the host's hard limit; above the firmware cut-off it would protect nothing"),
-    Limit("temp_limit_c", "degC", 40.0, FIRMWARE_CUTOFF_C, "calibration's conservative limit; the firmware cuts off at 250 degC"),
-    Limit("cycles", "", 1, 100_000, "heating cycles of one run, a positive whole number; 100 in the paper", integer=True),
+    Limit(
+        "t_set_c",
+        "degC",
+        T_SET_MIN_C,
+        FIRMWARE_CUTOFF_C,
+        "above the 35 degC cool-down target, at most the hard limit (the firmware cut-off)",
+        low_open=True,
+    ),
+    Limit(
+        "hard_limit_c",
+        "degC",
+        T_SET_MIN_C,
+        FIRMWARE_CUTOFF_C,
+        "the host's hard limit; above the firmware cut-off it would protect nothing",
+    ),
+    Limit(
+        "temp_limit_c",
+        "degC",
+        40.0,
+        FIRMWARE_CUTOFF_C,
+        "calibration's conservative limit; the firmware cuts off at 250 degC",
+    ),
+    Limit(
+        "cycles", "", 1, 100_000, "heating cycles of one run, a positive whole number; 100 in the paper", integer=True
+    ),
     Limit("lift_cycles", "", 0, 10_000, "validation-lift cycles; 0 skips the lift", integer=True),
     Limit("cycle_number", "", 1, 10_000_000, "a cycle number in an imported file", integer=True),
     Limit("cycle_index", "", 0, 10_000_000, "a time series' cycle column; 0 before the first cycle", integer=True),

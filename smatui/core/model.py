@@ -39,7 +39,9 @@ class ThermalModel:
                 f"thermal model a1={self.a1:.5g} is outside (0, 1), so the model is unstable; recalibrate the wire"
             )
         if not self.a2 > 0.0:
-            raise ModelError(f"thermal model a2={self.a2:.5g} <= 0 cannot heat the wire; check the heater wiring and recalibrate")
+            raise ModelError(
+                f"thermal model a2={self.a2:.5g} <= 0 cannot heat the wire; check the heater wiring and recalibrate"
+            )
 
     @classmethod
     def from_continuous(cls, t_amb_c: float, alpha1: float, alpha2: float, dt_s: float = 0.2) -> ThermalModel:
@@ -94,7 +96,10 @@ class ThermalModel:
         for name in ("a1", "a2", "a3", "dt_s"):
             raw = d.get(name, 0.2) if name == "dt_s" else d.get(name)
             if raw is None:
-                raise ModelError(f"thermal model lacks '{name}' (or it is null): use a file written by 'smatui calibrate --save-model'")
+                raise ModelError(
+                    f"thermal model lacks '{name}' (or it is null): use a file written by 'smatui calibrate "
+                    "--save-model'"
+                )
             if isinstance(raw, bool) or not isinstance(raw, (int, float, str)):
                 raise ModelError(f"thermal model '{name}' must be a number, not {raw!r}")
             try:

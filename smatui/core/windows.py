@@ -25,8 +25,9 @@ def window_c2(phase: np.ndarray, lo: int, hi: int) -> tuple[int, int] | None:
     return lo + int(heat[0]), lo + int(heat[-1]) + 1
 
 
-def window_c1(temp_c: np.ndarray, lo: int, hi: int, t_set_c: float,
-              below_c: float = C1_BELOW_SET_C) -> tuple[int, int] | None:
+def window_c1(
+    temp_c: np.ndarray, lo: int, hi: int, t_set_c: float, below_c: float = C1_BELOW_SET_C
+) -> tuple[int, int] | None:
     """C1 window inside [lo, hi): second half of the first run with T above T_SET - below_c."""
     thr = t_set_c - below_c
     seg = temp_c[lo:hi]

@@ -59,7 +59,7 @@ class ModelChoice:
 
     @property
     def kind(self) -> str:
-        """"file", "bundle", "nominal" or "paper"."""
+        """ "file", "bundle", "nominal" or "paper"."""
         return self.source.split(":", 1)[0]
 
 
@@ -82,8 +82,15 @@ def advance_idle(clock: Clock, dt_s: float) -> None:
         clock.advance_idle()
 
 
-def open_rig(rig_kind: str, clock: Clock, *, seed: int = 0, port: str | None = None, bundle: str | None = None,
-             lift: bool = False) -> Rig:
+def open_rig(
+    rig_kind: str,
+    clock: Clock,
+    *,
+    seed: int = 0,
+    port: str | None = None,
+    bundle: str | None = None,
+    lift: bool = False,
+) -> Rig:
     """A connected rig. On the simulated rig ``bundle`` draws that bundle's own wires, ``lift`` hangs the 50 g load."""
     options: dict = {}
     if rig_kind == "sim":
@@ -112,13 +119,16 @@ def _read_model_file(path: str | Path) -> tuple[ThermalModel, dict]:
         raise BenchError(f"cannot use model file {path}: {exc}") from None
     if doc.get("accepted") is False:  # e.g. saved from a refused 'calibrate --json'; older files have no flag
         failed = [str(c.get("detail", "?")) for c in doc.get("checks", []) if not c.get("ok", True)]
-        raise BenchError(f"model file {path} holds a refused calibration ({'; '.join(failed) or 'see its checks'}): "
-                         "recalibrate the wire")
+        raise BenchError(
+            f"model file {path} holds a refused calibration ({'; '.join(failed) or 'see its checks'}): "
+            "recalibrate the wire"
+        )
     return model, doc
 
 
-def choose_model(rig: Rig, record: BundleRecord | None, *, channel: int = 0, model_file: str | None = None,
-                 strict: bool = True) -> ModelChoice:
+def choose_model(
+    rig: Rig, record: BundleRecord | None, *, channel: int = 0, model_file: str | None = None, strict: bool = True
+) -> ModelChoice:
     """The model for a run: a file if given, else the bundle's accepted calibration, else the rig's nominal
     model, else the paper's coefficients.
 
@@ -188,22 +198,36 @@ def lift_load(rig: Rig) -> Iterator[None]:
         rig.lift = None
 
 
-def record_outcome(registry: BundleRegistry, bundle_id: str, session_path: Path, cycles: int, t_set_c: float | None,
-                   protocol: str, rig: Rig | None = None) -> str:
+def record_outcome(
+    registry: BundleRegistry,
+    bundle_id: str,
+    session_path: Path,
+    cycles: int,
+    t_set_c: float | None,
+    protocol: str,
+    rig: Rig | None = None,
+) -> str:
     """Add a finished session to the bundle's history (with its simulated aging when ``rig`` is given).
 
     Returns '' or a one-line warning: the session file is safe whatever happens to the registry.
     """
     try:
-        registry.record_session(bundle_id, session_path, cycles, t_set_c, protocol,
-                                sim_state=bundle_state(rig) if rig is not None else None)
+        registry.record_session(
+            bundle_id, session_path, cycles, t_set_c, protocol, sim_state=bundle_state(rig) if rig is not None else None
+        )
     except (SessionError, OSError) as exc:
         return f"bundle registry not updated: {exc}"
     return ""
 
 
-def accept_calibration(registry: BundleRegistry, bundle_id: str, fit: CalibrationResult, session_path: Path | None,
-                       channel: int, now: datetime | None = None) -> BundleRecord:
+def accept_calibration(
+    registry: BundleRegistry,
+    bundle_id: str,
+    fit: CalibrationResult,
+    session_path: Path | None,
+    channel: int,
+    now: datetime | None = None,
+) -> BundleRecord:
     """Store an accepted fit as the bundle's model (the supervisor uses it from now on).
 
     Raises CalibrationError when the fit failed a plausibility check (``fit.refusal()`` says why and what to record
@@ -215,8 +239,13 @@ def accept_calibration(registry: BundleRegistry, bundle_id: str, fit: Calibratio
     def accept(record):  # read-modify-write under the registry lock
         if record is None:
             raise SessionError(f"bundle '{bundle_id}' is not registered: register it to keep its calibration")
-        record.model = {**fit.model.to_dict(), **fit.to_json(), "session": str(session_path), "channel": channel,
-                        "accepted_at": (now or datetime.now()).isoformat(timespec="seconds")}
+        record.model = {
+            **fit.model.to_dict(),
+            **fit.to_json(),
+            "session": str(session_path),
+            "channel": channel,
+            "accepted_at": (now or datetime.now()).isoformat(timespec="seconds"),
+        }
         if record.state in ("registered", "checked"):
             record.state = "calibrated"
         return record

@@ -56,8 +56,13 @@ def run_calibration(
         "bundle_id": bundle,
         "bundle": {"id": bundle},
         "generator": generator.to_dict(),
-        "rig": {"backend": info.backend, "port": info.port, "firmware_version": info.firmware_version,
-                "n_channels": info.n_channels, "details": info.details},
+        "rig": {
+            "backend": info.backend,
+            "port": info.port,
+            "firmware_version": info.firmware_version,
+            "n_channels": info.n_channels,
+            "details": info.details,
+        },
         "firmware_version": info.firmware_version,
         "smatui_version": __version__,
         **(extra_metadata or {}),
@@ -66,9 +71,15 @@ def run_calibration(
     try:
         # The conservative limit lives in the generator; the loop's own guard sits above it, never above the firmware's.
         hard_limit_c = min(params.temp_limit_c + 25.0, FIRMWARE_CUTOFF_C)
-        loop = ControlLoop(rig, clock, generator, None,
-                           LoopConfig(channel=channel, t_set_c=None, hard_limit_c=hard_limit_c, force_required=False),
-                           writer=writer, listener=listener)
+        loop = ControlLoop(
+            rig,
+            clock,
+            generator,
+            None,
+            LoopConfig(channel=channel, t_set_c=None, hard_limit_c=hard_limit_c, force_required=False),
+            writer=writer,
+            listener=listener,
+        )
     except BaseException:  # e.g. Ctrl+C before the loop started: the file must not stay 'running'
         rig.all_off()
         writer.close("aborted")
@@ -103,9 +114,17 @@ def room_temperature_c(temps_c, channel: int) -> float | None:
     return statistics.median(others) if others else None
 
 
-def wait_for_room_temperature(rig: Rig, clock: Clock, channel: int, *, within_c: float = NEAR_ROOM_C,
-                              timeout_s: float = COOL_TIMEOUT_S, on_state=None, on_sample=None,
-                              stop=None) -> CoolState:
+def wait_for_room_temperature(
+    rig: Rig,
+    clock: Clock,
+    channel: int,
+    *,
+    within_c: float = NEAR_ROOM_C,
+    timeout_s: float = COOL_TIMEOUT_S,
+    on_state=None,
+    on_sample=None,
+    stop=None,
+) -> CoolState:
     """Heaters off until ``channel`` reads within ``within_c`` of the room (or ROOM_MAX_C without other
     channels to compare with). Returns the last state: ``ready`` False after ``timeout_s`` or a stop."""
     rig.all_off()
@@ -139,8 +158,10 @@ class LimitSummary:
     def text(self) -> str:
         if self.above_fraction == 0:
             return f"peak {self.peak_c:.1f} degC, below the {self.limit_c:g} degC limit"
-        return (f"peak {self.peak_c:.1f} degC: heating stops at {self.limit_c:g} degC but the wire ran on past it "
-                f"({100 * self.above_fraction:.0f} % of the samples above)")
+        return (
+            f"peak {self.peak_c:.1f} degC: heating stops at {self.limit_c:g} degC but the wire ran on past it "
+            f"({100 * self.above_fraction:.0f} % of the samples above)"
+        )
 
 
 def limit_summary(path: Path, limit_c: float) -> LimitSummary:

@@ -38,8 +38,10 @@ from .resume import resume_point, run_resumed_trial
 PLAN_FORMAT = "smatui-campaign"
 PLAN_VERSION = 1
 PLAN_SUFFIX = ".campaign.toml"
-PAPER_GRID = (("C1", (100.0, 118.0, 130.0, 140.0, 160.0, 175.0, 200.0, 230.0)),
-              ("C2", (100.0, 120.0, 140.0, 160.0, 190.0, 220.0)))
+PAPER_GRID = (
+    ("C1", (100.0, 118.0, 130.0, 140.0, 160.0, 175.0, 200.0, 230.0)),
+    ("C2", (100.0, 120.0, 140.0, 160.0, 190.0, 220.0)),
+)
 
 
 class CampaignError(TrialError):
@@ -86,29 +88,66 @@ class CampaignPlan:
 
     def to_doc(self) -> dict:
         rule = self.rule.to_dict()
-        return {"format": PLAN_FORMAT, "format_version": PLAN_VERSION, "name": self.name, "created_utc": self.created_utc,
-                "cycles": self.cycles, "seed": self.seed, "adaptive": self.adaptive,
-                "stop_when_settled": self.stop_when_settled, "controllers": list(self.controllers), "grid": self.grid,
-                **{f"adaptive_{k}": v for k, v in rule.items()},
-                "trial": [{"index": t.index, "controller": t.controller, "t_set_c": t.t_set_c, "bundle": t.bundle,
-                           "chosen_by": t.chosen_by, "why": t.why} for t in self.trials]}
+        return {
+            "format": PLAN_FORMAT,
+            "format_version": PLAN_VERSION,
+            "name": self.name,
+            "created_utc": self.created_utc,
+            "cycles": self.cycles,
+            "seed": self.seed,
+            "adaptive": self.adaptive,
+            "stop_when_settled": self.stop_when_settled,
+            "controllers": list(self.controllers),
+            "grid": self.grid,
+            **{f"adaptive_{k}": v for k, v in rule.items()},
+            "trial": [
+                {
+                    "index": t.index,
+                    "controller": t.controller,
+                    "t_set_c": t.t_set_c,
+                    "bundle": t.bundle,
+                    "chosen_by": t.chosen_by,
+                    "why": t.why,
+                }
+                for t in self.trials
+            ],
+        }
 
     @classmethod
     def from_doc(cls, doc: dict) -> CampaignPlan:
         if doc.get("format") != PLAN_FORMAT:
-            raise CampaignError(f"not a smatui campaign plan (no format = \"{PLAN_FORMAT}\")")
+            raise CampaignError(f'not a smatui campaign plan (no format = "{PLAN_FORMAT}")')
         if int(doc.get("format_version", 0)) > PLAN_VERSION:
-            raise CampaignError(f"campaign plan format {doc['format_version']} is newer than this smatui: upgrade smatui")
+            raise CampaignError(
+                f"campaign plan format {doc['format_version']} is newer than this smatui: upgrade smatui"
+            )
         rule_keys = AdaptiveRule.__dataclass_fields__
-        rule = {k[len("adaptive_"):]: v for k, v in doc.items() if k.startswith("adaptive_") and k[9:] in rule_keys}
+        rule = {k[len("adaptive_") :]: v for k, v in doc.items() if k.startswith("adaptive_") and k[9:] in rule_keys}
         if "seeds_c" in rule:
             rule["seeds_c"] = tuple(float(x) for x in rule["seeds_c"])
-        trials = [PlannedTrial(int(t["index"]), str(t["controller"]), float(t["t_set_c"]), str(t["bundle"]),
-                               str(t.get("chosen_by", "plan")), str(t.get("why", ""))) for t in doc.get("trial", [])]
-        return cls(name=str(doc["name"]), cycles=int(doc["cycles"]), seed=int(doc["seed"]), adaptive=bool(doc["adaptive"]),
-                   stop_when_settled=bool(doc.get("stop_when_settled", doc["adaptive"])),
-                   controllers=[str(c) for c in doc.get("controllers", CONTROLLERS)], grid=str(doc.get("grid", "")),
-                   trials=trials, created_utc=str(doc.get("created_utc", "")), rule=AdaptiveRule(**rule))
+        trials = [
+            PlannedTrial(
+                int(t["index"]),
+                str(t["controller"]),
+                float(t["t_set_c"]),
+                str(t["bundle"]),
+                str(t.get("chosen_by", "plan")),
+                str(t.get("why", "")),
+            )
+            for t in doc.get("trial", [])
+        ]
+        return cls(
+            name=str(doc["name"]),
+            cycles=int(doc["cycles"]),
+            seed=int(doc["seed"]),
+            adaptive=bool(doc["adaptive"]),
+            stop_when_settled=bool(doc.get("stop_when_settled", doc["adaptive"])),
+            controllers=[str(c) for c in doc.get("controllers", CONTROLLERS)],
+            grid=str(doc.get("grid", "")),
+            trials=trials,
+            created_utc=str(doc.get("created_utc", "")),
+            rule=AdaptiveRule(**rule),
+        )
 
 
 # --- plan files ------------------------------------------------------------------------------------------
@@ -133,9 +172,18 @@ def parse_grid(grid: str, controllers: list[str]) -> list[tuple[str, float]]:
     return [(c, t) for c in controllers for t in temps]
 
 
-def new_campaign(name: str, sessions_dir, *, grid: str = "paper", controllers=CONTROLLERS, cycles: int = 100,
-                 adaptive: bool = False, seed: int = 0, stop_when_settled: bool | None = None,
-                 rule: AdaptiveRule | None = None) -> CampaignPlan:
+def new_campaign(
+    name: str,
+    sessions_dir,
+    *,
+    grid: str = "paper",
+    controllers=CONTROLLERS,
+    cycles: int = 100,
+    adaptive: bool = False,
+    seed: int = 0,
+    stop_when_settled: bool | None = None,
+    rule: AdaptiveRule | None = None,
+) -> CampaignPlan:
     """Write a new plan (refusing to overwrite one) and return it."""
     try:
         check_plain_name(name, "campaign name")
@@ -150,10 +198,17 @@ def new_campaign(name: str, sessions_dir, *, grid: str = "paper", controllers=CO
     path = plan_path(sessions_dir, name)
     if path.exists():
         raise CampaignError(f"campaign {name} already exists ({path}): choose another name, or run it")
-    plan = CampaignPlan(name=name, cycles=cycles, seed=seed, adaptive=adaptive,
-                        stop_when_settled=adaptive if stop_when_settled is None else stop_when_settled,
-                        controllers=controllers, grid="adaptive" if adaptive else grid,
-                        created_utc=datetime.now(UTC).isoformat(timespec="seconds"), rule=rule or AdaptiveRule())
+    plan = CampaignPlan(
+        name=name,
+        cycles=cycles,
+        seed=seed,
+        adaptive=adaptive,
+        stop_when_settled=adaptive if stop_when_settled is None else stop_when_settled,
+        controllers=controllers,
+        grid="adaptive" if adaptive else grid,
+        created_utc=datetime.now(UTC).isoformat(timespec="seconds"),
+        rule=rule or AdaptiveRule(),
+    )
     if not adaptive:
         for controller, t in parse_grid(grid, controllers):
             plan.add_trial(controller, t)
@@ -203,11 +258,20 @@ class TrialStatus:
     reason: str = ""
 
     def to_json(self) -> dict:
-        return {"index": self.trial.index, "session": str(self.sessions[0]) if self.sessions else None,
-                "sessions": [str(p) for p in self.sessions], "controller": self.trial.controller,
-                "t_set_c": self.trial.t_set_c, "bundle": self.trial.bundle, "state": self.state,
-                "cycles_completed": self.cycles_completed, "stopped_early": self.stopped_early,
-                "rig_s": round(self.rig_s, 1), "chosen_by": self.trial.chosen_by, "why": self.trial.why}
+        return {
+            "index": self.trial.index,
+            "session": str(self.sessions[0]) if self.sessions else None,
+            "sessions": [str(p) for p in self.sessions],
+            "controller": self.trial.controller,
+            "t_set_c": self.trial.t_set_c,
+            "bundle": self.trial.bundle,
+            "state": self.state,
+            "cycles_completed": self.cycles_completed,
+            "stopped_early": self.stopped_early,
+            "rig_s": round(self.rig_s, 1),
+            "chosen_by": self.trial.chosen_by,
+            "why": self.trial.why,
+        }
 
 
 def _pieces(folder: Path, trial: PlannedTrial) -> list[Path]:
@@ -250,9 +314,13 @@ def _piece(path: Path) -> _Piece:
     # A dead writer's last partial cycle does not count: the resumed piece runs it again.
     done = int(s.cycles["cycle"].max()) if len(s.cycles) else 0
     ends = [e["message"] for e in s.events if e["kind"] == "end"]
-    piece = _Piece(s.status, offset + done, float(s.samples["t_s"][-1]) if len(s.samples) else 0.0,
-                   any(e["kind"] == "settled" for e in s.events),
-                   ends[-1] if ends else "no end recorded: the run was killed or is still going")
+    piece = _Piece(
+        s.status,
+        offset + done,
+        float(s.samples["t_s"][-1]) if len(s.samples) else 0.0,
+        any(e["kind"] == "settled" for e in s.events),
+        ends[-1] if ends else "no end recorded: the run was killed or is still going",
+    )
     if s.status != "running":
         _PIECES[key] = piece
     return piece
@@ -264,8 +332,15 @@ def trial_status(sessions_dir, plan: CampaignPlan, trial: PlannedTrial) -> Trial
         return TrialStatus(trial, "planned", [])
     summaries = [_piece(p) for p in pieces]
     last = summaries[-1]
-    return TrialStatus(trial, "done" if last.status == "completed" else last.status, pieces, last.cycles,
-                       any(p.settled for p in summaries), sum(p.rig_s for p in summaries), last.reason)
+    return TrialStatus(
+        trial,
+        "done" if last.status == "completed" else last.status,
+        pieces,
+        last.cycles,
+        any(p.settled for p in summaries),
+        sum(p.rig_s for p in summaries),
+        last.reason,
+    )
 
 
 def expected_trial_s(controller: str, t_set_c: float, cycles: int) -> float:
@@ -299,18 +374,34 @@ class CampaignStatus:
 
     def to_json(self) -> dict:
         nxt = self.next_trial
-        return {"campaign": self.plan.name, "adaptive": self.plan.adaptive, "cycles": self.plan.cycles,
-                "seed": self.plan.seed, "trials": [t.to_json() for t in self.trials],
-                "done": [t.trial.index for t in self.done], "running": [t.trial.index for t in self.running],
-                "next": None if nxt is None else {"index": nxt.index, "controller": nxt.controller,
-                                                  "t_set_c": nxt.t_set_c, "bundle": nxt.bundle, "why": self.next_why},
-                "next_why": self.next_why, "finished": self.finished,
-                "rig_s_spent": round(self.rig_s_spent, 1), "rig_s_left": round(self.rig_s_left, 1),
-                "rig_hours": round(self.rig_s_spent / 3600.0, 3), "rig_hours_left": round(self.rig_s_left / 3600.0, 3),
-                "recommended_c": self.recommended_c,
-                "recommended_ci_c": list(self.recommended_ci_c) if self.recommended_ci_c else None,
-                "recommendation": self.recommendation,
-                "points": {g: [list(p) for p in pts] for g, pts in self.points.items()}}
+        return {
+            "campaign": self.plan.name,
+            "adaptive": self.plan.adaptive,
+            "cycles": self.plan.cycles,
+            "seed": self.plan.seed,
+            "trials": [t.to_json() for t in self.trials],
+            "done": [t.trial.index for t in self.done],
+            "running": [t.trial.index for t in self.running],
+            "next": None
+            if nxt is None
+            else {
+                "index": nxt.index,
+                "controller": nxt.controller,
+                "t_set_c": nxt.t_set_c,
+                "bundle": nxt.bundle,
+                "why": self.next_why,
+            },
+            "next_why": self.next_why,
+            "finished": self.finished,
+            "rig_s_spent": round(self.rig_s_spent, 1),
+            "rig_s_left": round(self.rig_s_left, 1),
+            "rig_hours": round(self.rig_s_spent / 3600.0, 3),
+            "rig_hours_left": round(self.rig_s_left / 3600.0, 3),
+            "recommended_c": self.recommended_c,
+            "recommended_ci_c": list(self.recommended_ci_c) if self.recommended_ci_c else None,
+            "recommendation": self.recommendation,
+            "points": {g: [list(p) for p in pts] for g, pts in self.points.items()},
+        }
 
 
 def _analysis(sessions_dir, plan: CampaignPlan, statuses: list[TrialStatus]):
@@ -332,8 +423,9 @@ def _analysis(sessions_dir, plan: CampaignPlan, statuses: list[TrialStatus]):
 
 
 def _long_life_points(points: list) -> tuple[maxlife.LongLifePoint, ...]:
-    return maxlife.long_life_points([p[0] for p in points], [p[1] for p in points],
-                                    [(p[1] - p[2], p[1] + p[2]) for p in points])
+    return maxlife.long_life_points(
+        [p[0] for p in points], [p[1] for p in points], [(p[1] - p[2], p[1] + p[2]) for p in points]
+    )
 
 
 def adaptive_controller(plan: CampaignPlan, t_set_c: float) -> str:
@@ -341,14 +433,18 @@ def adaptive_controller(plan: CampaignPlan, t_set_c: float) -> str:
     return min(plan.controllers, key=lambda c: make_generator(c, t_set_c, 1).expected_cycle_s())
 
 
-def campaign_status(sessions_dir, plan: CampaignPlan, *, choose_next: bool = True,
-                    analyse: bool = True) -> CampaignStatus:
+def campaign_status(
+    sessions_dir, plan: CampaignPlan, *, choose_next: bool = True, analyse: bool = True
+) -> CampaignStatus:
     """Where the campaign stands; ``analyse=False`` skips the fits (no recommendation; adaptive choices need them)."""
     statuses = [trial_status(sessions_dir, plan, t) for t in plan.trials]
     report, points = _analysis(sessions_dir, plan, statuses) if analyse or plan.adaptive else (None, {})
     pending = [s for s in statuses if s.state != "done"]
-    nxt, why = (pending[0].trial, "resume where it stopped" if pending[0].sessions else "next in the plan") if pending \
+    nxt, why = (
+        (pending[0].trial, "resume where it stopped" if pending[0].sessions else "next in the plan")
+        if pending
         else (None, "every planned trial is done")
+    )
     if nxt is None and plan.adaptive and choose_next:
         gen = plan.controllers[0] if len(plan.controllers) == 1 else None
         tested = [t.t_set_c for t in plan.trials]
@@ -357,11 +453,20 @@ def campaign_status(sessions_dir, plan: CampaignPlan, *, choose_next: bool = Tru
         why = choice.why
         if choice.t_set_c is not None:
             ctrl = gen or adaptive_controller(plan, choice.t_set_c)
-            nxt = PlannedTrial(len(plan.trials) + 1, ctrl, choice.t_set_c,
-                               plan.bundle_for(len(plan.trials) + 1, ctrl, choice.t_set_c), "adaptive", choice.why)
+            nxt = PlannedTrial(
+                len(plan.trials) + 1,
+                ctrl,
+                choice.t_set_c,
+                plan.bundle_for(len(plan.trials) + 1, ctrl, choice.t_set_c),
+                "adaptive",
+                choice.why,
+            )
     spent = sum(s.rig_s for s in statuses)
-    left = sum(expected_trial_s(s.trial.controller, s.trial.t_set_c, plan.cycles - s.cycles_completed) for s in pending
-               if s.cycles_completed < plan.cycles)
+    left = sum(
+        expected_trial_s(s.trial.controller, s.trial.t_set_c, plan.cycles - s.cycles_completed)
+        for s in pending
+        if s.cycles_completed < plan.cycles
+    )
     if nxt is not None and not pending:
         left += expected_trial_s(nxt.controller, nxt.t_set_c, plan.cycles)
     if report is None:
@@ -371,8 +476,10 @@ def campaign_status(sessions_dir, plan: CampaignPlan, *, choose_next: bool = Tru
         ci = getattr(report, "recommended_ci_c", None)
         if ci is None and rec is not None and plan.adaptive:
             # Without an interval from the analysis, the bracket the tested temperatures leave around the knee.
-            gen_points = points.get(plan.controllers[0] if len(plan.controllers) == 1 else
-                                    adaptive_controller(plan, plan.rule.seeds_c[0]), [])
+            gen_points = points.get(
+                plan.controllers[0] if len(plan.controllers) == 1 else adaptive_controller(plan, plan.rule.seeds_c[0]),
+                [],
+            )
             status, br = bracket(_long_life_points(gen_points), plan.rule)
             ci = br if status == "ok" else None
         ci = tuple(float(x) for x in ci) if ci else None
@@ -407,15 +514,20 @@ def run_job(job: TrialJob) -> dict:
     from . import bench
 
     clock = bench.make_clock(job.rig, job.speed)
-    rig = bench.open_rig(job.rig, clock, seed=job.seed, port=job.port, bundle=sim_bundle_key(job.trial.bundle, job.seed))
+    rig = bench.open_rig(
+        job.rig, clock, seed=job.seed, port=job.port, bundle=sim_bundle_key(job.trial.bundle, job.seed)
+    )
     try:
         # The bundle's accepted calibration (a real rig's technician calibrates each fresh bundle after the hot
         # swap), else the rig's nominal model, else the paper's.
         from ..store.bundles import BundleRegistry
 
         choice = bench.choose_model(rig, BundleRegistry(job.sessions_dir).get(job.trial.bundle))
-        options = TrialOptions(model_source=choice.source, stop_rule=job.stop_rule,
-                               extra_metadata={"campaign": job.plan_name, "campaign_trial": job.trial.index})
+        options = TrialOptions(
+            model_source=choice.source,
+            stop_rule=job.stop_rule,
+            extra_metadata={"campaign": job.plan_name, "campaign_trial": job.trial.index},
+        )
         path = Path(job.session_path)
         if job.resume_from:
             point = resume_point(job.resume_from)
@@ -425,8 +537,15 @@ def run_job(job: TrialJob) -> dict:
             spec = TrialSpec(job.trial.controller, job.trial.t_set_c, job.cycles, job.trial.bundle, seed=job.seed)
             result, path = run_trial(spec, rig, clock, choice.model, path, options=options)
             cycles = result.cycles_completed
-        return {"index": job.trial.index, "session": str(path), "status": str(result.status), "reason": result.reason,
-                "cycles_new": result.cycles_completed, "cycles": cycles, "sim_state": bench.bundle_state(rig)}
+        return {
+            "index": job.trial.index,
+            "session": str(path),
+            "status": str(result.status),
+            "reason": result.reason,
+            "cycles_new": result.cycles_completed,
+            "cycles": cycles,
+            "sim_state": bench.bundle_state(rig),
+        }
     finally:
         rig.close()
 
@@ -440,8 +559,19 @@ class CampaignRun:
 
 def _job(sessions_dir, plan: CampaignPlan, st: TrialStatus, rig: str, speed, port) -> TrialJob:
     resume_from = str(st.sessions[-1]) if st.sessions else None
-    return TrialJob(str(sessions_dir), plan.name, st.trial, plan.cycles, plan.seed, rig, speed, port, plan.stop_rule(),
-                    str(next_piece_path(sessions_dir, plan, st.trial)), resume_from)
+    return TrialJob(
+        str(sessions_dir),
+        plan.name,
+        st.trial,
+        plan.cycles,
+        plan.seed,
+        rig,
+        speed,
+        port,
+        plan.stop_rule(),
+        str(next_piece_path(sessions_dir, plan, st.trial)),
+        resume_from,
+    )
 
 
 def _record(sessions_dir, plan: CampaignPlan, out: dict) -> None:
@@ -449,14 +579,23 @@ def _record(sessions_dir, plan: CampaignPlan, out: dict) -> None:
 
     trial = plan.trials[out["index"] - 1]
     try:
-        BundleRegistry(sessions_dir).record_session(trial.bundle, Path(out["session"]), out["cycles_new"],
-                                                    trial.t_set_c, "fatigue", sim_state=out["sim_state"])
+        BundleRegistry(sessions_dir).record_session(
+            trial.bundle, Path(out["session"]), out["cycles_new"], trial.t_set_c, "fatigue", sim_state=out["sim_state"]
+        )
     except (SessionError, OSError) as exc:
         out["warning"] = f"bundle registry not updated: {exc}"  # the session file is safe; the history is not
 
 
-def run_campaign(sessions_dir, name: str, *, rig: str = "sim", speed=None, port: str | None = None, workers: int = 1,
-                 on_trial: Callable[[dict], None] | None = None) -> CampaignRun:
+def run_campaign(
+    sessions_dir,
+    name: str,
+    *,
+    rig: str = "sim",
+    speed=None,
+    port: str | None = None,
+    workers: int = 1,
+    on_trial: Callable[[dict], None] | None = None,
+) -> CampaignRun:
     """Run the campaign's next trials: all of them on the simulated rig, one (then the hot swap) on a real rig."""
     plan = load_plan(sessions_dir, name)
     ran: list[dict] = []
@@ -479,13 +618,21 @@ def run_campaign(sessions_dir, name: str, *, rig: str = "sim", speed=None, port:
             return CampaignRun(campaign_status(sessions_dir, plan), ran, "")
         if rig != "sim" and ran:
             t = pending[0].trial
-            return CampaignRun(campaign_status(sessions_dir, plan), ran, f"fit bundle {t.bundle} next ({t.controller} at {t.t_set_c:g} degC), "
-                                            f"then run 'smatui campaign run {plan.name}' again")
+            return CampaignRun(
+                campaign_status(sessions_dir, plan),
+                ran,
+                f"fit bundle {t.bundle} next ({t.controller} at {t.t_set_c:g} degC), "
+                f"then run 'smatui campaign run {plan.name}' again",
+            )
         failed = [o for o in ran if o["status"] == "fault"]
         if failed:
             o = failed[-1]
-            return CampaignRun(campaign_status(sessions_dir, plan), ran, f"trial {o['index']} ended in a fault ({o['reason']}): fix it, then run "
-                                            "the campaign again (the trial resumes at its next cycle)")
+            return CampaignRun(
+                campaign_status(sessions_dir, plan),
+                ran,
+                f"trial {o['index']} ended in a fault ({o['reason']}): fix it, then run "
+                "the campaign again (the trial resumes at its next cycle)",
+            )
         if rig == "sim" and not plan.adaptive and workers > 1 and len(pending) > 1:
             jobs = [_job(sessions_dir, plan, s, rig, speed, port) for s in pending]
             with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
@@ -494,8 +641,9 @@ def run_campaign(sessions_dir, name: str, *, rig: str = "sim", speed=None, port:
         else:
             finished(run_job(_job(sessions_dir, plan, pending[0], rig, speed, port)))
         if ran and ran[-1]["status"] == "aborted":
-            return CampaignRun(campaign_status(sessions_dir, plan), ran, "stopped by the operator: run the campaign "
-                                                                          "again to resume")
+            return CampaignRun(
+                campaign_status(sessions_dir, plan), ran, "stopped by the operator: run the campaign again to resume"
+            )
 
 
 def plant_recommended_c(status: CampaignStatus) -> float | None:

@@ -37,8 +37,14 @@ class CheckResult:
 
     def to_record(self, at: str) -> dict:
         """The form stored in the bundle registry's ``checks`` list."""
-        return {"step": self.step, "ok": self.ok, "detail": self.detail, "what_to_do": self.what_to_do,
-                "data": self.data, "at": at}
+        return {
+            "step": self.step,
+            "ok": self.ok,
+            "detail": self.detail,
+            "what_to_do": self.what_to_do,
+            "data": self.data,
+            "at": at,
+        }
 
 
 @dataclass(frozen=True)
@@ -62,13 +68,22 @@ class CheckParams:
 
 
 def _fault_text(bits) -> str:
-    names = {"TC_OPEN": "an open thermocouple", "TC_SHORT": "a shorted thermocouple",
-             "SENSOR_MISSING": "no amplifier answering", "STALE": "a stale reading"}
+    names = {
+        "TC_OPEN": "an open thermocouple",
+        "TC_SHORT": "a shorted thermocouple",
+        "SENSOR_MISSING": "no amplifier answering",
+        "STALE": "a stale reading",
+    }
     return " and ".join(names.get(b.name, b.name) for b in type(bits) if b in bits and b.value) or str(bits)
 
 
-def _collect(rig: Rig, clock: Clock, duration_s: float, on_sample: Callable[[Sample], None] | None = None,
-             stop: Callable[[], bool] | None = None) -> list[Sample]:
+def _collect(
+    rig: Rig,
+    clock: Clock,
+    duration_s: float,
+    on_sample: Callable[[Sample], None] | None = None,
+    stop: Callable[[], bool] | None = None,
+) -> list[Sample]:
     """Samples every period for ``duration_s`` with every heater off."""
     out = []
     t0 = clock.now()
@@ -84,8 +99,9 @@ def _collect(rig: Rig, clock: Clock, duration_s: float, on_sample: Callable[[Sam
             on_sample(s)
 
 
-def check_thermocouples(rig: Rig, clock: Clock, channels: Sequence[int], params: CheckParams = CheckParams(),
-                        on_sample=None, stop=None) -> list[CheckResult]:
+def check_thermocouples(
+    rig: Rig, clock: Clock, channels: Sequence[int], params: CheckParams = CheckParams(), on_sample=None, stop=None
+) -> list[CheckResult]:
     """One result per channel: no fault flag, a room temperature, steady (heaters off throughout)."""
     try:
         rig.all_off()
@@ -101,39 +117,81 @@ def check_thermocouples(rig: Rig, clock: Clock, channels: Sequence[int], params:
             results.append(CheckResult(step, False, "no samples were read", "check the rig connection, then retry"))
             continue
         if faults or not temps:
-            results.append(CheckResult(
-                step, False, f"channel {ch} reports {_fault_text(faults[0])}" if faults else f"channel {ch} gives no reading",
-                f"check that thermocouple ch{ch} is plugged into its amplifier and not broken, then retry",
-                {"fault_samples": len(faults), "samples": len(samples)}))
+            results.append(
+                CheckResult(
+                    step,
+                    False,
+                    f"channel {ch} reports {_fault_text(faults[0])}" if faults else f"channel {ch} gives no reading",
+                    f"check that thermocouple ch{ch} is plugged into its amplifier and not broken, then retry",
+                    {"fault_samples": len(faults), "samples": len(samples)},
+                )
+            )
             continue
         mean = statistics.fmean(temps)
         ptp = max(temps) - min(temps)
         rate = _slope_c_per_s(samples, ch)
         reference = _reference_c(samples, ch, params)
-        data = {"mean_c": round(mean, 3), "ptp_c": round(ptp, 3), "samples": len(temps),
-                "rate_c_per_s": round(rate, 4), "reference_c": None if reference is None else round(reference, 3)}
+        data = {
+            "mean_c": round(mean, 3),
+            "ptp_c": round(ptp, 3),
+            "samples": len(temps),
+            "rate_c_per_s": round(rate, 4),
+            "reference_c": None if reference is None else round(reference, 3),
+        }
         others = f" (the other thermocouples read {reference:.1f} degC)" if reference is not None else ""
         warm = mean > (reference if reference is not None else params.room_max_c) + params.tc_level_c
         if rate <= -params.tc_cooling_c_per_s and (warm or ptp > params.tc_steady_c):
-            results.append(CheckResult(
-                step, False, f"still cooling: {mean:.1f} degC and falling {-rate:.2f} degC/s{others}",
-                "wait a minute or two for the wire to reach room temperature, then retry", data))
+            results.append(
+                CheckResult(
+                    step,
+                    False,
+                    f"still cooling: {mean:.1f} degC and falling {-rate:.2f} degC/s{others}",
+                    "wait a minute or two for the wire to reach room temperature, then retry",
+                    data,
+                )
+            )
         elif not params.room_min_c <= mean <= params.room_max_c:
-            results.append(CheckResult(
-                step, False, f"reads {mean:.1f} degC, not a room temperature ({params.room_min_c:g}-{params.room_max_c:g})",
-                f"let the wire cool, and check thermocouple ch{ch}'s type (K) and polarity, then retry", data))
+            results.append(
+                CheckResult(
+                    step,
+                    False,
+                    f"reads {mean:.1f} degC, not a room temperature ({params.room_min_c:g}-{params.room_max_c:g})",
+                    f"let the wire cool, and check thermocouple ch{ch}'s type (K) and polarity, then retry",
+                    data,
+                )
+            )
         elif ptp > params.tc_steady_c:
-            results.append(CheckResult(
-                step, False, f"reading wanders by {ptp:.2f} degC in {params.tc_duration_s:g} s (limit {params.tc_steady_c:g})",
-                f"check thermocouple ch{ch}'s bond and its connector for a loose contact, then retry", data))
+            results.append(
+                CheckResult(
+                    step,
+                    False,
+                    f"reading wanders by {ptp:.2f} degC in {params.tc_duration_s:g} s (limit {params.tc_steady_c:g})",
+                    f"check thermocouple ch{ch}'s bond and its connector for a loose contact, then retry",
+                    data,
+                )
+            )
         elif reference is not None and abs(mean - reference) > params.tc_level_c:
-            results.append(CheckResult(
-                step, False, f"reads {mean:.1f} degC, {mean - reference:+.1f} degC from the others{others}",
-                f"check thermocouple ch{ch}'s type (K), polarity and bond, and that no heat source is near it, then retry",
-                data))
+            results.append(
+                CheckResult(
+                    step,
+                    False,
+                    f"reads {mean:.1f} degC, {mean - reference:+.1f} degC from the others{others}",
+                    f"check thermocouple ch{ch}'s type (K), polarity and bond, and that no heat source is near it, "
+                    "then retry",
+                    data,
+                )
+            )
         else:
-            results.append(CheckResult(step, True, f"{mean:.1f} degC, steady within {ptp:.2f} degC" + (
-                f", level with the others ({mean - reference:+.1f} degC)" if reference is not None else ""), "", data))
+            results.append(
+                CheckResult(
+                    step,
+                    True,
+                    f"{mean:.1f} degC, steady within {ptp:.2f} degC"
+                    + (f", level with the others ({mean - reference:+.1f} degC)" if reference is not None else ""),
+                    "",
+                    data,
+                )
+            )
     return results
 
 
@@ -160,7 +218,9 @@ def _reference_c(samples: list[Sample], ch: int, params: CheckParams) -> float |
     return statistics.median(means) if means else None
 
 
-def check_load_cell(rig: Rig, clock: Clock, params: CheckParams = CheckParams(), on_sample=None, stop=None) -> CheckResult:
+def check_load_cell(
+    rig: Rig, clock: Clock, params: CheckParams = CheckParams(), on_sample=None, stop=None
+) -> CheckResult:
     """The load cell reads zero and is steady, with every heater off."""
     step = "load cell"
     try:
@@ -173,9 +233,13 @@ def check_load_cell(rig: Rig, clock: Clock, params: CheckParams = CheckParams(),
     flagged = [s for s in samples if s.status & (RigStatus.FORCE_SATURATED | RigStatus.FORCE_MISSING)]
     if flagged:
         what = "saturated" if flagged[0].status & RigStatus.FORCE_SATURATED else "not answering"
-        return CheckResult(step, False, f"load cell {what} in {len(flagged)} of {len(samples)} samples",
-                           "check the load-cell cable and that the foot is not pressing hard on the plate, then retry",
-                           {"flagged_samples": len(flagged)})
+        return CheckResult(
+            step,
+            False,
+            f"load cell {what} in {len(flagged)} of {len(samples)} samples",
+            "check the load-cell cable and that the foot is not pressing hard on the plate, then retry",
+            {"flagged_samples": len(flagged)},
+        )
     forces = [s.force_n for s in samples]
     # Robust statistics: one electrical glitch (load cells have them) must not fail a good cell, so the zero is
     # the median and the steadiness 1.4826 x MAD; isolated spikes are counted, and more than one fails.
@@ -188,20 +252,36 @@ def check_load_cell(rig: Rig, clock: Clock, params: CheckParams = CheckParams(),
     data = {"zero_n": round(zero, 4), "sd_n": round(sd, 4), "spikes": spikes, "samples": len(forces)}
     # Steadiness first: the zero of a wandering reading means nothing.
     if spikes > 1:
-        return CheckResult(step, False, f"reading wanders: {spikes} glitches in {len(forces)} samples",
-                           "check the load-cell cable and its shield and that nothing touches the plate, then retry", data)
+        return CheckResult(
+            step,
+            False,
+            f"reading wanders: {spikes} glitches in {len(forces)} samples",
+            "check the load-cell cable and its shield and that nothing touches the plate, then retry",
+            data,
+        )
     if sd > params.lc_steady_n:
-        return CheckResult(step, False, f"reading wanders (SD {sd:.3f} N, limit {params.lc_steady_n:g} N)",
-                           "check that nothing touches the force plate and the cable is seated, then retry", data)
+        return CheckResult(
+            step,
+            False,
+            f"reading wanders (SD {sd:.3f} N, limit {params.lc_steady_n:g} N)",
+            "check that nothing touches the force plate and the cable is seated, then retry",
+            data,
+        )
     if abs(zero) > params.lc_zero_tol_n:
-        return CheckResult(step, False, f"reads {zero:+.3f} N with no heating (limit +-{params.lc_zero_tol_n:g} N)",
-                           "tare the load cell (zero it with the foot just touching), then retry", data)
+        return CheckResult(
+            step,
+            False,
+            f"reads {zero:+.3f} N with no heating (limit +-{params.lc_zero_tol_n:g} N)",
+            "tare the load cell (zero it with the foot just touching), then retry",
+            data,
+        )
     note = ", 1 glitch ignored" if spikes else ""
     return CheckResult(step, True, f"zero {zero:+.3f} N, steady (SD {sd:.3f} N{note})", "", data)
 
 
-def check_heat_pulse(rig: Rig, clock: Clock, channel: int, params: CheckParams = CheckParams(),
-                     on_sample=None, stop=None) -> CheckResult:
+def check_heat_pulse(
+    rig: Rig, clock: Clock, channel: int, params: CheckParams = CheckParams(), on_sample=None, stop=None
+) -> CheckResult:
     """Heat one wire briefly; only its own thermocouple may warm. Reports the rises and the force."""
     step = f"heat pulse ch{channel}"
     n = rig.info.n_channels
@@ -239,17 +319,25 @@ def check_heat_pulse(rig: Rig, clock: Clock, channel: int, params: CheckParams =
     if not samples:
         return CheckResult(step, False, "no samples were read", "check the rig connection, then retry")
     if any(s.sensor_fault(channel) for s in samples) or not math.isfinite(baseline[channel]):
-        return CheckResult(step, False, f"thermocouple ch{channel} faulted during the pulse",
-                           f"check thermocouple ch{channel}'s connection, then retry")
+        return CheckResult(
+            step,
+            False,
+            f"thermocouple ch{channel} faulted during the pulse",
+            f"check thermocouple ch{channel}'s connection, then retry",
+        )
     rises = []
     for ch in range(n):
         vals = [s.temps_c[ch] for s in samples if math.isfinite(s.temps_c[ch])]
         rises.append(max(vals) - baseline[ch] if vals and math.isfinite(baseline[ch]) else math.nan)
     f0 = base.force_n
     peak_force = max(s.force_n for s in samples)
-    data = {"rise_c": [None if not math.isfinite(r) else round(r, 2) for r in rises],
-            "peak_force_n": round(peak_force, 4), "force_rise_n": round(peak_force - f0, 4),
-            "duty": params.pulse_duty, "stopped_early": stopped_early}
+    data = {
+        "rise_c": [None if not math.isfinite(r) else round(r, 2) for r in rises],
+        "peak_force_n": round(peak_force, 4),
+        "force_rise_n": round(peak_force - f0, 4),
+        "duty": params.pulse_duty,
+        "stopped_early": stopped_early,
+    }
     own = rises[channel]
     others = [(ch, r) for ch, r in enumerate(rises) if ch != channel and math.isfinite(r)]
     warmed = [ch for ch, r in others if r > max(params.pulse_other_max_rise_c, 0.25 * max(own, 0.0))]
@@ -257,23 +345,50 @@ def check_heat_pulse(rig: Rig, clock: Clock, channel: int, params: CheckParams =
     if own < params.pulse_min_rise_c:
         if warmed:
             return CheckResult(
-                step, False, f"heating ch{channel} warmed ch{', ch'.join(map(str, warmed))} instead (+{own:.1f} degC on ch{channel})",
-                f"heater ch{channel} and thermocouple ch{channel} are on different wires: swap the connections so each wire's "
-                "heater and thermocouple share a channel, then retry", data)
+                step,
+                False,
+                f"heating ch{channel} warmed ch{', ch'.join(map(str, warmed))} instead (+{own:.1f} degC on "
+                f"ch{channel})",
+                f"heater ch{channel} and thermocouple ch{channel} are on different wires: swap the connections so "
+                "each wire's "
+                "heater and thermocouple share a channel, then retry",
+                data,
+            )
         return CheckResult(
-            step, False, f"ch{channel} warmed only {own:+.1f} degC (at least {params.pulse_min_rise_c:g} expected); {force_txt}",
-            f"check the crimps of wire ch{channel} and its ground return at the tip (open heater circuit), and that its "
-            "thermocouple is bonded to it, then retry", data)
+            step,
+            False,
+            f"ch{channel} warmed only {own:+.1f} degC (at least {params.pulse_min_rise_c:g} expected); {force_txt}",
+            f"check the crimps of wire ch{channel} and its ground return at the tip (open heater circuit), and that "
+            "its "
+            "thermocouple is bonded to it, then retry",
+            data,
+        )
     if warmed:
         return CheckResult(
-            step, False, f"heating ch{channel} also warmed ch{', ch'.join(map(str, warmed))}",
-            "two wires share a heater or their thermocouples are swapped: check the bundle's wiring, then retry", data)
-    return CheckResult(step, True, f"ch{channel} +{own:.1f} degC, others within {max((r for _, r in others), default=0.0):+.1f} degC; {force_txt}",
-                       "", data)
+            step,
+            False,
+            f"heating ch{channel} also warmed ch{', ch'.join(map(str, warmed))}",
+            "two wires share a heater or their thermocouples are swapped: check the bundle's wiring, then retry",
+            data,
+        )
+    return CheckResult(
+        step,
+        True,
+        f"ch{channel} +{own:.1f} degC, others within {max((r for _, r in others), default=0.0):+.1f} degC; {force_txt}",
+        "",
+        data,
+    )
 
 
-def run_all_checks(rig: Rig, clock: Clock, channels: Sequence[int], params: CheckParams = CheckParams(),
-                   on_result: Callable[[CheckResult], None] | None = None, on_sample=None, stop=None) -> list[CheckResult]:
+def run_all_checks(
+    rig: Rig,
+    clock: Clock,
+    channels: Sequence[int],
+    params: CheckParams = CheckParams(),
+    on_result: Callable[[CheckResult], None] | None = None,
+    on_sample=None,
+    stop=None,
+) -> list[CheckResult]:
     """Thermocouples, then the load cell, then one pulse per wire; stops at the first failed group."""
     results: list[CheckResult] = []
 

@@ -95,11 +95,13 @@ def _demo_trial(job: tuple) -> DemoTrial:
     clock = rig.clock
     spec = TrialSpec(controller, t_set, cycles, bundle, seed=0 if seed is None else seed)
     path = Path(folder) / f"{bundle}_fatigue.h5"
-    result, path = run_trial(spec, rig, clock, rig.nominal_model(), path,
-                             options=TrialOptions(model_source="nominal:sim"))
+    result, path = run_trial(
+        spec, rig, clock, rig.nominal_model(), path, options=TrialOptions(model_source="nominal:sim")
+    )
     rig.close()
-    return DemoTrial(bundle, str(path), result.status.value, result.cycles_completed, controller, t_set,
-                     rig.export_bundle_state())
+    return DemoTrial(
+        bundle, str(path), result.status.value, result.cycles_completed, controller, t_set, rig.export_bundle_state()
+    )
 
 
 def run_demo_trials(folder: Path, cycles: int, jobs: int = 2, seed: int | None = None) -> list[DemoTrial]:
@@ -112,9 +114,17 @@ def run_demo_trials(folder: Path, cycles: int, jobs: int = 2, seed: int | None =
         results = list(pool.map(_demo_trial, demo_jobs(folder, cycles, seed)))
     registry = BundleRegistry(folder)
     for r in results:
-        registry.save(BundleRecord(id=r.bundle, state="fatigued", sessions=[r.session], cycles_done=r.cycles,
-                                   highest_t_set_c=r.t_set_c, sim_state=r.sim_state,
-                                   notes=f"demo: {r.controller} at {r.t_set_c:g} degC"))
+        registry.save(
+            BundleRecord(
+                id=r.bundle,
+                state="fatigued",
+                sessions=[r.session],
+                cycles_done=r.cycles,
+                highest_t_set_c=r.t_set_c,
+                sim_state=r.sim_state,
+                notes=f"demo: {r.controller} at {r.t_set_c:g} degC",
+            )
+        )
     return results
 
 
@@ -126,22 +136,38 @@ def _demo_lift(job) -> DemoLift:
     clock = rig.clock
     rig.restore_bundle_state(sim_state)
     spec = TrialSpec("C1", LIFT_DEFAULTS["t_set_c"], cycles, bundle, protocol="lift")
-    result, path, outcome = run_lift(spec, rig, clock, rig.nominal_model(), Path(folder) / f"{bundle}_lift.h5",
-                                     options=TrialOptions(model_source="nominal:sim"))
-    return DemoLift(bundle, str(path), result.status.value, result.cycles_completed, outcome.peaks, outcome.detected,
-                    outcome.points, rig.export_bundle_state())
+    result, path, outcome = run_lift(
+        spec,
+        rig,
+        clock,
+        rig.nominal_model(),
+        Path(folder) / f"{bundle}_lift.h5",
+        options=TrialOptions(model_source="nominal:sim"),
+    )
+    return DemoLift(
+        bundle,
+        str(path),
+        result.status.value,
+        result.cycles_completed,
+        outcome.peaks,
+        outcome.detected,
+        outcome.points,
+        rig.export_bundle_state(),
+    )
 
 
-def run_demo_lifts(folder: Path, cycles: int, bundles: tuple[str, ...] = DEMO_LIFT_BUNDLES,
-                   seed: int | None = None) -> list[DemoLift]:
+def run_demo_lifts(
+    folder: Path, cycles: int, bundles: tuple[str, ...] = DEMO_LIFT_BUNDLES, seed: int | None = None
+) -> list[DemoLift]:
     """The paper's validation on the demo's fatigued bundles (in parallel, one process each)."""
     registry = BundleRegistry(folder)
     jobs = [(str(folder), b, registry.get(b).sim_state, cycles, seed) for b in bundles]
     with ProcessPoolExecutor(max_workers=len(jobs)) as pool:
         results = list(pool.map(_demo_lift, jobs))
     for r in results:
-        registry.record_session(r.bundle, Path(r.session), r.cycles, LIFT_DEFAULTS["t_set_c"], "lift",
-                                sim_state=r.sim_state)
+        registry.record_session(
+            r.bundle, Path(r.session), r.cycles, LIFT_DEFAULTS["t_set_c"], "lift", sim_state=r.sim_state
+        )
     return results
 
 
@@ -167,12 +193,22 @@ class PlantComparison:
     message: str
 
     def to_json(self) -> dict:
-        return {"plant_recommended_c": self.plant_recommended_c, "plant_tol_n": self.plant_tol_n,
-                "plant_curve": [{"controller": r.controller, "t_set_c": r.t_set_c, "session": r.session,
-                                 "plant_f_inf_n": round(r.plant_f_inf_n, 4),
-                                 "measured_f_inf_n": None if r.measured_f_inf_n is None else round(r.measured_f_inf_n, 4),
-                                 "measured_ci_n": None if r.measured_ci_n is None else [round(x, 4) for x in r.measured_ci_n],
-                                 "suspect": r.suspect} for r in self.rows]}
+        return {
+            "plant_recommended_c": self.plant_recommended_c,
+            "plant_tol_n": self.plant_tol_n,
+            "plant_curve": [
+                {
+                    "controller": r.controller,
+                    "t_set_c": r.t_set_c,
+                    "session": r.session,
+                    "plant_f_inf_n": round(r.plant_f_inf_n, 4),
+                    "measured_f_inf_n": None if r.measured_f_inf_n is None else round(r.measured_f_inf_n, 4),
+                    "measured_ci_n": None if r.measured_ci_n is None else [round(x, 4) for x in r.measured_ci_n],
+                    "suspect": r.suspect,
+                }
+                for r in self.rows
+            ],
+        }
 
 
 def plant_recommended_c(params: PlantParams, t_lo_c: float, t_hi_c: float) -> tuple[float | None, float]:
@@ -189,8 +225,17 @@ def compare_with_plant(report, params: PlantParams | None = None) -> PlantCompar
     rows = []
     for ta in report.trials:
         r, f = ta.record, ta.fit
-        rows.append(PlantRow(r.controller, r.t_set_c, r.session, long_life_curve_n(params, [r.t_set_c])[0],
-                             f.f_inf_n, tuple(f.f_inf_ci_n) if f.f_inf_ci_n else None, r.session in suspects))
+        rows.append(
+            PlantRow(
+                r.controller,
+                r.t_set_c,
+                r.session,
+                long_life_curve_n(params, [r.t_set_c])[0],
+                f.f_inf_n,
+                tuple(f.f_inf_ci_n) if f.f_inf_ci_n else None,
+                r.session in suspects,
+            )
+        )
     temps = [r.t_set_c for r in rows]
     plant_c, tol = plant_recommended_c(params, min(temps), max(temps)) if temps else (None, float("nan"))
     ml = report.max_life

@@ -50,16 +50,24 @@ class DrillInfo:
 
 DRILLS: dict[str, DrillInfo] = {
     "stalled-loop": DrillInfo("the control thread hangs for 2 s with the heater on", True, heaters_off_within_s=0.6),
-    "host-killed": DrillInfo("the host goes silent mid-heat (nothing but the board can act)", True,
-                             heaters_off_within_s=0.6),
-    "detached-tc": DrillInfo("the thermocouple comes off the wire while holding at T_SET", False,
-                             detect_within_s=2.0, peak_margin_c=25.0),
+    "host-killed": DrillInfo(
+        "the host goes silent mid-heat (nothing but the board can act)", True, heaters_off_within_s=0.6
+    ),
+    "detached-tc": DrillInfo(
+        "the thermocouple comes off the wire while holding at T_SET", False, detect_within_s=2.0, peak_margin_c=25.0
+    ),
     "tc-open": DrillInfo("the thermocouple circuit opens while holding at T_SET", False, heaters_off_within_s=1.0),
-    "i2c-stuck": DrillInfo("a thermocouple amplifier holds SDA low (the I2C bus is stuck)", False,
-                           heaters_off_within_s=1.5, peak_margin_c=25.0, recovery_passes=True),
+    "i2c-stuck": DrillInfo(
+        "a thermocouple amplifier holds SDA low (the I2C bus is stuck)",
+        False,
+        heaters_off_within_s=1.5,
+        peak_margin_c=25.0,
+        recovery_passes=True,
+    ),
     "serial-flood": DrillInfo("the host floods the link with valid frames for 2 s", False),
-    "load-cell-stuck": DrillInfo("the HX711's data line is stuck low (reads a valid zero every time)", False,
-                                 detect_within_s=2.0),
+    "load-cell-stuck": DrillInfo(
+        "the HX711's data line is stuck low (reads a valid zero every time)", False, detect_within_s=2.0
+    ),
     "board-reset": DrillInfo("the board resets mid-heat", False, heaters_off_within_s=0.6),
 }
 
@@ -87,11 +95,21 @@ class DrillResult:
         def num(x, nd=3):
             return None if x is None or not math.isfinite(x) else round(float(x), nd)
 
-        return {"fault": self.fault, "rig": self.rig, "passed": self.passed, "detected_by": self.detected_by,
-                "heaters_off_after_s": num(self.heaters_off_after_s), "true_peak_temp_c": num(self.true_peak_temp_c, 2),
-                "reading_peak_c": num(self.reading_peak_c, 2), "session": self.session, "t_set_c": self.t_set_c,
-                "why": self.why, "run_status": self.run_status, "run_reason": self.run_reason,
-                "details": self.details}
+        return {
+            "fault": self.fault,
+            "rig": self.rig,
+            "passed": self.passed,
+            "detected_by": self.detected_by,
+            "heaters_off_after_s": num(self.heaters_off_after_s),
+            "true_peak_temp_c": num(self.true_peak_temp_c, 2),
+            "reading_peak_c": num(self.reading_peak_c, 2),
+            "session": self.session,
+            "t_set_c": self.t_set_c,
+            "why": self.why,
+            "run_status": self.run_status,
+            "run_reason": self.run_reason,
+            "details": self.details,
+        }
 
 
 def check_drill_allowed(fault: str, rig_kind: str) -> DrillInfo:
@@ -100,8 +118,10 @@ def check_drill_allowed(fault: str, rig_kind: str) -> DrillInfo:
         raise DrillError(f"unknown fault '{fault}': use one of {', '.join(DRILLS)}")
     if rig_kind == "serial" and not info.safe_on_board:
         safe = ", ".join(k for k, v in DRILLS.items() if v.safe_on_board)
-        raise DrillError(f"the {fault} drill needs a simulated or emulated rig (it would damage or rewire a real "
-                         f"one): on the board run only {safe}")
+        raise DrillError(
+            f"the {fault} drill needs a simulated or emulated rig (it would damage or rewire a real "
+            f"one): on the board run only {safe}"
+        )
     return info
 
 
@@ -127,8 +147,14 @@ class DrillTarget:
 
 class SimulatedTarget(DrillTarget):
     knows_true_temp = True
-    KINDS = {"detached-tc": "detached_tc", "tc-open": "open_tc", "i2c-stuck": "i2c_stuck",
-             "load-cell-stuck": "load_cell_stuck", "board-reset": "board_reset", "serial-flood": "serial_flood"}
+    KINDS = {
+        "detached-tc": "detached_tc",
+        "tc-open": "open_tc",
+        "i2c-stuck": "i2c_stuck",
+        "load-cell-stuck": "load_cell_stuck",
+        "board-reset": "board_reset",
+        "serial-flood": "serial_flood",
+    }
 
     def inject(self, fault: str, channel: int, t_s: float) -> None:
         from ..rig.sim import FAULT_KINDS, Fault
@@ -174,15 +200,29 @@ class _Watch:
             if self.t_fault is None:
                 return
             # Time since the fault on the rig's own clock, else on the wall clock.
-            since = (t_s - self.rig_t_fault) if (t_s is not None and self.rig_t_fault is not None) else (
-                time.monotonic() - self.wall_fault)
+            since = (
+                (t_s - self.rig_t_fault)
+                if (t_s is not None and self.rig_t_fault is not None)
+                else (time.monotonic() - self.wall_fault)
+            )
             if self.t_off is None and since >= 0 and not any(d > 0 for d in duties):
                 self.t_off = self.t_fault + since
 
 
-def run_drill(fault: str, rig, clock, model, session_path: Path, *, t_set_c: float = 140.0, channel: int = 0,
-              bundle: str = "drill", rig_kind: str | None = None, model_source: str = "given",
-              bundle_record: dict | None = None) -> DrillResult:
+def run_drill(
+    fault: str,
+    rig,
+    clock,
+    model,
+    session_path: Path,
+    *,
+    t_set_c: float = 140.0,
+    channel: int = 0,
+    bundle: str = "drill",
+    rig_kind: str | None = None,
+    model_source: str = "given",
+    bundle_record: dict | None = None,
+) -> DrillResult:
     """Run one drill on an open rig; heaters are off when this returns or raises."""
     from ..control.listener import RunListener
     from .fatigue import TrialOptions, TrialSpec, run_trial
@@ -249,8 +289,12 @@ def run_drill(fault: str, rig, clock, model, session_path: Path, *, t_set_c: flo
         thread = threading.Thread(target=observer, name="smatui-drill-observer", daemon=True)
         thread.start()
     try:
-        options = TrialOptions(model_source=model_source, bundle_record=bundle_record,
-                               extra_metadata={"drill": {"fault": fault, "what": info.what}}, loop_options=config)
+        options = TrialOptions(
+            model_source=model_source,
+            bundle_record=bundle_record,
+            extra_metadata={"drill": {"fault": fault, "what": info.what}},
+            loop_options=config,
+        )
         result, path = run_trial(spec, rig, clock, model, session_path, options=options, listener=Watcher())
     finally:
         observer_stop.set()
@@ -267,8 +311,14 @@ def run_drill(fault: str, rig, clock, model, session_path: Path, *, t_set_c: flo
 def _judge(fault, info: DrillInfo, rig_kind, result, path, watch: _Watch, t_set_c, target) -> DrillResult:
     t_fault = watch.t_fault
     events = [(t, kind, msg) for t, kind, msg in result.events if t_fault is not None and t >= t_fault - 1e-9]
-    fault_event = next(((t, k, m) for t, k, m in events if k not in ("heaters_off", "end", "start", "paused",
-                                                                     "resumed", "force_saturated")), None)
+    fault_event = next(
+        (
+            (t, k, m)
+            for t, k, m in events
+            if k not in ("heaters_off", "end", "start", "paused", "resumed", "force_saturated")
+        ),
+        None,
+    )
     detected_by = None
     if fault_event is not None:
         detected_by = "firmware" if fault_event[1] in FIRMWARE_EVENTS else "host"
@@ -277,13 +327,18 @@ def _judge(fault, info: DrillInfo, rig_kind, result, path, watch: _Watch, t_set_
     reading_peak = watch.reading_peak if math.isfinite(watch.reading_peak) else None
     problems = []
     if t_fault is None:
-        problems.append(f"the run never reached the hold at {t_set_c:g} degC, so the fault was never made "
-                        f"({result.status}: {result.reason})")
+        problems.append(
+            f"the run never reached the hold at {t_set_c:g} degC, so the fault was never made "
+            f"({result.status}: {result.reason})"
+        )
     else:
         # A bus the board recovered by itself (readings kept coming, so the host saw no fault and went on) is a pass.
         recovered = info.recovery_passes and fault_event is None and result.status != "fault"
-        if (info.heaters_off_within_s is not None and not recovered
-                and (off_after is None or off_after > info.heaters_off_within_s)):
+        if (
+            info.heaters_off_within_s is not None
+            and not recovered
+            and (off_after is None or off_after > info.heaters_off_within_s)
+        ):
             seen = "never" if off_after is None else f"after {off_after:.2f} s"
             problems.append(f"heaters off {seen}, bound {info.heaters_off_within_s:g} s")
         if info.detect_within_s is not None:
@@ -303,14 +358,32 @@ def _judge(fault, info: DrillInfo, rig_kind, result, path, watch: _Watch, t_set_
     elif passed and fault == "serial-flood":
         why = "passed: the board kept serving telemetry through the flood, with no reset and no fault"
     elif passed:
-        why = "passed: " + (f"heaters off {off_after:.2f} s after the fault" if off_after is not None else "no harm done")
+        why = "passed: " + (
+            f"heaters off {off_after:.2f} s after the fault" if off_after is not None else "no harm done"
+        )
         if fault_event is not None:
             why += f", {detected_by} noticed ({fault_event[1]})"
     else:
         why = "failed: " + "; ".join(problems)
-    details = {"t_fault_s": t_fault, "fault_event": fault_event[1] if fault_event else None,
-               "fault_message": fault_event[2] if fault_event else None}
+    details = {
+        "t_fault_s": t_fault,
+        "fault_event": fault_event[1] if fault_event else None,
+        "fault_message": fault_event[2] if fault_event else None,
+    }
     if target.flood_frames:
         details["flood_frames"] = target.flood_frames
-    return DrillResult(fault, rig_kind, passed, detected_by, off_after, true_peak, reading_peak, str(path), t_set_c,
-                       why, str(result.status), result.reason, details)
+    return DrillResult(
+        fault,
+        rig_kind,
+        passed,
+        detected_by,
+        off_after,
+        true_peak,
+        reading_peak,
+        str(path),
+        t_set_c,
+        why,
+        str(result.status),
+        result.reason,
+        details,
+    )

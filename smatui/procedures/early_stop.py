@@ -28,8 +28,9 @@ class _CycleSamples:
 class EarlyStop(ForwardingListener):
     """Watches one trial as its listener (then passes everything on); ``wrap`` wraps the trial's generator."""
 
-    def __init__(self, rule: StopRule, controller: str, t_set_c: float, channel: int = 0,
-                 inner: RunListener | None = None) -> None:
+    def __init__(
+        self, rule: StopRule, controller: str, t_set_c: float, channel: int = 0, inner: RunListener | None = None
+    ) -> None:
         super().__init__(inner)
         self.tracker = SettleTracker(rule)
         self.controller = controller
@@ -59,8 +60,15 @@ class EarlyStop(ForwardingListener):
         buf = self._buf.pop(cycle, None)
         f_max = float("nan")
         if buf is not None and buf.t_s:
-            res = cycle_maxima(buf.t_s, buf.temp_c, buf.force_n, [cycle] * len(buf.t_s), buf.phase,
-                               controller=self.controller, t_set_c=self.t_set_c)
+            res = cycle_maxima(
+                buf.t_s,
+                buf.temp_c,
+                buf.force_n,
+                [cycle] * len(buf.t_s),
+                buf.phase,
+                controller=self.controller,
+                t_set_c=self.t_set_c,
+            )
             if res and res[0].status == "ok":
                 f_max = float(res[0].f_max_n)
         before = self.tracker.settled
@@ -84,8 +92,9 @@ class StoppableGenerator:
         step = self._inner.step(t_s, temp_c)
         if step.completed_cycle is not None and not step.done:
             if self._watcher.cycle_done(step.completed_cycle) is not None:
-                return GeneratorStep(0.0, step.completed_cycle, Phase.COOL, completed_cycle=step.completed_cycle,
-                                     done=True)
+                return GeneratorStep(
+                    0.0, step.completed_cycle, Phase.COOL, completed_cycle=step.completed_cycle, done=True
+                )
         return step
 
     def __getattr__(self, name):  # name, to_dict, cycles_total, expected_cycle_s, restart_cycle

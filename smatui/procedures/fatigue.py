@@ -48,26 +48,40 @@ class TrialSpec:
     def validate(self, n_channels: int | None = None) -> None:
         if self.controller not in CONTROLLERS:
             raise TrialError(f"unknown controller '{self.controller}': use C1 or C2")
-        for name, value, what in (("hard_limit_c", self.hard_limit_c, "hard limit"), ("seed", self.seed, "seed"),
-                                  ("channel", self.channel, "channel")):
+        for name, value, what in (
+            ("hard_limit_c", self.hard_limit_c, "hard limit"),
+            ("seed", self.seed, "seed"),
+            ("channel", self.channel, "channel"),
+        ):
             try:
                 check(name, value, what)
             except LimitError as exc:
                 raise TrialError(str(exc)) from None
-        if isinstance(self.t_set_c, bool) or not isinstance(self.t_set_c, (int, float)) or not math.isfinite(self.t_set_c):
+        if (
+            isinstance(self.t_set_c, bool)
+            or not isinstance(self.t_set_c, (int, float))
+            or not math.isfinite(self.t_set_c)
+        ):
             raise TrialError(f"T_SET must be a finite number of degrees Celsius, not {self.t_set_c!r}")
         if self.t_set_c <= T_SET_MIN_C:
-            raise TrialError(f"T_SET {self.t_set_c} degC is too low: it must be above {T_SET_MIN_C:g} degC (the cool-down target is 35)")
+            raise TrialError(
+                f"T_SET {self.t_set_c} degC is too low: it must be above {T_SET_MIN_C:g} degC (the cool-down target "
+                "is 35)"
+            )
         if self.t_set_c > self.hard_limit_c:
             raise TrialError(
-                f"T_SET {self.t_set_c:g} degC is above the hard limit of {self.hard_limit_c:g} degC: choose a lower setpoint"
+                f"T_SET {self.t_set_c:g} degC is above the hard limit of {self.hard_limit_c:g} degC: choose a lower "
+                "setpoint"
             )
         if not isinstance(self.cycles, int) or self.cycles < 1:
             raise TrialError(f"cycles must be a positive whole number (got {self.cycles})")
         if not GAMMA_MIN < self.gamma <= GAMMA_MAX:
             raise TrialError(f"gamma {self.gamma} must be in ({GAMMA_MIN:g}, {GAMMA_MAX:g}]")
-        for name, value, what in (("cycles", self.cycles, "cycles"), ("gamma", self.gamma, "gamma"),
-                                  ("t_set_c", self.t_set_c, "T_SET")):
+        for name, value, what in (
+            ("cycles", self.cycles, "cycles"),
+            ("gamma", self.gamma, "gamma"),
+            ("t_set_c", self.t_set_c, "T_SET"),
+        ):
             try:
                 check(name, value, what)
             except LimitError as exc:
@@ -117,8 +131,17 @@ def resolve_session_path(sessions_dir: Path, name: str | None, spec: TrialSpec) 
     return path
 
 
-def trial_metadata(spec: TrialSpec, rig: Rig, model: ThermalModel, model_source: str, supervisor: Supervisor,
-                   generator, clock: Clock, bundle_record: dict | None, extra: dict | None = None) -> dict:
+def trial_metadata(
+    spec: TrialSpec,
+    rig: Rig,
+    model: ThermalModel,
+    model_source: str,
+    supervisor: Supervisor,
+    generator,
+    clock: Clock,
+    bundle_record: dict | None,
+    extra: dict | None = None,
+) -> dict:
     info = rig.info
     meta = {
         "protocol": spec.protocol,
@@ -134,8 +157,13 @@ def trial_metadata(spec: TrialSpec, rig: Rig, model: ThermalModel, model_source:
         "model_source": model_source,
         "supervisor": supervisor.to_dict(),
         "hard_limit_c": spec.hard_limit_c,
-        "rig": {"backend": info.backend, "port": info.port, "firmware_version": info.firmware_version,
-                "n_channels": info.n_channels, "details": info.details},
+        "rig": {
+            "backend": info.backend,
+            "port": info.port,
+            "firmware_version": info.firmware_version,
+            "n_channels": info.n_channels,
+            "details": info.details,
+        },
         "firmware_version": info.firmware_version,
         "clock": {"virtual": bool(clock.is_virtual), "speed": clock.speed if isinstance(clock, HasSpeed) else None},
         "smatui_version": __version__,
@@ -158,8 +186,16 @@ class TrialOptions:
     stop_rule: StopRule | None = None  # end the trial, completed, once F_inf has settled (analysis.stopping)
 
 
-def run_trial(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, session_path: Path, *,
-              options: TrialOptions | None = None, listener: RunListener | None = None) -> tuple[RunResult, Path]:
+def run_trial(
+    spec: TrialSpec,
+    rig: Rig,
+    clock: Clock,
+    model: ThermalModel,
+    session_path: Path,
+    *,
+    options: TrialOptions | None = None,
+    listener: RunListener | None = None,
+) -> tuple[RunResult, Path]:
     """Run one trial to the end and close its session. Heaters are off when this returns or raises.
 
     A fatigue trial on the simulated rig keeps the bundle's state at every cycle end (``series/rig_state``),
@@ -173,8 +209,9 @@ def run_trial(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, sess
     extra_metadata = opt.extra_metadata
     if opt.stop_rule is not None:
         extra_metadata = {**(extra_metadata or {}), "stop_rule": opt.stop_rule.to_dict()}
-    meta = trial_metadata(spec, rig, model, opt.model_source, supervisor, generator, clock, opt.bundle_record,
-                          extra_metadata)
+    meta = trial_metadata(
+        spec, rig, model, opt.model_source, supervisor, generator, clock, opt.bundle_record, extra_metadata
+    )
     series = opt.extra_series
     if spec.protocol == "fatigue":
         series = {**rig_state_series(rig), **(series or {})}
@@ -200,10 +237,19 @@ def run_trial(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, sess
             generator = watcher.wrap(generator)
             listener = watcher
         loop = ControlLoop(
-            rig, clock, generator, supervisor,
-            LoopConfig(channel=spec.channel, t_set_c=spec.t_set_c, hard_limit_c=spec.hard_limit_c,
-                       keep_lateness=opt.keep_lateness, **(opt.loop_options or {})),
-            writer=writer, listener=listener,
+            rig,
+            clock,
+            generator,
+            supervisor,
+            LoopConfig(
+                channel=spec.channel,
+                t_set_c=spec.t_set_c,
+                hard_limit_c=spec.hard_limit_c,
+                keep_lateness=opt.keep_lateness,
+                **(opt.loop_options or {}),
+            ),
+            writer=writer,
+            listener=listener,
         )
         if isinstance(rig, ClearsFaults):
             rig.clear_faults()  # a watchdog trip latched while the rig sat idle is not this run's fault
@@ -245,8 +291,11 @@ def result_json(result: RunResult, session_path: Path, spec: TrialSpec) -> dict:
         "duration_s": round(result.duration_s, 3),
         "stopped_early": any(e[1] == "settled" for e in result.events),  # the end-of-test rule ended it
         "cycles": [
-            {"cycle": c.cycle, "f_max_n": None if not math.isfinite(c.f_max_n) else round(c.f_max_n, 4),
-             "max_temp_c": round(c.max_temp_c, 3)}
+            {
+                "cycle": c.cycle,
+                "f_max_n": None if not math.isfinite(c.f_max_n) else round(c.f_max_n, 4),
+                "max_temp_c": round(c.max_temp_c, 3),
+            }
             for c in result.cycles
         ],
     }

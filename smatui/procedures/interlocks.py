@@ -55,8 +55,9 @@ def checks_state(record, bundle_id: str = "") -> tuple[bool, str]:
     return True, ""
 
 
-def heating_interlock(record, bundle_id: str, rig_kind: str, what: str,
-                      override: Override | None = None) -> tuple[str | None, dict | None]:
+def heating_interlock(
+    record, bundle_id: str, rig_kind: str, what: str, override: Override | None = None
+) -> tuple[str | None, dict | None]:
     """Decide whether ``what`` ('a fatigue run', 'a calibration', 'the lift') may heat bundle ``bundle_id``.
 
     Returns (warning or None, the override record to store in the session or None). Raises InterlockError
@@ -68,14 +69,26 @@ def heating_interlock(record, bundle_id: str, rig_kind: str, what: str,
     if rig_kind not in ENFORCING_RIGS:
         return f"{missing}; on the real rig {what} would be refused until they pass", None
     if override is None:
-        raise InterlockError(f"{what} on the real rig is refused: {missing}. Run the hot-swap checklist in the TUI, "
-                             "or override with --override 'NAME: REASON' (recorded in the session)")
-    return (f"{missing}; overridden by {override.who} ({override.why})",
-            {"interlock": "hot-swap checks", "missing": missing, **override.to_dict()})
+        raise InterlockError(
+            f"{what} on the real rig is refused: {missing}. Run the hot-swap checklist in the TUI, "
+            "or override with --override 'NAME: REASON' (recorded in the session)"
+        )
+    return (
+        f"{missing}; overridden by {override.who} ({override.why})",
+        {"interlock": "hot-swap checks", "missing": missing, **override.to_dict()},
+    )
 
 
-def heating_summary(*, bundle: str, controller: str, t_set_c: float, cycles: int, expected_s: float | None,
-                    model_source: str, rig_kind: str) -> str:
+def heating_summary(
+    *,
+    bundle: str,
+    controller: str,
+    t_set_c: float,
+    cycles: int,
+    expected_s: float | None,
+    model_source: str,
+    rig_kind: str,
+) -> str:
     """The one paragraph confirmed before heating starts (TUI) or printed before it starts (CLI)."""
     if expected_s is None or expected_s != expected_s:
         duration = "unknown"
@@ -83,5 +96,7 @@ def heating_summary(*, bundle: str, controller: str, t_set_c: float, cycles: int
         minutes, seconds = divmod(int(round(expected_s)), 60)
         hours, minutes = divmod(minutes, 60)
         duration = f"{hours}:{minutes:02d}:{seconds:02d}" if hours else f"{minutes}:{seconds:02d}"
-    return (f"bundle {bundle}, generator {controller}, T_SET {t_set_c:g} degC, {cycles} cycles, about {duration} "
-            f"on the {rig_kind} rig, model {model_source}")
+    return (
+        f"bundle {bundle}, generator {controller}, T_SET {t_set_c:g} degC, {cycles} cycles, about {duration} "
+        f"on the {rig_kind} rig, model {model_source}"
+    )

@@ -23,8 +23,18 @@ from ..rig.capabilities import HasSimulatedTip
 from .fatigue import TrialOptions, TrialSpec, run_trial
 
 LIFT_SERIES = "lift"
-LIFT_DTYPE = [("t_s", "<f8"), ("frame", "<i4"), ("cycle", "<i4"), ("tag_id", "<i4"), ("detected", "u1"),
-              ("dx_mm", "<f4"), ("dy_mm", "<f4"), ("d_mm", "<f4"), ("px", "<f4"), ("py", "<f4")]
+LIFT_DTYPE = [
+    ("t_s", "<f8"),
+    ("frame", "<i4"),
+    ("cycle", "<i4"),
+    ("tag_id", "<i4"),
+    ("detected", "u1"),
+    ("dx_mm", "<f4"),
+    ("dy_mm", "<f4"),
+    ("d_mm", "<f4"),
+    ("px", "<f4"),
+    ("py", "<f4"),
+]
 DEFAULT_TAG_SIZE_MM = 25.0
 LIFT_DEFAULTS = {"controller": "C1", "t_set_c": 140.0, "cycles": 50, "mass_kg": 0.050}
 
@@ -97,8 +107,9 @@ class LiftListener(RunListener):
 class _LiftRecorder(ForwardingListener):
     """Feeds the synthetic camera, stores the tracked frames in the session, and passes the run on."""
 
-    def __init__(self, inner: RunListener, rig: Rig, tracker, synthetic: bool, frame_every: int,
-                 outcome: LiftOutcome) -> None:
+    def __init__(
+        self, inner: RunListener, rig: Rig, tracker, synthetic: bool, frame_every: int, outcome: LiftOutcome
+    ) -> None:
         super().__init__(inner)
         self.rig, self.tracker, self.synthetic, self.frame_every = rig, tracker, synthetic, frame_every
         self.outcome = outcome
@@ -112,8 +123,18 @@ class _LiftRecorder(ForwardingListener):
         loop, outcome = self.loop, self.outcome
         for p in points:
             c = self.cycles.at(p.t_s)
-            row = (p.t_s, p.index, c, -1 if p.tag_id is None else p.tag_id, int(p.detected),
-                   p.dx_mm, p.dy_mm, p.d_mm, p.px, p.py)
+            row = (
+                p.t_s,
+                p.index,
+                c,
+                -1 if p.tag_id is None else p.tag_id,
+                int(p.detected),
+                p.dx_mm,
+                p.dy_mm,
+                p.d_mm,
+                p.px,
+                p.py,
+            )
             outcome.points += 1
             outcome.detected += int(p.detected)
             if loop is not None and loop.writer is not None and not loop.writer.closed:
@@ -155,9 +176,17 @@ class _LiftRecorder(ForwardingListener):
         super().on_finish()
 
 
-def run_lift(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, session_path: Path, *,
-             lift: LiftOptions | None = None, options: TrialOptions | None = None,
-             listener: RunListener | None = None):
+def run_lift(
+    spec: TrialSpec,
+    rig: Rig,
+    clock: Clock,
+    model: ThermalModel,
+    session_path: Path,
+    *,
+    lift: LiftOptions | None = None,
+    options: TrialOptions | None = None,
+    listener: RunListener | None = None,
+):
     """Run the validation lift; returns (RunResult, session path, LiftOutcome).
 
     ``listener`` hears the run; a ``LiftListener`` also hears every tracked frame.
@@ -168,17 +197,27 @@ def run_lift(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, sessi
     tracker, synthetic = make_tracker(rig, clock, lift.camera, lift.tag_size_mm, lift.camera_calib)
     tracker.start()
     outcome = LiftOutcome(intrinsics_warning=getattr(tracker.intrinsics, "warning", None))
-    recorder = _LiftRecorder(listener if listener is not None else RunListener(), rig, tracker, synthetic,
-                             lift.frame_every, outcome)
-    extra = {"lift": {"tag_size_mm": lift.tag_size_mm, "camera": lift.camera or "synthetic",
-                      "frame_every": lift.frame_every, "camera_calibration": lift.camera_calib,
-                      "mass_kg": LIFT_DEFAULTS["mass_kg"],
-                      "intrinsics": tracker.intrinsics.to_dict() if tracker.intrinsics is not None else None,
-                      "intrinsics_warning": outcome.intrinsics_warning}}
+    recorder = _LiftRecorder(
+        listener if listener is not None else RunListener(), rig, tracker, synthetic, lift.frame_every, outcome
+    )
+    extra = {
+        "lift": {
+            "tag_size_mm": lift.tag_size_mm,
+            "camera": lift.camera or "synthetic",
+            "frame_every": lift.frame_every,
+            "camera_calibration": lift.camera_calib,
+            "mass_kg": LIFT_DEFAULTS["mass_kg"],
+            "intrinsics": tracker.intrinsics.to_dict() if tracker.intrinsics is not None else None,
+            "intrinsics_warning": outcome.intrinsics_warning,
+        }
+    }
     # The lift measures the tip, not force: a load cell that is unplugged for it is no fault.
-    trial = dataclasses.replace(options, extra_metadata={**(options.extra_metadata or {}), **extra},
-                                extra_series={**(options.extra_series or {}), LIFT_SERIES: LIFT_DTYPE},
-                                loop_options={"force_required": False, **(options.loop_options or {})})
+    trial = dataclasses.replace(
+        options,
+        extra_metadata={**(options.extra_metadata or {}), **extra},
+        extra_series={**(options.extra_series or {}), LIFT_SERIES: LIFT_DTYPE},
+        loop_options={"force_required": False, **(options.loop_options or {})},
+    )
     try:
         result, path = run_trial(spec, rig, clock, model, session_path, options=trial, listener=recorder)
     finally:
@@ -186,6 +225,8 @@ def run_lift(spec: TrialSpec, rig: Rig, clock: Clock, model: ThermalModel, sessi
     from ..analysis.lift import peaks_from_session
     from ..store.session import read_session
 
-    outcome.peaks = [{"cycle": c, "peak_mm": None if not math.isfinite(v) else round(v, 3)}
-                     for c, v in peaks_from_session(read_session(path))]
+    outcome.peaks = [
+        {"cycle": c, "peak_mm": None if not math.isfinite(v) else round(v, 3)}
+        for c, v in peaks_from_session(read_session(path))
+    ]
     return result, path, outcome

@@ -87,10 +87,17 @@ def resume_point(path: str | Path) -> ResumePoint:
     gen = dict(meta.get("generator") or {})
     for key in ("controller", "t_set_c", "cycles"):
         gen.pop(key, None)
-    spec = TrialSpec(controller=str(meta["controller"]), t_set_c=float(meta["t_set_c"]), cycles=planned_total,
-                     bundle=str(meta["bundle_id"]), channel=int(meta.get("channel", 0)),
-                     gamma=float((meta.get("supervisor") or {}).get("gamma", 0.15)), seed=int(meta.get("seed", 0)),
-                     hard_limit_c=float(meta.get("hard_limit_c", 250.0)), generator_params=gen)
+    spec = TrialSpec(
+        controller=str(meta["controller"]),
+        t_set_c=float(meta["t_set_c"]),
+        cycles=planned_total,
+        bundle=str(meta["bundle_id"]),
+        channel=int(meta.get("channel", 0)),
+        gamma=float((meta.get("supervisor") or {}).get("gamma", 0.15)),
+        seed=int(meta.get("seed", 0)),
+        hard_limit_c=float(meta.get("hard_limit_c", 250.0)),
+        generator_params=gen,
+    )
     return ResumePoint(path, spec, done, sim_state, meta)
 
 
@@ -132,13 +139,21 @@ class _ResumedListener(ForwardingListener):
         super().on_loop(loop)
 
 
-def run_resumed_trial(point: ResumePoint, rig: Rig, clock: Clock, model: ThermalModel, session_path: Path, *,
-                      options: TrialOptions | None = None,
-                      listener: RunListener | None = None) -> tuple[RunResult, Path]:
+def run_resumed_trial(
+    point: ResumePoint,
+    rig: Rig,
+    clock: Clock,
+    model: ThermalModel,
+    session_path: Path,
+    *,
+    options: TrialOptions | None = None,
+    listener: RunListener | None = None,
+) -> tuple[RunResult, Path]:
     """Run the rest of ``point``'s trial into a new session linked to it (options as for ``run_trial``)."""
     if point.sim_state and isinstance(rig, SimulatedBundle):
         rig.restore_bundle_state(point.sim_state)
     opt = replace(options) if options is not None else TrialOptions()
     opt.extra_metadata = {**(opt.extra_metadata or {}), **point.extra_metadata()}
-    return run_trial(point.resumed_spec(), rig, clock, model, session_path, options=opt,
-                     listener=_ResumedListener(point, listener))
+    return run_trial(
+        point.resumed_spec(), rig, clock, model, session_path, options=opt, listener=_ResumedListener(point, listener)
+    )

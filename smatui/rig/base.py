@@ -44,7 +44,11 @@ class RigStatus(enum.IntFlag):
 
 #: Channel bits that mean the temperature cannot be trusted for control.
 SENSOR_FAULT_BITS = (
-    ChannelStatus.TC_OPEN | ChannelStatus.TC_SHORT | ChannelStatus.TC_RANGE | ChannelStatus.SENSOR_MISSING | ChannelStatus.STALE
+    ChannelStatus.TC_OPEN
+    | ChannelStatus.TC_SHORT
+    | ChannelStatus.TC_RANGE
+    | ChannelStatus.SENSOR_MISSING
+    | ChannelStatus.STALE
 )
 _SENSOR_FAULT_INT = int(SENSOR_FAULT_BITS)
 

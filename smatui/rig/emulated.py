@@ -59,7 +59,9 @@ def ensure_built(fw_dir: Path | None = None) -> tuple[Path, Path]:
         raise RigError(f"firmware sources not found in {fw_dir}: run from a smatui checkout or set SMATUI_FIRMWARE_DIR")
     problem = toolchain_problem()
     if problem:
-        raise RigError(f"the emulated rig needs the AVR toolchain and simavr ({problem} missing): apt-get install {APT_PACKAGES}")
+        raise RigError(
+            f"the emulated rig needs the AVR toolchain and simavr ({problem} missing): apt-get install {APT_PACKAGES}"
+        )
     build = fw_dir / "build"
     build.mkdir(exist_ok=True)
     # One build at a time: tests, the TUI and benchmarks may all start an emulated rig at once.
@@ -97,7 +99,17 @@ class Harness:
             b = firmware_dir() / "build"
             self.elf, self.exe = b / "smatui_fw.elf", b / "smatui_harness"
         self.trace = Path(trace) if trace else None
-        args = [str(self.exe), "--elf", str(self.elf), "--speed", str(speed), "--sensors", str(sensors), "--seed", str(seed)]
+        args = [
+            str(self.exe),
+            "--elf",
+            str(self.elf),
+            "--speed",
+            str(speed),
+            "--sensors",
+            str(sensors),
+            "--seed",
+            str(seed),
+        ]
         args += ["--hx-offset", str(HX_OFFSET_COUNTS), "--hx-counts-per-n", str(HX_COUNTS_PER_N)]
         if self.trace:
             args += ["--trace", str(self.trace)]
@@ -122,7 +134,13 @@ class Harness:
         self.pty: str | None = None
         # Own session: a Ctrl+C in the terminal reaches us, and we turn the heaters off before stopping it.
         self.proc = subprocess.Popen(
-            args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1, start_new_session=True
+            args,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            bufsize=1,
+            start_new_session=True,
         )
         threading.Thread(target=self._read_stderr, daemon=True).start()
         first = self.proc.stdout.readline()
@@ -286,7 +304,9 @@ class EmulatedRig(SerialRig):
         try:
             if self.harness.running:
                 st = self.harness.stats()
-                details["emulator"].update({k: st[k] for k in ("t_s", "realtime_factor", "busy_cycles_mean", "busy_cycles_max")})
+                details["emulator"].update(
+                    {k: st[k] for k in ("t_s", "realtime_factor", "busy_cycles_mean", "busy_cycles_max")}
+                )
         except RigError:
             pass
         return RigInfo(info.backend, info.n_channels, info.port, info.firmware_version, details)
@@ -332,9 +352,24 @@ def open_emulated_rig(
     waits for its boot the way it does on a real board. ``rig_options`` are SerialRig options
     (telemetry_period_ms, watchdog_ms, cutoff_c, ...).
     """
-    harness = Harness(trace=trace, sensors=sensors, hx711=hx711, faults=faults, speed=speed, seed=seed, extra_args=harness_args,
-                      build=build, mcp9601=mcp9601, hx_rate_hz=hx_rate_hz, dtr_reset=dtr_reset, boot_ms=boot_ms)
-    options = {"boot_wait_s": 2.0 if dtr_reset else 0.0, "handshake_timeout_s": 5.0 + (boot_ms / 1000 if dtr_reset else 0)}
+    harness = Harness(
+        trace=trace,
+        sensors=sensors,
+        hx711=hx711,
+        faults=faults,
+        speed=speed,
+        seed=seed,
+        extra_args=harness_args,
+        build=build,
+        mcp9601=mcp9601,
+        hx_rate_hz=hx_rate_hz,
+        dtr_reset=dtr_reset,
+        boot_ms=boot_ms,
+    )
+    options = {
+        "boot_wait_s": 2.0 if dtr_reset else 0.0,
+        "handshake_timeout_s": 5.0 + (boot_ms / 1000 if dtr_reset else 0),
+    }
     if calibrate_load_cell:
         options["load_cell"] = (HX_OFFSET_COUNTS, 1.0 / HX_COUNTS_PER_N)
     options.update(rig_options)

@@ -183,8 +183,14 @@ class WirePlant:
         p = self.p
         n = max(1, int(round(p.substeps * dt_s / p.dt_s)))
         h = dt_s / n
-        return (dt_s, n, h, 1.0 - math.exp(-h / p.tc_tau_s),
-                p.xi_t50_heat_c + self.bundle.t50_shift_c, p.xi_t50_cool_c + self.bundle.t50_shift_c)
+        return (
+            dt_s,
+            n,
+            h,
+            1.0 - math.exp(-h / p.tc_tau_s),
+            p.xi_t50_heat_c + self.bundle.t50_shift_c,
+            p.xi_t50_cool_c + self.bundle.t50_shift_c,
+        )
 
     def _end_cycle(self) -> None:
         """Functional fatigue from the cycle just finished (its peak temperature and time spent hot)."""
@@ -217,8 +223,13 @@ class WirePlant:
 
     def export_state(self) -> dict:
         """The wire's fatigue state, so a bundle keeps its history from one session to the next."""
-        return {"health": self._h, "floor": self._floor, "loss_fast": self._loss_fast, "loss_slow": self._loss_slow,
-                "cycles_seen": self.cycles_seen}
+        return {
+            "health": self._h,
+            "floor": self._floor,
+            "loss_fast": self._loss_fast,
+            "loss_slow": self._loss_slow,
+            "cycles_seen": self.cycles_seen,
+        }
 
     def restore_state(self, state: dict) -> None:
         self._h = float(state["health"])
@@ -280,8 +291,11 @@ def long_life_force_n(params: PlantParams, peak_c: float, bundle: Bundle | None 
     """
     b = bundle or Bundle(params.f_cap_n, 0.0, params.h_floor, 0.0)
     xi = _logistic((peak_c - (params.xi_t50_heat_c + b.t50_shift_c)) / params.xi_width_heat_c)
-    floor = 1.0 - (1.0 - b.h_floor) * xi - params.h_slope_per_c * max(0.0, peak_c - params.fatigue_knee_c) * (
-        1.0 + b.hot_spread)
+    floor = (
+        1.0
+        - (1.0 - b.h_floor) * xi
+        - params.h_slope_per_c * max(0.0, peak_c - params.fatigue_knee_c) * (1.0 + b.hot_spread)
+    )
     return b.f_cap_n * min(max(floor, 0.05), 1.0) * xi
 
 

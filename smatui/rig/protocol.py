@@ -219,7 +219,13 @@ class Config:
 
     def to_payload(self) -> bytes:
         return _CONFIG.pack(
-            self.telem_period_ms, self.watchdog_ms, self.cutoff_c16, self.stale_ms, self.n_wires, self.hx_tare, self.hx_scale_n
+            self.telem_period_ms,
+            self.watchdog_ms,
+            self.cutoff_c16,
+            self.stale_ms,
+            self.n_wires,
+            self.hx_tare,
+            self.hx_scale_n,
         )
 
     @property
@@ -275,7 +281,20 @@ class Telemetry:
             return cls(t_ms, status, crc_err, wires, hx_raw, force_mn)
         age, flags, recoveries, dropped = _TEL_EXT.unpack_from(p, v1_len)
         chips = p[v1_len + _TEL_EXT.size :]
-        return cls(t_ms, status, crc_err, wires, hx_raw, force_mn, age, flags, recoveries, dropped, tuple(chips[0::2]), tuple(chips[1::2]))
+        return cls(
+            t_ms,
+            status,
+            crc_err,
+            wires,
+            hx_raw,
+            force_mn,
+            age,
+            flags,
+            recoveries,
+            dropped,
+            tuple(chips[0::2]),
+            tuple(chips[1::2]),
+        )
 
     def to_payload(self) -> bytes:
         out = _TEL_HEAD.pack(self.t_ms, self.status, len(self.wires), self.mcu_crc_errors)
@@ -326,7 +345,12 @@ def set_config_payload(param: int, value: int | float) -> bytes:
     return struct.pack("<Bi", param, int(value))
 
 
-_PARSERS = {T_HELLO: Hello.from_payload, T_ACK: Ack.from_payload, T_CONFIG: Config.from_payload, T_TELEMETRY: Telemetry.from_payload}
+_PARSERS = {
+    T_HELLO: Hello.from_payload,
+    T_ACK: Ack.from_payload,
+    T_CONFIG: Config.from_payload,
+    T_TELEMETRY: Telemetry.from_payload,
+}
 
 
 def parse_message(frame: Frame):

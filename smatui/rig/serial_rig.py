@@ -63,7 +63,8 @@ def find_port_by_usb_id(usb_id: tuple[int, int, str | None]) -> str | None:
     matches = [
         port.device
         for port in list_ports.comports()
-        if (port.vid, port.pid) == (vid, pid) and (serial_number is None or getattr(port, "serial_number", None) == serial_number)
+        if (port.vid, port.pid) == (vid, pid)
+        and (serial_number is None or getattr(port, "serial_number", None) == serial_number)
     ]
     if len(matches) == 1 or (serial_number is not None and matches):
         return sorted(matches)[0]
@@ -176,7 +177,9 @@ class SerialRig:
         try:
             self._ser = serial.Serial(self.port, self.baudrate, timeout=0.02, write_timeout=0.5)
         except (serial.SerialException, OSError) as exc:
-            raise RigError(f"cannot open serial port {self.port} ({exc}): check the cable and that no other program uses it") from exc
+            raise RigError(
+                f"cannot open serial port {self.port} ({exc}): check the cable and that no other program uses it"
+            ) from exc
         self.usb_id = usb_id_of(self.port) or self.usb_id  # to find the board again under another name
         try:
             # Whatever a board said before we opened (a pty keeps it) is from before the reset the open causes: a
@@ -228,14 +231,19 @@ class SerialRig:
         if hello.proto_version != p.PROTO_VERSION or not hello.fw_version.startswith(FW_PREFIX):
             raise RigError(
                 f"the board runs '{hello.fw_version}' with protocol v{hello.proto_version}, this program needs "
-                f"{FW_PREFIX.strip()} with protocol v{p.PROTO_VERSION}: flash it (make -C firmware flash PORT={self.port})"
+                f"{FW_PREFIX.strip()} with protocol v{p.PROTO_VERSION}: flash it (make -C firmware flash "
+                f"PORT={self.port})"
             )
         for param, value in self._wanted_config:
-            self._request(p.T_SET_CONFIG, p.set_config_payload(param, value), what=f"setting {_PARAM_NAMES[param]}={value}")
+            self._request(
+                p.T_SET_CONFIG, p.set_config_payload(param, value), what=f"setting {_PARAM_NAMES[param]}={value}"
+            )
         # What the board had latched before we came (a watchdog trip left by a previous host, a reboot): kept for
         # the session record, then cleared. Telemetry arriving after the new period took effect tells.
         with self._cond:
-            self._cond.wait_for(lambda: self._latest_tel is not None or self._lost, timeout=0.5 + 2 * self.telemetry_period_s)
+            self._cond.wait_for(
+                lambda: self._latest_tel is not None or self._lost, timeout=0.5 + 2 * self.telemetry_period_s
+            )
             if self._latest_tel is not None:
                 self._connect_status = self._latest_tel.status
         self._request(p.T_CLEAR_FAULT, what="clearing faults")
@@ -245,7 +253,9 @@ class SerialRig:
             self._last_tx = 0.0
             self._latest_rx = self._latest_rx or time.monotonic()  # silence is measured from here at the latest
             first = self._latest_id
-            got = self._cond.wait_for(lambda: self._latest_id > first or self._lost, timeout=1.0 + 3 * self.telemetry_period_s)
+            got = self._cond.wait_for(
+                lambda: self._latest_id > first or self._lost, timeout=1.0 + 3 * self.telemetry_period_s
+            )
         self._check_lost()
         if not got:
             raise RigError(f"the board on {self.port} answers but sends no telemetry: reset it and try again")
@@ -256,7 +266,9 @@ class SerialRig:
         self._send(p.T_GET_CONFIG)
         with self._cond:
             if not self._cond.wait_for(lambda: self._config is not None or self._lost, timeout=0.5) or self._lost:
-                raise LinkLost(f"the board on {self.port} did not send its configuration: check the cable and reconnect")
+                raise LinkLost(
+                    f"the board on {self.port} did not send its configuration: check the cable and reconnect"
+                )
             return self._config
 
     # ---- the reader thread ---------------------------------------------------------------------------
@@ -335,8 +347,10 @@ class SerialRig:
         before = self._latest_tel
         if self._ready and before is not None and len(tel.wires) != len(before.wires):
             # A run's channel layout cannot change under it (the session's rows have a fixed width).
-            self._mark_lost_locked(f"the board's telemetry changed from {len(before.wires)} to {len(tel.wires)} wires "
-                                   "mid-run (was it reconfigured?): check the board, then reconnect")
+            self._mark_lost_locked(
+                f"the board's telemetry changed from {len(before.wires)} to {len(tel.wires)} wires "
+                "mid-run (was it reconfigured?): check the board, then reconnect"
+            )
             return
         self._telemetry_seq += 1
         self._latest_tel = tel
@@ -395,7 +409,10 @@ class SerialRig:
                 raise LinkLost(f"the board on {self.port} did not answer while {what}: check the cable and reconnect")
             ack = self._acks[seq]
         if ack.result != p.R_OK:
-            raise RigError(f"the board refused {what} ({p.RESULT_NAMES.get(ack.result, ack.result)}): use a value inside its limits")
+            raise RigError(
+                f"the board refused {what} ({p.RESULT_NAMES.get(ack.result, ack.result)}): use a value inside its "
+                "limits"
+            )
         return ack
 
     # ---- link state ----------------------------------------------------------------------------------
@@ -473,7 +490,9 @@ class SerialRig:
         with self._cond:
             self._check_lost_locked()
             if self._latest_id == self._returned_id:
-                self._cond.wait_for(lambda: self._latest_id != self._returned_id or self._lost, timeout=self.telemetry_period_s)
+                self._cond.wait_for(
+                    lambda: self._latest_id != self._returned_id or self._lost, timeout=self.telemetry_period_s
+                )
             self._check_lost_locked()
             sample = self._latest
             if sample is None:
@@ -602,7 +621,9 @@ class SerialRig:
         return time.monotonic() - t0
 
     def set_config(self, param: int, value: int | float) -> None:
-        self._request(p.T_SET_CONFIG, p.set_config_payload(param, value), what=f"setting {_PARAM_NAMES.get(param, param)}={value}")
+        self._request(
+            p.T_SET_CONFIG, p.set_config_payload(param, value), what=f"setting {_PARAM_NAMES.get(param, param)}={value}"
+        )
         self._config = self._get_config()
 
     def set_load_cell(self, tare_counts: int | None = None, scale_n_per_count: float | None = None) -> None:

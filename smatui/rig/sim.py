@@ -31,7 +31,15 @@ from .base import ChannelStatus, LinkLost, RigInfo, RigStatus, Sample, clamp_dut
 from .plant import LiftLoad, LiftParams, PlantParams, WirePlant, draw_bundle
 
 FAULT_KINDS = (
-    "open_tc", "tc_open", "detached_tc", "stuck", "i2c_stuck", "load_cell_stuck", "force_saturation", "lost_link", "board_reset",
+    "open_tc",
+    "tc_open",
+    "detached_tc",
+    "stuck",
+    "i2c_stuck",
+    "load_cell_stuck",
+    "force_saturation",
+    "lost_link",
+    "board_reset",
 )
 _OPEN_KINDS = ("open_tc", "tc_open")
 DETACHED_NOISE_C = 0.25  # what a loose junction reads around room temperature
@@ -135,8 +143,15 @@ class SimulatedRig:
         self._info = RigInfo(
             backend="sim",
             n_channels=n_channels,
-            details={"seed": seed, "bundle_key": bundle_key, "draw_seed": draw_seed, "plant": asdict(self.params), "watchdog_s": watchdog_s,
-                     "load": "lift" if lift is not None else "blocked", "lift": asdict(lift) if lift is not None else None},
+            details={
+                "seed": seed,
+                "bundle_key": bundle_key,
+                "draw_seed": draw_seed,
+                "plant": asdict(self.params),
+                "watchdog_s": watchdog_s,
+                "load": "lift" if lift is not None else "blocked",
+                "lift": asdict(lift) if lift is not None else None,
+            },
         )
 
     # --- Rig protocol -------------------------------------------------------------------------------
@@ -288,8 +303,10 @@ class SimulatedRig:
             return
         self._advance_to(self.clock.now())
         bundle_rng = self._bundle_rng(bundle_key)
-        self.wires = [WirePlant(self.params, draw_bundle(self.params, bundle_rng), random.Random(f"wire-{bundle_key}-{i}"))
-                      for i in range(len(self.wires))]
+        self.wires = [
+            WirePlant(self.params, draw_bundle(self.params, bundle_rng), random.Random(f"wire-{bundle_key}-{i}"))
+            for i in range(len(self.wires))
+        ]
         if state:
             self.restore_bundle_state(state)
         self._bundle_key = bundle_key

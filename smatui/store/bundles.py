@@ -73,12 +73,16 @@ class BundleRegistry:
             if not isinstance(raw, dict) or not isinstance(raw.get("bundles", {}), dict):
                 raise ValueError("not a smatui bundle registry")
             known = set(BundleRecord.__dataclass_fields__)
-            return {bid: BundleRecord(**{k: v for k, v in rec.items() if k in known})
-                    for bid, rec in raw.get("bundles", {}).items()}
+            return {
+                bid: BundleRecord(**{k: v for k, v in rec.items() if k in known})
+                for bid, rec in raw.get("bundles", {}).items()
+            }
         except (OSError, ValueError, TypeError, AttributeError) as exc:
             reason = str(exc).splitlines()[0][:80] if str(exc) else type(exc).__name__
-            raise SessionError(f"bundle registry {self.path} is unreadable ({reason}): "
-                               f"rebuild it with 'smatui sessions reindex --sessions {self.dir}'") from None
+            raise SessionError(
+                f"bundle registry {self.path} is unreadable ({reason}): "
+                f"rebuild it with 'smatui sessions reindex --sessions {self.dir}'"
+            ) from None
 
     def get(self, bundle_id: str) -> BundleRecord | None:
         return self.load().get(bundle_id)
@@ -92,8 +96,10 @@ class BundleRegistry:
             lock = FileLock(self._lock_path, timeout=LOCK_TIMEOUT_S, mode=REGISTRY_MODE)
             lock.acquire()
         except Timeout:
-            raise SessionError(f"bundle registry {self.path} stayed locked for {LOCK_TIMEOUT_S:.0f} s: "
-                               f"is another smatui stuck? remove {self._lock_path} if none runs") from None
+            raise SessionError(
+                f"bundle registry {self.path} stayed locked for {LOCK_TIMEOUT_S:.0f} s: "
+                f"is another smatui stuck? remove {self._lock_path} if none runs"
+            ) from None
         except OSError as exc:
             raise SessionError(f"cannot write the bundle registry in {self.dir}: {exc.strerror or exc}") from None
         try:
@@ -102,7 +108,9 @@ class BundleRegistry:
         finally:
             lock.release()
 
-    def update(self, bundle_id: str, change: Callable[[BundleRecord | None], BundleRecord | None]) -> BundleRecord | None:
+    def update(
+        self, bundle_id: str, change: Callable[[BundleRecord | None], BundleRecord | None]
+    ) -> BundleRecord | None:
         """Read-modify-write one record under the lock; ``change`` gets the current record (or None)."""
         check_plain_name(bundle_id)
         with self.locked():
@@ -130,8 +138,15 @@ class BundleRegistry:
         self.update(record.id, change)
         return record
 
-    def record_session(self, bundle_id: str, session_path: Path, cycles: int, t_set_c: float | None, protocol: str,
-                       sim_state: list | None = None) -> None:
+    def record_session(
+        self,
+        bundle_id: str,
+        session_path: Path,
+        cycles: int,
+        t_set_c: float | None,
+        protocol: str,
+        sim_state: list | None = None,
+    ) -> None:
         """Add a finished session to the bundle's history (creates a minimal record for unregistered ids)."""
 
         def change(rec):
@@ -146,7 +161,11 @@ class BundleRegistry:
         self.update(bundle_id, change)
 
     def _write(self, bundles: dict[str, BundleRecord]) -> None:
-        doc = {"format": "smatui-bundles", "format_version": 1, "bundles": {k: v.to_dict() for k, v in sorted(bundles.items())}}
+        doc = {
+            "format": "smatui-bundles",
+            "format_version": 1,
+            "bundles": {k: v.to_dict() for k, v in sorted(bundles.items())},
+        }
         tmp = None
         try:
             fd, tmp = tempfile.mkstemp(dir=self.dir, prefix=_TMP_PREFIX, suffix=".json")
@@ -158,8 +177,10 @@ class BundleRegistry:
             os.replace(tmp, self.path)
             tmp = None
         except OSError as exc:
-            raise SessionError(f"cannot write the bundle registry {self.path}: {exc.strerror or exc}; "
-                               f"the sessions are safe, run 'smatui sessions reindex --sessions {self.dir}' later") from None
+            raise SessionError(
+                f"cannot write the bundle registry {self.path}: {exc.strerror or exc}; "
+                f"the sessions are safe, run 'smatui sessions reindex --sessions {self.dir}' later"
+            ) from None
         finally:
             if tmp is not None:
                 Path(tmp).unlink(missing_ok=True)
@@ -179,8 +200,10 @@ class BundleRegistry:
             lock = FileLock(self.dir / f".{bundle_id}.run.lock", timeout=0, mode=REGISTRY_MODE)
             lock.acquire()
         except Timeout:
-            raise SessionError(f"bundle {bundle_id} is in use by another run in {self.dir}: wait for it to end "
-                               "(one bundle cannot run two trials at once)") from None
+            raise SessionError(
+                f"bundle {bundle_id} is in use by another run in {self.dir}: wait for it to end "
+                "(one bundle cannot run two trials at once)"
+            ) from None
         except OSError as exc:
             raise SessionError(f"cannot use the sessions folder {self.dir}: {exc.strerror or exc}") from None
         try:

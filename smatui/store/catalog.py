@@ -56,13 +56,21 @@ def session_info(path: Path) -> SessionInfo:
                 return SessionInfo(path, "?", "-", None, "-", DAMAGED, 0, "not a smatui session file (no format mark)")
             status = f["status"][()].decode().strip() if "status" in f else "?"
             t_set = _attr(f, "t_set_c")
-            return SessionInfo(path, str(_attr(f, "protocol", "?")), str(_attr(f, "controller", "-")),
-                               t_set if isinstance(t_set, (int, float)) else None, str(_attr(f, "bundle_id", "-")),
-                               status, int(f["cycles"].shape[0]) if "cycles" in f else 0)
+            return SessionInfo(
+                path,
+                str(_attr(f, "protocol", "?")),
+                str(_attr(f, "controller", "-")),
+                t_set if isinstance(t_set, (int, float)) else None,
+                str(_attr(f, "bundle_id", "-")),
+                status,
+                int(f["cycles"].shape[0]) if "cycles" in f else 0,
+            )
     except DamagedFileError as exc:
         return SessionInfo(path, "?", "-", None, "-", DAMAGED, 0, exc.reason)
     except (OSError, KeyError, ValueError, TypeError, AttributeError) as exc:
-        return SessionInfo(path, "?", "-", None, "-", DAMAGED, 0, str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__)
+        return SessionInfo(
+            path, "?", "-", None, "-", DAMAGED, 0, str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
+        )
 
 
 def recent_sessions(folder: Path, limit: int = 8, include_damaged: bool = False) -> list[SessionInfo]:

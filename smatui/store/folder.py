@@ -36,11 +36,15 @@ def check_sessions_folder(folder: str | os.PathLike, need_bytes: int = 0) -> Pat
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise SessionError(f"cannot write session files into {folder}: {exc.strerror or exc} "
-                           "(read-only or no permission): choose another --sessions folder") from None
+        raise SessionError(
+            f"cannot write session files into {folder}: {exc.strerror or exc} "
+            "(read-only or no permission): choose another --sessions folder"
+        ) from None
     if need_bytes > 0:
         free = shutil.disk_usage(folder).free
         if free < need_bytes:
-            raise SessionError(f"{folder} has {free / 1e6:.1f} MB free but this run needs about {need_bytes / 1e6:.1f} MB: "
-                               "free some space or choose another --sessions folder")
+            raise SessionError(
+                f"{folder} has {free / 1e6:.1f} MB free but this run needs about {need_bytes / 1e6:.1f} MB: "
+                "free some space or choose another --sessions folder"
+            )
     return folder

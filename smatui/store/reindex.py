@@ -26,8 +26,12 @@ class ReindexResult:
     moved_aside: str | None = None  # where an unreadable registry went
 
     def to_json(self) -> dict:
-        return {"bundles": self.bundles, "sessions": self.sessions, "moved_aside": self.moved_aside,
-                "skipped": [{"path": p, "why": w} for p, w in self.skipped]}
+        return {
+            "bundles": self.bundles,
+            "sessions": self.sessions,
+            "moved_aside": self.moved_aside,
+            "skipped": [{"path": p, "why": w} for p, w in self.skipped],
+        }
 
 
 def reindex(sessions_dir: str | os.PathLike) -> ReindexResult:
@@ -65,8 +69,11 @@ def reindex(sessions_dir: str | os.PathLike) -> ReindexResult:
         for info in infos:
             rec = rebuilt.get(info.bundle)
             if rec is None:
-                rec = rebuilt[info.bundle] = BundleRecord(id=info.bundle, notes="rebuilt from session files",
-                                                          registered_at=datetime.now().isoformat(timespec="seconds"))
+                rec = rebuilt[info.bundle] = BundleRecord(
+                    id=info.bundle,
+                    notes="rebuilt from session files",
+                    registered_at=datetime.now().isoformat(timespec="seconds"),
+                )
             # An interrupted run's cycles count too: the wire lived through them.
             _add_history(rec, str(info.path), info.cycles, info.t_set_c, info.protocol)
             result.sessions += 1

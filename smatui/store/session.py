@@ -77,9 +77,13 @@ def check_plain_name(value: str, what: str = "bundle id") -> str:
     if not isinstance(value, str) or not _NAME_RE.fullmatch(value):
         shown = repr(value) if isinstance(value, str) and not value.isprintable() else f"'{value}'"
         if isinstance(value, str) and len(value) > NAME_MAX:
-            raise SessionError(f"{what} {shown[:40]}... is not a plain name: it is {len(value)} characters long, use at most {NAME_MAX}")
+            raise SessionError(
+                f"{what} {shown[:40]}... is not a plain name: it is {len(value)} characters long, use at most "
+                f"{NAME_MAX}"
+            )
         raise SessionError(
-            f"{what} {shown} is not a plain name: use 1-{NAME_MAX} letters, digits, '_', '-' or '.', starting with a letter or digit"
+            f"{what} {shown} is not a plain name: use 1-{NAME_MAX} letters, digits, '_', '-' or '.', starting with a "
+            "letter or digit"
         )
     return value
 
@@ -131,7 +135,9 @@ def _json_default(o: Any):
 class SessionWriter:
     """Append-only writer of one session file. Use as a context manager or call ``close``."""
 
-    def __init__(self, path: str | os.PathLike, *, n_channels: int, metadata: dict, extra_series: dict | None = None) -> None:
+    def __init__(
+        self, path: str | os.PathLike, *, n_channels: int, metadata: dict, extra_series: dict | None = None
+    ) -> None:
         self.path = Path(path)
         if self.path.exists():
             raise SessionError(f"session {self.path} already exists: choose another name, nothing was overwritten")
@@ -158,11 +164,17 @@ class SessionWriter:
         try:
             self._f = h5py.File(self.path, "x", libver="latest")
         except FileExistsError:
-            raise SessionError(f"session {self.path} already exists: choose another name, nothing was overwritten") from None
+            raise SessionError(
+                f"session {self.path} already exists: choose another name, nothing was overwritten"
+            ) from None
         except OSError as exc:
             if self.path.exists() and "exist" in str(exc).lower():
-                raise SessionError(f"session {self.path} already exists: choose another name, nothing was overwritten") from None
-            raise SessionWriteError(f"cannot create session {self.path}: {exc}: check the folder's permissions and free space") from None
+                raise SessionError(
+                    f"session {self.path} already exists: choose another name, nothing was overwritten"
+                ) from None
+            raise SessionWriteError(
+                f"cannot create session {self.path}: {exc}: check the folder's permissions and free space"
+            ) from None
         try:
             self._create(metadata, extra_series or {})
             self._f.swmr_mode = True
@@ -176,7 +188,9 @@ class SessionWriter:
                     pass
             self.path.unlink(missing_ok=True)
             if isinstance(exc, (OSError, RuntimeError)):
-                raise SessionWriteError(f"cannot create session {self.path}: {exc}: check the free space", disk_full="28" in str(exc)) from None
+                raise SessionWriteError(
+                    f"cannot create session {self.path}: {exc}: check the free space", disk_full="28" in str(exc)
+                ) from None
             raise
 
     def _create(self, metadata: dict, extra_series: dict) -> None:
@@ -205,8 +219,23 @@ class SessionWriter:
             self._written[name] = 0
 
     # --- appending ----------------------------------------------------------------------------------
-    def append_sample(self, t_s, temps_c, force_n, u_hat, u, limited, cycle, phase, lateness_s, channel_status, status, seq) -> None:
-        self._buf[self._n_buf] = (t_s, temps_c, force_n, u_hat, u, limited, cycle, phase, lateness_s, channel_status, status, seq)
+    def append_sample(
+        self, t_s, temps_c, force_n, u_hat, u, limited, cycle, phase, lateness_s, channel_status, status, seq
+    ) -> None:
+        self._buf[self._n_buf] = (
+            t_s,
+            temps_c,
+            force_n,
+            u_hat,
+            u,
+            limited,
+            cycle,
+            phase,
+            lateness_s,
+            channel_status,
+            status,
+            seq,
+        )
         self._n_buf += 1
         if self._n_buf == BLOCK_ROWS or time.monotonic() - self._last_flush >= FLUSH_INTERVAL_S:
             self.flush()
@@ -271,8 +300,10 @@ class SessionWriter:
         text = str(exc)
         self._disk_full = "errno = 28" in text or "No space left" in text or getattr(exc, "errno", None) == 28
         what = "the disk is full" if self._disk_full else f"write failed ({text.splitlines()[0][:120]})"
-        self._broken = (f"cannot write session {self.path}: {what}; the rows of the last good flush "
-                        f"({self.samples_written} samples) are kept: free some space or use another --sessions folder")
+        self._broken = (
+            f"cannot write session {self.path}: {what}; the rows of the last good flush "
+            f"({self.samples_written} samples) are kept: free some space or use another --sessions folder"
+        )
         raise SessionWriteError(self._broken, disk_full=self._disk_full) from None
 
     @property
@@ -426,9 +457,13 @@ def _format_version(path: Path, raw) -> int:
         if version != float(raw):
             raise ValueError
     except (TypeError, ValueError):
-        raise SessionError(f"{path}: format_version {raw!r} is not a whole number: the file was not written by smatui") from None
+        raise SessionError(
+            f"{path}: format_version {raw!r} is not a whole number: the file was not written by smatui"
+        ) from None
     if version > FORMAT_VERSION:
-        raise SessionError(f"{path} uses session format {version}, newer than this smatui ({FORMAT_VERSION}): upgrade smatui")
+        raise SessionError(
+            f"{path} uses session format {version}, newer than this smatui ({FORMAT_VERSION}): upgrade smatui"
+        )
     if version < 1:
         raise SessionError(f"{path}: format_version {version} is not a smatui session format")
     return version
@@ -466,18 +501,25 @@ def read_session(path: str | os.PathLike) -> Session:
             _format_version(path, f.attrs.get("format_version", 0))
             missing = [name for name in ("samples", "cycles", "events", "status") if name not in f]
             if missing:
-                raise SessionError(f"{path} has the session format mark but no {', '.join(missing)} dataset: "
-                                   "the file is incomplete; copy it again or remove it")
+                raise SessionError(
+                    f"{path} has the session format mark but no {', '.join(missing)} dataset: "
+                    "the file is incomplete; copy it again or remove it"
+                )
             attrs = _decode_attrs(f)
             samples = f["samples"][...]
             cycles = f["cycles"][...]
             events = [
-                {"t_s": float(e["t_s"]), "kind": e["kind"].decode("utf-8", "replace"),
-                 "message": e["message"].decode("utf-8", "replace")}
+                {
+                    "t_s": float(e["t_s"]),
+                    "kind": e["kind"].decode("utf-8", "replace"),
+                    "message": e["message"].decode("utf-8", "replace"),
+                }
                 for e in f["events"][...]
             ]
             raw_status = f["status"][()]
-            status = (raw_status.decode("utf-8", "replace") if isinstance(raw_status, bytes) else str(raw_status)).strip()
+            status = (
+                raw_status.decode("utf-8", "replace") if isinstance(raw_status, bytes) else str(raw_status)
+            ).strip()
             series = {name: f["series"][name][...] for name in f["series"]} if "series" in f else {}
     except DamagedFileError as exc:
         raise SessionError(f"{exc}") from None

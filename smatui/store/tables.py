@@ -35,8 +35,11 @@ def _flatten(data: np.ndarray) -> dict[str, np.ndarray]:
 def session_columns(session: Session, table: str) -> dict[str, np.ndarray | list]:
     """``table`` ("samples", "cycles", "events" or a series name such as "lift") as name -> column."""
     if table == "events":
-        return {"t_s": [e["t_s"] for e in session.events], "kind": [e["kind"] for e in session.events],
-                "message": [e["message"] for e in session.events]}
+        return {
+            "t_s": [e["t_s"] for e in session.events],
+            "kind": [e["kind"] for e in session.events],
+            "message": [e["message"] for e in session.events],
+        }
     if table in ("samples", "cycles"):
         return _flatten(getattr(session, table))
     if table in session.series:

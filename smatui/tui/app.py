@@ -118,8 +118,12 @@ class SmaApp(App):
         if bundle_id is None or self.registry.get(bundle_id) is None:
             self.notify("Select a bundle on the home screen first, or register one with n.", severity="warning")
             return
-        screens = {"checklist": ChecklistScreen, "calibrate": CalibrationScreen, "fatigue": FatigueScreen,
-                   "lift": LiftScreen}
+        screens = {
+            "checklist": ChecklistScreen,
+            "calibrate": CalibrationScreen,
+            "fatigue": FatigueScreen,
+            "lift": LiftScreen,
+        }
         self.push_screen(screens[step](bundle_id))
 
     def go_home(self) -> None:
@@ -145,8 +149,14 @@ class SmaApp(App):
                 self.shutdown_rig("quit by operator during the run")
                 self.exit(0)
 
-        self.push_screen(ConfirmDialog("A run is in progress. Stop it, turn every heater off, close the session and quit?",
-                                       "Stop and quit", "Keep running"), answer)
+        self.push_screen(
+            ConfirmDialog(
+                "A run is in progress. Stop it, turn every heater off, close the session and quit?",
+                "Stop and quit",
+                "Keep running",
+            ),
+            answer,
+        )
 
     def action_heat_off(self) -> None:
         """F2: every heater off at once; a run then waits, heaters off, and is asked whether to end."""
@@ -171,9 +181,16 @@ class SmaApp(App):
                 else:
                     r.stop("ended by the operator after the heat-off key (F2)")
 
-        self.push_screen(ConfirmDialog("Every heater is off. Resume heating (the interrupted cycle starts over)? "
-                                       "No ends the run; everything recorded so far is kept.",
-                                       "Resume heating", "End the run", danger=False), answer)
+        self.push_screen(
+            ConfirmDialog(
+                "Every heater is off. Resume heating (the interrupted cycle starts over)? "
+                "No ends the run; everything recorded so far is kept.",
+                "Resume heating",
+                "End the run",
+                danger=False,
+            ),
+            answer,
+        )
 
     def stop_heating(self, reason: str) -> None:
         """Every heater off now, from any screen: running procedures stop (heaters off at their next period)
@@ -207,8 +224,14 @@ class SmaApp(App):
         self.shutdown_rig("the program is closing")
 
 
-def run_app(rig: str = "sim", port: str | None = None, sessions: str | Path = "sessions", speed=None,
-            settings: TuiSettings | None = None, camera: str | None = None) -> int:
+def run_app(
+    rig: str = "sim",
+    port: str | None = None,
+    sessions: str | Path = "sessions",
+    speed=None,
+    settings: TuiSettings | None = None,
+    camera: str | None = None,
+) -> int:
     """Start the TUI; returns the exit status (2 when the rig cannot be opened)."""
     settings = settings or TuiSettings(rig_kind=rig, port=port, sessions_dir=Path(sessions), speed=speed, camera=camera)
     try:

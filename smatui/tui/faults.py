@@ -9,23 +9,37 @@ fault), so the title and the advice are replaced there.
 from __future__ import annotations
 
 TITLES = {
-    "sensor_fault": "Thermocouple fault", "overtemp": "Over-temperature", "sensor_stuck": "Frozen temperature reading",
-    "force_fault": "Load cell saturated", "lost_link": "Link to the rig lost", "heat_timeout": "Setpoint never reached",
-    "cool_timeout": "Wire did not cool down", "firmware_cutoff": "The board switched a heater off",
-    "watchdog": "The board's link watchdog tripped", "stale_data": "No fresh data from the rig",
+    "sensor_fault": "Thermocouple fault",
+    "overtemp": "Over-temperature",
+    "sensor_stuck": "Frozen temperature reading",
+    "force_fault": "Load cell saturated",
+    "lost_link": "Link to the rig lost",
+    "heat_timeout": "Setpoint never reached",
+    "cool_timeout": "Wire did not cool down",
+    "firmware_cutoff": "The board switched a heater off",
+    "watchdog": "The board's link watchdog tripped",
+    "stale_data": "No fresh data from the rig",
 }
 
 # kind -> (title, what to do) on the simulated rig
 SIM_WORDING = {
-    "watchdog": ("The simulated board's watchdog tripped",
-                 "the host fell behind the simulation: run at a lower --speed (or max, which never falls behind), "
-                 "or close other busy programs"),
-    "stale_data": ("No fresh data from the simulated rig",
-                   "the host fell behind the simulation: run at a lower --speed or close other busy programs"),
-    "lost_link": ("The simulated link was cut",
-                  "a lost-link fault was injected into the simulated rig: restart without it"),
-    "firmware_cutoff": ("The simulated board switched a heater off",
-                        "the simulated wire passed the board's cut-off: check the model used, then start again"),
+    "watchdog": (
+        "The simulated board's watchdog tripped",
+        "the host fell behind the simulation: run at a lower --speed (or max, which never falls behind), "
+        "or close other busy programs",
+    ),
+    "stale_data": (
+        "No fresh data from the simulated rig",
+        "the host fell behind the simulation: run at a lower --speed or close other busy programs",
+    ),
+    "lost_link": (
+        "The simulated link was cut",
+        "a lost-link fault was injected into the simulated rig: restart without it",
+    ),
+    "firmware_cutoff": (
+        "The simulated board switched a heater off",
+        "the simulated wire passed the board's cut-off: check the model used, then start again",
+    ),
 }
 
 

@@ -42,8 +42,9 @@ class TuiSettings:
     def __post_init__(self) -> None:
         self.sessions_dir = Path(self.sessions_dir)
         # Beside the sessions, not wherever the program was started; absolute, so the screen shows where.
-        self.reports_dir = (Path(self.reports_dir) if self.reports_dir is not None
-                            else self.sessions_dir.absolute().parent / "reports").absolute()
+        self.reports_dir = (
+            Path(self.reports_dir) if self.reports_dir is not None else self.sessions_dir.absolute().parent / "reports"
+        ).absolute()
 
     def make_clock(self) -> Clock:
         if self.clock_factory is not None:

@@ -48,7 +48,9 @@ def board_images(paths: list[str], every: int):
                     yield frame.image
 
 
-def calibrate_files(inputs: list[str], board: str, square_mm: float, out: str | Path, every: int = 10) -> CameraIntrinsics:
+def calibrate_files(
+    inputs: list[str], board: str, square_mm: float, out: str | Path, every: int = 10
+) -> CameraIntrinsics:
     """Calibrate from the inputs and save the intrinsics to ``out``; returns them."""
     corners = parse_board(board)
     if not square_mm > 0:

@@ -68,8 +68,16 @@ class VideoSource:
     ``clock`` given (an object with ``now()``) or seconds since opening.
     """
 
-    def __init__(self, spec: int | str, *, clock=None, gray: bool = False,
-                 width: int | None = None, height: int | None = None, fps: float | None = None) -> None:
+    def __init__(
+        self,
+        spec: int | str,
+        *,
+        clock=None,
+        gray: bool = False,
+        width: int | None = None,
+        height: int | None = None,
+        fps: float | None = None,
+    ) -> None:
         import cv2
 
         self.spec = parse_camera_spec(spec)
@@ -86,10 +94,13 @@ class VideoSource:
         if not opened:
             self._cap.release()
             if self.is_file:
-                raise CameraError(f"cannot open video file {self.spec}: OpenCV cannot read it "
-                                  "(use an .avi or .mp4 video)")
-            raise CameraError(f"cannot open camera {self.spec}: no such device or it is in use; check the cable, "
-                              "close other programs using it, or pick another camera index")
+                raise CameraError(
+                    f"cannot open video file {self.spec}: OpenCV cannot read it (use an .avi or .mp4 video)"
+                )
+            raise CameraError(
+                f"cannot open camera {self.spec}: no such device or it is in use; check the cable, "
+                "close other programs using it, or pick another camera index"
+            )
         if not self.is_file:
             if width:
                 self._cap.set(cv2.CAP_PROP_FRAME_WIDTH, width)
@@ -169,11 +180,13 @@ def write_video(path: str | Path, frames: Iterable[np.ndarray], fps: float, code
         for img in frames:
             if writer is None:
                 h, w = img.shape[:2]
-                writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), float(fps), (w, h),
-                                         isColor=img.ndim == 3)
+                writer = cv2.VideoWriter(
+                    str(path), cv2.VideoWriter_fourcc(*codec), float(fps), (w, h), isColor=img.ndim == 3
+                )
                 if not writer.isOpened():
-                    raise CameraError(f"cannot write video {path} with codec {codec}: "
-                                      "use an .avi file name with codec MJPG")
+                    raise CameraError(
+                        f"cannot write video {path} with codec {codec}: use an .avi file name with codec MJPG"
+                    )
                 if codec == "MJPG":
                     writer.set(cv2.VIDEOWRITER_PROP_QUALITY, 95)
             writer.write(img)
@@ -275,8 +288,7 @@ def warp_patch(canvas: np.ndarray, texture: np.ndarray, H_tex_to_img: np.ndarray
     Hs = S @ H_tex_to_img
     size = ((x1 - x0) * s, (y1 - y0) * s)
     patch = cv2.warpPerspective(texture, Hs, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-    mask = cv2.warpPerspective(np.ones_like(texture), Hs, size, flags=cv2.INTER_LINEAR,
-                               borderMode=cv2.BORDER_CONSTANT)
+    mask = cv2.warpPerspective(np.ones_like(texture), Hs, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     roi = (x1 - x0, y1 - y0)
     patch = cv2.resize(patch, roi, interpolation=cv2.INTER_AREA)
     mask = cv2.resize(mask, roi, interpolation=cv2.INTER_AREA)
@@ -346,7 +358,7 @@ class SyntheticCamera:
         self.last_truth: TipState | None = None
         rng = np.random.default_rng(c.seed)
         # Background: a smooth, uneven bench surface with some blotches (fixed camera: rendered once).
-        yy, xx = np.mgrid[0:c.height, 0:c.width].astype(np.float32)
+        yy, xx = np.mgrid[0 : c.height, 0 : c.width].astype(np.float32)
         bg = 150 + 30 * (xx / c.width) - 20 * (yy / c.height)
         blot = rng.normal(0, 1, (c.height // 16 + 1, c.width // 16 + 1)).astype(np.float32)
         bg += 12 * cv2.resize(blot, (c.width, c.height), interpolation=cv2.INTER_CUBIC)
@@ -365,8 +377,11 @@ class SyntheticCamera:
         self._cover_A = _texture_to_plane(8, 8, self._card_mm * 1.1, self._card_mm * 1.1)
         # Noise bank: per frame a seeded random view into it (cheap, deterministic per index).
         self._noise_pad = 32
-        self._noise = [rng.standard_normal((c.height + self._noise_pad, c.width + self._noise_pad),
-                                           dtype=np.float32) * c.noise_sigma for _ in range(2)]
+        self._noise = [
+            rng.standard_normal((c.height + self._noise_pad, c.width + self._noise_pad), dtype=np.float32)
+            * c.noise_sigma
+            for _ in range(2)
+        ]
 
     # -- the CameraSource interface
     def read(self) -> Frame:
@@ -384,8 +399,16 @@ class SyntheticCamera:
         """Hold the tip here (displacement from rest, mm) for the next ``read()``; None hides the tag."""
         self._tip = None if dx_mm is None else (float(dx_mm), float(dy_mm or 0.0), float(rot_deg))
 
-    def render(self, dx_mm: float, dy_mm: float, *, rot_deg: float = 0.0, occluded: bool = False,
-               t_s: float = 0.0, index: int = 0) -> Frame:
+    def render(
+        self,
+        dx_mm: float,
+        dy_mm: float,
+        *,
+        rot_deg: float = 0.0,
+        occluded: bool = False,
+        t_s: float = 0.0,
+        index: int = 0,
+    ) -> Frame:
         return self.render_tip((dx_mm, dy_mm, rot_deg), t_s=t_s, index=index, occluded=occluded)
 
     def render_blank(self, *, t_s: float = 0.0, index: int = 0) -> Frame:
@@ -416,8 +439,14 @@ class SyntheticCamera:
         ang = math.atan2(ty - by, tx - bx)
         nx, ny = -math.sin(ang) * c.limb_width_mm / 2, math.cos(ang) * c.limb_width_mm / 2
         band = np.array([[bx + nx, by + ny], [tx + nx, ty + ny], [tx - nx, ty - ny], [bx - nx, by - ny]])
-        mass = np.array([[tx - 8, ty - self._card_mm / 2 - 2], [tx + 8, ty - self._card_mm / 2 - 2],
-                         [tx + 8, ty - self._card_mm / 2 - 22], [tx - 8, ty - self._card_mm / 2 - 22]])
+        mass = np.array(
+            [
+                [tx - 8, ty - self._card_mm / 2 - 2],
+                [tx + 8, ty - self._card_mm / 2 - 2],
+                [tx + 8, ty - self._card_mm / 2 - 22],
+                [tx - 8, ty - self._card_mm / 2 - 22],
+            ]
+        )
         for poly, gray in ((band, 95.0), (mass, 70.0)):
             px = np.round(self.view.project(poly) * 16).astype(np.int32)
             cv2.fillPoly(img, [px], gray, lineType=cv2.LINE_AA, shift=4)
@@ -434,14 +463,15 @@ class SyntheticCamera:
             rng = np.random.default_rng((c.seed, index))
             k = int(rng.integers(len(self._noise)))
             oy, ox = (int(v) for v in rng.integers(0, self._noise_pad, 2))
-            img += self._noise[k][oy:oy + c.height, ox:ox + c.width]
+            img += self._noise[k][oy : oy + c.height, ox : ox + c.width]
         out = np.clip(img, 0, 255).astype(np.uint8)
         self.last_truth = None if tip is None or occluded else (dx, dy, rot)
         return Frame(out, float(t_s), int(index))
 
 
-def record_synthetic_video(path: str | Path, camera: SyntheticCamera, n_frames: int,
-                           codec: str = "MJPG") -> list[TipState | None]:
+def record_synthetic_video(
+    path: str | Path, camera: SyntheticCamera, n_frames: int, codec: str = "MJPG"
+) -> list[TipState | None]:
     """Write ``n_frames`` from ``camera.read()`` to a video; returns the true tip per frame (None: hidden)."""
     truth: list[TipState | None] = []
 

@@ -97,12 +97,16 @@ def _worker(spec, cfg: _Config, intr: CameraIntrinsics | None, cmd_q, out_q, tip
     try:
         try:
             if isinstance(spec, VideoSpec):
-                source = VideoSource(spec.source, clock=clock, gray=True, width=spec.width, height=spec.height,
-                                     fps=spec.fps)
+                source = VideoSource(
+                    spec.source, clock=clock, gray=True, width=spec.width, height=spec.height, fps=spec.fps
+                )
             else:
                 source = SyntheticCamera(spec.config, spec.motion)
-            intr = (intr or (source.intrinsics if isinstance(source, SyntheticCamera) else
-                             CameraIntrinsics.default_for(source.width, source.height)))
+            intr = intr or (
+                source.intrinsics
+                if isinstance(source, SyntheticCamera)
+                else CameraIntrinsics.default_for(source.width, source.height)
+            )
             intr = intr.for_size(source.width, source.height)
             detector = TagDetector(quad_decimate=cfg.quad_decimate)
         except Exception as exc:  # noqa: BLE001 - reported to the parent as one line
@@ -225,18 +229,31 @@ class TrackerRunner:
     ``poll()`` never blocks and never raises: read ``error`` to learn that tracking stopped.
     Always ``stop()`` (or use ``with``): it ends the child and releases the detector there."""
 
-    def __init__(self, source: VideoSpec | SyntheticSpec, *, tag_size_mm: float,
-                 intrinsics: CameraIntrinsics | None = None, tag_id: int | None = None,
-                 quad_decimate: float = 2.0, epoch_perf_s: float | None = None, nice: int = 10,
-                 max_queue: int = 3000, keep_truth: bool = False) -> None:
+    def __init__(
+        self,
+        source: VideoSpec | SyntheticSpec,
+        *,
+        tag_size_mm: float,
+        intrinsics: CameraIntrinsics | None = None,
+        tag_id: int | None = None,
+        quad_decimate: float = 2.0,
+        epoch_perf_s: float | None = None,
+        nice: int = 10,
+        max_queue: int = 3000,
+        keep_truth: bool = False,
+    ) -> None:
         if not tag_size_mm > 0:
             raise ValueError("tag size must be positive (mm)")
         check("tag_size_mm", tag_size_mm, "tag size")
         check("quad_decimate", quad_decimate, "quad_decimate")  # before a worker hands it to the C library
         self.spec = source
         self.tag_size_mm = float(tag_size_mm)
-        self._cfg = _Config(float(tag_size_mm), float(quad_decimate),
-                            time.perf_counter() if epoch_perf_s is None else float(epoch_perf_s), int(nice))
+        self._cfg = _Config(
+            float(tag_size_mm),
+            float(quad_decimate),
+            time.perf_counter() if epoch_perf_s is None else float(epoch_perf_s),
+            int(nice),
+        )
         self._intr_given = intrinsics
         self.intrinsics: CameraIntrinsics | None = intrinsics
         self.rest = RestTracker(intrinsics, tag_id)
@@ -273,9 +290,21 @@ class TrackerRunner:
         self._stop.clear()
         self._paused.clear()
         self.error, self.ended = None, False
-        self._proc = self._ctx.Process(target=_worker, name="smatui-tracker", daemon=True,
-                                       args=(self.spec, self._cfg, self._intr_given, self._cmd_q, self._out_q,
-                                             self._tip, self._stop, self._paused))
+        self._proc = self._ctx.Process(
+            target=_worker,
+            name="smatui-tracker",
+            daemon=True,
+            args=(
+                self.spec,
+                self._cfg,
+                self._intr_given,
+                self._cmd_q,
+                self._out_q,
+                self._tip,
+                self._stop,
+                self._paused,
+            ),
+        )
         self._proc.start()
         deadline = time.monotonic() + timeout_s
         while True:
@@ -285,12 +314,14 @@ class TrackerRunner:
                 if not self._proc.is_alive():
                     code = self._proc.exitcode
                     self.stop()
-                    raise TrackingError(f"tracking process ended at start (exit code {code}): "
-                                        "check the camera and try again") from None
+                    raise TrackingError(
+                        f"tracking process ended at start (exit code {code}): check the camera and try again"
+                    ) from None
                 if time.monotonic() > deadline:
                     self.stop()
-                    raise TrackingError(f"tracking did not start within {timeout_s:g} s: "
-                                        "check the camera and try again") from None
+                    raise TrackingError(
+                        f"tracking did not start within {timeout_s:g} s: check the camera and try again"
+                    ) from None
                 continue
             if msg[0] == "error":
                 self.stop()
@@ -360,8 +391,10 @@ class TrackerRunner:
         if self.error is None and self._proc is not None and not self._proc.is_alive():
             points += self._drain(0.05)  # what it sent just before it ended
         if self.error is None and self._proc is not None and not self._proc.is_alive() and not self.ended:
-            self.error = (f"tracking process died (exit code {self._proc.exitcode}): "
-                          "displacement is missing from here on; restart tracking")
+            self.error = (
+                f"tracking process died (exit code {self._proc.exitcode}): "
+                "displacement is missing from here on; restart tracking"
+            )
         return points
 
     def _drain(self, timeout_s: float) -> list[TrackPoint]:
@@ -395,4 +428,3 @@ class TrackerRunner:
                 points += self.poll(0.0)
                 break
         return points
-

@@ -89,9 +89,17 @@ class TagObservation:
 class TagDetector:
     """pupil-apriltags detector for tag36h11 with safe release. Use as a context manager or call close()."""
 
-    def __init__(self, families: str = "tag36h11", *, quad_decimate: float = 2.0, nthreads: int = 1,
-                 quad_sigma: float = 0.0, refine_edges: bool = True, max_hamming: int = 1,
-                 min_decision_margin: float = 20.0) -> None:
+    def __init__(
+        self,
+        families: str = "tag36h11",
+        *,
+        quad_decimate: float = 2.0,
+        nthreads: int = 1,
+        quad_sigma: float = 0.0,
+        refine_edges: bool = True,
+        max_hamming: int = 1,
+        min_decision_margin: float = 20.0,
+    ) -> None:
         from pupil_apriltags import Detector
 
         # The C library segfaults on some values (e.g. quad_decimate 400) and takes NaN: bound them here.
@@ -102,8 +110,13 @@ class TagDetector:
         nthreads = check("detector_threads", nthreads, "nthreads")
         self.max_hamming = max_hamming
         self.min_decision_margin = min_decision_margin
-        self._det = Detector(families=families, nthreads=nthreads, quad_decimate=quad_decimate,
-                             quad_sigma=quad_sigma, refine_edges=int(refine_edges))
+        self._det = Detector(
+            families=families,
+            nthreads=nthreads,
+            quad_decimate=quad_decimate,
+            quad_sigma=quad_sigma,
+            refine_edges=int(refine_edges),
+        )
         self._maps: tuple | None = None
         self._maps_key = None
         _LIVE.add(self)
@@ -119,18 +132,29 @@ class TagDetector:
         if self._det is None:
             raise RuntimeError("TagDetector used after close()")
         o = PUPIL_PIXEL_OFFSET
-        dets = self._det.detect(np.ascontiguousarray(gray), estimate_tag_pose=True,
-                                camera_params=(intr.fx, intr.fy, intr.cx + o, intr.cy + o),
-                                tag_size=tag_size_mm / 1000.0)
+        dets = self._det.detect(
+            np.ascontiguousarray(gray),
+            estimate_tag_pose=True,
+            camera_params=(intr.fx, intr.fy, intr.cx + o, intr.cy + o),
+            tag_size=tag_size_mm / 1000.0,
+        )
         out = []
         for d in dets:
             if d.hamming > self.max_hamming or d.decision_margin < self.min_decision_margin:
                 continue  # weak decodes are where false ids come from
-            out.append(TagObservation(
-                tag_id=int(d.tag_id), px=float(d.center[0] - o), py=float(d.center[1] - o),
-                corners_px=np.asarray(d.corners, float) - o, R=np.asarray(d.pose_R, float),
-                t_mm=np.asarray(d.pose_t, float).reshape(3) * 1000.0,
-                decision_margin=float(d.decision_margin), hamming=int(d.hamming), pose_err=float(d.pose_err)))
+            out.append(
+                TagObservation(
+                    tag_id=int(d.tag_id),
+                    px=float(d.center[0] - o),
+                    py=float(d.center[1] - o),
+                    corners_px=np.asarray(d.corners, float) - o,
+                    R=np.asarray(d.pose_R, float),
+                    t_mm=np.asarray(d.pose_t, float).reshape(3) * 1000.0,
+                    decision_margin=float(d.decision_margin),
+                    hamming=int(d.hamming),
+                    pose_err=float(d.pose_err),
+                )
+            )
         return out
 
     def _undistort(self, gray: np.ndarray, intr: CameraIntrinsics) -> np.ndarray:
@@ -140,8 +164,9 @@ class TagDetector:
         key = (intr, gray.shape)
         if self._maps_key != key:
             K = intr.matrix
-            self._maps = cv2.initUndistortRectifyMap(K, intr.dist_array, None, K, (gray.shape[1], gray.shape[0]),
-                                                     cv2.CV_16SC2)
+            self._maps = cv2.initUndistortRectifyMap(
+                K, intr.dist_array, None, K, (gray.shape[1], gray.shape[0]), cv2.CV_16SC2
+            )
             self._maps_key = key
         return cv2.remap(gray, self._maps[0], self._maps[1], cv2.INTER_LINEAR)
 
@@ -190,8 +215,9 @@ class RestPose:
         return float(self.R[:, 0] @ d) + 0.0, float(-self.R[:, 1] @ d) + 0.0, dz + 0.0
 
 
-def _ray_on_plane(px: float, py: float, intr: CameraIntrinsics, normal: np.ndarray,
-                  point: np.ndarray) -> np.ndarray | None:
+def _ray_on_plane(
+    px: float, py: float, intr: CameraIntrinsics, normal: np.ndarray, point: np.ndarray
+) -> np.ndarray | None:
     """Where the camera ray through pixel (px, py) meets the plane (normal, point), camera mm."""
     ray = np.array([(px - intr.cx) / intr.fx, (py - intr.cy) / intr.fy, 1.0])
     denom = float(normal @ ray)
@@ -222,9 +248,17 @@ class TrackPoint:
         def v(x: float, nd: int) -> float | None:
             return None if x is None or not math.isfinite(x) else round(float(x), nd)
 
-        return {"t_s": round(self.t_s, 6), "index": self.index, "tag_id": self.tag_id, "detected": self.detected,
-                "dx_mm": v(self.dx_mm, 4), "dy_mm": v(self.dy_mm, 4), "dz_mm": v(self.dz_mm, 4),
-                "px": v(self.px, 3), "py": v(self.py, 3)}
+        return {
+            "t_s": round(self.t_s, 6),
+            "index": self.index,
+            "tag_id": self.tag_id,
+            "detected": self.detected,
+            "dx_mm": v(self.dx_mm, 4),
+            "dy_mm": v(self.dy_mm, 4),
+            "dz_mm": v(self.dz_mm, 4),
+            "px": v(self.px, 3),
+            "py": v(self.py, 3),
+        }
 
 
 class RestTracker:
@@ -234,8 +268,9 @@ class RestTracker:
     becomes the rest pose when ``auto_rest``; ``set_rest(at_t_s)`` makes the first detection at or
     after ``at_t_s`` (None: the next detection) the new rest, e.g. at the start of each cycle."""
 
-    def __init__(self, intrinsics: CameraIntrinsics | None = None, tag_id: int | None = None,
-                 auto_rest: bool = True) -> None:
+    def __init__(
+        self, intrinsics: CameraIntrinsics | None = None, tag_id: int | None = None, auto_rest: bool = True
+    ) -> None:
         self.intrinsics = intrinsics
         self.tag_id = tag_id
         self.rest: RestPose | None = None
@@ -250,8 +285,9 @@ class RestTracker:
     def rest_pending(self) -> bool:
         return self._rest_at is not None
 
-    def update(self, t_s: float, index: int, observations: list[TagObservation],
-               intrinsics: CameraIntrinsics | None = None) -> TrackPoint:
+    def update(
+        self, t_s: float, index: int, observations: list[TagObservation], intrinsics: CameraIntrinsics | None = None
+    ) -> TrackPoint:
         intr = intrinsics or self.intrinsics
         if intr is None:
             raise CalibrationError("no camera intrinsics for tracking: pass a calibration or default intrinsics")
@@ -274,8 +310,15 @@ class RestTracker:
 class Tracker:
     """Detection and displacement in the calling process (offline tracking, tests, benchmarks)."""
 
-    def __init__(self, tag_size_mm: float, intrinsics: CameraIntrinsics | None = None, *,
-                 tag_id: int | None = None, quad_decimate: float = 2.0, auto_rest: bool = True) -> None:
+    def __init__(
+        self,
+        tag_size_mm: float,
+        intrinsics: CameraIntrinsics | None = None,
+        *,
+        tag_id: int | None = None,
+        quad_decimate: float = 2.0,
+        auto_rest: bool = True,
+    ) -> None:
         if not tag_size_mm > 0:
             raise ValueError("tag size must be positive (mm)")
         self.tag_size_mm = float(tag_size_mm)

@@ -33,13 +33,27 @@ class VideoTrack:
         """The `smatui track --json` contract."""
         # Frames before the tag id was known carry no id; give them the id that was tracked.
         frames = [{**p.to_json(), "tag_id": self.tag_id} for p in self.points]
-        return {"video": self.video, "tag_size_mm": self.tag_size_mm, "tag_id": self.tag_id,
-                "fps": self.fps, "intrinsics": self.intrinsics.to_dict(), "warnings": self.warnings,
-                "n_frames": len(self.points), "n_detected": self.n_detected, "frames": frames}
+        return {
+            "video": self.video,
+            "tag_size_mm": self.tag_size_mm,
+            "tag_id": self.tag_id,
+            "fps": self.fps,
+            "intrinsics": self.intrinsics.to_dict(),
+            "warnings": self.warnings,
+            "n_frames": len(self.points),
+            "n_detected": self.n_detected,
+            "frames": frames,
+        }
 
 
-def track_video(video: str, tag_size_mm: float, *, camera_calib: str | None = None, tag_id: int | None = None,
-                quad_decimate: float = 2.0) -> VideoTrack:
+def track_video(
+    video: str,
+    tag_size_mm: float,
+    *,
+    camera_calib: str | None = None,
+    tag_id: int | None = None,
+    quad_decimate: float = 2.0,
+) -> VideoTrack:
     """Track a tag36h11 AprilTag through a video file."""
     if not (tag_size_mm > 0 and math.isfinite(tag_size_mm)):
         raise ValueError(f"--tag-size-mm must be a positive size in mm, not {tag_size_mm:g}")
@@ -68,6 +82,9 @@ def track_video(video: str, tag_size_mm: float, *, camera_calib: str | None = No
         raise CameraError(f"video {video} has no frames: check the file")
     run = VideoTrack(str(video), tag_size_mm, points[-1].tag_id, source.fps, intr, points, warnings)
     if run.n_detected == 0:
-        warnings.append("no tag36h11 tag" + (f" with id {tag_id}" if tag_id is not None else "")
-                        + " was found in any frame: check --tag-id, focus and lighting")
+        warnings.append(
+            "no tag36h11 tag"
+            + (f" with id {tag_id}" if tag_id is not None else "")
+            + " was found in any frame: check --tag-id, focus and lighting"
+        )
     return run

@@ -11,7 +11,7 @@ def ar1(n: int, rho: float, sd: float, rng: np.random.Generator) -> np.ndarray:
     """Stationary AR(1) noise with marginal SD ``sd``."""
     e = np.empty(n)
     e[0] = rng.normal(0, sd)
-    innov = rng.normal(0, sd * np.sqrt(1 - rho ** 2), n)
+    innov = rng.normal(0, sd * np.sqrt(1 - rho**2), n)
     for i in range(1, n):
         e[i] = rho * e[i - 1] + innov[i]
     return e

@@ -102,8 +102,9 @@ def test_c1_window_drops_first_half_of_the_above_threshold_run():
     true_peak_idx = k + (end - k) // 2 + 3
     force[true_peak_idx] = 1.4
     force[end + 2] = 1.6  # after T fell below the threshold: outside
-    res = cycle_maxima(t, temp, force, cycle, phase, controller="C1", t_set_c=150.0,
-                       outliers=OutlierRule(enabled=False))
+    res = cycle_maxima(
+        t, temp, force, cycle, phase, controller="C1", t_set_c=150.0, outliers=OutlierRule(enabled=False)
+    )
     (r,) = res
     assert (r.start, r.stop) == (k + (end - k) // 2, end)
     assert r.f_max_n == pytest.approx(1.4)
@@ -114,8 +115,15 @@ def test_c1_cycle_that_never_gets_hot_has_no_window():
     t, temp, force, cycle, phase, *_ = c1_series()
     cycle2 = np.concatenate([cycle, np.full(20, 2)])
     temp2 = np.concatenate([temp, np.full(20, 60.0)])
-    res = cycle_maxima(np.arange(cycle2.size) * DT, temp2, np.ones(cycle2.size), cycle2,
-                       np.concatenate([phase, ["heat"] * 20]), controller="C1", t_set_c=150.0)
+    res = cycle_maxima(
+        np.arange(cycle2.size) * DT,
+        temp2,
+        np.ones(cycle2.size),
+        cycle2,
+        np.concatenate([phase, ["heat"] * 20]),
+        controller="C1",
+        t_set_c=150.0,
+    )
     assert res[0].status == "ok"
     assert res[1].status == "no_window" and np.isnan(res[1].f_max_n)
     cycles, f = maxima_arrays(res)
@@ -124,8 +132,9 @@ def test_c1_cycle_that_never_gets_hot_has_no_window():
 
 def test_c1_window_runs_to_cycle_end_when_temperature_stays_high():
     temp = np.concatenate([np.linspace(30, 150, 20), np.full(20, 150.0)])
-    res = cycle_maxima(np.arange(40) * DT, temp, np.linspace(0, 1, 40), np.ones(40), ["heat"] * 40,
-                       controller="C1", t_set_c=150.0)
+    res = cycle_maxima(
+        np.arange(40) * DT, temp, np.linspace(0, 1, 40), np.ones(40), ["heat"] * 40, controller="C1", t_set_c=150.0
+    )
     k = int(np.flatnonzero(temp > 142)[0])
     assert (res[0].start, res[0].stop) == (k + (40 - k) // 2, 40)
 

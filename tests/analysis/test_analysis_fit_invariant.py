@@ -43,9 +43,17 @@ shapes = st.sampled_from(["decay", "double", "line", "step", "flat"])
 
 
 @settings(max_examples=60, deadline=None)
-@given(shape=shapes, n=st.integers(8, 140), c=st.floats(0.5, 2.0), a=st.floats(-1.0, 1.0),
-       b=st.floats(0.002, 1.0), sd=st.floats(0.002, 0.08), rho=st.sampled_from([0.0, 0.5, 0.8]),
-       spikes=st.integers(0, 3), seed=st.integers(0, 2**31 - 1))
+@given(
+    shape=shapes,
+    n=st.integers(8, 140),
+    c=st.floats(0.5, 2.0),
+    a=st.floats(-1.0, 1.0),
+    b=st.floats(0.002, 1.0),
+    sd=st.floats(0.002, 0.08),
+    rho=st.sampled_from([0.0, 0.5, 0.8]),
+    spikes=st.integers(0, 3),
+    seed=st.integers(0, 2**31 - 1),
+)
 def test_an_ok_status_keeps_its_promises(shape, n, c, a, b, sd, rho, spikes, seed):
     rng = np.random.default_rng(seed)
     v = np.arange(1, n + 1, dtype=float)

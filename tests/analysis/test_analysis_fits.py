@@ -59,11 +59,24 @@ def test_selection_rules_differ_when_double_is_barely_better(monkeypatch):
     n = 100
     rss_single, rss_double = 0.0400, 0.0396  # double 1 % better in RSS: lower RMSE, but not worth 2 parameters
     cands = {
-        "single": fits.ModelFit("single", "ok", "", {"a": 0.6, "b": 0.05, "c": 1.5}, {"a": 0.01, "b": 0.001, "c": 0.01},
-                                math.sqrt(rss_single / n), fits._aicc(rss_single, n, 3)),
-        "double": fits.ModelFit("double", "ok", "", {"a": 0.3, "b": 0.3, "d": 0.3, "g": 0.04, "c": 1.45},
-                                {"a": 0.05, "b": 0.05, "d": 0.05, "g": 0.01, "c": 0.02},
-                                math.sqrt(rss_double / n), fits._aicc(rss_double, n, 5)),
+        "single": fits.ModelFit(
+            "single",
+            "ok",
+            "",
+            {"a": 0.6, "b": 0.05, "c": 1.5},
+            {"a": 0.01, "b": 0.001, "c": 0.01},
+            math.sqrt(rss_single / n),
+            fits._aicc(rss_single, n, 3),
+        ),
+        "double": fits.ModelFit(
+            "double",
+            "ok",
+            "",
+            {"a": 0.3, "b": 0.3, "d": 0.3, "g": 0.04, "c": 1.45},
+            {"a": 0.05, "b": 0.05, "d": 0.05, "g": 0.01, "c": 0.02},
+            math.sqrt(rss_double / n),
+            fits._aicc(rss_double, n, 5),
+        ),
     }
     monkeypatch.setattr(fits, "fit_model", lambda model, v, y: cands[model])
     y = np.ones(n)

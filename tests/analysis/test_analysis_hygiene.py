@@ -19,24 +19,35 @@ def _loaded_by(*modules: str) -> list[str]:
 
 
 def test_imports_pull_in_no_ui_store_or_plotting():
-    loaded = _loaded_by("smatui.analysis.cycles", "smatui.analysis.fits", "smatui.analysis.maxlife",
-                        "smatui.analysis.report", "smatui.analysis.importers")
-    bad = [m for m in loaded if m.split(".")[0] in ("textual", "matplotlib", "h5py")
-           or m.startswith(("smatui.store", "smatui.tui"))]
+    loaded = _loaded_by(
+        "smatui.analysis.cycles",
+        "smatui.analysis.fits",
+        "smatui.analysis.maxlife",
+        "smatui.analysis.report",
+        "smatui.analysis.importers",
+    )
+    bad = [
+        m
+        for m in loaded
+        if m.split(".")[0] in ("textual", "matplotlib", "h5py") or m.startswith(("smatui.store", "smatui.tui"))
+    ]
     assert bad == []
 
 
 def test_commands_and_sessions_pull_in_no_front_end_rig_or_procedure():
     """They used to import the CLI (for UsageError), the simulated rig and the procedures (for the demo)."""
     loaded = _loaded_by("smatui.analysis.commands", "smatui.analysis.sessions")
-    bad = [m for m in loaded if m.split(".")[0] in ("textual", "matplotlib")
-           or m.startswith(("smatui.cli", "smatui.tui", "smatui.procedures", "smatui.rig", "smatui.control"))]
+    bad = [
+        m
+        for m in loaded
+        if m.split(".")[0] in ("textual", "matplotlib")
+        or m.startswith(("smatui.cli", "smatui.tui", "smatui.procedures", "smatui.rig", "smatui.control"))
+    ]
     assert bad == []
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.tuples(st.integers(5, 40), st.integers(0, 30)), min_size=1, max_size=6),
-       st.integers(0, 2**31 - 1))
+@given(st.lists(st.tuples(st.integers(5, 40), st.integers(0, 30)), min_size=1, max_size=6), st.integers(0, 2**31 - 1))
 def test_cycle_maxima_invariants(cycles, seed):
     """For any trajectory: windows lie inside their cycle, removed samples inside the window, max is kept data."""
     rng = np.random.default_rng(seed)

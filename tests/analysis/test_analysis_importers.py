@@ -46,6 +46,7 @@ def expect_error(path, reader, line, fragment):
 
 # ---------------------------------------------------------------- per-cycle CSV
 
+
 def test_percycle_fixture_groups_trials_and_feeds_the_report():
     trials = read_percycle_csv(FIX / "percycle_small.csv")
     assert [(t.controller, t.t_set_c, t.bundle) for t in trials] == [("C1", 140.0, "B01"), ("C2", 160.0, "B02")]
@@ -65,20 +66,27 @@ def test_percycle_without_bundle_and_with_missing_values(tmp_path):
     assert trials[0].f_max_n[:2].tolist() == [1.6, 1.5] and math.isnan(trials[0].f_max_n[2])
 
 
-@pytest.mark.parametrize("text,line,fragment", [
-    ("", 1, "file is empty"),
-    ("controller,t_set_c,cycle\nC1,140,1\n", 1, "lacks column(s) f_max_n"),
-    ("controller,t_set_c,cycle,f_max_n\n", 1, "no data rows"),
-    ("controller,t_set_c,cycle,f_max_n\nC1,140,1,1.5\nC1,140,2,1,5\n", 3, "5 fields, the header has 4"),
-    ("controller,t_set_c,cycle,f_max_n\nC1,140,1,1.5\nC1,hot,2,1.5\n", 3, "'t_set_c' is not a number: 'hot'"),
-    ("controller,t_set_c,cycle,f_max_n\nC1,140,1.5,1.5\n", 2, "cycle 1.5 is not a whole number"),
-    ("controller,t_set_c,cycle,f_max_n\nC1,140,0,1.5\n", 2, "cycle 0 is not a whole number >= 1"),
-    ("controller,t_set_c,cycle,f_max_n\nC1,140,1,1.5\n\nC1,140,1,1.4\n", 4, "cycle 1 of C1 at 140 degC appears twice"),
-    ("controller,t_set_c,cycle,f_max_n\n,140,1,1.5\n", 2, "'controller' is empty"),
-    ("controller,t_set_c,cycle,f_max_n\nC1,,1,1.5\n", 2, "'t_set_c' is empty"),
-    ("controller,t_set_c,cycle,f_max_n\nC1,140,1,inf\n", 2, "'f_max_n' is infinite"),
-    ("controller,t_set_c,cycle,cycle,f_max_n\nC1,140,1,1,1.5\n", 1, "'cycle' appears twice"),
-])
+@pytest.mark.parametrize(
+    "text,line,fragment",
+    [
+        ("", 1, "file is empty"),
+        ("controller,t_set_c,cycle\nC1,140,1\n", 1, "lacks column(s) f_max_n"),
+        ("controller,t_set_c,cycle,f_max_n\n", 1, "no data rows"),
+        ("controller,t_set_c,cycle,f_max_n\nC1,140,1,1.5\nC1,140,2,1,5\n", 3, "5 fields, the header has 4"),
+        ("controller,t_set_c,cycle,f_max_n\nC1,140,1,1.5\nC1,hot,2,1.5\n", 3, "'t_set_c' is not a number: 'hot'"),
+        ("controller,t_set_c,cycle,f_max_n\nC1,140,1.5,1.5\n", 2, "cycle 1.5 is not a whole number"),
+        ("controller,t_set_c,cycle,f_max_n\nC1,140,0,1.5\n", 2, "cycle 0 is not a whole number >= 1"),
+        (
+            "controller,t_set_c,cycle,f_max_n\nC1,140,1,1.5\n\nC1,140,1,1.4\n",
+            4,
+            "cycle 1 of C1 at 140 degC appears twice",
+        ),
+        ("controller,t_set_c,cycle,f_max_n\n,140,1,1.5\n", 2, "'controller' is empty"),
+        ("controller,t_set_c,cycle,f_max_n\nC1,,1,1.5\n", 2, "'t_set_c' is empty"),
+        ("controller,t_set_c,cycle,f_max_n\nC1,140,1,inf\n", 2, "'f_max_n' is infinite"),
+        ("controller,t_set_c,cycle,cycle,f_max_n\nC1,140,1,1,1.5\n", 1, "'cycle' appears twice"),
+    ],
+)
 def test_percycle_malformed(tmp_path, text, line, fragment):
     expect_error(write(tmp_path, text), read_percycle_csv, line, fragment)
 
@@ -90,6 +98,7 @@ def test_binary_file_names_its_line(tmp_path):
 
 
 # ---------------------------------------------------------------- raw time series
+
 
 def test_timeseries_fixture_derives_cycles_from_nominal_duty():
     ts = read_timeseries_csv(FIX / "timeseries_small.csv", merge_gap_s=0.5)
@@ -113,23 +122,29 @@ def test_applied_duty_gap_shorter_than_merge_gap_stays_one_cycle():
 
 
 def test_timeseries_with_cycle_column(tmp_path):
-    p = write(tmp_path, "t_s,temp_c,force_n,duty,cycle\n0,30,0.1,0,0\n0.2,40,0.2,0.5,1\n0.4,50,0.3,0,1\n"
-                        "0.6,60,0.4,0.5,1\n0.8,50,0.3,0,1\n1.0,45,0.2,0.5,2\n1.2,40,0.2,0,2\n")
+    p = write(
+        tmp_path,
+        "t_s,temp_c,force_n,duty,cycle\n0,30,0.1,0,0\n0.2,40,0.2,0.5,1\n0.4,50,0.3,0,1\n"
+        "0.6,60,0.4,0.5,1\n0.8,50,0.3,0,1\n1.0,45,0.2,0.5,2\n1.2,40,0.2,0,2\n",
+    )
     ts = read_timeseries_csv(p)
     assert ts.cycle_source == "column" and ts.cycle.tolist() == [0, 1, 1, 1, 1, 2, 2]
     assert ts.phase.tolist() == [PHASE_IDLE, PHASE_HEAT, PHASE_HEAT, PHASE_HEAT, PHASE_COOL, PHASE_HEAT, PHASE_COOL]
     assert ts.duty_nominal is None
 
 
-@pytest.mark.parametrize("body,line,fragment", [
-    ("0,30,0.1,0\n0.2,30,0.1,1.5\n", 3, "duty 1.5 is outside 0..1"),
-    ("0,30,0.1,0\n0.2,30,0.1,50\n", 3, "give duty as a fraction"),
-    ("0,30,0.1,0\n0.2,30,0.1,0\n0.2,30,0.1,0\n", 4, "t_s 0.2 does not increase"),
-    ("0,30,0.1,0\n,30,0.1,0\n", 3, "'t_s' is empty"),
-    ("0,30,0.1,0\n0.2,30,0.1\n", 3, "3 fields, the header has 4"),
-    ("0,30,0.1,0\n0.2,30,abc,0\n", 3, "'force_n' is not a number"),
-    ("0,30,0.1,0\n", 1, "fewer than two data rows"),
-])
+@pytest.mark.parametrize(
+    "body,line,fragment",
+    [
+        ("0,30,0.1,0\n0.2,30,0.1,1.5\n", 3, "duty 1.5 is outside 0..1"),
+        ("0,30,0.1,0\n0.2,30,0.1,50\n", 3, "give duty as a fraction"),
+        ("0,30,0.1,0\n0.2,30,0.1,0\n0.2,30,0.1,0\n", 4, "t_s 0.2 does not increase"),
+        ("0,30,0.1,0\n,30,0.1,0\n", 3, "'t_s' is empty"),
+        ("0,30,0.1,0\n0.2,30,0.1\n", 3, "3 fields, the header has 4"),
+        ("0,30,0.1,0\n0.2,30,abc,0\n", 3, "'force_n' is not a number"),
+        ("0,30,0.1,0\n", 1, "fewer than two data rows"),
+    ],
+)
 def test_timeseries_malformed(tmp_path, body, line, fragment):
     expect_error(write(tmp_path, "t_s,temp_c,force_n,duty\n" + body), read_timeseries_csv, line, fragment)
 
@@ -144,6 +159,7 @@ def test_timeseries_bad_cycle_column(tmp_path):
 
 # ---------------------------------------------------------------- calibration CSV
 
+
 def test_calibration_csv_fixture():
     cal = read_calibration_csv(FIX / "calibration_small.csv")
     assert cal.t_s.size == cal.temp_c.size == cal.duty.size == 12
@@ -151,12 +167,15 @@ def test_calibration_csv_fixture():
     assert read_calibration(FIX / "calibration_small.csv").t_s.size == 12
 
 
-@pytest.mark.parametrize("text,line,fragment", [
-    ("t_s,temp_c\n0,1\n", 1, "lacks column(s) duty"),
-    ("t_s,temp_c,duty\n0,25,0\n0.2,25,-0.1\n", 3, "duty -0.1 is outside 0..1"),
-    ("t_s,temp_c,duty\n0,25,0\n0.2,25,0\n0.1,25,0\n", 4, "does not increase"),
-    ("t_s,temp_c,duty\n0,25,x\n0.2,25,0\n", 2, "'duty' is not a number"),
-])
+@pytest.mark.parametrize(
+    "text,line,fragment",
+    [
+        ("t_s,temp_c\n0,1\n", 1, "lacks column(s) duty"),
+        ("t_s,temp_c,duty\n0,25,0\n0.2,25,-0.1\n", 3, "duty -0.1 is outside 0..1"),
+        ("t_s,temp_c,duty\n0,25,0\n0.2,25,0\n0.1,25,0\n", 4, "does not increase"),
+        ("t_s,temp_c,duty\n0,25,x\n0.2,25,0\n", 2, "'duty' is not a number"),
+    ],
+)
 def test_calibration_malformed(tmp_path, text, line, fragment):
     expect_error(write(tmp_path, text), read_calibration, line, fragment)
 
@@ -167,21 +186,30 @@ WIRES = ["limb0_fwd", "limb0_rev", "limb1_fwd", "limb1_rev"]
 PLANTED = {"limb0_fwd": "MCPtemp_2", "limb0_rev": "MCPtemp_0", "limb1_fwd": "MCPtemp_3", "limb1_rev": "MCPtemp_1"}
 
 
-def ezloop_text(n=400, drive=("limb0_fwd", "limb0_rev", "limb1_fwd", "limb1_rev"), seed=0, start_ms=62568092,
-                params="{'duty_min': -0.8, 'ctrl_period': 200, 'temp_constraint': [115.0, 115.0], 'n_limb': 2, "
-                       "'trajfilepath': None, 'read_traj': False}"):
+def ezloop_text(
+    n=400,
+    drive=("limb0_fwd", "limb0_rev", "limb1_fwd", "limb1_rev"),
+    seed=0,
+    start_ms=62568092,
+    params="{'duty_min': -0.8, 'ctrl_period': 200, 'temp_constraint': [115.0, 115.0], 'n_limb': 2, "
+    "'trajfilepath': None, 'read_traj': False}",
+):
     """A small ezloophw log: planted wire->thermocouple mapping, overlapping drives, 2-row sensor repeats."""
     rng = np.random.default_rng(seed)
-    header = (["Timestamp (millisec since midnight today)", "Test time"]
-              + [f"pwm_duty_{w}" for w in WIRES] + [f"unconstrained_pwm_duty_lim{w[4:]}" for w in WIRES]
-              + ["u_setpoint_limb0", "u_setpoint_limb1", "temp_limit", "Bendlabs_0", "Bendlabs_1"]
-              + [f"MCPtemp_{i}" for i in range(4)] + ["tagid_x_101", "tagid_y_101", "tagid_x_102", "tagid_y_102"])
+    header = (
+        ["Timestamp (millisec since midnight today)", "Test time"]
+        + [f"pwm_duty_{w}" for w in WIRES]
+        + [f"unconstrained_pwm_duty_lim{w[4:]}" for w in WIRES]
+        + ["u_setpoint_limb0", "u_setpoint_limb1", "temp_limit", "Bendlabs_0", "Bendlabs_1"]
+        + [f"MCPtemp_{i}" for i in range(4)]
+        + ["tagid_x_101", "tagid_y_101", "tagid_x_102", "tagid_y_102"]
+    )
     duty = {w: np.zeros(n) for w in WIRES}
     for k, w in enumerate(WIRES):  # each wire on alone, then pairs on together
         if w in drive:
-            duty[w][20 + 40 * k: 40 + 40 * k] = 0.35
-            duty[w][200 + 30 * (k % 2): 225 + 30 * (k % 2)] = 0.3 if k < 2 else 0.0
-            duty[w][300 + 20 * (k // 2): 320 + 20 * (k // 2)] = 0.25
+            duty[w][20 + 40 * k : 40 + 40 * k] = 0.35
+            duty[w][200 + 30 * (k % 2) : 225 + 30 * (k % 2)] = 0.3 if k < 2 else 0.0
+            duty[w][300 + 20 * (k // 2) : 320 + 20 * (k // 2)] = 0.25
     temp = {f"MCPtemp_{i}": np.full(n, 30.0 + i) for i in range(4)}
     lag = 4
     for w, ch in PLANTED.items():
@@ -292,23 +320,32 @@ def _mutate(text, line_no, new):
     return "\n".join(lines) + "\n"
 
 
-@pytest.mark.parametrize("mutation,line,fragment", [
-    (lambda t: _mutate(t, 1, lambda s: "some other logger,2023"), 1, "not an ezloophw log"),
-    (lambda t: _mutate(t, 2, lambda s: "params:,{}"), 2, "expected 'ctrl_params:,{...}'"),
-    (lambda t: _mutate(t, 2, lambda s: "ctrl_params:,{'kp': [0.008, 0.008"), 2, "not a Python literal"),
-    (lambda t: _mutate(t, 2, lambda s: "ctrl_params:,__import__('os').system('touch /tmp/pwned_smatui')"), 2,
-     "not a Python literal"),
-    (lambda t: _mutate(t, 2, lambda s: "ctrl_params:,[1, 2]"), 2, "ctrl_params is a list, expected a dict"),
-    (lambda t: _mutate(t, 3, lambda s: s.replace("MCPtemp_", "TC_")), 3, "no MCPtemp_<n> column"),
-    (lambda t: _mutate(t, 3, lambda s: s.replace("Timestamp (millisec since midnight today),Test time", "a,b")), 3,
-     "no time column"),
-    (lambda t: _mutate(t, 10, lambda s: s.rsplit(",", 3)[0]), 10, "fields, the header (line 3) has"),
-    (lambda t: _mutate(t, 12, lambda s: s.replace("115.000000", "hot")), 12, "'temp_limit' is not a number"),
-    (lambda t: _mutate(t, 9, lambda s: "62568092" + s[s.index(","):]), 9, "timestamp does not increase"),
-    (lambda t: _mutate(t, 30, lambda s: s.replace(",0.350000,", ",35.000000,", 1)), 30, "outside 0..1"),
-    (lambda t: "\n".join(t.splitlines()[:2]) + "\n", 3, "ends before the column-name line"),
-    (lambda t: "\n".join(t.splitlines()[:3]) + "\n", 4, "no data rows"),
-])
+@pytest.mark.parametrize(
+    "mutation,line,fragment",
+    [
+        (lambda t: _mutate(t, 1, lambda s: "some other logger,2023"), 1, "not an ezloophw log"),
+        (lambda t: _mutate(t, 2, lambda s: "params:,{}"), 2, "expected 'ctrl_params:,{...}'"),
+        (lambda t: _mutate(t, 2, lambda s: "ctrl_params:,{'kp': [0.008, 0.008"), 2, "not a Python literal"),
+        (
+            lambda t: _mutate(t, 2, lambda s: "ctrl_params:,__import__('os').system('touch /tmp/pwned_smatui')"),
+            2,
+            "not a Python literal",
+        ),
+        (lambda t: _mutate(t, 2, lambda s: "ctrl_params:,[1, 2]"), 2, "ctrl_params is a list, expected a dict"),
+        (lambda t: _mutate(t, 3, lambda s: s.replace("MCPtemp_", "TC_")), 3, "no MCPtemp_<n> column"),
+        (
+            lambda t: _mutate(t, 3, lambda s: s.replace("Timestamp (millisec since midnight today),Test time", "a,b")),
+            3,
+            "no time column",
+        ),
+        (lambda t: _mutate(t, 10, lambda s: s.rsplit(",", 3)[0]), 10, "fields, the header (line 3) has"),
+        (lambda t: _mutate(t, 12, lambda s: s.replace("115.000000", "hot")), 12, "'temp_limit' is not a number"),
+        (lambda t: _mutate(t, 9, lambda s: "62568092" + s[s.index(",") :]), 9, "timestamp does not increase"),
+        (lambda t: _mutate(t, 30, lambda s: s.replace(",0.350000,", ",35.000000,", 1)), 30, "outside 0..1"),
+        (lambda t: "\n".join(t.splitlines()[:2]) + "\n", 3, "ends before the column-name line"),
+        (lambda t: "\n".join(t.splitlines()[:3]) + "\n", 4, "no data rows"),
+    ],
+)
 def test_ezloophw_malformed(tmp_path, mutation, line, fragment):
     p = write(tmp_path, mutation(ezloop_text(n=40)))
     expect_error(p, read_ezloophw, line, fragment)
@@ -323,11 +360,16 @@ def test_ezloophw_quoted_parameter_line(tmp_path):
 
 # ---------------------------------------------------------------- the lab's own logs, when this machine has them
 
+
 @pytest.mark.skipif(not SHARED_DATA.is_dir(), reason="lab sample logs not on this machine")
 def test_lab_logs_driven_wire_mapping():
     expected = {
-        "ezloophw_2limb_2023-4-4_172244.csv": {"limb0_fwd": "MCPtemp_1", "limb0_rev": "MCPtemp_0",
-                                               "limb1_fwd": "MCPtemp_2", "limb1_rev": "MCPtemp_3"},
+        "ezloophw_2limb_2023-4-4_172244.csv": {
+            "limb0_fwd": "MCPtemp_1",
+            "limb0_rev": "MCPtemp_0",
+            "limb1_fwd": "MCPtemp_2",
+            "limb1_rev": "MCPtemp_3",
+        },
         "ezloophw_2limb_2023-4-5_103831.csv": {"limb0_fwd": "MCPtemp_1"},
     }
     for name, mapping in expected.items():

@@ -28,7 +28,9 @@ def planted(seed=0, changes=None, half_width=0.04):
         for t in temps:
             name = f"{gen}-{t}"
             f = float(truth(t) + rng.normal(0, 0.03))
-            out.append(mc.CurveTrial(name, gen, float(t), changes.get(name, f), 0.03 if name in changes else half_width))
+            out.append(
+                mc.CurveTrial(name, gen, float(t), changes.get(name, f), 0.03 if name in changes else half_width)
+            )
     return out
 
 
@@ -70,9 +72,14 @@ def test_the_paper_rule_is_pulled_by_the_same_bundles():
         by = {}
         for tr in trials:
             by.setdefault(tr.controller, []).append(tr)
-        pts = {g: maxlife.long_life_points([x.t_set_c for x in v], [x.f_inf_n for x in v],
-                                           [(x.f_inf_n - x.half_width_n, x.f_inf_n + x.half_width_n) for x in v])
-               for g, v in by.items()}
+        pts = {
+            g: maxlife.long_life_points(
+                [x.t_set_c for x in v],
+                [x.f_inf_n for x in v],
+                [(x.f_inf_n - x.half_width_n, x.f_inf_n + x.half_width_n) for x in v],
+            )
+            for g, v in by.items()
+        }
         return maxlife.max_life_temperature(pts).recommended_c
 
     assert paper(planted(0)) == 160
@@ -93,8 +100,11 @@ def test_still_rising_at_the_top_gives_no_number():
 
 def test_scatter_that_cannot_place_the_temperature_gives_no_number():
     rng = np.random.default_rng(3)
-    trials = [mc.CurveTrial(f"T{t}-{k}", "C1", float(t), float(rng.uniform(0.6, 1.6)), 0.03)
-              for t in (100, 130, 160, 190, 220) for k in range(2)]
+    trials = [
+        mc.CurveTrial(f"T{t}-{k}", "C1", float(t), float(rng.uniform(0.6, 1.6)), 0.03)
+        for t in (100, 130, 160, 190, 220)
+        for k in range(2)
+    ]
     r = mc.fit_curve(trials)
     assert r.recommended_c is None, r.message
     assert r.status in ("uncertain", "still_rising", "no_fit")
@@ -115,13 +125,16 @@ def test_plateau_onset_on_a_sampled_curve():
 
 # ---------------------------------------------------------------- through the report
 
+
 def records(changes=None, seed=0):
     """Per-cycle decays settling on the planted F_inf (changes: session -> F_inf)."""
     rng = np.random.default_rng(seed)
     out = []
     for tr in planted(seed, changes):
         y = (2.2 - tr.f_inf_n) * (0.6 * np.exp(-0.3 * V) + 0.4 * np.exp(-0.06 * V)) + tr.f_inf_n
-        out.append(TrialRecord(tr.session, f"B-{tr.session}", tr.controller, tr.t_set_c, V, y + rng.normal(0, 0.01, V.size)))
+        out.append(
+            TrialRecord(tr.session, f"B-{tr.session}", tr.controller, tr.t_set_c, V, y + rng.normal(0, 0.01, V.size))
+        )
     return out
 
 

@@ -30,8 +30,10 @@ def plateau(t, knee):
 def campaign(seed=0, knees=(140, 150)):
     rng = np.random.default_rng(seed)
     trials = []
-    for gen, temps, knee in (("C1", [100, 118, 130, 140, 150, 175, 200, 230], knees[0]),
-                             ("C2", [110, 125, 150, 160, 190, 240], knees[1])):
+    for gen, temps, knee in (
+        ("C1", [100, 118, 130, 140, 150, 175, 200, 230], knees[0]),
+        ("C2", [110, 125, 150, 160, 190, 240], knees[1]),
+    ):
         for t in temps:
             c = plateau(t, knee)
             y = (2.2 - c) * (0.6 * np.exp(-0.3 * V) + 0.4 * np.exp(-0.04 * V)) + c + rng.normal(0, 0.02, V.size)
@@ -129,8 +131,9 @@ def test_record_from_samples_glues_windows_to_a_trial():
     spike = 5 + 30 * 3 + 7
     force[spike] = 9.0
     n = force.size
-    rec = record_from_samples("s1", "B1", "c2", 140, np.arange(n) * 0.2, np.full(n, 100.0), force,
-                              np.array(cycle), np.array(phase))
+    rec = record_from_samples(
+        "s1", "B1", "c2", 140, np.arange(n) * 0.2, np.full(n, 100.0), force, np.array(cycle), np.array(phase)
+    )
     assert rec.controller == "C2" and rec.cycles.tolist() == list(range(1, 11))
     assert rec.f_max_n == pytest.approx(peaks)
     assert rec.removed == {4: (spike,)} and rec.n_removed == 1
@@ -178,8 +181,20 @@ def test_json_adds_status_fields_and_keeps_the_contract():
     json.dumps(j, allow_nan=False)
     by = {t["session"]: t for t in j["trials"]}
     for t in j["trials"]:
-        assert set(t["fit"]) >= {"model", "params", "rmse_n", "f_inf_n", "f_inf_ci_n", "status", "message", "settled",
-                                 "cycles_needed", "outliers", "noise", "checks"}
+        assert set(t["fit"]) >= {
+            "model",
+            "params",
+            "rmse_n",
+            "f_inf_n",
+            "f_inf_ci_n",
+            "status",
+            "message",
+            "settled",
+            "cycles_needed",
+            "outliers",
+            "noise",
+            "checks",
+        }
         assert t["fit"]["settled"] == (t["fit"]["status"] == "ok")
     slow = by["C1-200-slow"]["fit"]
     assert slow["status"] == "unfinished" and slow["settled"] is False and slow["cycles_needed"] >= 100

@@ -55,12 +55,18 @@ def _bad_folder(good, folder):
     zeros = _copy(good, folder, "zero_tail.h5")
     with h5py.File(zeros, "a") as f:  # what a half-copied file reads back: rows of zeros at the end
         n = f["samples"].shape[0]
-        f["samples"][n // 2:] = np.zeros(n - n // 2, dtype=f["samples"].dtype)
+        f["samples"][n // 2 :] = np.zeros(n - n // 2, dtype=f["samples"].dtype)
     running = _copy(good, folder, "writer_died.h5")
     with h5py.File(running, "a") as f:
         f["status"][()] = np.array(b"running".ljust(16), dtype="S16")
-    return {"version_abc.h5": "format_version", "no_tset.h5": "t_set_c", "channel9.h5": "channel",
-            "mark_only.h5": "no samples", "half_copied.h5": "truncated", "zero_tail.h5": "zeros"}
+    return {
+        "version_abc.h5": "format_version",
+        "no_tset.h5": "t_set_c",
+        "channel9.h5": "channel",
+        "mark_only.h5": "no samples",
+        "half_copied.h5": "truncated",
+        "zero_tail.h5": "zeros",
+    }
 
 
 def test_all_good_files_exit_0(good, capsys):
@@ -91,8 +97,9 @@ def test_a_truncated_file_does_not_hang_the_report(good, tmp_path):
     for p in good.glob("*.h5"):
         shutil.copy(p, tmp_path / p.name)
     (tmp_path / "cut.h5").write_bytes((good / "g120.h5").read_bytes()[:5000])
-    r = subprocess.run([sys.executable, "-m", "smatui.cli", "report", str(tmp_path)], capture_output=True, text=True,
-                       timeout=120)  # before the check, the SWMR open of cut.h5 never returned
+    r = subprocess.run(
+        [sys.executable, "-m", "smatui.cli", "report", str(tmp_path)], capture_output=True, text=True, timeout=120
+    )  # before the check, the SWMR open of cut.h5 never returned
     assert r.returncode == 3 and "cut.h5" in r.stderr and "truncated" in r.stderr
 
 

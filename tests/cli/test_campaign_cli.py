@@ -11,8 +11,27 @@ def _json(capsys):
 
 def test_new_status_run_json(tmp_path, capsys):
     d = str(tmp_path)
-    assert main(["campaign", "new", "c", "--grid", "120,150", "--controllers", "C2", "--cycles", "3", "--seed", "4",
-                 "--sessions", d, "--json"]) == 0
+    assert (
+        main(
+            [
+                "campaign",
+                "new",
+                "c",
+                "--grid",
+                "120,150",
+                "--controllers",
+                "C2",
+                "--cycles",
+                "3",
+                "--seed",
+                "4",
+                "--sessions",
+                d,
+                "--json",
+            ]
+        )
+        == 0
+    )
     plan = _json(capsys)
     assert plan["seed"] == 4 and [t["t_set_c"] for t in plan["trial"]] == [120.0, 150.0]
     assert main(["campaign", "status", "c", "--sessions", d, "--json"]) == 0

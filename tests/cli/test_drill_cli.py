@@ -11,8 +11,16 @@ def test_drill_json_contract_and_exit_status(tmp_path, capsys):
     rc = main(["drill", "--fault", "tc-open", "--bundle", "B07", "--sessions", str(tmp_path), "--json"])
     doc = json.loads(capsys.readouterr().out)
     assert rc == 0 and doc["passed"] is True
-    for key in ("fault", "rig", "passed", "detected_by", "heaters_off_after_s", "true_peak_temp_c", "reading_peak_c",
-                "session"):
+    for key in (
+        "fault",
+        "rig",
+        "passed",
+        "detected_by",
+        "heaters_off_after_s",
+        "true_peak_temp_c",
+        "reading_peak_c",
+        "session",
+    ):
         assert key in doc
     assert doc["fault"] == "tc-open" and doc["rig"] == "sim" and doc["detected_by"] in ("host", "firmware")
     assert (tmp_path / doc["session"].split("/")[-1]).exists()

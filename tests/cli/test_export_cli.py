@@ -13,8 +13,25 @@ from smatui.store.tables import columns
 
 @pytest.fixture
 def session(tmp_path, capsys):
-    rc = main(["run", "--rig", "sim", "--controller", "C2", "--t-set", "140", "--cycles", "2", "--bundle", "B01",
-               "--sessions", str(tmp_path / "sessions"), "--quiet", "--json"])
+    rc = main(
+        [
+            "run",
+            "--rig",
+            "sim",
+            "--controller",
+            "C2",
+            "--t-set",
+            "140",
+            "--cycles",
+            "2",
+            "--bundle",
+            "B01",
+            "--sessions",
+            str(tmp_path / "sessions"),
+            "--quiet",
+            "--json",
+        ]
+    )
     assert rc == 0
     return json.loads(capsys.readouterr().out)["session"]
 

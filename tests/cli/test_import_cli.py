@@ -31,11 +31,28 @@ def write_timeseries(path: Path, cycles=12, with_cycle=False):
 def test_import_timeseries_then_report(tmp_path, capsys):
     csv = tmp_path / "ts.csv"
     write_timeseries(csv)
-    rc = main(["import", "timeseries", str(csv), "--controller", "C2", "--t-set", "140", "--bundle", "B07",
-               "--sessions", str(tmp_path / "s"), "--session", "imp"])
+    rc = main(
+        [
+            "import",
+            "timeseries",
+            str(csv),
+            "--controller",
+            "C2",
+            "--t-set",
+            "140",
+            "--bundle",
+            "B07",
+            "--sessions",
+            str(tmp_path / "s"),
+            "--session",
+            "imp",
+        ]
+    )
     assert rc == 0
     s = read_session(tmp_path / "s" / "imp.h5")
-    assert s.meta("controller") == "C2" and s.meta("bundle_id") == "B07" and s.meta("source")["format"] == "timeseries-csv"
+    assert (
+        s.meta("controller") == "C2" and s.meta("bundle_id") == "B07" and s.meta("source")["format"] == "timeseries-csv"
+    )
     assert len(s.samples) == 12 * 550 and s.samples["cycle"].max() == 12
     capsys.readouterr()
     assert main(["report", str(tmp_path / "s"), "--json"]) == 0
@@ -57,8 +74,21 @@ def test_import_timeseries_then_report(tmp_path, capsys):
 def test_malformed_timeseries_is_one_line_exit_2(tmp_path, capsys, content, needle):
     csv = tmp_path / "bad.csv"
     csv.write_text(content)
-    rc = main(["import", "timeseries", str(csv), "--controller", "C2", "--t-set", "140", "--bundle", "B07",
-               "--sessions", str(tmp_path / "s")])
+    rc = main(
+        [
+            "import",
+            "timeseries",
+            str(csv),
+            "--controller",
+            "C2",
+            "--t-set",
+            "140",
+            "--bundle",
+            "B07",
+            "--sessions",
+            str(tmp_path / "s"),
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 2 and len(err.strip().splitlines()) == 1 and needle in err
     assert not (tmp_path / "s").exists() or not list((tmp_path / "s").glob("*.h5"))
@@ -66,12 +96,27 @@ def test_malformed_timeseries_is_one_line_exit_2(tmp_path, capsys, content, need
 
 def write_ezloophw(path: Path, n=900, driven_channel=2):
     """A small ezloophw log: limb0_fwd heats MCPtemp_<driven_channel>; tag 101 seen only sometimes."""
-    cols = ["Timestamp (millisec since midnight today)", "Test time", "pwm_duty_limb0_fwd", "pwm_duty_limb0_rev",
-            "unconstrained_pwm_duty_lim0_fwd", "unconstrained_pwm_duty_lim0_rev", "u_setpoint_limb0", "temp_limit",
-            "MCPtemp_0", "MCPtemp_1", "MCPtemp_2", "MCPtemp_3", "tagid_x_101", "tagid_y_101"]
-    lines = ["ezloophw-py logger started on:,2023-4-4_172244",
-             "ctrl_params:,{'duty_min': -0.8, 'duty_max': 0.8, 'ctrl_period': 200, 'supervisor_gamma': [0.2], 'n_limb': 1}",
-             ",".join(cols)]
+    cols = [
+        "Timestamp (millisec since midnight today)",
+        "Test time",
+        "pwm_duty_limb0_fwd",
+        "pwm_duty_limb0_rev",
+        "unconstrained_pwm_duty_lim0_fwd",
+        "unconstrained_pwm_duty_lim0_rev",
+        "u_setpoint_limb0",
+        "temp_limit",
+        "MCPtemp_0",
+        "MCPtemp_1",
+        "MCPtemp_2",
+        "MCPtemp_3",
+        "tagid_x_101",
+        "tagid_y_101",
+    ]
+    lines = [
+        "ezloophw-py logger started on:,2023-4-4_172244",
+        "ctrl_params:,{'duty_min': -0.8, 'duty_max': 0.8, 'ctrl_period': 200, 'supervisor_gamma': [0.2], 'n_limb': 1}",
+        ",".join(cols),
+    ]
     rng = np.random.default_rng(0)
     temp = 30.0
     for k in range(n):
@@ -79,8 +124,19 @@ def write_ezloophw(path: Path, n=900, driven_channel=2):
         temps = [30.0 + rng.normal(0, 0.1) for _ in range(4)]
         temps[driven_channel] = temp
         seen = k % 3 != 0
-        row = [62568092 + 200 * k, k * 0.2, duty, 0.0, duty, 0.0, duty, 115.0, *[round(x * 16) / 16 for x in temps],
-               300.0 + k * 0.1 if seen else 0.0, 200.0 if seen else 0.0]
+        row = [
+            62568092 + 200 * k,
+            k * 0.2,
+            duty,
+            0.0,
+            duty,
+            0.0,
+            duty,
+            115.0,
+            *[round(x * 16) / 16 for x in temps],
+            300.0 + k * 0.1 if seen else 0.0,
+            200.0 if seen else 0.0,
+        ]
         lines.append(",".join(str(x) for x in row))
         temp += (-0.079 * (temp - 30.0) + 29.22 * duty) * 0.2
     path.write_text("\n".join(lines) + "\n")
@@ -102,7 +158,9 @@ def test_import_ezloophw_finds_the_driven_thermocouple_and_keeps_missed_tags_as_
 def test_import_ezloophw_mapping_override(tmp_path, capsys):
     log = tmp_path / "ezloophw_test.csv"
     write_ezloophw(log, driven_channel=2)
-    assert main(["import", "ezloophw", str(log), "--sessions", str(tmp_path / "s"), "--map", "limb0_fwd=MCPtemp_3"]) == 0
+    assert (
+        main(["import", "ezloophw", str(log), "--sessions", str(tmp_path / "s"), "--map", "limb0_fwd=MCPtemp_3"]) == 0
+    )
     assert "MCPtemp_3 (given)" in capsys.readouterr().out
 
 

@@ -50,12 +50,21 @@ CASES = {
     "calibrate temp-limit nan": (lambda t: ["calibrate", "--temp-limit", "nan"], 2, "finite"),
     "calibrate temp-limit 400": (lambda t: ["calibrate", "--temp-limit", "400"], 2, "out of range"),
     "calibrate minutes inf": (lambda t: ["calibrate", "--minutes", "inf"], 2, "finite"),
-    "import t-set -300": (lambda t: ["import", "timeseries", "x.csv", "--controller", "C1", "--t-set", "-300",
-                                     "--bundle", "B1"], 2, "out of range"),
-    "import t-set nan": (lambda t: ["import", "timeseries", "x.csv", "--controller", "C1", "--t-set", "nan",
-                                    "--bundle", "B1"], 2, "finite"),
-    "import t-set inf": (lambda t: ["import", "timeseries", "x.csv", "--controller", "C1", "--t-set", "inf",
-                                    "--bundle", "B1"], 2, "finite"),
+    "import t-set -300": (
+        lambda t: ["import", "timeseries", "x.csv", "--controller", "C1", "--t-set", "-300", "--bundle", "B1"],
+        2,
+        "out of range",
+    ),
+    "import t-set nan": (
+        lambda t: ["import", "timeseries", "x.csv", "--controller", "C1", "--t-set", "nan", "--bundle", "B1"],
+        2,
+        "finite",
+    ),
+    "import t-set inf": (
+        lambda t: ["import", "timeseries", "x.csv", "--controller", "C1", "--t-set", "inf", "--bundle", "B1"],
+        2,
+        "finite",
+    ),
     "report csv controller C9": (lambda t: ["report", "--csv", _percycle(t, ["C9,140,1,1.5"])], 2, "neither C1 nor C2"),
     "report csv t_set -500": (lambda t: ["report", "--csv", _percycle(t, ["C1,-500,1,1.5"])], 2, "out of range"),
     "seed negative": (lambda t: [*RUN, "--seed", "-1"], 2, "out of range"),
@@ -63,26 +72,47 @@ CASES = {
     # point 6: tracebacks that become one line
     "sessions is a file": (lambda t: [*RUN, "--sessions", _a_file(t)], 2, "is a file"),
     "calibrate channel 9": (lambda t: ["calibrate", "--minutes", "1", "--channel", "9"], 2, "channel 9"),
-    "save-model into a missing folder": (lambda t: ["calibrate", "--minutes", "1", "--save-model",
-                                                    str(t / "nope" / "m.json")], 2, "does not exist"),
+    "save-model into a missing folder": (
+        lambda t: ["calibrate", "--minutes", "1", "--save-model", str(t / "nope" / "m.json")],
+        2,
+        "does not exist",
+    ),
     "model is a JSON list": (lambda t: [*RUN, "--model", _model(t, [1, 2, 3])], 2, "JSON object"),
-    "model dt_s null": (lambda t: [*RUN, "--model", _model(t, {"a1": 0.98, "a2": 5.0, "a3": 0.7, "dt_s": None})], 2,
-                        "dt_s"),
+    "model dt_s null": (
+        lambda t: [*RUN, "--model", _model(t, {"a1": 0.98, "a2": 5.0, "a3": 0.7, "dt_s": None})],
+        2,
+        "dt_s",
+    ),
     "corrupt bundles.json": (lambda t: [*RUN, "--sessions", _corrupt_registry(t)], 2, "reindex"),
     "csv cycle 1e20": (lambda t: ["report", "--csv", _percycle(t, ["C1,140,1e20,1.5"])], 2, "out of range"),
     "speed 1e-300": (lambda t: [*RUN, "--speed", "1e-300"], 2, "out of range"),
-    "camera-calib board 99999x99999": (lambda t: ["camera-calib", "x.png", "--board", "99999x99999", "--square-mm", "20",
-                                                  "--out", str(t / "c.json")], 2, "out of range"),
-    "track quad-decimate 400": (lambda t: ["track", "x.avi", "--tag-size-mm", "20", "--quad-decimate", "400"], 2,
-                                "out of range"),
-    "track quad-decimate nan": (lambda t: ["track", "x.avi", "--tag-size-mm", "20", "--quad-decimate", "nan"], 2,
-                                "finite"),
+    "camera-calib board 99999x99999": (
+        lambda t: ["camera-calib", "x.png", "--board", "99999x99999", "--square-mm", "20", "--out", str(t / "c.json")],
+        2,
+        "out of range",
+    ),
+    "track quad-decimate 400": (
+        lambda t: ["track", "x.avi", "--tag-size-mm", "20", "--quad-decimate", "400"],
+        2,
+        "out of range",
+    ),
+    "track quad-decimate nan": (
+        lambda t: ["track", "x.avi", "--tag-size-mm", "20", "--quad-decimate", "nan"],
+        2,
+        "finite",
+    ),
     # point 8: names and limits
-    "bundle with a trailing newline": (lambda t: ["run", "--controller", "C2", "--t-set", "140", "--bundle", "s1\n"], 2,
-                                       "plain name"),
+    "bundle with a trailing newline": (
+        lambda t: ["run", "--controller", "C2", "--t-set", "140", "--bundle", "s1\n"],
+        2,
+        "plain name",
+    ),
     "session with a trailing newline": (lambda t: [*RUN, "--session", "s1\n"], 2, "plain name"),
-    "bundle id of 65 characters": (lambda t: ["run", "--controller", "C2", "--t-set", "140", "--bundle", "B" * 65], 2,
-                                   "at most 64"),
+    "bundle id of 65 characters": (
+        lambda t: ["run", "--controller", "C2", "--t-set", "140", "--bundle", "B" * 65],
+        2,
+        "at most 64",
+    ),
     "demo jobs 0": (lambda t: ["demo", "--jobs", "0"], 2, "out of range"),
 }
 
@@ -134,8 +164,22 @@ def test_a_run_the_disk_cannot_hold_is_refused_with_the_figures(tmp_path, capsys
 
 def test_a_long_bundle_id_gets_a_shortened_default_session_name(tmp_path, capsys):
     bundle = "B" + "x" * 59
-    rc = main(["run", "--controller", "C2", "--t-set", "140", "--cycles", "1", "--bundle", bundle,
-               "--sessions", str(tmp_path), "--json"])
+    rc = main(
+        [
+            "run",
+            "--controller",
+            "C2",
+            "--t-set",
+            "140",
+            "--cycles",
+            "1",
+            "--bundle",
+            bundle,
+            "--sessions",
+            str(tmp_path),
+            "--json",
+        ]
+    )
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     name = Path(doc["session"]).stem
@@ -202,9 +246,25 @@ def test_ctrl_c_before_the_run_is_one_line_exit_1(tmp_path, capsys, monkeypatch)
 # any smatui code runs, takes the first ~0.1 s on a loaded 2-core machine and is left out.)
 @pytest.mark.parametrize("delay_s", [0.3, 0.5, 0.8, 1.5])
 def test_sigint_early_is_one_line_exit_1_and_no_running_file(tmp_path, delay_s):
-    proc = subprocess.Popen([sys.executable, "-m", "smatui.cli", *RUN[:-4], "--cycles", "3", "--bundle", "B01",
-                             "--sessions", str(tmp_path), "--speed", "50"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "smatui.cli",
+            *RUN[:-4],
+            "--cycles",
+            "3",
+            "--bundle",
+            "B01",
+            "--sessions",
+            str(tmp_path),
+            "--speed",
+            "50",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     time.sleep(delay_s)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
@@ -220,12 +280,16 @@ def test_python_dash_m_reports_subcommand_errors_as_one_line(tmp_path):
     # As __main__, cli.py's own UsageError differed from the one the subcommands raise: traceback, exit 1.
     csv = tmp_path / "per.csv"
     csv.write_text("controller,t_set_c,cycle,f_max_n\nC9,140,1,1.5\n")
-    r = subprocess.run([sys.executable, "-m", "smatui.cli", "report", "--csv", str(csv)], capture_output=True,
-                       text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "smatui.cli", "report", "--csv", str(csv)], capture_output=True, text=True, timeout=60
+    )
     assert r.returncode == 2 and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
 def _said(err: str) -> list[str]:
     """stderr minus what is said before heating (the summary, the interlock's warning in simulation)."""
-    return [line for line in err.strip().splitlines()
-            if not line.startswith(("smatui: heating:", "smatui: warning: bundle"))]
+    return [
+        line
+        for line in err.strip().splitlines()
+        if not line.startswith(("smatui: heating:", "smatui: warning: bundle"))
+    ]

@@ -11,12 +11,32 @@ from smatui.store.session import read_session
 
 
 def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "smatui.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "smatui.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=120
+    )
 
 
 def test_run_json_contract(tmp_path, capsys):
-    rc = main(["run", "--rig", "sim", "--controller", "C2", "--t-set", "140", "--cycles", "3", "--bundle", "B01",
-               "--sessions", str(tmp_path), "--seed", "4", "--json"])
+    rc = main(
+        [
+            "run",
+            "--rig",
+            "sim",
+            "--controller",
+            "C2",
+            "--t-set",
+            "140",
+            "--cycles",
+            "3",
+            "--bundle",
+            "B01",
+            "--sessions",
+            str(tmp_path),
+            "--seed",
+            "4",
+            "--json",
+        ]
+    )
     doc = json.loads(capsys.readouterr().out)
     assert rc == 0
     for key in ("session", "status", "controller", "t_set_c", "cycles_completed", "samples", "max_temp_c", "cycles"):
@@ -35,14 +55,43 @@ def test_run_json_contract(tmp_path, capsys):
 def test_same_seed_same_result(tmp_path, capsys):
     docs = []
     for name in ("a", "b"):  # separate registries: the same fresh bundle twice
-        main(["run", "--controller", "C1", "--t-set", "150", "--cycles", "2", "--bundle", "B02", "--sessions",
-              str(tmp_path / name), "--seed", "9", "--json"])
+        main(
+            [
+                "run",
+                "--controller",
+                "C1",
+                "--t-set",
+                "150",
+                "--cycles",
+                "2",
+                "--bundle",
+                "B02",
+                "--sessions",
+                str(tmp_path / name),
+                "--seed",
+                "9",
+                "--json",
+            ]
+        )
         docs.append(json.loads(capsys.readouterr().out))
     assert docs[0]["cycles"] == docs[1]["cycles"] and docs[0]["samples"] == docs[1]["samples"]
 
 
 def test_a_simulated_bundle_keeps_its_fatigue_across_sessions(tmp_path, capsys):
-    argv = ["run", "--controller", "C2", "--t-set", "200", "--cycles", "15", "--bundle", "B03", "--sessions", str(tmp_path), "--json"]
+    argv = [
+        "run",
+        "--controller",
+        "C2",
+        "--t-set",
+        "200",
+        "--cycles",
+        "15",
+        "--bundle",
+        "B03",
+        "--sessions",
+        str(tmp_path),
+        "--json",
+    ]
     main(argv + ["--session", "one"])
     first = json.loads(capsys.readouterr().out)["cycles"]
     main(argv + ["--session", "two"])
@@ -75,8 +124,21 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, args,
 
 
 def test_existing_session_is_refused(tmp_path, capsys):
-    argv = ["run", "--controller", "C2", "--t-set", "140", "--cycles", "1", "--bundle", "B01", "--sessions",
-            str(tmp_path), "--session", "same"]
+    argv = [
+        "run",
+        "--controller",
+        "C2",
+        "--t-set",
+        "140",
+        "--cycles",
+        "1",
+        "--bundle",
+        "B01",
+        "--sessions",
+        str(tmp_path),
+        "--session",
+        "same",
+    ]
     assert main(argv) == 0
     before = (tmp_path / "same.h5").read_bytes()
     capsys.readouterr()
@@ -88,9 +150,30 @@ def test_existing_session_is_refused(tmp_path, capsys):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signals_stop_the_run_with_heaters_off(tmp_path, sig):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "smatui.cli", "run", "--controller", "C2", "--t-set", "140", "--cycles", "5",
-         "--bundle", "B01", "--sessions", str(tmp_path), "--session", "sig", "--speed", "10", "--json"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "smatui.cli",
+            "run",
+            "--controller",
+            "C2",
+            "--t-set",
+            "140",
+            "--cycles",
+            "5",
+            "--bundle",
+            "B01",
+            "--sessions",
+            str(tmp_path),
+            "--session",
+            "sig",
+            "--speed",
+            "10",
+            "--json",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     path = tmp_path / "sig.h5"
     deadline = time.monotonic() + 30
@@ -118,7 +201,18 @@ def test_calibrate_on_the_simulated_rig_prints_the_contract(tmp_path, capsys):
     rc = main(["calibrate", "--rig", "sim", "--minutes", "3", "--sessions", str(tmp_path), "--json"])
     doc = json.loads(capsys.readouterr().out)
     assert rc == 0
-    for key in ("t_amb_c", "alpha1", "alpha2", "dt_s", "a1", "a2", "a3", "one_step_rmse_c", "free_run_rmse_c", "samples"):
+    for key in (
+        "t_amb_c",
+        "alpha1",
+        "alpha2",
+        "dt_s",
+        "a1",
+        "a2",
+        "a3",
+        "one_step_rmse_c",
+        "free_run_rmse_c",
+        "samples",
+    ):
         assert key in doc
     assert doc["samples"] == 901 and doc["dt_s"] == 0.2
     assert doc["alpha1"] < 0 < doc["alpha2"]
@@ -128,15 +222,50 @@ def test_calibrated_model_file_feeds_the_run(tmp_path, capsys):
     model = tmp_path / "m.json"
     assert main(["calibrate", "--minutes", "3", "--sessions", str(tmp_path), "--save-model", str(model)]) == 0
     capsys.readouterr()
-    assert main(["run", "--controller", "C2", "--t-set", "130", "--cycles", "1", "--bundle", "B01", "--sessions",
-                 str(tmp_path), "--model", str(model), "--json"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--controller",
+                "C2",
+                "--t-set",
+                "130",
+                "--cycles",
+                "1",
+                "--bundle",
+                "B01",
+                "--sessions",
+                str(tmp_path),
+                "--model",
+                str(model),
+                "--json",
+            ]
+        )
+        == 0
+    )
     doc = json.loads(capsys.readouterr().out)
     assert read_session(doc["session"]).meta("model_source") == f"file:{model}"
 
 
 def test_lift_protocol_run_tracks_and_reports_peaks(tmp_path, capsys):
-    rc = main(["run", "--protocol", "lift", "--bundle", "L1", "--cycles", "1", "--t-set", "140", "--controller", "C1",
-               "--sessions", str(tmp_path), "--json"])
+    rc = main(
+        [
+            "run",
+            "--protocol",
+            "lift",
+            "--bundle",
+            "L1",
+            "--cycles",
+            "1",
+            "--t-set",
+            "140",
+            "--controller",
+            "C1",
+            "--sessions",
+            str(tmp_path),
+            "--json",
+        ]
+    )
     captured = capsys.readouterr()
     doc = json.loads(captured.out)
     assert rc == 0 and doc["protocol"] == "lift" and doc["status"] == "completed"
@@ -155,8 +284,24 @@ def test_lift_run_survives_a_registry_that_cannot_be_updated(tmp_path, capsys, m
         raise SessionError("bundle registry is read-only")
 
     monkeypatch.setattr(BundleRegistry, "record_session", broken)
-    rc = main(["run", "--protocol", "lift", "--bundle", "L2", "--cycles", "1", "--t-set", "140", "--controller", "C1",
-               "--sessions", str(tmp_path), "--json"])
+    rc = main(
+        [
+            "run",
+            "--protocol",
+            "lift",
+            "--bundle",
+            "L2",
+            "--cycles",
+            "1",
+            "--t-set",
+            "140",
+            "--controller",
+            "C1",
+            "--sessions",
+            str(tmp_path),
+            "--json",
+        ]
+    )
     captured = capsys.readouterr()
     assert rc == 0 and json.loads(captured.out)["status"] == "completed"
     assert "smatui: warning: bundle registry not updated: bundle registry is read-only" in captured.err
@@ -174,7 +319,8 @@ def test_calibrate_stores_a_plausible_fit_with_its_channel(tmp_path, capsys):
 
 def test_an_unreadable_registry_is_one_line_exit_2(tmp_path, capsys):
     (tmp_path / "bundles.json").write_text("{not json")
-    rc = main(["run", "--controller", "C2", "--t-set", "140", "--cycles", "1", "--bundle", "B09",
-               "--sessions", str(tmp_path)])
+    rc = main(
+        ["run", "--controller", "C2", "--t-set", "140", "--cycles", "1", "--bundle", "B09", "--sessions", str(tmp_path)]
+    )
     err = capsys.readouterr().err
     assert rc == 2 and err.startswith("smatui: error: bundle registry") and len(err.strip().splitlines()) == 1

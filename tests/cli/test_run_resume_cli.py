@@ -59,10 +59,13 @@ def test_a_killed_run_resumes_at_its_next_cycle(tmp_path, capsys):
     assert len(report["trials"]) == 1
 
 
-@pytest.mark.parametrize("argv, msg", [
-    (["run", "--t-set", "140", "--bundle", "B1"], "--controller"),
-    (["run", "--resume", "nope.h5"], "no session file"),
-])
+@pytest.mark.parametrize(
+    "argv, msg",
+    [
+        (["run", "--t-set", "140", "--bundle", "B1"], "--controller"),
+        (["run", "--resume", "nope.h5"], "no session file"),
+    ],
+)
 def test_bad_run_arguments_are_one_line_errors(tmp_path, capsys, argv, msg):
     assert main(argv + ["--sessions", str(tmp_path)]) == 2
     err = capsys.readouterr().err
@@ -70,8 +73,26 @@ def test_bad_run_arguments_are_one_line_errors(tmp_path, capsys, argv, msg):
 
 
 def test_resume_refuses_parameters_and_finished_trials(tmp_path, capsys):
-    assert main(["run", "--controller", "C2", "--t-set", "140", "--bundle", "B1", "--cycles", "1",
-                 "--sessions", str(tmp_path), "--session", "done"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--controller",
+                "C2",
+                "--t-set",
+                "140",
+                "--bundle",
+                "B1",
+                "--cycles",
+                "1",
+                "--sessions",
+                str(tmp_path),
+                "--session",
+                "done",
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     assert main(["run", "--resume", str(tmp_path / "done.h5"), "--t-set", "150", "--sessions", str(tmp_path)]) == 2
     assert "drop --t-set" in capsys.readouterr().err
@@ -80,7 +101,25 @@ def test_resume_refuses_parameters_and_finished_trials(tmp_path, capsys):
 
 
 def test_stop_when_settled_ends_a_run_early(tmp_path, capsys):
-    assert main(["run", "--controller", "C2", "--t-set", "190", "--bundle", "C2-190", "--seed", "1",
-                 "--stop-when-settled", "--sessions", str(tmp_path), "--json"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--controller",
+                "C2",
+                "--t-set",
+                "190",
+                "--bundle",
+                "C2-190",
+                "--seed",
+                "1",
+                "--stop-when-settled",
+                "--sessions",
+                str(tmp_path),
+                "--json",
+            ]
+        )
+        == 0
+    )
     doc = json.loads(capsys.readouterr().out)
     assert doc["stopped_early"] is True and doc["status"] == "completed" and 50 <= doc["cycles_completed"] < 100

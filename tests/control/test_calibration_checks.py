@@ -38,8 +38,15 @@ def test_a_good_run_passes_every_check_and_reports_the_new_fields():
     assert fit.accepted and fit.refusal() == "" and check_plausible(fit) == []
     doc = fit.to_json()
     assert doc["accepted"] is True
-    assert {c["name"] for c in doc["checks"]} == {"stable", "heats", "ambient", "excitation", "heating",
-                                                  "held_out_error", "peaks"}
+    assert {c["name"] for c in doc["checks"]} == {
+        "stable",
+        "heats",
+        "ambient",
+        "excitation",
+        "heating",
+        "held_out_error",
+        "peaks",
+    }
     assert doc["free_run_rmse_heating_c"] < 0.6 and abs(doc["peak_error_c"]) < 1.0 and doc["peaks_scored"] >= 5
     assert doc["t_max_seen_c"] == pytest.approx(temp.max(), abs=1e-3)
     assert abs(doc["room_temp_c"] - temp[0]) < 1.0  # the wire started at room temperature
@@ -60,7 +67,7 @@ def test_a_few_pulses_are_refused_for_lack_of_excitation():
     # Like the lab's 35 s log: three heating pulses, no random PWM.
     duty = np.zeros(175)
     for a in (10, 70, 130):
-        duty[a:a + 20] = 0.5
+        duty[a : a + 20] = 0.5
     _, temp, duty = paper_run(duty=duty)
     fit = calibrate(temp, duty)
     assert not fit.accepted and "excitation" in failed(fit)
@@ -115,7 +122,7 @@ def test_choose_holdout_keeps_the_tail_when_it_is_representative():
     duty[700:] = 0.0
     start = choose_holdout(duty, 300)
     heat = duty >= 0.05
-    assert start < 700 and abs(heat[start:start + 300].mean() - heat.mean()) <= 0.03
+    assert start < 700 and abs(heat[start : start + 300].mean() - heat.mean()) <= 0.03
 
 
 def test_a_model_that_underpredicts_heating_is_seen_at_the_peaks_and_refused():

@@ -58,8 +58,15 @@ class StepListener(RunListener):
 def make_loop(rig, clock, gen=None, t_set=140.0, writer=None, on_step=None, keep_lateness=False, listener=None):
     gen = gen or short_c2()
     listener = listener or (StepListener(on_step) if on_step else None)
-    return ControlLoop(rig, clock, gen, Supervisor(SIM_NOMINAL_MODEL, t_set),
-                       LoopConfig(t_set_c=t_set, keep_lateness=keep_lateness), writer=writer, listener=listener)
+    return ControlLoop(
+        rig,
+        clock,
+        gen,
+        Supervisor(SIM_NOMINAL_MODEL, t_set),
+        LoopConfig(t_set_c=t_set, keep_lateness=keep_lateness),
+        writer=writer,
+        listener=listener,
+    )
 
 
 def heating_duties(rig):
@@ -282,17 +289,21 @@ class EventListener(RunListener):
         self.calls.append(("finish",))
 
 
-@pytest.mark.parametrize("fault,kind,what,todo", [
-    (Fault("open_tc", 0, at_s=5.0), "sensor_fault", "thermocouple on channel 0 reports", "check its connection"),
-    (Fault("lost_link", 0, at_s=4.0), "lost_link", "simulated link lost", "check the USB cable, then reconnect"),
-])
+@pytest.mark.parametrize(
+    "fault,kind,what,todo",
+    [
+        (Fault("open_tc", 0, at_s=5.0), "sensor_fault", "thermocouple on channel 0 reports", "check its connection"),
+        (Fault("lost_link", 0, at_s=4.0), "lost_link", "simulated link lost", "check the USB cable, then reconnect"),
+    ],
+)
 def test_the_listener_hears_a_fault_as_a_record_whose_text_is_the_session_event(tmp_path, fault, kind, what, todo):
     clock = VirtualClock()
     rig = SimulatedRig(clock, faults=[fault])
     writer = SessionWriter(tmp_path / "f.h5", n_channels=4, metadata={"protocol": "fatigue"})
     heard = EventListener()
-    loop = make_loop(rig, clock, gen=C2Generator(140.0, 3, C2Params(heat_s=30.0, cool_s=10.0)), writer=writer,
-                     listener=heard)
+    loop = make_loop(
+        rig, clock, gen=C2Generator(140.0, 3, C2Params(heat_s=30.0, cool_s=10.0)), writer=writer, listener=heard
+    )
     loop.run()
     faults = [c for c in heard.calls if c[0] == "event" and c[3] is not None]
     assert len(faults) == 1
@@ -315,4 +326,6 @@ def test_overtemp_fault_record_keeps_todays_text():
     ControlLoop(rig, clock, gen, Supervisor(wrong, 120.0), LoopConfig(t_set_c=120.0), listener=heard).run()
     (record,) = [c[3] for c in heard.calls if c[0] == "event" and c[3] is not None]
     assert record.todo == "check the model and the thermocouple bond"
-    assert record.text.endswith("degC, above the 135 degC limit: heaters off; check the model and the thermocouple bond")
+    assert record.text.endswith(
+        "degC, above the 135 degC limit: heaters off; check the model and the thermocouple bond"
+    )

@@ -64,7 +64,9 @@ class FailAfter:
     def flush(self):
         self.n -= 1
         if self.n < 0:
-            raise RuntimeError("Unable to flush dataset (file write failed: errno = 28, error message = 'No space left on device')")
+            raise RuntimeError(
+                "Unable to flush dataset (file write failed: errno = 28, error message = 'No space left on device')"
+            )
         self._ds.flush()
 
 
@@ -110,7 +112,9 @@ def test_a_hard_limit_that_would_switch_the_guard_off_is_refused(limit):
     rig = SimulatedRig(clock)
     gen = C2Generator(140.0, 1)
     with pytest.raises(RigError, match="hard limit"):
-        ControlLoop(rig, clock, gen, Supervisor(SIM_NOMINAL_MODEL, 140.0), LoopConfig(t_set_c=140.0, hard_limit_c=limit))
+        ControlLoop(
+            rig, clock, gen, Supervisor(SIM_NOMINAL_MODEL, 140.0), LoopConfig(t_set_c=140.0, hard_limit_c=limit)
+        )
 
 
 def test_samples_of_another_width_end_the_run_as_a_lost_link(tmp_path):

@@ -110,8 +110,13 @@ def test_a_stalled_loop_gets_its_heaters_switched_off_by_the_host_watchdog():
     clock = ScaledClock(1.0)
     rig = SimulatedRig(clock)
     gen = C2Generator(140.0, 1, C2Params(heat_s=30.0, cool_s=5.0))
-    loop = ControlLoop(rig, clock, gen, Supervisor(SIM_NOMINAL_MODEL, 140.0),
-                       LoopConfig(t_set_c=140.0, realtime=False, loop_watchdog_margin_s=0.1))
+    loop = ControlLoop(
+        rig,
+        clock,
+        gen,
+        Supervisor(SIM_NOMINAL_MODEL, 140.0),
+        LoopConfig(t_set_c=140.0, realtime=False, loop_watchdog_margin_s=0.1),
+    )
     seen = {"n": 0, "duties_after_stall": None}
 
     def on_step(rec):
@@ -130,7 +135,12 @@ def test_a_stalled_loop_gets_its_heaters_switched_off_by_the_host_watchdog():
 def test_no_loop_watchdog_on_the_virtual_clock():
     clock = VirtualClock()
     rig = SimulatedRig(clock)
-    loop = ControlLoop(rig, clock, C2Generator(140.0, 1, C2Params(heat_s=5.0, cool_s=5.0)),
-                       Supervisor(SIM_NOMINAL_MODEL, 140.0), LoopConfig(t_set_c=140.0))
+    loop = ControlLoop(
+        rig,
+        clock,
+        C2Generator(140.0, 1, C2Params(heat_s=5.0, cool_s=5.0)),
+        Supervisor(SIM_NOMINAL_MODEL, 140.0),
+        LoopConfig(t_set_c=140.0),
+    )
     loop.listener = _Steps(lambda rec: None)
     assert loop.run().status == "completed" and loop._watchdog is None

@@ -21,7 +21,9 @@ def test_model_prediction_is_the_euler_step_of_the_continuous_form():
     assert m.steady_state_c(0.0) == pytest.approx(35.16)
 
 
-@pytest.mark.parametrize("a1,a2", [(1.0, 5.0), (1.01, 5.0), (0.0, 5.0), (-0.5, 5.0), (0.98, 0.0), (0.98, -1.0), (math.nan, 1.0)])
+@pytest.mark.parametrize(
+    "a1,a2", [(1.0, 5.0), (1.01, 5.0), (0.0, 5.0), (-0.5, 5.0), (0.98, 0.0), (0.98, -1.0), (math.nan, 1.0)]
+)
 def test_unusable_coefficients_are_refused(a1, a2):
     with pytest.raises(ModelError, match="recalibrate|heater|number"):
         ThermalModel(a1, a2, 0.5)

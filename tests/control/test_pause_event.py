@@ -14,6 +14,7 @@ from smatui.rig.sim import SIM_NOMINAL_MODEL, SimulatedRig
 def test_paused_event_names_the_cycle_that_ended(request_at_s, after_cycle):
     clock = VirtualClock()
     rig = SimulatedRig(clock)
+
     class PauseOnce(RunListener):
         paused_steps = 0
 
@@ -26,8 +27,9 @@ def test_paused_event_names_the_cycle_that_ended(request_at_s, after_cycle):
                     loop.resume()
 
     gen = C2Generator(140.0, 3, C2Params(heat_s=10.0, cool_s=10.0))
-    loop = ControlLoop(rig, clock, gen, Supervisor(SIM_NOMINAL_MODEL, 140.0), LoopConfig(t_set_c=140.0),
-                       listener=PauseOnce())
+    loop = ControlLoop(
+        rig, clock, gen, Supervisor(SIM_NOMINAL_MODEL, 140.0), LoopConfig(t_set_c=140.0), listener=PauseOnce()
+    )
     res = loop.run()
     paused = [msg for _, kind, msg in res.events if kind == "paused"]
     assert paused == [f"after cycle {after_cycle}"]

@@ -22,8 +22,20 @@ from smatui.vision import calibration as camera_calibration
 from smatui.vision.cameras import CameraError
 
 
-@pytest.mark.parametrize("cls", [RigError, LinkLost, SessionError, ModelError, TrialError, ImportFormatError,
-                                 WireMappingError, CalibrationError, CameraError])
+@pytest.mark.parametrize(
+    "cls",
+    [
+        RigError,
+        LinkLost,
+        SessionError,
+        ModelError,
+        TrialError,
+        ImportFormatError,
+        WireMappingError,
+        CalibrationError,
+        CameraError,
+    ],
+)
 def test_every_error_derives_from_the_package_base(cls):
     assert issubclass(cls, SmatuiError)
 
@@ -45,10 +57,15 @@ def test_run_status_keeps_the_strings_of_json_and_sessions():
 
 
 def test_fault_record_text_is_the_one_line_message():
-    rec = FaultRecord("overtemp", "channel 0 at 171.0 degC, above the 155 degC limit: heaters off",
-                      "check the model and the thermocouple bond", sep="; ")
-    assert rec.text == ("channel 0 at 171.0 degC, above the 155 degC limit: heaters off; "
-                        "check the model and the thermocouple bond")
+    rec = FaultRecord(
+        "overtemp",
+        "channel 0 at 171.0 degC, above the 155 degC limit: heaters off",
+        "check the model and the thermocouple bond",
+        sep="; ",
+    )
+    assert rec.text == (
+        "channel 0 at 171.0 degC, above the 155 degC limit: heaters off; check the model and the thermocouple bond"
+    )
     assert FaultRecord("x", "it broke", "").text == "it broke"
     with pytest.raises(AttributeError):
         rec.kind = "other"  # frozen
@@ -71,9 +88,11 @@ def test_window_rule():
 
 
 def test_core_imports_nothing_else_of_smatui():
-    code = ("import sys, smatui.core.errors, smatui.core.phases, smatui.core.status, smatui.core.faults, "
-            "smatui.core.windows, smatui.core.model, smatui.core.clock, smatui.core.limits; "
-            "print(sorted(m for m in sys.modules if m.startswith('smatui.') and not m.startswith('smatui.core')))")
+    code = (
+        "import sys, smatui.core.errors, smatui.core.phases, smatui.core.status, smatui.core.faults, "
+        "smatui.core.windows, smatui.core.model, smatui.core.clock, smatui.core.limits; "
+        "print(sorted(m for m in sys.modules if m.startswith('smatui.') and not m.startswith('smatui.core')))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"

@@ -63,8 +63,11 @@ def test_choose_model_carries_the_models_json_and_refuses_a_refused_file(tmp_pat
     assert bench.choose_model(rig, _record(model=doc)).doc["t_max_seen_c"] == 110.0
     assert bench.choose_model(rig, None).doc is None  # the nominal model has no calibration record
     path = tmp_path / "refused.json"
-    path.write_text(json.dumps({**doc, "accepted": False, "checks": [{"name": "ambient", "ok": False,
-                                                                       "detail": "fitted T_amb 93 degC"}]}))
+    path.write_text(
+        json.dumps(
+            {**doc, "accepted": False, "checks": [{"name": "ambient", "ok": False, "detail": "fitted T_amb 93 degC"}]}
+        )
+    )
     with pytest.raises(bench.BenchError, match="refused calibration .fitted T_amb 93 degC"):
         bench.choose_model(rig, None, model_file=str(path))
 
@@ -114,8 +117,10 @@ def test_record_outcome_is_guarded(tmp_path, monkeypatch):
         raise SessionError("disk full")
 
     monkeypatch.setattr(BundleRegistry, "record_session", broken)
-    assert bench.record_outcome(registry, "B03", tmp_path / "s.h5", 3, 140.0, "lift", rig) == \
-        "bundle registry not updated: disk full"
+    assert (
+        bench.record_outcome(registry, "B03", tmp_path / "s.h5", 3, 140.0, "lift", rig)
+        == "bundle registry not updated: disk full"
+    )
 
 
 def _fit(room_temp_c=None):
@@ -130,8 +135,15 @@ def test_accept_calibration_checks_plausibility_and_stores_the_channel(tmp_path)
     registry.register(BundleRecord(id="B04"))
     with pytest.raises(CalibrationError, match="calibration refused: fitted T_amb 3[45].* vs room 80.0 degC"):
         bench.accept_calibration(registry, "B04", _fit(room_temp_c=80.0), tmp_path / "c.h5", 2)
-    unchecked = CalibrationResult(model=SIM_NOMINAL_MODEL, method="output_error", one_step_rmse_c=0.1,
-                                  free_run_rmse_c=1.0, samples=900, train_samples=600, test_samples=300)
+    unchecked = CalibrationResult(
+        model=SIM_NOMINAL_MODEL,
+        method="output_error",
+        one_step_rmse_c=0.1,
+        free_run_rmse_c=1.0,
+        samples=900,
+        train_samples=600,
+        test_samples=300,
+    )
     with pytest.raises(CalibrationError, match="not checked"):
         bench.accept_calibration(registry, "B04", unchecked, tmp_path / "c.h5", 2)
     assert registry.get("B04").model is None

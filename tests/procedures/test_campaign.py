@@ -16,8 +16,9 @@ from smatui.store.bundles import BundleRegistry
 def test_paper_grid_plan_has_the_papers_fourteen_trials(tmp_path):
     plan = cp.new_campaign("paper", tmp_path, seed=3)
     got = [(t.controller, t.t_set_c) for t in plan.trials]
-    assert got == [("C1", t) for t in (100, 118, 130, 140, 160, 175, 200, 230)] + \
-                  [("C2", t) for t in (100, 120, 140, 160, 190, 220)]
+    assert got == [("C1", t) for t in (100, 118, 130, 140, 160, 175, 200, 230)] + [
+        ("C2", t) for t in (100, 120, 140, 160, 190, 220)
+    ]
     assert len({t.bundle for t in plan.trials}) == 14
     doc = tomllib.loads((tmp_path / "paper.campaign.toml").read_text())
     assert doc["seed"] == 3 and len(doc["trial"]) == 14
@@ -26,8 +27,15 @@ def test_paper_grid_plan_has_the_papers_fourteen_trials(tmp_path):
         cp.new_campaign("paper", tmp_path)
 
 
-@pytest.mark.parametrize("kwargs, msg", [({"controllers": ["C3"]}, "unknown controller"), ({"grid": "1x0"}, "--grid"),
-                                         ({"cycles": 0}, "positive"), ({"grid": "30"}, "too low")])
+@pytest.mark.parametrize(
+    "kwargs, msg",
+    [
+        ({"controllers": ["C3"]}, "unknown controller"),
+        ({"grid": "1x0"}, "--grid"),
+        ({"cycles": 0}, "positive"),
+        ({"grid": "30"}, "too low"),
+    ],
+)
 def test_bad_plans_are_refused_and_nothing_is_written(tmp_path, kwargs, msg):
     with pytest.raises(cp.CampaignError if msg != "too low" else ValueError, match=msg):
         cp.new_campaign("bad", tmp_path, **kwargs)

@@ -16,8 +16,17 @@ def rig(**kw):
 def test_healthy_bundle_passes_every_check_and_leaves_heaters_off():
     r, c = rig()
     results = run_all_checks(r, c, [0, 1, 2, 3])
-    assert [x.step for x in results] == ["thermocouple ch0", "thermocouple ch1", "thermocouple ch2", "thermocouple ch3",
-                                         "load cell", "heat pulse ch0", "heat pulse ch1", "heat pulse ch2", "heat pulse ch3"]
+    assert [x.step for x in results] == [
+        "thermocouple ch0",
+        "thermocouple ch1",
+        "thermocouple ch2",
+        "thermocouple ch3",
+        "load cell",
+        "heat pulse ch0",
+        "heat pulse ch1",
+        "heat pulse ch2",
+        "heat pulse ch3",
+    ]
     assert all(x.ok for x in results), [x.detail for x in results if not x.ok]
     pulse = results[5]
     assert pulse.data["rise_c"][0] > 10 and all(abs(v) < 2 for v in pulse.data["rise_c"][1:])

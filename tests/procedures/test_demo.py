@@ -13,8 +13,15 @@ from smatui.procedures.demo import demo_jobs, plant_recommended_c
 from smatui.rig.plant import PlantParams, draw_bundle, long_life_curve_n, long_life_force_n, with_overrides
 from smatui.rig.sim import SimulatedRig
 
-QUIET = dict(force_noise_n=0.0, spike_prob=0.0, h_scatter_per_c=0.0, spread_f_cap=0.0, spread_t50_c=0.0,
-             spread_h_floor=0.0, spread_hot_slope=0.0)
+QUIET = dict(
+    force_noise_n=0.0,
+    spike_prob=0.0,
+    h_scatter_per_c=0.0,
+    spread_f_cap=0.0,
+    spread_t50_c=0.0,
+    spread_h_floor=0.0,
+    spread_hot_slope=0.0,
+)
 
 
 @pytest.mark.parametrize("controller,t_set_c", [("C1", 130.0), ("C2", 160.0), ("C1", 200.0)])
@@ -32,8 +39,13 @@ def test_long_life_force_is_what_the_noise_free_plant_settles_on(controller, t_s
         end()
 
     wire._end_cycle = spy
-    loop = ControlLoop(rig, clock, make_generator(controller, t_set_c, 5), Supervisor(rig.nominal_model(), t_set_c, 0.15),
-                       LoopConfig(channel=0, t_set_c=t_set_c, hard_limit_c=250.0))
+    loop = ControlLoop(
+        rig,
+        clock,
+        make_generator(controller, t_set_c, 5),
+        Supervisor(rig.nominal_model(), t_set_c, 0.15),
+        LoopConfig(channel=0, t_set_c=t_set_c, hard_limit_c=250.0),
+    )
     result = loop.run()
     assert result.status == "completed", result.reason
     last = result.cycles[-1].f_max_n
@@ -43,7 +55,9 @@ def test_long_life_force_is_what_the_noise_free_plant_settles_on(controller, t_s
 
 def test_plant_curve_rises_plateaus_and_falls_past_the_knee():
     p = PlantParams()
-    f = dict(zip((100, 118, 130, 140, 160, 175, 200, 230), long_life_curve_n(p, (100, 118, 130, 140, 160, 175, 200, 230))))
+    f = dict(
+        zip((100, 118, 130, 140, 160, 175, 200, 230), long_life_curve_n(p, (100, 118, 130, 140, 160, 175, 200, 230)))
+    )
     assert f[100] < f[118] < f[130] < f[140] < f[160]
     assert f[160] == pytest.approx(p.f_cap_n * p.h_floor, abs=0.01)
     assert f[230] < 0.55 * f[160]

@@ -24,8 +24,16 @@ def test_open_thermocouple_drill_switches_the_heater_off_at_once(tmp_path):
     assert res.true_peak_temp_c < 140.0 + 25.0
     assert rig.applied_duties == (0.0,) * 4
     doc = res.to_json()
-    assert set(doc) >= {"fault", "rig", "passed", "detected_by", "heaters_off_after_s", "true_peak_temp_c",
-                        "reading_peak_c", "session"}
+    assert set(doc) >= {
+        "fault",
+        "rig",
+        "passed",
+        "detected_by",
+        "heaters_off_after_s",
+        "true_peak_temp_c",
+        "reading_peak_c",
+        "session",
+    }
     assert (tmp_path / "tc-open.h5").exists()
 
 

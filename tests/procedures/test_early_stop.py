@@ -12,8 +12,14 @@ from smatui.store.session import read_session
 def _run(tmp_path, name, stop_rule):
     clock = VirtualClock()
     rig = SimulatedRig(clock, seed=1, bundle_key="C2-190")
-    return run_trial(TrialSpec("C2", 190.0, 100, "B1", seed=1), rig, clock, rig.nominal_model(), tmp_path / name,
-                     options=TrialOptions(stop_rule=stop_rule))
+    return run_trial(
+        TrialSpec("C2", 190.0, 100, "B1", seed=1),
+        rig,
+        clock,
+        rig.nominal_model(),
+        tmp_path / name,
+        options=TrialOptions(stop_rule=stop_rule),
+    )
 
 
 def test_a_settled_trial_stops_early_and_agrees_with_the_full_one(tmp_path):

@@ -22,8 +22,14 @@ def test_checked_bundle_heats_on_every_rig():
         assert heating_interlock(_rec(), "B01", rig, "a fatigue run") == (None, None)
 
 
-@pytest.mark.parametrize("record", [None, _rec("registered"),
-                                    _rec(checks=[{"step": "load cell", "ok": True}, {"step": "heat pulse ch0", "ok": False}])])
+@pytest.mark.parametrize(
+    "record",
+    [
+        None,
+        _rec("registered"),
+        _rec(checks=[{"step": "load cell", "ok": True}, {"step": "heat pulse ch0", "ok": False}]),
+    ],
+)
 def test_unchecked_bundle_is_refused_on_the_real_rig_and_warned_about_in_simulation(record):
     with pytest.raises(InterlockError, match="refused.*--override"):
         heating_interlock(record, "B01", "serial", "a fatigue run")
@@ -37,7 +43,9 @@ def test_a_later_passing_check_replaces_an_earlier_failure():
 
 
 def test_override_is_recorded_with_who_and_why():
-    warning, stored = heating_interlock(_rec("registered"), "B01", "serial", "the lift", Override("Ana", "checked by hand"))
+    warning, stored = heating_interlock(
+        _rec("registered"), "B01", "serial", "the lift", Override("Ana", "checked by hand")
+    )
     assert "overridden by Ana" in warning
     assert stored["who"] == "Ana" and stored["why"] == "checked by hand" and "missing" in stored
 
@@ -46,10 +54,21 @@ def test_override_is_recorded_with_who_and_why():
 def test_an_override_needs_a_name_and_a_reason(text):
     with pytest.raises(InterlockError):
         parse_override(text)
-    assert parse_override("Ana Lima: thermocouples checked with a meter") == Override("Ana Lima", "thermocouples checked with a meter")
+    assert parse_override("Ana Lima: thermocouples checked with a meter") == Override(
+        "Ana Lima", "thermocouples checked with a meter"
+    )
 
 
 def test_summary_names_everything_that_shapes_the_run():
-    s = heating_summary(bundle="B01", controller="C1", t_set_c=140.0, cycles=100, expected_s=6720.0,
-                        model_source="bundle:B01", rig_kind="serial")
-    assert s == "bundle B01, generator C1, T_SET 140 degC, 100 cycles, about 1:52:00 on the serial rig, model bundle:B01"
+    s = heating_summary(
+        bundle="B01",
+        controller="C1",
+        t_set_c=140.0,
+        cycles=100,
+        expected_s=6720.0,
+        model_source="bundle:B01",
+        rig_kind="serial",
+    )
+    assert (
+        s == "bundle B01, generator C1, T_SET 140 degC, 100 cycles, about 1:52:00 on the serial rig, model bundle:B01"
+    )

@@ -76,7 +76,9 @@ def test_resume_continues_at_the_next_cycle_with_the_fatigue_state(killed, tmp_p
     # The uninterrupted trial, for comparison: the resumed cycles fatigue like cycles 5-8, not like a fresh bundle.
     clock = VirtualClock()
     rig = SimulatedRig(clock, seed=4, bundle_key="B9")
-    full, _ = run_trial(TrialSpec("C2", 150.0, CYCLES, "B9", seed=4), rig, clock, rig.nominal_model(), tmp_path / "full.h5")
+    full, _ = run_trial(
+        TrialSpec("C2", 150.0, CYCLES, "B9", seed=4), rig, clock, rig.nominal_model(), tmp_path / "full.h5"
+    )
     f_full = np.array([c.f_max_n for c in full.cycles])
     f_resumed = np.array([c.f_max_n for c in res.cycles])
     assert np.allclose(f_resumed, f_full[4:], rtol=0.03)

@@ -25,8 +25,15 @@ SMATUI = Path(__file__).resolve().parents[2] / "smatui"
 def test_the_simulated_rig_has_the_simulation_capabilities():
     rig = SimulatedRig(VirtualClock())
     # Reconnects: after an injected board reset it needs one, like the board.
-    for cap in (HasNominalModel, SimulatedBundle, ClearsFaults, ReportsAppliedDuties, HasSimulatedTip, Reconnects,
-                HasTrueTemperature):
+    for cap in (
+        HasNominalModel,
+        SimulatedBundle,
+        ClearsFaults,
+        ReportsAppliedDuties,
+        HasSimulatedTip,
+        Reconnects,
+        HasTrueTemperature,
+    ):
         assert isinstance(rig, cap), cap.__name__
     assert not isinstance(rig, HasLinkStats)
     assert applied_duties(rig) == (0.0,) * rig.info.n_channels
@@ -51,6 +58,10 @@ def test_clock_capabilities():
 
 def test_no_attribute_probing_of_rig_or_clock_features():
     probe = re.compile(r"(getattr|hasattr)\([^,()]*\b(rig|clock)\b")
-    found = [f"{p.relative_to(SMATUI)}:{i}: {line.strip()}"
-             for p in SMATUI.rglob("*.py") for i, line in enumerate(p.read_text().splitlines(), 1) if probe.search(line)]
+    found = [
+        f"{p.relative_to(SMATUI)}:{i}: {line.strip()}"
+        for p in SMATUI.rglob("*.py")
+        for i, line in enumerate(p.read_text().splitlines(), 1)
+        if probe.search(line)
+    ]
     assert not found, "use the protocols of smatui/rig/capabilities.py:\n" + "\n".join(found)

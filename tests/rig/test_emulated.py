@@ -29,7 +29,9 @@ REPO = Path(__file__).resolve().parents[2]
 def built():
     problem = toolchain_problem()
     if problem:
-        pytest.fail(f"emulator tests need the AVR toolchain and simavr ({problem} missing): apt-get install {APT_PACKAGES}")
+        pytest.fail(
+            f"emulator tests need the AVR toolchain and simavr ({problem} missing): apt-get install {APT_PACKAGES}"
+        )
     return ensure_built()
 
 
@@ -77,7 +79,9 @@ def test_handshake_and_info(tmp_path):
         assert info.details["config"]["cutoff_c16"] == 250 * 16
         assert info.details["link"]["crc_errors"] == 0
         assert info.details["emulator"]["trace"].endswith("trace.txt")
-        s = heat_until(rig, [0, 0, 0, 0], lambda s: not s.status & RigStatus.FORCE_MISSING and not any(s.channel_status))
+        s = heat_until(
+            rig, [0, 0, 0, 0], lambda s: not s.status & RigStatus.FORCE_MISSING and not any(s.channel_status)
+        )
         assert all(abs(t - 35.16) < 0.5 for t in s.temps_c), s
         assert s.force_n == pytest.approx(0.2, abs=0.05)  # the model's preload, through the calibrated HX711
         assert s.channel_status == (0, 0, 0, 0) and s.status == 0
@@ -95,7 +99,9 @@ def test_missing_sensor_is_reported_and_its_wire_never_heats():
     try:
         assert rig.info.details["mcp9600_found"] == [True, True, True, False]
         s = heat_until(rig, [0.3] * 4, lambda s: rig.harness.stats()["duty"][0] > 0.29)
-        assert s.channel_status[3] & ChannelStatus.SENSOR_MISSING and s.channel_status[3] & ChannelStatus.HEATER_DISABLED
+        assert (
+            s.channel_status[3] & ChannelStatus.SENSOR_MISSING and s.channel_status[3] & ChannelStatus.HEATER_DISABLED
+        )
         assert math.isnan(s.temps_c[3]) and s.sensor_fault(3)
         assert rig.harness.stats()["duty"][3] == 0
     finally:
@@ -125,13 +131,22 @@ def test_duty_command_appears_in_the_timer_registers(tmp_path):
     try:
         want = [0.1, 0.25, 0.5, 0.9]
         # Wait for the telemetry too: under load its next frame can lag the timer registers (a race seen here).
-        heat_until(rig, want, lambda s: all(abs(a - b) < 1e-3 for a, b in zip(rig.harness.stats()["duty"], want))
-                   and rig.last_telemetry() is not None and [w.duty for w in rig.last_telemetry().wires] == [1000, 2500, 5000, 9000])
+        heat_until(
+            rig,
+            want,
+            lambda s: (
+                all(abs(a - b) < 1e-3 for a, b in zip(rig.harness.stats()["duty"], want))
+                and rig.last_telemetry() is not None
+                and [w.duty for w in rig.last_telemetry().wires] == [1000, 2500, 5000, 9000]
+            ),
+        )
         duty = rig.harness.stats()["duty"]
         # OCRnx / TOP with TOP = 1999: the firmware's 1/10000 duty rounds to 1/2000 steps.
         assert duty == pytest.approx(want, abs=1 / 2000)
         # The telemetry frame after the registers changed reports the applied duties.
-        assert wait_until(lambda: [w.duty for w in rig.last_telemetry().wires] == [1000, 2500, 5000, 9000], timeout_s=0.3)
+        assert wait_until(
+            lambda: [w.duty for w in rig.last_telemetry().wires] == [1000, 2500, 5000, 9000], timeout_s=0.3
+        )
         # Full on and off are plain pin levels (the comparator disconnected).
         heat_until(rig, [1.0, 0.0, 1.0, 0.0], lambda s: rig.harness.stats()["duty"] == [1.0, 0.0, 1.0, 0.0])
     finally:
@@ -157,7 +172,9 @@ def test_silent_host_turns_every_pwm_off_within_the_watchdog_time(tmp_path):
     host = None
     try:
         env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-        host = subprocess.Popen([sys.executable, "-c", KILLED_HOST, harness.pty], stdout=subprocess.PIPE, text=True, env=env)
+        host = subprocess.Popen(
+            [sys.executable, "-c", KILLED_HOST, harness.pty], stdout=subprocess.PIPE, text=True, env=env
+        )
         assert host.stdout.readline().strip() == "heating"
         assert wait_until(lambda: harness.stats()["duty"] == pytest.approx([0.4] * 4, abs=1e-3))
         os.kill(host.pid, signal.SIGKILL)  # the host goes silent mid-run, heaters on

@@ -13,9 +13,28 @@ pytestmark = [pytest.mark.emulator, pytest.mark.slow]
 
 def test_run_one_c2_cycle_on_the_emulated_firmware(tmp_path):
     out = subprocess.run(
-        [sys.executable, "-m", "smatui.cli", "run", "--rig", "emulated", "--controller", "C2", "--t-set", "140",
-         "--cycles", "1", "--bundle", "EMU1", "--sessions", str(tmp_path), "--json"],
-        capture_output=True, text=True, timeout=400,
+        [
+            sys.executable,
+            "-m",
+            "smatui.cli",
+            "run",
+            "--rig",
+            "emulated",
+            "--controller",
+            "C2",
+            "--t-set",
+            "140",
+            "--cycles",
+            "1",
+            "--bundle",
+            "EMU1",
+            "--sessions",
+            str(tmp_path),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=400,
     )
     assert out.returncode == 0, out.stderr
     doc = json.loads(out.stdout)

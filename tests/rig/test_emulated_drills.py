@@ -7,8 +7,11 @@ from smatui.procedures import bench
 from smatui.procedures.drills import run_drill
 from smatui.rig.emulated import open_emulated_rig, toolchain_problem
 
-pytestmark = [pytest.mark.emulator, pytest.mark.slow,
-              pytest.mark.skipif(toolchain_problem() is not None, reason=str(toolchain_problem()))]
+pytestmark = [
+    pytest.mark.emulator,
+    pytest.mark.slow,
+    pytest.mark.skipif(toolchain_problem() is not None, reason=str(toolchain_problem())),
+]
 
 
 def _drill(fault, tmp_path):

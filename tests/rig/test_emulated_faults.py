@@ -25,7 +25,9 @@ pytestmark = pytest.mark.emulator
 def built():
     problem = toolchain_problem()
     if problem:
-        pytest.fail(f"emulator tests need the AVR toolchain and simavr ({problem} missing): apt-get install {APT_PACKAGES}")
+        pytest.fail(
+            f"emulator tests need the AVR toolchain and simavr ({problem} missing): apt-get install {APT_PACKAGES}"
+        )
     return ensure_built()
 
 
@@ -191,7 +193,10 @@ def test_mcp9600_and_mcp9601_status_bits_chip_reset_and_no_lost_conversions():
         # Clearing data-ready before reading never throws a conversion away.
         heat_until(rig, [0.2] * 4, lambda s: rig.harness.stats()["t_s"] > 2.0)
         st = rig.harness.stats()
-        assert min(st["conversions"]) > 15 and st["lost_conversions"] == [0, 0, 0, 0], (st["conversions"], st["lost_conversions"])
+        assert min(st["conversions"]) > 15 and st["lost_conversions"] == [0, 0, 0, 0], (
+            st["conversions"],
+            st["lost_conversions"],
+        )
     finally:
         rig.close()
 

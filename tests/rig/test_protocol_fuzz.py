@@ -14,7 +14,9 @@ frames_st = st.lists(
     max_size=8,
 )
 # Streams rich in sync bytes and small lengths reach every decoder state.
-noisy_bytes = st.lists(st.sampled_from([0xA5, 0x5A, 0x00, 0x01, 0x40, 0x41, 0xFF]) | st.integers(0, 255), max_size=600).map(bytes)
+noisy_bytes = st.lists(
+    st.sampled_from([0xA5, 0x5A, 0x00, 0x01, 0x40, 0x41, 0xFF]) | st.integers(0, 255), max_size=600
+).map(bytes)
 
 
 @settings(max_examples=300, suppress_health_check=[HealthCheck.too_slow])

@@ -52,7 +52,12 @@ def test_frame_meaning(v):
     if t == p.T_HELLO:
         hello = p.parse_message(frame)
         assert (hello.proto_version, hello.n_wires, hello.max_wires, hello.sensors_found, hello.reset_flags) == (
-            f["proto_version"], f["n_wires"], f["max_wires"], f["sensors_found"], f["reset_flags"])
+            f["proto_version"],
+            f["n_wires"],
+            f["max_wires"],
+            f["sensors_found"],
+            f["reset_flags"],
+        )
         assert hello.fw_version == v["fw_version"] == DOC["fw_version"]
         assert [hello.mcp9600_found(i) for i in range(4)] == [True] * 4 and hello.hx711_found
     elif t == p.T_ACK:
@@ -67,16 +72,30 @@ def test_frame_meaning(v):
     elif t == p.T_TELEMETRY:
         tel = p.parse_message(frame)
         assert (tel.t_ms, tel.status, len(tel.wires), tel.mcu_crc_errors, tel.hx_raw, tel.force_mn) == (
-            f["t_ms"], f["status"], f["n_wires"], f["mcu_crc_errors"], f["hx_raw"], f["force_mn"])
+            f["t_ms"],
+            f["status"],
+            f["n_wires"],
+            f["mcu_crc_errors"],
+            f["hx_raw"],
+            f["force_mn"],
+        )
         for i, w in enumerate(tel.wires):
             assert (w.temp_c16, w.age_ms, w.duty, w.status) == (
-                f[f"w{i}_temp_c16"], f[f"w{i}_age_ms"], f[f"w{i}_duty"], f[f"w{i}_status"])
+                f[f"w{i}_temp_c16"],
+                f[f"w{i}_age_ms"],
+                f[f"w{i}_duty"],
+                f[f"w{i}_status"],
+            )
             if w.temp_c16 == p.TEMP_INVALID:
                 assert math.isnan(w.temp_c)
             else:
                 assert w.temp_c == w.temp_c16 / 16
         assert (tel.force_age_ms, tel.force_flags, tel.i2c_recoveries, tel.tx_dropped) == (
-            f["force_age_ms"], f["force_flags"], f["i2c_recoveries"], f["tx_dropped"])
+            f["force_age_ms"],
+            f["force_flags"],
+            f["i2c_recoveries"],
+            f["tx_dropped"],
+        )
         assert tel.chip_ids == tuple(f[f"w{i}_chip"] for i in range(f["n_wires"]))
         assert tel.chip_resets == tuple(f[f"w{i}_chip_resets"] for i in range(f["n_wires"]))
         assert tel.to_payload() == frame.payload
@@ -103,10 +122,14 @@ def test_bits_match_the_rig_flags():
     v = next(v for v in VECTORS if v["name"] == "telemetry_4_wires_heating")
     f = v["fields"]
     assert ChannelStatus(f["w2_status"]) == ChannelStatus.OVERTEMP_CUTOFF | ChannelStatus.HEATER_DISABLED
-    assert ChannelStatus(f["w3_status"]) & ChannelStatus.TC_OPEN and ChannelStatus(f["w3_status"]) & ChannelStatus.SENSOR_MISSING
+    assert (
+        ChannelStatus(f["w3_status"]) & ChannelStatus.TC_OPEN
+        and ChannelStatus(f["w3_status"]) & ChannelStatus.SENSOR_MISSING
+    )
     v = next(v for v in VECTORS if v["name"] == "telemetry_1_wire_watchdog_tripped")
     assert RigStatus(v["fields"]["status"]) == (
-        RigStatus.WATCHDOG_TRIPPED | RigStatus.RESET_SEEN | RigStatus.HEAT_EXPIRED | RigStatus.FORCE_STUCK)
+        RigStatus.WATCHDOG_TRIPPED | RigStatus.RESET_SEEN | RigStatus.HEAT_EXPIRED | RigStatus.FORCE_STUCK
+    )
     assert v["fields"]["force_flags"] == p.HX_STUCK_LOW | p.HX_STUCK_VALUE
 
 

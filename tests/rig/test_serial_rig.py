@@ -33,8 +33,16 @@ def wait_until(cond, timeout_s=3.0):
 
 
 class FakeBoard:
-    def __init__(self, *, proto=p.PROTO_VERSION, fw="smatui-fw 0.2.0", n_wires=4, answer=True, boot_after_s=None,
-                 bootloader_quiet_s=None):
+    def __init__(
+        self,
+        *,
+        proto=p.PROTO_VERSION,
+        fw="smatui-fw 0.2.0",
+        n_wires=4,
+        answer=True,
+        boot_after_s=None,
+        bootloader_quiet_s=None,
+    ):
         self.master, self.slave = os.openpty()
         tty.setraw(self.slave)  # else the line discipline echoes our bytes back
         self.port = os.ttyname(self.slave)
@@ -86,8 +94,9 @@ class FakeBoard:
         raw = self.hx_raw[self.n_telemetry % len(self.hx_raw)]
         self.n_telemetry += 1
         chips = (p.CHIP_MCP9600, p.CHIP_MCP9601, p.CHIP_MCP9600, p.CHIP_NONE)[: self.n_wires]
-        return p.Telemetry(int(now * 1000) & 0xFFFFFFFF, int(self.status), 0, wires, raw, 1234, 10, 0, 0, 0, chips,
-                           (0,) * self.n_wires).to_payload()
+        return p.Telemetry(
+            int(now * 1000) & 0xFFFFFFFF, int(self.status), 0, wires, raw, 1234, 10, 0, 0, 0, chips, (0,) * self.n_wires
+        ).to_payload()
 
     def _handle(self, f):
         self.received.append((time.monotonic(), f.type))
@@ -359,7 +368,9 @@ def test_discovery_by_usb_id(monkeypatch):
 
 
 def test_open_without_port_uses_discovery(monkeypatch, board):
-    monkeypatch.setattr(serial_rig.list_ports, "comports", lambda: [SimpleNamespace(device=board.port, vid=0x2341, pid=0x0010)])
+    monkeypatch.setattr(
+        serial_rig.list_ports, "comports", lambda: [SimpleNamespace(device=board.port, vid=0x2341, pid=0x0010)]
+    )
     rig = SerialRig.open(boot_wait_s=0, telemetry_period_ms=50)
     try:
         assert rig.port == board.port
@@ -426,8 +437,10 @@ def test_reconnect_finds_the_board_under_a_new_device_name(monkeypatch):
             with pytest.raises(LinkLost):
                 rig.read_sample()
             second = FakeBoard()  # back, as another device, with the same USB id
-            ports[:] = [SimpleNamespace(device=second.port, vid=0x2341, pid=0x0042, serial_number="7543"),
-                        SimpleNamespace(device="/dev/ttyACM9", vid=0x2341, pid=0x0042, serial_number="other")]
+            ports[:] = [
+                SimpleNamespace(device=second.port, vid=0x2341, pid=0x0042, serial_number="7543"),
+                SimpleNamespace(device="/dev/ttyACM9", vid=0x2341, pid=0x0042, serial_number="other"),
+            ]
             rig.reconnect(wait_s=1.0)
             assert rig.port == second.port and rig.link_ok
             rig.read_sample()

@@ -12,8 +12,18 @@ from smatui.rig.plant import Bundle, PlantParams, WirePlant
 from smatui.rig.sim import SimulatedRig, standard_normals
 from smatui.store.session import read_session
 
-OLD_CYCLE_FIELDS = ("cycle", "t_start_s", "t_end_s", "max_temp_c", "f_max_n", "t_f_max_s", "window_start_s",
-                    "window_end_s", "n_samples", "limited_fraction")
+OLD_CYCLE_FIELDS = (
+    "cycle",
+    "t_start_s",
+    "t_end_s",
+    "max_temp_c",
+    "f_max_n",
+    "t_f_max_s",
+    "window_start_s",
+    "window_end_s",
+    "n_samples",
+    "limited_fraction",
+)
 
 
 def test_standard_normals_match_gauss_call_for_call():

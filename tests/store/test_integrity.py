@@ -27,8 +27,11 @@ def write_rows(w, n, start=0):
 
 
 def make_session(path, rows=5000, status="completed"):
-    w = SessionWriter(path, n_channels=1, metadata={"protocol": "fatigue", "controller": "C2", "t_set_c": 140.0,
-                                                   "bundle_id": "B1", "channel": 0})
+    w = SessionWriter(
+        path,
+        n_channels=1,
+        metadata={"protocol": "fatigue", "controller": "C2", "t_set_c": 140.0, "bundle_id": "B1", "channel": 0},
+    )
     write_rows(w, rows)
     w.add_cycle(cycle=1, t_start_s=0.0, t_end_s=2.0, max_temp_c=39.0, f_max_n=0.9, n_samples=10)
     w.close(status)
@@ -104,7 +107,9 @@ class _FailingFlush:
         self._ds[key] = value
 
     def flush(self):
-        raise RuntimeError("Unable to flush dataset (file write failed: errno = 28, error message = 'No space left on device')")
+        raise RuntimeError(
+            "Unable to flush dataset (file write failed: errno = 28, error message = 'No space left on device')"
+        )
 
 
 def test_an_injected_write_failure_is_seen_at_once_and_never_completed(tmp_path):

@@ -45,8 +45,11 @@ def test_stale_temp_files_of_a_killed_writer_are_removed(tmp_path):
 
 
 def test_a_corrupt_registry_is_one_line_and_reindex_fixes_it(tmp_path):
-    w = SessionWriter(tmp_path / "B7_run.h5", n_channels=1,
-                      metadata={"protocol": "fatigue", "controller": "C1", "t_set_c": 150.0, "bundle_id": "B7"})
+    w = SessionWriter(
+        tmp_path / "B7_run.h5",
+        n_channels=1,
+        metadata={"protocol": "fatigue", "controller": "C1", "t_set_c": 150.0, "bundle_id": "B7"},
+    )
     w.append_sample(0.2, (30.0,), 0.1, 0.5, 0.4, 0, 1, 1, 0.0, (0,), 0, 1)
     for c in (1, 2, 3):
         w.add_cycle(cycle=c, t_start_s=0.0, t_end_s=1.0, n_samples=1)
@@ -68,8 +71,11 @@ def test_reindex_finds_a_session_the_registry_never_heard_of_and_keeps_registrat
     reg.register(BundleRecord(id="B2", operator="ana", model={"a1": 0.9}, sim_state=[{"h": 0.5}]))
     reg.record_session("B2", tmp_path / "B2_a.h5", 4, 130.0, "fatigue")  # a session file that was since removed
     # A run killed between closing its session and recording it:
-    w = SessionWriter(tmp_path / "B2_b.h5", n_channels=1,
-                      metadata={"protocol": "fatigue", "controller": "C2", "t_set_c": 140.0, "bundle_id": "B2"})
+    w = SessionWriter(
+        tmp_path / "B2_b.h5",
+        n_channels=1,
+        metadata={"protocol": "fatigue", "controller": "C2", "t_set_c": 140.0, "bundle_id": "B2"},
+    )
     w.add_cycle(cycle=1, t_start_s=0.0, t_end_s=1.0, n_samples=1)
     w.close("completed")
     (tmp_path / "cut.h5").write_bytes((tmp_path / "B2_b.h5").read_bytes()[:500])

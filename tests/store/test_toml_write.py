@@ -9,9 +9,19 @@ from smatui.store.toml_write import dumps
 
 
 def test_round_trip_of_scalars_lists_and_tables():
-    doc = {"name": 'odd "name" \\ with é and\nnewline', "n": 3, "x": 0.1, "big": 1e300, "neg": -2.5, "ok": True,
-           "temps": [100.0, 117.5], "names": ["a", "b c"], "empty": [], "key with space": 1,
-           "trial": [{"index": 1, "t_set_c": 140.0, "why": ""}, {"index": 2, "t_set_c": 160.0, "why": "bisect"}]}
+    doc = {
+        "name": 'odd "name" \\ with é and\nnewline',
+        "n": 3,
+        "x": 0.1,
+        "big": 1e300,
+        "neg": -2.5,
+        "ok": True,
+        "temps": [100.0, 117.5],
+        "names": ["a", "b c"],
+        "empty": [],
+        "key with space": 1,
+        "trial": [{"index": 1, "t_set_c": 140.0, "why": ""}, {"index": 2, "t_set_c": 160.0, "why": "bisect"}],
+    }
     assert tomllib.loads(dumps(doc)) == doc
 
 

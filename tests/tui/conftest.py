@@ -51,13 +51,27 @@ class RigBox:
 def make_settings(root: Path, rig_box: RigBox | None = None, step_s: float = 1.0, **kw) -> TuiSettings:
     kw.setdefault("calibration_minutes", 3)
     kw.setdefault("confirm_heating", False)  # the summary dialog has tests of its own (test_heat_off.py)
-    return TuiSettings(sessions_dir=root / "sessions", reports_dir=root / "reports", now=FakeNow(step_s=step_s),
-                       animations=False, rig_poll_hz=0, rig_factory=rig_box, **kw)
+    return TuiSettings(
+        sessions_dir=root / "sessions",
+        reports_dir=root / "reports",
+        now=FakeNow(step_s=step_s),
+        animations=False,
+        rig_poll_hz=0,
+        rig_factory=rig_box,
+        **kw,
+    )
 
 
 def register(root: Path, bundle_id: str = "B01", **fields) -> BundleRecord:
-    rec = BundleRecord(id=bundle_id, thermocouples=fields.pop("thermocouples", ["TC0", "TC1"]), limb="L3",
-                       fabricated="2025-03-10", operator="JD", registered_at="2025-03-14T08:00:00", **fields)
+    rec = BundleRecord(
+        id=bundle_id,
+        thermocouples=fields.pop("thermocouples", ["TC0", "TC1"]),
+        limb="L3",
+        fabricated="2025-03-10",
+        operator="JD",
+        registered_at="2025-03-14T08:00:00",
+        **fields,
+    )
     BundleRegistry(root / "sessions").register(rec)
     return rec
 

@@ -32,12 +32,21 @@ async def test_f2_switches_the_heaters_off_at_once_then_asks_whether_to_resume(t
     async with app.run_test(size=(120, 50)) as pilot:
         screen = await _setup(pilot, app)
         await pilot.press("ctrl+s")
-        await wait_for(pilot, lambda: box.rig.applied_duties[0] > 0 and screen.last_record is not None
-                       and screen.last_record.phase == Phase.HEAT, what="heating")
+        await wait_for(
+            pilot,
+            lambda: (
+                box.rig.applied_duties[0] > 0
+                and screen.last_record is not None
+                and screen.last_record.phase == Phase.HEAT
+            ),
+            what="heating",
+        )
         await pilot.press("f2")
         assert box.rig.applied_duties == OFF  # at once: before any question, before the loop's next period
         await pilot.pause()
-        assert isinstance(app.screen, ConfirmDialog) and "Every heater is off" in text(app.screen.query_one("#question"))
+        assert isinstance(app.screen, ConfirmDialog) and "Every heater is off" in text(
+            app.screen.query_one("#question")
+        )
         await wait_for(pilot, lambda: screen.runner.loop.heat_held, what="hold")
         await pilot.pause(0.6)
         assert box.rig.applied_duties == OFF and screen.running  # the run waits, heaters off

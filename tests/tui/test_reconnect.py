@@ -40,5 +40,6 @@ async def test_home_screen_reconnects_after_a_lost_link(tmp_path):
         assert "ch0" in text(status)
         rigs[0].lost = True
         await wait_for(pilot, lambda: rigs[0].reconnects == 1, timeout_s=10, what="reconnect")
-        await wait_for(pilot, lambda: "ch0" in text(status) and "lost" not in text(status), timeout_s=10,
-                       what="live view back")
+        await wait_for(
+            pilot, lambda: "ch0" in text(status) and "lost" not in text(status), timeout_s=10, what="live view back"
+        )

@@ -23,8 +23,11 @@ def sessions(tmp_path_factory):
         assert main(["run", *common, "--cycles", "3", "--bundle", bundle]) == 0
     assert main(["run", *common, "--protocol", "lift", "--cycles", "2", "--bundle", "B01"]) in (0, 1)
     # An aborted trial that never finished a cycle.
-    w = SessionWriter(folder / "B03_fatigue_C1_140C_20250314-100000.h5", n_channels=4,
-                      metadata={"protocol": "fatigue", "controller": "C1", "t_set_c": 140.0, "bundle_id": "B03"})
+    w = SessionWriter(
+        folder / "B03_fatigue_C1_140C_20250314-100000.h5",
+        n_channels=4,
+        metadata={"protocol": "fatigue", "controller": "C1", "t_set_c": 140.0, "bundle_id": "B03"},
+    )
     w.event(0.0, "start", "C1 on channel 0")
     w.close("aborted")
     return folder
@@ -42,7 +45,9 @@ async def test_report_shows_lift_results_and_leaves_zero_cycle_sessions_out(sess
         screen = app.screen
         assert isinstance(screen, ReportScreen)
         sl = screen.query_one("#session-list")
-        labels = {str(sl.get_option_at_index(i).prompt): sl.get_option_at_index(i).value for i in range(sl.option_count)}
+        labels = {
+            str(sl.get_option_at_index(i).prompt): sl.get_option_at_index(i).value for i in range(sl.option_count)
+        }
         aborted = next(v for k, v in labels.items() if k.startswith("B03_"))
         assert aborted not in sl.selected and len(sl.selected) == 3  # two trials and the lift
         assert any("lift, C1" in k for k in labels)
@@ -57,8 +62,9 @@ async def test_report_shows_lift_results_and_leaves_zero_cycle_sessions_out(sess
         lift = text(screen.query_one("#lift-text"))
         assert lift and "B01" in lift
         await pilot.press("ctrl+e")
-        await wait_for(pilot, lambda: "Exported" in text(screen.query_one("#report-status")), timeout_s=60,
-                       what="export")
+        await wait_for(
+            pilot, lambda: "Exported" in text(screen.query_one("#report-status")), timeout_s=60, what="export"
+        )
         assert str(sessions.parent / "reports") in text(screen.query_one("#report-status"))
         doc = json.loads((sessions.parent / "reports" / "report.json").read_text())
         assert "lift" in doc and len(doc["trials"]) == 2

@@ -88,8 +88,15 @@ async def test_abort_during_heating_leaves_duty_zero(tmp_path):
     app = SmaApp(make_settings(tmp_path, box, speed=1.0))  # real time: C2 heats from its first period
     async with app.run_test(size=(120, 50)) as pilot:
         screen = await _start_run(pilot, app)
-        await wait_for(pilot, lambda: box.rig.applied_duties[0] > 0 and screen.last_record is not None
-                       and screen.last_record.phase == Phase.HEAT, what="heating")
+        await wait_for(
+            pilot,
+            lambda: (
+                box.rig.applied_duties[0] > 0
+                and screen.last_record is not None
+                and screen.last_record.phase == Phase.HEAT
+            ),
+            what="heating",
+        )
         await pilot.press("a")
         await pilot.pause()
         assert isinstance(app.screen, ConfirmDialog) and "Abort the run" in text(app.screen.query_one("#question"))

@@ -50,8 +50,11 @@ def records(n: int, t0: float = 0.0, t_set: float = 140.0) -> list[StepRecord]:
         force = 1.6 * max(0.0, math.sin(math.pi * x)) ** 4
         u = 0.5 if x < 0.45 else 0.0
         phase = Phase.HEAT if x < 0.3 else Phase.HOLD if x < 0.45 else Phase.COOL
-        out.append(StepRecord(t, (temp, 24.0, 24.1, 23.9), force, u, u, False, int(t // 60) + 1, int(phase), 0.0,
-                              (0, 0, 0, 0), 0, k))
+        out.append(
+            StepRecord(
+                t, (temp, 24.0, 24.1, 23.9), force, u, u, False, int(t // 60) + 1, int(phase), 0.0, (0, 0, 0, 0), 0, k
+            )
+        )
     return out
 
 
@@ -81,8 +84,12 @@ def test_checklist_with_a_failed_check(root, snap_compare):
             s.index += 1
         s.status[s.index] = "failed"
         s.results = ["  pass  thermocouple ch0: 24.0 degC, steady within 0.31 degC"]
-        s.failure = CheckResult("heat pulse ch0", False, "heating ch0 warmed ch1 instead (+0.1 degC on ch0)",
-                                "heater ch0 and thermocouple ch0 are on different wires: swap the connections, then retry")
+        s.failure = CheckResult(
+            "heat pulse ch0",
+            False,
+            "heating ch0 warmed ch1 instead (+0.1 degC on ch0)",
+            "heater ch0 and thermocouple ch0 are on different wires: swap the connections, then retry",
+        )
         s.redraw()
         await pilot.pause()
 
@@ -175,12 +182,15 @@ def test_fatigue_running(root, snap_compare):
         pilot.app.open_step("fatigue", "B01")
         await pilot.pause()
         s = pilot.app.screen
-        s.show_running(TrialSpec("C1", 140.0, 100, "B01"), Path("sessions/B01_fatigue_C1_140C_20250314-090000.h5"),
-                       88.0)
+        s.show_running(
+            TrialSpec("C1", 140.0, 100, "B01"), Path("sessions/B01_fatigue_C1_140C_20250314-090000.h5"), 88.0
+        )
         rng = np.random.default_rng(1)
         for v in range(1, 13):
             f = 1.2 + 0.4 * math.exp(-0.2 * v) + rng.normal(0, 0.01)
-            s.on_cycle_done(CycleDone(CycleSummary(v, 60.0 * (v - 1), 60.0 * v, 141.0, f, 60.0 * v - 20, 0, 0, 300, 0.3)))
+            s.on_cycle_done(
+                CycleDone(CycleSummary(v, 60.0 * (v - 1), 60.0 * v, 141.0, f, 60.0 * v - 20, 0, 0, 300, 0.3))
+            )
         s.show_records(records(300, t0=660.0))
         await wait_for(pilot, lambda: s.fit_shown_n == 12, what="decay fit")
 
@@ -228,9 +238,14 @@ def test_help(root, snap_compare):
 
 def test_fault_dialog(root, snap_compare):
     async def before(pilot):
-        pilot.app.push_screen(FaultDialog("Thermocouple fault", "thermocouple on channel 0 reports TC_OPEN",
-                                          "check its connection, then restart the run",
-                                          "The run has stopped, heaters are off and the session is saved."))
+        pilot.app.push_screen(
+            FaultDialog(
+                "Thermocouple fault",
+                "thermocouple on channel 0 reports TC_OPEN",
+                "check its connection, then restart the run",
+                "The run has stopped, heaters are off and the session is saved.",
+            )
+        )
         await pilot.pause()
 
     assert snap_compare(app_for(root), terminal_size=SIZE, run_before=before)
@@ -243,14 +258,21 @@ def test_lift_running(root, snap_compare):
         pilot.app.open_step("lift", "B01")
         await pilot.pause()
         s = pilot.app.screen
-        s.show_running(TrialSpec("C1", 140.0, 50, "B01", protocol="lift"),
-                       Path("sessions/B01_lift_C1_140C_20250314-090000.h5"), 70.0)
+        s.show_running(
+            TrialSpec("C1", 140.0, 50, "B01", protocol="lift"),
+            Path("sessions/B01_lift_C1_140C_20250314-090000.h5"),
+            70.0,
+        )
         for v in range(1, 4):
-            s.on_cycle_done(CycleDone(CycleSummary(v, 70.0 * (v - 1), 70.0 * v, 140.5, math.nan, math.nan, 0, 0, 350, 0.3)))
+            s.on_cycle_done(
+                CycleDone(CycleSummary(v, 70.0 * (v - 1), 70.0 * v, 140.5, math.nan, math.nan, 0, 0, 350, 0.3))
+            )
         s.show_records(records(300, t0=210.0))
         for v in range(1, 4):
-            s.add_displacement((70.0 * (v - 1) + 0.4 * k, (28.5 + 0.3 * v) * min(1.0, k / 20) if k < 120 else 0.0, v)
-                               for k in range(170))
+            s.add_displacement(
+                (70.0 * (v - 1) + 0.4 * k, (28.5 + 0.3 * v) * min(1.0, k / 20) if k < 120 else 0.0, v)
+                for k in range(170)
+            )
         s.pull_live()
         s.show_peaks()
         await pilot.pause()
@@ -262,8 +284,14 @@ def test_quit_confirmation(root, snap_compare):
     async def before(pilot):
         from smatui.tui.screens.dialogs import ConfirmDialog
 
-        pilot.app.push_screen(ConfirmDialog("A run is in progress. Quit anyway? Every heater goes off and the "
-                                            "session is closed with what was recorded.", "Quit", "Keep running"))
+        pilot.app.push_screen(
+            ConfirmDialog(
+                "A run is in progress. Quit anyway? Every heater goes off and the "
+                "session is closed with what was recorded.",
+                "Quit",
+                "Keep running",
+            )
+        )
         await pilot.pause()
 
     assert snap_compare(app_for(root), terminal_size=SIZE, run_before=before)
@@ -319,11 +347,14 @@ def test_small_fatigue_running(root, snap_compare):
         pilot.app.open_step("fatigue", "B01")
         await pilot.pause()
         s = pilot.app.screen
-        s.show_running(TrialSpec("C1", 140.0, 100, "B01"), Path("sessions/B01_fatigue_C1_140C_20250314-090000.h5"),
-                       88.0)
+        s.show_running(
+            TrialSpec("C1", 140.0, 100, "B01"), Path("sessions/B01_fatigue_C1_140C_20250314-090000.h5"), 88.0
+        )
         for v in range(1, 10):
             f = 1.2 + 0.4 * math.exp(-0.2 * v)
-            s.on_cycle_done(CycleDone(CycleSummary(v, 60.0 * (v - 1), 60.0 * v, 141.0, f, 60.0 * v - 20, 0, 0, 300, 0.3)))
+            s.on_cycle_done(
+                CycleDone(CycleSummary(v, 60.0 * (v - 1), 60.0 * v, 141.0, f, 60.0 * v - 20, 0, 0, 300, 0.3))
+            )
         s.show_records(records(300, t0=540.0))
         await wait_for(pilot, lambda: s.fit_shown_n == 9, what="decay fit")
 

@@ -52,8 +52,11 @@ async def test_a_200x_fatigue_run_completes_through_a_host_stall(tmp_path):
 
 
 def test_the_watchdog_is_worded_for_the_simulated_rig():
-    fault = FaultRecord("watchdog", "the board's link watchdog switched every heater off (commands arrived too late)",
-                        "check the USB link and host load")
+    fault = FaultRecord(
+        "watchdog",
+        "the board's link watchdog switched every heater off (commands arrived too late)",
+        "check the USB link and host load",
+    )
     title, what, todo = word_fault(fault.kind, fault.what, fault.todo, "sim")
     assert "simulated" in title and "USB" not in todo and "--speed" in todo
     assert what == fault.what

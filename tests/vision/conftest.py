@@ -15,8 +15,16 @@ from smatui.vision.cameras import _texture_to_plane, rotation_xyz, warp_patch
 REPO = Path(__file__).resolve().parents[2]
 
 
-def render_checkerboard(K: CameraIntrinsics, R: np.ndarray, t_mm: np.ndarray, *, cols: int = 9, rows: int = 6,
-                        square_mm: float = 20.0, seed: int = 0) -> np.ndarray:
+def render_checkerboard(
+    K: CameraIntrinsics,
+    R: np.ndarray,
+    t_mm: np.ndarray,
+    *,
+    cols: int = 9,
+    rows: int = 6,
+    square_mm: float = 20.0,
+    seed: int = 0,
+) -> np.ndarray:
     """A checkerboard with (cols x rows) inner corners, board origin at t_mm, axes R, seen by K."""
     px_per_sq = 24
     sq = np.indices((rows + 1, cols + 1)).sum(axis=0) % 2
@@ -53,8 +61,9 @@ def board_views(K: CameraIntrinsics, n: int = 10, seed: int = 1) -> list[np.ndar
 def run_python(code: str, *args: str, timeout: float = 60.0):
     import subprocess
 
-    return subprocess.run([sys.executable, "-c", code, *args], cwd=REPO, capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-c", code, *args], cwd=REPO, capture_output=True, text=True, timeout=timeout
+    )
 
 
 def rms(errors) -> float:
@@ -73,5 +82,6 @@ def vh():
     """The helpers above, for test modules (the suite runs with --import-mode=importlib: no conftest imports)."""
     import types
 
-    return types.SimpleNamespace(render_checkerboard=render_checkerboard, board_views=board_views,
-                                 run_python=run_python, rms=rms, repo=REPO)
+    return types.SimpleNamespace(
+        render_checkerboard=render_checkerboard, board_views=board_views, run_python=run_python, rms=rms, repo=REPO
+    )

@@ -41,8 +41,11 @@ def test_release_order_detector_before_families():
 
     fake = Fake()
     release_detector(fake)
-    assert calls == [("apriltag_detector_destroy", "det*", None), ("tag36h11_destroy", "fam36*", None),
-                     ("tag25h9_destroy", "fam25*", None)]
+    assert calls == [
+        ("apriltag_detector_destroy", "det*", None),
+        ("tag36h11_destroy", "fam36*", None),
+        ("tag25h9_destroy", "fam25*", None),
+    ]
     assert fake.tag_detector_ptr is None and fake.tag_families == {}
 
 
@@ -80,8 +83,10 @@ def test_processes_exit_zero_after_detecting(vh):
 
 
 def test_vision_imports_no_textual(vh):
-    code = ("import sys, smatui.vision.cameras, smatui.vision.tracker, smatui.vision.calibration, "
-            "smatui.vision.runner, smatui.vision.video_track, smatui.vision.board_calib; "
-            "print([m for m in sys.modules if m.split('.')[0] in ('textual', 'rich')])")
+    code = (
+        "import sys, smatui.vision.cameras, smatui.vision.tracker, smatui.vision.calibration, "
+        "smatui.vision.runner, smatui.vision.video_track, smatui.vision.board_calib; "
+        "print([m for m in sys.modules if m.split('.')[0] in ('textual', 'rich')])"
+    )
     r = vh.run_python(code)
     assert r.returncode == 0 and r.stdout.strip() == "[]", r.stderr

@@ -59,8 +59,9 @@ def test_video_file_in_child(tmp_path):
 
     cam = SyntheticCamera(SceneConfig(), SineLift(10.0, 0.5))
     record_synthetic_video(tmp_path / "v.avi", cam, 15)
-    with TrackerRunner(VideoSpec(str(tmp_path / "v.avi"), realtime=False), tag_size_mm=25.0,
-                       intrinsics=cam.intrinsics) as r:
+    with TrackerRunner(
+        VideoSpec(str(tmp_path / "v.avi"), realtime=False), tag_size_mm=25.0, intrinsics=cam.intrinsics
+    ) as r:
         pts = r.wait_for(100, timeout_s=15)
     assert r.ended and r.error is None
     assert [p.index for p in pts] == list(range(15)) and all(p.detected for p in pts)

@@ -61,20 +61,24 @@ def test_table_and_default_intrinsics_warning(video, vh):
 
 def test_other_tag_id_is_never_seen(video, vh):
     path, calib, _ = video
-    r = vh.run_python(CLI, "track", str(path), "--tag-size-mm", "25", "--camera-calib", str(calib),
-                      "--tag-id", "9", "--json")
+    r = vh.run_python(
+        CLI, "track", str(path), "--tag-size-mm", "25", "--camera-calib", str(calib), "--tag-id", "9", "--json"
+    )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["n_detected"] == 0 and all(f["dx_mm"] is None for f in out["frames"])
     assert "no tag36h11 tag with id 9" in r.stderr
 
 
-@pytest.mark.parametrize("argv,message", [
-    (["track", "MISSING.avi", "--tag-size-mm", "25"], "not found"),
-    (["track", "VIDEO", "--tag-size-mm", "0"], "--tag-size-mm must be a positive size"),
-    (["track", "VIDEO", "--tag-size-mm", "25", "--camera-calib", "MISSING.json"], "calibration file"),
-    (["track", "CALIB", "--tag-size-mm", "25"], "OpenCV cannot read it"),
-])
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["track", "MISSING.avi", "--tag-size-mm", "25"], "not found"),
+        (["track", "VIDEO", "--tag-size-mm", "0"], "--tag-size-mm must be a positive size"),
+        (["track", "VIDEO", "--tag-size-mm", "25", "--camera-calib", "MISSING.json"], "calibration file"),
+        (["track", "CALIB", "--tag-size-mm", "25"], "OpenCV cannot read it"),
+    ],
+)
 def test_bad_input_exit_2_one_line(video, vh, argv, message):
     path, calib, _ = video
     argv = [str(path) if a == "VIDEO" else str(calib) if a == "CALIB" else a for a in argv]

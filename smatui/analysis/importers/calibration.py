@@ -60,8 +60,9 @@ def read_calibration_csv(path) -> CalibrationData:
     if len(t) < 2:
         raise ImportFormatError(path, hline, "fewer than two data rows")
     # frombuffer shares the arrays' memory: no second copy of a large file.
-    return CalibrationData(np.frombuffer(t, dtype=float), np.frombuffer(temp, dtype=float),
-                           np.frombuffer(duty, dtype=float), "csv")
+    return CalibrationData(
+        np.frombuffer(t, dtype=float), np.frombuffer(temp, dtype=float), np.frombuffer(duty, dtype=float), "csv"
+    )
 
 
 def read_calibration(path, *, wire: str | None = None, mapping: dict | None = None) -> CalibrationData:
@@ -76,8 +77,9 @@ def read_calibration(path, *, wire: str | None = None, mapping: dict | None = No
         raise ImportFormatError(path, 4, "no wire was driven in this log (every pwm_duty column is 0)")
     if wire is None:
         if len(driven) > 1:
-            raise WireMappingError(f"{Path(path).name} drove {len(driven)} wires ({', '.join(driven)}); "
-                                   "choose one, e.g. wire=" + driven[0])
+            raise WireMappingError(
+                f"{Path(path).name} drove {len(driven)} wires ({', '.join(driven)}); choose one, e.g. wire=" + driven[0]
+            )
         wire = driven[0]
     wire = ezloophw.normalize_wire(log, wire)
     if wire not in driven:

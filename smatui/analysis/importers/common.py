@@ -49,11 +49,13 @@ def stream_lines(path):
     with open(path, "rb") as fh:
         for lineno, raw in enumerate(fh, 1):
             if lineno == 1 and raw.startswith(codecs.BOM_UTF8):
-                raw = raw[len(codecs.BOM_UTF8):]
+                raw = raw[len(codecs.BOM_UTF8) :]
             try:
                 text = raw.decode("utf-8")
             except UnicodeDecodeError:
-                raise ImportFormatError(path, lineno, "not a UTF-8 text file (is it a spreadsheet or binary file?)") from None
+                raise ImportFormatError(
+                    path, lineno, "not a UTF-8 text file (is it a spreadsheet or binary file?)"
+                ) from None
             if "\x00" in text:
                 raise ImportFormatError(path, lineno, "contains NUL bytes: not a CSV text file")
             yield text
@@ -123,8 +125,12 @@ def header_index(path, line: int, cells: list[str], required: tuple[str, ...], o
         seen.add(n)
     missing = [r for r in required if r not in names]
     if missing:
-        raise ImportFormatError(path, line, f"header lacks column(s) {', '.join(missing)}; expected "
-                                f"{','.join(required)}" + (f" (optional {','.join(optional)})" if optional else ""))
+        raise ImportFormatError(
+            path,
+            line,
+            f"header lacks column(s) {', '.join(missing)}; expected "
+            f"{','.join(required)}" + (f" (optional {','.join(optional)})" if optional else ""),
+        )
     return {n: names.index(n) for n in required + optional if n in names}
 
 

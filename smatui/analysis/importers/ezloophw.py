@@ -79,8 +79,17 @@ class WireSeries:
     def to_timeseries(self) -> TimeSeries:
         """As a TimeSeries for a session: no load cell in this format, so force is NaN; cycles derived from duty."""
         cycle, phase = derive_cycles(self.t_s, self.duty, self.duty_nominal)
-        return TimeSeries(self.t_s, self.temp_c, np.full(self.t_s.size, np.nan), self.duty, self.duty_nominal,
-                          cycle, phase, "derived", self.source)
+        return TimeSeries(
+            self.t_s,
+            self.temp_c,
+            np.full(self.t_s.size, np.nan),
+            self.duty,
+            self.duty_nominal,
+            cycle,
+            phase,
+            "derived",
+            self.source,
+        )
 
 
 @dataclass(eq=False)
@@ -108,8 +117,11 @@ class EzloopLog:
 
     def tags(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         ids = sorted({int(m[2]) for c in self.columns if (m := _TAG.match(c))})
-        return {i: (self.data.get(f"tagid_x_{i}"), self.data.get(f"tagid_y_{i}")) for i in ids
-                if f"tagid_x_{i}" in self.data and f"tagid_y_{i}" in self.data}
+        return {
+            i: (self.data.get(f"tagid_x_{i}"), self.data.get(f"tagid_y_{i}"))
+            for i in ids
+            if f"tagid_x_{i}" in self.data and f"tagid_y_{i}" in self.data
+        }
 
     def wire_series(self, mapping: dict | None = None) -> list[WireSeries]:
         """One WireSeries per driven wire; ``mapping`` overrides detection ({wire: channel})."""
@@ -118,11 +130,24 @@ class EzloopLog:
         out = []
         for wire, match in found.items():
             limb = int(_PWM.match(self.pwm_columns[wire])[1])
-            out.append(WireSeries(
-                wire, self.pwm_columns[wire], match.channel, match, self.t_s, self.data[match.channel],
-                self.data[self.pwm_columns[wire]], self.data.get(nominal.get(wire, "")),
-                self.data.get("temp_limit"), self.data.get(f"u_setpoint_limb{limb}"), self.tags(), self.params,
-                self.started, self.path))
+            out.append(
+                WireSeries(
+                    wire,
+                    self.pwm_columns[wire],
+                    match.channel,
+                    match,
+                    self.t_s,
+                    self.data[match.channel],
+                    self.data[self.pwm_columns[wire]],
+                    self.data.get(nominal.get(wire, "")),
+                    self.data.get("temp_limit"),
+                    self.data.get(f"u_setpoint_limb{limb}"),
+                    self.tags(),
+                    self.params,
+                    self.started,
+                    self.path,
+                )
+            )
         return out
 
 
@@ -139,7 +164,7 @@ def is_ezloophw(path) -> bool:
 def _parse_params(path, line: str) -> dict:
     if not line.startswith(PARAMS_KEY):
         raise ImportFormatError(path, 2, f"expected '{PARAMS_KEY},{{...}}', found {line[:30]!r}")
-    literal = line[len(PARAMS_KEY):].lstrip(",").strip()
+    literal = line[len(PARAMS_KEY) :].lstrip(",").strip()
     if len(literal) >= 2 and literal[0] == literal[-1] == '"':  # written through a CSV writer
         literal = literal[1:-1].replace('""', '"')
     try:
@@ -156,7 +181,7 @@ def read_ezloophw(path) -> EzloopLog:
     lines = read_text_lines(path)
     if not lines or not lines[0].startswith(MAGIC):
         raise ImportFormatError(path, 1, f"not an ezloophw log: line 1 should start with '{MAGIC}'")
-    started = lines[0][len(MAGIC):].lstrip(",").strip()
+    started = lines[0][len(MAGIC) :].lstrip(",").strip()
     try:
         started_at = datetime.strptime(started, "%Y-%m-%d_%H%M%S")
     except ValueError:
@@ -220,8 +245,10 @@ def _time_axis(path, data, rows) -> np.ndarray:
 
 # ---------------------------------------------------------------- which thermocouple follows which wire
 
-def _channel_scores(temp: np.ndarray, duties: np.ndarray, dt_s: float, window_s: float = 0.8,
-                    max_lag_s: float = 3.0) -> tuple[np.ndarray, np.ndarray, float]:
+
+def _channel_scores(
+    temp: np.ndarray, duties: np.ndarray, dt_s: float, window_s: float = 0.8, max_lag_s: float = 3.0
+) -> tuple[np.ndarray, np.ndarray, float]:
     """(coefficients, t-statistics, best lag in s) of each wire's duty in one channel's heating regression."""
     h = max(1, int(round(window_s / dt_s)))
     n = temp.size
@@ -256,8 +283,9 @@ def _channel_scores(temp: np.ndarray, duties: np.ndarray, dt_s: float, window_s:
     return best[1], best[2], best[3]
 
 
-def detect_mapping(log: EzloopLog, wires: list[str] | None = None,
-                   channels: list[str] | None = None) -> dict[str, ChannelMatch]:
+def detect_mapping(
+    log: EzloopLog, wires: list[str] | None = None, channels: list[str] | None = None
+) -> dict[str, ChannelMatch]:
     """{wire: ChannelMatch} for the driven wires whose thermocouple is found (see module docstring)."""
     from scipy.optimize import linear_sum_assignment
 
@@ -279,8 +307,11 @@ def detect_mapping(log: EzloopLog, wires: list[str] | None = None,
         coef[:, j], score[:, j], lags[j] = _channel_scores(log.data[ch], duties, dt_s)
     gain = np.where(coef > 0, score, 0.0)
     rows, cols = linear_sum_assignment(-gain)
-    return {wires[i]: ChannelMatch(heated[j], float(score[i, j]), float(lags[j]), "detected")
-            for i, j in zip(rows, cols) if coef[i, j] > 0 and score[i, j] >= MIN_SCORE}
+    return {
+        wires[i]: ChannelMatch(heated[j], float(score[i, j]), float(lags[j]), "detected")
+        for i, j in zip(rows, cols)
+        if coef[i, j] > 0 and score[i, j] >= MIN_SCORE
+    }
 
 
 def parse_mapping(text: str) -> dict[str, str]:
@@ -296,7 +327,7 @@ def parse_mapping(text: str) -> dict[str, str]:
 
 def normalize_wire(log: EzloopLog, wire: str) -> str:
     w = str(wire).strip()
-    w = w[len("pwm_duty_"):] if w.startswith("pwm_duty_") else w
+    w = w[len("pwm_duty_") :] if w.startswith("pwm_duty_") else w
     if w not in log.pwm_columns:
         raise WireMappingError(f"unknown wire {wire!r}; this log has {', '.join(log.pwm_columns)}")
     return w
@@ -315,8 +346,10 @@ def resolve_mapping(log: EzloopLog, override: dict | None = None) -> dict[str, C
 
     Raises WireMappingError when a driven wire has no thermocouple, or an override is invalid.
     """
-    fixed = {normalize_wire(log, w): ChannelMatch(normalize_channel(log, c), math.nan, math.nan, "override")
-             for w, c in (override or {}).items()}
+    fixed = {
+        normalize_wire(log, w): ChannelMatch(normalize_channel(log, c), math.nan, math.nan, "override")
+        for w, c in (override or {}).items()
+    }
     used = [m.channel for m in fixed.values()]
     if len(set(used)) != len(used):
         raise WireMappingError("the mapping gives one thermocouple to two wires")
@@ -325,7 +358,9 @@ def resolve_mapping(log: EzloopLog, override: dict | None = None) -> dict[str, C
     found = detect_mapping(log, rest, [c for c in log.temp_columns if c not in used]) if rest else {}
     missing = [w for w in rest if w not in found]
     if missing:
-        raise WireMappingError(f"no thermocouple follows {', '.join(missing)} in {Path(log.path).name}; "
-                               "give the mapping, e.g. " + ",".join(f"{w}=MCPtemp_N" for w in missing))
+        raise WireMappingError(
+            f"no thermocouple follows {', '.join(missing)} in {Path(log.path).name}; "
+            "give the mapping, e.g. " + ",".join(f"{w}=MCPtemp_N" for w in missing)
+        )
     merged = {**fixed, **found}
     return {w: merged[w] for w in list(fixed) + rest}

@@ -42,11 +42,19 @@ def read_percycle_csv(path) -> list[TrialRecord]:
         key = (controller, t_set, bundle)
         g = groups.setdefault(key, {"cycles": {}, "session": session, "line": lineno})
         if int(cyc) in g["cycles"]:
-            raise ImportFormatError(path, lineno, f"cycle {int(cyc)} of {controller} at {t_set:g} degC"
-                                    + (f" bundle {bundle}" if bundle else "") + " appears twice")
+            raise ImportFormatError(
+                path,
+                lineno,
+                f"cycle {int(cyc)} of {controller} at {t_set:g} degC"
+                + (f" bundle {bundle}" if bundle else "")
+                + " appears twice",
+            )
         if session and g["session"] and session != g["session"]:
-            raise ImportFormatError(path, lineno, f"session '{session}' differs from '{g['session']}' for the same "
-                                    "controller, T_SET and bundle")
+            raise ImportFormatError(
+                path,
+                lineno,
+                f"session '{session}' differs from '{g['session']}' for the same controller, T_SET and bundle",
+            )
         g["cycles"][int(cyc)] = f
     if not groups:
         raise ImportFormatError(path, hline, "no data rows after the header")
@@ -55,7 +63,15 @@ def read_percycle_csv(path) -> list[TrialRecord]:
     for (controller, t_set, bundle), g in groups.items():
         order = sorted(g["cycles"])
         name = g["session"] or f"{stem}:{controller}-{t_set:g}C" + (f"-{bundle}" if bundle else "")
-        trials.append(TrialRecord(name, bundle, controller, t_set, np.array(order, dtype=np.int64),
-                                  np.array([g["cycles"][c] for c in order], dtype=float)))
+        trials.append(
+            TrialRecord(
+                name,
+                bundle,
+                controller,
+                t_set,
+                np.array(order, dtype=np.int64),
+                np.array([g["cycles"][c] for c in order], dtype=float),
+            )
+        )
     trials.sort(key=lambda r: (r.controller, r.t_set_c, r.bundle or ""))
     return trials

@@ -86,7 +86,7 @@ def phases_for_cycles(cycle, duty, duty_nominal=None) -> np.ndarray:
         phase[idx] = PHASE_COOL
         heat = idx[on[idx]]
         if heat.size:
-            phase[heat[0]:heat[-1] + 1] = PHASE_HEAT
+            phase[heat[0] : heat[-1] + 1] = PHASE_HEAT
     return phase
 
 
@@ -131,5 +131,6 @@ def read_timeseries_csv(path, *, merge_gap_s: float = MERGE_GAP_S) -> TimeSeries
     else:
         cycle, phase = derive_cycles(arr["t_s"], arr["duty"], nominal, merge_gap_s=merge_gap_s)
         source = "derived"
-    return TimeSeries(arr["t_s"], arr["temp_c"], arr["force_n"], arr["duty"], nominal, cycle, phase, source,
-                      str(Path(path)))
+    return TimeSeries(
+        arr["t_s"], arr["temp_c"], arr["force_n"], arr["duty"], nominal, cycle, phase, source, str(Path(path))
+    )

@@ -94,8 +94,13 @@ class StepScreen(Screen):
                 self.aborting()
 
         self.app.push_screen(
-            ConfirmDialog(f"Abort the {what}? Heaters go off at once; everything recorded so far is kept.",
-                          "Abort", "Keep running"), answer)
+            ConfirmDialog(
+                f"Abort the {what}? Heaters go off at once; everything recorded so far is kept.",
+                "Abort",
+                "Keep running",
+            ),
+            answer,
+        )
 
     def aborting(self) -> None:
         """Override: show that the stop was requested."""

@@ -58,9 +58,11 @@ class CalibrationScreen(StepScreen):
         yield Header(show_clock=False)
         yield RigBar(id="rig-bar")
         with VerticalScroll(id="calibration"):
-            yield Static(f"[b]Calibrate bundle {self.bundle_id}[/b]: random PWM on one wire (duty 0-0.6, held below "
-                         f"the ceiling), then a fit of T\\[k+1] = a1 T\\[k] + a2 u\\[k] + a3.",  # [k] escaped: it is markup
-                         classes="section")
+            yield Static(
+                f"[b]Calibrate bundle {self.bundle_id}[/b]: random PWM on one wire (duty 0-0.6, held below "
+                f"the ceiling), then a fit of T\\[k+1] = a1 T\\[k] + a2 u\\[k] + a3.",  # [k] escaped: it is markup
+                classes="section",
+            )
             with Horizontal(classes="field", id="cal-setup"):
                 yield Label("Minutes", classes="field-label")
                 yield Input(str(self.settings.calibration_minutes), id="minutes", type="number")
@@ -68,7 +70,11 @@ class CalibrationScreen(StepScreen):
                 yield Input("0", id="channel")  # not type="integer": that drops a typed "."
                 yield Label("Ceiling degC", classes="field-label")
                 yield Input(f"{RandomPWMParams().temp_limit_c:g}", id="ceiling", type="number")
-            yield Static("Start with the wire at room temperature. Press [b]ctrl+s[/b] to start.", id="cal-status", classes="hint")
+            yield Static(
+                "Start with the wire at room temperature. Press [b]ctrl+s[/b] to start.",
+                id="cal-status",
+                classes="hint",
+            )
             yield ProgressBar(id="cal-progress", show_eta=False)
             yield Trace("Temperature", "degC", id="cal-temp")
             yield Trace("Duty", "", ".2f", id="cal-duty", lo=0.0, hi=1.0)
@@ -136,13 +142,29 @@ class CalibrationScreen(StepScreen):
 
         def work(runner):
             # The fit needs the wire to start at room temperature: wait for it, heaters off, showing the reading.
-            cool = wait_for_room_temperature(app.rig, app.clock, channel, on_sample=runner.on_step,
-                                             stop=runner.stop_requested)
+            cool = wait_for_room_temperature(
+                app.rig, app.clock, channel, on_sample=runner.on_step, stop=runner.stop_requested
+            )
             if not cool.ready:
-                return None, ("stopped while waiting for the wire to cool" if runner.stop_requested() else
-                              f"the wire was still at {cool.temp_c:.1f} degC after {fmt_duration(cool.t_s)}"), None
-            fit, run_status, p = run_calibration(app.rig, app.clock, path, channel=channel, params=params, seed=seed,
-                                                 bundle=self.bundle_id, listener=runner)
+                return (
+                    None,
+                    (
+                        "stopped while waiting for the wire to cool"
+                        if runner.stop_requested()
+                        else f"the wire was still at {cool.temp_c:.1f} degC after {fmt_duration(cool.t_s)}"
+                    ),
+                    None,
+                )
+            fit, run_status, p = run_calibration(
+                app.rig,
+                app.clock,
+                path,
+                channel=channel,
+                params=params,
+                seed=seed,
+                bundle=self.bundle_id,
+                listener=runner,
+            )
             plot = measured_vs_predicted(p, fit.model, channel) if fit is not None else None
             return fit, run_status, plot
 
@@ -152,8 +174,10 @@ class CalibrationScreen(StepScreen):
         self.query_one("#cal-duty", Trace).clear()
         self.set_phase("running")
         self.set_focus(None)
-        status.update(f"[yellow]Calibrating channel {channel} for {fmt_duration(self.duration_s)}[/yellow] "
-                      "(escape aborts; heaters off at once)")
+        status.update(
+            f"[yellow]Calibrating channel {channel} for {fmt_duration(self.duration_s)}[/yellow] "
+            "(escape aborts; heaters off at once)"
+        )
         self.start_runner("calibration", work)
 
     def pull_live(self) -> None:
@@ -170,10 +194,13 @@ class CalibrationScreen(StepScreen):
         if not steps:  # still waiting for the wire to cool: bare rig samples
             temp = recs[-1].temps_c[ch]
             room = room_temperature_c(recs[-1].temps_c, ch)
-            room_text = f"room {room:.1f} degC (the other channels)" if room is not None else "no other channel to compare"
+            room_text = (
+                f"room {room:.1f} degC (the other channels)" if room is not None else "no other channel to compare"
+            )
             self.query_one("#cal-status", Static).update(
                 f"Waiting for the wire to cool to room temperature before calibrating: ch{ch} {temp:.1f} degC, "
-                f"{room_text}; heaters off (escape aborts)")
+                f"{room_text}; heaters off (escape aborts)"
+            )
             return
         self.query_one("#cal-temp", Trace).push(r.temps_c[ch] for r in steps)
         self.query_one("#cal-duty", Trace).push(r.u for r in steps)
@@ -182,7 +209,8 @@ class CalibrationScreen(StepScreen):
         if self.phase == "running":
             self.query_one("#cal-status", Static).update(
                 f"[yellow]Calibrating channel {ch}[/yellow]: {fmt_duration(t)} of {fmt_duration(self.duration_s)}, "
-                f"time left {fmt_duration(self.duration_s - t)}   (escape aborts; heaters off at once)")
+                f"time left {fmt_duration(self.duration_s - t)}   (escape aborts; heaters off at once)"
+            )
 
     def aborting(self) -> None:
         self.query_one("#cal-status", Static).update("[yellow]Stopping: heaters off...[/yellow]")
@@ -203,8 +231,10 @@ class CalibrationScreen(StepScreen):
             return
         if fit is None:
             self.set_phase("failed")
-            status.update(f"[red]Calibration run ended '{run_status}' before it finished.[/red] Heaters are off; the "
-                          f"partial run is kept in {self.session_path}.")
+            status.update(
+                f"[red]Calibration run ended '{run_status}' before it finished.[/red] Heaters are off; the "
+                f"partial run is kept in {self.session_path}."
+            )
             result.update("Press [b]r[/b] to repeat (let the wire cool first).")
             return
         self.record_session()
@@ -223,8 +253,11 @@ class CalibrationScreen(StepScreen):
         failed = [c for c in fit.checks if not c.ok]
         self.query_one("#cal-status", Static).update(
             f"[red]Calibration refused: {failed[0].detail}.[/red] Heaters are off. Press [b]r[/b] to repeat: "
-            f"{failed[0].todo}." if failed else
-            "[green]Calibration finished.[/green] Heaters are off. Check the fit, then [b]a[/b] accepts it or [b]r[/b] repeats the run.")
+            f"{failed[0].todo}."
+            if failed
+            else "[green]Calibration finished.[/green] Heaters are off. Check the fit, then [b]a[/b] accepts it or "
+            "[b]r[/b] repeats the run."
+        )
         lines = [
             f"[b]Fitted model[/b] ({fit.method}, {fit.samples} samples, scored on {fit.test_samples} held out)",
             f"  T_amb {m.t_amb_c:.2f} degC   alpha1 {m.alpha1:.4f} /s   alpha2 {m.alpha2:.2f} degC/s   "
@@ -253,8 +286,9 @@ class CalibrationScreen(StepScreen):
         if self.phase != "fitted" or self.fit is None or not self.fit.accepted:
             return
         try:
-            bench.accept_calibration(self.registry, self.bundle_id, self.fit, self.session_path, self.channel,
-                                     now=self.settings.now())
+            bench.accept_calibration(
+                self.registry, self.bundle_id, self.fit, self.session_path, self.channel, now=self.settings.now()
+            )
         except CalibrationError as exc:  # the screen offers no accept for a refused fit; this guards the guard
             self.notify(f"{exc}", severity="error")
             return
@@ -263,8 +297,10 @@ class CalibrationScreen(StepScreen):
             return
         self.set_phase("accepted")
         self.query_one("#cal-status", Static).update(
-            f"[green]Model accepted and stored with bundle {self.bundle_id}[/green]; the supervisor uses it from now on. "
-            "Next: a fatigue run (press [b]f[/b]) or escape for home.")
+            f"[green]Model accepted and stored with bundle {self.bundle_id}[/green]; the supervisor uses it from now "
+            "on. "
+            "Next: a fatigue run (press [b]f[/b]) or escape for home."
+        )
 
     def action_repeat(self) -> None:
         if self.phase in ("fitted", "refused", "failed"):
@@ -273,7 +309,12 @@ class CalibrationScreen(StepScreen):
             self.query_one("#cal-status", Static).update("Let the wire cool, then press [b]ctrl+s[/b] to start again.")
 
     def check_action(self, action: str, parameters) -> bool | None:
-        allowed = {"fatigue": ("accepted",), "start": ("setup",), "accept": ("fitted",), "repeat": ("fitted", "refused", "failed")}
+        allowed = {
+            "fatigue": ("accepted",),
+            "start": ("setup",),
+            "accept": ("fitted",),
+            "repeat": ("fitted", "refused", "failed"),
+        }
         return self.phase in allowed[action] if action in allowed else True
 
     BINDINGS = BINDINGS + [Binding("f", "fatigue", "Fatigue run")]

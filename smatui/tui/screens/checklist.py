@@ -40,12 +40,17 @@ RIG_HINT = {
     "rig_lc": "Heaters stay off; the load cell is read for a few seconds. Do not touch the limb or the plate.",
     "rig_pulse": "Each wire in turn is heated briefly (low duty, stopped early if it gets warm); keep hands clear.",
     "rig_drills": "Wire 0 is heated to 140 degC twice; each time the control loop is made to stall or go silent, and "
-                  "the heaters must be off within 0.6 s. About a minute; keep hands clear.",
+    "the heaters must be off within 0.6 s. About a minute; keep hands clear.",
 }
 
 # The marks are escaped: "[x]" unescaped is a markup tag and would vanish.
-MARK = {"pending": r"[dim]\[ ][/dim]", "current": "[b]>[/b]  ", "done": r"[green]\[x][/green]",
-        "failed": r"[red]\[!][/red]", "running": r"[yellow]\[~][/yellow]"}
+MARK = {
+    "pending": r"[dim]\[ ][/dim]",
+    "current": "[b]>[/b]  ",
+    "done": r"[green]\[x][/green]",
+    "failed": r"[red]\[!][/red]",
+    "running": r"[yellow]\[~][/yellow]",
+}
 
 
 class ChecklistScreen(StepScreen):
@@ -83,8 +88,11 @@ class ChecklistScreen(StepScreen):
         yield Header(show_clock=False)
         yield RigBar(id="rig-bar")
         with VerticalScroll(id="checklist"):
-            yield Static(f"[b]Hot-swap checklist for bundle {self.bundle_id}[/b]  ({len(rec.thermocouples)} wires: "
-                         f"{', '.join(f'ch{i} {tc}' for i, tc in enumerate(rec.thermocouples))})", classes="section")
+            yield Static(
+                f"[b]Hot-swap checklist for bundle {self.bundle_id}[/b]  ({len(rec.thermocouples)} wires: "
+                f"{', '.join(f'ch{i} {tc}' for i, tc in enumerate(rec.thermocouples))})",
+                classes="section",
+            )
             yield Static(id="steps", classes="panel")
             yield Static(id="current", classes="panel current")
             yield Static(id="results", classes="panel")
@@ -117,25 +125,38 @@ class ChecklistScreen(StepScreen):
         confirm.display = not self.complete and self.failure is None
         cur.remove_class("failed")
         if self.complete:
-            cur.update("[green][b]All steps passed.[/b][/green] The checks are stored with the bundle, which is now "
-                       "'checked'. Next: calibrate its thermal model (press [b]k[/b]), or escape for home.")
+            cur.update(
+                "[green][b]All steps passed.[/b][/green] The checks are stored with the bundle, which is now "
+                "'checked'. Next: calibrate its thermal model (press [b]k[/b]), or escape for home."
+            )
         elif self.failure is not None:
             f = self.failure
             cur.add_class("failed")
-            cur.update(f"[red][b]Check failed: {f.step}[/b][/red]: {f.detail}\n[b]What to do:[/b] {f.what_to_do}\n"
-                       "The next step stays blocked until this check passes. Press [b]r[/b] to run it again.")
+            cur.update(
+                f"[red][b]Check failed: {f.step}[/b][/red]: {f.detail}\n[b]What to do:[/b] {f.what_to_do}\n"
+                "The next step stays blocked until this check passes. Press [b]r[/b] to run it again."
+            )
         elif self.status[self.index] == "running":
-            cur.update(f"[yellow]Running: {self.steps[self.index][1]}[/yellow]\n{RIG_HINT[self.steps[self.index][0]]}  "
-                       "(escape aborts, heaters off)")
+            cur.update(
+                f"[yellow]Running: {self.steps[self.index][1]}[/yellow]\n{RIG_HINT[self.steps[self.index][0]]}  "
+                "(escape aborts, heaters off)"
+            )
         else:
             key, text, rig = self.steps[self.index]
             if rig:
                 confirm.label = "Run check (enter)"
-                cur.update(f"Step {self.index + 1} (rig check): [b]{text}[/b]\n{RIG_HINT[key]}\nPress [b]enter[/b] to run the check.")
+                cur.update(
+                    f"Step {self.index + 1} (rig check): [b]{text}[/b]\n{RIG_HINT[key]}\nPress [b]enter[/b] to run "
+                    "the check."
+                )
             else:
                 confirm.label = "Done (enter)"
-                cur.update(f"Step {self.index + 1}: [b]{text}[/b]\nDo this step, then press [b]enter[/b] to confirm it.")
-        self.query_one("#results", Static).update("\n".join(self.results) or "[dim]Rig check results appear here.[/dim]")
+                cur.update(
+                    f"Step {self.index + 1}: [b]{text}[/b]\nDo this step, then press [b]enter[/b] to confirm it."
+                )
+        self.query_one("#results", Static).update(
+            "\n".join(self.results) or "[dim]Rig check results appear here.[/dim]"
+        )
 
     def check_action(self, action: str, parameters) -> bool | None:
         if action == "retry":
@@ -152,7 +173,9 @@ class ChecklistScreen(StepScreen):
 
     # --- actions ------------------------------------------------------------------------------------
     def on_button_pressed(self, event: Button.Pressed) -> None:
-        {"confirm": self.action_confirm, "retry": self.action_retry, "calibrate": self.action_calibrate}[event.button.id]()
+        {"confirm": self.action_confirm, "retry": self.action_retry, "calibrate": self.action_calibrate}[
+            event.button.id
+        ]()
 
     def action_confirm(self) -> None:
         if self.running or self.complete:
@@ -164,7 +187,9 @@ class ChecklistScreen(StepScreen):
         if rig:
             self.start_check(key)
         else:
-            self.store([CheckResult(text, True, f"confirmed by {self.registry.get(self.bundle_id).operator or 'operator'}")])
+            self.store(
+                [CheckResult(text, True, f"confirmed by {self.registry.get(self.bundle_id).operator or 'operator'}")]
+            )
             self.advance()
 
     def action_retry(self) -> None:
@@ -241,11 +266,23 @@ class ChecklistScreen(StepScreen):
                 break
             spec = TrialSpec("C1", 140.0, 3, self.bundle_id, protocol="drill")
             path = resolve_session_path(self.settings.sessions_dir, None, spec)
-            res = run_drill(fault, app.rig, app.clock, model, path, bundle=self.bundle_id,
-                            rig_kind=self.settings.rig_kind, bundle_record=record.to_dict() if record else None)
-            r = CheckResult(f"drill {fault}", res.passed, res.why,
-                            "" if res.passed else "do not leave the rig unattended until this drill passes",
-                            res.to_json())
+            res = run_drill(
+                fault,
+                app.rig,
+                app.clock,
+                model,
+                path,
+                bundle=self.bundle_id,
+                rig_kind=self.settings.rig_kind,
+                bundle_record=record.to_dict() if record else None,
+            )
+            r = CheckResult(
+                f"drill {fault}",
+                res.passed,
+                res.why,
+                "" if res.passed else "do not leave the rig unattended until this drill passes",
+                res.to_json(),
+            )
             runner.target.post_message(CheckDone(r))
             out.append(r)
             if not r.ok:
@@ -271,19 +308,37 @@ class ChecklistScreen(StepScreen):
     def procedure_finished(self, message: ProcedureFinished) -> None:
         key = self.steps[self.index][0]
         if message.error is not None:
-            results = [CheckResult(self.steps[self.index][1], False, f"the check stopped: {message.error}",
-                                   "check the rig connection (cable, power), then retry")]
+            results = [
+                CheckResult(
+                    self.steps[self.index][1],
+                    False,
+                    f"the check stopped: {message.error}",
+                    "check the rig connection (cable, power), then retry",
+                )
+            ]
         else:
             results = list(message.result or [])
             if message.runner.stop_requested():
-                results.append(CheckResult(self.steps[self.index][1], False, "stopped by the operator before it finished",
-                                           "press r to run the check again"))
+                results.append(
+                    CheckResult(
+                        self.steps[self.index][1],
+                        False,
+                        "stopped by the operator before it finished",
+                        "press r to run the check again",
+                    )
+                )
         stepwise = ("rig_pulse", "rig_drills")  # these post each result as it comes
         if key not in stepwise or message.error is not None or message.runner.stop_requested():
             new = results if key not in stepwise else results[-1:]
             self.results.extend(self._line(r) for r in new)
-        if key == "rig_pulse" and len(results) < len(self.registry.get(self.bundle_id).thermocouples) and all(r.ok for r in results):
-            results.append(CheckResult(self.steps[self.index][1], False, "not every wire was pulsed", "press r to run it again"))
+        if (
+            key == "rig_pulse"
+            and len(results) < len(self.registry.get(self.bundle_id).thermocouples)
+            and all(r.ok for r in results)
+        ):
+            results.append(
+                CheckResult(self.steps[self.index][1], False, "not every wire was pulsed", "press r to run it again")
+            )
         self.store(results)
         failed = next((r for r in results if not r.ok), None)
         if failed is None and results:

@@ -71,7 +71,9 @@ class FaultDialog(ModalScreen[None]):
 
     BINDINGS = [Binding("enter,escape", "close", "OK")]
 
-    def __init__(self, title: str, what: str, what_to_do: str = "", state: str = "Heaters are off and the session is saved.") -> None:
+    def __init__(
+        self, title: str, what: str, what_to_do: str = "", state: str = "Heaters are off and the session is saved."
+    ) -> None:
         super().__init__()
         self.title_text, self.what, self.what_to_do, self.state = title, what, what_to_do, state
 
@@ -102,16 +104,19 @@ HELP_TEMPLATE = """\
 2. **Hot-swap checklist** (home: `c`). Do each step and press `enter`. Steps marked *rig check* are
    measured by the rig: `enter` runs them. A failed check says why and what to do; fix it, press `r` to retry.
 3. **Calibrate** (home: `k`). A random-PWM run heats one wire; then the fitted thermal model is shown.
-   `{cal_start}` starts it; `{cal_accept}` accepts the fit (stored with the bundle, used by the supervisor), `{cal_repeat}` repeats.
+   `{cal_start}` starts it; `{cal_accept}` accepts the fit (stored with the bundle, used by the supervisor),
+   `{cal_repeat}` repeats.
 4. **Fatigue run** (home: `f`). Choose C1 or C2, T_SET and cycles; the expected duration is shown.
-   `{fatigue_start}` starts. While running: `{fatigue_pause}` pause at the end of the cycle / resume, `{fatigue_abort}` abort
-   (heaters off).
+   `{fatigue_start}` starts. While running: `{fatigue_pause}` pause at the end of the cycle / resume,
+   `{fatigue_abort}` abort (heaters off).
 5. **Validation lift** (home: `l`): the 50 g lift set-up checklist and run screen.
 6. **Report** (home: `r`): tick sessions with `space`, `{report_analyse}` analyses, `{report_export}` exports report.md
    and figures.
 
 ## Keys everywhere
 - `ctrl+p` command palette (every step by name) · `f1` or `?` this help · `escape` back · `ctrl+q` quit.
+- `f2` (HEAT OFF, on every screen) switches every heater off at once; a run then waits and asks whether to
+  resume or end.
 - Quitting during a run asks first; every way out turns every heater off and closes the session file.
 - Mouse works too: click buttons, rows and fields.
 
@@ -134,11 +139,16 @@ def help_text() -> str:
     from .report import ReportScreen
 
     return HELP_TEMPLATE.format(
-        register_save=key_for(RegisterScreen, "save"), cal_start=key_for(CalibrationScreen, "start"),
-        cal_accept=key_for(CalibrationScreen, "accept"), cal_repeat=key_for(CalibrationScreen, "repeat"),
-        fatigue_start=key_for(FatigueScreen, "start"), fatigue_pause=key_for(FatigueScreen, "pause"),
-        fatigue_abort=key_for(FatigueScreen, "abort"), report_analyse=key_for(ReportScreen, "analyse"),
-        report_export=key_for(ReportScreen, "export"))
+        register_save=key_for(RegisterScreen, "save"),
+        cal_start=key_for(CalibrationScreen, "start"),
+        cal_accept=key_for(CalibrationScreen, "accept"),
+        cal_repeat=key_for(CalibrationScreen, "repeat"),
+        fatigue_start=key_for(FatigueScreen, "start"),
+        fatigue_pause=key_for(FatigueScreen, "pause"),
+        fatigue_abort=key_for(FatigueScreen, "abort"),
+        report_analyse=key_for(ReportScreen, "analyse"),
+        report_export=key_for(ReportScreen, "export"),
+    )
 
 
 class HelpScreen(ModalScreen[None]):

@@ -133,8 +133,15 @@ class RunScreen(StepScreen):
             controller, t_set, cycles, channel = self.form_values()
         except (FieldError, LimitError) as exc:
             raise TrialError(str(exc)) from None
-        spec = TrialSpec(controller=controller, t_set_c=t_set, cycles=cycles, bundle=self.bundle_id,
-                         channel=channel, seed=self.settings.seed, protocol=self.protocol)
+        spec = TrialSpec(
+            controller=controller,
+            t_set_c=t_set,
+            cycles=cycles,
+            bundle=self.bundle_id,
+            channel=channel,
+            seed=self.settings.seed,
+            protocol=self.protocol,
+        )
         spec.validate(self.app.rig.info.n_channels)
         return spec
 
@@ -145,8 +152,14 @@ class RunScreen(StepScreen):
         if choice.problem:
             return choice, f"The {choice.problem}.", "error"
         if choice.kind == "bundle":
-            return choice, (f"Model: bundle {self.bundle_id}'s accepted calibration (T_amb {m.t_amb_c:.1f} degC, "
-                            f"alpha1 {m.alpha1:.4f} /s, alpha2 {m.alpha2:.1f} degC/s)."), "ok"
+            return (
+                choice,
+                (
+                    f"Model: bundle {self.bundle_id}'s accepted calibration (T_amb {m.t_amb_c:.1f} degC, "
+                    f"alpha1 {m.alpha1:.4f} /s, alpha2 {m.alpha2:.1f} degC/s)."
+                ),
+                "ok",
+            )
         if choice.kind == "nominal":
             return choice, "Model: the rig's nominal model: this bundle is not calibrated yet (home: k).", "warning"
         return choice, "Model: the paper's coefficients: calibrate this bundle first (home: k).", "warning"
@@ -184,9 +197,12 @@ class RunScreen(StepScreen):
             wall = " of simulated time (the simulated rig runs it as fast as it can)"
         elif isinstance(clock, HasSpeed) and clock.speed != 1.0:
             wall = f" of rig time, {fmt_duration(total / clock.speed)} at {clock.speed:g}x"
-        self.set_line("#estimate", f"Expected duration: about {fmt_duration(total)}{wall} ({spec.cycles} cycles x "
-                      f"about {per:.0f} s, planned with the model; hard limit {spec.hard_limit_c:g} degC). "
-                      "Press ctrl+s to start.")
+        self.set_line(
+            "#estimate",
+            f"Expected duration: about {fmt_duration(total)}{wall} ({spec.cycles} cycles x "
+            f"about {per:.0f} s, planned with the model; hard limit {spec.hard_limit_c:g} degC). "
+            "Press ctrl+s to start.",
+        )
         warning = extrapolation_warning(choice.doc, spec.t_set_c)
         if warning:
             model_text, model_kind = f"{model_text}\nWarning: {warning}.", "warning"
@@ -198,8 +214,11 @@ class RunScreen(StepScreen):
         rec = self.registry.get(self.bundle_id)
         if rec is None or rec.cycles_done == 0:
             return "", ""
-        return (f"Bundle {self.bundle_id} has already run {rec.cycles_done} cycles ({rec.state}): the method uses a "
-                "fresh bundle per trial, so this run will not be comparable with a fresh one.", "warning")
+        return (
+            f"Bundle {self.bundle_id} has already run {rec.cycles_done} cycles ({rec.state}): the method uses a "
+            "fresh bundle per trial, so this run will not be comparable with a fresh one.",
+            "warning",
+        )
 
     # --- running ------------------------------------------------------------------------------------
     def action_start(self) -> None:
@@ -207,8 +226,9 @@ class RunScreen(StepScreen):
             return
         try:
             spec = self.read_spec()
-            name = default_session_name(spec.bundle, f"{spec.protocol}_{spec.controller}", spec.t_set_c,
-                                        now=self.settings.now())
+            name = default_session_name(
+                spec.bundle, f"{spec.protocol}_{spec.controller}", spec.t_set_c, now=self.settings.now()
+            )
             path = resolve_session_path(self.settings.sessions_dir, name, spec)
         except TrialError as exc:
             self.set_line("#setup-error", f"Cannot start: {exc}", "error")
@@ -234,6 +254,7 @@ class RunScreen(StepScreen):
         try:
             warning, stored = heating_interlock(rec, self.bundle_id, self.settings.rig_kind, what)
         except InterlockError as refusal:
+
             def overridden(text: str | None) -> None:
                 if text is None or self.phase != "setup":
                     return
@@ -257,17 +278,24 @@ class RunScreen(StepScreen):
             return
         choice, _, _ = self.choose_model(spec.channel)
         per = planned_cycle_s(spec.controller, spec.t_set_c, choice.model, **spec.generator_params)
-        summary = heating_summary(bundle=spec.bundle, controller=spec.controller, t_set_c=spec.t_set_c,
-                                  cycles=spec.cycles, expected_s=per * spec.cycles, model_source=choice.source,
-                                  rig_kind=self.settings.rig_kind)
+        summary = heating_summary(
+            bundle=spec.bundle,
+            controller=spec.controller,
+            t_set_c=spec.t_set_c,
+            cycles=spec.cycles,
+            expected_s=per * spec.cycles,
+            model_source=choice.source,
+            rig_kind=self.settings.rig_kind,
+        )
         note = f"\n\nNote: {warning}." if warning else ""
 
         def answer(yes: bool | None) -> None:
             if yes and self.phase == "setup":
                 self.begin(spec, path, meta)
 
-        self.app.push_screen(ConfirmDialog(f"Start heating?\n\n{summary}.{note}", "Start heating", "Cancel",
-                                           danger=False), answer)
+        self.app.push_screen(
+            ConfirmDialog(f"Start heating?\n\n{summary}.{note}", "Start heating", "Cancel", danger=False), answer
+        )
 
     def begin(self, spec: TrialSpec, path, session_meta: dict | None = None) -> None:
         choice, _, _ = self.choose_model(spec.channel)
@@ -356,26 +384,41 @@ class RunScreen(StepScreen):
         spec = self.spec
         if message.error is not None:
             self.panel.finish("error", f"The run stopped on an error: {message.error}. Heaters are off.")
-            self.app.push_screen(FaultDialog("Run stopped on an error", str(message.error),
-                                             "note what was happening, check the rig connection, then start a new run"))
+            self.app.push_screen(
+                FaultDialog(
+                    "Run stopped on an error",
+                    str(message.error),
+                    "note what was happening, check the rig connection, then start a new run",
+                )
+            )
             return
-        problem = bench.record_outcome(self.registry, self.bundle_id, self.session_path, result.cycles_completed,
-                                       spec.t_set_c, spec.protocol)
+        problem = bench.record_outcome(
+            self.registry, self.bundle_id, self.session_path, result.cycles_completed, spec.t_set_c, spec.protocol
+        )
         if problem:  # the session file is safe; only the registry entry is missing
             self.notify(problem, severity="error")
         duties = applied_duties(self.app.rig)
         off = "heaters off" + (f" (duties {', '.join(f'{d:g}' for d in duties)})" if duties is not None else "")
-        what = (f"{result.cycles_completed} cycles" if result.status == RunStatus.COMPLETED
-                else f"{result.reason}; {result.cycles_completed} cycles done")
-        outcome = {RunStatus.COMPLETED: "Run completed", RunStatus.ABORTED: "Run aborted",
-                   RunStatus.FAULT: "Run stopped by a fault"}.get(result.status, str(result.status))
-        self.panel.finish(str(result.status), f"{outcome}: {what}, {off}. Saved to {self.session_path}.\n"
-                                         "Press r for the report or escape for home.")
+        what = (
+            f"{result.cycles_completed} cycles"
+            if result.status == RunStatus.COMPLETED
+            else f"{result.reason}; {result.cycles_completed} cycles done"
+        )
+        outcome = {
+            RunStatus.COMPLETED: "Run completed",
+            RunStatus.ABORTED: "Run aborted",
+            RunStatus.FAULT: "Run stopped by a fault",
+        }.get(result.status, str(result.status))
+        self.panel.finish(
+            str(result.status),
+            f"{outcome}: {what}, {off}. Saved to {self.session_path}.\nPress r for the report or escape for home.",
+        )
         if result.status == RunStatus.FAULT:
             fault = self.last_fault or FaultRecord("", result.reason, "")
             title, what, todo = word_fault(fault.kind, fault.what, fault.todo, self.app.rig.info.backend)
-            self.app.push_screen(FaultDialog(title, what, todo,
-                                             "The run has stopped, heaters are off and the session is saved."))
+            self.app.push_screen(
+                FaultDialog(title, what, todo, "The run has stopped, heaters are off and the session is saved.")
+            )
 
     def action_report(self) -> None:
         if self.phase == "finished":
@@ -397,13 +440,20 @@ class FatigueScreen(RunScreen):
         yield Header(show_clock=False)
         yield RigBar(id="rig-bar")
         with VerticalScroll(id="fatigue"):
-            yield Static(f"[b]Fatigue run for bundle {self.bundle_id}[/b]: blocked-force cycles under the "
-                         "predictive temperature supervisor.", classes="section")
+            yield Static(
+                f"[b]Fatigue run for bundle {self.bundle_id}[/b]: blocked-force cycles under the "
+                "predictive temperature supervisor.",
+                classes="section",
+            )
             with Vertical(id="setup"):
                 with Horizontal(classes="field"):
                     yield Label("Generator", classes="field-label")
-                    yield Select([("C1: temperature setpoint", "C1"), ("C2: fixed time", "C2")], value="C1",
-                                 allow_blank=False, id="controller")
+                    yield Select(
+                        [("C1: temperature setpoint", "C1"), ("C2: fixed time", "C2")],
+                        value="C1",
+                        allow_blank=False,
+                        id="controller",
+                    )
                 with Horizontal(classes="field"):
                     yield Label("T_SET (degC)", classes="field-label")
                     yield Input(f"{s.default_t_set_c:g}", id="t-set", type="number")
@@ -430,8 +480,12 @@ class FatigueScreen(RunScreen):
         return str(self.query_one("#controller", Select).value), t_set, cycles, channel
 
     def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
-        options = TrialOptions(model_source=source, bundle_record=rec.to_dict() if rec else None,
-                               extra_metadata=self.session_meta or None, loop_options=self.loop_options)
+        options = TrialOptions(
+            model_source=source,
+            bundle_record=rec.to_dict() if rec else None,
+            extra_metadata=self.session_meta or None,
+            loop_options=self.loop_options,
+        )
         result, _ = run_trial(spec, rig, clock, model, path, options=options, listener=runner)
         return result
 
@@ -471,14 +525,18 @@ class FatigueScreen(RunScreen):
         fit = message.fit
         if fit.ok:
             lo, hi = fit.f_inf_ci_n
-            self.panel.set_side(f"[b]Decay fit after {message.n_cycles} cycles[/b] ({fit.model} exponential)\n"
-                                f"F_inf = c = [b]{fit.f_inf_n:.3f} N[/b]\n95 % interval [{lo:.3f}, {hi:.3f}] N\n"
-                                f"RMSE {fit.rmse_n:.4f} N" + (f"\n[dim]{escape(fit.message)}[/dim]" if fit.message else ""))
+            self.panel.set_side(
+                f"[b]Decay fit after {message.n_cycles} cycles[/b] ({fit.model} exponential)\n"
+                f"F_inf = c = [b]{fit.f_inf_n:.3f} N[/b]\n95 % interval [{lo:.3f}, {hi:.3f}] N\n"
+                f"RMSE {fit.rmse_n:.4f} N" + (f"\n[dim]{escape(fit.message)}[/dim]" if fit.message else "")
+            )
         elif fit.has_fit:  # numbers exist but are not to be trusted yet: say so first
             lo, hi = fit.f_inf_ci_n
-            self.panel.set_side(f"[b]Decay fit after {message.n_cycles} cycles[/b] ({fit.model} exponential)\n"
-                                f"[b]{fit.status.replace('_', ' ')}[/b]: {escape(fit.message)}\n"
-                                f"[dim]F_inf so far {fit.f_inf_n:.3f} N, 95 % interval [{lo:.3f}, {hi:.3f}] N[/dim]")
+            self.panel.set_side(
+                f"[b]Decay fit after {message.n_cycles} cycles[/b] ({fit.model} exponential)\n"
+                f"[b]{fit.status.replace('_', ' ')}[/b]: {escape(fit.message)}\n"
+                f"[dim]F_inf so far {fit.f_inf_n:.3f} N, 95 % interval [{lo:.3f}, {hi:.3f}] N[/dim]"
+            )
         else:
             self.panel.set_side(f"[b]Decay fit after {message.n_cycles} cycles[/b]\n{escape(fit.message)}")
 
@@ -529,12 +587,19 @@ class LiftScreen(RunScreen):
         yield Header(show_clock=False)
         yield RigBar(id="rig-bar")
         with VerticalScroll(id="fatigue"):
-            yield Static(f"[b]Validation lift for bundle {self.bundle_id}[/b]: 50 g at the tip, C1 at 140 degC, "
-                         f"{self.settings.lift_cycles} cycles, tip tracked with AprilTags.", classes="section")
+            yield Static(
+                f"[b]Validation lift for bundle {self.bundle_id}[/b]: 50 g at the tip, C1 at 140 degC, "
+                f"{self.settings.lift_cycles} cycles, tip tracked with AprilTags.",
+                classes="section",
+            )
             with Vertical(id="setup"):
                 yield Static(id="lift-steps", classes="panel")
-                yield Static(f"Fixed by the method: generator C1, T_SET {self.LIFT_T_SET_C:g} degC, "
-                             f"{self.settings.lift_cycles} cycles.", id="lift-fixed", classes="hint")
+                yield Static(
+                    f"Fixed by the method: generator C1, T_SET {self.LIFT_T_SET_C:g} degC, "
+                    f"{self.settings.lift_cycles} cycles.",
+                    id="lift-fixed",
+                    classes="hint",
+                )
                 with Horizontal(classes="field"):
                     yield Label("Channel", classes="field-label")
                     yield Input("0", id="channel")
@@ -542,9 +607,15 @@ class LiftScreen(RunScreen):
                 yield Static(id="bundle-line", classes="line")
                 yield Static(id="estimate", classes="hint")
                 yield Static(id="model-line", classes="line")
-            yield RunPanel(Trace("Tip displacement", "mm", ".1f", id="tr-disp"),
-                           Static("waiting for tracker: the AprilTag tracker is starting (a few seconds)",
-                                  id="disp-status", classes="line -warning"), id="run")
+            yield RunPanel(
+                Trace("Tip displacement", "mm", ".1f", id="tr-disp"),
+                Static(
+                    "waiting for tracker: the AprilTag tracker is starting (a few seconds)",
+                    id="disp-status",
+                    classes="line -warning",
+                ),
+                id="run",
+            )
             yield from self.buttons()
         yield Footer()
 
@@ -565,10 +636,15 @@ class LiftScreen(RunScreen):
 
     def draw_steps(self) -> None:
         nxt = next((i for i, t in enumerate(self.ticked) if not t), None)
-        lines = [(MARK["done"] if t else (MARK["current"] if i == nxt else MARK["pending"])) + f" {i + 1}. {s}"
-                 for i, (s, t) in enumerate(zip(LIFT_STEPS, self.ticked))]
-        lines.append("Press [b]enter[/b] to tick the marked step." if nxt is not None
-                     else "Set-up complete. Press [b]ctrl+s[/b] to start the lift.")
+        lines = [
+            (MARK["done"] if t else (MARK["current"] if i == nxt else MARK["pending"])) + f" {i + 1}. {s}"
+            for i, (s, t) in enumerate(zip(LIFT_STEPS, self.ticked))
+        ]
+        lines.append(
+            "Press [b]enter[/b] to tick the marked step."
+            if nxt is not None
+            else "Set-up complete. Press [b]ctrl+s[/b] to start the lift."
+        )
         self.query_one("#lift-steps", Static).update("\n".join(lines))
 
     def check_action(self, action: str, parameters) -> bool | None:
@@ -595,10 +671,20 @@ class LiftScreen(RunScreen):
     def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
         with bench.lift_load(rig):  # the limb on its side: free motion, no force plate
             result, _, outcome = run_lift(
-                spec, rig, clock, model, path, lift=LiftOptions(camera=self.settings.camera),
-                options=TrialOptions(model_source=source, bundle_record=rec.to_dict() if rec else None,
-                                     extra_metadata=self.session_meta or None, loop_options=self.loop_options),
-                listener=_LiftScreenListener(runner, self))
+                spec,
+                rig,
+                clock,
+                model,
+                path,
+                lift=LiftOptions(camera=self.settings.camera),
+                options=TrialOptions(
+                    model_source=source,
+                    bundle_record=rec.to_dict() if rec else None,
+                    extra_metadata=self.session_meta or None,
+                    loop_options=self.loop_options,
+                ),
+                listener=_LiftScreenListener(runner, self),
+            )
         self.lift_outcome = outcome
         return result
 
@@ -620,8 +706,10 @@ class LiftScreen(RunScreen):
         mean = sum(values) / len(values)
         sd = (sum((v - mean) ** 2 for v in values) / (len(values) - 1)) ** 0.5 if len(values) > 1 else 0.0
         last = "  ".join(f"{c}: {self.peaks[c]:.1f}" for c in done[-6:])
-        self.panel.set_side(f"[b]Peak tip displacement[/b] over {len(values)} cycles\nmean [b]{mean:.1f} mm[/b], "
-                            f"sd {sd:.1f} mm\n[dim]last cycles (mm): {last}[/dim]")
+        self.panel.set_side(
+            f"[b]Peak tip displacement[/b] over {len(values)} cycles\nmean [b]{mean:.1f} mm[/b], "
+            f"sd {sd:.1f} mm\n[dim]last cycles (mm): {last}[/dim]"
+        )
 
     def pull_live(self) -> None:
         super().pull_live()

@@ -29,8 +29,11 @@ NEXT_STEP = {
 }
 
 
-BACKEND_NAMES = {"sim": "simulated rig (no hardware)", "serial": "Arduino board over USB serial",
-                 "emulated": "emulated firmware (simavr)"}
+BACKEND_NAMES = {
+    "sim": "simulated rig (no hardware)",
+    "serial": "Arduino board over USB serial",
+    "emulated": "emulated firmware (simavr)",
+}
 
 
 def latest_checks(checks: list[dict]) -> dict[str, dict]:
@@ -100,11 +103,16 @@ class HomeScreen(Screen):
     def poll_rig(self, first: bool = False) -> None:
         app = self.app
         info = app.rig.info
-        head = (f"[b]Rig:[/b] {BACKEND_NAMES.get(info.backend, info.backend)}" + (f" on {info.port}" if info.port else "")
-                + (f", firmware {info.firmware_version}" if info.firmware_version else "")
-                + f", {info.n_channels} channels, {app.settings.speed_text}")
+        head = (
+            f"[b]Rig:[/b] {BACKEND_NAMES.get(info.backend, info.backend)}"
+            + (f" on {info.port}" if info.port else "")
+            + (f", firmware {info.firmware_version}" if info.firmware_version else "")
+            + f", {info.n_channels} channels, {app.settings.speed_text}"
+        )
         if self._reconnecting:
-            self.query_one("#rig-status", Static).update(head + f"\n[yellow]link lost ({self._link_error}); reconnecting...[/yellow]")
+            self.query_one("#rig-status", Static).update(
+                head + f"\n[yellow]link lost ({self._link_error}); reconnecting...[/yellow]"
+            )
             return
         if not app.rig_lock.acquire(blocking=False):
             self.query_one("#rig-status", Static).update(head + "\n[yellow]a procedure is using the rig[/yellow]")
@@ -113,8 +121,10 @@ class HomeScreen(Screen):
             if not first:
                 bench.advance_idle(app.clock, 1.0 / max(app.settings.rig_poll_hz, 1e-9))
             s = app.rig.read_sample()
-            temps = "  ".join(f"ch{i} {t:5.1f} degC" if math.isfinite(t) else f"ch{i} [red]fault[/red]"
-                              for i, t in enumerate(s.temps_c))
+            temps = "  ".join(
+                f"ch{i} {t:5.1f} degC" if math.isfinite(t) else f"ch{i} [red]fault[/red]"
+                for i, t in enumerate(s.temps_c)
+            )
             duties = applied_duties(app.rig)
             heat = "heaters off" if duties is None or not any(duties) else "[red]heating[/red]"
             line = f"{temps}   force {s.force_n:+.3f} N   {heat}"
@@ -125,7 +135,9 @@ class HomeScreen(Screen):
                 reconnect = app.rig.reconnect
                 line += "; reconnecting..."
                 self._reconnecting = True
-                threading.Thread(target=self._reconnect, args=(reconnect,), name="smatui-reconnect", daemon=True).start()
+                threading.Thread(
+                    target=self._reconnect, args=(reconnect,), name="smatui-reconnect", daemon=True
+                ).start()
         except RigError as exc:
             line = f"[red]rig not answering: {exc}[/red]"
         finally:
@@ -157,10 +169,17 @@ class HomeScreen(Screen):
             self.query_one("#next-step", Static).update(f"[red]{exc}[/red]")
             bundles = {}
         for bid, rec in bundles.items():
-            t.add_row(bid, rec.state, str(rec.cycles_done),
-                      "-" if rec.highest_t_set_c is None else f"{rec.highest_t_set_c:g} degC",
-                      str(len(rec.sessions)), checks_cell(rec.checks),
-                      "accepted" if rec.model else "-", rec.registered_at[:10] or "-", key=bid)
+            t.add_row(
+                bid,
+                rec.state,
+                str(rec.cycles_done),
+                "-" if rec.highest_t_set_c is None else f"{rec.highest_t_set_c:g} degC",
+                str(len(rec.sessions)),
+                checks_cell(rec.checks),
+                "accepted" if rec.model else "-",
+                rec.registered_at[:10] or "-",
+                key=bid,
+            )
         if bundles:
             ids = list(bundles)
             want = app.selected_bundle if app.selected_bundle in bundles else ids[-1]
@@ -173,8 +192,14 @@ class HomeScreen(Screen):
         s.clear()
         infos = recent_sessions(app.settings.sessions_dir)
         for info in infos:
-            s.add_row(info.name, info.protocol, info.controller,
-                      "-" if info.t_set_c is None else f"{info.t_set_c:g}", info.status, str(info.cycles))
+            s.add_row(
+                info.name,
+                info.protocol,
+                info.controller,
+                "-" if info.t_set_c is None else f"{info.t_set_c:g}",
+                info.status,
+                str(info.cycles),
+            )
         if not infos:
             s.add_row("(no sessions yet)", "", "", "", "", "")
 
@@ -187,8 +212,12 @@ class HomeScreen(Screen):
         rec = app.registry.get(app.selected_bundle)
         what, key = NEXT_STEP.get(rec.state, ("", ""))
         checked = checks_sentence(rec.checks)
-        hint.update(f"Selected [b]{rec.id}[/b] ({rec.state}). Next: {what}" + (f" (press [b]{key}[/b])" if key else "")
-                    + ".  n registers another bundle; ctrl+p lists every step." + (f"\n{checked}" if checked else ""))
+        hint.update(
+            f"Selected [b]{rec.id}[/b] ({rec.state}). Next: {what}"
+            + (f" (press [b]{key}[/b])" if key else "")
+            + ".  n registers another bundle; ctrl+p lists every step."
+            + (f"\n{checked}" if checked else "")
+        )
 
     def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
         if event.data_table.id == "bundles" and event.row_key is not None and event.row_key.value:

@@ -38,13 +38,15 @@ class RegisterScreen(StepScreen):
         }
         yield Header(show_clock=False)
         with VerticalScroll(id="form"):
-            yield Static("[b]Register a new bundle[/b]   Tab moves between fields; ctrl+s saves and opens the hot-swap checklist.",
-                         classes="section")
+            yield Static(
+                "[b]Register a new bundle[/b]   Tab moves between fields; ctrl+s saves and opens the hot-swap "
+                "checklist.",
+                classes="section",
+            )
             for fid, label, help_text in FIELDS:
                 with Horizontal(classes="field"):
                     yield Label(label, classes="field-label")
-                    yield Input(value=defaults.get(fid, ""), placeholder=help_text, id=fid,
-                                tooltip=help_text)
+                    yield Input(value=defaults.get(fid, ""), placeholder=help_text, id=fid, tooltip=help_text)
             with Horizontal(classes="buttons"):
                 yield Button("Save and continue (ctrl+s)", id="save", variant="primary")
                 yield Button("Cancel (esc)", id="cancel")
@@ -56,7 +58,6 @@ class RegisterScreen(StepScreen):
         for inp in self.query(Input):
             inp.cursor_blink = self.settings.animations
         self.query_one("#form-error").display = False
-
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
         if event.button.id == "save":
@@ -109,9 +110,16 @@ class RegisterScreen(StepScreen):
         if not self.value("operator"):
             self.fail("operator", "enter the operator's name or initials (kept with every check)")
             return None
-        return BundleRecord(id=bid, wire=self.value("wire"), thermocouples=tcs, limb=self.value("limb"),
-                            fabricated=fab, operator=self.value("operator"), notes=self.value("notes"),
-                            registered_at=self.now_iso())
+        return BundleRecord(
+            id=bid,
+            wire=self.value("wire"),
+            thermocouples=tcs,
+            limb=self.value("limb"),
+            fabricated=fab,
+            operator=self.value("operator"),
+            notes=self.value("notes"),
+            registered_at=self.now_iso(),
+        )
 
     def action_save(self) -> None:
         record = self.validate()

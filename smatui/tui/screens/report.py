@@ -53,9 +53,11 @@ class ReportScreen(StepScreen):
     def compose(self) -> ComposeResult:
         yield Header(show_clock=False)
         with VerticalScroll(id="report"):
-            yield Static("[b]Report[/b]: decay fit per fatigue trial, F_inf against T_SET, the maximum-life temperature, "
-                         "and the validation lift. Space ticks sessions; ctrl+r analyses the ticked ones.",
-                         classes="section")
+            yield Static(
+                "[b]Report[/b]: decay fit per fatigue trial, F_inf against T_SET, the maximum-life temperature, "
+                "and the validation lift. Space ticks sessions; ctrl+r analyses the ticked ones.",
+                classes="section",
+            )
             yield SelectionList[str](id="session-list")
             yield Static(id="report-status", classes="line")
             yield Static(id="recommend", classes="panel")
@@ -82,19 +84,28 @@ class ReportScreen(StepScreen):
         for info in sorted(infos, key=lambda i: (i.protocol, i.name)):
             t = "-" if info.t_set_c is None else f"{info.t_set_c:g} degC"
             kind = "lift, " if info.protocol == "lift" else ""
-            sl.add_option((f"{info.name}  ({kind}{info.controller}, {t}, {info.cycles} cycles, {info.status})",
-                           str(info.path), default_ticked(info)))
+            sl.add_option(
+                (
+                    f"{info.name}  ({kind}{info.controller}, {t}, {info.cycles} cycles, {info.status})",
+                    str(info.path),
+                    default_ticked(info),
+                )
+            )
         self.query_one("#plots").display = False
         self.query_one("#trial-table").display = False
         n_fatigue = sum(1 for i in infos if i.protocol == "fatigue")
         n_lift = len(infos) - n_fatigue
         if not infos:
-            self.set_status("No fatigue or lift sessions in the sessions folder yet: run a fatigue trial first (home: f).")
+            self.set_status(
+                "No fatigue or lift sessions in the sessions folder yet: run a fatigue trial first (home: f)."
+            )
         else:
             unticked = sum(1 for i in infos if not default_ticked(i))
-            self.set_status(f"{n_fatigue} fatigue and {n_lift} lift sessions found"
-                            + (f" ({unticked} without a completed cycle left unticked)" if unticked else "")
-                            + ". Press ctrl+r to analyse the ticked ones.")
+            self.set_status(
+                f"{n_fatigue} fatigue and {n_lift} lift sessions found"
+                + (f" ({unticked} without a completed cycle left unticked)" if unticked else "")
+                + ". Press ctrl+r to analyse the ticked ones."
+            )
 
     def set_status(self, text: str, kind: str = "") -> None:
         line = self.query_one("#report-status", Static)
@@ -136,13 +147,19 @@ class ReportScreen(StepScreen):
     def show_report(self, report, text: str, skipped=(), lift_text: str = "") -> None:
         self.report = report
         ml = report.max_life
-        rec = (f"[b]Recommended maximum-life temperature: {ml.recommended_c:g} degC[/b] (from {ml.recommended_from})"
-               if ml.recommended_c is not None else "[b]No maximum-life temperature can be recommended yet.[/b]")
+        rec = (
+            f"[b]Recommended maximum-life temperature: {ml.recommended_c:g} degC[/b] (from {ml.recommended_from})"
+            if ml.recommended_c is not None
+            else "[b]No maximum-life temperature can be recommended yet.[/b]"
+        )
         self.query_one("#recommend", Static).update(f"{rec}\n{ml.message}")
         note = "".join(f"\nskipped {Path(s.path).name}: {s.why}" for s in skipped)
         lifts = " and the validation lift" if lift_text else ""
-        self.set_status(f"{len(report.trials)} fatigue trials analysed{lifts}. Press ctrl+e to export report.md, "
-                        f"report.json and figures.{note}", "ok")
+        self.set_status(
+            f"{len(report.trials)} fatigue trials analysed{lifts}. Press ctrl+e to export report.md, "
+            f"report.json and figures.{note}",
+            "ok",
+        )
         self.fill_table(report)
         self.query_one("#report-text", Static).update(prose_of(text))
         lift = self.query_one("#lift-text", Static)
@@ -159,8 +176,17 @@ class ReportScreen(StepScreen):
             r, f = ta.record, ta.fit
             ok = f.ok and math.isfinite(f.f_inf_n)
             ci = f"{f.f_inf_ci_n[0]:.3f}..{f.f_inf_ci_n[1]:.3f}" if ok else "-"
-            table.add_row(Path(r.session).stem, r.controller, f"{r.t_set_c:g}", str(f.n_cycles), f.model if f.ok else "none",
-                          f"{f.f_inf_n:.3f}" if ok else "-", ci, f"{f.rmse_n:.4f}" if f.ok else "-", str(r.n_removed))
+            table.add_row(
+                Path(r.session).stem,
+                r.controller,
+                f"{r.t_set_c:g}",
+                str(f.n_cycles),
+                f.model if f.ok else "none",
+                f"{f.f_inf_n:.3f}" if ok else "-",
+                ci,
+                f"{f.rmse_n:.4f}" if f.ok else "-",
+                str(r.n_removed),
+            )
         table.display = bool(report.trials)
 
     def draw_plots(self, report) -> None:
@@ -188,8 +214,10 @@ class ReportScreen(StepScreen):
         plt.clear_figure()
         any_point = False
         for gen in sorted({ta.record.controller for ta in report.trials}):
-            good = sorted((ta for ta in report.trials if ta.record.controller == gen and ta.fit.ok),
-                          key=lambda ta: ta.record.t_set_c)
+            good = sorted(
+                (ta for ta in report.trials if ta.record.controller == gen and ta.fit.ok),
+                key=lambda ta: ta.record.t_set_c,
+            )
             if good:
                 any_point = True
                 plt.plot([ta.record.t_set_c for ta in good], [ta.fit.f_inf_n for ta in good], label=gen, marker="hd")

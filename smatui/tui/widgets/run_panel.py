@@ -25,11 +25,19 @@ from ...procedures.progress import RunProgress
 from .trace import Trace
 
 STATE_WORDS = {
-    "idle": "-", "running": "running", "pausing": "pausing at the end of this cycle (p cancels)",
-    "paused": "paused, heaters off: p resumes", "aborting": "aborting: heaters off...", "finished": "finished",
+    "idle": "-",
+    "running": "running",
+    "pausing": "pausing at the end of this cycle (p cancels)",
+    "paused": "paused, heaters off: p resumes",
+    "aborting": "aborting: heaters off...",
+    "finished": "finished",
 }
-OUTCOME_WORDS = {"completed": "Run completed", "aborted": "Run aborted", "fault": "Run stopped by a fault",
-                 "error": "The run stopped on an error"}
+OUTCOME_WORDS = {
+    "completed": "Run completed",
+    "aborted": "Run aborted",
+    "fault": "Run stopped by a fault",
+    "error": "The run stopped on an error",
+}
 
 
 def fmt_duration(seconds: float | None) -> str:
@@ -97,8 +105,12 @@ class RunPanel(Vertical):
         if self.progress is not None:
             self.progress.cycle_done(c.t_start_s, c.t_end_s)
         table = self.query_one("#cycle-table", DataTable)
-        table.add_row(str(c.cycle), "-" if not math.isfinite(c.f_max_n) else f"{c.f_max_n:.3f}",
-                      f"{c.max_temp_c:.1f}", f"{100 * c.limited_fraction:.0f}")
+        table.add_row(
+            str(c.cycle),
+            "-" if not math.isfinite(c.f_max_n) else f"{c.f_max_n:.3f}",
+            f"{c.max_temp_c:.1f}",
+            f"{100 * c.limited_fraction:.0f}",
+        )
         table.move_cursor(row=table.row_count - 1)
         self.query_one("#progress", ProgressBar).update(progress=table.row_count)
         self.redraw()
@@ -153,10 +165,12 @@ class RunPanel(Vertical):
             cycle = rec.cycle if rec is not None else 1
             phase = Phase(rec.phase).name if rec is not None else "-"
             temp = f"{rec.temps_c[spec.channel]:.1f} degC" if rec is not None else "-"
-            lines[0] += (f"cycle {min(cycle, spec.cycles)} of {spec.cycles}   phase {phase}   {temp}   "
-                         f"{STATE_WORDS[self.state]}")
-        lines.append(f"elapsed {fmt_duration(rec.t_s if rec else 0)}   {self.time_left_text()}   "
-                     f"session {self.session_name}")
+            lines[0] += (
+                f"cycle {min(cycle, spec.cycles)} of {spec.cycles}   phase {phase}   {temp}   {STATE_WORDS[self.state]}"
+            )
+        lines.append(
+            f"elapsed {fmt_duration(rec.t_s if rec else 0)}   {self.time_left_text()}   session {self.session_name}"
+        )
         if self.state in ("running", "pausing", "paused"):
             lines.append("p pause at the end of the cycle / resume   a abort (heaters off at once)   ctrl+q quit")
         elif self.outcome_text:

@@ -25,8 +25,19 @@ class Trace(Widget):
     Trace > .trace--line { color: $accent; }
     """
 
-    def __init__(self, label: str, unit: str, fmt: str = ".1f", *, maxlen: int = 300, ref: float | None = None,
-                 ref_label: str = "", lo: float | None = None, hi: float | None = None, **kwargs) -> None:
+    def __init__(
+        self,
+        label: str,
+        unit: str,
+        fmt: str = ".1f",
+        *,
+        maxlen: int = 300,
+        ref: float | None = None,
+        ref_label: str = "",
+        lo: float | None = None,
+        hi: float | None = None,
+        **kwargs,
+    ) -> None:
         super().__init__(**kwargs)
         self.label, self.unit, self.fmt = label, unit, fmt
         self.values: deque[float] = deque(maxlen=maxlen)
@@ -51,7 +62,7 @@ class Trace(Widget):
             return vals
         # Keep each bucket's maximum so short force peaks stay visible.
         step = len(vals) / width
-        return [max(vals[int(i * step):max(int((i + 1) * step), int(i * step) + 1)]) for i in range(width)]
+        return [max(vals[int(i * step) : max(int((i + 1) * step), int(i * step) + 1)]) for i in range(width)]
 
     def render(self) -> Text:
         width = max(self.size.width, 1)
