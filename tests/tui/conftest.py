@@ -87,8 +87,11 @@ async def wait_for(pilot, cond, timeout_s: float = 30.0, what: str = "condition"
 
 
 def text(widget) -> str:
-    """Plain text of a Static (markup stripped)."""
+    """Plain text of a Static (Textual markup, theme variables included, stripped)."""
     from rich.text import Text
+    from textual.content import Content
 
     content = widget.content
-    return content.plain if isinstance(content, Text) else Text.from_markup(str(content)).plain
+    if isinstance(content, (Text, Content)):
+        return content.plain
+    return Content.from_markup(str(content)).plain

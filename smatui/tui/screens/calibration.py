@@ -120,21 +120,21 @@ class CalibrationScreen(StepScreen):
             channel = parse("channel", self.query_one("#channel", Input).value, "Channel")
             ceiling_c = parse("temp_limit_c", self.query_one("#ceiling", Input).value, "Ceiling")
         except LimitError as exc:
-            status.update(f"[red]{exc}[/red]")
+            status.update(f"[$error]{exc}[/]")
             return
         n = self.app.rig.info.n_channels
         if not 0.5 <= minutes <= 60:
-            status.update("[red]Choose 0.5 to 60 minutes (10 is the usual length).[/red]")
+            status.update("[$error]Choose 0.5 to 60 minutes (10 is the usual length).[/]")
             return
         if not 0 <= channel < n:
-            status.update(f"[red]Channel {channel} does not exist: this rig has channels 0-{n - 1}.[/red]")
+            status.update(f"[$error]Channel {channel} does not exist: this rig has channels 0-{n - 1}.[/]")
             return
         self.duration_s, self.channel = minutes * 60.0, channel
         params = RandomPWMParams(duration_s=self.duration_s, temp_limit_c=ceiling_c)
         name = default_session_name(self.bundle_id, "calibration", None, now=self.settings.now())
         path = self.settings.sessions_dir / f"{name}.h5"
         if path.exists():
-            status.update(f"[red]Session {path} already exists: wait a second and start again.[/red]")
+            status.update(f"[$error]Session {path} already exists: wait a second and start again.[/]")
             return
         self.session_path = path
         app = self.app
@@ -175,7 +175,7 @@ class CalibrationScreen(StepScreen):
         self.set_phase("running")
         self.set_focus(None)
         status.update(
-            f"[yellow]Calibrating channel {channel} for {fmt_duration(self.duration_s)}[/yellow] "
+            f"[$warning]Calibrating channel {channel} for {fmt_duration(self.duration_s)}[/] "
             "(escape aborts; heaters off at once)"
         )
         self.start_runner("calibration", work)
@@ -208,31 +208,31 @@ class CalibrationScreen(StepScreen):
         self.query_one("#cal-progress", ProgressBar).update(progress=min(t, self.duration_s))
         if self.phase == "running":
             self.query_one("#cal-status", Static).update(
-                f"[yellow]Calibrating channel {ch}[/yellow]: {fmt_duration(t)} of {fmt_duration(self.duration_s)}, "
+                f"[$warning]Calibrating channel {ch}[/]: {fmt_duration(t)} of {fmt_duration(self.duration_s)}, "
                 f"time left {fmt_duration(self.duration_s - t)}   (escape aborts; heaters off at once)"
             )
 
     def aborting(self) -> None:
-        self.query_one("#cal-status", Static).update("[yellow]Stopping: heaters off...[/yellow]")
+        self.query_one("#cal-status", Static).update("[$warning]Stopping: heaters off...[/]")
 
     def procedure_finished(self, message: ProcedureFinished) -> None:
         status = self.query_one("#cal-status", Static)
         result = self.query_one("#cal-result", Static)
         if message.error is not None:
             self.set_phase("failed")
-            status.update("[red]Calibration did not finish.[/red] Heaters are off.")
-            result.update(f"[red]{type(message.error).__name__}: {message.error}[/red]\nPress [b]r[/b] to repeat.")
+            status.update("[$error]Calibration did not finish.[/] Heaters are off.")
+            result.update(f"[$error]{type(message.error).__name__}: {message.error}[/]\nPress [b]r[/b] to repeat.")
             return
         fit, run_status, plot = message.result
         if fit is None and run_status not in set(RunStatus):  # never started: the wire did not cool
             self.set_phase("failed")
-            status.update(f"[red]Calibration not started: {run_status}.[/red] Heaters are off.")
+            status.update(f"[$error]Calibration not started: {run_status}.[/] Heaters are off.")
             result.update("Press [b]r[/b] to try again once the wire has cooled (check the airflow).")
             return
         if fit is None:
             self.set_phase("failed")
             status.update(
-                f"[red]Calibration run ended '{run_status}' before it finished.[/red] Heaters are off; the "
+                f"[$error]Calibration run ended '{run_status}' before it finished.[/] Heaters are off; the "
                 f"partial run is kept in {self.session_path}."
             )
             result.update("Press [b]r[/b] to repeat (let the wire cool first).")
@@ -252,10 +252,10 @@ class CalibrationScreen(StepScreen):
         self.query_one("#cal-progress", ProgressBar).update(total=self.duration_s or 1, progress=self.duration_s or 1)
         failed = [c for c in fit.checks if not c.ok]
         self.query_one("#cal-status", Static).update(
-            f"[red]Calibration refused: {failed[0].detail}.[/red] Heaters are off. Press [b]r[/b] to repeat: "
+            f"[$error]Calibration refused: {failed[0].detail}.[/] Heaters are off. Press [b]r[/b] to repeat: "
             f"{failed[0].todo}."
             if failed
-            else "[green]Calibration finished.[/green] Heaters are off. Check the fit, then [b]a[/b] accepts it or "
+            else "[$success]Calibration finished.[/] Heaters are off. Check the fit, then [b]a[/b] accepts it or "
             "[b]r[/b] repeats the run."
         )
         lines = [
@@ -267,7 +267,7 @@ class CalibrationScreen(StepScreen):
             f"  peaks: worst predicted {_c(fit.peak_underprediction_c)} too cool ({fit.peaks_scored} peaks); "
             f"hottest sample {_c(fit.t_max_seen_c)}",
         ]
-        lines += [f"  [red]x {c.name}[/red]: {c.detail}" for c in failed]
+        lines += [f"  [$error]x {c.name}[/]: {c.detail}" for c in failed]
         self.query_one("#cal-result", Static).update("\n".join(lines))
         plot_widget = self.query_one("#cal-plot", PlotextPlot)
         plt = plot_widget.plt
@@ -297,7 +297,7 @@ class CalibrationScreen(StepScreen):
             return
         self.set_phase("accepted")
         self.query_one("#cal-status", Static).update(
-            f"[green]Model accepted and stored with bundle {self.bundle_id}[/green]; the supervisor uses it from now "
+            f"[$success]Model accepted and stored with bundle {self.bundle_id}[/]; the supervisor uses it from now "
             "on. "
             "Next: a fatigue run (press [b]f[/b]) or escape for home."
         )

@@ -47,9 +47,9 @@ RIG_HINT = {
 MARK = {
     "pending": r"[dim]\[ ][/dim]",
     "current": "[b]>[/b]  ",
-    "done": r"[green]\[x][/green]",
-    "failed": r"[red]\[!][/red]",
-    "running": r"[yellow]\[~][/yellow]",
+    "done": r"[$success]\[x][/]",
+    "failed": r"[$error]\[!][/]",
+    "running": r"[$warning]\[~][/]",
 }
 
 
@@ -126,19 +126,19 @@ class ChecklistScreen(StepScreen):
         cur.remove_class("failed")
         if self.complete:
             cur.update(
-                "[green][b]All steps passed.[/b][/green] The checks are stored with the bundle, which is now "
+                "[$success][b]All steps passed.[/b][/] The checks are stored with the bundle, which is now "
                 "'checked'. Next: calibrate its thermal model (press [b]k[/b]), or escape for home."
             )
         elif self.failure is not None:
             f = self.failure
             cur.add_class("failed")
             cur.update(
-                f"[red][b]Check failed: {f.step}[/b][/red]: {f.detail}\n[b]What to do:[/b] {f.what_to_do}\n"
+                f"[$error][b]Check failed: {f.step}[/b][/]: {f.detail}\n[b]What to do:[/b] {f.what_to_do}\n"
                 "The next step stays blocked until this check passes. Press [b]r[/b] to run it again."
             )
         elif self.status[self.index] == "running":
             cur.update(
-                f"[yellow]Running: {self.steps[self.index][1]}[/yellow]\n{RIG_HINT[self.steps[self.index][0]]}  "
+                f"[$warning]Running: {self.steps[self.index][1]}[/]\n{RIG_HINT[self.steps[self.index][0]]}  "
                 "(escape aborts, heaters off)"
             )
         else:
@@ -295,7 +295,7 @@ class ChecklistScreen(StepScreen):
 
     @staticmethod
     def _line(r: CheckResult) -> str:
-        return f"  {'[green]pass[/green]' if r.ok else '[red]FAIL[/red]'}  {r.step}: {r.detail}"
+        return f"  {'[$success]pass[/]' if r.ok else '[$error]FAIL[/]'}  {r.step}: {r.detail}"
 
     def pull_live(self) -> None:
         samples = self.runner.drain() if self.runner else []
@@ -303,7 +303,7 @@ class ChecklistScreen(StepScreen):
             self.query_one(RigBar).show_step(samples[-1])  # the bar reads the rig itself again once the check ends
 
     def aborting(self) -> None:
-        self.query_one("#current", Static).update("[yellow]Stopping the check: heaters off...[/yellow]")
+        self.query_one("#current", Static).update("[$warning]Stopping the check: heaters off...[/]")
 
     def procedure_finished(self, message: ProcedureFinished) -> None:
         key = self.steps[self.index][0]

@@ -111,25 +111,25 @@ class HomeScreen(Screen):
         )
         if self._reconnecting:
             self.query_one("#rig-status", Static).update(
-                head + f"\n[yellow]link lost ({self._link_error}); reconnecting...[/yellow]"
+                head + f"\n[$warning]link lost ({self._link_error}); reconnecting...[/]"
             )
             return
         if not app.rig_lock.acquire(blocking=False):
-            self.query_one("#rig-status", Static).update(head + "\n[yellow]a procedure is using the rig[/yellow]")
+            self.query_one("#rig-status", Static).update(head + "\n[$warning]a procedure is using the rig[/]")
             return
         try:
             if not first:
                 bench.advance_idle(app.clock, 1.0 / max(app.settings.rig_poll_hz, 1e-9))
             s = app.rig.read_sample()
             temps = "  ".join(
-                f"ch{i} {t:5.1f} degC" if math.isfinite(t) else f"ch{i} [red]fault[/red]"
+                f"ch{i} {t:5.1f} degC" if math.isfinite(t) else f"ch{i} [$error]fault[/]"
                 for i, t in enumerate(s.temps_c)
             )
             duties = applied_duties(app.rig)
-            heat = "heaters off" if duties is None or not any(duties) else "[red]heating[/red]"
+            heat = "heaters off" if duties is None or not any(duties) else "[$error]heating[/]"
             line = f"{temps}   force {s.force_n:+.3f} N   {heat}"
         except LinkLost as exc:
-            line = f"[red]link lost: {exc}[/red]"
+            line = f"[$error]link lost: {exc}[/]"
             self._link_error = str(exc)
             if isinstance(app.rig, Reconnects):
                 reconnect = app.rig.reconnect
@@ -139,7 +139,7 @@ class HomeScreen(Screen):
                     target=self._reconnect, args=(reconnect,), name="smatui-reconnect", daemon=True
                 ).start()
         except RigError as exc:
-            line = f"[red]rig not answering: {exc}[/red]"
+            line = f"[$error]rig not answering: {exc}[/]"
         finally:
             app.rig_lock.release()
         self.query_one("#rig-status", Static).update(f"{head}\n{line}")
@@ -166,7 +166,7 @@ class HomeScreen(Screen):
         try:
             bundles = app.registry.load()
         except SessionError as exc:
-            self.query_one("#next-step", Static).update(f"[red]{exc}[/red]")
+            self.query_one("#next-step", Static).update(f"[$error]{exc}[/]")
             bundles = {}
         for bid, rec in bundles.items():
             t.add_row(
