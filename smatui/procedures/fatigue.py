@@ -119,8 +119,12 @@ def resolve_session_path(sessions_dir: Path, name: str | None, spec: TrialSpec) 
     """Where the session goes; refuses a session that already exists (nothing is ever overwritten)."""
     if name is None:
         name = default_session_name(spec.bundle, f"{spec.protocol}_{spec.controller}", spec.t_set_c)
-    elif name.endswith(".h5"):
-        name = name[:-3]
+    return named_session_path(sessions_dir, name)
+
+
+def named_session_path(sessions_dir: Path, name: str) -> Path:
+    """``sessions_dir/name.h5`` for a plain name (``.h5`` optional); refuses one that exists (never overwritten)."""
+    name = name[:-3] if name.endswith(".h5") else name
     try:
         check_plain_name(name, "session name")
     except SessionError as exc:

@@ -23,9 +23,9 @@ from ..core.clock import Clock
 from ..core.model import ThermalModel
 from ..rig.base import Rig
 from ..rig.capabilities import SimulatedBundle
-from ..store.session import SessionError, check_plain_name, read_session
+from ..store.session import SessionError, read_session
 from .checkpoints import RIG_STATE_SERIES
-from .fatigue import TrialError, TrialOptions, TrialSpec, run_trial
+from .fatigue import TrialError, TrialOptions, TrialSpec, named_session_path, run_trial
 
 
 @dataclass(frozen=True)
@@ -107,15 +107,7 @@ _PIECE_RE = re.compile(r"^(?P<stem>.+?)_r(?P<k>[0-9]+)$")
 def resumed_session_path(point: ResumePoint, sessions_dir: Path, name: str | None = None) -> Path:
     """Where the resumed piece goes: ``name``, else ``<first piece>_r<k>`` with the first free k."""
     if name is not None:
-        name = name[:-3] if name.endswith(".h5") else name
-        try:
-            check_plain_name(name, "session name")
-        except SessionError as exc:
-            raise TrialError(str(exc)) from None
-        path = Path(sessions_dir) / f"{name}.h5"
-        if path.exists():
-            raise TrialError(f"session {path} already exists: choose another --session name")
-        return path
+        return named_session_path(sessions_dir, name)
     m = _PIECE_RE.match(point.path.stem)
     stem, k = (m["stem"], int(m["k"]) + 1) if m else (point.path.stem, 1)
     while (Path(sessions_dir) / f"{stem}_r{k}.h5").exists():
