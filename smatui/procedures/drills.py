@@ -26,16 +26,12 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..core.errors import SmatuiError
 from ..core.phases import Phase
+from .drill_targets import DrillError, target_for
 
 STALL_S = 2.0  # how long the control thread hangs in the stalled-loop and host-killed drills
 SETTLE_S = 1.0  # the fault comes this long into the first hold at T_SET
 WATCH_S = 6.0  # the longest the drill watches after the fault before it ends the run itself
-
-
-class DrillError(SmatuiError):
-    """A drill cannot run here (unknown fault, a fault this rig cannot make, ...): the message says why."""
 
 
 @dataclass(frozen=True)
@@ -123,62 +119,6 @@ def check_drill_allowed(fault: str, rig_kind: str) -> DrillInfo:
             f"one): on the board run only {safe}"
         )
     return info
-
-
-class DrillTarget:
-    """What the drill needs of a rig: make the fault, tell the true state. Subclasses per backend."""
-
-    knows_true_temp = False
-    flood_frames = 0  # frames the serial-flood drill sent
-
-    def __init__(self, rig) -> None:
-        self.rig = rig
-
-    def inject(self, fault: str, channel: int, t_s: float) -> None:
-        raise DrillError(f"the {self.rig.info.backend} rig cannot make the {fault} fault")
-
-    def silence(self, on: bool) -> None:
-        """Stop (or restart) everything the host sends, as a dead process would."""
-
-    def state(self) -> tuple[float | None, tuple[float, ...], tuple[float, ...] | None]:
-        """(rig time or None, the heaters' real duties, the wires' real temperatures or None)."""
-        return None, tuple(self.rig.applied_duties), None
-
-
-class SimulatedTarget(DrillTarget):
-    knows_true_temp = True
-    KINDS = {
-        "detached-tc": "detached_tc",
-        "tc-open": "open_tc",
-        "i2c-stuck": "i2c_stuck",
-        "load-cell-stuck": "load_cell_stuck",
-        "board-reset": "board_reset",
-        "serial-flood": "serial_flood",
-    }
-
-    def inject(self, fault: str, channel: int, t_s: float) -> None:
-        from ..rig.sim import FAULT_KINDS, Fault
-
-        kind = self.KINDS.get(fault)
-        if kind is None or kind not in FAULT_KINDS:
-            raise DrillError(f"the simulated rig cannot make the {fault} fault")
-        self.rig.inject(Fault(kind, channel, at_s=t_s))
-
-    def state(self):
-        return self.rig.true_state()
-
-
-def target_for(rig) -> DrillTarget:
-    backend = rig.info.backend
-    if backend == "sim":
-        return SimulatedTarget(rig)
-    if backend == "emulated":
-        from .drill_emulated import EmulatedTarget
-
-        return EmulatedTarget(rig)
-    from .drill_emulated import BoardTarget
-
-    return BoardTarget(rig)
 
 
 class _Watch:

@@ -20,7 +20,8 @@ from textual.command import DiscoveryHit, Hit, Provider
 from ..core.errors import SmatuiError
 from ..store.bundles import BundleRegistry
 from .layout import HORIZONTAL_BREAKPOINTS, VERTICAL_BREAKPOINTS
-from .screens.dialogs import ConfirmDialog, HelpScreen
+from .screens.dialogs import ConfirmDialog
+from .screens.help import HelpScreen
 from .settings import TuiSettings
 
 BUNDLE_STEPS = {

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from smatui.tui.screens.dialogs import help_text
+from smatui.tui.screens.help import help_text
 from smatui.tui.screens.home import checks_cell, checks_sentence
 
 

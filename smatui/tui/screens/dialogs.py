@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.containers import Horizontal, Vertical
 from textual.screen import ModalScreen
-from textual.widgets import Button, Input, Markdown, Static
+from textual.widgets import Button, Input, Static
 
 
 class ConfirmDialog(ModalScreen[bool]):
@@ -92,72 +92,6 @@ class FaultDialog(ModalScreen[None]):
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
         self.dismiss(None)
-
-    def action_close(self) -> None:
-        self.dismiss(None)
-
-
-HELP_TEMPLATE = """\
-# smatui: how a bundle goes through the rig
-
-1. **Register** a fresh bundle (home: `n`). Fill in the form; `{register_save}` saves.
-2. **Hot-swap checklist** (home: `c`). Do each step and press `enter`. Steps marked *rig check* are
-   measured by the rig: `enter` runs them. A failed check says why and what to do; fix it, press `r` to retry.
-3. **Calibrate** (home: `k`). A random-PWM run heats one wire; then the fitted thermal model is shown.
-   `{cal_start}` starts it; `{cal_accept}` accepts the fit (stored with the bundle, used by the supervisor),
-   `{cal_repeat}` repeats.
-4. **Fatigue run** (home: `f`). Choose C1 or C2, T_SET and cycles; the expected duration is shown.
-   `{fatigue_start}` starts. While running: `{fatigue_pause}` pause at the end of the cycle / resume,
-   `{fatigue_abort}` abort (heaters off).
-5. **Validation lift** (home: `l`): the 50 g lift set-up checklist and run screen.
-6. **Report** (home: `r`): tick sessions with `space`, `{report_analyse}` analyses, `{report_export}` exports report.md
-   and figures.
-
-## Keys everywhere
-- `ctrl+p` command palette (every step by name) · `f1` or `?` this help · `escape` back · `ctrl+q` quit.
-- `f2` (HEAT OFF, on every screen) switches every heater off at once; a run then waits and asks whether to
-  resume or end.
-- Quitting during a run asks first; every way out turns every heater off and closes the session file.
-- Mouse works too: click buttons, rows and fields.
-
-Home: select a bundle with the arrow keys in the bundle table; the steps act on the selected bundle.
-"""
-
-
-def key_for(screen_cls, action: str) -> str:
-    """The key a screen binds to ``action``, so the help can never name a key the screen does not have."""
-    for b in screen_cls.BINDINGS:
-        if b.action == action:
-            return b.key.split(",")[0]
-    raise LookupError(f"{screen_cls.__name__} has no binding for {action}")
-
-
-def help_text() -> str:
-    from .calibration import CalibrationScreen
-    from .fatigue import FatigueScreen
-    from .register import RegisterScreen
-    from .report import ReportScreen
-
-    return HELP_TEMPLATE.format(
-        register_save=key_for(RegisterScreen, "save"),
-        cal_start=key_for(CalibrationScreen, "start"),
-        cal_accept=key_for(CalibrationScreen, "accept"),
-        cal_repeat=key_for(CalibrationScreen, "repeat"),
-        fatigue_start=key_for(FatigueScreen, "start"),
-        fatigue_pause=key_for(FatigueScreen, "pause"),
-        fatigue_abort=key_for(FatigueScreen, "abort"),
-        report_analyse=key_for(ReportScreen, "analyse"),
-        report_export=key_for(ReportScreen, "export"),
-    )
-
-
-class HelpScreen(ModalScreen[None]):
-    BINDINGS = [Binding("escape,q,f1,question_mark", "close", "Close help")]
-
-    def compose(self) -> ComposeResult:
-        with VerticalScroll(id="help", classes="dialog"):
-            yield Markdown(help_text())
-            yield Static("[dim]escape closes this help[/dim]")
 
     def action_close(self) -> None:
         self.dismiss(None)

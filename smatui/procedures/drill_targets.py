@@ -1,8 +1,9 @@
-"""Drill targets for the board: the firmware in the emulator (faults through its harness) and the real board.
+"""What a drill needs of each rig: make the fault, tell the true state (procedures/drills.py runs the drill).
 
-The emulator's harness tells the truth about the emulated hardware (``stats``: the timer registers' duties,
-the model wire's temperature, emulated time), so a drill there measures what the heaters really did. On the
-real board the drill can only see what the board reports in its telemetry (each wire's applied duty), so
+The simulated plant makes its faults with its own ``Fault`` kinds and knows the wire's real temperature. The
+emulator's harness tells the truth about the emulated hardware (``stats``: the timer registers' duties, the
+model wire's temperature, emulated time), so a drill there measures what the heaters really did. On the real
+board the drill can only see what the board reports in its telemetry (each wire's applied duty), so
 ``true_peak_temp_c`` stays unknown there.
 """
 
@@ -11,7 +12,55 @@ from __future__ import annotations
 import threading
 import time
 
-from .drills import DrillError, DrillTarget
+from ..core.errors import SmatuiError
+
+
+class DrillError(SmatuiError):
+    """A drill cannot run here (unknown fault, a fault this rig cannot make, ...): the message says why."""
+
+
+class DrillTarget:
+    """What the drill needs of a rig: make the fault, tell the true state. Subclasses per backend."""
+
+    knows_true_temp = False
+    flood_frames = 0  # frames the serial-flood drill sent
+
+    def __init__(self, rig) -> None:
+        self.rig = rig
+
+    def inject(self, fault: str, channel: int, t_s: float) -> None:
+        raise DrillError(f"the {self.rig.info.backend} rig cannot make the {fault} fault")
+
+    def silence(self, on: bool) -> None:
+        """Stop (or restart) everything the host sends, as a dead process would."""
+
+    def state(self) -> tuple[float | None, tuple[float, ...], tuple[float, ...] | None]:
+        """(rig time or None, the heaters' real duties, the wires' real temperatures or None)."""
+        return None, tuple(self.rig.applied_duties), None
+
+
+class SimulatedTarget(DrillTarget):
+    knows_true_temp = True
+    KINDS = {
+        "detached-tc": "detached_tc",
+        "tc-open": "open_tc",
+        "i2c-stuck": "i2c_stuck",
+        "load-cell-stuck": "load_cell_stuck",
+        "board-reset": "board_reset",
+        "serial-flood": "serial_flood",
+    }
+
+    def inject(self, fault: str, channel: int, t_s: float) -> None:
+        from ..rig.sim import FAULT_KINDS, Fault
+
+        kind = self.KINDS.get(fault)
+        if kind is None or kind not in FAULT_KINDS:
+            raise DrillError(f"the simulated rig cannot make the {fault} fault")
+        self.rig.inject(Fault(kind, channel, at_s=t_s))
+
+    def state(self):
+        return self.rig.true_state()
+
 
 FLOOD_S = 2.0  # how long the serial-flood drill floods the link
 # 14 PINGs of 7 bytes every 10 ms: 9800 B/s, 85 % of what 115200 baud carries. A faster flood would only fill the
@@ -77,3 +126,12 @@ class EmulatedTarget(BoardTarget):
     def state(self):
         st = self.harness.stats()
         return st["t_s"], tuple(st["duty"]), tuple(st["temp_c"])
+
+
+def target_for(rig) -> DrillTarget:
+    backend = rig.info.backend
+    if backend == "sim":
+        return SimulatedTarget(rig)
+    if backend == "emulated":
+        return EmulatedTarget(rig)
+    return BoardTarget(rig)
