@@ -198,8 +198,6 @@ def run_drill(
             time.sleep(STALL_S)  # this is the control thread hanging
             if fault == "host-killed":
                 target.silence(False)
-        elif fault == "serial-flood":
-            target.inject(fault, channel, rec.t_s)
         else:
             target.inject(fault, channel, rec.t_s)
 
@@ -265,6 +263,8 @@ def _judge(fault, info: DrillInfo, rig_kind, result, path, watch: _Watch, t_set_
     off_after = None if (watch.t_off is None or t_fault is None) else max(0.0, watch.t_off - t_fault)
     true_peak = watch.true_peak if target.knows_true_temp and math.isfinite(watch.true_peak) else None
     reading_peak = watch.reading_peak if math.isfinite(watch.reading_peak) else None
+    # A fault the board cleared by itself (readings kept coming, so the host saw no fault and went on) is a pass.
+    recovered = t_fault is not None and info.recovery_passes and fault_event is None and result.status != "fault"
     problems = []
     if t_fault is None:
         problems.append(
@@ -272,8 +272,6 @@ def _judge(fault, info: DrillInfo, rig_kind, result, path, watch: _Watch, t_set_
             f"({result.status}: {result.reason})"
         )
     else:
-        # A bus the board recovered by itself (readings kept coming, so the host saw no fault and went on) is a pass.
-        recovered = info.recovery_passes and fault_event is None and result.status != "fault"
         if (
             info.heaters_off_within_s is not None
             and not recovered
@@ -292,7 +290,6 @@ def _judge(fault, info: DrillInfo, rig_kind, result, path, watch: _Watch, t_set_
             if fault_event is not None:
                 problems.append(f"the flood ended the run: {fault_event[1]} ({fault_event[2]})")
     passed = not problems
-    recovered = t_fault is not None and info.recovery_passes and fault_event is None and result.status != "fault"
     if passed and recovered:
         why = "passed: the board recovered by itself and the readings kept coming"
     elif passed and fault == "serial-flood":
