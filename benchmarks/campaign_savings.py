@@ -21,7 +21,8 @@ def one_seed(job: tuple) -> dict:
     for kind in ("grid", "adaptive"):
         t0 = time.perf_counter()
         new_campaign(kind, folder, adaptive=kind == "adaptive", seed=seed, cycles=cycles)
-        st = run_campaign(folder, kind, workers=1).status
+        run = run_campaign(folder, kind, workers=1)
+        st = run.status
         out[kind] = {
             "rig_h": st.rig_s_spent / 3600.0,
             "rec_c": st.recommended_c,
@@ -30,6 +31,9 @@ def one_seed(job: tuple) -> dict:
             "early": sum(t.stopped_early for t in st.trials),
             "wall_s": time.perf_counter() - t0,
             "plant_c": plant_recommended_c(st),
+            "stopped_for": run.stopped_for,
+            "why": st.next_why,
+            "temps": [t.trial.t_set_c for t in st.trials],
         }
     return out
 
@@ -63,6 +67,10 @@ def main() -> None:
             f"{r['seed']:4d}  {g['rig_h']:6.2f}  {_fmt(g['rec_c']):>6}  {a['rig_h']:7.2f}  {share:5.0%}  "
             f"{_fmt(a['rec_c']):>7}  {a['trials']:6d}  {a['early']:5d}  {_fmt(plant):>7}  {_fmt(dg):>10}  "
             f"{_fmt(da):>11}"
+        )
+        print(
+            f"      adaptive T_SET {a['temps']}: {a['why']}"
+            + (f"; stopped: {a['stopped_for']}" if a["stopped_for"] else "")
         )
     print(
         f"adaptive rig time: median {statistics.median(shares):.0%} of the grid's (max {max(shares):.0%}); "

@@ -1,20 +1,34 @@
-"""Choosing a campaign's next T_SET from the trials so far: bisection on the knee of F_inf against T_SET.
+"""Choosing a campaign's next T_SET from the trials so far, until the recommended temperature is known.
 
-The answer a campaign is after is the maximum-life temperature T*, the lowest T_SET from which hotter trials
-no longer gain long-life force (``maxlife.inflection_temperature``: gain beyond max(tolerance, the 95 %
-uncertainty of the difference)). T* is always a tested temperature; the true onset lies between T* and the
-hottest tested temperature below it: that bracket is what a next trial can narrow. The rule (docs/campaigns.md):
+The answer a campaign is after is the report's recommended maximum-life temperature with its 95 % interval
+(``analysis.report``, rule ``curve``: one curve of F_inf against T_SET, which needs at least
+``maxlife_curve.MIN_TRIALS`` settled trials at ``MIN_TEMPS`` temperatures). The rule (docs/campaigns.md):
 
-1. Seed: trials at ``seeds_c`` (default 100, 140 and 180 degC, inside the safe range), in that order.
-2. Then, from the points (T_SET, F_inf, half-width) of the settled trials:
-   * F_inf still rising at the hottest seed: next at hottest + ``step_c``, up to the safe maximum;
-   * T* found: the bracket is (hottest tested T below T*, T*], or (safe minimum, T*] when T* is the lowest
-     tested; the next trial goes to its midpoint, rounded to 1 degC;
-   * done when the bracket is at most ``target_width_c`` wide (or its midpoint is already tested).
-3. A campaign also ends when its trial budget is spent.
+1. Seed: trials at ``seeds_c`` (default 100, 130 and 160 degC, inside the safe range), in that order.
+2. Done when the report recommends a temperature whose 95 % interval is at most ``target_width_c`` wide.
+3. Otherwise, while the trial budget ``max_trials`` lasts:
+   a. the report recommends a temperature, but its interval is too wide: the next trial goes to the middle
+      of the widest stretch of the interval that no trial has tested (a point there pins the curve where
+      the answer is read off it);
+   b. no recommendation yet (too few settled trials, a curve that still rises...): the knee is bracketed
+      with every trial whose decay fit converged, settled or not (``maxlife.inflection_temperature``, the
+      paper's per-trial comparison; a rough F_inf is good enough to choose where to look):
+      * F_inf still rising at the hottest trial: next at hottest + ``step_c``, up to the safe maximum;
+      * knee found: the bracket is (hottest tested T below T*, T*] (or (safe minimum, T*]), and the next
+        trial goes to its middle;
+      * a bracket already tested to ``min_spacing_c``, or no bracket: the widest untested stretch of the
+        tested range (more settled trials at more temperatures are what the curve lacks).
+   Temperatures are rounded to 1 degC, and never closer than ``min_spacing_c`` to a tested one.
+4. The campaign ends with no answer when the budget is spent, or when no temperature is left to test.
 
-Each trial halves the bracket, so from 40 degC seed spacing two more trials place T* within 10 degC: five
-trials, against the paper grid's fourteen.
+Before any of that, a trial that has just run its planned cycles without its decay settling (fit status
+'unfinished', with the fit's estimate of the cycles it still needs) runs on with the same bundle, once, when
+that estimate keeps it within ``max_extension_share`` more cycles (``extension_cycles``): a few more cycles
+of a bundle already on the rig cost far less than a fresh trial, and an unsettled trial gives the curve
+nothing. This is the first thing checked after a trial, so on a real rig the bundle has not been swapped.
+
+From the seeds, two bisections of the knee's bracket give the curve its five trials at five temperatures;
+on the simulated plant that usually places the answer within its target (benchmarks/campaign_savings.py).
 """
 
 from __future__ import annotations
@@ -26,12 +40,14 @@ from .maxlife import LongLifePoint, inflection_temperature
 
 @dataclass(frozen=True)
 class AdaptiveRule:
-    seeds_c: tuple[float, ...] = (100.0, 140.0, 180.0)
+    seeds_c: tuple[float, ...] = (100.0, 130.0, 160.0)
     safe_min_c: float = 90.0
     safe_max_c: float = 230.0
-    target_width_c: float = 10.0
+    target_width_c: float = 25.0  # the recommended temperature's 95 % interval: as narrow as the paper grid gives
     step_c: float = 30.0
     max_trials: int = 6
+    min_spacing_c: float = 5.0  # a new trial at least this far from every tested T_SET
+    max_extension_share: float = 0.5  # an unsettled trial may run on by up to this share of the planned cycles
 
     def __post_init__(self) -> None:
         if not self.safe_min_c < self.safe_max_c:
@@ -43,6 +59,10 @@ class AdaptiveRule:
             )
         if not self.target_width_c > 0 or self.max_trials < len(self.seeds_c):
             raise ValueError("adaptive rule: target_width_c must be positive and max_trials at least the seeds")
+        if not 0 <= self.max_extension_share <= 2:
+            raise ValueError("adaptive rule: max_extension_share must lie in 0-2 (a share of the planned cycles)")
+        if not 0 < self.min_spacing_c < self.safe_max_c - self.safe_min_c or not self.step_c > 0:
+            raise ValueError("adaptive rule: min_spacing_c and step_c must be positive and inside the safe range")
 
     def to_dict(self) -> dict:
         return {
@@ -52,18 +72,50 @@ class AdaptiveRule:
             "target_width_c": self.target_width_c,
             "step_c": self.step_c,
             "max_trials": self.max_trials,
+            "min_spacing_c": self.min_spacing_c,
+            "max_extension_share": self.max_extension_share,
         }
+
+
+@dataclass(frozen=True)
+class Answer:
+    """What the report says so far: the recommended temperature and its 95 % interval, or why there is none."""
+
+    recommended_c: float | None
+    ci_c: tuple[float, float] | None
+    message: str = ""
+
+    @property
+    def width_c(self) -> float | None:
+        return None if self.ci_c is None else self.ci_c[1] - self.ci_c[0]
+
+
+NO_ANSWER = Answer(None, None, "no finished trial yet")
 
 
 @dataclass(frozen=True)
 class Choice:
     t_set_c: float | None  # None: stop
     why: str
-    bracket_c: tuple[float, float] | None = None  # where the onset lies, given the trials so far
+    bracket_c: tuple[float, float] | None = None  # where the answer lies, given the trials so far
+    done: bool = False  # True: stopped because the answer is known (not for lack of budget or room)
+
+
+def extension_cycles(
+    cycles_done: int, planned_cycles: int, plan_cycles: int, cycles_needed: int | None, rule: AdaptiveRule
+) -> int | None:
+    """The new total of cycles for a trial that ended unsettled, or None (not extendable).
+
+    Only a trial that ran its plan's cycles and was not extended before; ``cycles_needed`` is the decay fit's
+    estimate of the cycles still to come before it settles, rounded up to 5 cycles."""
+    if cycles_needed is None or cycles_needed <= 0 or planned_cycles != plan_cycles or cycles_done < plan_cycles:
+        return None
+    total = cycles_done + 5 * -(-int(cycles_needed) // 5)
+    return total if total <= plan_cycles * (1.0 + rule.max_extension_share) else None
 
 
 def bracket(points: tuple[LongLifePoint, ...], rule: AdaptiveRule) -> tuple[str, tuple[float, float] | None]:
-    """('ok', (lo, hi]) around the onset, ('still_rising', None) or ('too_few', None)."""
+    """('ok', (lo, hi]) around the knee, ('still_rising', None) or ('too_few', None)."""
     lim = inflection_temperature(points)
     if lim.status == "still_rising":
         return "still_rising", None
@@ -73,31 +125,73 @@ def bracket(points: tuple[LongLifePoint, ...], rule: AdaptiveRule) -> tuple[str,
     return "ok", (max(below) if below else rule.safe_min_c, lim.t_c)
 
 
-def next_temperature(tested_c: list[float], points: tuple[LongLifePoint, ...], rule: AdaptiveRule) -> Choice:
-    """The next T_SET by the module's rule. ``tested_c``: every T_SET run so far (settled or not)."""
+def widest_gap(lo: float, hi: float, tested: set[float], rule: AdaptiveRule) -> float | None:
+    """The middle of the widest stretch of [lo, hi] (inside the safe range) that no trial has tested, at least
+    ``min_spacing_c`` from every tested T_SET; None when there is no such stretch. Untested ends may be chosen."""
+    lo, hi = max(lo, rule.safe_min_c), min(hi, rule.safe_max_c)
+    if hi < lo:
+        return None
+    edges = sorted({lo, hi, *(t for t in tested if lo < t < hi)})
+    stretches = [(b - a, float(round((a + b) / 2.0))) for a, b in zip(edges, edges[1:])] or [(0.0, float(round(lo)))]
+    for _width, mid in sorted(stretches, reverse=True):
+        if all(abs(mid - t) >= rule.min_spacing_c for t in tested):
+            return mid
+    return None
+
+
+def next_temperature(
+    tested_c: list[float],
+    points: tuple[LongLifePoint, ...],
+    rule: AdaptiveRule,
+    answer: Answer = NO_ANSWER,
+) -> Choice:
+    """The next T_SET by the module's rule.
+
+    ``tested_c``: every T_SET run so far (settled or not); ``points``: (T_SET, F_inf, half-width) of the trials
+    whose decay fit converged, settled or not; ``answer``: the report's recommendation so far.
+    """
     tested = {round(t, 1) for t in tested_c}
     for seed in rule.seeds_c:
         if round(seed, 1) not in tested:
             return Choice(seed, f"seed temperature {seed:g} degC")
+    if answer.recommended_c is not None and answer.width_c is not None and answer.width_c <= rule.target_width_c:
+        lo, hi = answer.ci_c
+        return Choice(
+            None,
+            f"the recommended temperature {answer.recommended_c:g} degC [{lo:g}, {hi:g}] is known to within "
+            f"{rule.target_width_c:g} degC",
+            answer.ci_c,
+            done=True,
+        )
+    if len(tested_c) >= rule.max_trials:
+        what = (
+            f"its interval [{answer.ci_c[0]:g}, {answer.ci_c[1]:g}] degC is still wider than "
+            f"{rule.target_width_c:g} degC"
+            if answer.recommended_c is not None and answer.ci_c
+            else "no recommendation yet"
+        )
+        return Choice(None, f"trial budget of {rule.max_trials} spent: {what}", answer.ci_c)
+    if answer.recommended_c is not None and answer.ci_c is not None:
+        lo, hi = answer.ci_c
+        t = widest_gap(lo, hi, tested, rule)
+        if t is not None:
+            return Choice(
+                t, f"narrow the recommendation's interval [{lo:g}, {hi:g}] degC where it is untested", (lo, hi)
+            )
     status, br = bracket(points, rule)
-    spent = len(tested_c) >= rule.max_trials
-    budget = Choice(None, f"trial budget of {rule.max_trials} spent", br)
     if status == "still_rising":
         hottest = max(p.t_set_c for p in points)
         if hottest >= rule.safe_max_c:
             return Choice(None, f"F_inf still rises at the safe maximum {rule.safe_max_c:g} degC: no answer below it")
-        if spent:
-            return budget
         t = min(rule.safe_max_c, hottest + rule.step_c)
-        return Choice(t, f"F_inf still rises at {hottest:g} degC: test hotter")
-    if status != "ok":
-        return Choice(None, "too few settled trials to place the knee: repeat the failed trials")
-    lo, hi = br
-    if hi - lo <= rule.target_width_c:
-        return Choice(None, f"the knee lies in ({lo:g}, {hi:g}] degC, within {rule.target_width_c:g} degC", br)
-    if spent:
-        return budget
-    mid = float(round((lo + hi) / 2.0))
-    if round(mid, 1) in tested:
-        return Choice(None, f"the knee lies in ({lo:g}, {hi:g}] degC and its midpoint is already tested", br)
-    return Choice(mid, f"bisect the knee's bracket ({lo:g}, {hi:g}] degC", br)
+        if all(abs(t - x) >= rule.min_spacing_c for x in tested):
+            return Choice(t, f"F_inf still rises at {hottest:g} degC: test hotter")
+    if status == "ok":
+        t = widest_gap(br[0], br[1], tested, rule)
+        if t is not None:
+            return Choice(t, f"bisect the knee's bracket ({br[0]:g}, {br[1]:g}] degC", br)
+    # The curve lacks settled trials at enough temperatures: fill the widest untested stretch of the range tried.
+    t = widest_gap(min(tested), max(tested), tested, rule)
+    if t is not None:
+        return Choice(t, f"the curve needs more settled trials ({answer.message or 'no answer yet'}): fill the gap", br)
+    return Choice(None, f"no temperature left to test {rule.min_spacing_c:g} degC from the others", br)

@@ -22,12 +22,12 @@ import tempfile
 import tomllib
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
 from ..analysis import maxlife
-from ..analysis.adaptive import AdaptiveRule, bracket, next_temperature
+from ..analysis.adaptive import AdaptiveRule, Answer, extension_cycles, next_temperature
 from ..analysis.stopping import StopRule
 from ..control.generators import CONTROLLERS, make_generator
 from ..store.session import SessionError, check_plain_name, read_session
@@ -56,6 +56,11 @@ class PlannedTrial:
     bundle: str
     chosen_by: str = "plan"  # 'plan', or 'adaptive' with the reason in ``why``
     why: str = ""
+    cycles: int | None = None  # this trial's cycles when an adaptive campaign extended it (None: the plan's)
+    extended_why: str = ""
+
+    def planned_cycles(self, plan_cycles: int) -> int:
+        return plan_cycles if self.cycles is None else self.cycles
 
     def stem(self) -> str:
         return f"t{self.index:02d}_{self.controller}_{self.t_set_c:g}C"
@@ -108,6 +113,7 @@ class CampaignPlan:
                     "bundle": t.bundle,
                     "chosen_by": t.chosen_by,
                     "why": t.why,
+                    **({"cycles": t.cycles, "extended_why": t.extended_why} if t.cycles is not None else {}),
                 }
                 for t in self.trials
             ],
@@ -133,6 +139,8 @@ class CampaignPlan:
                 str(t["bundle"]),
                 str(t.get("chosen_by", "plan")),
                 str(t.get("why", "")),
+                int(t["cycles"]) if t.get("cycles") is not None else None,
+                str(t.get("extended_why", "")),
             )
             for t in doc.get("trial", [])
         ]
@@ -250,12 +258,15 @@ def load_plan(sessions_dir, name: str) -> CampaignPlan:
 @dataclass
 class TrialStatus:
     trial: PlannedTrial
-    state: str  # 'planned', 'done', or the last piece's status: 'running' (or killed), 'aborted', 'fault'
+    # 'planned', 'done', 'extended' (ran its cycles unsettled; an adaptive campaign runs it on), or the last
+    # piece's status: 'running' (or killed), 'aborted', 'fault'
+    state: str
     sessions: list[Path]
     cycles_completed: int = 0
     stopped_early: bool = False
     rig_s: float = 0.0
     reason: str = ""
+    cycles_planned: int = 0
 
     def to_json(self) -> dict:
         return {
@@ -267,6 +278,7 @@ class TrialStatus:
             "bundle": self.trial.bundle,
             "state": self.state,
             "cycles_completed": self.cycles_completed,
+            "cycles_planned": self.cycles_planned,  # more than the plan's when an adaptive campaign ran it on
             "stopped_early": self.stopped_early,
             "rig_s": round(self.rig_s, 1),
             "chosen_by": self.trial.chosen_by,
@@ -329,17 +341,20 @@ def _piece(path: Path) -> _Piece:
 def trial_status(sessions_dir, plan: CampaignPlan, trial: PlannedTrial) -> TrialStatus:
     pieces = _pieces(trial_dir(sessions_dir, plan.name), trial)
     if not pieces:
-        return TrialStatus(trial, "planned", [])
+        return TrialStatus(trial, "planned", [], cycles_planned=trial.planned_cycles(plan.cycles))
     summaries = [_piece(p) for p in pieces]
     last = summaries[-1]
+    settled = any(p.settled for p in summaries)
+    done = last.status == "completed" and (settled or last.cycles >= trial.planned_cycles(plan.cycles))
     return TrialStatus(
         trial,
-        "done" if last.status == "completed" else last.status,
+        "done" if done else ("extended" if last.status == "completed" else last.status),
         pieces,
         last.cycles,
-        any(p.settled for p in summaries),
+        settled,
         sum(p.rig_s for p in summaries),
         last.reason,
+        trial.planned_cycles(plan.cycles),
     )
 
 
@@ -404,22 +419,41 @@ class CampaignStatus:
         }
 
 
-def _analysis(sessions_dir, plan: CampaignPlan, statuses: list[TrialStatus]):
-    """The report over the campaign's finished trials: (report or None, points per generator)."""
+ROUGH_FIT_STATUSES = ("ok", "unfinished", "imprecise")  # a converged decay fit: good enough to choose where to look
+
+
+@dataclass(frozen=True)
+class _Analysis:
+    report: object | None  # analysis.report.Report over the done trials
+    points: dict  # controller -> [(T_SET, F_inf, half-width)] of the settled trials (the report's points)
+    rough: dict  # the same for every trial whose decay fit converged, settled or not (adaptive choices)
+    fits: dict = field(default_factory=dict)  # the trial's first session (str) -> its DecayFit
+
+
+def _analysis(sessions_dir, plan: CampaignPlan, statuses: list[TrialStatus]) -> _Analysis:
+    """The report over the campaign's finished trials, with its points per generator."""
     from ..analysis.report import analyse
     from ..analysis.sessions import load_trials
 
     paths = [p for t in statuses if t.state == "done" for p in t.sessions]
     if not paths:
-        return None, {}
+        return _Analysis(None, {}, {})
     trials, _skipped, _others = load_trials(paths)
     report = analyse(trials)
-    points = {}
+    points, rough = {}, {}
+    fits = {str(ta.record.session): ta.fit for ta in report.trials}
     for ta in report.trials:
-        if ta.fit.ok:
-            lo, hi = ta.fit.f_inf_ci_n
-            points.setdefault(ta.record.controller, []).append((ta.record.t_set_c, ta.fit.f_inf_n, (hi - lo) / 2.0))
-    return report, {g: sorted(v) for g, v in points.items()}
+        fit = ta.fit
+        if fit.status not in ROUGH_FIT_STATUSES or fit.f_inf_n is None or not fit.f_inf_ci_n:
+            continue
+        lo, hi = fit.f_inf_ci_n
+        if not all(math.isfinite(x) for x in (fit.f_inf_n, lo, hi)):
+            continue
+        point = (ta.record.t_set_c, fit.f_inf_n, (hi - lo) / 2.0)
+        rough.setdefault(ta.record.controller, []).append(point)
+        if fit.ok:
+            points.setdefault(ta.record.controller, []).append(point)
+    return _Analysis(report, {g: sorted(v) for g, v in points.items()}, {g: sorted(v) for g, v in rough.items()}, fits)
 
 
 def _long_life_points(points: list) -> tuple[maxlife.LongLifePoint, ...]:
@@ -438,7 +472,17 @@ def campaign_status(
 ) -> CampaignStatus:
     """Where the campaign stands; ``analyse=False`` skips the fits (no recommendation; adaptive choices need them)."""
     statuses = [trial_status(sessions_dir, plan, t) for t in plan.trials]
-    report, points = _analysis(sessions_dir, plan, statuses) if analyse or plan.adaptive else (None, {})
+    an = _analysis(sessions_dir, plan, statuses) if analyse or plan.adaptive else _Analysis(None, {}, {})
+    report = an.report
+    if report is None:
+        answer = Answer(None, None, "no finished trial yet" if analyse or plan.adaptive else "not analysed")
+    else:
+        ci = report.recommended_ci_c
+        answer = Answer(
+            report.max_life.recommended_c,
+            tuple(float(x) for x in ci) if ci else None,
+            report.max_life.message,
+        )
     pending = [s for s in statuses if s.state != "done"]
     nxt, why = (
         (pending[0].trial, "resume where it stopped" if pending[0].sessions else "next in the plan")
@@ -446,13 +490,15 @@ def campaign_status(
         else (None, "every planned trial is done")
     )
     if nxt is None and plan.adaptive and choose_next:
-        gen = plan.controllers[0] if len(plan.controllers) == 1 else None
+        gen = plan.controllers[0] if len(plan.controllers) == 1 else adaptive_controller(plan, plan.rule.seeds_c[0])
         tested = [t.t_set_c for t in plan.trials]
-        gen_points = points.get(gen or adaptive_controller(plan, plan.rule.seeds_c[0]), [])
-        choice = next_temperature(tested, _long_life_points(gen_points), plan.rule)
+        choice = next_temperature(tested, _long_life_points(an.rough.get(gen, [])), plan.rule, answer)
         why = choice.why
-        if choice.t_set_c is not None:
-            ctrl = gen or adaptive_controller(plan, choice.t_set_c)
+        extended = None if choice.done else _extension(plan, statuses[-1] if statuses else None, an)
+        if extended is not None:
+            nxt, why = extended, extended.extended_why
+        elif choice.t_set_c is not None:
+            ctrl = plan.controllers[0] if len(plan.controllers) == 1 else adaptive_controller(plan, choice.t_set_c)
             nxt = PlannedTrial(
                 len(plan.trials) + 1,
                 ctrl,
@@ -463,27 +509,36 @@ def campaign_status(
             )
     spent = sum(s.rig_s for s in statuses)
     left = sum(
-        expected_trial_s(s.trial.controller, s.trial.t_set_c, plan.cycles - s.cycles_completed)
+        expected_trial_s(s.trial.controller, s.trial.t_set_c, s.trial.planned_cycles(plan.cycles) - s.cycles_completed)
         for s in pending
-        if s.cycles_completed < plan.cycles
+        if s.cycles_completed < s.trial.planned_cycles(plan.cycles)
     )
     if nxt is not None and not pending:
-        left += expected_trial_s(nxt.controller, nxt.t_set_c, plan.cycles)
-    if report is None:
-        rec, ci, msg = None, None, "no finished trial yet" if analyse else "not analysed"
-    else:
-        rec, msg = report.max_life.recommended_c, report.max_life.message
-        ci = getattr(report, "recommended_ci_c", None)
-        if ci is None and rec is not None and plan.adaptive:
-            # Without an interval from the analysis, the bracket the tested temperatures leave around the knee.
-            gen_points = points.get(
-                plan.controllers[0] if len(plan.controllers) == 1 else adaptive_controller(plan, plan.rule.seeds_c[0]),
-                [],
-            )
-            status, br = bracket(_long_life_points(gen_points), plan.rule)
-            ci = br if status == "ok" else None
-        ci = tuple(float(x) for x in ci) if ci else None
-    return CampaignStatus(plan, statuses, nxt, why, spent, left, rec, ci, msg, points)
+        done_before = statuses[nxt.index - 1].cycles_completed if nxt.index <= len(statuses) else 0
+        left += expected_trial_s(nxt.controller, nxt.t_set_c, nxt.planned_cycles(plan.cycles) - done_before)
+    return CampaignStatus(
+        plan, statuses, nxt, why, spent, left, answer.recommended_c, answer.ci_c, answer.message, an.points
+    )
+
+
+def _extension(plan: CampaignPlan, last: TrialStatus | None, an: _Analysis) -> PlannedTrial | None:
+    """The campaign's last trial, run on for more cycles, when it just ended unsettled and can (adaptive rule)."""
+    if last is None or last.state != "done" or last.stopped_early or not last.sessions:
+        return None
+    fit = an.fits.get(str(last.sessions[0]))
+    if fit is None or fit.status != "unfinished":
+        return None
+    t = last.trial
+    total = extension_cycles(
+        last.cycles_completed, t.planned_cycles(plan.cycles), plan.cycles, fit.cycles_needed, plan.rule
+    )
+    if total is None:
+        return None
+    why = (
+        f"run trial {t.index} on to {total} cycles with the same bundle: its decay had not settled after "
+        f"{last.cycles_completed} (the fit asks for about {fit.cycles_needed} more)"
+    )
+    return replace(t, cycles=total, extended_why=why)
 
 
 # --- running ---------------------------------------------------------------------------------------------
@@ -530,7 +585,7 @@ def run_job(job: TrialJob) -> dict:
         )
         path = Path(job.session_path)
         if job.resume_from:
-            point = resume_point(job.resume_from)
+            point = resume_point(job.resume_from, extend_to=job.cycles)
             result, path = run_resumed_trial(point, rig, clock, choice.model, path, options=options)
             cycles = point.cycles_done + result.cycles_completed
         else:
@@ -563,7 +618,7 @@ def _job(sessions_dir, plan: CampaignPlan, st: TrialStatus, rig: str, speed, por
         str(sessions_dir),
         plan.name,
         st.trial,
-        plan.cycles,
+        st.trial.planned_cycles(plan.cycles),
         plan.seed,
         rig,
         speed,
@@ -611,12 +666,15 @@ def run_campaign(
         pending = [s for s in status.trials if s.state != "done"]
         if not pending and status.next_trial is not None:  # adaptive: the rule chose the next trial
             t = status.next_trial
-            plan.add_trial(t.controller, t.t_set_c, t.chosen_by, t.why)
+            if t.index <= len(plan.trials):  # the last trial, run on (extended)
+                plan.trials[t.index - 1] = t
+            else:
+                plan.add_trial(t.controller, t.t_set_c, t.chosen_by, t.why)
             save_plan(plan, sessions_dir)
             continue
         if not pending:
             return CampaignRun(campaign_status(sessions_dir, plan), ran, "")
-        if rig != "sim" and ran:
+        if rig != "sim" and ran and pending[0].trial.index != ran[-1]["index"]:  # an extension keeps the bundle
             t = pending[0].trial
             return CampaignRun(
                 campaign_status(sessions_dir, plan),

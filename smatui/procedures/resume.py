@@ -54,8 +54,11 @@ class ResumePoint:
         return {"resumed_from": str(self.path), "cycle_offset": self.cycles_done}
 
 
-def resume_point(path: str | Path) -> ResumePoint:
-    """Read a session (a dead writer's file included) and say where its trial goes on."""
+def resume_point(path: str | Path, *, extend_to: int | None = None) -> ResumePoint:
+    """Read a session (a dead writer's file included) and say where its trial goes on.
+
+    ``extend_to``: the trial's new total of cycles, to continue a trial past its planned end (a campaign whose
+    decay had not settled); a completed session may then be continued too."""
     path = Path(path)
     try:
         session = read_session(path)  # opens with SWMR: the only way a killed writer's file opens
@@ -64,11 +67,11 @@ def resume_point(path: str | Path) -> ResumePoint:
     meta = session.attrs
     if meta.get("protocol") != "fatigue":
         raise TrialError(f"{path} is a '{meta.get('protocol')}' session: only fatigue trials can be resumed")
-    if session.status == "completed":
+    if session.status == "completed" and extend_to is None:
         raise TrialError(f"{path} completed its trial: nothing to resume; start a new trial instead")
     offset = int(meta.get("cycle_offset", 0))
     local_done = int(session.cycles["cycle"].max()) if len(session.cycles) else 0
-    planned_total = int(meta["cycles_planned"]) + offset
+    planned_total = int(meta["cycles_planned"]) + offset if extend_to is None else int(extend_to)
     sim_state = None
     if meta.get("rig", {}).get("backend") == "sim":
         # The plant must go on from a cycle whose state was saved: the last cycle with both rows on disk.

@@ -105,7 +105,7 @@ def test_a_killed_campaign_resumes_where_it_stopped(tmp_path):
 
 
 def test_an_adaptive_campaign_bisects_and_stops(tmp_path):
-    rule = AdaptiveRule(seeds_c=(100.0, 160.0), target_width_c=30.0, max_trials=4)
+    rule = AdaptiveRule(seeds_c=(100.0, 160.0), max_trials=4)
     cp.new_campaign("adapt", tmp_path, adaptive=True, cycles=100, seed=0, rule=rule)  # fits settle by 100 cycles
     run = cp.run_campaign(tmp_path, "adapt")
     temps = [t.trial.t_set_c for t in run.status.trials]
@@ -113,7 +113,32 @@ def test_an_adaptive_campaign_bisects_and_stops(tmp_path):
     assert all(t.trial.controller == "C1" for t in run.status.trials)  # C1's cycles are the shorter
     assert run.status.trials[2].trial.chosen_by == "adaptive" and "test hotter" in run.status.trials[2].trial.why
     assert "bisect" in run.status.trials[3].trial.why
-    assert "within 30" in run.status.next_why
+    # Four trials are too few for the report's curve (five at four temperatures): the budget ends it, unanswered.
+    assert run.status.recommended_c is None and run.status.next_why == "trial budget of 4 spent: no recommendation yet"
     assert [p[0] for p in run.status.points["C1"]] == [100.0, 130.0, 160.0, 190.0]  # every trial settled
     plan = cp.load_plan(tmp_path, "adapt")
     assert [t.t_set_c for t in plan.trials] == temps and plan.stop_when_settled
+
+
+def test_an_unsettled_trial_runs_on_with_the_same_bundle(tmp_path):
+    """Trial 1 (120 degC, 60 planned cycles) ends with its decay unfinished: it is continued, as a linked piece,
+    to the cycles its fit asks for, instead of spending a fresh bundle; the report reads one settled trial."""
+    from smatui.analysis.report import analyse
+    from smatui.analysis.sessions import load_trials
+    from smatui.store.session import read_session
+
+    rule = AdaptiveRule(seeds_c=(120.0,), max_trials=1)
+    cp.new_campaign("ext", tmp_path, adaptive=True, cycles=60, seed=2, rule=rule)
+    run = cp.run_campaign(tmp_path, "ext")
+    (t,) = run.status.trials
+    assert t.state == "done" and t.cycles_planned == 85 and t.cycles_completed == 85 and len(t.sessions) == 2
+    plan = cp.load_plan(tmp_path, "ext")
+    assert plan.trials[0].cycles == 85 and "had not settled after 60" in plan.trials[0].extended_why
+    second = read_session(t.sessions[1])
+    assert second.meta("cycle_offset") == 60 and second.meta("resumed_from") == str(t.sessions[0])
+    assert any(e["kind"] == "resumed" for e in second.events)
+    trials, _skipped, _others = load_trials(t.sessions)
+    (trial,) = analyse(trials).trials
+    assert len(trial.record.cycles) == 85 and trial.fit.settled
+    assert [o["index"] for o in run.ran] == [1, 1]  # the same trial twice: no hot swap in between
+    assert "budget of 1 spent" in run.status.next_why  # the extension did not count as a trial
