@@ -60,3 +60,35 @@ def test_bad_rules_are_refused():
         StopRule(min_cycles=3)
     with pytest.raises(ValueError, match="max_width_n"):
         StopRule(max_width_n=0.0)
+
+
+@pytest.mark.parametrize("cut", [12, 30, 47, 60, 64])
+def test_a_tracker_primed_with_the_earlier_cycles_stops_where_the_whole_trial_does(cut):
+    v, f = planted(d=0.15, g=0.06, seed=1)
+    whole = settle_cycle(v, f)
+    assert whole is not None and whole.cycles > 64  # every cut falls before the stop
+    tracker = SettleTracker()
+    tracker.prime(v[:cut], f[:cut])  # a resumed piece: the trial's first ``cut`` cycles came from earlier files
+    assert len(tracker.checks) <= StopRule().stable_checks  # only the checks a later decision compares with
+    stop = next(s for c, x in zip(v[cut:], f[cut:]) if (s := tracker.add(c, x)) is not None)
+    assert stop == whole  # same trial cycle, same F_inf and interval, same model
+
+
+def test_a_primed_tracker_counts_the_minimum_over_the_whole_trial():
+    v, f = planted(noise=0.001)  # settled almost at once: only the minimum holds it back
+    rule = StopRule(min_cycles=40)
+    tracker = SettleTracker(rule)
+    tracker.prime(v[:25], f[:25])
+    stops = [(int(c), tracker.add(c, x)) for c, x in zip(v[25:], f[25:])]
+    first = next(c for c, s in stops if s is not None)
+    assert first == rule.min_cycles and tracker.settled.cycles == rule.min_cycles  # trial cycles, not the piece's
+
+
+def test_a_primed_history_may_start_late_and_must_come_first():
+    v, f = planted(noise=0.001)
+    tracker = SettleTracker()
+    tracker.prime(v[40:60], f[40:60])  # an earlier piece is missing: the cycles there keep their trial numbers
+    stop = next(s for c, x in zip(v[60:], f[60:]) if (s := tracker.add(c, x)) is not None)
+    assert stop.cycles >= 60
+    with pytest.raises(ValueError, match="before"):
+        tracker.prime(v[:5], f[:5])
