@@ -70,52 +70,120 @@ class Check:
 
 @dataclass(frozen=True)
 class Settled:
-    """The trial's answer is known after ``cycles`` cycles."""
+    """The trial's answer is known after ``cycles`` cycles (the trial's cycle number, over all its pieces)."""
 
     cycles: int
     f_inf_n: float
     ci_n: tuple[float, float]
     model: str
 
-    def message(self) -> str:
-        return (
-            f"F_inf settled at {self.f_inf_n:.3f} N [{self.ci_n[0]:.3f}, {self.ci_n[1]:.3f}] "
-            f"after {self.cycles} cycles ({self.model} decay)"
+    def message(self, cycle_offset: int = 0) -> str:
+        """The ``settled`` event's text; ``cycle_offset``: the trial's cycles before this session (a resumed piece)."""
+        head = (
+            f"F_inf settled at {self.f_inf_n:.3f} N [{self.ci_n[0]:.3f}, {self.ci_n[1]:.3f}] after {self.cycles} cycles"
         )
+        if cycle_offset:
+            return f"{head} of the trial, {self.cycles - cycle_offset} of them in this session ({self.model} decay)"
+        return f"{head} ({self.model} decay)"
+
+
+@dataclass(frozen=True)
+class StopHistory:
+    """The trial's cycles before this session, for a resumed piece: the rule goes on from them.
+
+    ``cycles`` are the trial's cycle numbers (``cycle_offset`` of the session that goes on is the last of them
+    when every earlier piece was found), ``f_max_n`` each cycle's maximum force (NaN: no valid maximum).
+    """
+
+    cycle_offset: int
+    cycles: tuple[int, ...] = ()
+    f_max_n: tuple[float, ...] = ()
+    note: str = ""  # what the history holds, for the session's event log
 
 
 @dataclass
 class SettleTracker:
-    """Feed it each completed cycle's maximum force; it says when the rule is met."""
+    """Feed it each completed cycle's maximum force; it says when the rule is met.
+
+    Cycles are numbered by the trial (a resumed piece adds its ``cycle_offset``): the minimum, the checks' schedule
+    and the settled cycle all count the trial's cycles. ``prime`` starts it from the trial's earlier cycles.
+    """
 
     rule: StopRule = field(default_factory=StopRule)
     cycles: list[int] = field(default_factory=list)
     f_max_n: list[float] = field(default_factory=list)
     checks: list[Check] = field(default_factory=list)
     settled: Settled | None = None
+    next_check: int = 0  # the trial cycle at (or after) which the next check falls; 0: the rule's first
+
+    def __post_init__(self) -> None:
+        if not self.next_check:
+            self.next_check = self._first_check()
 
     def add(self, cycle: int, f_max_n: float) -> Settled | None:
-        self.cycles.append(int(cycle))
+        cycle = int(cycle)
+        self.cycles.append(cycle)
         self.f_max_n.append(float(f_max_n))
-        n = len(self.cycles)
-        if self.settled is not None or n < self._first_check() or (n - self._first_check()) % self.rule.check_every:
+        if self.settled is not None or cycle < self.next_check:
             return self.settled
-        from .fits import fit_decay  # scipy loads when a rule first checks, not when a run starts
-
-        fit = fit_decay(self.cycles, self.f_max_n)
-        check = Check(n, fit.ok, fit.model, fit.f_inf_n if fit.ok else math.nan, fit.f_inf_ci_n if fit.ok else None)
+        self.next_check = self._after(cycle)
+        check = self._check(len(self.cycles))
         self.checks.append(check)
         if (
-            n >= self.rule.min_cycles
+            cycle >= self.rule.min_cycles
             and self._agrees(check, self.checks[-1 - self.rule.stable_checks : -1])
             and not still_falling(self.cycles[-self.rule.trend_cycles :], self.f_max_n[-self.rule.trend_cycles :])
         ):
-            self.settled = Settled(n, check.f_inf_n, check.ci_n, check.model)
+            self.settled = Settled(cycle, check.f_inf_n, check.ci_n, check.model)
         return self.settled
+
+    def prime(self, cycles, f_max_n) -> None:
+        """Start from the trial's earlier cycles (a resumed piece's history), before any cycle is added.
+
+        The checks they would have had are rebuilt, only the last ``stable_checks`` of them (all that a later
+        decision compares with: a long history costs at most that many fits); none of them decides a stop, so
+        a history that had already settled stops at the next check of the cycles that follow.
+        """
+        c = [int(x) for x in np.asarray(cycles).tolist()]
+        f = [float(x) for x in np.asarray(f_max_n, dtype=float).tolist()]
+        if len(c) != len(f):
+            raise ValueError("stop history: cycles and f_max_n must have the same length")
+        if not c:
+            return
+        if (self.cycles and c[0] <= self.cycles[-1]) or any(b <= a for a, b in zip(c, c[1:])):
+            raise ValueError("stop history: its cycles must rise and come before the cycles already added")
+        due, at = self.next_check, []
+        for i, cycle in enumerate(c):
+            if cycle >= due:
+                at.append(i)
+                due = self._after(cycle)
+        base = len(self.cycles)
+        self.cycles.extend(c)
+        self.f_max_n.extend(f)
+        self.checks.extend(self._check(base + i + 1) for i in at[-self.rule.stable_checks :])
+        self.next_check = due
+
+    def _check(self, n: int) -> Check:
+        """The decay fit of the first ``n`` cycles fed, as the check at the last of them."""
+        from .fits import fit_decay  # scipy loads when a rule first checks, not when a run starts
+
+        fit = fit_decay(self.cycles[:n], self.f_max_n[:n])
+        return Check(
+            self.cycles[n - 1],
+            fit.ok,
+            fit.model,
+            fit.f_inf_n if fit.ok else math.nan,
+            fit.f_inf_ci_n if fit.ok else None,
+        )
 
     def _first_check(self) -> int:
         # Earlier checks only serve as the history the first real check compares with.
         return max(10, self.rule.min_cycles - self.rule.stable_checks * self.rule.check_every)
+
+    def _after(self, cycle: int) -> int:
+        """The first scheduled check after trial cycle ``cycle`` (checks fall on first + k * check_every)."""
+        first, every = self._first_check(), self.rule.check_every
+        return first + ((cycle - first) // every + 1) * every if cycle >= first else first
 
     def _agrees(self, now: Check, before: list[Check]) -> bool:
         r = self.rule

@@ -5,13 +5,18 @@ wrapped generator reports a finished cycle the rule is asked first; if it is met
 generator does after its last cycle (heaters off, run ``completed``). The rule sees each cycle's maximum force
 by the report's own rule (paper window, outliers removed, ``analysis.cycles``) from the samples the loop hands
 to ``on_step``, so the decision and the report agree.
+
+A resumed piece (``procedures.resume``) passes the trial's earlier cycles as a ``StopHistory``: the rule goes
+on from them and numbers this session's cycles by the trial (``cycle_offset + cycle``), so its minimum, its
+last checks and the settled cycle are the whole trial's. The earlier pieces' maxima come from their samples
+by the same rule (``cycle_f_max``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..analysis.stopping import Settled, SettleTracker, StopRule
+from ..analysis.stopping import Settled, SettleTracker, StopHistory, StopRule
 from ..control.generators import GeneratorStep
 from ..control.listener import ForwardingListener, RunListener
 from ..core.phases import Phase
@@ -25,14 +30,35 @@ class _CycleSamples:
     phase: list
 
 
+def cycle_f_max(t_s, temp_c, force_n, cycle, phase, *, controller: str, t_set_c: float) -> dict[int, float]:
+    """{cycle: F_max} by the report's rule (paper window, outliers removed); NaN where a cycle has no valid one."""
+    from ..analysis.cycles import cycle_maxima  # scipy: loaded at the first cycle end, not at start-up
+
+    res = cycle_maxima(t_s, temp_c, force_n, cycle, phase, controller=controller, t_set_c=t_set_c)
+    return {r.cycle: float(r.f_max_n) if r.status == "ok" else float("nan") for r in res}
+
+
 class EarlyStop(ForwardingListener):
-    """Watches one trial as its listener (then passes everything on); ``wrap`` wraps the trial's generator."""
+    """Watches one trial as its listener (then passes everything on); ``wrap`` wraps the trial's generator.
+
+    ``history``: a resumed piece's earlier cycles; this session's cycle v is then the trial's ``offset + v``.
+    """
 
     def __init__(
-        self, rule: StopRule, controller: str, t_set_c: float, channel: int = 0, inner: RunListener | None = None
+        self,
+        rule: StopRule,
+        controller: str,
+        t_set_c: float,
+        channel: int = 0,
+        inner: RunListener | None = None,
+        history: StopHistory | None = None,
     ) -> None:
         super().__init__(inner)
         self.tracker = SettleTracker(rule)
+        self.cycle_offset = 0
+        if history is not None:
+            self.tracker.prime(history.cycles, history.f_max_n)
+            self.cycle_offset = int(history.cycle_offset)
         self.controller = controller
         self.t_set_c = t_set_c
         self.channel = channel
@@ -54,13 +80,11 @@ class EarlyStop(ForwardingListener):
         super().on_step(rec)
 
     def cycle_done(self, cycle: int) -> Settled | None:
-        """Feed the finished cycle's maximum force to the rule; the settled answer once the rule is met."""
-        from ..analysis.cycles import cycle_maxima  # scipy: loaded at the first cycle end, not at start-up
-
+        """Feed the finished cycle (this session's number) to the rule; the settled answer once it is met."""
         buf = self._buf.pop(cycle, None)
         f_max = float("nan")
         if buf is not None and buf.t_s:
-            res = cycle_maxima(
+            f_max = cycle_f_max(
                 buf.t_s,
                 buf.temp_c,
                 buf.force_n,
@@ -68,14 +92,16 @@ class EarlyStop(ForwardingListener):
                 buf.phase,
                 controller=self.controller,
                 t_set_c=self.t_set_c,
-            )
-            if res and res[0].status == "ok":
-                f_max = float(res[0].f_max_n)
+            ).get(cycle, f_max)
         before = self.tracker.settled
-        settled = self.tracker.add(cycle, f_max)
+        settled = self.tracker.add(self.cycle_offset + cycle, f_max)
         if settled is not None and before is None and self.on_settled is not None:
             self.on_settled(buf.t_s[-1] if buf is not None and buf.t_s else 0.0, settled)
         return settled
+
+    def message(self, settled: Settled) -> str:
+        """The ``settled`` event's text: the trial's cycles, and this session's share of them when resumed."""
+        return settled.message(self.cycle_offset)
 
     def wrap(self, generator) -> StoppableGenerator:
         return StoppableGenerator(generator, self)

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import __version__
-from ..analysis.stopping import StopRule
+from ..analysis.stopping import StopHistory, StopRule
 from ..control.generators import CONTROLLERS, make_generator
 from ..control.listener import RunListener
 from ..control.loop import ControlLoop, LoopConfig
@@ -188,6 +188,7 @@ class TrialOptions:
     keep_lateness: bool = False  # keep every period's lateness in the result (benchmarks)
     loop_options: dict | None = None  # more LoopConfig fields (a drill turns the host's loop watchdog off)
     stop_rule: StopRule | None = None  # end the trial, completed, once F_inf has settled (analysis.stopping)
+    stop_history: StopHistory | None = None  # a resumed piece: the trial's earlier cycles the rule goes on from
 
 
 def run_trial(
@@ -233,10 +234,12 @@ def run_trial(
             from .early_stop import EarlyStop  # the rule's fits need scipy: loaded only when asked for
 
             def on_settled(t_s: float, settled) -> None:
-                settled_events.append((t_s, "settled", settled.message()))
-                writer.event(t_s, "settled", settled.message())
+                settled_events.append((t_s, "settled", watcher.message(settled)))
+                writer.event(t_s, "settled", watcher.message(settled))
 
-            watcher = EarlyStop(opt.stop_rule, spec.controller, spec.t_set_c, spec.channel, listener)
+            watcher = EarlyStop(
+                opt.stop_rule, spec.controller, spec.t_set_c, spec.channel, listener, history=opt.stop_history
+            )
             watcher.on_settled = on_settled
             generator = watcher.wrap(generator)
             listener = watcher

@@ -8,6 +8,10 @@ On the simulated rig the plant's fatigue state must follow the trial, so every f
 rig's bundle state at each cycle end (``series/rig_state``, written with the cycle row, so a file cut by a
 kill holds the state of exactly its last completed cycle). The wire itself is cold after a crash: the
 resumed run starts it at room temperature.
+
+With the end-of-test rule on, the resumed run goes on from the whole trial's history (``stop_history``): every
+earlier piece's per-cycle F_max, each cycle once (a piece owns the cycles up to the next piece's offset, as the
+report joins them), numbered by the trial, so the rule's minimum and its last checks count the trial's cycles.
 """
 
 from __future__ import annotations
@@ -17,6 +21,9 @@ import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import numpy as np
+
+from ..analysis.stopping import StopHistory
 from ..control.listener import ForwardingListener, RunListener
 from ..control.loop import RunResult
 from ..core.clock import Clock
@@ -25,6 +32,7 @@ from ..rig.base import Rig
 from ..rig.capabilities import SimulatedBundle
 from ..store.session import SessionError, read_session
 from .checkpoints import RIG_STATE_SERIES
+from .early_stop import cycle_f_max
 from .fatigue import TrialError, TrialOptions, TrialSpec, named_session_path, run_trial
 
 
@@ -115,19 +123,90 @@ def resumed_session_path(point: ResumePoint, sessions_dir: Path, name: str | Non
     return Path(sessions_dir) / f"{stem}_r{k}.h5"
 
 
-def resumed_event_message(point: ResumePoint) -> str:
-    return f"resumed from {point.path.name} after cycle {point.cycles_done} of {point.spec.cycles}"
+def resumed_event_message(point: ResumePoint, history: StopHistory | None = None) -> str:
+    text = f"resumed from {point.path.name} after cycle {point.cycles_done} of {point.spec.cycles}"
+    return f"{text}; {history.note}" if history is not None and history.note else text
+
+
+def _earlier_piece(parent: str, child: Path) -> Path | None:
+    """The file ``resumed_from`` names: as written, else by its name beside the child (a folder moved)."""
+    named = Path(parent)
+    for candidate in (named, child.parent / named.name):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def stop_history(point: ResumePoint) -> StopHistory:
+    """The trial's cycles before ``point``, for the end-of-test rule: each earlier piece's per-cycle F_max by the
+    early-stop wrapper's rule, each cycle once (a piece owns its cycles up to the next piece's ``cycle_offset``;
+    the dead piece up to ``point.cycles_done``), numbered by the trial. An earlier piece that cannot be found or
+    read ends the walk: the history then starts after it, and its note says so."""
+    pieces: list[tuple[int, Path, object]] = []  # (cycle_offset, path, session), newest first
+    missing = ""
+    path: Path | None = point.path
+    seen: set[Path] = set()
+    while path is not None and path.resolve() not in seen:
+        seen.add(path.resolve())
+        try:
+            session = read_session(path)
+        except SessionError as exc:
+            missing = f"{path.name} cannot be read ({exc})"
+            break
+        offset = int(session.meta("cycle_offset", 0) or 0)
+        if pieces and offset >= pieces[-1][0]:
+            missing = f"{path.name} does not come before {pieces[-1][1].name} (cycle_offset {offset})"
+            break
+        pieces.append((offset, path, session))
+        parent = session.meta("resumed_from")
+        if not parent or offset == 0:
+            break
+        path = _earlier_piece(str(parent), path)
+        if path is None:
+            missing = f"{Path(str(parent)).name} was not found"
+    cycles: list[int] = []
+    f_max: list[float] = []
+    end = point.cycles_done
+    for offset, _, session in pieces:  # newest first; each piece owns (offset, end]
+        s = session.samples
+        local = np.asarray(s["cycle"], dtype=np.int64)
+        keep = (local >= 1) & (local <= end - offset)
+        ch = int(session.meta("channel", 0) or 0)
+        temps = s["temp_c"] if s["temp_c"].ndim == 1 else s["temp_c"][:, ch]
+        by_cycle = cycle_f_max(
+            s["t_s"][keep],
+            temps[keep],
+            s["force_n"][keep],
+            local[keep],
+            s["phase"][keep],
+            controller=str(session.meta("controller")),
+            t_set_c=float(session.meta("t_set_c")),
+        )
+        got = sorted(by_cycle)
+        cycles[:0] = [offset + c for c in got]
+        f_max[:0] = [by_cycle[c] for c in got]
+        end = offset
+    names = ", ".join(p.name for _, p, _ in reversed(pieces))
+    if end == 0:
+        note = f"the end-of-test rule goes on from the trial's {point.cycles_done} earlier cycles ({names})"
+    else:
+        note = (
+            f"the end-of-test rule goes on from the trial's cycles {end + 1}-{point.cycles_done} ({names}): "
+            f"the piece before, {missing}, so its cycles 1-{end} are not in the rule's fit"
+        )
+    return StopHistory(point.cycles_done, tuple(cycles), tuple(f_max), note)
 
 
 class _ResumedListener(ForwardingListener):
     """Writes the ``resumed`` event before the run's own ``start``."""
 
-    def __init__(self, point: ResumePoint, inner: RunListener | None) -> None:
+    def __init__(self, point: ResumePoint, inner: RunListener | None, history: StopHistory | None = None) -> None:
         super().__init__(inner)
         self.point = point
+        self.history = history
 
     def on_loop(self, loop) -> None:
-        loop.writer.event(0.0, "resumed", resumed_event_message(self.point))
+        loop.writer.event(0.0, "resumed", resumed_event_message(self.point, self.history))
         super().on_loop(loop)
 
 
@@ -141,11 +220,22 @@ def run_resumed_trial(
     options: TrialOptions | None = None,
     listener: RunListener | None = None,
 ) -> tuple[RunResult, Path]:
-    """Run the rest of ``point``'s trial into a new session linked to it (options as for ``run_trial``)."""
+    """Run the rest of ``point``'s trial into a new session linked to it (options as for ``run_trial``).
+
+    With ``options.stop_rule`` the rule goes on from the whole trial's cycles (``stop_history``), read before
+    anything is heated."""
+    opt = replace(options) if options is not None else TrialOptions()
+    if opt.stop_rule is not None and opt.stop_history is None:
+        opt.stop_history = stop_history(point)
     if point.sim_state and isinstance(rig, SimulatedBundle):
         rig.restore_bundle_state(point.sim_state)
-    opt = replace(options) if options is not None else TrialOptions()
     opt.extra_metadata = {**(opt.extra_metadata or {}), **point.extra_metadata()}
     return run_trial(
-        point.resumed_spec(), rig, clock, model, session_path, options=opt, listener=_ResumedListener(point, listener)
+        point.resumed_spec(),
+        rig,
+        clock,
+        model,
+        session_path,
+        options=opt,
+        listener=_ResumedListener(point, listener, opt.stop_history),
     )

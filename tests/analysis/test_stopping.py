@@ -87,8 +87,8 @@ def test_a_primed_tracker_counts_the_minimum_over_the_whole_trial():
 def test_a_primed_history_may_start_late_and_must_come_first():
     v, f = planted(noise=0.001)
     tracker = SettleTracker()
-    tracker.prime(v[40:60], f[40:60])  # an earlier piece is missing: the cycles there keep their trial numbers
-    stop = next(s for c, x in zip(v[60:], f[60:]) if (s := tracker.add(c, x)) is not None)
-    assert stop.cycles >= 60
+    tracker.prime(v[5:25], f[5:25])  # the first piece is missing: the cycles there keep their trial numbers
+    stop = next(s for c, x in zip(v[25:], f[25:]) if (s := tracker.add(c, x)) is not None)
+    assert stop.cycles == StopRule().min_cycles
     with pytest.raises(ValueError, match="before"):
         tracker.prime(v[:5], f[:5])
