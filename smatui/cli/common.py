@@ -120,18 +120,16 @@ def stop_on_signals(holder: LoopHolder):
 
 @contextmanager
 def hold_bundle(registry, bundle_id: str):
-    """One run per bundle and folder: a second one is refused (exit 2) before anything is opened."""
-    from ..store.session import SessionError
+    """One run per bundle and folder (``bench.hold_bundle``, the TUI's too): a second one is refused (exit 2)
+    before anything is opened."""
+    from ..procedures import bench
 
-    held = registry.bundle_in_use(bundle_id)
     try:
-        held.__enter__()
-    except SessionError as exc:
+        held = bench.hold_bundle(registry, bundle_id)
+    except bench.BenchError as exc:
         raise UsageError(f"{exc}") from None
-    try:
+    with held:
         yield
-    finally:
-        held.__exit__(None, None, None)
 
 
 def check_folder(sessions, need_bytes: int = 0) -> None:

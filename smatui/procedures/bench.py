@@ -1,15 +1,17 @@
 """The bench service: the set-up and book-keeping both front ends share, so each only gathers parameters
 and shows results.
 
-It makes the clock, opens the rig, chooses the thermal model (and says where it came from), puts a
-bundle's simulated wires on the rig with the fatigue they had, attaches the lift load, accepts a
-calibration for a bundle, and records a session's outcome in the registry. Nothing here prints.
+It makes the clock, opens the rig, chooses the thermal model (and says where it came from), holds a bundle
+for one run (``hold_bundle``: the per-bundle run lock), puts a bundle's simulated wires on the rig with the
+fatigue they had, attaches the lift load, accepts a calibration for a bundle, and records a session's outcome
+in the registry. Nothing here prints.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -148,6 +150,45 @@ def choose_model(
     if isinstance(rig, HasNominalModel):
         return ModelChoice(rig.nominal_model(channel), f"nominal:{rig.info.backend}")
     return ModelChoice(ThermalModel.paper(), "paper")
+
+
+class BundleHold:
+    """A bundle held for one run (its run lock in the sessions folder); ``release`` lets it go, once, from any
+    thread; also a context manager. A second run of the bundle in that folder, from either front end, is refused
+    while it is held."""
+
+    def __init__(self, bundle_id: str, held) -> None:
+        self.bundle_id = bundle_id
+        self._held = held  # the registry's entered context manager; None once released
+        self._mutex = threading.Lock()
+
+    @property
+    def held(self) -> bool:
+        return self._held is not None
+
+    def release(self) -> None:
+        with self._mutex:
+            held, self._held = self._held, None
+        if held is not None:
+            held.__exit__(None, None, None)
+
+    def __enter__(self) -> BundleHold:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def hold_bundle(registry: BundleRegistry, bundle_id: str) -> BundleHold:
+    """Take the bundle's run lock now (one trial per bundle and sessions folder): ``BenchError`` with one line
+    when another run (the CLI's, the TUI's, a calibration) holds it. Take it before anything is opened or heated
+    and keep it until the bundle's state and outcome are stored."""
+    held = registry.bundle_in_use(bundle_id)
+    try:
+        held.__enter__()
+    except SessionError as exc:
+        raise BenchError(str(exc)) from None
+    return BundleHold(bundle_id, held)
 
 
 def restore_bundle(rig: Rig, record: BundleRecord | None) -> None:

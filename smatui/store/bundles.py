@@ -197,7 +197,9 @@ class BundleRegistry:
         check_plain_name(bundle_id)
         try:
             self.dir.mkdir(parents=True, exist_ok=True)
-            lock = FileLock(self.dir / f".{bundle_id}.run.lock", timeout=0, mode=REGISTRY_MODE)
+            # Not thread-local: the TUI takes it in its UI thread and its procedure thread lets it go (a
+            # thread-local lock released from another thread would stay held until garbage-collected).
+            lock = FileLock(self.dir / f".{bundle_id}.run.lock", timeout=0, mode=REGISTRY_MODE, thread_local=False)
             lock.acquire()
         except Timeout:
             raise SessionError(
