@@ -2,7 +2,9 @@
 
 The thread never touches widgets. It appends every control step to ``feed`` (a deque with maxlen, so a
 slow UI loses old samples instead of growing memory) and posts rare messages to its screen. It holds
-the app's rig lock for its whole life and turns every heater off in ``finally``, whatever happened.
+the app's rig lock for its whole life and turns every heater off in ``finally``, whatever happened; a
+bundle hold it was given (``bench.hold_bundle``, the per-bundle run lock) is released after that, on every way
+out (finish, abort, error, the app quitting), once the bundle's wires are stored.
 """
 
 from __future__ import annotations
@@ -22,8 +24,11 @@ FEED_LEN = 4096
 class ProcedureRunner(RunListener):
     """Runs ``fn(self)`` in a thread; as the run's listener it hands steps, cycles and events to the screen."""
 
-    def __init__(self, rig, rig_lock: threading.Lock, target, name: str, fn: Callable[[ProcedureRunner], Any]) -> None:
+    def __init__(
+        self, rig, rig_lock: threading.Lock, target, name: str, fn: Callable[[ProcedureRunner], Any], hold=None
+    ) -> None:
         self.rig = rig
+        self.hold = hold  # a bench.BundleHold released when the thread ends (None: nothing held)
         self.rig_lock = rig_lock
         self.target = target  # the screen that receives messages
         self.name = name
@@ -56,22 +61,31 @@ class ProcedureRunner(RunListener):
         return self._stop.is_set()
 
     def _run(self) -> None:
-        with self.rig_lock:
-            try:
-                self.result = self.fn(self)
-            except BaseException as exc:  # reported to the screen; heaters go off below
-                self.error = exc
-            finally:
+        try:
+            with self.rig_lock:
                 try:
-                    self.rig.all_off()
-                except Exception:  # all_off must never raise; never let it hide the outcome
-                    pass
+                    self.result = self.fn(self)
+                except BaseException as exc:  # reported to the screen; heaters go off below
+                    self.error = exc
+                finally:
+                    try:
+                        self.rig.all_off()
+                    except Exception:  # all_off must never raise; never let it hide the outcome
+                        pass
+        finally:
+            if self.hold is not None:
+                self.hold.release()
         self.done.set()
         self.target.post_message(ProcedureFinished(self, self.result, self.error))
 
     # --- called from the UI thread ------------------------------------------------------------------
     def start(self) -> ProcedureRunner:
-        self._thread.start()
+        try:
+            self._thread.start()
+        except BaseException:
+            if self.hold is not None:
+                self.hold.release()  # no thread: nothing would ever let the bundle go
+            raise
         return self
 
     @property

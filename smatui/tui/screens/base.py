@@ -45,7 +45,8 @@ class StepScreen(Screen):
         return self.settings.now().isoformat(timespec="seconds")
 
     # --- the procedure thread -----------------------------------------------------------------------
-    def start_runner(self, name: str, fn) -> ProcedureRunner:
+    def start_runner(self, name: str, fn, hold=None) -> ProcedureRunner:
+        """Run ``fn`` in a procedure thread; ``hold`` (``bench.hold_bundle``) is released when the thread ends."""
         app = self.app
         bundle_id = getattr(self, "bundle_id", None)
         registry = self.registry
@@ -55,7 +56,7 @@ class StepScreen(Screen):
             with bundle_on_rig(app.rig, registry, bundle_id):
                 return fn(runner)
 
-        runner = ProcedureRunner(app.rig, app.rig_lock, self, name, with_bundle)
+        runner = ProcedureRunner(app.rig, app.rig_lock, self, name, with_bundle, hold=hold)
         self.runner = runner
         app.runners.append(runner)
         runner.start()

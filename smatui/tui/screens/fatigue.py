@@ -307,8 +307,17 @@ class RunScreen(StepScreen):
         def work(runner):
             return self.run_procedure(runner, app.rig, app.clock, spec, choice.model, choice.source, path, rec)
 
-        self.show_running(spec, path, planned_cycle_s(spec.controller, spec.t_set_c, choice.model))
-        self.start_runner(self.protocol, work)
+        try:  # one run per bundle and sessions folder, as on the command line: the runner lets it go at its end
+            hold = bench.hold_bundle(self.registry, self.bundle_id)
+        except bench.BenchError as exc:
+            self.set_line("#setup-error", f"Cannot start: {exc}", "error")
+            return
+        try:
+            self.show_running(spec, path, planned_cycle_s(spec.controller, spec.t_set_c, choice.model))
+            self.start_runner(self.protocol, work, hold=hold)
+        except BaseException:
+            hold.release()
+            raise
 
     def show_running(self, spec: TrialSpec, path, per_cycle_s: float) -> None:
         """The panel for a run of ``spec`` (also how tests show a run without a thread)."""
