@@ -101,12 +101,7 @@ def _status_text(st) -> str:
         lines.append(f"recommended: {st.recommended_c:g} degC{ci}")
     else:
         lines.append(f"recommended: none yet ({st.recommendation})")
-    nxt = st.next_trial
-    lines.append(
-        f"next: fit a fresh bundle {nxt.bundle} for {nxt.controller} at {nxt.t_set_c:g} degC ({st.next_why})"
-        if nxt is not None
-        else f"next: nothing ({st.next_why})"
-    )
+    lines.append(st.next_line())
     return "\n".join(lines)
 
 
@@ -143,6 +138,8 @@ def run_json(run, rig: str) -> dict:
             "bundle": st.next_trial.bundle,
             "controller": st.next_trial.controller,
             "t_set_c": st.next_trial.t_set_c,
+            "keeps_bundle": st.next_keeps_bundle,
+            "cycles_planned": st.next_trial.planned_cycles(st.plan.cycles),
         },
     }
     if rig == "sim":

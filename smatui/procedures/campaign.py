@@ -387,6 +387,24 @@ class CampaignStatus:
     def finished(self) -> bool:
         return self.next_trial is None and not self.running
 
+    @property
+    def next_keeps_bundle(self) -> bool:
+        """The next trial goes on with a bundle already run (a resumed or extended trial): no hot swap."""
+        n = self.next_trial
+        return n is not None and n.index <= len(self.trials) and bool(self.trials[n.index - 1].sessions)
+
+    def next_line(self) -> str:
+        """What the technician does next, in one line."""
+        n = self.next_trial
+        if n is None:
+            return f"next: nothing ({self.next_why})"
+        if self.next_keeps_bundle:
+            return (
+                f"next: keep bundle {n.bundle} on the rig and run trial {n.index} on "
+                f"({n.controller} at {n.t_set_c:g} degC; {self.next_why})"
+            )
+        return f"next: fit a fresh bundle {n.bundle} for {n.controller} at {n.t_set_c:g} degC ({self.next_why})"
+
     def to_json(self) -> dict:
         nxt = self.next_trial
         return {
@@ -405,6 +423,8 @@ class CampaignStatus:
                 "t_set_c": nxt.t_set_c,
                 "bundle": nxt.bundle,
                 "why": self.next_why,
+                "keeps_bundle": self.next_keeps_bundle,
+                "cycles_planned": nxt.planned_cycles(self.plan.cycles),
             },
             "next_why": self.next_why,
             "finished": self.finished,
