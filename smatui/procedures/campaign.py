@@ -30,6 +30,7 @@ from ..analysis import maxlife
 from ..analysis.adaptive import AdaptiveRule, bracket, next_temperature
 from ..analysis.stopping import StopRule
 from ..control.generators import CONTROLLERS, make_generator
+from ..control.listener import RunListener
 from ..store.session import SessionError, check_plain_name, read_session
 from ..store.toml_write import dumps
 from .fatigue import TrialError, TrialOptions, TrialSpec, run_trial
@@ -509,14 +510,28 @@ def sim_bundle_key(bundle: str, seed: int) -> str:
     return f"{bundle}@seed{seed}"
 
 
-def run_job(job: TrialJob) -> dict:
-    """Run (or resume) one campaign trial; returns what the parent records. Heaters are off when it returns."""
+def run_job(
+    job: TrialJob,
+    *,
+    rig=None,
+    clock=None,
+    listener: RunListener | None = None,
+    extra_metadata: dict | None = None,
+) -> dict:
+    """Run (or resume) one campaign trial; returns what the parent records. Heaters are off when it returns.
+
+    The TUI passes the rig it holds open (``rig`` and ``clock``: used as they are and left open, the bundle
+    already fitted), a ``listener`` that can stop the trial's loop, and ``extra_metadata`` (an interlock's
+    override). Without them the job opens its own rig, as the CLI and the worker processes do.
+    """
     from . import bench
 
-    clock = bench.make_clock(job.rig, job.speed)
-    rig = bench.open_rig(
-        job.rig, clock, seed=job.seed, port=job.port, bundle=sim_bundle_key(job.trial.bundle, job.seed)
-    )
+    own_rig = rig is None
+    if own_rig:
+        clock = bench.make_clock(job.rig, job.speed)
+        rig = bench.open_rig(
+            job.rig, clock, seed=job.seed, port=job.port, bundle=sim_bundle_key(job.trial.bundle, job.seed)
+        )
     try:
         # The bundle's accepted calibration (a real rig's technician calibrates each fresh bundle after the hot
         # swap), else the rig's nominal model, else the paper's.
@@ -526,16 +541,16 @@ def run_job(job: TrialJob) -> dict:
         options = TrialOptions(
             model_source=choice.source,
             stop_rule=job.stop_rule,
-            extra_metadata={"campaign": job.plan_name, "campaign_trial": job.trial.index},
+            extra_metadata={**(extra_metadata or {}), "campaign": job.plan_name, "campaign_trial": job.trial.index},
         )
         path = Path(job.session_path)
         if job.resume_from:
             point = resume_point(job.resume_from)
-            result, path = run_resumed_trial(point, rig, clock, choice.model, path, options=options)
+            result, path = run_resumed_trial(point, rig, clock, choice.model, path, options=options, listener=listener)
             cycles = point.cycles_done + result.cycles_completed
         else:
             spec = TrialSpec(job.trial.controller, job.trial.t_set_c, job.cycles, job.trial.bundle, seed=job.seed)
-            result, path = run_trial(spec, rig, clock, choice.model, path, options=options)
+            result, path = run_trial(spec, rig, clock, choice.model, path, options=options, listener=listener)
             cycles = result.cycles_completed
         return {
             "index": job.trial.index,
@@ -547,7 +562,8 @@ def run_job(job: TrialJob) -> dict:
             "sim_state": bench.bundle_state(rig),
         }
     finally:
-        rig.close()
+        if own_rig:
+            rig.close()
 
 
 @dataclass
@@ -595,8 +611,15 @@ def run_campaign(
     port: str | None = None,
     workers: int = 1,
     on_trial: Callable[[dict], None] | None = None,
+    run_one: Callable[[TrialJob], dict] | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> CampaignRun:
-    """Run the campaign's next trials: all of them on the simulated rig, one (then the hot swap) on a real rig."""
+    """Run the campaign's next trials: all of them on the simulated rig, one (then the hot swap) on a real rig.
+
+    ``run_one`` runs each trial instead of ``run_job`` (the TUI: in its own thread, on its rig, with a listener
+    that can stop the loop); trials then run one at a time. ``should_stop`` is asked before each trial: when it
+    says yes the campaign stops there, as after an operator's abort, and the next run goes on from it.
+    """
     plan = load_plan(sessions_dir, name)
     ran: list[dict] = []
 
@@ -633,7 +656,13 @@ def run_campaign(
                 f"trial {o['index']} ended in a fault ({o['reason']}): fix it, then run "
                 "the campaign again (the trial resumes at its next cycle)",
             )
-        if rig == "sim" and not plan.adaptive and workers > 1 and len(pending) > 1:
+        if should_stop is not None and should_stop():
+            return CampaignRun(
+                campaign_status(sessions_dir, plan), ran, "stopped by the operator: run the campaign again to resume"
+            )
+        if run_one is not None:
+            finished(run_one(_job(sessions_dir, plan, pending[0], rig, speed, port)))
+        elif rig == "sim" and not plan.adaptive and workers > 1 and len(pending) > 1:
             jobs = [_job(sessions_dir, plan, s, rig, speed, port) for s in pending]
             with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
                 for out in pool.map(run_job, jobs):
