@@ -25,6 +25,7 @@ class SessionInfo:
     status: str  # running, completed, aborted, fault; "damaged" when the file cannot be read
     cycles: int
     problem: str = ""  # why a damaged file cannot be read
+    resumed_from: str = ""  # the session this one continues (a resumed piece of a trial), as stored
 
     @property
     def name(self) -> str:
@@ -64,6 +65,7 @@ def session_info(path: Path) -> SessionInfo:
                 str(_attr(f, "bundle_id", "-")),
                 status,
                 int(f["cycles"].shape[0]) if "cycles" in f else 0,
+                resumed_from=str(_attr(f, "resumed_from", "") or ""),
             )
     except DamagedFileError as exc:
         return SessionInfo(path, "?", "-", None, "-", DAMAGED, 0, exc.reason)
