@@ -41,6 +41,7 @@ class StepCommands(Provider):
         for key, title in BUNDLE_STEPS.items():
             yield title, "for the bundle selected on the home screen", partial(app.open_step, key)
         yield "Report", "analysis over chosen sessions, export", partial(app.open_step, "report")
+        yield "Campaigns", "plan, run and follow a campaign of trials", partial(app.open_step, "campaign")
         yield "Home", "rig status, bundles, sessions", app.go_home
         yield "Help", "the workflow and the keys", app.action_help
 
@@ -57,7 +58,7 @@ class StepCommands(Provider):
 
 
 def _preload() -> None:
-    from .screens import calibration, checklist, fatigue, register, report  # noqa: F401
+    from .screens import calibration, campaign, checklist, fatigue, register, report  # noqa: F401
 
 
 class SmaApp(App):
@@ -114,6 +115,11 @@ class SmaApp(App):
             return
         if step == "report":
             self.push_screen(ReportScreen())
+            return
+        if step == "campaign":
+            from .screens.campaign import CampaignScreen
+
+            self.push_screen(CampaignScreen())
             return
         bundle_id = bundle_id or self.selected_bundle
         if bundle_id is None or self.registry.get(bundle_id) is None:

@@ -59,3 +59,30 @@ class ReportReady(Message):
 class ExportDone(Message):
     paths: list[Path] | None
     error: str = ""
+
+
+@dataclass
+class CampaignStatusReady(Message):
+    """A campaign's status read from its plan and sessions (in a worker thread)."""
+
+    name: str
+    status: Any  # procedures.campaign.CampaignStatus, None with ``error``
+    error: str = ""
+
+
+@dataclass
+class CampaignTrialStarted(Message):
+    trial: Any  # procedures.campaign.PlannedTrial
+    resumed: bool
+
+
+@dataclass
+class CampaignTrialDone(Message):
+    outcome: dict  # what run_campaign records for the trial: index, session, status, reason, cycles, ...
+
+
+@dataclass
+class StoppedRunsFound(Message):
+    runs: list  # tui.stopped_runs.StoppedRun
+    asked: bool = False  # the technician asked (not the start-up look)
+    error: str = ""

@@ -26,6 +26,14 @@ HELP_TEMPLATE = """\
 5. **Validation lift** (home: `l`): the 50 g lift set-up checklist and run screen.
 6. **Report** (home: `r`): tick sessions with `space`, `{report_analyse}` analyses, `{report_export}` exports report.md
    and figures.
+7. **Campaigns** (home: `{home_campaign}`): the trials that answer "which T_SET gives the longest life". `{camp_new}`
+   plans one (grid or adaptive), `{camp_run}` runs it: on the simulated rig every remaining trial, on a real rig one
+   trial and then the hot swap ("next: fit a fresh bundle for ..."). `{camp_abort}` aborts (heaters off; the next
+   run resumes the trial).
+
+A run that died (a crash, a kill) leaves its session reading *running*: on start-up (or from `ctrl+p`, "Resume a
+stopped run") it is offered for resuming at its next cycle, in a new session linked to the first; a campaign's
+trial is resumed through its campaign.
 
 ## Keys everywhere
 - `ctrl+p` command palette (every step by name) · `f1` or `?` this help · `escape` back · `ctrl+q` quit.
@@ -48,7 +56,9 @@ def key_for(screen_cls, action: str) -> str:
 
 def help_text() -> str:
     from .calibration import CalibrationScreen
+    from .campaign import CampaignScreen
     from .fatigue import FatigueScreen
+    from .home import HomeScreen
     from .register import RegisterScreen
     from .report import ReportScreen
 
@@ -62,6 +72,10 @@ def help_text() -> str:
         fatigue_abort=key_for(FatigueScreen, "abort"),
         report_analyse=key_for(ReportScreen, "analyse"),
         report_export=key_for(ReportScreen, "export"),
+        home_campaign=key_for(HomeScreen, "step('campaign')"),
+        camp_new=key_for(CampaignScreen, "new"),
+        camp_run=key_for(CampaignScreen, "run"),
+        camp_abort=key_for(CampaignScreen, "abort"),
     )
 
 

@@ -68,6 +68,7 @@ class HomeScreen(Screen):
         Binding("f", "step('fatigue')", "Fatigue"),
         Binding("l", "step('lift')", "Lift"),
         Binding("r", "step('report')", "Report"),
+        Binding("m", "step('campaign')", "Campaigns", show=False),  # no room left at 80 columns: help and palette
     ]
 
     def compose(self) -> ComposeResult:
