@@ -42,6 +42,7 @@ class StepCommands(Provider):
             yield title, "for the bundle selected on the home screen", partial(app.open_step, key)
         yield "Report", "analysis over chosen sessions, export", partial(app.open_step, "report")
         yield "Campaigns", "plan, run and follow a campaign of trials", partial(app.open_step, "campaign")
+        yield "Resume a stopped run", "sessions that read 'running' after a crash or kill", app.look_for_stopped_runs
         yield "Home", "rig status, bundles, sessions", app.go_home
         yield "Help", "the workflow and the keys", app.action_help
 
@@ -92,6 +93,8 @@ class SmaApp(App):
         from .screens.home import HomeScreen
 
         self.push_screen(HomeScreen())
+        if self.settings.offer_resume:
+            self.look_for_stopped_runs(asked=False)
         # Import the step screens (scipy, plotext) in the background so the first key press is quick; wait a
         # moment first so the import does not compete with drawing the first screen.
         self.set_timer(0.8, lambda: threading.Thread(target=_preload, name="smatui-preload", daemon=True).start())
@@ -139,6 +142,84 @@ class SmaApp(App):
             return
         while len(self.screen_stack) > 2:
             self.pop_screen()
+
+    # --- runs that died: offered for resuming ------------------------------------------------------------
+    def look_for_stopped_runs(self, asked: bool = True) -> None:
+        """Sessions that read 'running' (a host crash, a kill), looked for in a thread; the answer comes back as
+        a StoppedRunsFound message. ``asked``: the technician asked (the palette), so 'none found' is said too."""
+        from .messages import StoppedRunsFound
+        from .stopped_runs import find_stopped_runs
+
+        folder, backend = self.settings.sessions_dir, self.rig.info.backend
+
+        def scan() -> None:
+            try:
+                runs = find_stopped_runs(folder, backend)
+            except Exception as exc:  # noqa: BLE001 - a folder that cannot be read must not end the program
+                self.post_message(StoppedRunsFound([], asked, f"cannot look for stopped runs: {exc}"))
+                return
+            self.post_message(StoppedRunsFound(runs, asked))
+
+        threading.Thread(target=scan, name="smatui-stopped-runs", daemon=True).start()
+
+    def on_stopped_runs_found(self, message) -> None:
+        if message.error:
+            self.notify(message.error, severity="error", markup=False)
+            return
+        offers = [r for r in message.runs if r.offered]
+        refused = [r for r in message.runs if not r.offered]
+        if refused:
+            self.notify(
+                "\n".join(r.line for r in refused),
+                title="Stopped runs that cannot be resumed",
+                severity="warning",
+                timeout=30,
+                markup=False,
+            )
+        elif not offers and message.asked:
+            self.notify("No stopped run to resume: every session in the folder was closed.", markup=False)
+        self.offer_resume(offers)
+
+    def offer_resume(self, offers: list) -> None:
+        """One dialog per stopped run, until one is resumed or each is answered 'not now'."""
+        if not offers:
+            return
+        if self.busy():
+            self.notify("A procedure is running: resume the stopped run once it has ended.", severity="warning")
+            return
+        run, rest = offers[0], offers[1:]
+        if run.campaign:
+            question = (
+                f"{run.text}.\n\nResume campaign {run.campaign}? It goes on where it stopped: this trial at its "
+                "next cycle, in a new session linked to the first, then the trials after it."
+            )
+            yes = f"Resume campaign {run.campaign}"
+        else:
+            question = (
+                f"{run.text}.\n\nResume it? The trial goes on at the next cycle, in a new session linked to this one."
+            )
+            yes = "Resume"
+
+        def answer(resume: bool | None) -> None:
+            if resume:
+                self.resume_stopped(run)
+            else:
+                self.offer_resume(rest)
+
+        self.push_screen(ConfirmDialog(question, yes, "Not now", danger=False), answer)
+
+    def resume_stopped(self, run) -> None:
+        if self.busy():
+            self.notify("A procedure is running: finish or abort it first.", severity="warning")
+            return
+        if run.campaign:
+            from .screens.campaign import CampaignScreen
+
+            self.push_screen(CampaignScreen(select=run.campaign, autorun=True))
+            return
+        from .screens.fatigue import ResumeScreen
+
+        self.push_screen(ResumeScreen(run.point, autostart=True))
 
     def action_help(self) -> None:
         if not isinstance(self.screen, HelpScreen):

@@ -35,6 +35,7 @@ class TuiSettings:
     check_params: CheckParams = field(default_factory=CheckParams)
     lift_cycles: int = 50  # the paper's validation ran 50 cycles
     camera: str | None = None  # validation lift: device index or video file; None = synthetic camera (simulated rig)
+    offer_resume: bool = True  # at start-up, offer to resume runs whose session reads 'running' (a crash, a kill)
     confirm_heating: bool = True  # a summary of what will heat is confirmed before every run (tests may skip it)
     rig_factory: Callable[[Clock], Rig] | None = None  # tests: a rig with faults or swapped wires
     clock_factory: Callable[[], Clock] | None = None

@@ -32,6 +32,7 @@ from ...procedures.bench import ModelChoice
 from ...procedures.fatigue import TrialError, TrialOptions, TrialSpec, resolve_session_path, run_trial
 from ...procedures.lift import LiftListener, LiftOptions, run_lift
 from ...procedures.progress import RunProgress
+from ...procedures.resume import ResumePoint, resumed_session_path, run_resumed_trial
 from ...rig.capabilities import applied_duties
 from ...store.session import default_session_name
 from ..faults import word_fault
@@ -226,10 +227,7 @@ class RunScreen(StepScreen):
             return
         try:
             spec = self.read_spec()
-            name = default_session_name(
-                spec.bundle, f"{spec.protocol}_{spec.controller}", spec.t_set_c, now=self.settings.now()
-            )
-            path = resolve_session_path(self.settings.sessions_dir, name, spec)
+            path = self.session_path_for(spec)
         except TrialError as exc:
             self.set_line("#setup-error", f"Cannot start: {exc}", "error")
             return
@@ -243,6 +241,13 @@ class RunScreen(StepScreen):
                 self.gate(spec, path)
 
         self.app.push_screen(ConfirmDialog(f"{warning} Run it anyway?", "Run anyway", "Cancel", danger=False), answer)
+
+    def session_path_for(self, spec: TrialSpec):
+        """Where the run's session goes; TrialError when it exists already (nothing is ever overwritten)."""
+        name = default_session_name(
+            spec.bundle, f"{spec.protocol}_{spec.controller}", spec.t_set_c, now=self.settings.now()
+        )
+        return resolve_session_path(self.settings.sessions_dir, name, spec)
 
     def gate(self, spec: TrialSpec, path) -> None:
         """The bench's interlock (the real rig heats only a checked bundle, or with an override), then the
@@ -539,6 +544,80 @@ class FatigueScreen(RunScreen):
             )
         else:
             self.panel.set_side(f"[b]Decay fit after {message.n_cycles} cycles[/b]\n{escape(fit.message)}")
+
+
+class ResumeScreen(FatigueScreen):
+    """A fatigue trial that died (host crash, kill) goes on at its next cycle, in a new session linked to the
+    first (``procedures.resume``, as ``smatui run --resume``). Its parameters come from the dead session; the
+    run itself is the fatigue run's: interlock, summary, live panel, decay fit, abort and F2."""
+
+    def __init__(self, point: ResumePoint, autostart: bool = False) -> None:
+        super().__init__(point.spec.bundle)
+        self.point = point
+        self.autostart = autostart
+        self._dead_run_recorded = False
+
+    def compose(self) -> ComposeResult:
+        p, s = self.point, self.point.spec
+        yield Header(show_clock=False)
+        yield RigBar(id="rig-bar")
+        with VerticalScroll(id="fatigue"):
+            yield Static(
+                f"[b]Resume the fatigue trial of bundle {escape(s.bundle)}[/b]: {s.controller} at {s.t_set_c:g} "
+                f"degC, cycles {p.cycles_done + 1}-{s.cycles} of {s.cycles}.",
+                classes="section",
+            )
+            with Vertical(id="setup"):
+                yield Static(
+                    f"{escape(p.path.name)} stopped after cycle {p.cycles_done} without closing (a crash or a kill). "
+                    "The rest of the trial runs into a new session linked to it; the report joins them into one "
+                    "trial. Keep the same bundle fitted.",
+                    classes="hint",
+                )
+                yield Static(id="setup-error", classes="line")
+                yield Static(id="bundle-line", classes="line")
+                yield Static(id="estimate", classes="hint")
+                yield Static(id="model-line", classes="line")
+            yield RunPanel(id="run")
+            yield from self.buttons()
+        yield Footer()
+
+    def on_mount(self) -> None:
+        super().on_mount()
+        if self.autostart:
+            self.call_after_refresh(self.action_start)
+
+    def read_spec(self) -> TrialSpec:
+        spec = self.point.resumed_spec()
+        spec.validate(self.app.rig.info.n_channels)
+        return spec
+
+    def session_path_for(self, spec: TrialSpec):
+        return resumed_session_path(self.point, self.settings.sessions_dir)
+
+    def bundle_warning(self) -> tuple[str, str]:
+        return "", ""  # the same bundle goes on: that is the point of resuming
+
+    def begin(self, spec: TrialSpec, path, session_meta: dict | None = None) -> None:
+        if not self._dead_run_recorded:  # the dead run never reached the registry: its cycles go in now, once
+            self._dead_run_recorded = True
+            problem = bench.record_outcome(
+                self.registry, spec.bundle, self.point.path, self.point.cycles_done_here, spec.t_set_c, "fatigue"
+            )
+            if problem:
+                self.notify(problem, severity="warning", markup=False)
+        super().begin(spec, path, session_meta)
+
+    def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
+        options = TrialOptions(
+            model_source=source,
+            bundle_record=rec.to_dict() if rec else None,
+            extra_metadata=self.session_meta or None,
+            loop_options=self.loop_options,
+        )
+        with self.registry.bundle_in_use(spec.bundle):  # one trial per bundle at a time, as on the command line
+            result, _ = run_resumed_trial(self.point, rig, clock, model, path, options=options, listener=runner)
+        return result
 
 
 class _LiftScreenListener(ForwardingListener, LiftListener):
