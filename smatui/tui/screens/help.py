@@ -26,14 +26,6 @@ HELP_TEMPLATE = """\
 5. **Validation lift** (home: `l`): the 50 g lift set-up checklist and run screen.
 6. **Report** (home: `r`): tick sessions with `space`, `{report_analyse}` analyses, `{report_export}` exports report.md
    and figures.
-7. **Campaigns** (home: `{home_campaign}`): the trials that answer "which T_SET gives the longest life". `{camp_new}`
-   plans one (grid or adaptive), `{camp_run}` runs it: on the simulated rig every remaining trial, on a real rig one
-   trial and then the hot swap ("next: fit a fresh bundle for ..."). `{camp_abort}` aborts (heaters off; the next
-   run resumes the trial).
-
-A run that died (a crash, a kill) leaves its session reading *running*: on start-up (or from `ctrl+p`, "Resume a
-stopped run") it is offered for resuming at its next cycle, in a new session linked to the first; a campaign's
-trial is resumed through its campaign.
 
 ## Keys everywhere
 - `ctrl+p` command palette (every step by name) · `f1` or `?` this help · `escape` back · `ctrl+q` quit.
@@ -43,6 +35,16 @@ trial is resumed through its campaign.
 - Mouse works too: click buttons, rows and fields.
 
 Home: select a bundle with the arrow keys in the bundle table; the steps act on the selected bundle.
+
+## Campaigns and stopped runs
+**Campaigns** (home: `{home_campaign}`): the trials that answer "which T_SET gives the longest life". `{camp_new}`
+plans one (grid or adaptive), `{camp_run}` runs it: on the simulated rig every remaining trial, on a real rig one
+trial and then the hot swap ("next: fit a fresh bundle for ..."). `{camp_abort}` aborts (heaters off; the next
+run resumes the trial).
+
+A run that died (a crash, a kill) leaves its session reading *running*: on start-up (or from `ctrl+p`, "Resume a
+stopped run") it is offered for resuming at its next cycle, in a new session linked to the first; a campaign's
+trial is resumed through its campaign.
 """
 
 
