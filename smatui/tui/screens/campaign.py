@@ -182,7 +182,7 @@ class NewCampaignDialog(ModalScreen[str | None]):
                     allow_blank=False,
                     id="camp-controllers",
                 )
-            yield Checkbox("Adaptive: choose each next T_SET from the data (the grid is not used)", id="camp-adaptive")
+            yield Checkbox("Adaptive (each next T_SET chosen from the data; no grid)", id="camp-adaptive")
             yield Static("", id="camp-error", classes="line -error")
             with Horizontal(classes="buttons"):
                 yield Button("Create (ctrl+s)", id="create", variant="primary")
@@ -266,12 +266,12 @@ class CampaignScreen(StepScreen):
             yield DataTable(id="campaigns", cursor_type="row", zebra_stripes=True)
             yield Static(id="campaign-head", classes="section")
             yield Static(id="progress", classes="line")
+            yield Static(id="next-line", classes="line", markup=False)  # what to do next, above the fold at 80x24
+            yield Static(id="run-line", classes="line", markup=False)
             yield DataTable(id="plan", cursor_type="row", zebra_stripes=True)
             with Horizontal(id="campaign-lower"):
                 yield FinfPlot(id="finf-plot")
                 yield Static(id="recommendation", classes="hint", markup=False)
-            yield Static(id="next-line", classes="line", markup=False)
-            yield Static(id="run-line", classes="line", markup=False)
         yield Footer()
 
     def on_mount(self) -> None:
