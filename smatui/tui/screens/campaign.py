@@ -20,6 +20,7 @@ from textual.containers import Horizontal, VerticalScroll
 from textual.markup import escape
 from textual.screen import ModalScreen
 from textual.widgets import Button, Checkbox, DataTable, Footer, Header, Input, Label, Select, Static
+from textual.widgets.data_table import CellDoesNotExist, ColumnDoesNotExist, RowDoesNotExist
 
 from ...core.errors import SmatuiError
 from ...core.faults import FaultRecord
@@ -328,7 +329,7 @@ class CampaignScreen(StepScreen):
             return
         if self.running:
             return  # the list stays on the campaign that runs
-        if event.row_key.value != self.selected or self.status is None:
+        if event.row_key.value != self.selected:
             self.select(event.row_key.value)
 
     def select(self, name: str) -> None:
@@ -552,8 +553,8 @@ class CampaignScreen(StepScreen):
             table.update_cell(
                 str(self.running_index), table.ordered_columns[5].key, f"{first + c.cycle}/{self.status.plan.cycles}"
             )
-        except Exception:  # noqa: BLE001 - the row may be redrawn meanwhile; the next status shows it
-            pass
+        except (CellDoesNotExist, RowDoesNotExist, ColumnDoesNotExist, IndexError):
+            pass  # the table is being redrawn from a new status: that one shows the cycles
         self.set_line(
             "#run-line",
             f"running trial {self.running_index}: cycle {first + c.cycle}/{self.status.plan.cycles}, "
