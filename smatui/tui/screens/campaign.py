@@ -247,7 +247,7 @@ class CampaignScreen(StepScreen):
     def __init__(self, select: str | None = None, autorun: bool = False) -> None:
         super().__init__(None)
         self.selected: str | None = select
-        self.autorun = autorun  # the start-up offer "resume campaign NAME": run once the status is read
+        self.autorun = select if autorun else None  # "resume campaign NAME": run it once its status is read
         self.status: cp.CampaignStatus | None = None
         self.plans: dict[str, cp.CampaignPlan | str] = {}  # name -> plan, or why it cannot be read
         self.running_index: int | None = None
@@ -297,7 +297,7 @@ class CampaignScreen(StepScreen):
         for name in names:
             try:
                 self.plans[name] = cp.load_plan(folder, name)
-            except SmatuiError as exc:
+            except (SmatuiError, OSError) as exc:
                 self.plans[name] = str(exc)
         table = self.query_one("#campaigns", DataTable)
         table.clear()
@@ -375,8 +375,8 @@ class CampaignScreen(StepScreen):
             self.show_nothing(f"Campaign {message.name}: {message.error}")
             return
         self.show_status(message.status)
-        if self.autorun and not self.running:
-            self.autorun = False
+        if self.autorun == message.name and not self.running:
+            self.autorun = None
             self.action_run()
 
     def show_status(self, status: cp.CampaignStatus) -> None:
