@@ -505,11 +505,7 @@ def campaign_status(
             report.max_life.message,
         )
     pending = [s for s in statuses if s.state != "done"]
-    nxt, why = (
-        (pending[0].trial, _pending_why(pending[0]))
-        if pending
-        else (None, "every planned trial is done")
-    )
+    nxt, why = (pending[0].trial, _pending_why(pending[0])) if pending else (None, "every planned trial is done")
     if nxt is None and plan.adaptive and choose_next:
         gen = plan.controllers[0] if len(plan.controllers) == 1 else adaptive_controller(plan, plan.rule.seeds_c[0])
         tested = [t.t_set_c for t in plan.trials]
