@@ -5,7 +5,7 @@ Errors a user can cause print one line and exit 2; a campaign that stops on a fa
 
 from __future__ import annotations
 
-from .common import DEFAULT_SESSIONS, EXIT_OK, EXIT_RUN_FAILED, UsageError, parse_speed, print_json
+from .common import DEFAULT_SESSIONS, EXIT_OK, EXIT_RUN_FAILED, UsageError, arg, parse_speed, print_json
 
 
 def add_parser(sub) -> None:
@@ -17,13 +17,13 @@ def add_parser(sub) -> None:
     new.add_argument("name", help="campaign name (a plain name such as paper14)")
     new.add_argument("--grid", default="paper", help="'paper' (the paper's 14 trials) or temperatures T1,T2,... degC")
     new.add_argument("--controllers", default="C1,C2", help="input generators, e.g. C1,C2 (default) or C2")
-    new.add_argument("--cycles", type=int, default=100, help="cycles per trial (default 100)")
+    new.add_argument("--cycles", type=arg("cycles"), default=100, help="cycles per trial (default 100)")
     new.add_argument(
         "--adaptive",
         action="store_true",
         help="choose each next T_SET from the data (docs/campaigns.md); stops trials once F_inf settles",
     )
-    new.add_argument("--seed", type=int, default=0, help="seed of the simulated bundles' draws (default 0)")
+    new.add_argument("--seed", type=arg("seed"), default=0, help="seed of the simulated bundles' draws (default 0)")
     new.add_argument("--sessions", default=DEFAULT_SESSIONS, help="sessions folder (default: sessions/)")
     new.add_argument("--json", action="store_true", help="print the plan as JSON")
     st = verbs.add_parser("status", help="done, running, next, rig time and the current recommendation")

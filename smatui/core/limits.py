@@ -36,12 +36,15 @@ class Limit:
     integer: bool = False
     low_open: bool = False  # the low bound itself is refused (e.g. T_SET must be above 40 degC)
 
+    def _num(self, x: float) -> str:
+        return str(int(x)) if self.integer else f"{x:g}"  # 4294967295, not 4.29497e+09
+
     def describe(self) -> str:
-        lo = f"above {self.low:g}" if self.low_open else f"{self.low:g}"
+        lo = f"above {self._num(self.low)}" if self.low_open else self._num(self.low)
         unit = f" {self.unit}" if self.unit else ""
         if self.low_open:
-            return f"{lo} and at most {self.high:g}{unit}"
-        return f"{lo} to {self.high:g}{unit}"
+            return f"{lo} and at most {self._num(self.high)}{unit}"
+        return f"{lo} to {self._num(self.high)}{unit}"
 
 
 _TABLE = (
@@ -124,7 +127,7 @@ def check(name: str, value, what: str | None = None):
         value = int(value)
     too_low = value <= limit.low if limit.low_open else value < limit.low
     if too_low or value > limit.high:
-        raise LimitError(f"{lead}{value:g}{unit} is out of range: use {limit.describe()}; {limit.why}")
+        raise LimitError(f"{lead}{limit._num(value)}{unit} is out of range: use {limit.describe()}; {limit.why}")
     return value
 
 

@@ -22,6 +22,7 @@ import tempfile
 import tomllib
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import ExitStack
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
@@ -31,6 +32,8 @@ from ..analysis.adaptive import AdaptiveRule, Answer, extension_cycles, next_tem
 from ..analysis.stopping import StopRule
 from ..control.generators import CONTROLLERS, make_generator
 from ..control.listener import RunListener
+from ..core import limits
+from ..store.locks import campaign_in_use
 from ..store.session import SessionError, check_plain_name, read_session
 from ..store.toml_write import dumps
 from .fatigue import TrialError, TrialOptions, TrialSpec, run_trial
@@ -147,8 +150,8 @@ class CampaignPlan:
         ]
         return cls(
             name=str(doc["name"]),
-            cycles=int(doc["cycles"]),
-            seed=int(doc["seed"]),
+            cycles=limits.check("cycles", doc["cycles"], "the plan's cycles"),
+            seed=limits.check("seed", doc["seed"], "the plan's seed"),
             adaptive=bool(doc["adaptive"]),
             stop_when_settled=bool(doc.get("stop_when_settled", doc["adaptive"])),
             controllers=[str(c) for c in doc.get("controllers", CONTROLLERS)],
@@ -202,8 +205,11 @@ def new_campaign(
     bad = [c for c in controllers if c not in CONTROLLERS]
     if bad or not controllers:
         raise CampaignError(f"unknown controller {', '.join(bad) or '(none)'}: use C1, C2 or C1,C2")
-    if cycles < 1:
-        raise CampaignError(f"cycles must be a positive whole number (got {cycles})")
+    try:  # the one table of ranges the CLI, the TUI and the importers share
+        cycles = limits.check("cycles", cycles, "cycles")
+        seed = limits.check("seed", seed, "seed")
+    except limits.LimitError as exc:
+        raise CampaignError(str(exc)) from None
     path = plan_path(sessions_dir, name)
     if path.exists():
         raise CampaignError(f"campaign {name} already exists ({path}): choose another name, or run it")
@@ -601,6 +607,18 @@ def run_job(
     already fitted), a ``listener`` that can stop the trial's loop, and ``extra_metadata`` (an interlock's
     override). Without them the job opens its own rig, as the CLI and the worker processes do.
     """
+    from ..store.bundles import BundleRegistry
+
+    registry = BundleRegistry(job.sessions_dir)
+    with ExitStack() as held:
+        try:
+            held.enter_context(registry.bundle_in_use(job.trial.bundle))  # one run per bundle, as `smatui run`
+        except SessionError as exc:
+            raise CampaignError(f"trial {job.trial.index}: {exc}") from None
+        return _run_job(job, registry, rig=rig, clock=clock, listener=listener, extra_metadata=extra_metadata)
+
+
+def _run_job(job: TrialJob, registry, *, rig, clock, listener, extra_metadata) -> dict:
     from . import bench
 
     own_rig = rig is None
@@ -612,9 +630,7 @@ def run_job(
     try:
         # The bundle's accepted calibration (a real rig's technician calibrates each fresh bundle after the hot
         # swap), else the rig's nominal model, else the paper's.
-        from ..store.bundles import BundleRegistry
-
-        choice = bench.choose_model(rig, BundleRegistry(job.sessions_dir).get(job.trial.bundle))
+        choice = bench.choose_model(rig, registry.get(job.trial.bundle))
         options = TrialOptions(
             model_source=choice.source,
             stop_rule=job.stop_rule,
@@ -696,7 +712,18 @@ def run_campaign(
     ``run_one`` runs each trial instead of ``run_job`` (the TUI: in its own thread, on its rig, with a listener
     that can stop the loop); trials then run one at a time. ``should_stop`` is asked before each trial: when it
     says yes the campaign stops there, as after an operator's abort, and the next run goes on from it.
+    A second run of the same campaign while this one runs is refused (CampaignError): it would run the same
+    trial twice.
     """
+    with ExitStack() as held:
+        try:
+            held.enter_context(campaign_in_use(sessions_dir, name))
+        except SessionError as exc:
+            raise CampaignError(str(exc)) from None
+        return _run_campaign(sessions_dir, name, rig, speed, port, workers, on_trial, run_one, should_stop)
+
+
+def _run_campaign(sessions_dir, name, rig, speed, port, workers, on_trial, run_one, should_stop) -> CampaignRun:
     plan = load_plan(sessions_dir, name)
     ran: list[dict] = []
 

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from filelock import FileLock, Timeout
 
+from .locks import exclusive
 from .session import SessionError, check_plain_name
 
 LOCK_TIMEOUT_S = 30.0
@@ -191,27 +192,14 @@ class BundleRegistry:
             stale.unlink(missing_ok=True)
 
     # --- one run per bundle -------------------------------------------------------------------------
-    @contextmanager
     def bundle_in_use(self, bundle_id: str):
         """Hold the bundle for one run: a second run on the same bundle (same folder) is refused at once."""
         check_plain_name(bundle_id)
-        try:
-            self.dir.mkdir(parents=True, exist_ok=True)
-            # Not thread-local: the TUI takes it in its UI thread and its procedure thread lets it go (a
-            # thread-local lock released from another thread would stay held until garbage-collected).
-            lock = FileLock(self.dir / f".{bundle_id}.run.lock", timeout=0, mode=REGISTRY_MODE, thread_local=False)
-            lock.acquire()
-        except Timeout:
-            raise SessionError(
-                f"bundle {bundle_id} is in use by another run in {self.dir}: wait for it to end "
-                "(one bundle cannot run two trials at once)"
-            ) from None
-        except OSError as exc:
-            raise SessionError(f"cannot use the sessions folder {self.dir}: {exc.strerror or exc}") from None
-        try:
-            yield
-        finally:
-            lock.release()
+        return exclusive(
+            self.dir / f".{bundle_id}.run.lock",
+            f"bundle {bundle_id} is in use by another run in {self.dir}: wait for it to end "
+            "(one bundle cannot run two trials at once)",
+        )
 
 
 def _add_history(rec: BundleRecord, session: str, cycles: int, t_set_c: float | None, protocol: str) -> None:

@@ -32,7 +32,12 @@ def test_paper_grid_plan_has_the_papers_fourteen_trials(tmp_path):
     [
         ({"controllers": ["C3"]}, "unknown controller"),
         ({"grid": "1x0"}, "--grid"),
-        ({"cycles": 0}, "positive"),
+        ({"cycles": 0}, "cycles 0 is out of range: use 1 to 100000"),
+        ({"cycles": 10**6}, "cycles 1000000 is out of range"),
+        ({"cycles": 2.5}, "whole number"),
+        ({"seed": -1}, "seed -1 is out of range: use 0 to 4294967295"),
+        ({"seed": float("nan")}, "seed must be a finite number"),
+        ({"adaptive": True, "cycles": 10**6}, "out of range"),  # an adaptive plan has no trial to check yet
         ({"grid": "30"}, "too low"),
     ],
 )
@@ -40,6 +45,14 @@ def test_bad_plans_are_refused_and_nothing_is_written(tmp_path, kwargs, msg):
     with pytest.raises(cp.CampaignError if msg != "too low" else ValueError, match=msg):
         cp.new_campaign("bad", tmp_path, **kwargs)
     assert not (tmp_path / "bad.campaign.toml").exists()
+
+
+def test_a_hand_edited_plan_out_of_range_is_refused_with_one_line(tmp_path):
+    cp.new_campaign("edited", tmp_path)
+    path = tmp_path / "edited.campaign.toml"
+    path.write_text(path.read_text().replace("cycles = 100", "cycles = -5"))
+    with pytest.raises(cp.CampaignError, match="unreadable .*the plan's cycles -5 is out of range"):
+        cp.load_plan(tmp_path, "edited")
 
 
 def test_run_then_status_then_nothing_left(tmp_path):
@@ -142,3 +155,23 @@ def test_an_unsettled_trial_runs_on_with_the_same_bundle(tmp_path):
     assert len(trial.record.cycles) == 85 and trial.fit.settled
     assert [o["index"] for o in run.ran] == [1, 1]  # the same trial twice: no hot swap in between
     assert "budget of 1 spent" in run.status.next_why  # the extension did not count as a trial
+
+
+def test_a_campaign_already_running_elsewhere_is_refused_and_nothing_runs(tmp_path):
+    from smatui.store.locks import campaign_in_use
+
+    cp.new_campaign("twice", tmp_path, grid="140", controllers=["C2"], cycles=2)
+    with campaign_in_use(tmp_path, "twice"):  # another `campaign run twice`, still going
+        with pytest.raises(cp.CampaignError, match="campaign twice is being run by another program"):
+            cp.run_campaign(tmp_path, "twice")
+    assert not (tmp_path / "twice").exists() or not list((tmp_path / "twice").glob("*.h5"))
+    assert cp.run_campaign(tmp_path, "twice").status.finished  # once it has stopped, the campaign runs
+
+
+def test_a_trial_whose_bundle_is_in_use_is_refused_before_heating(tmp_path):
+    cp.new_campaign("busy", tmp_path, grid="140", controllers=["C2"], cycles=2)
+    bundle = cp.load_plan(tmp_path, "busy").trials[0].bundle
+    with BundleRegistry(tmp_path).bundle_in_use(bundle):  # e.g. a `smatui run --bundle` of the same bundle
+        with pytest.raises(cp.CampaignError, match=f"trial 1: bundle {bundle} is in use by another run"):
+            cp.run_campaign(tmp_path, "busy")
+    assert not list(tmp_path.rglob("*.h5"))
