@@ -5,7 +5,18 @@ Errors a user can cause print one line and exit 2; a campaign that stops on a fa
 
 from __future__ import annotations
 
-from .common import DEFAULT_SESSIONS, EXIT_OK, EXIT_RUN_FAILED, UsageError, arg, parse_speed, print_json
+from .common import (
+    DEFAULT_SESSIONS,
+    EXIT_OK,
+    EXIT_RUN_FAILED,
+    Interlock,
+    UsageError,
+    add_override_arg,
+    announce,
+    arg,
+    parse_speed,
+    print_json,
+)
 
 
 def add_parser(sub) -> None:
@@ -45,6 +56,7 @@ def add_parser(sub) -> None:
     )
     run.add_argument("--sessions", default=DEFAULT_SESSIONS)
     run.add_argument("--json", action="store_true", help="print one JSON object with the outcome")
+    add_override_arg(run)
     camp.set_defaults(handler=cmd_campaign)
 
 
@@ -116,6 +128,44 @@ def _status(args) -> int:
     return EXIT_OK
 
 
+def _next_trial_interlock(args) -> Interlock:
+    """On a real rig the next trial heats only a bundle whose hot-swap checks passed (or with --override), as
+    `smatui run`; decided, and the heating summary said, before the port is opened."""
+    from ..procedures.campaign import campaign_status, expected_trial_s, load_plan
+    from ..procedures.interlocks import InterlockError, heating_interlock, heating_summary, parse_override
+    from ..store.bundles import BundleRegistry
+
+    if args.rig == "sim":
+        if args.override:
+            raise UsageError("--override is for a real rig (--rig serial or emulated): the simulated rig needs none")
+        return Interlock({})
+    st = campaign_status(args.sessions, load_plan(args.sessions, args.name), analyse=False)
+    nxt = st.next_trial
+    if nxt is None:
+        return Interlock({})
+    try:
+        override = parse_override(args.override) if args.override else None
+        warning, stored = heating_interlock(
+            BundleRegistry(args.sessions).get(nxt.bundle), nxt.bundle, args.rig, "a campaign trial", override
+        )
+    except InterlockError as exc:
+        raise UsageError(str(exc)) from None
+    interlock = Interlock({"override": stored} if stored else {}, warning)
+    done = st.trials[nxt.index - 1].cycles_completed if nxt.index <= len(st.trials) else 0
+    cycles = nxt.planned_cycles(st.plan.cycles) - done
+    summary = heating_summary(
+        bundle=nxt.bundle,
+        controller=nxt.controller,
+        t_set_c=nxt.t_set_c,
+        cycles=cycles,
+        expected_s=expected_trial_s(nxt.controller, nxt.t_set_c, cycles),
+        model_source="the bundle's accepted calibration, else the rig's nominal model",
+        rig_kind=args.rig,
+    )
+    announce(f"campaign {st.plan.name} trial {nxt.index}: {summary}", interlock)
+    return interlock
+
+
 def run_json(run, rig: str) -> dict:
     """The `smatui campaign run --json` contract."""
     from ..procedures.campaign import plant_recommended_c
@@ -155,6 +205,13 @@ def _run(args) -> int:
     if args.workers < 1:
         raise ValueError("--workers must be at least 1")
 
+    interlock = _next_trial_interlock(args)
+
+    def one(job):
+        from ..procedures.campaign import run_job
+
+        return run_job(job, extra_metadata=interlock.metadata or None)
+
     def progress(out: dict) -> None:
         if not args.json:
             print(
@@ -170,6 +227,7 @@ def _run(args) -> int:
         port=args.port,
         workers=args.workers,
         on_trial=progress,
+        run_one=None if args.rig == "sim" else one,
     )
     failed = any(o["status"] == "fault" for o in run.ran)
     if args.json:

@@ -63,3 +63,37 @@ def test_errors_are_one_line_with_exit_2(tmp_path, capsys):
     assert "unknown controller" in capsys.readouterr().err
     assert main(["campaign", "run", "x", "--rig", "serial", "--speed", "5", "--sessions", d]) == 2
     assert "--speed only applies" in capsys.readouterr().err
+
+
+def test_a_real_rig_campaign_trial_needs_passed_checks_or_an_override(tmp_path, monkeypatch, capsys):
+    """As `smatui run`: on the serial rig a trial heats only a bundle whose hot-swap checks passed, else it is
+    refused before the port is opened, unless overridden (who and why go into the session)."""
+    from smatui.procedures import campaign as cp
+    from smatui.store.session import read_session
+
+    d = str(tmp_path)
+    assert (
+        main(["campaign", "new", "swap", "--grid", "120", "--controllers", "C2", "--cycles", "2", "--sessions", d]) == 0
+    )
+    capsys.readouterr()
+    assert main(["campaign", "run", "swap", "--rig", "serial", "--sessions", d]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "a campaign trial on the real rig is refused" in err and "--override" in err
+    assert not list(tmp_path.rglob("*.h5"))
+    real_run_job = cp.run_job  # no board here: the trial itself runs on the simulated rig
+    monkeypatch.setattr(
+        cp, "run_job", lambda job, **kw: real_run_job(cp.TrialJob(**{**job.__dict__, "rig": "sim"}), **kw)
+    )
+    argv = ["campaign", "run", "swap", "--rig", "serial", "--sessions", d, "--override", "J. Smith: checks by hand"]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "overridden by J. Smith" in err and "heating: campaign swap trial 1: bundle swap-01-C2-120" in err
+    (session,) = tmp_path.rglob("*.h5")
+    assert read_session(session).meta("override")["who"] == "J. Smith"
+
+
+def test_override_is_refused_on_the_simulated_rig(tmp_path, capsys):
+    d = str(tmp_path)
+    assert main(["campaign", "new", "s", "--grid", "120", "--controllers", "C2", "--cycles", "2", "--sessions", d]) == 0
+    assert main(["campaign", "run", "s", "--sessions", d, "--override", "A: B"]) == 2
+    assert "--override is for a real rig" in capsys.readouterr().err
