@@ -51,16 +51,26 @@ def trial_record(session: Session, channel: int | None = None) -> TrialRecord:
     )
 
 
+def _parent_key(session: Session, by_path: dict[str, Session]) -> str | None:
+    """The earlier piece of a resumed session among the files read: by its ``resumed_from`` path, else (a
+    sessions folder moved or copied since) by that file's name beside this piece. None when it is not here."""
+    parent = session.meta("resumed_from")
+    if not parent:
+        return None
+    for candidate in (Path(parent), session.path.parent / Path(parent).name):
+        key = str(candidate.resolve())
+        if key in by_path:
+            return key
+    return None
+
+
 def _chain_root(session: Session, by_path: dict[str, Session]) -> str:
     """The first piece of a resumed trial (the session itself when it was never resumed)."""
     seen = set()
     key = str(session.path.resolve())
     while True:
-        parent = by_path[key].meta("resumed_from")
-        if not parent:
-            return key
-        parent_key = str(Path(parent).resolve())
-        if parent_key not in by_path or parent_key in seen:
+        parent_key = _parent_key(by_path[key], by_path)
+        if parent_key is None or parent_key in seen:
             return key  # the earlier piece is not among the files read: this piece starts what we have
         seen.add(key)
         key = parent_key
@@ -155,7 +165,8 @@ def load_sessions(paths, protocols=("fatigue",)) -> Loaded:
                 )
             )
     out.trials = _join_resumed(fatigue)
-    resumed = {str(Path(s.meta("resumed_from")).resolve()) for s, _ in fatigue if s.meta("resumed_from")}
+    by_path = {str(s.path.resolve()): s for s, _ in fatigue}
+    resumed = {key for s, _ in fatigue if (key := _parent_key(s, by_path)) is not None}
     out.flagged = [f for f in out.flagged if str(Path(f.path).resolve()) not in resumed]  # a resumed piece is fine
     return out
 

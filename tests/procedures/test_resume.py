@@ -95,3 +95,21 @@ def test_resuming_a_completed_trial_is_refused(tmp_path):
     _, path = run_trial(TrialSpec("C2", 140.0, 2, "B1"), rig, clock, rig.nominal_model(), tmp_path / "done.h5")
     with pytest.raises(TrialError, match="completed its trial"):
         resume_point(path)
+
+
+def test_a_moved_sessions_folder_still_joins_the_pieces(killed, tmp_path):
+    """`resumed_from` names the old path; after the folder is moved or copied the report finds the earlier
+    piece by its name beside the later one, and still reads one trial with every cycle once."""
+    import shutil
+
+    point = resume_point(killed)
+    clock = VirtualClock()
+    rig = SimulatedRig(clock, seed=4, bundle_key="B9")
+    run_resumed_trial(point, rig, clock, rig.nominal_model(), tmp_path / "second.h5")
+    moved = tmp_path / "moved"
+    moved.mkdir()
+    shutil.copy2(killed, moved / killed.name)
+    shutil.copy2(tmp_path / "second.h5", moved / "second.h5")
+    trials, skipped, _ = load_trials([moved])
+    assert not skipped and len(trials) == 1
+    assert list(trials[0].cycles) == list(range(1, CYCLES + 1))
