@@ -96,6 +96,9 @@ def draw_bundle(params: PlantParams, rng: random.Random) -> Bundle:
     )
 
 
+_STEP_CACHE_MAX = 64
+
+
 def _logistic(x: float) -> float:
     if x < -40.0:
         return 0.0
@@ -119,7 +122,9 @@ class WirePlant:
         self._cycle_factor = 1.0
         self.cycles_seen = 0
         self.at_rest = False  # True once undriven at room temperature: advancing it with no duty changes nothing
-        self._step_cache: tuple | None = None  # (dt_s, substeps, h, thermocouple gain, t50 heat, t50 cool)
+        # Per step length: (substeps, h, thermocouple gain, t50 heat, t50 cool). The loop's steps differ from
+        # 0.2 s only in float rounding, a handful of distinct values per run, so a small dict catches them all.
+        self._step_cache: dict[float, tuple] = {}
 
     @property
     def health(self) -> float:
@@ -136,10 +141,10 @@ class WirePlant:
             self.at_rest = True  # an idle wire at room temperature stays there (keeps undriven channels cheap)
             return
         self.at_rest = False
-        cached = self._step_cache
-        if cached is None or cached[0] != dt_s:
-            cached = self._step_cache = self._make_step_cache(dt_s)
-        _, n, h, tc_gain, t50_h, t50_c = cached
+        cached = self._step_cache.get(dt_s)
+        if cached is None:
+            cached = self._make_step_cache(dt_s)
+        n, h, tc_gain, t50_h, t50_c = cached
         q = p.q_heat_c_per_s * duty
         r_drop, k_conv, k_nl, latent = p.r_drop, p.k_conv_per_s, p.k_nl_per_c, p.latent_c
         w_heat, w_cool = p.xi_width_heat_c, p.xi_width_cool_c
@@ -183,14 +188,17 @@ class WirePlant:
         p = self.p
         n = max(1, int(round(p.substeps * dt_s / p.dt_s)))
         h = dt_s / n
-        return (
-            dt_s,
+        cached = (
             n,
             h,
             1.0 - math.exp(-h / p.tc_tau_s),
             p.xi_t50_heat_c + self.bundle.t50_shift_c,
             p.xi_t50_cool_c + self.bundle.t50_shift_c,
         )
+        if len(self._step_cache) >= _STEP_CACHE_MAX:  # odd gaps (a stalled loop, a drill) must not grow it
+            self._step_cache.clear()
+        self._step_cache[dt_s] = cached
+        return cached
 
     def _end_cycle(self) -> None:
         """Functional fatigue from the cycle just finished (its peak temperature and time spent hot)."""
