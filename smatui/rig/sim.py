@@ -164,39 +164,57 @@ class SimulatedRig:
             return self._read_sample()
 
     def _read_sample(self) -> Sample:
-        # Hot path: every period. Without injected faults the draws are batched (the same numbers in the same
-        # order as one gauss() per channel) and the status bits are plain ints; with faults, the plain code.
-        self._advance_to(self.clock.now())
-        faults = self.faults
-        if faults or self._rebooted:
-            self._check_link()
+        if self.faults or self._rebooted:
+            return self._read_sample_faulted()
+        # Hot path: every period. The draws are batched (the same numbers in the same order as one gauss() per
+        # channel), the status bits are plain ints, and nothing is looked up twice.
+        self._advance_plain(self.clock.now())
         p = self.params
         wires = self.wires
-        if not faults:
-            z = standard_normals(self._rng, len(wires) + 1)  # one per thermocouple, then the load cell's
-            noise, step = p.tc_noise_c, p.tc_step_c
-            temps = tuple([round((w.state.tc_c + zi * noise) / step) * step for w, zi in zip(wires, z)])
-            flags = self._no_flags
-            force_noise = z[-1] * p.force_noise_n
-        else:
-            temps_l, flags_l = [], []
-            bus_stuck = self._active("i2c_stuck") is not None
-            for i, wire in enumerate(wires):
-                reading = wire.state.tc_c + self._rng.gauss(0.0, p.tc_noise_c)
-                if self._active("detached_tc", i) is not None:
-                    reading = p.t_room_c + self._rng.gauss(0.0, DETACHED_NOISE_C)
-                reading = round(reading / p.tc_step_c) * p.tc_step_c
-                flag = 0
-                if bus_stuck:
-                    reading, flag = math.nan, _SENSOR_MISSING_OFF
-                elif self._open(i):
-                    reading, flag = math.nan, _TC_OPEN_OFF
-                elif self._active("stuck", i) is not None:
-                    reading = self._stuck.setdefault(i, reading)
-                temps_l.append(reading)
-                flags_l.append(flag)
-            temps, flags = tuple(temps_l), tuple(flags_l)
-            force_noise = self._rng.gauss(0.0, p.force_noise_n)
+        rng = self._rng
+        z = standard_normals(rng, len(wires) + 1)  # one per thermocouple, then the load cell's
+        noise, step = p.tc_noise_c, p.tc_step_c
+        temps = tuple([round((w.state.tc_c + zi * noise) / step) * step for w, zi in zip(wires, z)])
+        # A wire at rest has xi = 0 and adds exactly 0.0: leaving it out changes no bit of the sum.
+        force = sum([w.force_n() for w in wires if not w.at_rest]) if self.lift is None else 0.0
+        force += z[-1] * p.force_noise_n
+        rand = rng.random
+        if rand() < p.spike_prob:
+            force += rng.choice((-1.0, 1.0)) * p.spike_n * (0.5 + rand())
+        status = 0
+        full = p.force_full_scale_n
+        if abs(force) >= full:
+            force = math.copysign(full, force if force else 1.0)
+            status = _FORCE_SATURATED
+        if self._watchdog_tripped:
+            status |= _WATCHDOG_HEAT_EXPIRED
+        self._seq += 1
+        return Sample(self._t, temps, force, self._no_flags, status, self._seq)
+
+    def _read_sample_faulted(self) -> Sample:
+        # With injected faults (or after a board reset): the plain code, one gauss() per reading.
+        self._advance_to(self.clock.now())
+        self._check_link()
+        p = self.params
+        wires = self.wires
+        temps_l, flags_l = [], []
+        bus_stuck = self._active("i2c_stuck") is not None
+        for i, wire in enumerate(wires):
+            reading = wire.state.tc_c + self._rng.gauss(0.0, p.tc_noise_c)
+            if self._active("detached_tc", i) is not None:
+                reading = p.t_room_c + self._rng.gauss(0.0, DETACHED_NOISE_C)
+            reading = round(reading / p.tc_step_c) * p.tc_step_c
+            flag = 0
+            if bus_stuck:
+                reading, flag = math.nan, _SENSOR_MISSING_OFF
+            elif self._open(i):
+                reading, flag = math.nan, _TC_OPEN_OFF
+            elif self._active("stuck", i) is not None:
+                reading = self._stuck.setdefault(i, reading)
+            temps_l.append(reading)
+            flags_l.append(flag)
+        temps, flags = tuple(temps_l), tuple(flags_l)
+        force_noise = self._rng.gauss(0.0, p.force_noise_n)
         force = self._wire_force() if self.lift is None else 0.0
         force += force_noise
         rand = self._rng.random
@@ -204,10 +222,10 @@ class SimulatedRig:
             force += self._rng.choice((-1.0, 1.0)) * p.spike_n * (0.5 + rand())
         status = 0
         full = p.force_full_scale_n
-        if faults and self._active("load_cell_stuck") is not None:
+        if self._active("load_cell_stuck") is not None:
             force = math.nan
             status |= _FORCE_STUCK_MISSING
-        elif (faults and self._active("force_saturation") is not None) or abs(force) >= full:
+        elif self._active("force_saturation") is not None or abs(force) >= full:
             force = math.copysign(full, force if force else 1.0)
             status |= _FORCE_SATURATED
         if self._watchdog_tripped:
@@ -220,9 +238,11 @@ class SimulatedRig:
             self._set_duties(duties)
 
     def _set_duties(self, duties: Sequence[float]) -> None:
-        self._advance_to(self.clock.now())
         if self.faults or self._rebooted:
+            self._advance_to(self.clock.now())
             self._check_link()
+        else:
+            self._advance_plain(self.clock.now())  # what _advance_to does without faults, one call less
         if len(duties) != len(self.wires):
             raise ValueError(f"expected {len(self.wires)} duties, got {len(duties)}")
         # Floats already in [0, 1] pass as they are; anything else goes through clamp_duty (NaN fails the test).
@@ -352,7 +372,7 @@ class SimulatedRig:
         if dt <= 0:
             return
         # The board's link watchdog: no command for watchdog_s -> every heater off.
-        if any(self._duties) and t_s - self._last_command_t > self.watchdog_s:
+        if t_s - self._last_command_t > self.watchdog_s and any(self._duties):
             split = self._last_command_t + self.watchdog_s - self._t
             if split > 0:
                 for w, u in zip(self.wires, self._wire_duties()):
@@ -361,7 +381,9 @@ class SimulatedRig:
                 dt = t_s - self._t
             self._duties = [0.0] * len(self.wires)
             self._watchdog_tripped = True
-        for w, u in zip(self.wires, self._wire_duties()):
+        # Without faults and with straight wiring the wires get the commanded duties as they are.
+        duties = self._duties if self._identity_map and not self.faults else self._wire_duties()
+        for w, u in zip(self.wires, duties):
             if u != 0.0 or not w.at_rest:
                 w.advance(u, dt)
         if self.lift is not None:
