@@ -38,6 +38,10 @@ class RunListener:
     def on_finish(self) -> None:
         """Every heater is off; the session is still open (last chance to write into it)."""
 
+    def wants_steps(self) -> bool:
+        """Whether ``on_step`` does anything: the loop builds no StepRecord for a listener that ignores them."""
+        return type(self).on_step is not RunListener.on_step
+
 
 class ForwardingListener(RunListener):
     """Passes everything on to ``inner``: a procedure that adds its own work to a run subclasses this."""
@@ -59,3 +63,7 @@ class ForwardingListener(RunListener):
 
     def on_finish(self) -> None:
         self.inner.on_finish()
+
+    def wants_steps(self) -> bool:
+        # Forwarding alone is no use for a step: only an on_step of its own or an inner listener that wants them.
+        return type(self).on_step is not ForwardingListener.on_step or self.inner.wants_steps()

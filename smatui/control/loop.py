@@ -18,7 +18,7 @@ from ..core.limits import DEFAULT_HARD_LIMIT_C, FIRMWARE_CUTOFF_C
 from ..core.phases import Phase
 from ..core.status import RunStatus
 from ..core.windows import paper_window
-from ..rig.base import ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
+from ..rig.base import SENSOR_FAULT_BITS, ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
 from ..rig.capabilities import applied_duties
 from ..store.session import SessionWriteError
 from .generators import GeneratorStep
@@ -35,6 +35,7 @@ _WATCHDOG = int(RigStatus.WATCHDOG_TRIPPED)
 _STALE = int(RigStatus.STALE)
 _SATURATED = int(RigStatus.FORCE_SATURATED)
 _FORCE_LOST = int(RigStatus.FORCE_STUCK | RigStatus.FORCE_MISSING)
+_SENSOR_FAULT = int(SENSOR_FAULT_BITS)
 
 
 @dataclass(frozen=True)
@@ -58,21 +59,26 @@ class LoopConfig:
 
 
 class _CycleBuffer:
-    """Samples of the current cycle, for its summary (bounded: one cycle at a time)."""
+    """Samples of the current cycle, for its summary (bounded: one cycle at a time).
+
+    One (t, temp, force, phase) row per period, split into columns once at the cycle's end: one append per
+    period instead of four.
+    """
 
     def __init__(self) -> None:
-        self.t: list[float] = []
-        self.temp: list[float] = []
-        self.force: list[float] = []
-        self.phase: list[int] = []
+        self.rows: list[tuple[float, float, float, int]] = []
         self.limited = 0
 
     def add(self, t: float, temp: float, force: float, phase: int, limited: bool) -> None:
-        self.t.append(t)
-        self.temp.append(temp)
-        self.force.append(force)
-        self.phase.append(phase)
+        self.rows.append((t, temp, force, phase))
         self.limited += limited
+
+    def columns(self) -> tuple[list[float], list[float], list[float], list[int]]:
+        """(t, temp, force, phase) of the cycle so far."""
+        if not self.rows:
+            return [], [], [], []
+        t, temp, force, phase = (list(col) for col in zip(*self.rows))
+        return t, temp, force, phase
 
 
 class ControlLoop:
@@ -105,6 +111,10 @@ class ControlLoop:
         if config.t_set_c is not None:
             limit = min(limit, config.t_set_c + config.overtemp_margin_c)
         self.overtemp_limit_c = limit
+        # Read every period: kept as plain attributes (a frozen dataclass' field is a slower lookup chain).
+        self._ch = config.channel
+        self._period_s = config.period_s
+        self._keep_lateness = config.keep_lateness
         self._stop = threading.Event()
         self._stop_reason = "aborted by operator"
         self._pause_requested = threading.Event()
@@ -139,8 +149,8 @@ class ControlLoop:
     @listener.setter
     def listener(self, listener: RunListener) -> None:
         self._listener = listener
-        # A listener that keeps RunListener's no-op on_step gets no StepRecord built for it (every period counts).
-        self._wants_steps = type(listener).on_step is not RunListener.on_step
+        # A listener that does nothing with steps gets no StepRecord built for it (every period counts).
+        self._wants_steps = listener.wants_steps()
 
     # --- control from other threads -----------------------------------------------------------------
     def request_stop(self, reason: str = "aborted by operator") -> None:
@@ -278,21 +288,25 @@ class ControlLoop:
         self._event(t_s, fault.kind, fault.text, fault)
 
     def _step(self) -> tuple[RunStatus, str] | None:
-        cfg = self.config
-        ch = cfg.channel
+        # Hot path: once a period. Locals for what is used twice; no objects built that nobody reads.
+        ch = self._ch
         self._k += 1
-        deadline = self._t0 + self._k * cfg.period_s
-        self.clock.sleep_until(deadline)
-        now = self.clock.now()
+        t0 = self._t0
+        deadline = t0 + self._k * self._period_s
+        clock = self.clock
+        clock.sleep_until(deadline)
+        now = clock.now()
         lateness = now - deadline
-        t = deadline - self._t0
+        t = deadline - t0
         sample = self.rig.read_sample()
-        if len(sample.temps_c) != self.n_channels or len(sample.channel_status) != self.n_channels:
+        temps = sample.temps_c
+        n = self.n_channels
+        if len(temps) != n or len(sample.channel_status) != n:
             raise LinkLost(
-                f"the rig sent {len(sample.temps_c)} channels, the run started with {self.n_channels}: "
+                f"the rig sent {len(temps)} channels, the run started with {n}: "
                 "check the board's configuration, then reconnect"
             )
-        temp = sample.temps_c[ch]
+        temp = temps[ch]
         wd = self._watchdog
         if wd is not None:
             wd.feed()
@@ -356,11 +370,10 @@ class ControlLoop:
             return RunStatus.COMPLETED, f"{self._result.cycles_completed} cycles"
 
         if self.supervisor is not None:
-            sup = self.supervisor.limit(temp, step.u_hat)
-            u, limited = sup.duty, sup.limited
+            u, limited = self.supervisor.duty(temp, step.u_hat)
         else:
             u, limited = max(0.0, min(1.0, step.u_hat)), False
-        duties = [0.0] * self.n_channels
+        duties = [0.0] * n
         duties[ch] = u
         self.rig.set_duties(duties)
         if self._response is not None:
@@ -372,15 +385,17 @@ class ControlLoop:
 
     def _check_sample(self, sample: Sample, t: float, temp: float) -> FaultRecord | None:
         cfg = self.config
-        ch = cfg.channel
-        bits = sample.sensor_fault(ch)
+        ch = self._ch
+        channel_bits = sample.channel_status[ch]
+        # sensor_fault() says which bits; asked only when a bit is set or the reading is no number (the same test).
+        bits = sample.sensor_fault(ch) if channel_bits & _SENSOR_FAULT or not math.isfinite(temp) else 0
         if bits:
             return FaultRecord(
                 "sensor_fault",
                 f"thermocouple on channel {ch} reports {bits!r}",
                 "check its connection, then restart the run",
             )
-        firmware_off = sample.channel_status[ch] & _FIRMWARE_OFF
+        firmware_off = channel_bits & _FIRMWARE_OFF
         if firmware_off:
             return FaultRecord(
                 "firmware_cutoff",
@@ -406,23 +421,22 @@ class ControlLoop:
             self._stale_since = None
         if temp != self._stuck_value:
             self._stuck_value, self._stuck_since = temp, t
-        if self._response is not None:
-            verdict = self._response.observe(temp)
-            if verdict.detached and t - self._stuck_since >= self._response.check.window_steps * cfg.period_s:
+        response = self._response
+        if response is not None and response.detached_now(temp):
+            if t - self._stuck_since >= response.check.window_steps * cfg.period_s:
                 return FaultRecord(
                     "sensor_stuck",
                     f"channel {ch} has read exactly {temp:.2f} degC for {t - self._stuck_since:.1f} s while heating",
                     "check the thermocouple amplifier",
                 )
-            if verdict.detached:
-                return FaultRecord(
-                    "tc_detached",
-                    f"channel {ch} reads {temp:.1f} degC, {verdict.deficit_c:.0f} degC below what the heat put in must "
-                    f"give (bound {self._response.check.bound_c:.0f} degC): the thermocouple has probably come off "
-                    "the wire",
-                    "check its bond, then restart the run",
-                    sep="; ",
-                )
+            return FaultRecord(
+                "tc_detached",
+                f"channel {ch} reads {temp:.1f} degC, {response.deficit_c:.0f} degC below what the heat put in must "
+                f"give (bound {response.check.bound_c:.0f} degC): the thermocouple has probably come off "
+                "the wire",
+                "check its bond, then restart the run",
+                sep="; ",
+            )
         if temp > self.overtemp_limit_c:
             return FaultRecord(
                 "overtemp",
@@ -471,21 +485,22 @@ class ControlLoop:
     def _record(
         self, sample: Sample, t: float, u_hat: float, u: float, limited: bool, cycle: int, phase, lateness: float
     ) -> None:
-        config = self.config
         temps, force = sample.temps_c, sample.force_n
-        temp = temps[config.channel]
+        temp = temps[self._ch]
         phase = int(phase)
         res = self._result
         res.samples += 1
         if temp > res.max_temp_c:
             res.max_temp_c = temp
-        if config.keep_lateness:
+        if self._keep_lateness:
             res.lateness_s.append(lateness)
         self._last_u = u
         if self._model_error is not None:
             self._model_error.update(temp, u)
         if not (self._paused or self._held):
-            self._cycle_buf.add(t, temp, force, phase, limited)
+            buf = self._cycle_buf
+            buf.rows.append((t, temp, force, phase))  # _CycleBuffer.add, inlined: once a period
+            buf.limited += limited
         if self.writer is not None:
             self.writer.append_sample(
                 t,
@@ -521,26 +536,27 @@ class ControlLoop:
 
     def _end_cycle(self, cycle: int, t_end: float) -> None:
         buf = self._cycle_buf
+        buf_t, buf_temp, buf_force, buf_phase = buf.columns()
         controller = getattr(self.generator, "name", "")
-        start, end = paper_window(controller, self.config.t_set_c, buf.temp, buf.phase)
+        start, end = paper_window(controller, self.config.t_set_c, buf_temp, buf_phase)
         if end > start:
-            i_max = max(range(start, end), key=buf.force.__getitem__)
-            f_max, t_f_max = buf.force[i_max], buf.t[i_max]
-            w0, w1 = buf.t[start], buf.t[end - 1]
+            i_max = max(range(start, end), key=buf_force.__getitem__)
+            f_max, t_f_max = buf_force[i_max], buf_t[i_max]
+            w0, w1 = buf_t[start], buf_t[end - 1]
         else:
             f_max = t_f_max = w0 = w1 = math.nan
         model_rmse, model_max = self._model_error.take() if self._model_error is not None else (math.nan, math.nan)
         summary = CycleSummary(
             cycle=cycle,
-            t_start_s=buf.t[0] if buf.t else t_end,
+            t_start_s=buf_t[0] if buf_t else t_end,
             t_end_s=t_end,
-            max_temp_c=max(buf.temp) if buf.temp else math.nan,
+            max_temp_c=max(buf_temp) if buf_temp else math.nan,
             f_max_n=f_max,
             t_f_max_s=t_f_max,
             window_start_s=w0,
             window_end_s=w1,
-            n_samples=len(buf.t),
-            limited_fraction=buf.limited / len(buf.t) if buf.t else 0.0,
+            n_samples=len(buf_t),
+            limited_fraction=buf.limited / len(buf_t) if buf_t else 0.0,
             model_rmse_c=model_rmse,
             model_max_err_c=model_max,
         )

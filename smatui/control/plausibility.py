@@ -83,6 +83,8 @@ class ResponseMonitor:
         self._over = 0
         self._awaiting_duty = False
         self.max_deficit_c = -math.inf
+        self.deficit_c = math.nan  # of the latest reading (nan until the window is full)
+        self.heating_c = math.nan
 
     def reset(self) -> None:
         """Forget the window (after a sensor glitch the history means nothing)."""
@@ -92,9 +94,16 @@ class ResponseMonitor:
         self._awaiting_duty = False
 
     def observe(self, temp_c: float) -> ResponseVerdict:
+        detached = self.detached_now(temp_c)
+        return ResponseVerdict(self.deficit_c, self.heating_c, detached)
+
+    def detached_now(self, temp_c: float) -> bool:
+        """``observe`` for the control loop, without building a verdict: the fault condition on the new reading
+        (its ``deficit_c`` and ``heating_c`` are kept on the monitor)."""
         if not math.isfinite(temp_c):
             self.reset()
-            return ResponseVerdict(math.nan, math.nan, False)
+            self.deficit_c = self.heating_c = math.nan
+            return False
         if self._awaiting_duty:  # a period went by with no duty recorded: the window no longer adds up
             self.reset()
         self._temps.append(temp_c)
@@ -112,11 +121,13 @@ class ResponseMonitor:
         self.applied(duty)
         return verdict
 
-    def _judge(self) -> ResponseVerdict:
+    def _judge(self) -> bool:
         chk = self.check
         if len(self._temps) <= chk.window_steps:
-            return ResponseVerdict(math.nan, math.nan, False)
-        a1, a2, a3 = self.model.a1, self.model.a2, self.model.a3
+            self.deficit_c = self.heating_c = math.nan
+            return False
+        m = self.model
+        a1, a2, a3 = m.a1, m.a2, m.a3
         predicted = self._temps[0]
         heating = 0.0
         for u in self._duties:
@@ -129,7 +140,8 @@ class ResponseMonitor:
             self._over += 1
         else:
             self._over = 0
-        return ResponseVerdict(deficit, heating, self._over >= chk.consecutive)
+        self.deficit_c, self.heating_c = deficit, heating
+        return self._over >= chk.consecutive
 
 
 class CycleModelError:
@@ -143,14 +155,17 @@ class CycleModelError:
         self._max_abs = 0.0
 
     def update(self, temp_c: float, duty: float) -> None:
+        # Once a period: the finiteness test made once, the model read once.
+        finite = math.isfinite(temp_c)
         prev = self._prev
-        if prev is not None and math.isfinite(temp_c):
-            err = self.model.a1 * prev[0] + self.model.a2 * prev[1] + self.model.a3 - temp_c
+        if prev is not None and finite:
+            m = self.model
+            err = m.a1 * prev[0] + m.a2 * prev[1] + m.a3 - temp_c
             self._sq += err * err
             self._n += 1
             if abs(err) > self._max_abs:
                 self._max_abs = abs(err)
-        self._prev = (temp_c, duty) if math.isfinite(temp_c) else None
+        self._prev = (temp_c, duty) if finite else None
 
     def take(self) -> tuple[float, float]:
         """(RMS, max |error|) in degC since the last call; NaN when there was nothing to compare."""

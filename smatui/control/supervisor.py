@@ -41,5 +41,20 @@ class Supervisor:
         u = min(1.0, max(0.0, u))
         return SupervisedDuty(duty=u, limited=u < min(1.0, max(0.0, u_hat)), u_max=u_max)
 
+    def duty(self, temp_c: float, u_hat: float) -> tuple[float, bool]:
+        """(duty, limited) of ``limit``, for the control loop: the same arithmetic, no object built.
+
+        The conditional expressions are min/max spelled out (first argument kept unless the second is
+        strictly smaller/larger), so NaN and -0.0 come out exactly as from ``limit``.
+        """
+        m = self.model
+        u_max = self.gamma * ((self.t_set_shifted_c - m.a1 * temp_c - m.a3) / m.a2)
+        u = u_max if u_max < u_hat else u_hat
+        u = u if u > 0.0 else 0.0
+        u = u if u < 1.0 else 1.0
+        cap = u_hat if u_hat > 0.0 else 0.0
+        cap = cap if cap < 1.0 else 1.0
+        return u, u < cap
+
     def to_dict(self) -> dict:
         return {"t_set_c": self.t_set_c, "gamma": self.gamma, "t_set_shifted_c": self.t_set_shifted_c}
