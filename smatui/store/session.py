@@ -147,8 +147,9 @@ class SessionWriter:
             raise SessionError(f"cannot create the sessions folder {self.path.parent}: {exc.strerror or exc}") from None
         self.n_channels = n_channels
         self._dtype = sample_dtype(n_channels)
-        self._buf = np.zeros(BLOCK_ROWS, dtype=self._dtype)
-        self._n_buf = 0
+        # Rows wait as tuples and become one array per flush, column by column: a structured-array row
+        # assignment costs about a microsecond, which a faster-than-real-time run pays every period.
+        self._rows: list[tuple] = []
         self._events: list[tuple] = []
         self._cycles: list[tuple] = []
         self._extra_bufs: dict[str, list] = {}
@@ -222,23 +223,17 @@ class SessionWriter:
     def append_sample(
         self, t_s, temps_c, force_n, u_hat, u, limited, cycle, phase, lateness_s, channel_status, status, seq
     ) -> None:
-        self._buf[self._n_buf] = (
-            t_s,
-            temps_c,
-            force_n,
-            u_hat,
-            u,
-            limited,
-            cycle,
-            phase,
-            lateness_s,
-            channel_status,
-            status,
-            seq,
-        )
-        self._n_buf += 1
-        if self._n_buf == BLOCK_ROWS or time.monotonic() - self._last_flush >= FLUSH_INTERVAL_S:
+        rows = self._rows
+        rows.append((t_s, temps_c, force_n, u_hat, u, limited, cycle, phase, lateness_s, channel_status, status, seq))
+        if len(rows) == BLOCK_ROWS or time.monotonic() - self._last_flush >= FLUSH_INTERVAL_S:
             self.flush()
+
+    def _sample_block(self, rows: list[tuple]) -> np.ndarray:
+        """The buffered rows as one structured array: the same values a row-by-row assignment stores."""
+        block = np.empty(len(rows), dtype=self._dtype)
+        for name, column in zip(self._dtype.names, zip(*rows)):
+            block[name] = column
+        return block
 
     def append_series(self, name: str, row: tuple) -> None:
         """A row of an extra time series declared at creation (e.g. the lift's tracked displacement)."""
@@ -260,8 +255,8 @@ class SessionWriter:
         f = self._f
         # Rows become arrays first: a value that does not fit the schema is a bug, not a disk failure.
         blocks = []
-        if self._n_buf:
-            blocks.append(("samples", self._buf[: self._n_buf].copy()))
+        if self._rows:
+            blocks.append(("samples", self._sample_block(self._rows)))
         if self._cycles:
             blocks.append(("cycles", np.array(self._cycles, dtype=CYCLE_DTYPE)))
         if self._events:
@@ -269,7 +264,7 @@ class SessionWriter:
         for name, rows in self._extra_bufs.items():
             if rows:
                 blocks.append((f"series/{name}", np.array(rows, dtype=self._datasets[f"series/{name}"].dtype)))
-        self._n_buf = 0
+        self._rows = []
         self._cycles = []
         self._events = []
         for rows in self._extra_bufs.values():
