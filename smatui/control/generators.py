@@ -58,6 +58,21 @@ class RandomPWMParams:
     limit_lookahead_s: float = 1.0
 
 
+class _SteadySteps:
+    """The plain steps of one cycle (no cycle end, no timeout), built once per cycle instead of once per period.
+
+    GeneratorStep is frozen, so handing the same object out again is safe.
+    """
+
+    __slots__ = ("cycle", "heat", "hold", "cool")
+
+    def __init__(self, duty: float, cycle: int) -> None:
+        self.cycle = cycle
+        self.heat = GeneratorStep(duty, cycle, Phase.HEAT)
+        self.hold = GeneratorStep(duty, cycle, Phase.HOLD)
+        self.cool = GeneratorStep(0.0, cycle, Phase.COOL)
+
+
 class _CycleCounter:
     def __init__(self, cycles: int) -> None:
         if cycles < 1:
@@ -75,6 +90,7 @@ class C1Generator:
         self._count = _CycleCounter(cycles)
         self._phase = Phase.HEAT
         self._phase_start: float | None = None
+        self._steady = _SteadySteps(params.duty, self._count.cycle)
 
     @property
     def cycles_total(self) -> int:
@@ -90,18 +106,21 @@ class C1Generator:
             self._phase_start = t_s
         elapsed = t_s - self._phase_start
         cycle = self._count.cycle
-        if self._phase == Phase.HEAT:
+        steady = self._steady
+        if steady.cycle != cycle:
+            steady = self._steady = _SteadySteps(p.duty, cycle)
+        if self._phase is Phase.HEAT:
             if abs(temp_c - self.t_set_c) < p.band_c:
                 self._enter(Phase.HOLD, t_s)
-                return GeneratorStep(p.duty, cycle, Phase.HOLD)
+                return steady.hold
             if elapsed > p.heat_timeout_s:
                 return GeneratorStep(0.0, cycle, Phase.HEAT, done=True, timeout="heat_timeout")
-            return GeneratorStep(p.duty, cycle, Phase.HEAT)
-        if self._phase == Phase.HOLD:
+            return steady.heat
+        if self._phase is Phase.HOLD:
             if elapsed >= p.hold_s:
                 self._enter(Phase.COOL, t_s)
                 return self._cool_step(t_s, temp_c, 0.0)
-            return GeneratorStep(p.duty, cycle, Phase.HOLD)
+            return steady.hold
         return self._cool_step(t_s, temp_c, elapsed)
 
     def _cool_step(self, t_s: float, temp_c: float, elapsed: float) -> GeneratorStep:
@@ -115,7 +134,8 @@ class C1Generator:
             return GeneratorStep(p.duty, cycle + 1, Phase.HEAT, completed_cycle=cycle)
         if elapsed > p.cool_timeout_s:
             return GeneratorStep(0.0, cycle, Phase.COOL, done=True, timeout="cool_timeout")
-        return GeneratorStep(0.0, cycle, Phase.COOL)
+        steady = self._steady
+        return steady.cool if steady.cycle == cycle else GeneratorStep(0.0, cycle, Phase.COOL)
 
     def restart_cycle(self) -> None:
         """Start the current cycle afresh at the next step (after a pause between cycles)."""
@@ -138,6 +158,10 @@ class C2Generator:
         self.params = params
         self._count = _CycleCounter(cycles)
         self._cycle_start: float | None = None
+        self._steady = _SteadySteps(params.duty, self._count.cycle)
+        # Phase ends with a microsecond of slack, so float rounding of t_s never adds a step to a phase.
+        self._heat_end_s = params.heat_s - 1e-6
+        self._cool_end_s = params.heat_s + params.cool_s - 1e-6
 
     @property
     def cycles_total(self) -> int:
@@ -156,11 +180,13 @@ class C2Generator:
             self._cycle_start = t_s
         elapsed = t_s - self._cycle_start
         cycle = self._count.cycle
-        # A microsecond of slack so float rounding of t_s never adds a step to a phase.
-        if elapsed < p.heat_s - 1e-6:
-            return GeneratorStep(p.duty, cycle, Phase.HEAT)
-        if elapsed < p.heat_s + p.cool_s - 1e-6:
-            return GeneratorStep(0.0, cycle, Phase.COOL)
+        steady = self._steady
+        if steady.cycle != cycle:
+            steady = self._steady = _SteadySteps(p.duty, cycle)
+        if elapsed < self._heat_end_s:
+            return steady.heat
+        if elapsed < self._cool_end_s:
+            return steady.cool
         if cycle >= self._count.total:
             return GeneratorStep(0.0, cycle, Phase.COOL, completed_cycle=cycle, done=True)
         self._count.cycle += 1
