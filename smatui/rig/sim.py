@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass
 
 from ..core.clock import Clock, VirtualClock
 from ..core.model import ThermalModel
-from .base import ChannelStatus, LinkLost, RigInfo, RigStatus, Sample, clamp_duty
+from .base import ChannelStatus, LinkLost, RigInfo, RigStatus, Sample, clamp_duty, new_sample
 from .plant import LiftLoad, LiftParams, PlantParams, WirePlant, draw_bundle
 
 FAULT_KINDS = (
@@ -189,7 +189,7 @@ class SimulatedRig:
         if self._watchdog_tripped:
             status |= _WATCHDOG_HEAT_EXPIRED
         self._seq += 1
-        return Sample(self._t, temps, force, self._no_flags, status, self._seq)
+        return new_sample(self._t, temps, force, self._no_flags, status, self._seq)
 
     def _read_sample_faulted(self) -> Sample:
         # With injected faults (or after a board reset): the plain code, one gauss() per reading.
@@ -242,7 +242,9 @@ class SimulatedRig:
             self._advance_to(self.clock.now())
             self._check_link()
         else:
-            self._advance_plain(self.clock.now())  # what _advance_to does without faults, one call less
+            now = self.clock.now()
+            if now != self._t:  # right after a read no time has passed: nothing to advance
+                self._advance_plain(now)
         if len(duties) != len(self.wires):
             raise ValueError(f"expected {len(self.wires)} duties, got {len(duties)}")
         # Floats already in [0, 1] pass as they are; anything else goes through clamp_duty (NaN fails the test).

@@ -1,13 +1,16 @@
 """The simulated rig's fast paths give exactly the numbers of the plain code they replaced."""
 
+import dataclasses
 import hashlib
 import math
 import random
 
+import pytest
 from numpy.lib import recfunctions as rfn
 
 from smatui.core.clock import VirtualClock
 from smatui.procedures.fatigue import TrialSpec, run_trial
+from smatui.rig.base import Sample, new_sample
 from smatui.rig.plant import Bundle, PlantParams, WirePlant
 from smatui.rig.sim import SimulatedRig, standard_normals
 from smatui.store.session import read_session
@@ -102,3 +105,14 @@ def test_same_seed_gives_the_same_session_as_before_the_speed_work(tmp_path):
     # The cycle fields of that time (later columns, e.g. the model error, are new and not part of the fingerprint).
     old = rfn.repack_fields(s.cycles[list(OLD_CYCLE_FIELDS)])
     assert hashlib.sha256(old.tobytes()).hexdigest()[:16] == "346e3d7bcc6ea10a"
+
+
+def test_new_sample_builds_the_same_sample_as_the_constructor():
+    args = (1.25, (140.0625, 24.0, math.nan, 23.9375), -0.5, (0, 0, 0x21, 0), 0x24, 7)
+    fast, plain = new_sample(*args), Sample(*args)
+    assert type(fast) is Sample
+    assert repr(fast) == repr(plain)
+    assert [getattr(fast, f.name) for f in dataclasses.fields(Sample)] == list(args)
+    assert dataclasses.replace(fast, status=0).status == 0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fast.force_n = 0.0
