@@ -106,9 +106,30 @@ class ResponseMonitor:
             return False
         if self._awaiting_duty:  # a period went by with no duty recorded: the window no longer adds up
             self.reset()
-        self._temps.append(temp_c)
+        temps = self._temps
+        temps.append(temp_c)
         self._awaiting_duty = True
-        return self._judge()
+        # The judgement, inline (once a period): the model run freely over the window from its first reading.
+        chk = self.check
+        if len(temps) <= chk.window_steps:
+            self.deficit_c = self.heating_c = math.nan
+            return False
+        m = self.model
+        a1, a2, a3 = m.a1, m.a2, m.a3
+        predicted = temps[0]
+        heating = 0.0
+        for u in self._duties:
+            predicted = a1 * predicted + a2 * u + a3
+            heating = a1 * heating + a2 * u
+        deficit = predicted - temp_c
+        if deficit > self.max_deficit_c:
+            self.max_deficit_c = deficit
+        if deficit > chk.bound_c and heating >= chk.min_heating_c:
+            self._over += 1
+        else:
+            self._over = 0
+        self.deficit_c, self.heating_c = deficit, heating
+        return self._over >= chk.consecutive
 
     def applied(self, duty: float) -> None:
         if self._awaiting_duty:
@@ -120,28 +141,6 @@ class ResponseMonitor:
         verdict = self.observe(temp_c)
         self.applied(duty)
         return verdict
-
-    def _judge(self) -> bool:
-        chk = self.check
-        if len(self._temps) <= chk.window_steps:
-            self.deficit_c = self.heating_c = math.nan
-            return False
-        m = self.model
-        a1, a2, a3 = m.a1, m.a2, m.a3
-        predicted = self._temps[0]
-        heating = 0.0
-        for u in self._duties:
-            predicted = a1 * predicted + a2 * u + a3
-            heating = a1 * heating + a2 * u
-        deficit = predicted - self._temps[-1]
-        if deficit > self.max_deficit_c:
-            self.max_deficit_c = deficit
-        if deficit > chk.bound_c and heating >= chk.min_heating_c:
-            self._over += 1
-        else:
-            self._over = 0
-        self.deficit_c, self.heating_c = deficit, heating
-        return self._over >= chk.consecutive
 
 
 class CycleModelError:

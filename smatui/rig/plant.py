@@ -66,7 +66,7 @@ class PlantParams:
     spread_hot_slope: float = 0.2
 
 
-@dataclass
+@dataclass(slots=True)  # read and written every period: slots make each access cheaper
 class WireState:
     temp_c: float
     tc_c: float
@@ -158,13 +158,12 @@ class WirePlant:
             # Transformation with hysteresis: xi only rises along the heating curve, falls along the cooling one.
             x = (new_temp - t50_h) / w_heat
             xi_heat = 0.0 if x < -40.0 else 1.0 if x > 40.0 else 1.0 / (1.0 + exp(-x))
-            x = (new_temp - t50_c) / w_cool
-            xi_cool = 0.0 if x < -40.0 else 1.0 if x > 40.0 else 1.0 / (1.0 + exp(-x))
-            new_xi = xi
-            if xi_heat > new_xi:
+            if xi_heat > xi:
                 new_xi = xi_heat
-            elif xi_cool < new_xi:
-                new_xi = xi_cool
+            else:  # the cooling curve matters only when the heating one does not raise xi
+                x = (new_temp - t50_c) / w_cool
+                xi_cool = 0.0 if x < -40.0 else 1.0 if x > 40.0 else 1.0 / (1.0 + exp(-x))
+                new_xi = xi_cool if xi_cool < xi else xi
             new_temp -= latent * (new_xi - xi)
             xi = new_xi
             temp = new_temp

@@ -81,9 +81,12 @@ def standard_normals(rng: random.Random, k: int) -> list[float]:
     at a fraction of the per-call cost.
     """
     z = rng.gauss_next
-    out = [] if z is None else [z]
+    if z is None:
+        out, pairs = [], (k + 1) // 2
+    else:
+        out, pairs = [z], k // 2
     rand = rng.random
-    for _ in range((k - len(out) + 1) // 2):
+    for _ in range(pairs):
         x2pi = rand() * _TWOPI
         g2rad = _sqrt(-2.0 * _log(1.0 - rand()))
         out += (_cos(x2pi) * g2rad, _sin(x2pi) * g2rad)
