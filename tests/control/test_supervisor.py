@@ -1,3 +1,6 @@
+import math
+import random
+
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -61,3 +64,16 @@ def test_limited_flag_only_when_duty_lowered():
 def test_gamma_outside_range_refused():
     with pytest.raises(ValueError, match="gamma"):
         Supervisor(ThermalModel.paper(), 140.0, 0.0)
+
+
+def test_duty_is_limit_without_the_object():
+    rng = random.Random(5)
+    sup = Supervisor(ThermalModel.paper(), 140.0, 0.15)
+    specials = [0.0, -0.0, 1.0, -1.0, 2.0, 0.5, math.nan, math.inf, -math.inf]
+    cases = [(rng.uniform(0, 300), rng.choice(specials + [rng.uniform(-1, 2)])) for _ in range(2000)]
+    cases += [(t, u) for t in (math.nan, 139.9, 140.0, 400.0, -50.0) for u in specials]
+    for temp, u_hat in cases:
+        out = sup.limit(temp, u_hat)
+        u, limited = sup.duty(temp, u_hat)
+        assert (math.copysign(1.0, u), limited) == (math.copysign(1.0, out.duty), out.limited)
+        assert u == out.duty or (math.isnan(u) and math.isnan(out.duty))
