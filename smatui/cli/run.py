@@ -317,7 +317,7 @@ def _run_resumed_held(args, point, path: Path) -> int:
                 bundle_record=record.to_dict() if record else None,
                 extra_metadata=interlock.metadata or None,
                 loop_options=choice.loop_options(),
-                stop_rule=_stop_rule(args),
+                stop_rule=_stop_rule(args) or point.stop_rule(),  # the trial keeps the rule it ran with
             )
             try:
                 result, path = run_resumed_trial(

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.stopping import StopHistory
+from ..analysis.stopping import StopHistory, StopRule
 from ..control.listener import ForwardingListener, RunListener
 from ..control.loop import RunResult
 from ..core.clock import Clock
@@ -57,6 +57,17 @@ class ResumePoint:
 
     def resumed_spec(self) -> TrialSpec:
         return replace(self.spec, cycles=self.cycles_left)
+
+    def stop_rule(self) -> StopRule | None:
+        """The end-of-test rule the trial ran with (``stop_rule`` attribute), so a resumed piece keeps it;
+        None when it ran without one (or the stored rule is not one this smatui can use)."""
+        doc = self.metadata.get("stop_rule")
+        if not isinstance(doc, dict):
+            return None
+        try:
+            return StopRule(**{k: v for k, v in doc.items() if k in StopRule.__dataclass_fields__})
+        except (TypeError, ValueError):
+            return None
 
     def extra_metadata(self) -> dict:
         return {"resumed_from": str(self.path), "cycle_offset": self.cycles_done}

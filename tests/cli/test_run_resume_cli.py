@@ -32,7 +32,7 @@ CHILD = textwrap.dedent("""
     real = fatigue.run_trial
     fatigue.run_trial = lambda *a, **kw: real(*a, **{**kw, "listener": Killer()})
     main(["run", "--controller", "C2", "--t-set", "140", "--bundle", "B5", "--cycles", "6",
-          "--sessions", sys.argv[1], "--session", "first"])
+          "--sessions", sys.argv[1], "--session", "first", *sys.argv[2:]])
 """)
 
 
@@ -57,6 +57,20 @@ def test_a_killed_run_resumes_at_its_next_cycle(tmp_path, capsys):
     assert main(["report", str(tmp_path), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert len(report["trials"]) == 1
+
+
+def test_a_resumed_run_keeps_the_end_of_test_rule_it_ran_with(tmp_path, capsys):
+    """Started with --stop-when-settled, killed, resumed without the flag: the rule goes on (the dead piece's
+    ``stop_rule`` attribute), so a technician cannot lose it by forgetting to repeat a flag."""
+    first = tmp_path / "first.h5"
+    argv = [sys.executable, "-c", CHILD, str(tmp_path), "--stop-when-settled"]
+    out = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert out.returncode == -signal.SIGKILL, out.stderr
+    rule = read_session(first).meta("stop_rule")
+    assert rule and rule["min_cycles"] == 50
+    assert main(["run", "--resume", str(first), "--sessions", str(tmp_path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert read_session(doc["session"]).meta("stop_rule") == rule
 
 
 @pytest.mark.parametrize(

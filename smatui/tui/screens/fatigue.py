@@ -623,6 +623,7 @@ class ResumeScreen(FatigueScreen):
             bundle_record=rec.to_dict() if rec else None,
             extra_metadata=self.session_meta or None,
             loop_options=self.loop_options,
+            stop_rule=self.point.stop_rule(),  # the trial keeps the end-of-test rule it ran with
         )
         # The bundle's run lock is held by ``begin`` for the runner's whole life, as for every fatigue run.
         result, _ = run_resumed_trial(self.point, rig, clock, model, path, options=options, listener=runner)
