@@ -150,3 +150,33 @@ def test_the_hold_is_let_go_from_another_thread_and_only_once(tmp_path):
     assert not _free(tmp_path)
     again.release()
     assert _free(tmp_path)
+
+
+async def test_a_calibration_takes_the_lock_too(tmp_path):
+    """As `smatui calibrate`: refused with one line while another run holds the bundle, nothing heats; once
+    free it runs, and lets the bundle go when it ends (held while running: the runner's hold, as tested above)."""
+    from smatui.tui.screens.calibration import CalibrationScreen
+
+    register(tmp_path)
+    box = RigBox()
+    sessions = tmp_path / "sessions"
+    app = SmaApp(make_settings(tmp_path, box))
+    async with app.run_test(size=(120, 50)) as pilot:
+        asked = _record_duties(box.rig)
+        app.open_step("calibrate", "B01")
+        await pilot.pause()
+        screen = app.screen
+        assert isinstance(screen, CalibrationScreen)
+        screen.query_one("#minutes").value = "0.5"
+        with BundleRegistry(sessions).bundle_in_use("B01"):
+            await pilot.press("ctrl+s")
+            await pilot.pause()
+            line = text(screen.query_one("#cal-status"))
+            assert screen.phase == "setup" and screen.runner is None
+            assert line.startswith("Cannot start: bundle B01 is in use by another run") and "\n" not in line
+        assert not any(any(d > 0 for d in duties) for duties in asked)
+        assert not list(sessions.glob("*calibration*.h5"))
+        await pilot.press("ctrl+s")  # the other run ended: it starts now (and, at max speed, soon ends)
+        await wait_for(pilot, lambda: screen.phase not in ("setup", "running"), timeout_s=60, what="the calibration")
+        assert list(sessions.glob("*calibration*.h5"))
+        await wait_for(pilot, lambda: _free(sessions), what="the lock let go")

@@ -10,6 +10,7 @@ import numpy as np
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, VerticalScroll
+from textual.markup import escape
 from textual.widgets import Button, Footer, Header, Input, Label, ProgressBar, Static
 from textual_plotext import PlotextPlot
 
@@ -168,6 +169,11 @@ class CalibrationScreen(StepScreen):
             plot = measured_vs_predicted(p, fit.model, channel) if fit is not None else None
             return fit, run_status, plot
 
+        try:  # one run per bundle, as `smatui calibrate`: the runner lets the lock go when its thread ends
+            hold = bench.hold_bundle(self.registry, self.bundle_id)
+        except bench.BenchError as exc:
+            status.update(f"[$error]Cannot start: {escape(str(exc))}[/]")
+            return
         bar = self.query_one("#cal-progress", ProgressBar)
         bar.update(total=self.duration_s, progress=0)
         self.query_one("#cal-temp", Trace).clear()
@@ -178,7 +184,11 @@ class CalibrationScreen(StepScreen):
             f"[$warning]Calibrating channel {channel} for {fmt_duration(self.duration_s)}[/] "
             "(escape aborts; heaters off at once)"
         )
-        self.start_runner("calibration", work)
+        try:
+            self.start_runner("calibration", work, hold=hold)
+        except BaseException:
+            hold.release()
+            raise
 
     def pull_live(self) -> None:
         recs = self.runner.drain() if self.runner else []
