@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.limits import LimitError, check
-from ..store.session import Session, SessionError, read_session
+from ..store.session import Session, SessionError, earlier_piece_paths, read_session
 from .report import TrialRecord, record_from_samples
 
 
@@ -57,7 +57,7 @@ def _parent_key(session: Session, by_path: dict[str, Session]) -> str | None:
     parent = session.meta("resumed_from")
     if not parent:
         return None
-    for candidate in (Path(parent), session.path.parent / Path(parent).name):
+    for candidate in earlier_piece_paths(session.path, parent):
         key = str(candidate.resolve())
         if key in by_path:
             return key

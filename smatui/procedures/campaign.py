@@ -513,7 +513,7 @@ def campaign_status(
     pending = [s for s in statuses if s.state != "done"]
     nxt, why = (pending[0].trial, _pending_why(pending[0])) if pending else (None, "every planned trial is done")
     if nxt is None and plan.adaptive and choose_next:
-        gen = plan.controllers[0] if len(plan.controllers) == 1 else adaptive_controller(plan, plan.rule.seeds_c[0])
+        gen = adaptive_controller(plan, plan.rule.seeds_c[0])
         tested = [t.t_set_c for t in plan.trials]
         choice = next_temperature(tested, _long_life_points(an.rough.get(gen, [])), plan.rule, answer)
         why = choice.why
@@ -521,7 +521,7 @@ def campaign_status(
         if extended is not None:
             nxt, why = extended, extended.extended_why
         elif choice.t_set_c is not None:
-            ctrl = plan.controllers[0] if len(plan.controllers) == 1 else adaptive_controller(plan, choice.t_set_c)
+            ctrl = adaptive_controller(plan, choice.t_set_c)
             nxt = PlannedTrial(
                 len(plan.trials) + 1,
                 ctrl,
@@ -532,9 +532,9 @@ def campaign_status(
             )
     spent = sum(s.rig_s for s in statuses)
     left = sum(
-        expected_trial_s(s.trial.controller, s.trial.t_set_c, s.trial.planned_cycles(plan.cycles) - s.cycles_completed)
+        expected_trial_s(s.trial.controller, s.trial.t_set_c, s.cycles_planned - s.cycles_completed)
         for s in pending
-        if s.cycles_completed < s.trial.planned_cycles(plan.cycles)
+        if s.cycles_completed < s.cycles_planned
     )
     if nxt is not None and not pending:
         done_before = statuses[nxt.index - 1].cycles_completed if nxt.index <= len(statuses) else 0

@@ -30,7 +30,7 @@ from ..core.clock import Clock
 from ..core.model import ThermalModel
 from ..rig.base import Rig
 from ..rig.capabilities import SimulatedBundle
-from ..store.session import SessionError, read_session
+from ..store.session import SessionError, earlier_piece_paths, read_session
 from .checkpoints import RIG_STATE_SERIES
 from .early_stop import cycle_f_max
 from .fatigue import TrialError, TrialOptions, TrialSpec, named_session_path, run_trial
@@ -144,8 +144,7 @@ def resumed_event_message(point: ResumePoint, history: StopHistory | None = None
 
 def _earlier_piece(parent: str, child: Path) -> Path | None:
     """The file ``resumed_from`` names: as written, else by its name beside the child (a folder moved)."""
-    named = Path(parent)
-    for candidate in (named, child.parent / named.name):
+    for candidate in earlier_piece_paths(child, parent):
         if candidate.is_file():
             return candidate
     return None

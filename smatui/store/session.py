@@ -72,6 +72,13 @@ class SessionWriteError(SessionError):
         self.disk_full = disk_full
 
 
+def earlier_piece_paths(piece: Path, resumed_from: str) -> tuple[Path, Path]:
+    """Where the piece a resumed session names (``resumed_from``) may be: as written, else by its file name
+    beside ``piece`` (a sessions folder moved or copied since). The caller picks the first it can use."""
+    named = Path(resumed_from)
+    return named, Path(piece).parent / named.name
+
+
 def check_plain_name(value: str, what: str = "bundle id") -> str:
     """Bundle ids and session names become file names: letters, digits, '_', '-', '.' only."""
     # fullmatch: '$' would accept a trailing newline and create 's1\n.h5'.
