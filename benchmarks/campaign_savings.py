@@ -3,7 +3,7 @@
 For each seed: the 14-trial paper grid and the adaptive campaign (docs/campaigns.md), both at --speed max;
 prints each one's rig-hours and recommended temperature beside the simulated plant's own answer.
 Goal (issue 14): both within 10 degC of the plant's answer in every seed, adaptive at most 30 % of the grid's
-rig-hours.   Run: python benchmarks/campaign_savings.py [--seeds 10] [--workers 2] [--cycles 100]
+rig-hours.   Run: python benchmarks/campaign_savings.py [--seeds 10] [--first-seed 0] [--workers 2] [--cycles 100]
 """
 
 import argparse
@@ -44,13 +44,14 @@ def _fmt(x) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--seeds", type=int, default=10, help="how many bundle-draw seeds (default 10)")
+    ap.add_argument("--first-seed", type=int, default=0, help="the first of them (default 0)")
     ap.add_argument("--workers", type=int, default=2, help="seeds run at once (default 2)")
     ap.add_argument("--cycles", type=int, default=100)
     args = ap.parse_args()
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as d:
-        jobs = [(seed, args.cycles, f"{d}/s{seed}") for seed in range(args.seeds)]
+        jobs = [(seed, args.cycles, f"{d}/s{seed}") for seed in range(args.first_seed, args.first_seed + args.seeds)]
         with ProcessPoolExecutor(args.workers) as pool:
             rows = list(pool.map(one_seed, jobs))
     print("seed  grid_h  grid_C  adapt_h  share  adapt_C  trials  early  plant_C  grid-plant  adapt-plant")

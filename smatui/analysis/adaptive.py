@@ -13,7 +13,9 @@ The answer a campaign is after is the report's recommended maximum-life temperat
    b. no recommendation yet (too few settled trials, a curve that still rises...): the knee is bracketed
       with every trial whose decay fit converged, settled or not (``maxlife.inflection_temperature``, the
       paper's per-trial comparison; a rough F_inf is good enough to choose where to look):
-      * F_inf still rising at the hottest trial: next at hottest + ``step_c``, up to the safe maximum;
+      * F_inf still rising at the hottest trial, by more than the bundle-to-bundle scatter
+        (``rise_is_real``), or the report's curve still rising: next at hottest + ``step_c``, up to the
+        safe maximum; a smaller step at the top only means the knee lies below the hottest trial;
       * knee found: the bracket is (hottest tested T below T*, T*] (or (safe minimum, T*]), and the next
         trial goes to its middle;
       * a bracket already tested to ``min_spacing_c``, or no bracket: the widest untested stretch of the
@@ -22,10 +24,11 @@ The answer a campaign is after is the report's recommended maximum-life temperat
 4. The campaign ends with no answer when the budget is spent, or when no temperature is left to test.
 
 Before any of that, a trial that has just run its planned cycles without its decay settling (fit status
-'unfinished', with the fit's estimate of the cycles it still needs) runs on with the same bundle, once, when
-that estimate keeps it within ``max_extension_share`` more cycles (``extension_cycles``): a few more cycles
-of a bundle already on the rig cost far less than a fresh trial, and an unsettled trial gives the curve
-nothing. This is the first thing checked after a trial, so on a real rig the bundle has not been swapped.
+'unfinished' or 'imprecise') runs on with the same bundle, once, for up to ``max_extension_share`` more
+cycles (``extension_cycles``), under its own end-of-test rule (``stopping.extension_rule``) that ends it
+once the fit settles: a few more cycles of a bundle already on the rig cost far less than a fresh trial,
+and an unsettled trial gives the curve nothing. This is the first thing checked after a trial, so on a real
+rig the bundle has not been swapped.
 
 From the seeds, two bisections of the knee's bracket give the curve its five trials at five temperatures;
 on the simulated plant that usually places the answer within its target (benchmarks/campaign_savings.py).
@@ -33,9 +36,10 @@ on the simulated plant that usually places the answer within its target (benchma
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from .maxlife import LongLifePoint, inflection_temperature
+from .maxlife import BUNDLE_SCATTER_N, TOL_ABS_N, TOL_REL, LongLifePoint, inflection_temperature
 
 
 @dataclass(frozen=True)
@@ -84,6 +88,7 @@ class Answer:
     recommended_c: float | None
     ci_c: tuple[float, float] | None
     message: str = ""
+    status: str = ""  # the curve rule's status ('ok', 'still_rising', 'too_few_trials', ...), '' when unknown
 
     @property
     def width_c(self) -> float | None:
@@ -101,27 +106,51 @@ class Choice:
     done: bool = False  # True: stopped because the answer is known (not for lack of budget or room)
 
 
-def extension_cycles(
-    cycles_done: int, planned_cycles: int, plan_cycles: int, cycles_needed: int | None, rule: AdaptiveRule
-) -> int | None:
-    """The new total of cycles for a trial that ended unsettled, or None (not extendable).
+def extension_cycles(cycles_done: int, planned_cycles: int, plan_cycles: int, rule: AdaptiveRule) -> int | None:
+    """The most cycles a trial that ended unsettled may run to, or None (not extendable).
 
-    Only a trial that ran its plan's cycles and was not extended before; ``cycles_needed`` is the decay fit's
-    estimate of the cycles still to come before it settles, rounded up to 5 cycles."""
-    if cycles_needed is None or cycles_needed <= 0 or planned_cycles != plan_cycles or cycles_done < plan_cycles:
+    Only a trial that ran its plan's cycles and was not extended before. It runs on under the extension's
+    end-of-test rule (``stopping.extension_rule``), which ends it as soon as its decay fit settles, so this is
+    a ceiling, not a target. The decay fit's own estimate of the cycles still needed is not used: it
+    extrapolates the slow term it cannot yet pin, and on the simulated plant it asked for 50-150 more cycles
+    where 5-25 settled the fit (docs/campaigns.md)."""
+    if rule.max_extension_share <= 0 or planned_cycles != plan_cycles or cycles_done < plan_cycles:
         return None
-    total = cycles_done + 5 * -(-int(cycles_needed) // 5)
-    return total if total <= plan_cycles * (1.0 + rule.max_extension_share) else None
+    total = int(plan_cycles * (1.0 + rule.max_extension_share))
+    return total if total > cycles_done else None
+
+
+def rise_is_real(lower: LongLifePoint, upper: LongLifePoint, points: tuple[LongLifePoint, ...]) -> bool:
+    """True when ``upper`` gains on ``lower`` by more than the paper rule's tolerance and than the two trials'
+    intervals with the bundle-to-bundle scatter added: fresh bundles at one temperature differ by about
+    ``BUNDLE_SCATTER_N``, which a single trial's interval does not hold."""
+    tol = max(TOL_ABS_N, TOL_REL * max(p.f_inf_n for p in points))
+    spread = 1.96 * BUNDLE_SCATTER_N
+    bound = math.hypot(math.hypot(lower.half_width_n, spread), math.hypot(upper.half_width_n, spread))
+    return upper.f_inf_n - lower.f_inf_n > max(tol, bound)
 
 
 def bracket(points: tuple[LongLifePoint, ...], rule: AdaptiveRule) -> tuple[str, tuple[float, float] | None]:
-    """('ok', (lo, hi]) around the knee, ('still_rising', None) or ('too_few', None)."""
-    lim = inflection_temperature(points)
+    """('ok', (lo, hi]) around the knee, ('still_rising', None) or ('too_few', None).
+
+    The paper's per-trial comparison (``maxlife.inflection_temperature``) places the knee. Whether F_inf still
+    rises at the hottest trial, which sends the next one hotter, is asked once more with the bundle scatter
+    (``rise_is_real``): a smaller step at the top is no sign of a rise. On the simulated plant 160 degC read
+    0.05-0.07 N above 130 degC in 2 of 10 bundle draws, and the trial then sent to 190 degC told the curve
+    nothing about the knee at 122 degC. The knee is then looked for below the hottest trial.
+    """
+    pts = tuple(sorted(points, key=lambda p: p.t_set_c))
+    lim = inflection_temperature(pts)
+    if lim.status == "still_rising" and len(pts) >= 3 and not rise_is_real(pts[-2], pts[-1], pts):
+        pts = pts[:-1]
+        lim = inflection_temperature(pts)
+        if lim.status == "still_rising":  # on the plateau by the second hottest, within the scatter
+            return "ok", (pts[-2].t_set_c, pts[-1].t_set_c)
     if lim.status == "still_rising":
         return "still_rising", None
     if lim.status != "ok":
         return "too_few", None
-    below = [p.t_set_c for p in points if p.t_set_c < lim.t_c]
+    below = [p.t_set_c for p in pts if p.t_set_c < lim.t_c]
     return "ok", (max(below) if below else rule.safe_min_c, lim.t_c)
 
 
@@ -179,8 +208,10 @@ def next_temperature(
                 t, f"narrow the recommendation's interval [{lo:g}, {hi:g}] degC where it is untested", (lo, hi)
             )
     status, br = bracket(points, rule)
+    if answer.status == "still_rising":  # the report's curve itself: no plateau yet over the tested range
+        status = "still_rising"
     if status == "still_rising":
-        hottest = max(p.t_set_c for p in points)
+        hottest = max([p.t_set_c for p in points] or tested_c)
         if hottest >= rule.safe_max_c:
             return Choice(None, f"F_inf still rises at the safe maximum {rule.safe_max_c:g} degC: no answer below it")
         t = min(rule.safe_max_c, hottest + rule.step_c)

@@ -31,6 +31,9 @@ import numpy as np
 
 TOL_ABS_N = 0.05
 TOL_REL = 0.03
+# Bundle-to-bundle scatter of F_inf that a trial's own interval does not hold (simulated bundles: about 0.045 N).
+# The curve rule weighs trials with it (maxlife_curve.TAU_N); the adaptive campaign judges single trials by it.
+BUNDLE_SCATTER_N = 0.04
 
 
 @dataclass(frozen=True)

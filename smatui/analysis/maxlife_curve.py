@@ -56,10 +56,10 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.special import expit
 
-from smatui.analysis.maxlife import TOL_ABS_N, TOL_REL
+from smatui.analysis.maxlife import BUNDLE_SCATTER_N, TOL_ABS_N, TOL_REL
 
 KNEE_SMOOTH_C = 4.0  # width of the knee's rounding
-TAU_N = 0.04  # bundle-to-bundle scatter of F_inf not inside a trial's interval (simulated bundles: about 0.045 N)
+TAU_N = BUNDLE_SCATTER_N  # bundle-to-bundle scatter of F_inf not inside a trial's interval
 T_SPREAD_C = 3.0  # bundle-to-bundle spread of the transformation temperatures (simulated bundles: 2.5 degC)
 # Weak prior on the rise width: the loaded limb's force rises from As (88 degC) to ~140 degC, w ~ 8 degC.
 RISE_WIDTH_PRIOR_C = 8.0

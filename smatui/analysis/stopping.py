@@ -55,6 +55,28 @@ class StopRule:
         }
 
 
+# A trial run on past its plan needs its interval no narrower than this: the curve weighs every trial with the
+# bundle-to-bundle scatter (maxlife.BUNDLE_SCATTER_N, +-0.078 N at 95 %), beside which +-0.05 N adds little.
+EXTENSION_MAX_WIDTH_N = 0.10
+
+
+def extension_rule(plan_cycles: int) -> StopRule:
+    """The end-of-test rule of a trial an adaptive campaign runs on past its plan because its decay had not
+    settled: it stops at the first check (every 5 cycles) where the decay fit is settled (the report's own
+    test) at this check and the one before, with the same model and the two estimates within the current
+    half-width, and F_max has stopped falling; the interval may be up to ``EXTENSION_MAX_WIDTH_N`` wide.
+    The stricter default rule guards against the false plateaus of a trial's first 25-60 cycles; past the
+    plan's cycles the question is only whether the fit has settled, not whether to stop early."""
+    return StopRule(
+        min_cycles=max(10, int(plan_cycles)),
+        check_every=5,
+        max_width_n=EXTENSION_MAX_WIDTH_N,
+        stable_checks=1,
+        drift_share=1.0,
+        trend_cycles=20,
+    )
+
+
 @dataclass(frozen=True)
 class Check:
     cycles: int

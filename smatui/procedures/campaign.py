@@ -29,7 +29,7 @@ from pathlib import Path
 
 from ..analysis import maxlife
 from ..analysis.adaptive import AdaptiveRule, Answer, extension_cycles, next_temperature
-from ..analysis.stopping import StopRule
+from ..analysis.stopping import StopRule, extension_rule
 from ..control.generators import CONTROLLERS, make_generator
 from ..control.listener import RunListener
 from ..core import limits
@@ -447,6 +447,7 @@ class CampaignStatus:
 
 
 ROUGH_FIT_STATUSES = ("ok", "unfinished", "imprecise")  # a converged decay fit: good enough to choose where to look
+EXTENDABLE_FIT_STATUSES = ("unfinished", "imprecise")  # more cycles of the same bundle can settle these
 
 
 @dataclass(frozen=True)
@@ -509,6 +510,7 @@ def campaign_status(
             report.max_life.recommended_c,
             tuple(float(x) for x in ci) if ci else None,
             report.max_life.message,
+            report.curve.status if report.curve is not None else "",
         )
     pending = [s for s in statuses if s.state != "done"]
     nxt, why = (pending[0].trial, _pending_why(pending[0])) if pending else (None, "every planned trial is done")
@@ -555,17 +557,15 @@ def _extension(plan: CampaignPlan, last: TrialStatus | None, an: _Analysis) -> P
     if last is None or last.state != "done" or last.stopped_early or not last.sessions:
         return None
     fit = an.fits.get(str(last.sessions[0]))
-    if fit is None or fit.status != "unfinished":
+    if fit is None or fit.status not in EXTENDABLE_FIT_STATUSES:
         return None
     t = last.trial
-    total = extension_cycles(
-        last.cycles_completed, t.planned_cycles(plan.cycles), plan.cycles, fit.cycles_needed, plan.rule
-    )
+    total = extension_cycles(last.cycles_completed, t.planned_cycles(plan.cycles), plan.cycles, plan.rule)
     if total is None:
         return None
     why = (
-        f"run trial {t.index} on to {total} cycles with the same bundle: its decay had not settled after "
-        f"{last.cycles_completed} (the fit asks for about {fit.cycles_needed} more)"
+        f"run trial {t.index} on with the same bundle until its decay fit settles, at most to {total} cycles: "
+        f"it had not settled after {last.cycles_completed} ({fit.status})"
     )
     return replace(t, cycles=total, extended_why=why)
 
@@ -668,6 +668,8 @@ class CampaignRun:
 
 def _job(sessions_dir, plan: CampaignPlan, st: TrialStatus, rig: str, speed, port) -> TrialJob:
     resume_from = str(st.sessions[-1]) if st.sessions else None
+    # A trial run on past its plan ends as soon as its decay fit settles (stopping.extension_rule).
+    rule = extension_rule(plan.cycles) if st.trial.cycles is not None else plan.stop_rule()
     return TrialJob(
         str(sessions_dir),
         plan.name,
@@ -677,7 +679,7 @@ def _job(sessions_dir, plan: CampaignPlan, st: TrialStatus, rig: str, speed, por
         rig,
         speed,
         port,
-        plan.stop_rule(),
+        rule,
         str(next_piece_path(sessions_dir, plan, st.trial)),
         resume_from,
     )

@@ -75,12 +75,36 @@ def test_widest_gap_keeps_its_distance_from_tested_temperatures():
     assert widest_gap(200.0, 260.0, set(), RULE) == 215.0  # clipped to the safe range
 
 
-def test_an_unsettled_trial_runs_on_once_within_the_share():
-    assert extension_cycles(100, 100, 100, 23, RULE) == 125  # rounded up to 5 cycles
-    assert extension_cycles(100, 100, 100, 60, RULE) is None  # beyond 150 cycles: a fresh trial is as cheap
-    assert extension_cycles(125, 125, 100, 10, RULE) is None  # extended once already
-    assert extension_cycles(80, 100, 100, 10, RULE) is None  # did not finish its cycles (stopped, faulted)
-    assert extension_cycles(100, 100, 100, None, RULE) is None
+def test_an_unsettled_trial_runs_on_once_up_to_the_share():
+    # A ceiling: the extension's own end-of-test rule ends it once the fit settles (stopping.extension_rule).
+    assert extension_cycles(100, 100, 100, RULE) == 150
+    assert extension_cycles(60, 60, 60, AdaptiveRule(max_extension_share=0.25)) == 75
+    assert extension_cycles(125, 125, 100, RULE) is None  # extended once already
+    assert extension_cycles(80, 100, 100, RULE) is None  # did not finish its cycles (stopped, faulted)
+    assert extension_cycles(100, 100, 100, AdaptiveRule(max_extension_share=0.0)) is None  # extensions off
+
+
+def test_a_small_step_at_the_hottest_trial_is_bundle_scatter_not_a_rise():
+    """160 degC 0.054 N above 130 degC passes the paper's 0.05 N tolerance, but two fresh bundles at one
+    temperature differ by about that much: the knee is looked for below 160 instead of testing hotter."""
+    seeds = [100.0, 130.0, 160.0]
+    c = next_temperature(seeds, pts((100, 1.135), (130, 1.589), (160, 1.643)), AdaptiveRule())
+    assert (c.t_set_c, c.bracket_c) == (115.0, (100.0, 130.0)) and "bisect" in c.why
+    done = pts((100, 1.135), (115, 1.47), (130, 1.589), (160, 1.643))
+    c = next_temperature([*seeds, 115.0], done, AdaptiveRule())
+    assert (c.t_set_c, c.bracket_c) == (122.0, (115.0, 130.0))
+    # A step well beyond the scatter is a rise: test hotter, as before.
+    c = next_temperature(seeds, pts((100, 1.1), (130, 1.35), (160, 1.6)), AdaptiveRule())
+    assert c.t_set_c == 190.0 and "test hotter" in c.why
+
+
+def test_the_reports_still_rising_curve_sends_the_next_trial_hotter():
+    done = pts((100, 1.1), (115, 1.45), (122, 1.5), (130, 1.56), (160, 1.6))
+    tested = [100.0, 130.0, 160.0, 115.0, 122.0]
+    still = Answer(None, None, "the long-life force still rises", status="still_rising")
+    c = next_temperature(tested, done, AdaptiveRule(), still)
+    assert c.t_set_c == 190.0 and "test hotter" in c.why
+    assert next_temperature(tested, done, AdaptiveRule(), Answer(None, None, "uncertain")).t_set_c != 190.0
 
 
 def test_unsafe_seeds_are_refused():

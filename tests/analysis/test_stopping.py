@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from smatui.analysis.fits import fit_decay
-from smatui.analysis.stopping import SettleTracker, StopRule, settle_cycle, still_falling
+from smatui.analysis.stopping import SettleTracker, StopRule, extension_rule, settle_cycle, still_falling
 
 
 def planted(n=100, c=1.2, a=0.25, b=0.35, d=0.0, g=0.05, noise=0.006, seed=0):
@@ -53,6 +53,31 @@ def test_still_falling_sees_a_slope_and_not_noise():
     v = np.arange(60, 80, dtype=float)
     assert still_falling(v, 1.5 - 0.002 * v + rng.normal(0, 0.004, v.size))
     assert not still_falling(v, 1.5 + rng.normal(0, 0.004, v.size))
+
+
+def _run_on(v, f, planned):
+    """The extension's rule over cycles planned+1.. of a trial, primed with its first ``planned`` cycles."""
+    tracker = SettleTracker(extension_rule(planned))
+    tracker.prime(v[:planned], f[:planned])
+    return next((s for c, x in zip(v[planned:], f[planned:]) if (s := tracker.add(c, x)) is not None), None)
+
+
+@pytest.mark.parametrize("seed", [0, 2, 5])
+def test_a_trial_run_on_stops_once_its_fit_settles_and_agrees_with_a_longer_run(seed):
+    """A slow second decay (50-cycle time constant) leaves the fit unfinished at 100 cycles; run on, the
+    extension's rule stops it within 25 more cycles, with the true F_inf and the 150-cycle fit's inside its
+    interval."""
+    v, f = planted(n=150, d=0.15, g=0.02, seed=seed)
+    assert fit_decay(v[:100], f[:100]).status == "unfinished"
+    stop = _run_on(v, f, 100)
+    assert stop is not None and 100 < stop.cycles <= 125
+    assert stop.ci_n[0] <= 1.2 <= stop.ci_n[1]
+    assert stop.ci_n[0] <= fit_decay(v, f).f_inf_n <= stop.ci_n[1]
+
+
+def test_a_trial_run_on_with_its_force_still_falling_does_not_stop():
+    v, f = planted(n=150, a=0.0, d=0.4, g=0.008, noise=0.004)
+    assert _run_on(v, f, 100) is None
 
 
 def test_bad_rules_are_refused():

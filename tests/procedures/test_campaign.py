@@ -9,6 +9,7 @@ import tomllib
 import pytest
 
 from smatui.analysis.adaptive import AdaptiveRule
+from smatui.analysis.stopping import extension_rule
 from smatui.procedures import campaign as cp
 from smatui.store.bundles import BundleRegistry
 
@@ -135,7 +136,8 @@ def test_an_adaptive_campaign_bisects_and_stops(tmp_path):
 
 def test_an_unsettled_trial_runs_on_with_the_same_bundle(tmp_path):
     """Trial 1 (120 degC, 60 planned cycles) ends with its decay unfinished: it is continued, as a linked piece,
-    to the cycles its fit asks for, instead of spending a fresh bundle; the report reads one settled trial."""
+    instead of spending a fresh bundle, up to 50 % more cycles, and stops once its decay fit settles (the
+    extension's own end-of-test rule); the report reads one settled trial."""
     from smatui.analysis.report import analyse
     from smatui.analysis.sessions import load_trials
     from smatui.store.session import read_session
@@ -144,15 +146,18 @@ def test_an_unsettled_trial_runs_on_with_the_same_bundle(tmp_path):
     cp.new_campaign("ext", tmp_path, adaptive=True, cycles=60, seed=2, rule=rule)
     run = cp.run_campaign(tmp_path, "ext")
     (t,) = run.status.trials
-    assert t.state == "done" and t.cycles_planned == 85 and t.cycles_completed == 85 and len(t.sessions) == 2
+    assert t.state == "done" and t.cycles_planned == 90 and len(t.sessions) == 2
+    assert 60 < t.cycles_completed < 90 and t.stopped_early  # settled before the ceiling
     plan = cp.load_plan(tmp_path, "ext")
-    assert plan.trials[0].cycles == 85 and "had not settled after 60" in plan.trials[0].extended_why
+    assert plan.trials[0].cycles == 90 and "had not settled after 60 (unfinished)" in plan.trials[0].extended_why
     second = read_session(t.sessions[1])
     assert second.meta("cycle_offset") == 60 and second.meta("resumed_from") == str(t.sessions[0])
     assert any(e["kind"] == "resumed" for e in second.events)
+    assert any(e["kind"] == "settled" for e in second.events)
+    assert second.meta("stop_rule") == extension_rule(60).to_dict()
     trials, _skipped, _others = load_trials(t.sessions)
     (trial,) = analyse(trials).trials
-    assert len(trial.record.cycles) == 85 and trial.fit.settled
+    assert len(trial.record.cycles) == t.cycles_completed and trial.fit.settled
     assert [o["index"] for o in run.ran] == [1, 1]  # the same trial twice: no hot swap in between
     assert "budget of 1 spent" in run.status.next_why  # the extension did not count as a trial
 
