@@ -39,7 +39,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..core import limits
 from .maxlife import BUNDLE_SCATTER_N, TOL_ABS_N, TOL_REL, LongLifePoint, inflection_temperature
+
+# Each number of the rule and its range in core.limits.
+_RULE_LIMITS = {
+    "safe_min_c": "t_set_c",
+    "safe_max_c": "t_set_c",
+    "target_width_c": "span_c",
+    "step_c": "span_c",
+    "min_spacing_c": "span_c",
+    "max_trials": "trials",
+    "max_extension_share": "extension_share",
+}
 
 
 @dataclass(frozen=True)
@@ -54,6 +66,15 @@ class AdaptiveRule:
     max_extension_share: float = 0.5  # an unsettled trial may run on by up to this share of the planned cycles
 
     def __post_init__(self) -> None:
+        # Each number against the one table of ranges (a hand-edited plan comes through here); LimitError is a
+        # ValueError, so a bad plan reads as unreadable with the reason.
+        checked = {
+            "seeds_c": tuple(limits.check("t_set_c", t, "adaptive rule: a seed temperature") for t in self.seeds_c)
+        }
+        for name, limit in _RULE_LIMITS.items():
+            checked[name] = limits.check(limit, getattr(self, name), f"adaptive rule: {name}")
+        for name, value in checked.items():  # frozen: the checked numbers replace what was given ("5" -> 5.0)
+            object.__setattr__(self, name, value)
         if not self.safe_min_c < self.safe_max_c:
             raise ValueError("adaptive rule: the safe range needs safe_min_c < safe_max_c")
         if any(not self.safe_min_c <= t <= self.safe_max_c for t in self.seeds_c) or not self.seeds_c:
@@ -61,12 +82,10 @@ class AdaptiveRule:
                 f"adaptive rule: seed temperatures {self.seeds_c} must lie in the safe range "
                 f"{self.safe_min_c:g}-{self.safe_max_c:g} degC"
             )
-        if not self.target_width_c > 0 or self.max_trials < len(self.seeds_c):
-            raise ValueError("adaptive rule: target_width_c must be positive and max_trials at least the seeds")
-        if not 0 <= self.max_extension_share <= 2:
-            raise ValueError("adaptive rule: max_extension_share must lie in 0-2 (a share of the planned cycles)")
-        if not 0 < self.min_spacing_c < self.safe_max_c - self.safe_min_c or not self.step_c > 0:
-            raise ValueError("adaptive rule: min_spacing_c and step_c must be positive and inside the safe range")
+        if self.max_trials < len(self.seeds_c):
+            raise ValueError("adaptive rule: max_trials must be at least the number of seed temperatures")
+        if not self.min_spacing_c < self.safe_max_c - self.safe_min_c:
+            raise ValueError("adaptive rule: min_spacing_c must be smaller than the safe range")
 
     def to_dict(self) -> dict:
         return {

@@ -95,6 +95,16 @@ _TABLE = (
     Limit("square_mm", "mm", 0.5, 500.0, "edge of one checkerboard square"),
     Limit("every", "frames", 1, 100_000, "use every Nth video frame", integer=True),
     Limit("force_n", "N", -1000.0, 1000.0, "load-cell force of a bench rig"),
+    Limit(
+        "span_c",
+        "degC",
+        0.0,
+        FIRMWARE_CUTOFF_C - T_SET_MIN_C,
+        "a temperature step or width inside the T_SET range",
+        low_open=True,
+    ),
+    Limit("trials", "", 1, 1000, "fatigue trials of one campaign; the paper ran 14", integer=True),
+    Limit("extension_share", "", 0.0, 2.0, "extra cycles of an unsettled trial, a share of its planned cycles"),
 )
 
 LIMITS: dict[str, Limit] = {limit.name: limit for limit in _TABLE}

@@ -134,16 +134,20 @@ class CampaignPlan:
         rule_keys = AdaptiveRule.__dataclass_fields__
         rule = {k[len("adaptive_") :]: v for k, v in doc.items() if k.startswith("adaptive_") and k[9:] in rule_keys}
         if "seeds_c" in rule:
-            rule["seeds_c"] = tuple(float(x) for x in rule["seeds_c"])
+            if not isinstance(rule["seeds_c"], list):
+                raise CampaignError("the plan's adaptive_seeds_c must be a list of temperatures, e.g. [100, 130, 160]")
+            rule["seeds_c"] = tuple(rule["seeds_c"])  # each checked against its range by AdaptiveRule
         trials = [
             PlannedTrial(
                 int(t["index"]),
                 str(t["controller"]),
-                float(t["t_set_c"]),
+                limits.check("t_set_c", t["t_set_c"], f"trial {t.get('index', '?')}'s t_set_c"),
                 str(t["bundle"]),
                 str(t.get("chosen_by", "plan")),
                 str(t.get("why", "")),
-                int(t["cycles"]) if t.get("cycles") is not None else None,
+                limits.check("cycles", t["cycles"], f"trial {t.get('index', '?')}'s cycles")
+                if t.get("cycles") is not None
+                else None,
                 str(t.get("extended_why", "")),
             )
             for t in doc.get("trial", [])

@@ -102,3 +102,13 @@ def test_the_simulated_rig_no_longer_reaches_into_control():
     code = "import sys, smatui.rig.sim; print(sorted(m for m in sys.modules if m.startswith('smatui.control')))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.stdout.strip() == "[]", out.stderr
+
+
+def test_readme_lists_every_input_limit_as_the_table_has_it():
+    """README's "Input limits" table is the one in core.limits (regenerate it with limits.table_markdown())."""
+    from pathlib import Path
+
+    from smatui.core import limits
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    assert limits.table_markdown().strip() in readme

@@ -1,5 +1,6 @@
 """Campaign plans, status from the sessions, running, the hot-swap stop, resuming a killed campaign, adaptive."""
 
+import re
 import signal
 import subprocess
 import sys
@@ -53,6 +54,38 @@ def test_a_hand_edited_plan_out_of_range_is_refused_with_one_line(tmp_path):
     path = tmp_path / "edited.campaign.toml"
     path.write_text(path.read_text().replace("cycles = 100", "cycles = -5"))
     with pytest.raises(cp.CampaignError, match="unreadable .*the plan's cycles -5 is out of range"):
+        cp.load_plan(tmp_path, "edited")
+
+
+@pytest.mark.parametrize(
+    "old, new, msg",
+    [
+        ("adaptive_safe_max_c = 230.0", "adaptive_safe_max_c = 400.0", "safe_max_c 400 degC is out of range"),
+        ("adaptive_target_width_c = 25.0", "adaptive_target_width_c = inf", "target_width_c must be a finite"),
+        ("adaptive_step_c = 30.0", "adaptive_step_c = nan", "step_c must be a finite number"),
+        ("adaptive_max_trials = 6", "adaptive_max_trials = 1000000000", "max_trials 1000000000 is out of range"),
+        ("adaptive_max_trials = 6", "adaptive_max_trials = 2.5", "max_trials must be a whole number"),
+        ("adaptive_max_extension_share = 0.5", "adaptive_max_extension_share = -1", "max_extension_share -1 is out"),
+        ("adaptive_seeds_c = [100.0, 130.0, 160.0]", "adaptive_seeds_c = 100", "must be a list of temperatures"),
+        ("adaptive_seeds_c = [100.0, 130.0, 160.0]", "adaptive_seeds_c = [100.0, 300.0]", "seed temperature 300"),
+    ],
+)
+def test_a_hand_edited_adaptive_rule_out_of_range_is_refused_with_one_line(tmp_path, old, new, msg):
+    """The rule's numbers go through the one table of ranges: a safe maximum above the firmware's cut-off, an
+    endless trial budget or a NaN step would otherwise plan trials no rig may run."""
+    cp.new_campaign("edited", tmp_path, adaptive=True)
+    path = tmp_path / "edited.campaign.toml"
+    assert old in path.read_text()
+    path.write_text(path.read_text().replace(old, new))
+    with pytest.raises(cp.CampaignError, match=f"unreadable .*{re.escape(msg)}"):
+        cp.load_plan(tmp_path, "edited")
+
+
+def test_a_hand_edited_trial_out_of_range_is_refused(tmp_path):
+    cp.new_campaign("edited", tmp_path, grid="120", controllers=["C2"])
+    path = tmp_path / "edited.campaign.toml"
+    path.write_text(path.read_text().replace("t_set_c = 120.0", "t_set_c = nan"))
+    with pytest.raises(cp.CampaignError, match="unreadable .*trial 1's t_set_c must be a finite number"):
         cp.load_plan(tmp_path, "edited")
 
 
