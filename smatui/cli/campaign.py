@@ -229,7 +229,7 @@ def _run(args) -> int:
         on_trial=progress,
         run_one=None if args.rig == "sim" else one,
     )
-    failed = any(o["status"] == "fault" for o in run.ran)
+    failed = any(o["status"] == "fault" for o in run.ran) or any(t.state == "damaged" for t in run.status.trials)
     if args.json:
         print_json(run_json(run, args.rig))
     else:

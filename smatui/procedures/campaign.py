@@ -269,8 +269,8 @@ def load_plan(sessions_dir, name: str) -> CampaignPlan:
 @dataclass
 class TrialStatus:
     trial: PlannedTrial
-    # 'planned', 'done', 'extended' (ran its cycles unsettled; an adaptive campaign runs it on), or the last
-    # piece's status: 'running' (or killed), 'aborted', 'fault'
+    # 'planned', 'done', 'extended' (ran its cycles unsettled; an adaptive campaign runs it on), 'damaged' (a
+    # piece cannot be read; ``reason`` says why), or the last piece's status: 'running' (or killed), 'aborted', 'fault'
     state: str
     sessions: list[Path]
     cycles_completed: int = 0
@@ -353,7 +353,12 @@ def trial_status(sessions_dir, plan: CampaignPlan, trial: PlannedTrial) -> Trial
     pieces = _pieces(trial_dir(sessions_dir, plan.name), trial)
     if not pieces:
         return TrialStatus(trial, "planned", [], cycles_planned=trial.planned_cycles(plan.cycles))
-    summaries = [_piece(p) for p in pieces]
+    try:
+        summaries = [_piece(p) for p in pieces]
+    except (SessionError, OSError) as exc:  # truncated, overwritten, unreadable: its cycles cannot be counted
+        return TrialStatus(
+            trial, "damaged", pieces, reason=str(exc), cycles_planned=trial.planned_cycles(plan.cycles)
+        )
     last = summaries[-1]
     settled = any(p.settled for p in summaries)
     done = last.status == "completed" and (settled or last.cycles >= trial.planned_cycles(plan.cycles))
@@ -402,13 +407,18 @@ class CampaignStatus:
     def next_keeps_bundle(self) -> bool:
         """The next trial goes on with a bundle already run (a resumed or extended trial): no hot swap."""
         n = self.next_trial
-        return n is not None and n.index <= len(self.trials) and bool(self.trials[n.index - 1].sessions)
+        if n is None or n.index > len(self.trials):
+            return False
+        st = self.trials[n.index - 1]
+        return bool(st.sessions) and st.state != "damaged"
 
     def next_line(self) -> str:
         """What the technician does next, in one line."""
         n = self.next_trial
         if n is None:
             return f"next: nothing ({self.next_why})"
+        if n.index <= len(self.trials) and self.trials[n.index - 1].state == "damaged":
+            return f"next: restore trial {n.index}'s session, or move it aside ({self.next_why})"
         if self.next_keeps_bundle:
             return (
                 f"next: keep bundle {n.bundle} on the rig and run trial {n.index} on "
@@ -551,6 +561,8 @@ def campaign_status(
 
 
 def _pending_why(st: TrialStatus) -> str:
+    if st.state == "damaged":
+        return f"its session cannot be read: {st.reason}"
     if st.state == "extended":
         return st.trial.extended_why or "run on: its decay had not settled"
     return "resume where it stopped" if st.sessions else "next in the plan"
@@ -759,6 +771,15 @@ def _run_campaign(sessions_dir, name, rig, speed, port, workers, on_trial, run_o
                 ran,
                 f"fit bundle {t.bundle} next ({t.controller} at {t.t_set_c:g} degC), "
                 f"then run 'smatui campaign run {plan.name}' again",
+            )
+        if pending[0].state == "damaged":  # neither resumed from nor run over: that would lose its cycles
+            st = pending[0]
+            return CampaignRun(
+                campaign_status(sessions_dir, plan),
+                ran,
+                f"trial {st.trial.index}'s session cannot be read ({st.reason}): copy it again from a backup, "
+                f"or move its files out of {trial_dir(sessions_dir, plan.name)} to run the trial again "
+                "with a fresh bundle",
             )
         failed = [o for o in ran if o["status"] == "fault"]
         if failed:

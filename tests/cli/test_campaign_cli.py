@@ -97,3 +97,35 @@ def test_override_is_refused_on_the_simulated_rig(tmp_path, capsys):
     assert main(["campaign", "new", "s", "--grid", "120", "--controllers", "C2", "--cycles", "2", "--sessions", d]) == 0
     assert main(["campaign", "run", "s", "--sessions", d, "--override", "A: B"]) == 2
     assert "--override is for a real rig" in capsys.readouterr().err
+
+
+def test_a_damaged_trial_session_is_reported_and_nothing_runs_over_it(tmp_path, capsys):
+    """A trial file cut short (a full disk, a copy stopped half-way) reads 'damaged' with the reason, and
+    `campaign run` stops before that trial with one line (exit 1) instead of a traceback; the file and every
+    other trial are left as they were."""
+    import hashlib
+
+    d = str(tmp_path)
+    assert (
+        main(
+            ["campaign", "new", "cut", "--grid", "120,140", "--controllers", "C2", "--cycles", "2"] + ["--sessions", d]
+        )
+        == 0
+    )
+    assert main(["campaign", "run", "cut", "--sessions", d, "--speed", "max"]) == 0
+    first = tmp_path / "cut" / "t01_C2_120C.h5"
+    with open(first, "r+b") as fh:
+        fh.truncate(first.stat().st_size // 2)
+    digest = hashlib.sha256(first.read_bytes()).hexdigest()
+    files = sorted(p.name for p in (tmp_path / "cut").iterdir())
+    capsys.readouterr()
+    assert main(["campaign", "status", "cut", "--sessions", d, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [t["state"] for t in doc["trials"]] == ["damaged", "done"]
+    assert doc["next"]["index"] == 1 and "cannot be read" in doc["next"]["why"] and not doc["next"]["keeps_bundle"]
+    assert main(["campaign", "run", "cut", "--sessions", d, "--speed", "max"]) == 1
+    out = capsys.readouterr().out
+    assert "trial 1's session cannot be read" in out and "truncated" in out and "Traceback" not in out
+    assert "next: restore trial 1's session" in out
+    assert hashlib.sha256(first.read_bytes()).hexdigest() == digest
+    assert sorted(p.name for p in (tmp_path / "cut").iterdir()) == files
