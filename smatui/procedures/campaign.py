@@ -356,9 +356,7 @@ def trial_status(sessions_dir, plan: CampaignPlan, trial: PlannedTrial) -> Trial
     try:
         summaries = [_piece(p) for p in pieces]
     except (SessionError, OSError) as exc:  # truncated, overwritten, unreadable: its cycles cannot be counted
-        return TrialStatus(
-            trial, "damaged", pieces, reason=str(exc), cycles_planned=trial.planned_cycles(plan.cycles)
-        )
+        return TrialStatus(trial, "damaged", pieces, reason=str(exc), cycles_planned=trial.planned_cycles(plan.cycles))
     last = summaries[-1]
     settled = any(p.settled for p in summaries)
     done = last.status == "completed" and (settled or last.cycles >= trial.planned_cycles(plan.cycles))

@@ -30,6 +30,7 @@ from ..core.clock import Clock
 from ..core.model import ThermalModel
 from ..rig.base import Rig
 from ..rig.capabilities import SimulatedBundle
+from ..store.catalog import continuation_of, session_info
 from ..store.session import SessionError, earlier_piece_paths, read_session
 from .checkpoints import RIG_STATE_SERIES
 from .early_stop import cycle_f_max
@@ -73,16 +74,39 @@ class ResumePoint:
         return {"resumed_from": str(self.path), "cycle_offset": self.cycles_done}
 
 
-def resume_point(path: str | Path, *, extend_to: int | None = None) -> ResumePoint:
+def _last_piece(piece: Path, continued: dict[str, Path] | None) -> tuple[Path, str]:
+    """The last piece of the chain of resumed pieces that starts at ``piece``, and its status."""
+    seen = {piece.name}
+    while (nxt := continuation_of(piece, continued)) is not None and nxt.name not in seen:
+        seen.add(nxt.name)
+        piece = nxt
+    return piece, session_info(piece).status
+
+
+def resume_point(
+    path: str | Path, *, extend_to: int | None = None, continued: dict[str, Path] | None = None
+) -> ResumePoint:
     """Read a session (a dead writer's file included) and say where its trial goes on.
 
     ``extend_to``: the trial's new total of cycles, to continue a trial past its planned end (a campaign whose
-    decay had not settled); a completed session may then be continued too."""
+    decay had not settled); a completed session may then be continued too. A session that a resumed piece
+    beside it already continues is refused: a second continuation would run its cycles twice, on a bundle
+    whose state is no longer the one saved there (``continued``: ``store.catalog.continued_pieces`` of the
+    folder, when the caller has it)."""
     path = Path(path)
     try:
         session = read_session(path)  # opens with SWMR: the only way a killed writer's file opens
     except SessionError as exc:
         raise TrialError(f"cannot resume from {path}: {exc}") from None
+    later = continuation_of(path, continued)
+    if later is not None:
+        last, status = _last_piece(later, continued)
+        then = (
+            f"its trial went on there and completed ({last.name}): nothing to resume"
+            if status == "completed"
+            else f"resume the trial from its last piece instead: smatui run --resume {last}"
+        )
+        raise TrialError(f"{path.name} was already resumed in {later.name}; {then}")
     meta = session.attrs
     if meta.get("protocol") != "fatigue":
         raise TrialError(f"{path} is a '{meta.get('protocol')}' session: only fatigue trials can be resumed")

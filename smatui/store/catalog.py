@@ -75,6 +75,31 @@ def session_info(path: Path) -> SessionInfo:
         )
 
 
+def continued_pieces(infos) -> dict[str, Path]:
+    """Which files the resumed pieces among ``infos`` go on from: the parent's file name and its resolved path,
+    each mapped to the piece that continues it. By name too, so a folder moved or copied whole still knows
+    (a folder holds one file of a name)."""
+    out: dict[str, Path] = {}
+    for info in infos:
+        if info.resumed_from:
+            parent = Path(info.resumed_from)
+            out.setdefault(parent.name, info.path)
+            out.setdefault(str(parent.resolve()), info.path)
+    return out
+
+
+def continuation_of(path: Path, continued: dict[str, Path] | None = None) -> Path | None:
+    """The session beside ``path`` that a resume already wrote to go on from it, or None.
+
+    ``continued`` (from ``continued_pieces`` over the folder) saves reading every file again when many are
+    asked about."""
+    path = Path(path)
+    if continued is None:
+        continued = continued_pieces(session_info(p) for p in sorted(path.parent.glob("*.h5")) if p.name != path.name)
+    piece = continued.get(str(path.resolve())) or continued.get(path.name)
+    return piece if piece is not None and piece.name != path.name else None
+
+
 def recent_sessions(folder: Path, limit: int = 8, include_damaged: bool = False) -> list[SessionInfo]:
     """Newest first (by modification time, then name); damaged files are left out unless asked for."""
     folder = Path(folder)

@@ -18,7 +18,7 @@ from ..procedures.campaign import PLAN_SUFFIX, campaign_status, load_plan, plan_
 from ..procedures.fatigue import TrialError
 from ..procedures.resume import ResumePoint, resume_point
 from ..store.bundles import BundleRegistry
-from ..store.catalog import session_info
+from ..store.catalog import continuation_of, continued_pieces, session_info
 from ..store.session import STATUS_RUNNING, SessionError
 
 
@@ -70,27 +70,16 @@ def _why_not(point: ResumePoint, backend: str, registry: BundleRegistry, *, need
     return ""
 
 
-def _continued(sessions: list) -> set[str]:
-    """Names and resolved paths of sessions that a resumed piece already continues."""
-    out: set[str] = set()
-    for info in sessions:
-        if info.resumed_from:
-            parent = Path(info.resumed_from)
-            out.add(parent.name)
-            out.add(str(parent.resolve()))
-    return out
-
-
 def _single_runs(folder: Path, backend: str, registry: BundleRegistry, campaigns: set[str]) -> list[StoppedRun]:
     infos = [session_info(p) for p in sorted(folder.glob("*.h5"))]
-    continued = _continued(infos)
+    continued = continued_pieces(infos)
     out = []
     for info in infos:
-        if info.status != STATUS_RUNNING or info.path.name in continued or str(info.path.resolve()) in continued:
+        if info.status != STATUS_RUNNING or continuation_of(info.path, continued) is not None:
             continue
         head = f"Session {info.name}"
         try:
-            point = resume_point(info.path)
+            point = resume_point(info.path, continued=continued)
         except (TrialError, SessionError, KeyError, ValueError, TypeError) as exc:
             out.append(StoppedRun(info.path, f"{head} stopped", reason=_one_line(exc)))
             continue

@@ -113,3 +113,48 @@ def test_a_moved_sessions_folder_still_joins_the_pieces(killed, tmp_path):
     trials, skipped, _ = load_trials([moved])
     assert not skipped and len(trials) == 1
     assert list(trials[0].cycles) == list(range(1, CYCLES + 1))
+
+
+def test_a_session_already_resumed_is_not_resumed_again(killed, tmp_path):
+    """Resuming the dead piece a second time would run cycles 5-8 twice, on a bundle whose state is no longer
+    the one saved in the dead piece: refused with one line naming the piece that goes on from it, also after
+    the folder was moved (the later piece found by the earlier one's name)."""
+    import shutil
+
+    first = tmp_path / killed.name
+    shutil.copy2(killed, first)
+    clock = VirtualClock()
+    rig = SimulatedRig(clock, seed=4, bundle_key="B9")
+    run_resumed_trial(resume_point(first), rig, clock, rig.nominal_model(), tmp_path / "second.h5")
+    with pytest.raises(TrialError, match=r"first.h5 was already resumed in second.h5; its trial went on there and "):
+        resume_point(first)
+    moved = tmp_path / "moved"
+    moved.mkdir()
+    for name in (first.name, "second.h5"):
+        shutil.copy2(tmp_path / name, moved / name)
+    with pytest.raises(TrialError, match="already resumed in second.h5"):
+        resume_point(moved / first.name)
+    assert sorted(p.name for p in moved.iterdir()) == ["first.h5", "second.h5"]  # nothing new written
+
+
+def test_a_resumed_piece_that_stopped_too_is_named_as_the_one_to_resume(killed, tmp_path):
+    import shutil
+
+    from smatui.control.listener import RunListener
+
+    class CtrlC(RunListener):  # the resumed piece is interrupted in its turn, after one cycle
+        def on_cycle(self, summary):
+            raise KeyboardInterrupt
+
+    first = tmp_path / killed.name
+    shutil.copy2(killed, first)
+    clock = VirtualClock()
+    rig = SimulatedRig(clock, seed=4, bundle_key="B9")
+    with pytest.raises(KeyboardInterrupt):
+        run_resumed_trial(
+            resume_point(first), rig, clock, rig.nominal_model(), tmp_path / "second.h5", listener=CtrlC()
+        )
+    assert read_session(tmp_path / "second.h5").status == "aborted"
+    with pytest.raises(TrialError, match=r"resume the trial from its last piece instead: smatui run --resume .*second"):
+        resume_point(first)
+    assert resume_point(tmp_path / "second.h5").cycles_done == 5  # the trial goes on from there
