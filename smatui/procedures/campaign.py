@@ -185,6 +185,10 @@ def parse_grid(grid: str, controllers: list[str]) -> list[tuple[str, float]]:
         raise CampaignError(f"--grid takes 'paper' or temperatures like 100,140,180, not '{grid}'") from None
     if not temps:
         raise CampaignError("--grid needs at least one temperature")
+    try:  # before any trial is named after its temperature
+        temps = [limits.check("t_set_c", t, "--grid temperature") for t in temps]
+    except limits.LimitError as exc:
+        raise CampaignError(str(exc)) from None
     return [(c, t) for c in controllers for t in temps]
 
 

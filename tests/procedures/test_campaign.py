@@ -40,11 +40,13 @@ def test_paper_grid_plan_has_the_papers_fourteen_trials(tmp_path):
         ({"seed": -1}, "seed -1 is out of range: use 0 to 4294967295"),
         ({"seed": float("nan")}, "seed must be a finite number"),
         ({"adaptive": True, "cycles": 10**6}, "out of range"),  # an adaptive plan has no trial to check yet
-        ({"grid": "30"}, "too low"),
+        ({"grid": "30"}, "--grid temperature 30 degC is out of range"),
+        ({"grid": "120,1e9"}, "--grid temperature 1e\\+09 degC is out of range"),  # was a traceback (bundle name)
+        ({"grid": "nan"}, "--grid temperature must be a finite number"),
     ],
 )
 def test_bad_plans_are_refused_and_nothing_is_written(tmp_path, kwargs, msg):
-    with pytest.raises(cp.CampaignError if msg != "too low" else ValueError, match=msg):
+    with pytest.raises(cp.CampaignError, match=msg):
         cp.new_campaign("bad", tmp_path, **kwargs)
     assert not (tmp_path / "bad.campaign.toml").exists()
 
