@@ -19,11 +19,14 @@ gives the plant's real wire temperature (what a detached thermocouple no longer 
 
 from __future__ import annotations
 
+import hashlib
 import math
 import random
 import threading
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+
+import numpy as np
 
 from ..core.clock import Clock, VirtualClock
 from ..core.model import ThermalModel
@@ -44,8 +47,6 @@ FAULT_KINDS = (
 _OPEN_KINDS = ("open_tc", "tc_open")
 DETACHED_NOISE_C = 0.25  # what a loose junction reads around room temperature
 
-_TWOPI = 2.0 * math.pi
-_sqrt, _log, _cos, _sin = math.sqrt, math.log, math.cos, math.sin
 # Status bits as plain ints for the per-sample hot path.
 _TC_OPEN_OFF = int(ChannelStatus.TC_OPEN | ChannelStatus.HEATER_DISABLED)
 _SENSOR_MISSING_OFF = int(ChannelStatus.SENSOR_MISSING | ChannelStatus.HEATER_DISABLED)
@@ -73,25 +74,50 @@ class Fault:
             raise ValueError(f"fault duration {self.duration_s} s must be positive (or None for until removed)")
 
 
-def standard_normals(rng: random.Random, k: int) -> list[float]:
-    """The next ``k`` values of ``rng.gauss(0.0, 1.0)``, batched: the same numbers in the same order.
+class SensorNoise:
+    """The rig's sensor noise: one stream of standard normals, drawn from numpy in blocks, and the spikes.
 
-    The stdlib draws normals in pairs (Box-Muller) and keeps the second for the next call in ``gauss_next``;
-    this follows that bookkeeping exactly (tests/rig/test_sim_speed_paths.py checks it against ``gauss``),
-    at a fraction of the per-call cost.
+    Drawing a few thousand normals at once and handing them out from a list costs a fraction of one
+    ``random.gauss`` call per value, and every period takes one per thermocouple and one for the load cell.
+    The stream is a fixed sequence whatever the reads take at a time (what a block leaves over is kept), so the
+    plain path (one value per reading) and the fast path (a sample's worth at once) see the same numbers.
+    Spikes come with probability ``spike_prob`` per read, independently: the number of reads to the next one
+    is drawn (geometric) instead of one uniform per read.
     """
-    z = rng.gauss_next
-    if z is None:
-        out, pairs = [], (k + 1) // 2
-    else:
-        out, pairs = [z], k // 2
-    rand = rng.random
-    for _ in range(pairs):
-        x2pi = rand() * _TWOPI
-        g2rad = _sqrt(-2.0 * _log(1.0 - rand()))
-        out += (_cos(x2pi) * g2rad, _sin(x2pi) * g2rad)
-    rng.gauss_next = out.pop() if len(out) > k else None
-    return out
+
+    BLOCK = 4096
+
+    def __init__(self, seed_material: str, spike_prob: float) -> None:
+        # A string seed (the bundle's name in it) hashed to the generator's entropy: the same material gives the
+        # same stream in every run, different material an independent one.
+        entropy = int.from_bytes(hashlib.sha256(seed_material.encode()).digest(), "big")
+        self._gen = np.random.Generator(np.random.PCG64(entropy))
+        self._buf: list[float] = []
+        self._pos = 0
+        self._spike_prob = spike_prob
+        self.reads_to_spike = self._gap()
+
+    def normals(self, k: int) -> list[float]:
+        """The next ``k`` standard normals of the stream."""
+        pos = self._pos
+        end = pos + k
+        if end > len(self._buf):
+            self._buf = self._buf[pos:] + self._gen.standard_normal(max(k, self.BLOCK)).tolist()
+            pos, end = 0, k
+        self._pos = end
+        return self._buf[pos:end]
+
+    def spike(self, spike_n: float) -> float:
+        """The spike due at this read (call when ``reads_to_spike`` has counted down to 0): its signed size."""
+        self.reads_to_spike = self._gap()
+        sign, u = self._gen.random(2).tolist()
+        return (-1.0 if sign < 0.5 else 1.0) * spike_n * (0.5 + u)
+
+    def _gap(self) -> float:
+        p = self._spike_prob
+        if p <= 0.0:
+            return math.inf
+        return int(self._gen.geometric(p)) if p < 1.0 else 1
 
 
 class SimulatedRig:
@@ -112,7 +138,9 @@ class SimulatedRig:
         self.params = params or PlantParams()
         self.seed = seed
         # Sensor noise and spikes: their own stream per bundle, so two trials never share a noise pattern.
-        self._rng = random.Random(seed if bundle_key is None else f"noise-{seed}-{bundle_key}")
+        self._noise = SensorNoise(
+            f"noise-{seed}" if bundle_key is None else f"noise-{seed}-{bundle_key}", self.params.spike_prob
+        )
         # Each physical bundle (bundle_key) draws its own properties from the spread; ``draw_seed`` picks
         # another draw for the same names (the demo's --seed), None keeps the draws bundles always had.
         self.draw_seed = draw_seed
@@ -169,21 +197,21 @@ class SimulatedRig:
     def _read_sample(self) -> Sample:
         if self.faults or self._rebooted:
             return self._read_sample_faulted()
-        # Hot path: every period. The draws are batched (the same numbers in the same order as one gauss() per
-        # channel), the status bits are plain ints, and nothing is looked up twice.
+        # Hot path: every period. One block of the noise stream per sample, the status bits are plain ints, and
+        # nothing is looked up twice.
         self._advance_plain(self.clock.now())
         p = self.params
         wires = self.wires
-        rng = self._rng
-        z = standard_normals(rng, len(wires) + 1)  # one per thermocouple, then the load cell's
+        noise_src = self._noise
+        z = noise_src.normals(len(wires) + 1)  # one per thermocouple, then the load cell's
         noise, step = p.tc_noise_c, p.tc_step_c
         temps = tuple([round((w.state.tc_c + zi * noise) / step) * step for w, zi in zip(wires, z)])
         # A wire at rest has xi = 0 and adds exactly 0.0: leaving it out changes no bit of the sum.
         force = sum([w.force_n() for w in wires if not w.at_rest]) if self.lift is None else 0.0
         force += z[-1] * p.force_noise_n
-        rand = rng.random
-        if rand() < p.spike_prob:
-            force += rng.choice((-1.0, 1.0)) * p.spike_n * (0.5 + rand())
+        noise_src.reads_to_spike -= 1
+        if not noise_src.reads_to_spike:
+            force += noise_src.spike(p.spike_n)
         status = 0
         full = p.force_full_scale_n
         if abs(force) >= full:
@@ -195,17 +223,21 @@ class SimulatedRig:
         return new_sample(self._t, temps, force, self._no_flags, status, self._seq)
 
     def _read_sample_faulted(self) -> Sample:
-        # With injected faults (or after a board reset): the plain code, one gauss() per reading.
+        # With injected faults (or after a board reset): the plain code, one draw per reading.
         self._advance_to(self.clock.now())
         self._check_link()
         p = self.params
         wires = self.wires
         temps_l, flags_l = [], []
         bus_stuck = self._active("i2c_stuck") is not None
+        noise_src = self._noise
         for i, wire in enumerate(wires):
-            reading = wire.state.tc_c + self._rng.gauss(0.0, p.tc_noise_c)
+            # One normal per thermocouple whatever it reads: without an active fault, the fast path's numbers.
+            (z,) = noise_src.normals(1)
             if self._active("detached_tc", i) is not None:
-                reading = p.t_room_c + self._rng.gauss(0.0, DETACHED_NOISE_C)
+                reading = p.t_room_c + z * DETACHED_NOISE_C
+            else:
+                reading = wire.state.tc_c + z * p.tc_noise_c
             reading = round(reading / p.tc_step_c) * p.tc_step_c
             flag = 0
             if bus_stuck:
@@ -217,12 +249,12 @@ class SimulatedRig:
             temps_l.append(reading)
             flags_l.append(flag)
         temps, flags = tuple(temps_l), tuple(flags_l)
-        force_noise = self._rng.gauss(0.0, p.force_noise_n)
+        (z,) = noise_src.normals(1)
         force = self._wire_force() if self.lift is None else 0.0
-        force += force_noise
-        rand = self._rng.random
-        if rand() < p.spike_prob:
-            force += self._rng.choice((-1.0, 1.0)) * p.spike_n * (0.5 + rand())
+        force += z * p.force_noise_n
+        noise_src.reads_to_spike -= 1
+        if not noise_src.reads_to_spike:
+            force += noise_src.spike(p.spike_n)
         status = 0
         full = p.force_full_scale_n
         if self._active("load_cell_stuck") is not None:

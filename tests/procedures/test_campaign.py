@@ -141,7 +141,9 @@ def test_an_unsettled_trial_runs_on_with_the_same_bundle(tmp_path):
     from smatui.store.session import read_session
 
     rule = AdaptiveRule(seeds_c=(120.0,), max_trials=1)
-    cp.new_campaign("ext", tmp_path, adaptive=True, cycles=60, seed=2, rule=rule)
+    # Seed 58: a bundle and noise whose 60-cycle fit asks for about 21 more cycles (re-picked when the sensor noise
+    # stream changed; any seed with that outcome shows the same behaviour).
+    cp.new_campaign("ext", tmp_path, adaptive=True, cycles=60, seed=58, rule=rule)
     run = cp.run_campaign(tmp_path, "ext")
     (t,) = run.status.trials
     assert t.state == "done" and t.cycles_planned == 85 and t.cycles_completed == 85 and len(t.sessions) == 2

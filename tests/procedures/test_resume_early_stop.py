@@ -40,8 +40,11 @@ class Cut(RunListener):
 
 
 def _rig():
+    # Seed 15: noise with which the uncut trial settles between the cut and its 100 cycles, the resumed one within a
+    # check of it, and the eager rule at its minimum (re-picked when the sensor noise stream changed: the tests need
+    # that outcome, which only some seeds give, old stream or new).
     clock = VirtualClock()
-    return SimulatedRig(clock, seed=3, bundle_key="C2-120"), clock
+    return SimulatedRig(clock, seed=15, bundle_key="C2-120"), clock
 
 
 def _uncut(path, rule):

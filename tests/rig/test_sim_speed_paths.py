@@ -5,6 +5,7 @@ import hashlib
 import math
 import random
 
+import numpy as np
 import pytest
 from numpy.lib import recfunctions as rfn
 
@@ -12,7 +13,7 @@ from smatui.core.clock import VirtualClock
 from smatui.procedures.fatigue import TrialSpec, run_trial
 from smatui.rig.base import Sample, new_sample
 from smatui.rig.plant import Bundle, PlantParams, WirePlant
-from smatui.rig.sim import SimulatedRig, standard_normals
+from smatui.rig.sim import Fault, SensorNoise, SimulatedRig
 from smatui.store.session import read_session
 
 OLD_CYCLE_FIELDS = (
@@ -29,13 +30,58 @@ OLD_CYCLE_FIELDS = (
 )
 
 
-def test_standard_normals_match_gauss_call_for_call():
-    a, b = random.Random(7), random.Random(7)
-    for k in (5, 1, 2, 3, 4, 5, 5, 1):
-        batched = standard_normals(a, k)
-        assert batched == [b.gauss(0.0, 1.0) for _ in range(k)]
-        assert a.gauss_next == b.gauss_next
-    assert a.random() == b.random()
+def test_noise_stream_is_the_same_sequence_however_it_is_taken():
+    # The fast path takes a sample's worth at once, the plain path one value per reading: same numbers,
+    # across block boundaries too.
+    a, b = SensorNoise("noise-7", 0.0), SensorNoise("noise-7", 0.0)
+    taken = []
+    for k in (5, 1, 2, 3, 4, 5, 5, 1) * 1000:
+        taken += a.normals(k)
+    assert len(taken) > 3 * SensorNoise.BLOCK
+    assert taken == [b.normals(1)[0] for _ in range(len(taken))]
+    assert SensorNoise("noise-7", 0.0).normals(10) == taken[:10]  # run to run
+    assert SensorNoise("noise-8", 0.0).normals(10) != taken[:10]  # another seed, another stream
+
+
+def test_noise_stream_is_standard_normal_and_spikes_come_at_their_rate():
+    noise = SensorNoise("noise-0", 0.0)
+    z = np.array(noise.normals(200_000))
+    assert abs(z.mean()) < 0.01 and abs(z.std() - 1.0) < 0.01
+    assert abs((np.abs(z) < 1.0).mean() - 0.6827) < 0.005  # Gaussian, not just unit variance
+    # Spikes: independent per read with probability p, sizes spike_n * U(0.5, 1.5) of either sign.
+    p, reads = 0.01, 200_000
+    noise = SensorNoise("noise-0", p)
+    sizes = []
+    for _ in range(reads):
+        noise.reads_to_spike -= 1
+        if not noise.reads_to_spike:
+            sizes.append(noise.spike(1.2))
+    assert abs(len(sizes) - p * reads) < 4 * math.sqrt(p * reads)
+    sizes = np.array(sizes)
+    assert np.all((np.abs(sizes) >= 0.6) & (np.abs(sizes) <= 1.8))
+    assert abs((sizes > 0).mean() - 0.5) < 0.1
+    assert SensorNoise("noise-0", 0.0).reads_to_spike == math.inf
+
+
+def test_fault_path_gives_the_fast_paths_samples_until_a_fault_acts():
+    # A fault that is injected but not yet active must not change the data: both paths draw the same noise.
+    clocks = VirtualClock(), VirtualClock()
+    params = PlantParams(spike_prob=0.01)  # spikes often enough to take that path too
+    fast = SimulatedRig(clocks[0], seed=5, params=params)
+    plain = SimulatedRig(clocks[1], seed=5, params=params, faults=[Fault("stuck", 2, at_s=1e9)])
+    drive = random.Random(1)
+    spikes = 0
+    for k in range(3000):
+        duties = [0.5 if (k // 150) % 2 == 0 else 0.0, 0.0, drive.choice((0.0, 0.3)), 0.0]
+        got = []
+        for clock, rig in zip(clocks, (fast, plain)):
+            clock.advance(0.2)
+            got.append(rig.read_sample())
+            rig.set_duties(duties)
+        assert got[0] == got[1]
+        spikes += abs(got[0].force_n - fast._wire_force()) > 0.3  # noise is 0.012 N, a spike at least 0.6 N
+    assert spikes > 10
+    assert fast.export_bundle_state() == plain.export_bundle_state()
 
 
 def _reference_advance(w: WirePlant, duty: float, dt_s: float) -> None:
@@ -93,18 +139,19 @@ def test_fast_plant_step_matches_the_reference_bit_for_bit():
     assert fast.force_n() == ref.force_n()
 
 
-def test_same_seed_gives_the_same_session_as_before_the_speed_work(tmp_path):
-    # Fingerprint recorded with the code before the speed work (commit 2ed498b). If the plant's physics is
-    # changed on purpose, record the new fingerprint here and say so in the commit.
+def test_same_seed_gives_the_same_session_as_recorded(tmp_path):
+    # Fingerprint first recorded with the code before the speed work (commit 2ed498b); re-recorded when the sensor
+    # noise moved to numpy blocks (SensorNoise: another realisation of the same noise, the plant unchanged). If
+    # the physics or the noise stream is changed on purpose, record the new fingerprint here and say so in the commit.
     clock = VirtualClock()
     rig = SimulatedRig(clock, seed=3)
     res, path = run_trial(TrialSpec("C2", 140.0, 5, "FP"), rig, clock, rig.nominal_model(), tmp_path / "x.h5")
     s = read_session(path)
     assert res.samples == 2751
-    assert hashlib.sha256(s.samples.tobytes()).hexdigest()[:16] == "0a7c3365b7e5ffbc"
+    assert hashlib.sha256(s.samples.tobytes()).hexdigest()[:16] == "eaacbf7c64f1fe3a"
     # The cycle fields of that time (later columns, e.g. the model error, are new and not part of the fingerprint).
     old = rfn.repack_fields(s.cycles[list(OLD_CYCLE_FIELDS)])
-    assert hashlib.sha256(old.tobytes()).hexdigest()[:16] == "346e3d7bcc6ea10a"
+    assert hashlib.sha256(old.tobytes()).hexdigest()[:16] == "10610fcbd6be3742"
 
 
 def test_new_sample_builds_the_same_sample_as_the_constructor():
