@@ -78,6 +78,9 @@ class ResponseMonitor:
     def __init__(self, model: ThermalModel, check: ResponseCheck) -> None:
         self.model = model
         self.check = check
+        # Read every period: the model's coefficients and the check's numbers as one tuple (both are frozen).
+        m, c = model, check
+        self._consts = (m.a1, m.a2, m.a3, c.window_steps, c.bound_c, c.min_heating_c, c.consecutive)
         self._temps: deque[float] = deque(maxlen=check.window_steps + 1)
         self._duties: deque[float] = deque(maxlen=check.window_steps)
         self._over = 0
@@ -110,26 +113,25 @@ class ResponseMonitor:
         temps.append(temp_c)
         self._awaiting_duty = True
         # The judgement, inline (once a period): the model run freely over the window from its first reading.
-        chk = self.check
-        if len(temps) <= chk.window_steps:
+        a1, a2, a3, window_steps, bound_c, min_heating_c, consecutive = self._consts
+        if len(temps) <= window_steps:
             self.deficit_c = self.heating_c = math.nan
             return False
-        m = self.model
-        a1, a2, a3 = m.a1, m.a2, m.a3
         predicted = temps[0]
         heating = 0.0
         for u in self._duties:
-            predicted = a1 * predicted + a2 * u + a3
-            heating = a1 * heating + a2 * u
+            heat = a2 * u  # the same product in both sums, computed once
+            predicted = a1 * predicted + heat + a3
+            heating = a1 * heating + heat
         deficit = predicted - temp_c
         if deficit > self.max_deficit_c:
             self.max_deficit_c = deficit
-        if deficit > chk.bound_c and heating >= chk.min_heating_c:
+        if deficit > bound_c and heating >= min_heating_c:
             self._over += 1
         else:
             self._over = 0
         self.deficit_c, self.heating_c = deficit, heating
-        return self._over >= chk.consecutive
+        return self._over >= consecutive
 
     def applied(self, duty: float) -> None:
         if self._awaiting_duty:
@@ -148,23 +150,27 @@ class CycleModelError:
 
     def __init__(self, model: ThermalModel) -> None:
         self.model = model
-        self._prev: tuple[float, float] | None = None
+        # The previous period's reading and duty; NaN: none to predict from. Two floats, not a tuple a period.
+        self._prev_temp = math.nan
+        self._prev_duty = 0.0
         self._sq = 0.0
         self._n = 0
         self._max_abs = 0.0
 
     def update(self, temp_c: float, duty: float) -> None:
         # Once a period: the finiteness test made once, the model read once.
-        finite = math.isfinite(temp_c)
-        prev = self._prev
-        if prev is not None and finite:
-            m = self.model
-            err = m.a1 * prev[0] + m.a2 * prev[1] + m.a3 - temp_c
-            self._sq += err * err
-            self._n += 1
-            if abs(err) > self._max_abs:
-                self._max_abs = abs(err)
-        self._prev = (temp_c, duty) if finite else None
+        if math.isfinite(temp_c):
+            prev = self._prev_temp
+            if prev == prev:  # not NaN: there is a previous reading
+                m = self.model
+                err = m.a1 * prev + m.a2 * self._prev_duty + m.a3 - temp_c
+                self._sq += err * err
+                self._n += 1
+                if abs(err) > self._max_abs:
+                    self._max_abs = abs(err)
+            self._prev_temp, self._prev_duty = temp_c, duty
+        else:
+            self._prev_temp = math.nan
 
     def take(self) -> tuple[float, float]:
         """(RMS, max |error|) in degC since the last call; NaN when there was nothing to compare."""

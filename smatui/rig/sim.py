@@ -192,35 +192,37 @@ class SimulatedRig:
 
     def read_sample(self) -> Sample:
         with self._lock:
-            return self._read_sample()
-
-    def _read_sample(self) -> Sample:
-        if self.faults or self._rebooted:
-            return self._read_sample_faulted()
-        # Hot path: every period. One block of the noise stream per sample, the status bits are plain ints, and
-        # nothing is looked up twice.
-        self._advance_plain(self.clock.now())
-        p = self.params
-        wires = self.wires
-        noise_src = self._noise
-        z = noise_src.normals(len(wires) + 1)  # one per thermocouple, then the load cell's
-        noise, step = p.tc_noise_c, p.tc_step_c
-        temps = tuple([round((w.state.tc_c + zi * noise) / step) * step for w, zi in zip(wires, z)])
-        # A wire at rest has xi = 0 and adds exactly 0.0: leaving it out changes no bit of the sum.
-        force = sum([w.force_n() for w in wires if not w.at_rest]) if self.lift is None else 0.0
-        force += z[-1] * p.force_noise_n
-        noise_src.reads_to_spike -= 1
-        if not noise_src.reads_to_spike:
-            force += noise_src.spike(p.spike_n)
-        status = 0
-        full = p.force_full_scale_n
-        if abs(force) >= full:
-            force = math.copysign(full, force if force else 1.0)
-            status = _FORCE_SATURATED
-        if self._watchdog_tripped:
-            status |= _WATCHDOG_HEAT_EXPIRED
-        self._seq += 1
-        return new_sample(self._t, temps, force, self._no_flags, status, self._seq)
+            if self.faults or self._rebooted:
+                return self._read_sample_faulted()
+            # Hot path: every period, in this one frame. One block of the noise stream per sample, the status
+            # bits are plain ints, and nothing is looked up twice.
+            self._advance_plain(self.clock.now())
+            p = self.params
+            wires = self.wires
+            noise_src = self._noise
+            z = noise_src.normals(len(wires) + 1)  # one per thermocouple, then the load cell's
+            noise, step = p.tc_noise_c, p.tc_step_c
+            temps = tuple([round((w.state.tc_c + zi * noise) / step) * step for w, zi in zip(wires, z)])
+            # A wire at rest has xi = 0 and adds exactly 0.0: leaving it out changes no bit of the sum (added
+            # left to right from 0.0, as sum() does).
+            force = 0.0
+            if self.lift is None:
+                for w in wires:
+                    if not w.at_rest:
+                        force += w.force_n()
+            force += z[-1] * p.force_noise_n
+            noise_src.reads_to_spike -= 1
+            if not noise_src.reads_to_spike:
+                force += noise_src.spike(p.spike_n)
+            status = 0
+            full = p.force_full_scale_n
+            if abs(force) >= full:
+                force = math.copysign(full, force if force else 1.0)
+                status = _FORCE_SATURATED
+            if self._watchdog_tripped:
+                status |= _WATCHDOG_HEAT_EXPIRED
+            self._seq += 1
+            return new_sample(self._t, temps, force, self._no_flags, status, self._seq)
 
     def _read_sample_faulted(self) -> Sample:
         # With injected faults (or after a board reset): the plain code, one draw per reading.
@@ -269,23 +271,25 @@ class SimulatedRig:
         return Sample(self._t, temps, force, flags, status, self._seq)
 
     def set_duties(self, duties: Sequence[float]) -> None:
-        with self._lock:
-            self._set_duties(duties)
-
-    def _set_duties(self, duties: Sequence[float]) -> None:
-        if self.faults or self._rebooted:
-            self._advance_to(self.clock.now())
-            self._check_link()
-        else:
-            now = self.clock.now()
-            if now != self._t:  # right after a read no time has passed: nothing to advance
-                self._advance_plain(now)
-        if len(duties) != len(self.wires):
-            raise ValueError(f"expected {len(self.wires)} duties, got {len(duties)}")
-        # Floats already in [0, 1] pass as they are; anything else goes through clamp_duty (NaN fails the test).
-        self._duties = [d if d.__class__ is float and 0.0 <= d <= 1.0 else clamp_duty(d) for d in duties]
-        self._last_command_t = self._t
-        self._watchdog_tripped = False
+        with self._lock:  # every period: one frame, and no comprehension unless a duty needs clamping
+            if self.faults or self._rebooted:
+                self._advance_to(self.clock.now())
+                self._check_link()
+            else:
+                now = self.clock.now()
+                if now != self._t:  # right after a read no time has passed: nothing to advance
+                    self._advance_plain(now)
+            if len(duties) != len(self.wires):
+                raise ValueError(f"expected {len(self.wires)} duties, got {len(duties)}")
+            # Floats already in [0, 1] pass as they are; anything else goes through clamp_duty (NaN fails the test).
+            checked = list(duties)
+            for d in checked:
+                if d.__class__ is not float or not 0.0 <= d <= 1.0:
+                    checked = [d if d.__class__ is float and 0.0 <= d <= 1.0 else clamp_duty(d) for d in checked]
+                    break
+            self._duties = checked
+            self._last_command_t = self._t
+            self._watchdog_tripped = False
 
     def all_off(self) -> None:
         # The plant's own MOSFETs: always reachable in simulation, even when the "link" is down. The plant first
