@@ -8,7 +8,8 @@ decay fit (``analysis.fits``). The rule, checked every ``check_every`` cycles fr
 * none of those earlier estimates lies further than ``drift_share`` of the current half-width from the
   current F_inf: the estimate has stopped moving as cycles were added;
 * the force itself has stopped falling: over the last ``trend_cycles`` cycles the least-squares slope of
-  F_max is not negative by more than two standard errors.
+  F_max is not negative by more than two standard errors (unless ``flat_force`` is False: the rule of a
+  trial run on past its plan, ``extension_rule``).
 
 Why these guards: on a double-exponential decay the first 25-40 cycles are fitted well by a single
 exponential whose interval is narrow and wrong (it takes the slow decay for the plateau), and with C1's
@@ -35,6 +36,7 @@ class StopRule:
     stable_checks: int = 4  # earlier checks that must agree (4 x 5 = the last 20 cycles)
     drift_share: float = 1.0  # earlier F_inf within this share of the current half-width
     trend_cycles: int = 20  # the force must have stopped falling over this many last cycles
+    flat_force: bool = True  # False: no such test (the extension's rule leaves it to the fit's own settled test)
 
     def __post_init__(self) -> None:
         if self.min_cycles < 10 or self.check_every < 1 or self.stable_checks < 1 or self.trend_cycles < 5:
@@ -52,6 +54,7 @@ class StopRule:
             "stable_checks": self.stable_checks,
             "drift_share": self.drift_share,
             "trend_cycles": self.trend_cycles,
+            "flat_force": self.flat_force,
         }
 
 
@@ -63,10 +66,12 @@ EXTENSION_MAX_WIDTH_N = 0.10
 def extension_rule(plan_cycles: int) -> StopRule:
     """The end-of-test rule of a trial an adaptive campaign runs on past its plan because its decay had not
     settled: it stops at the first check (every 5 cycles) where the decay fit is settled (the report's own
-    test) at this check and the one before, with the same model and the two estimates within the current
-    half-width, and F_max has stopped falling; the interval may be up to ``EXTENSION_MAX_WIDTH_N`` wide.
-    The stricter default rule guards against the false plateaus of a trial's first 25-60 cycles; past the
-    plan's cycles the question is only whether the fit has settled, not whether to stop early."""
+    test, which already asks that the decay still to come be at most 2 % of F_inf and the last third not
+    drift from the fit) at this check and the one before, with the same model and the two estimates within
+    the current half-width; the interval may be up to ``EXTENSION_MAX_WIDTH_N`` wide. The default rule's other
+    guards (20 cycles of agreement, F_max no longer falling) keep a trial's first 25-60 cycles from stopping
+    on a false plateau; past the plan's cycles the question is only whether the report can use the trial,
+    and a C1 trial at 120 degC still loses force measurably at cycle 90 while its fit has settled."""
     return StopRule(
         min_cycles=max(10, int(plan_cycles)),
         check_every=5,
@@ -74,6 +79,7 @@ def extension_rule(plan_cycles: int) -> StopRule:
         stable_checks=1,
         drift_share=1.0,
         trend_cycles=20,
+        flat_force=False,
     )
 
 
@@ -154,7 +160,10 @@ class SettleTracker:
         if (
             cycle >= self.rule.min_cycles
             and self._agrees(check, self.checks[-1 - self.rule.stable_checks : -1])
-            and not still_falling(self.cycles[-self.rule.trend_cycles :], self.f_max_n[-self.rule.trend_cycles :])
+            and not (
+                self.rule.flat_force
+                and still_falling(self.cycles[-self.rule.trend_cycles :], self.f_max_n[-self.rule.trend_cycles :])
+            )
         ):
             self.settled = Settled(cycle, check.f_inf_n, check.ci_n, check.model)
         return self.settled

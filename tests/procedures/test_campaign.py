@@ -178,9 +178,9 @@ def test_an_unsettled_trial_runs_on_with_the_same_bundle(tmp_path):
     from smatui.store.session import read_session
 
     rule = AdaptiveRule(seeds_c=(120.0,), max_trials=1)
-    # Seed 58: a bundle and noise whose 60-cycle fit asks for about 21 more cycles (re-picked when the sensor noise
-    # stream changed; any seed with that outcome shows the same behaviour).
-    cp.new_campaign("ext", tmp_path, adaptive=True, cycles=60, seed=58, rule=rule)
+    # Seed 2: a bundle and noise whose 60-cycle fit is unfinished and settles by cycle 80 (any seed with that
+    # outcome shows the same behaviour; seeds 1 and 7 do too).
+    cp.new_campaign("ext", tmp_path, adaptive=True, cycles=60, seed=2, rule=rule)
     run = cp.run_campaign(tmp_path, "ext")
     (t,) = run.status.trials
     assert t.state == "done" and t.cycles_planned == 90 and len(t.sessions) == 2
