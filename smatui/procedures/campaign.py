@@ -406,21 +406,30 @@ class CampaignStatus:
         return self.next_trial is None and not self.running
 
     @property
+    def next_is_damaged(self) -> bool:
+        """The next trial's session cannot be read: nothing runs until it is restored or moved aside."""
+        n = self.next_trial
+        return n is not None and n.index <= len(self.trials) and self.trials[n.index - 1].state == "damaged"
+
+    def damaged_line(self) -> str:
+        n = self.next_trial
+        return f"next: restore trial {n.index}'s session, or move it aside ({self.next_why})"
+
+    @property
     def next_keeps_bundle(self) -> bool:
         """The next trial goes on with a bundle already run (a resumed or extended trial): no hot swap."""
         n = self.next_trial
         if n is None or n.index > len(self.trials):
             return False
-        st = self.trials[n.index - 1]
-        return bool(st.sessions) and st.state != "damaged"
+        return bool(self.trials[n.index - 1].sessions) and not self.next_is_damaged
 
     def next_line(self) -> str:
         """What the technician does next, in one line."""
         n = self.next_trial
         if n is None:
             return f"next: nothing ({self.next_why})"
-        if n.index <= len(self.trials) and self.trials[n.index - 1].state == "damaged":
-            return f"next: restore trial {n.index}'s session, or move it aside ({self.next_why})"
+        if self.next_is_damaged:
+            return self.damaged_line()
         if self.next_keeps_bundle:
             return (
                 f"next: keep bundle {n.bundle} on the rig and run trial {n.index} on "

@@ -231,6 +231,30 @@ async def test_on_a_real_rig_one_trial_runs_then_the_screen_asks_for_the_hot_swa
     assert s.status == "completed" and s.meta("override")["who"] == "JD" and s.meta("campaign") == "swap"
 
 
+async def test_a_damaged_trial_is_shown_and_nothing_runs_over_it(tmp_path):
+    """A trial file cut short (a full disk, a copy stopped half-way) reads 'damaged'; the next line says to restore
+    it, and ctrl+s stops before it with the reason instead of resuming or overwriting it."""
+    folder = tmp_path / "sessions"
+    cp.new_campaign("cut", folder, grid="120,140", controllers=["C2"], cycles=2, seed=0)
+    cp.run_campaign(folder, "cut", should_stop=iter([False, True]).__next__)  # trial 1 done, trial 2 planned
+    first = folder / "cut" / "t01_C2_120C.h5"
+    with open(first, "r+b") as fh:
+        fh.truncate(first.stat().st_size // 2)
+    size = first.stat().st_size
+    app = SmaApp(make_settings(tmp_path, RigBox(), speed="max"))
+    async with app.run_test(size=(120, 44)) as pilot:
+        screen = await open_campaigns(pilot)
+        await wait_for(pilot, lambda: screen.status is not None, what="status")
+        assert shown_states(screen) == ["damaged", "planned"]
+        assert text(screen.query_one("#next-line")).startswith("next: restore trial 1's session, or move it aside")
+        await pilot.press("ctrl+s")
+        await wait_for(pilot, lambda: screen.last_run is not None, what="the stop")
+        await pilot.pause()
+        assert "Trial 1's session cannot be read" in text(screen.query_one("#run-line"))
+        assert not app.busy()
+    assert first.stat().st_size == size and not (folder / "cut" / "t02_C2_140C.h5").exists()
+
+
 # --- what the screen says, from a CampaignStatus alone ------------------------------------------------------------
 @pytest.fixture(scope="module")
 def one_done(tmp_path_factory):

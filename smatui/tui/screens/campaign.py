@@ -106,6 +106,8 @@ def next_line(status: cp.CampaignStatus, rig_kind: str) -> str:
     t = status.next_trial
     if t is None:
         return f"next: nothing: {status.next_why}"
+    if status.next_is_damaged:
+        return status.damaged_line()
     what = f"{t.controller} at {t.t_set_c:g} degC"
     resume = status.next_keeps_bundle  # a trial cut short, or run on: the same bundle goes on
     if rig_kind == "sim":
