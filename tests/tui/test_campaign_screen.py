@@ -56,8 +56,8 @@ async def fill(pilot, **values):
         ({"name": "ok", "cycles": "0"}, "Cycles per trial 0 is out of range"),
         ({"name": "ok", "seed": "-1"}, "Seed -1 is out of range"),
         ({"name": "ok", "grid": "hot,hotter"}, "Grid takes 'paper' or temperatures like 100,140,180"),
-        ({"name": "ok", "grid": "30,140"}, "is too low: it must be above 40 degC"),
-        ({"name": "ok", "grid": "140,300"}, "above the hard limit"),
+        ({"name": "ok", "grid": "30,140"}, "Grid temperature 30 degC is out of range: use above 40 and at most 250"),
+        ({"name": "ok", "grid": "140,300"}, "Grid temperature 300 degC is out of range"),
     ],
 )
 async def test_bad_input_gives_one_line_that_says_what_to_do_and_writes_nothing(tmp_path, values, says):
