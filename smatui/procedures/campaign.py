@@ -244,15 +244,26 @@ def new_campaign(
 def save_plan(plan: CampaignPlan, sessions_dir) -> Path:
     """Write the plan atomically (a crash mid-write leaves the old plan)."""
     path = plan_path(sessions_dir, plan.name)
-    path.parent.mkdir(parents=True, exist_ok=True)
     text = "# smatui campaign plan: edit with care; trial sessions are in ./" + plan.name + "/\n" + dumps(plan.to_doc())
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{plan.name}-", suffix=".toml")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{plan.name}-", suffix=".toml")
+    except OSError as exc:
+        raise CampaignError(
+            f"cannot write the campaign plan {path} ({exc.strerror or exc}): check the folder"
+        ) from None
     try:
         with os.fdopen(fd, "w") as fh:
             fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:  # a full disk, most likely: the plan before this write is still the one on disk
+        Path(tmp).unlink(missing_ok=True)
+        raise CampaignError(
+            f"cannot write the campaign plan {path} ({exc.strerror or exc}): free some space, then run the "
+            "campaign again; the plan as it was before is unchanged"
+        ) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

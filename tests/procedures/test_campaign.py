@@ -217,3 +217,23 @@ def test_a_trial_whose_bundle_is_in_use_is_refused_before_heating(tmp_path):
         with pytest.raises(cp.CampaignError, match=f"trial 1: bundle {bundle} is in use by another run"):
             cp.run_campaign(tmp_path, "busy")
     assert not list(tmp_path.rglob("*.h5"))
+
+
+def test_a_full_disk_while_saving_the_plan_keeps_the_old_plan_and_says_so(tmp_path, monkeypatch):
+    import errno
+    import os
+
+    cp.new_campaign("full", tmp_path, adaptive=True)
+    path = tmp_path / "full.campaign.toml"
+    before = path.read_bytes()
+    plan = cp.load_plan(tmp_path, "full")
+    plan.add_trial("C1", 100.0, "adaptive", "seed temperature 100 degC")
+
+    def no_space(fd):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(cp.os, "fsync", no_space)
+    with pytest.raises(cp.CampaignError, match="No space left on device.*the plan as it was before is unchanged"):
+        cp.save_plan(plan, tmp_path)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["full.campaign.toml"]  # no temporary file left
