@@ -55,7 +55,7 @@ def main() -> None:
         with ProcessPoolExecutor(args.workers) as pool:
             rows = list(pool.map(one_seed, jobs))
     print("seed  grid_h  grid_C  adapt_h  share  adapt_C  trials  early  plant_C  grid-plant  adapt-plant")
-    shares, ok = [], 0
+    shares, ok, adapt_ok, grid_ok = [], 0, 0, 0
     for r in rows:
         g, a = r["grid"], r["adaptive"]
         plant = g["plant_c"] if g["plant_c"] is not None else a["plant_c"]
@@ -64,6 +64,8 @@ def main() -> None:
         dg = None if plant is None or g["rec_c"] is None else g["rec_c"] - plant
         da = None if plant is None or a["rec_c"] is None else a["rec_c"] - plant
         ok += dg is not None and da is not None and abs(dg) <= 10 and abs(da) <= 10 and share <= 0.30
+        adapt_ok += da is not None and abs(da) <= 10 and share <= 0.30
+        grid_ok += dg is not None and abs(dg) <= 10
         print(
             f"{r['seed']:4d}  {g['rig_h']:6.2f}  {_fmt(g['rec_c']):>6}  {a['rig_h']:7.2f}  {share:5.0%}  "
             f"{_fmt(a['rec_c']):>7}  {a['trials']:6d}  {a['early']:5d}  {_fmt(plant):>7}  {_fmt(dg):>10}  "
@@ -77,6 +79,10 @@ def main() -> None:
         f"adaptive rig time: median {statistics.median(shares):.0%} of the grid's (max {max(shares):.0%}); "
         f"seeds meeting the goal (both within 10 degC of the plant, adaptive <= 30 %): {ok} of {len(rows)}; "
         f"wall {time.perf_counter() - t0:.0f} s"
+    )
+    print(
+        f"of them: adaptive within 10 degC and <= 30 % in {adapt_ok} of {len(rows)}; "
+        f"grid within 10 degC in {grid_ok} of {len(rows)}"
     )
     if all(r["grid"]["plant_c"] is None for r in rows):
         print("note: the plant's own answer needs the maximum-life analysis' plant curve (procedures.demo); not found")

@@ -4,7 +4,13 @@ The answer a campaign is after is the report's recommended maximum-life temperat
 (``analysis.report``, rule ``curve``: one curve of F_inf against T_SET, which needs at least
 ``maxlife_curve.MIN_TRIALS`` settled trials at ``MIN_TEMPS`` temperatures). The rule (docs/campaigns.md):
 
-1. Seed: trials at ``seeds_c`` (default 100, 130 and 160 degC, inside the safe range), in that order.
+1. Seed: trials at ``seeds_c`` (default 100, 115, 130, 145 and 160 degC, inside the safe range), in that
+   order. The report's curve needs five settled trials before it has an interval to narrow, so the first
+   five are a space-filling design over the range where the paper found the long-life force to level off,
+   evenly spaced, not chosen one by one: single trials differ from bundle to bundle by about
+   ``BUNDLE_SCATTER_N``, which is as much as the rise between neighbouring temperatures, so bisecting on
+   them misplaced the knee (on the simulated plant, seeds 100, 130, 160 degC and two bisections met the
+   issue's goal in 8 of 10 bundle draws; the even five met it in 30 of 30, docs/campaigns.md).
 2. Done when the report recommends a temperature whose 95 % interval is at most ``target_width_c`` wide.
 3. Otherwise, while the trial budget ``max_trials`` lasts:
    a. the report recommends a temperature, but its interval is too wide: the next trial goes to the middle
@@ -30,8 +36,8 @@ once the fit settles: a few more cycles of a bundle already on the rig cost far 
 and an unsettled trial gives the curve nothing. This is the first thing checked after a trial, so on a real
 rig the bundle has not been swapped.
 
-From the seeds, two bisections of the knee's bracket give the curve its five trials at five temperatures;
-on the simulated plant that usually places the answer within its target (benchmarks/campaign_savings.py).
+On the simulated plant the five seeds alone usually give the answer within its target
+(benchmarks/campaign_savings.py); the rest of the rule is for a wire whose curve does not level off there.
 """
 
 from __future__ import annotations
@@ -56,7 +62,8 @@ _RULE_LIMITS = {
 
 @dataclass(frozen=True)
 class AdaptiveRule:
-    seeds_c: tuple[float, ...] = (100.0, 130.0, 160.0)
+    # A space-filling start over the rise and the start of the plateau (see the module docstring).
+    seeds_c: tuple[float, ...] = (100.0, 115.0, 130.0, 145.0, 160.0)
     safe_min_c: float = 90.0
     safe_max_c: float = 230.0
     target_width_c: float = 25.0  # the recommended temperature's 95 % interval: as narrow as the paper grid gives

@@ -135,7 +135,9 @@ class CampaignPlan:
         rule = {k[len("adaptive_") :]: v for k, v in doc.items() if k.startswith("adaptive_") and k[9:] in rule_keys}
         if "seeds_c" in rule:
             if not isinstance(rule["seeds_c"], list):
-                raise CampaignError("the plan's adaptive_seeds_c must be a list of temperatures, e.g. [100, 130, 160]")
+                raise CampaignError(
+                    "the plan's adaptive_seeds_c must be a list of temperatures, e.g. [100, 115, 130, 145, 160]"
+                )
             rule["seeds_c"] = tuple(rule["seeds_c"])  # each checked against its range by AdaptiveRule
         trials = [
             PlannedTrial(

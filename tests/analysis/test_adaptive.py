@@ -6,6 +6,7 @@ from smatui.analysis.adaptive import AdaptiveRule, Answer, extension_cycles, nex
 from smatui.analysis.maxlife import LongLifePoint
 
 RULE = AdaptiveRule(seeds_c=(100.0, 140.0, 180.0))
+THREE = AdaptiveRule(seeds_c=(100.0, 130.0, 160.0))  # the default before the five-point start
 
 
 def pts(*tf):
@@ -13,7 +14,11 @@ def pts(*tf):
 
 
 def test_seeds_come_first_in_order():
-    assert AdaptiveRule().seeds_c == (100.0, 130.0, 160.0)
+    assert AdaptiveRule().seeds_c == (100.0, 115.0, 130.0, 145.0, 160.0)
+    tested = []
+    for seed in AdaptiveRule().seeds_c:  # each seed in turn, whatever the trials before it gave
+        assert next_temperature(tested, pts(*((t, 1.5) for t in tested)), AdaptiveRule()).t_set_c == seed
+        tested.append(seed)
     assert next_temperature([], (), RULE).t_set_c == 100.0
     assert next_temperature([100.0], pts((100, 1.1)), RULE).t_set_c == 140.0
     assert next_temperature([100.0, 140.0], pts((100, 1.1), (140, 1.55)), RULE).t_set_c == 180.0
@@ -88,13 +93,13 @@ def test_a_small_step_at_the_hottest_trial_is_bundle_scatter_not_a_rise():
     """160 degC 0.054 N above 130 degC passes the paper's 0.05 N tolerance, but two fresh bundles at one
     temperature differ by about that much: the knee is looked for below 160 instead of testing hotter."""
     seeds = [100.0, 130.0, 160.0]
-    c = next_temperature(seeds, pts((100, 1.135), (130, 1.589), (160, 1.643)), AdaptiveRule())
+    c = next_temperature(seeds, pts((100, 1.135), (130, 1.589), (160, 1.643)), THREE)
     assert (c.t_set_c, c.bracket_c) == (115.0, (100.0, 130.0)) and "bisect" in c.why
     done = pts((100, 1.135), (115, 1.47), (130, 1.589), (160, 1.643))
-    c = next_temperature([*seeds, 115.0], done, AdaptiveRule())
+    c = next_temperature([*seeds, 115.0], done, THREE)
     assert (c.t_set_c, c.bracket_c) == (122.0, (115.0, 130.0))
     # A step well beyond the scatter is a rise: test hotter, as before.
-    c = next_temperature(seeds, pts((100, 1.1), (130, 1.35), (160, 1.6)), AdaptiveRule())
+    c = next_temperature(seeds, pts((100, 1.1), (130, 1.35), (160, 1.6)), THREE)
     assert c.t_set_c == 190.0 and "test hotter" in c.why
 
 
@@ -102,9 +107,9 @@ def test_the_reports_still_rising_curve_sends_the_next_trial_hotter():
     done = pts((100, 1.1), (115, 1.45), (122, 1.5), (130, 1.56), (160, 1.6))
     tested = [100.0, 130.0, 160.0, 115.0, 122.0]
     still = Answer(None, None, "the long-life force still rises", status="still_rising")
-    c = next_temperature(tested, done, AdaptiveRule(), still)
+    c = next_temperature(tested, done, THREE, still)
     assert c.t_set_c == 190.0 and "test hotter" in c.why
-    assert next_temperature(tested, done, AdaptiveRule(), Answer(None, None, "uncertain")).t_set_c != 190.0
+    assert next_temperature(tested, done, THREE, Answer(None, None, "uncertain")).t_set_c != 190.0
 
 
 def test_unsafe_seeds_are_refused():

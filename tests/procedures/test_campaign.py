@@ -68,8 +68,16 @@ def test_a_hand_edited_plan_out_of_range_is_refused_with_one_line(tmp_path):
         ("adaptive_max_trials = 6", "adaptive_max_trials = 1000000000", "max_trials 1000000000 is out of range"),
         ("adaptive_max_trials = 6", "adaptive_max_trials = 2.5", "max_trials must be a whole number"),
         ("adaptive_max_extension_share = 0.5", "adaptive_max_extension_share = -1", "max_extension_share -1 is out"),
-        ("adaptive_seeds_c = [100.0, 130.0, 160.0]", "adaptive_seeds_c = 100", "must be a list of temperatures"),
-        ("adaptive_seeds_c = [100.0, 130.0, 160.0]", "adaptive_seeds_c = [100.0, 300.0]", "seed temperature 300"),
+        (
+            "adaptive_seeds_c = [100.0, 115.0, 130.0, 145.0, 160.0]",
+            "adaptive_seeds_c = 100",
+            "must be a list of temperatures",
+        ),
+        (
+            "adaptive_seeds_c = [100.0, 115.0, 130.0, 145.0, 160.0]",
+            "adaptive_seeds_c = [100.0, 300.0]",
+            "seed temperature 300",
+        ),
     ],
 )
 def test_a_hand_edited_adaptive_rule_out_of_range_is_refused_with_one_line(tmp_path, old, new, msg):
