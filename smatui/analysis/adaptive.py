@@ -42,11 +42,10 @@ On the simulated plant the five seeds alone usually give the answer within its t
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from ..core import limits
-from .maxlife import BUNDLE_SCATTER_N, TOL_ABS_N, TOL_REL, LongLifePoint, inflection_temperature
+from .maxlife import BUNDLE_SCATTER_N, LongLifePoint, gains, inflection_temperature, tolerance_n
 
 # Each number of the rule and its range in core.limits.
 _RULE_LIMITS = {
@@ -150,10 +149,7 @@ def rise_is_real(lower: LongLifePoint, upper: LongLifePoint, points: tuple[LongL
     """True when ``upper`` gains on ``lower`` by more than the paper rule's tolerance and than the two trials'
     intervals with the bundle-to-bundle scatter added: fresh bundles at one temperature differ by about
     ``BUNDLE_SCATTER_N``, which a single trial's interval does not hold."""
-    tol = max(TOL_ABS_N, TOL_REL * max(p.f_inf_n for p in points))
-    spread = 1.96 * BUNDLE_SCATTER_N
-    bound = math.hypot(math.hypot(lower.half_width_n, spread), math.hypot(upper.half_width_n, spread))
-    return upper.f_inf_n - lower.f_inf_n > max(tol, bound)
+    return gains(lower, upper, tolerance_n(points), 1.96 * BUNDLE_SCATTER_N)
 
 
 def bracket(points: tuple[LongLifePoint, ...], rule: AdaptiveRule) -> tuple[str, tuple[float, float] | None]:

@@ -91,6 +91,20 @@ def long_life_points(t_set_c, f_inf_n, ci_n=None) -> tuple[LongLifePoint, ...]:
     return tuple(points)
 
 
+def tolerance_n(points, *, tol_abs_n: float = TOL_ABS_N, tol_rel: float = TOL_REL) -> float:
+    """The rule's tolerance for these trials: ``tol_abs_n``, or ``tol_rel`` of their largest F_inf if more."""
+    return max(tol_abs_n, tol_rel * max(p.f_inf_n for p in points))
+
+
+def gains(lower: LongLifePoint, upper: LongLifePoint, tol: float, scatter_half_width_n: float = 0.0) -> bool:
+    """True when ``upper`` gains on ``lower`` by more than ``tol`` and than the two trials' intervals combined,
+    each widened by ``scatter_half_width_n`` (0: the trials' own intervals, the paper's comparison)."""
+    bound = math.hypot(
+        math.hypot(lower.half_width_n, scatter_half_width_n), math.hypot(upper.half_width_n, scatter_half_width_n)
+    )
+    return upper.f_inf_n - lower.f_inf_n > max(tol, bound)
+
+
 def inflection_temperature(
     points, controller: str = "", *, tol_abs_n: float = TOL_ABS_N, tol_rel: float = TOL_REL
 ) -> GeneratorLimit:
@@ -106,10 +120,10 @@ def inflection_temperature(
             f"{controller}: only T_SET {pts[0].t_set_c:g} degC has a fit; at least two temperatures are needed",
             pts,
         )
-    tol = max(tol_abs_n, tol_rel * max(p.f_inf_n for p in pts))
+    tol = tolerance_n(pts, tol_abs_n=tol_abs_n, tol_rel=tol_rel)
 
     def improves(j: LongLifePoint, i: LongLifePoint) -> bool:
-        return j.f_inf_n - i.f_inf_n > max(tol, math.hypot(i.half_width_n, j.half_width_n))
+        return gains(i, j, tol)
 
     for k, p in enumerate(pts):
         if not any(improves(q, p) for q in pts[k + 1 :]):
