@@ -4,7 +4,7 @@ import json
 import signal
 import subprocess
 import sys
-import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -12,33 +12,19 @@ from smatui.cli import main
 from smatui.store.bundles import BundleRegistry
 from smatui.store.session import read_session
 
-# `smatui run` as a lab would start it, killed (SIGKILL) in cycle 4 once cycles 1-3 are on disk (the writer
-# flushes within a second of wall time; the virtual clock would otherwise outrun it).
-CHILD = textwrap.dedent("""
-    import os, signal, sys, time
-    from smatui.cli import main
-    from smatui.control.listener import RunListener
-    from smatui.procedures import fatigue
+# `smatui run` as a lab would start it, killed (SIGKILL) in cycle 4 once cycles 1-3 are on disk.
+KILLED = Path(__file__).resolve().parents[1] / "support" / "killed_in_cycle_4.py"
+RUN = ["--controller", "C2", "--t-set", "140", "--bundle", "B5", "--cycles", "6", "--session", "first"]
 
-    class Killer(RunListener):
-        def on_cycle(self, s):
-            if s.cycle == 3:
-                time.sleep(1.2)
 
-        def on_step(self, rec):
-            if rec.cycle == 4 and rec.phase == 3:
-                os.kill(os.getpid(), signal.SIGKILL)
-
-    real = fatigue.run_trial
-    fatigue.run_trial = lambda *a, **kw: real(*a, **{**kw, "listener": Killer()})
-    main(["run", "--controller", "C2", "--t-set", "140", "--bundle", "B5", "--cycles", "6",
-          "--sessions", sys.argv[1], "--session", "first", *sys.argv[2:]])
-""")
+def killed_run(folder, *extra):
+    argv = [sys.executable, str(KILLED), "run", str(folder), *RUN, *extra]
+    return subprocess.run(argv, capture_output=True, text=True, timeout=120)
 
 
 def test_a_killed_run_resumes_at_its_next_cycle(tmp_path, capsys):
     first = tmp_path / "first.h5"
-    out = subprocess.run([sys.executable, "-c", CHILD, str(tmp_path)], capture_output=True, text=True, timeout=120)
+    out = killed_run(tmp_path)
     assert out.returncode == -signal.SIGKILL, out.stderr
     dead = read_session(first)
     assert dead.status == "running"
@@ -63,8 +49,7 @@ def test_a_resumed_run_keeps_the_end_of_test_rule_it_ran_with(tmp_path, capsys):
     """Started with --stop-when-settled, killed, resumed without the flag: the rule goes on (the dead piece's
     ``stop_rule`` attribute), so a technician cannot lose it by forgetting to repeat a flag."""
     first = tmp_path / "first.h5"
-    argv = [sys.executable, "-c", CHILD, str(tmp_path), "--stop-when-settled"]
-    out = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    out = killed_run(tmp_path, "--stop-when-settled")
     assert out.returncode == -signal.SIGKILL, out.stderr
     rule = read_session(first).meta("stop_rule")
     assert rule and rule["min_cycles"] == 50

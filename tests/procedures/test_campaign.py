@@ -4,8 +4,8 @@ import re
 import signal
 import subprocess
 import sys
-import textwrap
 import tomllib
+from pathlib import Path
 
 import pytest
 
@@ -126,30 +126,13 @@ def test_a_real_rig_stops_after_one_trial_for_the_hot_swap(tmp_path, monkeypatch
 
 
 # Runs the campaign and kills itself in trial 1's cycle 4, after cycle 3 is surely flushed to disk.
-CHILD = textwrap.dedent("""
-    import os, signal, sys, time
-    from smatui.control.listener import RunListener
-    from smatui.procedures import campaign as cp
-    from smatui.procedures import fatigue
-
-    class Killer(RunListener):
-        def on_cycle(self, s):
-            if s.cycle == 3:
-                time.sleep(1.2)
-
-        def on_step(self, rec):
-            if rec.cycle == 4 and rec.phase == 3:
-                os.kill(os.getpid(), signal.SIGKILL)
-
-    real = fatigue.run_trial
-    cp.run_trial = lambda *a, **kw: real(*a, **{**kw, "listener": Killer()})
-    cp.run_campaign(sys.argv[1], "killed")
-""")
+KILLED = Path(__file__).resolve().parents[1] / "support" / "killed_in_cycle_4.py"
 
 
 def test_a_killed_campaign_resumes_where_it_stopped(tmp_path):
     cp.new_campaign("killed", tmp_path, grid="140", controllers=["C2"], cycles=6, seed=2)
-    out = subprocess.run([sys.executable, "-c", CHILD, str(tmp_path)], capture_output=True, text=True, timeout=120)
+    argv = [sys.executable, str(KILLED), "campaign", str(tmp_path), "killed"]
+    out = subprocess.run(argv, capture_output=True, text=True, timeout=120)
     assert out.returncode == -signal.SIGKILL, out.stderr
     plan = cp.load_plan(tmp_path, "killed")
     st = cp.campaign_status(tmp_path, plan)

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import pytest
 
@@ -57,25 +58,7 @@ CHILD = textwrap.dedent("""
 """)
 
 # A campaign of one 6-cycle trial, killed in its cycle 4 (cycle 3 surely on disk).
-CAMPAIGN_CHILD = textwrap.dedent("""
-    import os, signal, sys, time
-    from smatui.control.listener import RunListener
-    from smatui.procedures import campaign as cp
-    from smatui.procedures import fatigue
-
-    class Killer(RunListener):
-        def on_cycle(self, s):
-            if s.cycle == 3:
-                time.sleep(1.2)
-
-        def on_step(self, rec):
-            if rec.cycle == 4 and rec.phase == 3:
-                os.kill(os.getpid(), signal.SIGKILL)
-
-    real = fatigue.run_trial
-    cp.run_trial = lambda *a, **kw: real(*a, **{**kw, "listener": Killer()})
-    cp.run_campaign(sys.argv[1], "killed")
-""")
+KILLED = Path(__file__).resolve().parents[1] / "support" / "killed_in_cycle_4.py"
 
 
 def backdate(path, s: float = 60.0) -> None:
@@ -104,7 +87,9 @@ def killed(tmp_path_factory):
 def killed_campaign(tmp_path_factory):
     folder = tmp_path_factory.mktemp("killed-campaign")
     cp.new_campaign("killed", folder, grid="140", controllers=["C2"], cycles=6, seed=2)
-    out = subprocess.run([sys.executable, "-c", CAMPAIGN_CHILD, str(folder)], capture_output=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, str(KILLED), "campaign", str(folder), "killed"], capture_output=True, timeout=120
+    )
     assert out.returncode == -signal.SIGKILL, out.stderr.decode()
     return folder
 
