@@ -53,6 +53,8 @@ _SENSOR_MISSING_OFF = int(ChannelStatus.SENSOR_MISSING | ChannelStatus.HEATER_DI
 _FORCE_SATURATED = int(RigStatus.FORCE_SATURATED)
 _FORCE_STUCK_MISSING = int(RigStatus.FORCE_STUCK | RigStatus.FORCE_MISSING)
 _WATCHDOG_HEAT_EXPIRED = int(RigStatus.WATCHDOG_TRIPPED | RigStatus.HEAT_EXPIRED)
+# round() of a float, without the builtin's look-up of __round__: the same half-to-even result, a third the cost.
+_round_float = float.__round__
 
 #: The linear model fitted to the default plant by ``smatui calibrate --rig sim --json`` (10 min, seed 0,
 #: output-error fit: T_amb 31.2 degC, alpha1 -0.0634 /s, alpha2 41.4 degC/s). The supervisor uses it on the
@@ -202,7 +204,7 @@ class SimulatedRig:
             noise_src = self._noise
             z = noise_src.normals(len(wires) + 1)  # one per thermocouple, then the load cell's
             noise, step = p.tc_noise_c, p.tc_step_c
-            temps = tuple([round((w.state.tc_c + zi * noise) / step) * step for w, zi in zip(wires, z)])
+            temps = tuple([_round_float((w.state.tc_c + zi * noise) / step) * step for w, zi in zip(wires, z)])
             # A wire at rest has xi = 0 and adds exactly 0.0: leaving it out changes no bit of the sum (added
             # left to right from 0.0, as sum() does).
             force = 0.0
