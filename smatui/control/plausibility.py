@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from operator import mul
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the model only needs a1, a2, a3 and dt_s here
@@ -78,9 +79,15 @@ class ResponseMonitor:
     def __init__(self, model: ThermalModel, check: ResponseCheck) -> None:
         self.model = model
         self.check = check
-        # Read every period: the model's coefficients and the check's numbers as one tuple (both are frozen).
+        # Read every period: the check's numbers as one tuple (it is frozen).
         m, c = model, check
-        self._consts = (m.a1, m.a2, m.a3, c.window_steps, c.bound_c, c.min_heating_c, c.consecutive)
+        self._consts = (c.window_steps, c.bound_c, c.min_heating_c, c.consecutive)
+        # The free run over the window in closed form: a1^W * (first reading) + the heaters' part + the
+        # ambient's part, with the weights of each duty and the ambient's sum computed once.
+        w = c.window_steps
+        self._a1_pow_w = m.a1**w
+        self._heat_weights = tuple(m.a2 * m.a1 ** (w - 1 - k) for k in range(w))  # oldest duty first
+        self._ambient_c = sum(m.a3 * m.a1**j for j in range(w))
         self._temps: deque[float] = deque(maxlen=check.window_steps + 1)
         self._duties: deque[float] = deque(maxlen=check.window_steps)
         self._over = 0
@@ -113,17 +120,14 @@ class ResponseMonitor:
         temps.append(temp_c)
         self._awaiting_duty = True
         # The judgement, inline (once a period): the model run freely over the window from its first reading.
-        a1, a2, a3, window_steps, bound_c, min_heating_c, consecutive = self._consts
+        window_steps, bound_c, min_heating_c, consecutive = self._consts
         if len(temps) <= window_steps:
             self.deficit_c = self.heating_c = math.nan
             return False
-        predicted = temps[0]
-        heating = 0.0
-        for u in self._duties:
-            heat = a2 * u  # the same product in both sums, computed once
-            predicted = a1 * predicted + heat + a3
-            heating = a1 * heating + heat
-        deficit = predicted - temp_c
+        duties = self._duties
+        # A window with the heaters off (most of every cool-down) adds no heat: no sum to take.
+        heating = sum(map(mul, self._heat_weights, duties)) if any(duties) else 0.0
+        deficit = self._a1_pow_w * temps[0] + self._ambient_c + heating - temp_c
         if deficit > self.max_deficit_c:
             self.max_deficit_c = deficit
         if deficit > bound_c and heating >= min_heating_c:

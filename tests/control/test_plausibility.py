@@ -5,6 +5,7 @@ import random
 import threading
 import time
 
+import numpy as np
 import pytest
 
 from smatui.control.loop_watchdog import LoopWatchdog
@@ -15,6 +16,7 @@ from smatui.control.plausibility import (
     ResponseCheck,
     ResponseMonitor,
 )
+from smatui.core.model import ThermalModel
 from smatui.rig.sim import SIM_NOMINAL_MODEL as MODEL
 
 
@@ -163,3 +165,23 @@ def _wait(cond, timeout_s):
             return True
         time.sleep(0.005)
     return cond()
+
+
+def test_the_windowed_deficit_is_the_models_own_free_run_minus_the_reading():
+    # The monitor's closed form (weights computed once) against ThermalModel.simulate over the same window.
+    check = ResponseCheck.for_model(MODEL)
+    mon = ResponseMonitor(MODEL, check)
+    rng = random.Random(7)
+    readings, duties = [], []
+    for k in range(400):
+        temp = 25.0 + 150.0 * rng.random()
+        u = rng.choice([0.0, 0.0, rng.random()])  # windows with and without heat
+        mon.update(temp, u)
+        readings.append(temp)
+        duties.append(u)
+        w = check.window_steps
+        if k >= w:
+            free_run = MODEL.simulate(readings[k - w], np.array(duties[k - w : k]))
+            assert mon.deficit_c == pytest.approx(free_run[-1] - temp, abs=1e-9)
+            heat_only = ThermalModel(MODEL.a1, MODEL.a2, 0.0, MODEL.dt_s).simulate(0.0, np.array(duties[k - w : k]))
+            assert mon.heating_c == pytest.approx(heat_only[-1], abs=1e-9)
