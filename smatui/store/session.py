@@ -238,18 +238,26 @@ class SessionWriter:
 
     def _sample_block(self, rows: list[tuple]) -> np.ndarray:
         """The buffered rows as one structured array: the same values a row-by-row assignment stores."""
-        block = np.empty(len(rows), dtype=self._dtype)
-        for name, column in zip(self._dtype.names, zip(*rows)):
-            field = self._dtype[name]
+        n = len(rows)
+        dtype = self._dtype
+        block = np.empty(n, dtype=dtype)
+        for name, column in zip(dtype.names, zip(*rows)):
+            field = dtype[name]
+            base = field.base
             first = column[0]
-            if field.base.kind in "iub" and column.count(first) == len(column):
-                block[name] = first  # one value for the whole block (the status bits, mostly): set once
-            elif field.shape and field.base.kind == "f" and set(map(len, column)) == {field.shape[0]}:
-                # Per-channel floats: flattened, a third faster than numpy reading a tuple of tuples.
-                flat = np.fromiter(chain.from_iterable(column), np.float64, len(column) * field.shape[0])
-                block[name] = flat.reshape(len(column), field.shape[0])
+            if base.kind in "iub" and column.count(first) == n:
+                block[name] = first  # one value for the whole block (status bits, channel flags): set once
+            elif field.shape:
+                width = field.shape[0]
+                if set(map(len, column)) != {width}:
+                    raise ValueError(f"sample rows carry {name} of {sorted(set(map(len, column)))} values, not {width}")
+                # Per-channel values flattened: a third faster than numpy reading a tuple of tuples.
+                flat = np.fromiter(chain.from_iterable(column), np.float64 if base.kind == "f" else base, n * width)
+                block[name] = flat.reshape(n, width)
             else:
-                block[name] = column
+                # fromiter reads Python numbers at half the cost of a tuple assignment; floats go through float64
+                # and one cast, as the assignment rounds them; integers out of the field's range still raise.
+                block[name] = np.fromiter(column, np.float64 if base.kind == "f" else base, n)
         return block
 
     def append_series(self, name: str, row: tuple) -> None:
