@@ -8,8 +8,8 @@ signal) turns every heater off in ``finally`` before the session is closed.
 
 from __future__ import annotations
 
+import gc
 import math
-import threading
 from dataclasses import dataclass
 
 from ..core.clock import Clock, HasSpeed
@@ -115,11 +115,13 @@ class ControlLoop:
         self._ch = config.channel
         self._period_s = config.period_s
         self._keep_lateness = config.keep_lateness
-        self._stop = threading.Event()
+        # Requests from other threads (or a signal handler) are plain flags, read once a period: setting an
+        # attribute is atomic, and nobody waits on them (an Event's is_set() is a call every period).
+        self._stop_requested = False
         self._stop_reason = "aborted by operator"
-        self._pause_requested = threading.Event()
+        self._pause_requested = False
         self._paused = False
-        self._hold = threading.Event()  # the operator's heat-off key: heaters off at once, the run waits
+        self._hold_requested = False  # the operator's heat-off key: heaters off at once, the run waits
         self._held = False
         self._result = RunResult(RunStatus.RUNNING, "", 0, 0, -math.inf)
         self._cycle_buf = _CycleBuffer()
@@ -156,27 +158,27 @@ class ControlLoop:
     def request_stop(self, reason: str = "aborted by operator") -> None:
         """End the run at the next period (heaters off). Safe from any thread or a signal handler."""
         self._stop_reason = reason
-        self._stop.set()
+        self._stop_requested = True
 
     def request_pause(self) -> None:
         """Pause at the end of the current cycle (heaters off while paused)."""
-        self._pause_requested.set()
+        self._pause_requested = True
 
     def hold_heat(self) -> None:
         """Every heater off from now on, without ending the run (the operator's heat-off key). Safe from any
         thread. The run waits with the heaters off until ``release_heat`` (the interrupted cycle then starts
         again, so no cycle mixes two heatings) or a stop."""
-        self._hold.set()
+        self._hold_requested = True
 
     def release_heat(self) -> None:
-        self._hold.clear()
+        self._hold_requested = False
 
     @property
     def heat_held(self) -> bool:
-        return self._hold.is_set()
+        return self._hold_requested
 
     def resume(self) -> None:
-        self._pause_requested.clear()
+        self._pause_requested = False
 
     @property
     def paused(self) -> bool:
@@ -202,6 +204,11 @@ class ControlLoop:
             ).start()
         self._t0 = self.clock.now()
         self._cycle_start_t = 0.0
+        # On a virtual clock the run is pure computation, and the collector's passes over the rows it keeps
+        # (nothing in a period makes a reference cycle) cost a few per cent of it: paused for the run.
+        pause_gc = self.clock.is_virtual and gc.isenabled()
+        if pause_gc:
+            gc.disable()
         try:
             try:
                 self._event(
@@ -212,6 +219,8 @@ class ControlLoop:
                 return res
             return self._run(res)
         finally:
+            if pause_gc:
+                gc.enable()
             if self._watchdog is not None:
                 self._watchdog.stop()
             if realtime:
@@ -221,7 +230,7 @@ class ControlLoop:
         status, reason = RunStatus.FAULT, "run ended unexpectedly"
         try:
             while True:
-                if self._stop.is_set():
+                if self._stop_requested:
                     status, reason = RunStatus.ABORTED, self._stop_reason
                     break
                 outcome = self._step()
@@ -324,7 +333,7 @@ class ControlLoop:
             self._fault(t, fault)
             return RunStatus.FAULT, fault.text
 
-        if self._hold.is_set():
+        if self._hold_requested:
             if not self._held:
                 self._held = True
                 self.generator.restart_cycle()
@@ -333,7 +342,7 @@ class ControlLoop:
         elif self._held:
             self._held = False
             self._event(t, "heat_released", f"heating again: cycle {self._cycle} starts over")
-        if self._paused and not self._pause_requested.is_set():
+        if self._paused and not self._pause_requested:
             self._paused = False
             self._event(t, "resumed", f"cycle {self._cycle}")
         if self._paused or self._held:
@@ -343,7 +352,7 @@ class ControlLoop:
         if step.completed_cycle is not None:
             completed = step.completed_cycle
             self._end_cycle(completed, t)
-            if not step.done and self._pause_requested.is_set():
+            if not step.done and self._pause_requested:
                 self._paused = True
                 self.generator.restart_cycle()
                 step = GeneratorStep(0.0, step.cycle, Phase.IDLE)
