@@ -36,6 +36,7 @@ _STALE = int(RigStatus.STALE)
 _SATURATED = int(RigStatus.FORCE_SATURATED)
 _FORCE_LOST = int(RigStatus.FORCE_STUCK | RigStatus.FORCE_MISSING)
 _SENSOR_FAULT = int(SENSOR_FAULT_BITS)
+_INF, _NEG_INF = math.inf, -math.inf
 
 
 @dataclass(frozen=True)
@@ -393,41 +394,48 @@ class ControlLoop:
         return None
 
     def _check_sample(self, sample: Sample, t: float, temp: float) -> FaultRecord | None:
+        # Once a period. A clean sample (no status bit, no channel bit, a finite reading: chained comparisons,
+        # no call) skips the bit tests as a block; the checks still run in the same order.
         cfg = self.config
         ch = self._ch
         channel_bits = sample.channel_status[ch]
-        # sensor_fault() says which bits; asked only when a bit is set or the reading is no number (the same test).
-        bits = sample.sensor_fault(ch) if channel_bits & _SENSOR_FAULT or not math.isfinite(temp) else 0
-        if bits:
-            return FaultRecord(
-                "sensor_fault",
-                f"thermocouple on channel {ch} reports {bits!r}",
-                "check its connection, then restart the run",
-            )
-        firmware_off = channel_bits & _FIRMWARE_OFF
-        if firmware_off:
-            return FaultRecord(
-                "firmware_cutoff",
-                f"the board switched channel {ch} off ({ChannelStatus(firmware_off)!r})",
-                "check the wire and thermocouple, then clear the fault",
-            )
-        if sample.status & _WATCHDOG and self._k > 1:
-            return FaultRecord(
-                "watchdog",
-                "the board's link watchdog switched every heater off (commands arrived too late)",
-                "check the USB link and host load",
-            )
-        if sample.status & _STALE:
-            if self._stale_since is None:
-                self._stale_since = t
-            elif t - self._stale_since >= cfg.stale_after_s:
+        status = sample.status
+        if channel_bits or not _NEG_INF < temp < _INF:
+            # sensor_fault() says which bits; asked only when a bit is set or the reading is no number.
+            bits = sample.sensor_fault(ch) if channel_bits & _SENSOR_FAULT or not math.isfinite(temp) else 0
+            if bits:
                 return FaultRecord(
-                    "stale_data",
-                    f"no fresh telemetry for {cfg.stale_after_s:.0f} s",
-                    "check the USB cable and the board",
+                    "sensor_fault",
+                    f"thermocouple on channel {ch} reports {bits!r}",
+                    "check its connection, then restart the run",
                 )
-        else:
+            firmware_off = channel_bits & _FIRMWARE_OFF
+            if firmware_off:
+                return FaultRecord(
+                    "firmware_cutoff",
+                    f"the board switched channel {ch} off ({ChannelStatus(firmware_off)!r})",
+                    "check the wire and thermocouple, then clear the fault",
+                )
+        if not status:
             self._stale_since = None
+        else:
+            if status & _WATCHDOG and self._k > 1:
+                return FaultRecord(
+                    "watchdog",
+                    "the board's link watchdog switched every heater off (commands arrived too late)",
+                    "check the USB link and host load",
+                )
+            if status & _STALE:
+                if self._stale_since is None:
+                    self._stale_since = t
+                elif t - self._stale_since >= cfg.stale_after_s:
+                    return FaultRecord(
+                        "stale_data",
+                        f"no fresh telemetry for {cfg.stale_after_s:.0f} s",
+                        "check the USB cable and the board",
+                    )
+            else:
+                self._stale_since = None
         if temp != self._stuck_value:
             self._stuck_value, self._stuck_since = temp, t
         response = self._response
@@ -460,7 +468,7 @@ class ControlLoop:
                 f"channel {ch} has read exactly {temp:.2f} degC for {cfg.stuck_after_s:.0f} s while heating",
                 "check the thermocouple amplifier",
             )
-        if sample.status & _SATURATED:
+        if status & _SATURATED:
             if self._saturated_since is None:
                 self._saturated_since = t
                 self._event(t, "force_saturated", "load cell at full scale: check the foot and the load-cell zero")
@@ -472,11 +480,11 @@ class ControlLoop:
                 )
         else:
             self._saturated_since = None
-        if cfg.force_required and (sample.status & _FORCE_LOST or not math.isfinite(sample.force_n)):
+        if cfg.force_required and (status & _FORCE_LOST or not _NEG_INF < sample.force_n < _INF):
             if self._force_lost_since is None:
                 self._force_lost_since = t
             elif t - self._force_lost_since >= cfg.force_lost_after_s:
-                stuck = sample.status & RigStatus.FORCE_STUCK
+                stuck = status & RigStatus.FORCE_STUCK
                 what = "stuck (its data line reads the same value every time)" if stuck else "not answering"
                 return FaultRecord(
                     "force_fault",
