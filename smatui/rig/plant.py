@@ -122,8 +122,9 @@ class WirePlant:
         self._cycle_factor = 1.0
         self.cycles_seen = 0
         self.at_rest = False  # True once undriven at room temperature: advancing it with no duty changes nothing
-        # Per step length: (substeps, h, thermocouple gain, t50 heat, t50 cool). The loop's steps differ from
-        # 0.2 s only in float rounding, a handful of distinct values per run, so a small dict catches them all.
+        # Per step length: (substeps, h, thermocouple gain, t50 heat, t50 cool, then the plant parameters the
+        # inner loop reads). The loop's steps differ from 0.2 s only in float rounding, a handful of distinct
+        # values per run, so a small dict catches them all.
         self._step_cache: dict[float, tuple] = {}
 
     @property
@@ -144,10 +145,8 @@ class WirePlant:
         cached = self._step_cache.get(dt_s)
         if cached is None:
             cached = self._make_step_cache(dt_s)
-        n, h, tc_gain, t50_h, t50_c = cached
-        q = p.q_heat_c_per_s * duty
-        r_drop, k_conv, k_nl, latent = p.r_drop, p.k_conv_per_s, p.k_nl_per_c, p.latent_c
-        w_heat, w_cool = p.xi_width_heat_c, p.xi_width_cool_c
+        n, h, tc_gain, t50_h, t50_c, q_heat, r_drop, k_conv, k_nl, latent, w_heat, w_cool = cached
+        q = q_heat * duty
         peak, xi_peak, hot_s, was_hot = s.peak_c, s.xi_peak, s.hot_s, s.was_hot
         exp = math.exp
         for _ in range(n):
@@ -193,6 +192,14 @@ class WirePlant:
             1.0 - math.exp(-h / p.tc_tau_s),
             p.xi_t50_heat_c + self.bundle.t50_shift_c,
             p.xi_t50_cool_c + self.bundle.t50_shift_c,
+            # The (frozen) plant parameters of the inner loop: one unpacking instead of a look-up each.
+            p.q_heat_c_per_s,
+            p.r_drop,
+            p.k_conv_per_s,
+            p.k_nl_per_c,
+            p.latent_c,
+            p.xi_width_heat_c,
+            p.xi_width_cool_c,
         )
         if len(self._step_cache) >= _STEP_CACHE_MAX:  # odd gaps (a stalled loop, a drill) must not grow it
             self._step_cache.clear()
