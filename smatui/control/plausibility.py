@@ -154,6 +154,7 @@ class CycleModelError:
 
     def __init__(self, model: ThermalModel) -> None:
         self.model = model
+        self._coefficients = (model.a1, model.a2, model.a3)  # the (frozen) model's, read once a period
         # The previous period's reading and duty; NaN: none to predict from. Two floats, not a tuple a period.
         self._prev_temp = math.nan
         self._prev_duty = 0.0
@@ -166,8 +167,8 @@ class CycleModelError:
         if math.isfinite(temp_c):
             prev = self._prev_temp
             if prev == prev:  # not NaN: there is a previous reading
-                m = self.model
-                err = m.a1 * prev + m.a2 * self._prev_duty + m.a3 - temp_c
+                a1, a2, a3 = self._coefficients
+                err = a1 * prev + a2 * self._prev_duty + a3 - temp_c
                 self._sq += err * err
                 self._n += 1
                 if abs(err) > self._max_abs:
