@@ -53,8 +53,10 @@ _SENSOR_MISSING_OFF = int(ChannelStatus.SENSOR_MISSING | ChannelStatus.HEATER_DI
 _FORCE_SATURATED = int(RigStatus.FORCE_SATURATED)
 _FORCE_STUCK_MISSING = int(RigStatus.FORCE_STUCK | RigStatus.FORCE_MISSING)
 _WATCHDOG_HEAT_EXPIRED = int(RigStatus.WATCHDOG_TRIPPED | RigStatus.HEAT_EXPIRED)
-# round() of a float, without the builtin's look-up of __round__: the same half-to-even result, a third the cost.
-_round_float = float.__round__
+# Quantising a reading to the converter's step, as round(x / step) * step does, without a call: adding and
+# taking away 1.5 * 2**52 leaves x rounded half-to-even to an integer (the float grid there is 1 apart), exactly
+# for |x| < 2**51 steps (a reading of 1e14 degC); tests/rig/test_sim_speed_paths.py holds it to round().
+ROUND_MAGIC = 6755399441055744.0
 
 #: The linear model fitted to the default plant by ``smatui calibrate --rig sim --json`` (10 min, seed 0,
 #: output-error fit: T_amb 31.2 degC, alpha1 -0.0634 /s, alpha2 41.4 degC/s). The supervisor uses it on the
@@ -204,7 +206,8 @@ class SimulatedRig:
             noise_src = self._noise
             z = noise_src.normals(len(wires) + 1)  # one per thermocouple, then the load cell's
             noise, step = p.tc_noise_c, p.tc_step_c
-            temps = tuple([_round_float((w.state.tc_c + zi * noise) / step) * step for w, zi in zip(wires, z)])
+            magic = ROUND_MAGIC
+            temps = tuple([((w.state.tc_c + zi * noise) / step + magic - magic) * step for w, zi in zip(wires, z)])
             # A wire at rest has xi = 0 and adds exactly 0.0: leaving it out changes no bit of the sum (added
             # left to right from 0.0, as sum() does).
             force = 0.0
@@ -218,7 +221,7 @@ class SimulatedRig:
                 force += noise_src.spike(p.spike_n)
             status = 0
             full = p.force_full_scale_n
-            if abs(force) >= full:
+            if force >= full or -force >= full:  # abs(force) >= full, without the call
                 force = math.copysign(full, force if force else 1.0)
                 status = _FORCE_SATURATED
             if self._watchdog_tripped:

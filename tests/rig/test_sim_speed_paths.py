@@ -13,7 +13,7 @@ from smatui.core.clock import VirtualClock
 from smatui.procedures.fatigue import TrialSpec, run_trial
 from smatui.rig.base import Sample, new_sample
 from smatui.rig.plant import Bundle, PlantParams, WirePlant
-from smatui.rig.sim import Fault, SensorNoise, SimulatedRig
+from smatui.rig.sim import ROUND_MAGIC, Fault, SensorNoise, SimulatedRig
 from smatui.store.session import read_session
 
 OLD_CYCLE_FIELDS = (
@@ -163,3 +163,17 @@ def test_new_sample_builds_the_same_sample_as_the_constructor():
     assert dataclasses.replace(fast, status=0).status == 0
     with pytest.raises(dataclasses.FrozenInstanceError):
         fast.force_n = 0.0
+
+
+def test_quantising_by_the_magic_constant_is_round_half_even_bit_for_bit():
+    # The fast path's (x / step + M - M) * step against the plain path's round(x / step) * step: random
+    # readings over the thermocouple's whole range, and exact half steps (the ties, which go to even).
+    step = PlantParams().tc_step_c
+    rng = random.Random(11)
+    xs = [rng.uniform(-300.0, 2000.0) for _ in range(200_000)]
+    xs += [(k + 0.5) * step for k in range(-5000, 5000)] + [0.0, -0.0, step / 2, -step / 2, 1e-300, -1e-300]
+    xs += [rng.uniform(-1.0, 1.0) * 2.0**50 * step for _ in range(1000)]  # far past any reading
+    for x in xs:
+        expected = round(x / step) * step
+        got = (x / step + ROUND_MAGIC - ROUND_MAGIC) * step
+        assert got.hex() == expected.hex(), x
