@@ -682,6 +682,9 @@ static int fault_cmd(const char *kind, int w, const char *arg) {
         m->sensor_cfg = 0;
         m->device_cfg = 0;
         m->status_upd = 0;
+        /* The reset discards an unread result with the flag: that conversion is lost to the brown-out, not
+         * overwritten because the firmware was late (which is what lost_conversions counts). */
+        m->unread = 0;
         m->next_conv_s = emu_s() + 0.320;
         m->resets++;
     } else if (!strcmp(kind, "open")) m->open = atoi(arg) != 0;
