@@ -286,13 +286,17 @@ class SimulatedRig:
                     self._advance_plain(now)
             if len(duties) != len(self.wires):
                 raise ValueError(f"expected {len(self.wires)} duties, got {len(duties)}")
-            # Floats already in [0, 1] pass as they are; anything else goes through clamp_duty (NaN fails the test).
-            checked = list(duties)
-            for d in checked:
-                if d.__class__ is not float or not 0.0 <= d <= 1.0:
-                    checked = [d if d.__class__ is float and 0.0 <= d <= 1.0 else clamp_duty(d) for d in checked]
-                    break
-            self._duties = checked
+            # A list equal to the duties in force (most periods: the whole cool-down, a steady heating) leaves them
+            # as they are: they were checked when they came, and equal values are the same duties (NaN never
+            # compares equal). Otherwise floats already in [0, 1] pass as they are and anything else goes
+            # through clamp_duty (NaN fails the test). The rig keeps its own list either way.
+            if duties.__class__ is not list or duties != self._duties:
+                checked = list(duties)
+                for d in checked:
+                    if d.__class__ is not float or not 0.0 <= d <= 1.0:
+                        checked = [d if d.__class__ is float and 0.0 <= d <= 1.0 else clamp_duty(d) for d in checked]
+                        break
+                self._duties = checked
             self._last_command_t = self._t
             self._watchdog_tripped = False
 

@@ -177,3 +177,24 @@ def test_quantising_by_the_magic_constant_is_round_half_even_bit_for_bit():
         expected = round(x / step) * step
         got = (x / step + ROUND_MAGIC - ROUND_MAGIC) * step
         assert got.hex() == expected.hex(), x
+
+
+def test_a_command_equal_to_the_duties_in_force_keeps_them_checked_and_unshared():
+    rig = SimulatedRig(VirtualClock(), seed=0)
+    command = [0.5, 0.0, 0.0, 0.0]
+    rig.set_duties(command)
+    command[0] = 0.9  # the caller's list is the caller's: the rig kept its own copy
+    assert rig.applied_duties == (0.5, 0.0, 0.0, 0.0)
+    # Equal values of other types: still the checked floats.
+    rig.set_duties([np.float64(0.5), 0, False, 0.0])
+    assert rig.applied_duties == (0.5, 0.0, 0.0, 0.0)
+    assert all(type(d) is float for d in rig.applied_duties)
+    # NaN never equals the duties in force: it is clamped to off, as are values out of range.
+    rig.set_duties([math.nan, 0.0, 0.0, 0.0])
+    assert rig.applied_duties == (0.0, 0.0, 0.0, 0.0)
+    rig.set_duties([1.5, -0.2, 0.0, 0.0])
+    assert rig.applied_duties == (1.0, 0.0, 0.0, 0.0)
+    rig.set_duties(np.array([0.25, 0.0, 0.0, 0.0]))  # not a list: checked element by element
+    assert rig.applied_duties == (0.25, 0.0, 0.0, 0.0) and type(rig.applied_duties[0]) is float
+    with pytest.raises(ValueError, match="expected 4 duties"):
+        rig.set_duties([0.25, 0.0, 0.0])
