@@ -8,22 +8,34 @@ fault or abort exits 1 (see ``common``).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
-from .. import __version__
-from . import calibrate, camera_calib, campaign, demo, drill, export, import_, report, run, sessions, track
-from .common import (
-    DEFAULT_SESSIONS,
-    EXIT_OK,
-    EXIT_RUN_FAILED,
-    EXIT_USAGE,
-    OneLineParser,
-    UsageError,
-    import_native_modules,
-    needs_scipy,
-    parse_speed,
-)
-from .tui import cmd_tui
+INTERRUPTED_MESSAGE = "smatui: interrupted (Ctrl+C): heaters off, nothing more was run"
+
+# A Ctrl+C a moment after the command was typed lands in these imports (a few tenths of a second on a loaded
+# machine), before main() can catch it: the same one line and status 1 as an interrupt inside main(), no
+# traceback. Nothing has run yet; os._exit because an interrupt inside an extension's import marks the
+# interpreter to kill itself with SIGINT at exit (see console_main).
+try:
+    from .. import __version__
+    from . import calibrate, camera_calib, campaign, demo, drill, export, import_, report, run, sessions, track
+    from .common import (
+        DEFAULT_SESSIONS,
+        EXIT_OK,
+        EXIT_RUN_FAILED,
+        EXIT_USAGE,
+        OneLineParser,
+        UsageError,
+        import_native_modules,
+        needs_scipy,
+        parse_speed,
+    )
+    from .tui import cmd_tui
+except KeyboardInterrupt:
+    sys.stderr.write(INTERRUPTED_MESSAGE + "\n")
+    sys.stderr.flush()
+    os._exit(1)  # EXIT_RUN_FAILED, which may not be imported yet
 
 __all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_RUN_FAILED", "EXIT_USAGE"]
 
@@ -59,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # before a run started (during a run the loop turns it into 'aborted')
         global _interrupted
         _interrupted = True
-        print("smatui: interrupted (Ctrl+C): heaters off, nothing more was run", file=sys.stderr)
+        print(INTERRUPTED_MESSAGE, file=sys.stderr)
         return EXIT_RUN_FAILED
     except BrokenPipeError:
         return EXIT_OK
@@ -78,8 +90,6 @@ def console_main() -> None:
     """
     code = main()
     if _interrupted:
-        import os
-
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)

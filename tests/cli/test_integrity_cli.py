@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from smatui.cli import main
+from smatui.cli import EXIT_RUN_FAILED, main
 
 RUN = ["run", "--controller", "C2", "--t-set", "140", "--cycles", "1", "--bundle", "B01"]
 
@@ -293,3 +293,33 @@ def _said(err: str) -> list[str]:
         for line in err.strip().splitlines()
         if not line.startswith(("smatui: heating:", "smatui: warning: bundle"))
     ]
+
+
+def test_sigint_while_the_command_line_package_loads_is_one_line_exit_1(tmp_path):
+    # Ctrl+C a moment after typing the command lands in smatui.cli's own imports (about 0.15 s of them, more
+    # on a loaded machine), before main() can catch anything. The child stops itself with SIGINT from inside
+    # the first subcommand module's import, so the interrupt arrives there every time.
+    hook = tmp_path / "hook"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(
+        "import importlib.abc, os, signal, sys\n"
+        "class Interrupt(importlib.abc.MetaPathFinder):\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'smatui.cli.calibrate':\n"
+        "            sys.meta_path.remove(self)\n"
+        "            os.kill(os.getpid(), signal.SIGINT)\n"
+        "        return None\n"
+        "sys.meta_path.insert(0, Interrupt())\n"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(hook), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    as_module = [sys.executable, "-m", "smatui.cli"]
+    as_console_script = [sys.executable, "-c", "from smatui.cli import console_main"]  # what the wrapper imports
+    for command in (as_module, as_console_script):
+        r = subprocess.run(
+            [*command, *RUN, "--sessions", str(tmp_path / "s")], capture_output=True, text=True, timeout=60, env=env
+        )
+        assert "Traceback" not in r.stderr, r.stderr
+        assert r.returncode == 1, (r.returncode, r.stderr)
+        assert r.stderr.strip().splitlines() == ["smatui: interrupted (Ctrl+C): heaters off, nothing more was run"]
+    assert not (tmp_path / "s").exists() or not any((tmp_path / "s").iterdir())
+    assert EXIT_RUN_FAILED == 1  # the status the import guard writes as a literal
