@@ -400,9 +400,10 @@ class ControlLoop:
         ch = self._ch
         channel_bits = sample.channel_status[ch]
         status = sample.status
-        if channel_bits or not _NEG_INF < temp < _INF:
+        finite = _NEG_INF < temp < _INF
+        if channel_bits or not finite:
             # sensor_fault() says which bits; asked only when a bit is set or the reading is no number.
-            bits = sample.sensor_fault(ch) if channel_bits & _SENSOR_FAULT or not math.isfinite(temp) else 0
+            bits = sample.sensor_fault(ch) if channel_bits & _SENSOR_FAULT or not finite else 0
             if bits:
                 return FaultRecord(
                     "sensor_fault",

@@ -245,6 +245,9 @@ class SessionWriter:
             field = dtype[name]
             base = field.base
             first = column[0]
+            # fromiter reads Python numbers at half the cost of a tuple assignment; floats go through float64 and
+            # one cast, as the assignment rounds them; integers out of the field's range still raise.
+            read_as = np.float64 if base.kind == "f" else base
             if base.kind in "iub" and column.count(first) == n:
                 block[name] = first  # one value for the whole block (status bits, channel flags): set once
             elif field.shape:
@@ -252,12 +255,10 @@ class SessionWriter:
                 if set(map(len, column)) != {width}:
                     raise ValueError(f"sample rows carry {name} of {sorted(set(map(len, column)))} values, not {width}")
                 # Per-channel values flattened: a third faster than numpy reading a tuple of tuples.
-                flat = np.fromiter(chain.from_iterable(column), np.float64 if base.kind == "f" else base, n * width)
+                flat = np.fromiter(chain.from_iterable(column), read_as, n * width)
                 block[name] = flat.reshape(n, width)
             else:
-                # fromiter reads Python numbers at half the cost of a tuple assignment; floats go through float64
-                # and one cast, as the assignment rounds them; integers out of the field's range still raise.
-                block[name] = np.fromiter(column, np.float64 if base.kind == "f" else base, n)
+                block[name] = np.fromiter(column, read_as, n)
         return block
 
     def append_series(self, name: str, row: tuple) -> None:
