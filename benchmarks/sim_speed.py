@@ -14,6 +14,7 @@ from pathlib import Path
 
 from smatui.core.clock import VirtualClock
 from smatui.procedures.fatigue import TrialSpec, run_trial
+from smatui.rig import plant
 from smatui.rig.sim import SimulatedRig
 
 TARGET = 20000
@@ -37,6 +38,8 @@ def main() -> None:
     ap.add_argument("--cycles", type=int, default=100)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
+    compiled = plant._substeps is not plant._substeps_py
+    print("plant step: " + ("compiled (smatui/rig/_plant_step.c)" if compiled else "Python (the C module is not built)"))
     with tempfile.TemporaryDirectory() as d:
         per_wall, per_cpu = [], []
         for k in range(args.repeat):

@@ -99,6 +99,64 @@ def draw_bundle(params: PlantParams, rng: random.Random) -> Bundle:
 _STEP_CACHE_MAX = 64
 
 
+def _substeps_py(
+    cache: tuple,
+    q: float,
+    n: int,
+    temp: float,
+    xi: float,
+    tc: float,
+    peak: float,
+    xi_peak: float,
+    hot_s: float,
+    was_hot: bool,
+) -> tuple[float, float, float, float, float, float, bool, int]:
+    """Up to ``n`` Euler substeps of one wire at heating rate ``q``; stops right after a substep that ends a cycle.
+
+    Returns the new state and the substeps still to run after that cycle's end (-1: all ran, no cycle ended).
+    The reference version: _plant_step.c does the same arithmetic in the same order, and is used when built.
+    """
+    _, h, tc_gain, t50_h, t50_c, _, r_drop, k_conv, k_nl, latent, w_heat, w_cool, t_room = cache
+    exp = math.exp
+    for i in range(n):
+        dtr = temp - t_room
+        power = q / (1.0 - r_drop * xi)
+        cooling = k_conv * dtr * (1.0 + k_nl * (dtr if dtr > 0.0 else 0.0))
+        new_temp = temp + h * (power - cooling)
+        # Transformation with hysteresis: xi only rises along the heating curve, falls along the cooling one.
+        x = (new_temp - t50_h) / w_heat
+        xi_heat = 0.0 if x < -40.0 else 1.0 if x > 40.0 else 1.0 / (1.0 + exp(-x))
+        if xi_heat > xi:
+            new_xi = xi_heat
+        else:  # the cooling curve matters only when the heating one does not raise xi
+            x = (new_temp - t50_c) / w_cool
+            xi_cool = 0.0 if x < -40.0 else 1.0 if x > 40.0 else 1.0 / (1.0 + exp(-x))
+            new_xi = xi_cool if xi_cool < xi else xi
+        new_temp -= latent * (new_xi - xi)
+        xi = new_xi
+        temp = new_temp
+        tc += (temp - tc) * tc_gain
+        if temp > peak:
+            peak = temp
+        if xi > xi_peak:
+            xi_peak = xi
+        hot_s += xi * h  # time spent transformed, weighted by how much
+        # A cycle ends when the wire has transformed noticeably and gone back to martensite.
+        if xi > 0.15:
+            was_hot = True
+        elif was_hot and xi < 0.05:
+            return temp, xi, tc, peak, xi_peak, hot_s, was_hot, n - i - 1
+    return temp, xi, tc, peak, xi_peak, hot_s, was_hot, -1
+
+
+try:  # the compiled substeps: setup.py builds them where a C compiler is found (rebuild after editing the C)
+    from ._plant_step import substeps as _substeps
+except ImportError:  # an install without a C compiler runs the reference version: the same numbers, slower
+    _substeps = _substeps_py
+
+_Q_HEAT = 5  # index of the heating rate at u = 1 in the step cache
+
+
 def _logistic(x: float) -> float:
     if x < -40.0:
         return 0.0
@@ -123,8 +181,8 @@ class WirePlant:
         self.cycles_seen = 0
         self.at_rest = False  # True once undriven at room temperature: advancing it with no duty changes nothing
         # Per step length: (substeps, h, thermocouple gain, t50 heat, t50 cool, then the plant parameters the
-        # inner loop reads). The loop's steps differ from 0.2 s only in float rounding, a handful of distinct
-        # values per run, so a small dict catches them all.
+        # substeps read), in the order _plant_step.c expects. The loop's steps differ from 0.2 s only in float
+        # rounding, a handful of distinct values per run, so a small dict catches them all.
         self._step_cache: dict[float, tuple] = {}
 
     @property
@@ -132,9 +190,8 @@ class WirePlant:
         return self._h
 
     def advance(self, duty: float, dt_s: float) -> None:
-        # Hot path (every wire, every period): parameters and state live in locals for the inner loop, the
-        # thermocouple lag factor is cached per step length, and the logistic is inlined. Same arithmetic,
-        # in the same order, as the plain version, so a seed gives the same data.
+        # Hot path (every wire, every period): the Euler substeps run in _substeps (compiled when built), which
+        # stops at a cycle's end so that the fatigue step runs here between two substeps, as in one plain loop.
         p, s = self.p, self.state
         t_room = p.t_room_c
         temp, xi, tc = s.temp_c, s.xi, s.tc_c
@@ -145,41 +202,20 @@ class WirePlant:
         cached = self._step_cache.get(dt_s)
         if cached is None:
             cached = self._make_step_cache(dt_s)
-        n, h, tc_gain, t50_h, t50_c, q_heat, r_drop, k_conv, k_nl, latent, w_heat, w_cool = cached
-        q = q_heat * duty
+        q = cached[_Q_HEAT] * duty
+        n = cached[0]
         peak, xi_peak, hot_s, was_hot = s.peak_c, s.xi_peak, s.hot_s, s.was_hot
-        exp = math.exp
-        for _ in range(n):
-            dtr = temp - t_room
-            power = q / (1.0 - r_drop * xi)
-            cooling = k_conv * dtr * (1.0 + k_nl * (dtr if dtr > 0.0 else 0.0))
-            new_temp = temp + h * (power - cooling)
-            # Transformation with hysteresis: xi only rises along the heating curve, falls along the cooling one.
-            x = (new_temp - t50_h) / w_heat
-            xi_heat = 0.0 if x < -40.0 else 1.0 if x > 40.0 else 1.0 / (1.0 + exp(-x))
-            if xi_heat > xi:
-                new_xi = xi_heat
-            else:  # the cooling curve matters only when the heating one does not raise xi
-                x = (new_temp - t50_c) / w_cool
-                xi_cool = 0.0 if x < -40.0 else 1.0 if x > 40.0 else 1.0 / (1.0 + exp(-x))
-                new_xi = xi_cool if xi_cool < xi else xi
-            new_temp -= latent * (new_xi - xi)
-            xi = new_xi
-            temp = new_temp
-            tc += (temp - tc) * tc_gain
-            if temp > peak:
-                peak = temp
-            if xi > xi_peak:
-                xi_peak = xi
-            hot_s += xi * h  # time spent transformed, weighted by how much
-            # A cycle ends when the wire has transformed noticeably and gone back to martensite.
-            if xi > 0.15:
-                was_hot = True
-            elif was_hot and xi < 0.05:
-                s.temp_c, s.xi, s.tc_c, s.peak_c, s.xi_peak, s.hot_s = temp, xi, tc, peak, xi_peak, hot_s
-                self._end_cycle()
-                peak, xi_peak, hot_s = s.peak_c, s.xi_peak, s.hot_s
-                was_hot = False
+        while True:
+            temp, xi, tc, peak, xi_peak, hot_s, was_hot, left = _substeps(
+                cached, q, n, temp, xi, tc, peak, xi_peak, hot_s, was_hot
+            )
+            if left < 0:
+                break
+            s.temp_c, s.xi, s.tc_c, s.peak_c, s.xi_peak, s.hot_s = temp, xi, tc, peak, xi_peak, hot_s
+            self._end_cycle()
+            peak, xi_peak, hot_s = s.peak_c, s.xi_peak, s.hot_s
+            was_hot = False
+            n = left
         s.temp_c, s.xi, s.tc_c, s.peak_c, s.xi_peak, s.hot_s, s.was_hot = temp, xi, tc, peak, xi_peak, hot_s, was_hot
 
     def _make_step_cache(self, dt_s: float) -> tuple:
@@ -200,6 +236,7 @@ class WirePlant:
             p.latent_c,
             p.xi_width_heat_c,
             p.xi_width_cool_c,
+            p.t_room_c,
         )
         if len(self._step_cache) >= _STEP_CACHE_MAX:  # odd gaps (a stalled loop, a drill) must not grow it
             self._step_cache.clear()

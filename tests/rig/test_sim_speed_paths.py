@@ -123,7 +123,7 @@ def _reference_advance(w: WirePlant, duty: float, dt_s: float) -> None:
             s.was_hot = False
 
 
-def test_fast_plant_step_matches_the_reference_bit_for_bit():
+def test_fast_plant_step_matches_the_reference_bit_for_bit(plant_substeps):
     params = PlantParams()
     bundle = Bundle(f_cap_n=2.2, t50_shift_c=1.5, h_floor=0.7, hot_spread=0.1)
     fast, ref = WirePlant(params, bundle, random.Random(1)), WirePlant(params, bundle, random.Random(1))
@@ -139,7 +139,7 @@ def test_fast_plant_step_matches_the_reference_bit_for_bit():
     assert fast.force_n() == ref.force_n()
 
 
-def test_same_seed_gives_the_same_session_as_recorded(tmp_path):
+def test_same_seed_gives_the_same_session_as_recorded(tmp_path, plant_substeps):
     # Fingerprint first recorded with the code before the speed work (commit 2ed498b); re-recorded when the sensor
     # noise moved to numpy blocks (SensorNoise: another realisation of the same noise, the plant unchanged). If
     # the physics or the noise stream is changed on purpose, record the new fingerprint here and say so in the commit.

@@ -1,0 +1,138 @@
+/* The wire plant's inner loop, compiled: WirePlant._substeps_py in plant.py, the same arithmetic in the same order.
+ *
+ * Why C: the simulated rig has to run a 100-cycle trial at 20,000x real time or more (issue 14), and these Euler
+ * substeps were a fifth of every control period's instructions in the interpreter. plant.py keeps the Python
+ * version as the reference and uses it when this module is not built; tests/rig/test_plant_step_compiled.py holds
+ * the two to the same bits. Built with floating-point contraction off, so no compiler fuses a multiply and an add
+ * that Python rounds separately.
+ *
+ * substeps(cache, q, n, temp, xi, tc, peak, xi_peak, hot_s, was_hot)
+ *   -> (temp, xi, tc, peak, xi_peak, hot_s, was_hot, left)
+ * runs up to n substeps and stops early right after a substep that ends a transformation cycle; left is the
+ * number of substeps still to run then, or -1 when all n ran without a cycle ending.
+ */
+#if defined(_MSC_VER)
+#pragma fp_contract(off)
+#elif defined(__clang__)
+#pragma STDC FP_CONTRACT OFF /* gcc has no such pragma: setup.py passes -ffp-contract=off */
+#endif
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+
+/* Fields of WirePlant's step cache (plant.py, _make_step_cache), in order. */
+enum {
+    C_N, C_H, C_TC_GAIN, C_T50_HEAT, C_T50_COOL, C_Q_HEAT, C_R_DROP, C_K_CONV, C_K_NL, C_LATENT, C_W_HEAT, C_W_COOL,
+    C_T_ROOM, C_FIELDS
+};
+
+static int as_double(PyObject *obj, double *out) {
+    *out = PyFloat_AsDouble(obj);
+    return !(*out == -1.0 && PyErr_Occurred());
+}
+
+/* Python's x / y raises on a zero divisor; so does this, instead of giving inf. */
+static int divide(double x, double y, double *out) {
+    if (y == 0.0) {
+        PyErr_SetString(PyExc_ZeroDivisionError, "float division by zero");
+        return 0;
+    }
+    *out = x / y;
+    return 1;
+}
+
+/* The transformation's logistic, cut off where it is 0 or 1 to double precision, as in plant.py. */
+static double logistic(double x) { return x < -40.0 ? 0.0 : x > 40.0 ? 1.0 : 1.0 / (1.0 + exp(-x)); }
+
+static PyObject *substeps(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    (void)module;
+    if (nargs != 10) {
+        PyErr_Format(PyExc_TypeError, "substeps() takes 10 arguments (%zd given)", nargs);
+        return NULL;
+    }
+    PyObject *cache = args[0];
+    if (!PyTuple_Check(cache) || PyTuple_GET_SIZE(cache) != C_FIELDS) {
+        PyErr_Format(PyExc_TypeError, "substeps() needs the plant's step cache, a tuple of %d values", C_FIELDS);
+        return NULL;
+    }
+    double c[C_FIELDS];
+    for (int i = 1; i < C_FIELDS; i++) {
+        if (!as_double(PyTuple_GET_ITEM(cache, i), &c[i])) return NULL;
+    }
+    double q, temp, xi, tc, peak, xi_peak, hot_s;
+    long n = PyLong_AsLong(args[2]);
+    if (n == -1 && PyErr_Occurred()) return NULL;
+    if (!as_double(args[1], &q) || !as_double(args[3], &temp) || !as_double(args[4], &xi) ||
+        !as_double(args[5], &tc) || !as_double(args[6], &peak) || !as_double(args[7], &xi_peak) ||
+        !as_double(args[8], &hot_s))
+        return NULL;
+    int was_hot = PyObject_IsTrue(args[9]);
+    if (was_hot < 0) return NULL;
+
+    const double h = c[C_H], tc_gain = c[C_TC_GAIN], t50_h = c[C_T50_HEAT], t50_c = c[C_T50_COOL];
+    const double r_drop = c[C_R_DROP], k_conv = c[C_K_CONV], k_nl = c[C_K_NL], latent = c[C_LATENT];
+    const double w_heat = c[C_W_HEAT], w_cool = c[C_W_COOL], t_room = c[C_T_ROOM];
+    long left = -1;
+    for (long i = 0; i < n; i++) {
+        double dtr = temp - t_room;
+        double power, x;
+        if (!divide(q, 1.0 - r_drop * xi, &power)) return NULL;
+        double cooling = k_conv * dtr * (1.0 + k_nl * (dtr > 0.0 ? dtr : 0.0));
+        double new_temp = temp + h * (power - cooling);
+        if (!divide(new_temp - t50_h, w_heat, &x)) return NULL;
+        double xi_heat = logistic(x), new_xi;
+        if (xi_heat > xi) {
+            new_xi = xi_heat;
+        } else {
+            if (!divide(new_temp - t50_c, w_cool, &x)) return NULL;
+            double xi_cool = logistic(x);
+            new_xi = xi_cool < xi ? xi_cool : xi;
+        }
+        new_temp -= latent * (new_xi - xi);
+        xi = new_xi;
+        temp = new_temp;
+        tc += (temp - tc) * tc_gain;
+        if (temp > peak) peak = temp;
+        if (xi > xi_peak) xi_peak = xi;
+        hot_s += xi * h;
+        if (xi > 0.15) {
+            was_hot = 1;
+        } else if (was_hot && xi < 0.05) {
+            left = n - i - 1;
+            break;
+        }
+    }
+    const double values[6] = {temp, xi, tc, peak, xi_peak, hot_s};
+    PyObject *result = PyTuple_New(8);
+    if (result == NULL) return NULL;
+    for (int i = 0; i < 6; i++) {
+        PyObject *value = PyFloat_FromDouble(values[i]);
+        if (value == NULL) {
+            Py_DECREF(result);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(result, i, value);
+    }
+    PyTuple_SET_ITEM(result, 6, PyBool_FromLong(was_hot));
+    PyObject *left_obj = PyLong_FromLong(left);
+    if (left_obj == NULL) {
+        Py_DECREF(result);
+        return NULL;
+    }
+    PyTuple_SET_ITEM(result, 7, left_obj);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"substeps", (PyCFunction)(void (*)(void))substeps, METH_FASTCALL,
+     "substeps(cache, q, n, temp, xi, tc, peak, xi_peak, hot_s, was_hot) -> the state after up to n substeps, "
+     "and the substeps left after a cycle ended (-1: none ended)"},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module_def = {
+    PyModuleDef_HEAD_INIT, "_plant_step", "The wire plant's Euler substeps, compiled (see plant.py).", 0, methods,
+    NULL, NULL, NULL, NULL,
+};
+
+PyMODINIT_FUNC PyInit__plant_step(void) { return PyModuleDef_Init(&module_def); }
