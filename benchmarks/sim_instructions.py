@@ -42,7 +42,9 @@ def count_instructions(cycles: int, folder: Path) -> int:
         ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable, str(script), str(cycles)],
         check=True,
         capture_output=True,
-        env={**os.environ, "PYTHONHASHSEED": "0"},
+        # One BLAS thread: numpy's idle OpenBLAS threads spin under valgrind's serialised scheduling for as long as
+        # it happens to run them, which moved the figure by up to 1,500 instructions a period from run to run.
+        env={**os.environ, "PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1"},
     )
     totals = re.search(r"^(?:summary|totals): (\d+)", out.read_text(errors="replace"), re.MULTILINE)
     if totals is None:

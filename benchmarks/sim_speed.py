@@ -39,7 +39,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     compiled = plant._substeps is not plant._substeps_py
-    print("plant step: " + ("compiled (smatui/rig/_plant_step.c)" if compiled else "Python (the C module is not built)"))
+    print(
+        "plant step: " + ("compiled (smatui/rig/_plant_step.c)" if compiled else "Python (the C module is not built)")
+    )
     with tempfile.TemporaryDirectory() as d:
         per_wall, per_cpu = [], []
         for k in range(args.repeat):

@@ -13,6 +13,7 @@ import json
 import math
 import os
 import re
+import struct
 import sys
 import time
 from contextlib import contextmanager
@@ -122,6 +123,28 @@ def sample_dtype(n_channels: int) -> np.dtype:
             ("seq", "<u4"),
         ]
     )
+
+
+def _read_column(values: tuple, read_as: np.dtype) -> np.ndarray:
+    """Python numbers as an array of ``read_as``, exactly as ``np.fromiter`` reads them.
+
+    struct packs plain floats and ints at a tenth of numpy's cost per item (it reads each number's C value,
+    where numpy works out every item's type); whatever struct refuses (a numpy bool, a float where an integer
+    goes, a number beyond 64 bits) and integers outside ``read_as`` go to fromiter, which decides as it always did.
+    """
+    count = len(values)
+    is_float = read_as.kind == "f"
+    try:
+        # Native layout ("@"): one type throughout, so no padding, and each item is a plain C store.
+        packed = struct.pack(f"@{count}{'d' if is_float else 'q'}", *values)
+    except (struct.error, OverflowError, TypeError):
+        return np.fromiter(values, read_as, count)
+    array = np.frombuffer(packed, np.float64 if is_float else np.int64)
+    if not is_float and count:
+        limits = np.iinfo(read_as)
+        if array.min() < limits.min or array.max() > limits.max:
+            return np.fromiter(values, read_as, count)  # raises, naming the value that does not fit
+    return array
 
 
 def _to_json(value: Any) -> str:
@@ -245,20 +268,18 @@ class SessionWriter:
             field = dtype[name]
             base = field.base
             first = column[0]
-            # fromiter reads Python numbers at half the cost of a tuple assignment; floats go through float64 and
-            # one cast, as the assignment rounds them; integers out of the field's range still raise.
-            read_as = np.float64 if base.kind == "f" else base
+            # Floats are read as float64 and cast once, as the assignment rounds them; integers out of the
+            # field's range still raise.
+            read_as = np.dtype(np.float64) if base.kind == "f" else base
             if base.kind in "iub" and column.count(first) == n:
                 block[name] = first  # one value for the whole block (status bits, channel flags): set once
             elif field.shape:
                 width = field.shape[0]
                 if set(map(len, column)) != {width}:
                     raise ValueError(f"sample rows carry {name} of {sorted(set(map(len, column)))} values, not {width}")
-                # Per-channel values flattened: a third faster than numpy reading a tuple of tuples.
-                flat = np.fromiter(chain.from_iterable(column), read_as, n * width)
-                block[name] = flat.reshape(n, width)
+                block[name] = _read_column(tuple(chain.from_iterable(column)), read_as).reshape(n, width)
             else:
-                block[name] = np.fromiter(column, read_as, n)
+                block[name] = _read_column(column, read_as)
         return block
 
     def append_series(self, name: str, row: tuple) -> None:
