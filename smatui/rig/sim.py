@@ -199,22 +199,32 @@ class SimulatedRig:
             if self.faults or self._rebooted:
                 return self._read_sample_faulted()
             # Hot path: every period, in this one frame. One block of the noise stream per sample, the status
-            # bits are plain ints, and nothing is looked up twice.
-            self._advance_plain(self.clock.now())
+            # bits are plain ints, nothing is looked up twice, and each wire is advanced, read and weighed in one
+            # pass (the wires are independent, so this is _advance_plain's order of arithmetic for each).
+            now = self.clock.now()
+            lift = self.lift
+            if lift is not None or not self._identity_map or now - self._last_command_t > self.watchdog_s:
+                self._advance_plain(now)  # the lift, a miswired bundle or a lapsed heat permission: the full path
+            dt = now - self._t
             p = self.params
             wires = self.wires
             noise_src = self._noise
             z = noise_src.normals(len(wires) + 1)  # one per thermocouple, then the load cell's
             noise, step = p.tc_noise_c, p.tc_step_c
             magic = ROUND_MAGIC
-            temps = tuple([((w.state.tc_c + zi * noise) / step + magic - magic) * step for w, zi in zip(wires, z)])
-            # A wire at rest has xi = 0 and adds exactly 0.0: leaving it out changes no bit of the sum (added
-            # left to right from 0.0, as sum() does).
+            temps_l = []
             force = 0.0
-            if self.lift is None:
-                for w in wires:
-                    if not w.at_rest:
-                        force += w.force_n()
+            for w, u, zi in zip(wires, self._duties, z):
+                if dt > 0 and (u != 0.0 or not w.at_rest):
+                    w.advance(u, dt)
+                temps_l.append(((w.state.tc_c + zi * noise) / step + magic - magic) * step)
+                # A wire at rest has xi = 0 and adds exactly 0.0: leaving it out changes no bit of the sum
+                # (added left to right from 0.0, as sum() does). In the lift the limb presses on nothing.
+                if lift is None and not w.at_rest:
+                    force += w.force_n()
+            if dt > 0:
+                self._t = now
+            temps = tuple(temps_l)
             force += z[-1] * p.force_noise_n
             noise_src.reads_to_spike -= 1
             if not noise_src.reads_to_spike:

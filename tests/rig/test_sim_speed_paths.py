@@ -11,8 +11,8 @@ from numpy.lib import recfunctions as rfn
 
 from smatui.core.clock import VirtualClock
 from smatui.procedures.fatigue import TrialSpec, run_trial
-from smatui.rig.base import Sample, new_sample
-from smatui.rig.plant import Bundle, PlantParams, WirePlant
+from smatui.rig.base import RigStatus, Sample, new_sample
+from smatui.rig.plant import Bundle, LiftParams, PlantParams, WirePlant
 from smatui.rig.sim import ROUND_MAGIC, Fault, SensorNoise, SimulatedRig
 from smatui.store.session import read_session
 
@@ -81,6 +81,39 @@ def test_fault_path_gives_the_fast_paths_samples_until_a_fault_acts():
         assert got[0] == got[1]
         spikes += abs(got[0].force_n - fast._wire_force()) > 0.3  # noise is 0.012 N, a spike at least 0.6 N
     assert spikes > 10
+    assert fast.export_bundle_state() == plain.export_bundle_state()
+
+
+@pytest.mark.parametrize(
+    "rig_kwargs",
+    [{}, {"heater_map": [1, 0, 2, 3]}, {"lift": LiftParams()}],
+    ids=["blocked", "miswired", "lift"],
+)
+def test_fast_read_gives_the_full_paths_samples_over_odd_schedules(rig_kwargs):
+    # The fast read advances, reads and weighs each wire in one pass and hands the lift, a miswired bundle and a
+    # lapsed heat permission to _advance_plain. Against the fault path (always _advance_plain, then the readings)
+    # over uneven steps, reads with no time between them, duties set between reads, and silences long enough for
+    # the board's watchdog to switch the heat off.
+    clocks = VirtualClock(), VirtualClock()
+    fast = SimulatedRig(clocks[0], seed=9, **rig_kwargs)
+    plain = SimulatedRig(clocks[1], seed=9, faults=[Fault("stuck", 3, at_s=1e9)], **rig_kwargs)
+    drive = random.Random(2)
+    tripped = 0
+    for k in range(4000):
+        duties = [drive.choice((0.0, 0.4, 1.0)) if (k // 120) % 2 == 0 else 0.0, 0.0, drive.choice((0.0, 0.2)), 0.0]
+        step = drive.choice((0.2, 0.2, 0.2, 0.0, 0.05, 0.7 if k % 97 == 0 else 0.2))
+        command = drive.random() > 0.02  # now and then no command: the watchdog lapses
+        got = []
+        for clock, rig in zip(clocks, (fast, plain)):
+            clock.advance(step)
+            got.append(rig.read_sample())
+            if command:
+                clock.advance(step / 4)  # a command that comes a little after the read moves the plant itself
+                rig.set_duties(duties)
+        assert got[0] == got[1], k
+        tripped += bool(got[0].status & RigStatus.WATCHDOG_TRIPPED)
+    assert tripped > 0
+    assert fast.true_state() == plain.true_state()
     assert fast.export_bundle_state() == plain.export_bundle_state()
 
 
