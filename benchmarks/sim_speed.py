@@ -40,7 +40,8 @@ def main() -> None:
     args = ap.parse_args()
     compiled = plant._substeps is not plant._substeps_py
     print(
-        "plant step: " + ("compiled (smatui/rig/_plant_step.c)" if compiled else "Python (the C module is not built)")
+        "simulated rig core: "
+        + ("compiled (smatui/rig/_simcore.c)" if compiled else "Python (the C module is not built)")
     )
     with tempfile.TemporaryDirectory() as d:
         per_wall, per_cpu = [], []

@@ -114,7 +114,7 @@ def _substeps_py(
     """Up to ``n`` Euler substeps of one wire at heating rate ``q``; stops right after a substep that ends a cycle.
 
     Returns the new state and the substeps still to run after that cycle's end (-1: all ran, no cycle ended).
-    The reference version: _plant_step.c does the same arithmetic in the same order, and is used when built.
+    The reference version: _simcore.c does the same arithmetic in the same order, and is used when built.
     """
     _, h, tc_gain, t50_h, t50_c, _, r_drop, k_conv, k_nl, latent, w_heat, w_cool, t_room = cache
     exp = math.exp
@@ -150,7 +150,7 @@ def _substeps_py(
 
 
 try:  # the compiled substeps: setup.py builds them where a C compiler is found (rebuild after editing the C)
-    from ._plant_step import substeps as _substeps
+    from ._simcore import substeps as _substeps
 except ImportError:  # an install without a C compiler runs the reference version: the same numbers, slower
     _substeps = _substeps_py
 
@@ -181,7 +181,7 @@ class WirePlant:
         self.cycles_seen = 0
         self.at_rest = False  # True once undriven at room temperature: advancing it with no duty changes nothing
         # Per step length: (substeps, h, thermocouple gain, t50 heat, t50 cool, then the plant parameters the
-        # substeps read), in the order _plant_step.c expects. The loop's steps differ from 0.2 s only in float
+        # substeps read), in the order _simcore.c expects. The loop's steps differ from 0.2 s only in float
         # rounding, a handful of distinct values per run, so a small dict catches them all.
         self._step_cache: dict[float, tuple] = {}
 

@@ -58,6 +58,19 @@ _WATCHDOG_HEAT_EXPIRED = int(RigStatus.WATCHDOG_TRIPPED | RigStatus.HEAT_EXPIRED
 # for |x| < 2**51 steps (a reading of 1e14 degC); tests/rig/test_sim_speed_paths.py holds it to round().
 ROUND_MAGIC = 6755399441055744.0
 
+
+def _readings_py(values: list[float], z: list[float], noise: float, step: float) -> tuple[float, ...]:
+    """Each value plus ``noise`` times its normal, quantised to ``step`` (round half to even): the thermocouple
+    amplifiers' readings. The reference version: _simcore.c's readings() does the same, and is used when built."""
+    magic = ROUND_MAGIC
+    return tuple([((v + zi * noise) / step + magic - magic) * step for v, zi in zip(values, z)])
+
+
+try:  # compiled where setup.py found a C compiler; the same numbers either way
+    from ._simcore import readings as _readings
+except ImportError:
+    _readings = _readings_py
+
 #: The linear model fitted to the default plant by ``smatui calibrate --rig sim --json`` (10 min, seed 0,
 #: output-error fit: T_amb 31.2 degC, alpha1 -0.0634 /s, alpha2 41.4 degC/s). The supervisor uses it on the
 #: simulated rig until the technician calibrates a bundle; tests/control/test_calibration.py checks it still fits.
@@ -211,20 +224,19 @@ class SimulatedRig:
             noise_src = self._noise
             z = noise_src.normals(len(wires) + 1)  # one per thermocouple, then the load cell's
             noise, step = p.tc_noise_c, p.tc_step_c
-            magic = ROUND_MAGIC
-            temps_l = []
+            tcs = []
             force = 0.0
-            for w, u, zi in zip(wires, self._duties, z):
+            for w, u in zip(wires, self._duties):
                 if dt > 0 and (u != 0.0 or not w.at_rest):
                     w.advance(u, dt)
-                temps_l.append(((w.state.tc_c + zi * noise) / step + magic - magic) * step)
+                tcs.append(w.state.tc_c)
                 # A wire at rest has xi = 0 and adds exactly 0.0: leaving it out changes no bit of the sum
                 # (added left to right from 0.0, as sum() does). In the lift the limb presses on nothing.
                 if lift is None and not w.at_rest:
                     force += w.force_n()
             if dt > 0:
                 self._t = now
-            temps = tuple(temps_l)
+            temps = _readings(tcs, z, noise, step)
             force += z[-1] * p.force_noise_n
             noise_src.reads_to_spike -= 1
             if not noise_src.reads_to_spike:

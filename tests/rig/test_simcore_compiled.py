@@ -1,4 +1,4 @@
-"""The compiled plant step gives plant.py's numbers bit for bit, stops where it does, and fails where it does."""
+"""The simulated rig's compiled core gives the Python versions' numbers bit for bit, and fails where they do."""
 
 import math
 import random
@@ -6,15 +6,20 @@ import struct
 
 import pytest
 
-from smatui.rig import plant
+from smatui.rig import plant, sim
 from smatui.rig.plant import Bundle, PlantParams, WirePlant
 
-from .conftest import require_compiled_plant_step
+from .conftest import require_compiled_simcore
 
 
 @pytest.fixture
 def compiled():
-    return require_compiled_plant_step().substeps
+    return require_compiled_simcore().substeps
+
+
+@pytest.fixture
+def compiled_readings():
+    return require_compiled_simcore().readings
 
 
 def _bits(values: tuple) -> tuple:
@@ -118,3 +123,37 @@ def test_wrong_arguments_are_refused_with_a_type_error(compiled):
         compiled(cache, "1.0", 2, *state)
     with pytest.raises(TypeError):
         compiled(cache, 1.0, 2.0, *state)
+
+
+def test_compiled_readings_match_sim_py_bit_for_bit(compiled_readings):
+    rng = random.Random(7)
+    halves = 0
+    for _ in range(20_000):
+        n = rng.choice((1, 4, 8))
+        step = rng.choice((1.0 / 16.0, 0.25, 1.0, 0.1, 1e-3))
+        values = [
+            rng.choice((rng.uniform(-50.0, 400.0), 24.0, 24.0 + step / 2, -0.0, math.nan, math.inf, 1e300))
+            for _ in range(n)
+        ]
+        z = [rng.gauss(0.0, 1.0) if rng.random() < 0.9 else rng.choice((0.0, -0.0, 0.5)) for _ in range(n + 1)]
+        noise = rng.choice((0.08, 0.0, 1.0, 1e-6))
+        got, want = compiled_readings(values, z, noise, step), sim._readings_py(values, z, noise, step)
+        assert _bits(got) == _bits(want), (values, z, noise, step)
+        halves += any(v == 24.0 + step / 2 for v in values)
+    assert halves > 100  # exact halves of a step (round half to even) were among them
+
+
+def test_compiled_readings_take_what_python_takes_and_refuse_what_it_refuses(compiled_readings):
+    # As many readings as the shorter list, ints as numbers, a zero step raises.
+    for args in (([30.0, 40.0], [0.1], 0.08, 0.0625), ([30, 40], [0, 1, 2], 1, 1), ([], [0.5], 0.08, 0.0625)):
+        assert _bits(compiled_readings(*args)) == _bits(sim._readings_py(*args))
+    with pytest.raises(ZeroDivisionError):
+        sim._readings_py([30.0], [0.1], 0.08, 0.0)
+    with pytest.raises(ZeroDivisionError):
+        compiled_readings([30.0], [0.1], 0.08, 0.0)
+    with pytest.raises(TypeError):
+        compiled_readings((30.0,), [0.1], 0.08, 0.0625)
+    with pytest.raises(TypeError):
+        compiled_readings([30.0], [0.1], 0.08)
+    with pytest.raises(TypeError):
+        compiled_readings(["30"], [0.1], 0.08, 0.0625)

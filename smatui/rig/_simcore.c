@@ -1,15 +1,17 @@
-/* The wire plant's inner loop, compiled: WirePlant._substeps_py in plant.py, the same arithmetic in the same order.
+/* The simulated rig's numeric core, compiled: the same arithmetic in the same order as the Python versions,
+ * which stay the reference and run when this module is not built.
  *
- * Why C: the simulated rig has to run a 100-cycle trial at 20,000x real time or more (issue 14), and these Euler
- * substeps were a fifth of every control period's instructions in the interpreter. plant.py keeps the Python
- * version as the reference and uses it when this module is not built; tests/rig/test_plant_step_compiled.py holds
- * the two to the same bits. Built with floating-point contraction off, so no compiler fuses a multiply and an add
- * that Python rounds separately.
+ * Why C: the simulated rig has to run a 100-cycle trial at 20,000x real time or more (issue 14); these loops were
+ * a fifth of every control period's instructions in the interpreter. tests/rig/test_simcore_compiled.py holds
+ * each function to its Python version bit for bit. Built with floating-point contraction off, so no compiler
+ * fuses a multiply and an add that Python rounds separately. Rebuild (pip install -e .) after editing.
  *
  * substeps(cache, q, n, temp, xi, tc, peak, xi_peak, hot_s, was_hot)
  *   -> (temp, xi, tc, peak, xi_peak, hot_s, was_hot, left)
- * runs up to n substeps and stops early right after a substep that ends a transformation cycle; left is the
- * number of substeps still to run then, or -1 when all n ran without a cycle ending.
+ *   plant.py's _substeps_py: up to n Euler substeps of one wire, stopping right after a substep that ends a
+ *   transformation cycle; left is the number of substeps still to run then, or -1 when all n ran without one.
+ * readings(values, z, noise, step) -> tuple
+ *   sim.py's _readings_py: each value plus its noise, quantised to the converter's step (round half to even).
  */
 #if defined(_MSC_VER)
 #pragma fp_contract(off)
@@ -123,16 +125,57 @@ static PyObject *substeps(PyObject *module, PyObject *const *args, Py_ssize_t na
     return result;
 }
 
+/* Adding and taking away 1.5 * 2**52 rounds a double half-to-even to an integer (sim.py's ROUND_MAGIC). */
+static const double ROUND_MAGIC = 6755399441055744.0;
+
+static PyObject *readings(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    (void)module;
+    if (nargs != 4) {
+        PyErr_Format(PyExc_TypeError, "readings() takes 4 arguments (%zd given)", nargs);
+        return NULL;
+    }
+    PyObject *values = args[0], *z = args[1];
+    if (!PyList_Check(values) || !PyList_Check(z)) {
+        PyErr_SetString(PyExc_TypeError, "readings() needs the values and the normals as lists");
+        return NULL;
+    }
+    double noise, step;
+    if (!as_double(args[2], &noise) || !as_double(args[3], &step)) return NULL;
+    /* As zip() does in the Python version: as many readings as the shorter list has items. */
+    Py_ssize_t n = PyList_GET_SIZE(values) < PyList_GET_SIZE(z) ? PyList_GET_SIZE(values) : PyList_GET_SIZE(z);
+    PyObject *result = PyTuple_New(n);
+    if (result == NULL) return NULL;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double value, zi, scaled;
+        if (!as_double(PyList_GET_ITEM(values, i), &value) || !as_double(PyList_GET_ITEM(z, i), &zi) ||
+            !divide(value + zi * noise, step, &scaled)) {
+            Py_DECREF(result);
+            return NULL;
+        }
+        scaled = scaled + ROUND_MAGIC;
+        scaled = scaled - ROUND_MAGIC;
+        PyObject *reading = PyFloat_FromDouble(scaled * step);
+        if (reading == NULL) {
+            Py_DECREF(result);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(result, i, reading);
+    }
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"substeps", (PyCFunction)(void (*)(void))substeps, METH_FASTCALL,
      "substeps(cache, q, n, temp, xi, tc, peak, xi_peak, hot_s, was_hot) -> the state after up to n substeps, "
      "and the substeps left after a cycle ended (-1: none ended)"},
+    {"readings", (PyCFunction)(void (*)(void))readings, METH_FASTCALL,
+     "readings(values, z, noise, step) -> each value plus its noise, quantised to the step (see sim.py)"},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module_def = {
-    PyModuleDef_HEAD_INIT, "_plant_step", "The wire plant's Euler substeps, compiled (see plant.py).", 0, methods,
+    PyModuleDef_HEAD_INIT, "_simcore", "The simulated rig's numeric core, compiled (see plant.py, sim.py).", 0, methods,
     NULL, NULL, NULL, NULL,
 };
 
-PyMODINIT_FUNC PyInit__plant_step(void) { return PyModuleDef_Init(&module_def); }
+PyMODINIT_FUNC PyInit__simcore(void) { return PyModuleDef_Init(&module_def); }
