@@ -33,6 +33,20 @@ static int as_double(PyObject *obj, double *out) {
     return !(*out == -1.0 && PyErr_Occurred());
 }
 
+/* Item i of a list as a double. The item is held while it converts: a number's own __float__ may run any code,
+ * even code that empties the list, and the list is checked again before every item for the same reason. */
+static int list_item_as_double(PyObject *list, Py_ssize_t i, double *out) {
+    if (i >= PyList_GET_SIZE(list)) {
+        PyErr_SetString(PyExc_RuntimeError, "readings(): a list changed size while it was read");
+        return 0;
+    }
+    PyObject *item = PyList_GET_ITEM(list, i);
+    Py_INCREF(item);
+    int ok = as_double(item, out);
+    Py_DECREF(item);
+    return ok;
+}
+
 /* Python's x / y raises on a zero divisor; so does this, instead of giving inf. */
 static int divide(double x, double y, double *out) {
     if (y == 0.0) {
@@ -147,7 +161,7 @@ static PyObject *readings(PyObject *module, PyObject *const *args, Py_ssize_t na
     if (result == NULL) return NULL;
     for (Py_ssize_t i = 0; i < n; i++) {
         double value, zi, scaled;
-        if (!as_double(PyList_GET_ITEM(values, i), &value) || !as_double(PyList_GET_ITEM(z, i), &zi) ||
+        if (!list_item_as_double(values, i, &value) || !list_item_as_double(z, i, &zi) ||
             !divide(value + zi * noise, step, &scaled)) {
             Py_DECREF(result);
             return NULL;

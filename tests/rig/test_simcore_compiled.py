@@ -157,3 +157,18 @@ def test_compiled_readings_take_what_python_takes_and_refuse_what_it_refuses(com
         compiled_readings([30.0], [0.1], 0.08)
     with pytest.raises(TypeError):
         compiled_readings(["30"], [0.1], 0.08, 0.0625)
+
+
+def test_compiled_readings_survive_a_number_that_empties_the_lists_while_it_converts(compiled_readings):
+    # A number's __float__ may run any code. The compiled loop must not read past a list that shrank under it.
+    values, z = [30.0, 0.0, 40.0], [0.1, 0.2, 0.3, 0.4]
+
+    class Emptying:
+        def __float__(self):
+            values.clear()
+            z.clear()
+            return 35.0
+
+    values[1] = Emptying()
+    with pytest.raises(RuntimeError, match="changed size"):
+        compiled_readings(values, z, 0.08, 0.0625)
