@@ -15,7 +15,6 @@ import os
 import re
 import struct
 import sys
-import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -29,6 +28,7 @@ import numpy as np
 from .. import __version__
 from ..core.errors import SmatuiError
 from ..core.status import RunStatus
+from .rows import RowBuffer
 from .safe_open import DamagedFileError, open_swmr
 
 FORMAT_NAME = "smatui-session"
@@ -180,11 +180,11 @@ class SessionWriter:
         self._dtype = sample_dtype(n_channels)
         # Rows wait as tuples and become one array per flush, column by column: a structured-array row
         # assignment costs about a microsecond, which a faster-than-real-time run pays every period.
-        self._rows: list[tuple] = []
+        # (The control loop adds its rows to this buffer directly: see rows.py.)
+        self.sample_rows = RowBuffer(BLOCK_ROWS, FLUSH_INTERVAL_S)
         self._events: list[tuple] = []
         self._cycles: list[tuple] = []
         self._extra_bufs: dict[str, list] = {}
-        self._last_flush = time.monotonic()
         self.samples_written = 0
         self._closed = False
         self._broken: str | None = None
@@ -254,9 +254,8 @@ class SessionWriter:
     def append_sample(
         self, t_s, temps_c, force_n, u_hat, u, limited, cycle, phase, lateness_s, channel_status, status, seq
     ) -> None:
-        rows = self._rows
-        rows.append((t_s, temps_c, force_n, u_hat, u, limited, cycle, phase, lateness_s, channel_status, status, seq))
-        if len(rows) == BLOCK_ROWS or time.monotonic() - self._last_flush >= FLUSH_INTERVAL_S:
+        row = (t_s, temps_c, force_n, u_hat, u, limited, cycle, phase, lateness_s, channel_status, status, seq)
+        if self.sample_rows.add(row):
             self.flush()
 
     def _sample_block(self, rows: list[tuple]) -> np.ndarray:
@@ -302,8 +301,8 @@ class SessionWriter:
         f = self._f
         # Rows become arrays first: a value that does not fit the schema is a bug, not a disk failure.
         blocks = []
-        if self._rows:
-            blocks.append(("samples", self._sample_block(self._rows)))
+        if self.sample_rows.rows:
+            blocks.append(("samples", self._sample_block(self.sample_rows.rows)))
         if self._cycles:
             blocks.append(("cycles", np.array(self._cycles, dtype=CYCLE_DTYPE)))
         if self._events:
@@ -311,7 +310,7 @@ class SessionWriter:
         for name, rows in self._extra_bufs.items():
             if rows:
                 blocks.append((f"series/{name}", np.array(rows, dtype=self._datasets[f"series/{name}"].dtype)))
-        self._rows = []
+        self.sample_rows.take()
         self._cycles = []
         self._events = []
         for rows in self._extra_bufs.values():
@@ -328,7 +327,7 @@ class SessionWriter:
             self._fail(exc)
         self._good = dict(self._written)
         self.samples_written = self._written["samples"]
-        self._last_flush = time.monotonic()
+        self.sample_rows.flushed()
 
     def _append(self, name: str, rows: np.ndarray) -> None:
         ds = self._datasets[name]

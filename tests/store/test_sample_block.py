@@ -47,7 +47,7 @@ def _block(tmp_path, rows: list[tuple], n_channels: int) -> np.ndarray:
     try:
         return w._sample_block(rows)
     finally:
-        w._rows = []
+        w.sample_rows.take()
         w.close("completed")
 
 
@@ -100,5 +100,5 @@ def test_a_row_with_the_wrong_channel_count_is_refused(tmp_path):
         with pytest.raises(ValueError):
             w._sample_block(rows)
     finally:
-        w._rows = []
+        w.sample_rows.take()
         w.close("completed")
