@@ -12,6 +12,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import smatui
 from smatui.core.clock import VirtualClock
 from smatui.procedures.fatigue import TrialSpec, run_trial
 from smatui.rig import plant
@@ -43,6 +44,8 @@ def main() -> None:
         "simulated rig core: "
         + ("compiled (smatui/rig/_simcore.c)" if compiled else "Python (the C module is not built)")
     )
+    why = smatui.HOT_PATH_NOT_COMPILED
+    print("hot path (loop, supervisor, simulated rig): " + ("compiled by mypyc" if why is None else f"Python ({why})"))
     with tempfile.TemporaryDirectory() as d:
         per_wall, per_cpu = [], []
         for k in range(args.repeat):

@@ -83,7 +83,8 @@ LAYER = {
     "cli": 4,
     "tui": 4,
 }
-ALLOWED_PEERS = {("cli", "tui")}
+# The package's __init__ runs core/hot_path.py's guard before any other module of smatui is imported.
+ALLOWED_PEERS = {("cli", "tui"), ("smatui", "core")}
 QUIET = ("analysis", "vision", "procedures", "control", "rig", "store", "core")  # never print, no argparse
 
 

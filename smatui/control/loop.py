@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import gc
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+
+from mypy_extensions import mypyc_attr
 
 from ..core.clock import Clock, HasSpeed
 from ..core.faults import FaultRecord
@@ -20,6 +22,7 @@ from ..core.status import RunStatus
 from ..core.windows import paper_window
 from ..rig.base import SENSOR_FAULT_BITS, ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
 from ..rig.capabilities import applied_duties
+from ..store.rows import RowBuffer
 from ..store.session import SessionWriteError
 from .generators import GeneratorStep
 from .listener import RunListener
@@ -82,6 +85,8 @@ class _CycleBuffer:
         return t, temp, force, phase
 
 
+# Compiled with the hot path (smatui/core/hot_path.py), and still open to subclasses.
+@mypyc_attr(allow_interpreted_subclasses=True)
 class ControlLoop:
     def __init__(
         self,
@@ -144,6 +149,10 @@ class ControlLoop:
         )
         self._model_error = CycleModelError(model) if model is not None else None
         self._watchdog: LoopWatchdog | None = None
+        # A session writer's row buffer takes each period's row directly (a compiled call, see store/rows.py);
+        # any other writer gets append_sample.
+        rows = getattr(writer, "sample_rows", None)
+        self._sample_rows = rows if isinstance(rows, RowBuffer) else None
 
     @property
     def listener(self) -> RunListener:
@@ -267,9 +276,9 @@ class ControlLoop:
         finally:
             res.status, res.reason = status, reason
             res.duration_s = self._now()
-            duties = applied_duties(self.rig)
-            duties = f"; duties {list(duties)}" if duties is not None else ""
-            self._event(res.duration_s, "heaters_off", "all heaters off" + duties)
+            applied = applied_duties(self.rig)
+            duties_text = f"; duties {list(applied)}" if applied is not None else ""
+            self._event(res.duration_s, "heaters_off", "all heaters off" + duties_text)
             try:
                 self.listener.on_finish()  # after every heater is off, before the session closes
             finally:
@@ -519,21 +528,16 @@ class ControlLoop:
             buf = self._cycle_buf
             buf.rows.append((t, temp, force, phase))  # _CycleBuffer.add, inlined: once a period
             buf.limited += limited
-        if self.writer is not None:
-            self.writer.append_sample(
-                t,
-                temps,
-                force,
-                u_hat,
-                u,
-                limited,
-                cycle,
-                phase,
-                lateness,
-                sample.channel_status,
-                sample.status,
-                sample.seq,
-            )
+        writer = self.writer
+        if writer is not None:
+            # The session's row: append_sample's arguments, in its order.
+            flags, status, seq = sample.channel_status, sample.status, sample.seq
+            row = (t, temps, force, u_hat, u, limited, cycle, phase, lateness, flags, status, seq)
+            rows = self._sample_rows
+            if rows is None:
+                writer.append_sample(*row)
+            elif rows.add(row):  # the session writer's own append_sample, without the call into its Python
+                writer.flush()
         if self._wants_steps:
             self.listener.on_step(
                 StepRecord(
@@ -581,6 +585,6 @@ class ControlLoop:
         self._result.cycles.append(summary)
         self._result.cycles_completed += 1
         if self.writer is not None:
-            self.writer.add_cycle(**summary.__dict__)
+            self.writer.add_cycle(**asdict(summary))  # a compiled dataclass has no __dict__
         self.listener.on_cycle(summary)
         self._cycle_buf = _CycleBuffer()

@@ -28,6 +28,10 @@ import math
 import random
 from dataclasses import dataclass, replace
 
+from mypy_extensions import mypyc_attr
+
+from ..core.hot_path import pure_python_requested
+
 
 @dataclass(frozen=True)
 class PlantParams:
@@ -150,7 +154,9 @@ def _substeps_py(
 
 
 try:  # the compiled substeps: setup.py builds them where a C compiler is found (rebuild after editing the C)
-    from ._simcore import substeps as _substeps
+    if pure_python_requested():
+        raise ImportError("SMATUI_PURE_PYTHON=1")
+    from ._simcore import substeps as _substeps  # type: ignore  # (no stubs; the fallback has the same type)
 except ImportError:  # an install without a C compiler runs the reference version: the same numbers, slower
     _substeps = _substeps_py
 
@@ -165,6 +171,8 @@ def _logistic(x: float) -> float:
     return 1.0 / (1.0 + math.exp(-x))
 
 
+# Compiled with the hot path (smatui/core/hot_path.py); tests subclass it.
+@mypyc_attr(allow_interpreted_subclasses=True)
 class WirePlant:
     """One wire: thermal state, transformation, fatigue."""
 

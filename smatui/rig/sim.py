@@ -25,12 +25,15 @@ import random
 import threading
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from typing import ClassVar, cast
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from ..core.clock import Clock, VirtualClock
+from ..core.hot_path import pure_python_requested
 from ..core.model import ThermalModel
-from .base import ChannelStatus, LinkLost, RigInfo, RigStatus, Sample, clamp_duty, new_sample
+from .base import _SAMPLE_SETTERS, ChannelStatus, LinkLost, RigInfo, RigStatus, Sample, clamp_duty
 from .plant import LiftLoad, LiftParams, PlantParams, WirePlant, draw_bundle
 
 FAULT_KINDS = (
@@ -47,6 +50,7 @@ FAULT_KINDS = (
 _OPEN_KINDS = ("open_tc", "tc_open")
 DETACHED_NOISE_C = 0.25  # what a loose junction reads around room temperature
 
+_new_object = object.__new__
 # Status bits as plain ints for the per-sample hot path.
 _TC_OPEN_OFF = int(ChannelStatus.TC_OPEN | ChannelStatus.HEATER_DISABLED)
 _SENSOR_MISSING_OFF = int(ChannelStatus.SENSOR_MISSING | ChannelStatus.HEATER_DISABLED)
@@ -67,7 +71,9 @@ def _readings_py(values: list[float], z: list[float], noise: float, step: float)
 
 
 try:  # compiled where setup.py found a C compiler; the same numbers either way
-    from ._simcore import readings as _readings
+    if pure_python_requested():
+        raise ImportError("SMATUI_PURE_PYTHON=1")
+    from ._simcore import readings as _readings  # type: ignore  # (no stubs; the fallback has the same type)
 except ImportError:
     _readings = _readings_py
 
@@ -102,7 +108,7 @@ class SensorNoise:
     is drawn (geometric) instead of one uniform per read.
     """
 
-    BLOCK = 4096
+    BLOCK: ClassVar[int] = 4096
 
     def __init__(self, seed_material: str, spike_prob: float) -> None:
         # A string seed (the bundle's name in it) hashed to the generator's entropy: the same material gives the
@@ -137,6 +143,8 @@ class SensorNoise:
         return int(self._gen.geometric(p)) if p < 1.0 else 1
 
 
+# Compiled by mypyc where the install could (see smatui/core/hot_path.py); test rigs and lab scripts still subclass it.
+@mypyc_attr(allow_interpreted_subclasses=True)
 class SimulatedRig:
     def __init__(
         self,
@@ -249,7 +257,16 @@ class SimulatedRig:
             if self._watchdog_tripped:
                 status |= _WATCHDOG_HEAT_EXPIRED
             self._seq += 1
-            return new_sample(self._t, temps, force, self._no_flags, status, self._seq)
+            # new_sample's body, here: compiled, this saves a call into its Python every period.
+            sample = _new_object(Sample)
+            set_t, set_temps, set_force, set_channel, set_status, set_seq = _SAMPLE_SETTERS
+            set_t(sample, self._t)
+            set_temps(sample, temps)
+            set_force(sample, force)
+            set_channel(sample, self._no_flags)
+            set_status(sample, status)
+            set_seq(sample, self._seq)
+            return sample
 
     def _read_sample_faulted(self) -> Sample:
         # With injected faults (or after a board reset): the plain code, one draw per reading.
@@ -313,12 +330,17 @@ class SimulatedRig:
             # compares equal). Otherwise floats already in [0, 1] pass as they are and anything else goes
             # through clamp_duty (NaN fails the test). The rig keeps its own list either way.
             if duties.__class__ is not list or duties != self._duties:
-                checked = list(duties)
+                # Typed object: compiled, an item typed float would be unboxed and its own class (a numpy float,
+                # an int) lost before the test.
+                checked: list[object] = list(duties)
                 for d in checked:
-                    if d.__class__ is not float or not 0.0 <= d <= 1.0:
-                        checked = [d if d.__class__ is float and 0.0 <= d <= 1.0 else clamp_duty(d) for d in checked]
+                    if d.__class__ is not float or not 0.0 <= d <= 1.0:  # type: ignore[operator]
+                        checked = [
+                            d if d.__class__ is float and 0.0 <= d <= 1.0 else clamp_duty(d)  # type: ignore[operator,arg-type]
+                            for d in checked
+                        ]
                         break
-                self._duties = checked
+                self._duties = cast("list[float]", checked)
             self._last_command_t = self._t
             self._watchdog_tripped = False
 

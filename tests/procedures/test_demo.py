@@ -10,7 +10,14 @@ from smatui.control.loop import ControlLoop, LoopConfig
 from smatui.control.supervisor import Supervisor
 from smatui.core.clock import VirtualClock
 from smatui.procedures.demo import demo_jobs, plant_recommended_c
-from smatui.rig.plant import PlantParams, draw_bundle, long_life_curve_n, long_life_force_n, with_overrides
+from smatui.rig.plant import (
+    PlantParams,
+    WirePlant,
+    draw_bundle,
+    long_life_curve_n,
+    long_life_force_n,
+    with_overrides,
+)
 from smatui.rig.sim import SimulatedRig
 
 QUIET = dict(
@@ -31,14 +38,16 @@ def test_long_life_force_is_what_the_noise_free_plant_settles_on(controller, t_s
     clock = VirtualClock()
     rig = SimulatedRig(clock, params=params, bundle_key="x")
     peaks = []
+
+    class PeakSpy(WirePlant):
+        """The same wire, noting each cycle's peak as the plant ends the cycle."""
+
+        def _end_cycle(self) -> None:
+            peaks.append(self.state.peak_c)
+            super()._end_cycle()
+
     wire = rig.wires[0]
-    end = wire._end_cycle
-
-    def spy():
-        peaks.append(wire.state.peak_c)
-        end()
-
-    wire._end_cycle = spy
+    rig.wires[0] = PeakSpy(wire.p, wire.bundle, wire.rng)  # a fresh wire of the same draw: nothing ran yet
     loop = ControlLoop(
         rig,
         clock,

@@ -5,16 +5,21 @@ import pytest
 from smatui.rig import plant, sim
 
 # Set where no C compiler was at hand when smatui was installed: the simulated rig then runs its Python versions
-# only, and the tests of the compiled ones are skipped instead of failing.
+# only, and the tests of the compiled ones are skipped instead of failing. SMATUI_PURE_PYTHON=1
+# (smatui/core/hot_path.py) runs every Python version on purpose, so it skips them too.
 PURE_PYTHON_ENV = "SMATUI_PURE_PYTHON_PLANT"
+PURE_PYTHON_ENVS = (PURE_PYTHON_ENV, "SMATUI_PURE_PYTHON")
 
 
 def require_compiled_simcore():
     """The simulated rig's compiled core (smatui/rig/_simcore.c), or a failure that says how to build it."""
+    pure = [name for name in PURE_PYTHON_ENVS if os.environ.get(name) == "1"]
+    if "SMATUI_PURE_PYTHON" in pure:
+        pytest.skip("SMATUI_PURE_PYTHON=1: the simulated rig runs its Python versions")
     try:
         from smatui.rig import _simcore
     except ImportError as exc:
-        if os.environ.get(PURE_PYTHON_ENV) == "1":
+        if pure:
             pytest.skip(f"{PURE_PYTHON_ENV}=1: the compiled core of the simulated rig is not built here")
         pytest.fail(
             f"the compiled core of the simulated rig is not built ({exc}): install with a C compiler present "

@@ -39,12 +39,13 @@ class FakeNow:
 class RigBox:
     """Builds the app's rig and keeps it for the test to inspect afterwards."""
 
-    def __init__(self, **rig_kwargs) -> None:
+    def __init__(self, rig_class: type[SimulatedRig] = SimulatedRig, **rig_kwargs) -> None:
+        self.rig_class = rig_class
         self.kwargs = rig_kwargs
         self.rig: SimulatedRig | None = None
 
     def __call__(self, clock):
-        self.rig = SimulatedRig(clock=clock, **self.kwargs)
+        self.rig = self.rig_class(clock=clock, **self.kwargs)
         return self.rig
 
 

@@ -7,6 +7,7 @@ import pytest
 
 from smatui.cli import main
 from smatui.procedures import bench
+from smatui.rig.sim import SimulatedRig
 from smatui.store.bundles import BundleRegistry
 from smatui.tui.app import SmaApp
 from smatui.tui.screens.dialogs import ConfirmDialog
@@ -24,17 +25,23 @@ def _free(sessions) -> bool:
     return True
 
 
-def _record_duties(rig) -> list:
+class DutyRecordingRig(SimulatedRig):
+    """The simulated rig, keeping every duty vector it is asked for (a subclass: the compiled rig's methods
+    cannot be replaced on an instance)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.asked: list = []
+
+    def set_duties(self, duties) -> None:
+        self.asked.append(tuple(duties))
+        super().set_duties(duties)
+
+
+def _record_duties(rig: DutyRecordingRig) -> list:
     """Every duty vector the rig is asked for, from now on."""
-    asked: list = []
-    real = rig.set_duties
-
-    def set_duties(duties):
-        asked.append(tuple(duties))
-        real(duties)
-
-    rig.set_duties = set_duties
-    return asked
+    rig.asked.clear()
+    return rig.asked
 
 
 async def _open(pilot, app, cycles="100"):
@@ -50,7 +57,7 @@ async def _open(pilot, app, cycles="100"):
 
 async def test_a_bundle_running_elsewhere_is_refused_with_one_line_and_nothing_heats(tmp_path):
     register(tmp_path)
-    box = RigBox()
+    box = RigBox(DutyRecordingRig)
     sessions = tmp_path / "sessions"
     app = SmaApp(make_settings(tmp_path, box, speed=1.0))
     async with app.run_test(size=(120, 50)) as pilot:
@@ -119,7 +126,7 @@ async def test_the_run_lock_is_let_go_when_the_run_raises(tmp_path, monkeypatch)
 
 async def test_the_run_lock_is_let_go_when_the_app_quits_mid_run(tmp_path):
     register(tmp_path)
-    box = RigBox()
+    box = RigBox(DutyRecordingRig)
     app = SmaApp(make_settings(tmp_path, box, speed=1.0))
     async with app.run_test(size=(120, 50)) as pilot:
         screen = await _open(pilot, app)
@@ -158,7 +165,7 @@ async def test_a_calibration_takes_the_lock_too(tmp_path):
     from smatui.tui.screens.calibration import CalibrationScreen
 
     register(tmp_path)
-    box = RigBox()
+    box = RigBox(DutyRecordingRig)
     sessions = tmp_path / "sessions"
     app = SmaApp(make_settings(tmp_path, box))
     async with app.run_test(size=(120, 50)) as pilot:
