@@ -1,8 +1,9 @@
 """The hot path (the control loop and the simulated rig), compiled by mypyc from its own Python source.
 
 ``setup.py`` compiles ``HOT_MODULES`` with mypyc where the install can (a C compiler, and mypy at build time),
-which makes a simulated trial about 1.4x faster. The code is the same either way: the compiled module is built
-from the ``.py`` beside it, and without a compiler the install goes on with the Python source alone.
+which makes a simulated trial 1.4-1.9 times faster (benchmarks/sim_speed.py). The code is the same either way:
+the compiled module is built from the ``.py`` beside it, and without a compiler the install goes on with the
+Python source alone.
 
 Python imports an extension module before a source file of the same name, so an edited ``.py`` would be shadowed
 by an older build. The build therefore records each source's SHA-256 (``BUILD_RECORD``), and ``use_source_if_stale``
