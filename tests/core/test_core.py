@@ -88,10 +88,13 @@ def test_window_rule():
 
 
 def test_core_imports_nothing_else_of_smatui():
+    # The compiled hot path's shared library (smatui._hot__mypyc, where the compiled core.clock's code lives) is
+    # no module of another layer: it runs a module's code only when that module itself is imported.
     code = (
         "import sys, smatui.core.errors, smatui.core.phases, smatui.core.status, smatui.core.faults, "
-        "smatui.core.windows, smatui.core.model, smatui.core.clock, smatui.core.limits; "
-        "print(sorted(m for m in sys.modules if m.startswith('smatui.') and not m.startswith('smatui.core')))"
+        "smatui.core.windows, smatui.core.model, smatui.core.clock, smatui.core.limits, smatui.core.hot_path; "
+        "print(sorted(m for m in sys.modules if m.startswith('smatui.') and not m.startswith('smatui.core') "
+        "and m != 'smatui._hot__mypyc'))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
