@@ -50,7 +50,6 @@ def test_every_hot_module_is_the_compiled_one_when_built():
     for name in HOT_MODULES:
         module = importlib.import_module(name)
         assert not module.__file__.endswith(".py"), f"{name} was imported from its source: {module.__file__}"
-    assert hot_path.running_compiled()
 
 
 # A fault-free trial and one with a fault injected mid-run, each run to its end; printed as digests.

@@ -22,8 +22,7 @@ from ..core.status import RunStatus
 from ..core.windows import paper_window
 from ..rig.base import SENSOR_FAULT_BITS, ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
 from ..rig.capabilities import applied_duties
-from ..store.rows import RowBuffer
-from ..store.session import SessionWriteError
+from ..store.session import SessionWriteError, SessionWriter
 from .generators import GeneratorStep
 from .listener import RunListener
 from .loop_watchdog import DEFAULT_MARGIN_S, LoopWatchdog
@@ -151,8 +150,7 @@ class ControlLoop:
         self._watchdog: LoopWatchdog | None = None
         # A session writer's row buffer takes each period's row directly (a compiled call, see store/rows.py);
         # any other writer gets append_sample.
-        rows = getattr(writer, "sample_rows", None)
-        self._sample_rows = rows if isinstance(rows, RowBuffer) else None
+        self._sample_rows = writer.sample_rows if isinstance(writer, SessionWriter) else None
 
     @property
     def listener(self) -> RunListener:

@@ -114,9 +114,3 @@ def use_source_if_stale() -> str | None:
 def pure_python_requested() -> bool:
     """SMATUI_PURE_PYTHON=1: the Python source and the simulated rig's Python core, whatever is built."""
     return os.environ.get(PURE_PYTHON_ENV) == "1"
-
-
-def running_compiled() -> bool:
-    """True when the hot modules imported so far in this process (at least one) are the compiled ones."""
-    loaded = [sys.modules[m] for m in HOT_MODULES if m in sys.modules]
-    return bool(loaded) and not any(str(getattr(m, "__file__", "")).endswith(".py") for m in loaded)

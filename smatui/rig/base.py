@@ -10,7 +10,7 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 from ..core.errors import SmatuiError
@@ -77,29 +77,6 @@ class Sample:
         if not bits and not math.isfinite(self.temps_c[channel]):
             bits = ChannelStatus.TC_OPEN
         return ChannelStatus(bits) if bits else ChannelStatus.OK
-
-
-_new_object = object.__new__
-_SAMPLE_SETTERS = tuple(Sample.__dict__[f.name].__set__ for f in fields(Sample))
-
-
-def new_sample(
-    t_s: float, temps_c: tuple[float, ...], force_n: float, channel_status: tuple[int, ...], status: int, seq: int
-) -> Sample:
-    """``Sample(...)`` for a backend's once-a-period read: the same frozen object, built for half the cost.
-
-    A frozen dataclass' ``__init__`` goes through ``object.__setattr__`` for every field; the slot
-    descriptors set the same fields directly (tests/rig/test_sim_speed_paths.py compares the two).
-    """
-    s = _new_object(Sample)
-    set_t, set_temps, set_force, set_channel, set_status, set_seq = _SAMPLE_SETTERS
-    set_t(s, t_s)
-    set_temps(s, temps_c)
-    set_force(s, force_n)
-    set_channel(s, channel_status)
-    set_status(s, status)
-    set_seq(s, seq)
-    return s
 
 
 @dataclass(frozen=True, slots=True)

@@ -24,7 +24,7 @@ import math
 import random
 import threading
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import ClassVar, cast
 
 import numpy as np
@@ -33,7 +33,7 @@ from mypy_extensions import mypyc_attr
 from ..core.clock import Clock, VirtualClock
 from ..core.hot_path import pure_python_requested
 from ..core.model import ThermalModel
-from .base import _SAMPLE_SETTERS, ChannelStatus, LinkLost, RigInfo, RigStatus, Sample, clamp_duty
+from .base import ChannelStatus, LinkLost, RigInfo, RigStatus, Sample, clamp_duty
 from .plant import LiftLoad, LiftParams, PlantParams, WirePlant, draw_bundle
 
 FAULT_KINDS = (
@@ -50,7 +50,6 @@ FAULT_KINDS = (
 _OPEN_KINDS = ("open_tc", "tc_open")
 DETACHED_NOISE_C = 0.25  # what a loose junction reads around room temperature
 
-_new_object = object.__new__
 # Status bits as plain ints for the per-sample hot path.
 _TC_OPEN_OFF = int(ChannelStatus.TC_OPEN | ChannelStatus.HEATER_DISABLED)
 _SENSOR_MISSING_OFF = int(ChannelStatus.SENSOR_MISSING | ChannelStatus.HEATER_DISABLED)
@@ -68,6 +67,30 @@ def _readings_py(values: list[float], z: list[float], noise: float, step: float)
     amplifiers' readings. The reference version: _simcore.c's readings() does the same, and is used when built."""
     magic = ROUND_MAGIC
     return tuple([((v + zi * noise) / step + magic - magic) * step for v, zi in zip(values, z)])
+
+
+_new_object = object.__new__
+_SAMPLE_SETTERS = tuple(Sample.__dict__[f.name].__set__ for f in fields(Sample))
+
+
+def new_sample(
+    t_s: float, temps_c: tuple[float, ...], force_n: float, channel_status: tuple[int, ...], status: int, seq: int
+) -> Sample:
+    """``Sample(...)`` for the once-a-period read: the same frozen object, built for half the cost (here, in the
+    compiled hot path, so that the read calls it natively).
+
+    A frozen dataclass' ``__init__`` goes through ``object.__setattr__`` for every field; the slot
+    descriptors set the same fields directly (tests/rig/test_sim_speed_paths.py compares the two).
+    """
+    s = _new_object(Sample)
+    set_t, set_temps, set_force, set_channel, set_status, set_seq = _SAMPLE_SETTERS
+    set_t(s, t_s)
+    set_temps(s, temps_c)
+    set_force(s, force_n)
+    set_channel(s, channel_status)
+    set_status(s, status)
+    set_seq(s, seq)
+    return s
 
 
 try:  # compiled where setup.py found a C compiler; the same numbers either way
@@ -257,16 +280,7 @@ class SimulatedRig:
             if self._watchdog_tripped:
                 status |= _WATCHDOG_HEAT_EXPIRED
             self._seq += 1
-            # new_sample's body, here: compiled, this saves a call into its Python every period.
-            sample = _new_object(Sample)
-            set_t, set_temps, set_force, set_channel, set_status, set_seq = _SAMPLE_SETTERS
-            set_t(sample, self._t)
-            set_temps(sample, temps)
-            set_force(sample, force)
-            set_channel(sample, self._no_flags)
-            set_status(sample, status)
-            set_seq(sample, self._seq)
-            return sample
+            return new_sample(self._t, temps, force, self._no_flags, status, self._seq)
 
     def _read_sample_faulted(self) -> Sample:
         # With injected faults (or after a board reset): the plain code, one draw per reading.

@@ -11,9 +11,9 @@ from numpy.lib import recfunctions as rfn
 
 from smatui.core.clock import VirtualClock
 from smatui.procedures.fatigue import TrialSpec, run_trial
-from smatui.rig.base import RigStatus, Sample, new_sample
+from smatui.rig.base import RigStatus, Sample
 from smatui.rig.plant import Bundle, LiftParams, PlantParams, WirePlant
-from smatui.rig.sim import ROUND_MAGIC, Fault, SensorNoise, SimulatedRig
+from smatui.rig.sim import ROUND_MAGIC, Fault, SensorNoise, SimulatedRig, new_sample
 from smatui.store.session import read_session
 
 OLD_CYCLE_FIELDS = (
