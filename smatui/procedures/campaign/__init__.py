@@ -27,17 +27,17 @@ from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
-from ..analysis import maxlife
-from ..analysis.adaptive import AdaptiveRule, Answer, extension_cycles, next_temperature
-from ..analysis.stopping import StopRule, extension_rule
-from ..control.generators import CONTROLLERS, make_generator
-from ..control.listener import RunListener
-from ..core import limits
-from ..store.locks import campaign_in_use
-from ..store.session import SessionError, check_plain_name, read_session
-from ..store.toml_write import dumps
-from .fatigue import TrialError, TrialOptions, TrialSpec, run_trial
-from .resume import resume_point, run_resumed_trial
+from ...analysis import maxlife
+from ...analysis.adaptive import AdaptiveRule, Answer, extension_cycles, next_temperature
+from ...analysis.stopping import StopRule, extension_rule
+from ...control.generators import CONTROLLERS, make_generator
+from ...control.listener import RunListener
+from ...core import limits
+from ...store.locks import campaign_in_use
+from ...store.session import SessionError, check_plain_name, read_session
+from ...store.toml_write import dumps
+from ..fatigue import TrialError, TrialOptions, TrialSpec, run_trial
+from ..resume import resume_point, run_resumed_trial
 
 PLAN_FORMAT = "smatui-campaign"
 PLAN_VERSION = 1
@@ -498,8 +498,8 @@ class _Analysis:
 
 def _analysis(sessions_dir, plan: CampaignPlan, statuses: list[TrialStatus]) -> _Analysis:
     """The report over the campaign's finished trials, with its points per generator."""
-    from ..analysis.report import analyse
-    from ..analysis.sessions import load_trials
+    from ...analysis.report import analyse
+    from ...analysis.sessions import load_trials
 
     paths = [p for t in statuses if t.state == "done" for p in t.sessions]
     if not paths:
@@ -647,7 +647,7 @@ def run_job(
     already fitted), a ``listener`` that can stop the trial's loop, and ``extra_metadata`` (an interlock's
     override). Without them the job opens its own rig, as the CLI and the worker processes do.
     """
-    from ..store.bundles import BundleRegistry
+    from ...store.bundles import BundleRegistry
 
     registry = BundleRegistry(job.sessions_dir)
     with ExitStack() as held:
@@ -659,7 +659,7 @@ def run_job(
 
 
 def _run_job(job: TrialJob, registry, *, rig, clock, listener, extra_metadata) -> dict:
-    from . import bench
+    from .. import bench
 
     own_rig = rig is None
     if own_rig:
@@ -726,7 +726,7 @@ def _job(sessions_dir, plan: CampaignPlan, st: TrialStatus, rig: str, speed, por
 
 
 def _record(sessions_dir, plan: CampaignPlan, out: dict) -> None:
-    from ..store.bundles import BundleRegistry
+    from ...store.bundles import BundleRegistry
 
     trial = plan.trials[out["index"] - 1]
     try:
@@ -836,8 +836,8 @@ def _run_campaign(sessions_dir, name, rig, speed, port, workers, on_trial, run_o
 def plant_recommended_c(status: CampaignStatus) -> float | None:
     """The simulated plant's own answer over the campaign's tested range (needs the analysis' plant curve)."""
     try:
-        from ..rig.plant import PlantParams
-        from .demo import plant_recommended_c as plant_answer  # from the maximum-life analysis work
+        from ...rig.plant import PlantParams
+        from ..demo import plant_recommended_c as plant_answer  # from the maximum-life analysis work
     except ImportError:
         return None
     temps = [t.trial.t_set_c for t in status.trials]
