@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 from smatui.procedures import campaign
+from smatui.procedures.campaign import runner
 
 _run_job = campaign.run_job
 
@@ -36,7 +37,7 @@ def main() -> None:
     ap.add_argument("--cycles", type=int, default=100)
     ap.add_argument("--grid", default="paper")
     args = ap.parse_args()
-    campaign.run_job = timed_job  # the campaign's pool and its one-at-a-time path both call it by this name
+    runner.run_job = timed_job  # the campaign's pool and its one-at-a-time path both call it by this name
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
         campaign.new_campaign("bench", folder, grid=args.grid, cycles=args.cycles, seed=0)

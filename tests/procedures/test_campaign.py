@@ -12,6 +12,7 @@ import pytest
 from smatui.analysis.adaptive import AdaptiveRule
 from smatui.analysis.stopping import extension_rule
 from smatui.procedures import campaign as cp
+from smatui.procedures.campaign import runner
 from smatui.store.bundles import BundleRegistry
 
 
@@ -117,8 +118,8 @@ def test_run_then_status_then_nothing_left(tmp_path):
 
 def test_a_real_rig_stops_after_one_trial_for_the_hot_swap(tmp_path, monkeypatch):
     cp.new_campaign("swap", tmp_path, grid="120,160", controllers=["C2"], cycles=2)
-    real_run_job = cp.run_job
-    monkeypatch.setattr(cp, "run_job", lambda job: real_run_job(cp.TrialJob(**{**job.__dict__, "rig": "sim"})))
+    real_run_job = cp.run_job  # replaced where run_campaign looks it up
+    monkeypatch.setattr(runner, "run_job", lambda job: real_run_job(cp.TrialJob(**{**job.__dict__, "rig": "sim"})))
     run = cp.run_campaign(tmp_path, "swap", rig="serial")
     assert len(run.ran) == 1 and run.stopped_for.startswith("fit bundle swap-02-C2-160 next")
     run = cp.run_campaign(tmp_path, "swap", rig="serial")
@@ -223,7 +224,7 @@ def test_a_full_disk_while_saving_the_plan_keeps_the_old_plan_and_says_so(tmp_pa
     def no_space(fd):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(cp.os, "fsync", no_space)
+    monkeypatch.setattr(os, "fsync", no_space)  # the one save_plan (campaign/plan.py) calls
     with pytest.raises(cp.CampaignError, match="No space left on device.*the plan as it was before is unchanged"):
         cp.save_plan(plan, tmp_path)
     assert path.read_bytes() == before
