@@ -14,13 +14,13 @@ from smatui.store.session import read_session
 from smatui.tui.app import SmaApp
 from smatui.tui.screens.campaign import (
     CampaignScreen,
-    NewCampaignDialog,
     next_line,
     plan_rows,
     progress_line,
     recommendation_lines,
 )
 from smatui.tui.screens.dialogs import ConfirmDialog, OverrideDialog
+from smatui.tui.screens.new_campaign import NewCampaignDialog
 from smatui.tui.widgets.finf_plot import plot_lines
 
 from .conftest import RigBox, make_settings, text, wait_for

@@ -1,12 +1,12 @@
 """Campaigns: the plan, progress over the whole campaign, the F_inf-against-T_SET curve, and what comes next.
 
-Lists the campaigns in the sessions folder (``*.campaign.toml``), creates one (``procedures.campaign.new_campaign``
-does the checks), and shows the selected one: the plan as a table, trials and rig time done and left, the long-life
-points per generator as a character plot that grows as trials finish, the recommendation (or why there is none)
-and the next step. "Run" calls ``run_campaign`` in a procedure thread: on the simulated rig it runs every remaining
-trial; on a real rig it runs one and stops for the hot swap, which the screen shows as "next: fit a fresh bundle
-for C2 at 160 degC". Every way out (abort, escape, F2, quitting, an error) stops the trial's loop, heaters off.
-The status is read from the session files in a worker thread, never in the UI.
+Lists the campaigns in the sessions folder (``*.campaign.toml``), creates one (the form is ``new_campaign.py``;
+``procedures.campaign.new_campaign`` does the checks), and shows the selected one: the plan as a table, trials and
+rig time done and left, the long-life points per generator as a character plot that grows as trials finish, the
+recommendation (or why there is none) and the next step. "Run" calls ``run_campaign`` in a procedure thread: on the
+simulated rig it runs every remaining trial; on a real rig it runs one and stops for the hot swap, which the screen
+shows as "next: fit a fresh bundle for C2 at 160 degC". Every way out (abort, escape, F2, quitting, an error) stops
+the trial's loop, heaters off. The status is read from the session files in a worker thread, never in the UI.
 """
 
 from __future__ import annotations
@@ -18,17 +18,14 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, VerticalScroll
 from textual.markup import escape
-from textual.screen import ModalScreen
-from textual.widgets import Button, Checkbox, DataTable, Footer, Header, Input, Label, Select, Static
+from textual.widgets import DataTable, Footer, Header, Static
 from textual.widgets.data_table import CellDoesNotExist, ColumnDoesNotExist, RowDoesNotExist
 
 from ...core.errors import SmatuiError
 from ...core.faults import FaultRecord
-from ...core.limits import LimitError, parse
 from ...core.status import RunStatus
 from ...procedures import campaign as cp
 from ..faults import word_fault
-from ..fields import FieldError, whole_number
 from ..messages import (
     CampaignStatusReady,
     CampaignTrialDone,
@@ -42,6 +39,7 @@ from ..widgets.rig_bar import RigBar
 from ..widgets.run_panel import fmt_duration
 from .base import StepScreen
 from .dialogs import ConfirmDialog, FaultDialog, OverrideDialog
+from .new_campaign import NewCampaignDialog
 
 RUN_KEY = "ctrl+s"
 BENIGN_EVENTS = {"start", "end", "heaters_off", "paused", "resumed", "force_saturated", "heat_held", "heat_released"}
@@ -147,94 +145,6 @@ def _grid_temps(plan: cp.CampaignPlan) -> list[float]:
         if t.t_set_c not in seen:
             seen.append(t.t_set_c)
     return seen
-
-
-def friendly(exc: BaseException) -> str:
-    """The procedures' one-line message, in the form's words (the CLI's flag names become field names)."""
-    return str(exc).replace("--grid", "Grid").replace("--controllers", "Controllers")
-
-
-# --- creating a campaign ------------------------------------------------------------------------------------
-class NewCampaignDialog(ModalScreen[str | None]):
-    """The campaign form; dismisses the new campaign's name, or None. Bad input: one line saying what to do."""
-
-    BINDINGS = [Binding("ctrl+s", "create", "Create"), Binding("escape", "cancel", "Cancel")]
-
-    def __init__(self, sessions_dir, default_cycles: int = 100) -> None:
-        super().__init__()
-        self.sessions_dir = sessions_dir
-        self.default_cycles = default_cycles
-
-    def compose(self) -> ComposeResult:
-        with VerticalScroll(id="dialog", classes="dialog new-campaign"):
-            yield Static("[b]New campaign[/b]   Tab moves between fields; ctrl+s creates it.", classes="section")
-            for fid, label, value, hint in (
-                ("camp-name", "Name", "", "a plain name, e.g. paper14"),
-                ("camp-grid", "Grid", "paper", "'paper' (14 trials) or temperatures 100,140,180 degC"),
-                ("camp-cycles", "Cycles per trial", str(self.default_cycles), "100 in the paper"),
-                ("camp-seed", "Seed", "0", "the simulated bundles' draws (0 to 4294967295)"),
-            ):
-                with Horizontal(classes="field"):
-                    yield Label(label, classes="field-label")
-                    yield Input(value, placeholder=hint, id=fid, tooltip=hint)
-            with Horizontal(classes="field"):
-                yield Label("Generators", classes="field-label")
-                yield Select(
-                    [("C1 and C2", "C1,C2"), ("C1 only", "C1"), ("C2 only", "C2")],
-                    value="C1,C2",
-                    allow_blank=False,
-                    id="camp-controllers",
-                )
-            yield Checkbox("Adaptive (each next T_SET chosen from the data; no grid)", id="camp-adaptive")
-            yield Static("", id="camp-error", classes="line -error")
-            with Horizontal(classes="buttons"):
-                yield Button("Create (ctrl+s)", id="create", variant="primary")
-                yield Button("Cancel (escape)", id="cancel")
-
-    def on_mount(self) -> None:
-        self.query_one("#camp-error").display = False
-        for inp in self.query(Input):
-            inp.cursor_blink = self.app.settings.animations
-        self.query_one("#camp-name", Input).focus()
-
-    def on_button_pressed(self, event: Button.Pressed) -> None:
-        self.action_create() if event.button.id == "create" else self.action_cancel()
-
-    def on_input_submitted(self, event: Input.Submitted) -> None:
-        self.focus_next()
-
-    def value(self, fid: str) -> str:
-        return self.query_one(f"#{fid}", Input).value.strip()
-
-    def fail(self, message: str) -> None:
-        line = self.query_one("#camp-error", Static)
-        line.update(f"Cannot create: {escape(message)}")
-        line.display = True
-
-    def action_create(self) -> None:
-        try:
-            cycles = parse(
-                "cycles", str(whole_number(self.value("camp-cycles"), "Cycles per trial")), "Cycles per trial"
-            )
-            seed = parse("seed", str(whole_number(self.value("camp-seed"), "Seed")), "Seed")
-            if not self.value("camp-name"):
-                raise FieldError("Name is empty: type a plain name such as paper14")
-            plan = cp.new_campaign(
-                self.value("camp-name"),
-                self.sessions_dir,
-                grid=self.value("camp-grid") or "paper",
-                controllers=str(self.query_one("#camp-controllers", Select).value).split(","),
-                cycles=cycles,
-                adaptive=self.query_one("#camp-adaptive", Checkbox).value,
-                seed=seed,
-            )
-        except (FieldError, LimitError, SmatuiError, OSError) as exc:
-            self.fail(friendly(exc))
-            return
-        self.dismiss(plan.name)
-
-    def action_cancel(self) -> None:
-        self.dismiss(None)
 
 
 # --- the campaign screen ------------------------------------------------------------------------------------
