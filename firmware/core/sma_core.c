@@ -32,8 +32,10 @@ void sma_core_init(sma_core *c, const sma_config *cfg, uint32_t now_ms, sma_tx_f
     sma_decoder_init(&c->dec);
     c->tx = tx;
     c->tx_ctx = tx_ctx;
-    for (uint8_t w = 0; w < SMA_MAX_WIRES; w++)
+    for (uint8_t w = 0; w < SMA_MAX_WIRES; w++) {
         c->temp_c16[w] = SMA_TEMP_INVALID;
+        c->quiet_since_ms[w] = now_ms; /* every heater is off from reset: the watch arms after the settle time */
+    }
     c->last_cmd_ms = now_ms;
     c->last_heat_ms = now_ms;
     sma_hx_check_init(&c->hx_check);
@@ -109,17 +111,45 @@ static uint8_t set_config(sma_core *c, uint8_t param, int32_t v, uint32_t now_ms
     return SMA_R_OK;
 }
 
-static void clear_faults(sma_core *c, uint32_t now_ms) {
+/* A wire whose latch may be released: below the cut-off, and (after uncommanded heat) back within half the rise
+ * bound of the reading it had before it heated by itself. */
+static uint8_t wire_cooled(const sma_core *c, uint8_t w) {
+    if (!c->have_temp[w] || c->sensor_bits[w])
+        return 0;
+    if (c->temp_c16[w] >= c->cfg.cutoff_c16)
+        return 0;
+    return !c->uncommanded_latched[w] || c->temp_c16[w] <= c->quiet_ref_c16[w] + SMA_UH_RISE_C16 / 2;
+}
+
+/* CLEAR_FAULT: the link watchdog, an expired heat permission and the reboot flag; with SMA_CLEAR_TEMP_LATCHES
+ * also the over-temperature and uncommanded-heat latches of wires that have cooled (the host sends that only on
+ * the operator's word). It renews no permission to heat and drops every request: nothing heats again before a
+ * fresh SET_DUTY, and that SET_DUTY may start a new SEQ count (a host that reconnected). */
+static void clear_faults(sma_core *c, uint8_t flags, uint32_t now_ms) {
     c->wd_tripped = 0;
     c->heat_expired = 0;
     c->reset_seen = 0;
     c->last_cmd_ms = now_ms;
-    c->last_heat_ms = now_ms;
+    c->have_duty_seq = 0;
+    memset(c->req_duty, 0, sizeof(c->req_duty));
+    if (!(flags & SMA_CLEAR_TEMP_LATCHES))
+        return;
     for (uint8_t w = 0; w < SMA_MAX_WIRES; w++) {
-        /* An over-temperature latch only clears once the wire has cooled below the cut-off. */
-        if (!(c->have_temp[w] && c->temp_c16[w] >= c->cfg.cutoff_c16))
-            c->overtemp_latched[w] = 0;
+        if (!wire_cooled(c, w))
+            continue;
+        c->overtemp_latched[w] = 0;
+        if (c->uncommanded_latched[w]) {
+            c->uncommanded_latched[w] = 0;
+            c->quiet_armed[w] = 0;
+            c->quiet_since_ms[w] = now_ms;
+        }
     }
+}
+
+/* A SET_DUTY whose SEQ is not ahead of the last one taken (the same frame again, or an older one) is a replay. */
+static uint8_t duty_seq_fresh(const sma_core *c, uint8_t seq) {
+    uint8_t ahead = (uint8_t)(seq - c->last_duty_seq);
+    return !c->have_duty_seq || (ahead != 0 && ahead < 128);
 }
 
 static void handle(sma_core *c, const sma_frame *f, uint32_t now_ms) {
@@ -127,15 +157,20 @@ static void handle(sma_core *c, const sma_frame *f, uint32_t now_ms) {
     c->rx_frames++;
     switch (f->type) {
     case SMA_T_HELLO_REQ:
-        c->last_cmd_ms = now_ms;
-        sma_core_send_hello(c);
-        return;
     case SMA_T_GET_CONFIG:
-        c->last_cmd_ms = now_ms;
-        send_config(c);
-        return;
     case SMA_T_PING:
-        break;
+        if (f->len != 0) {
+            r = SMA_R_BAD_LENGTH; /* answered with an ACK, not a HELLO or CONFIG: the host sees the refusal */
+            break;
+        }
+        if (f->type == SMA_T_PING)
+            break;
+        c->last_cmd_ms = now_ms;
+        if (f->type == SMA_T_HELLO_REQ)
+            sma_core_send_hello(c);
+        else
+            send_config(c);
+        return;
     case SMA_T_SET_DUTY: {
         uint8_t n = f->len ? f->payload[0] : 0xFF;
         if (f->len == 0 || n > SMA_MAX_WIRES || f->len != 1 + 2 * n) {
@@ -150,10 +185,17 @@ static void handle(sma_core *c, const sma_frame *f, uint32_t now_ms) {
         }
         if (r != SMA_R_OK)
             break;
-        /* After a watchdog trip nothing heats until the host has cleared the fault and asks again. */
-        if (!c->wd_tripped)
-            memcpy(c->req_duty, d, sizeof(d));
-        c->last_heat_ms = now_ms; /* only the control loop's own duty command renews the permission to heat */
+        if (!duty_seq_fresh(c, f->seq)) {
+            r = SMA_R_OLD_SEQ; /* a replayed frame neither heats nor renews anything, nor feeds the watchdog */
+            break;
+        }
+        c->last_duty_seq = f->seq;
+        c->have_duty_seq = 1;
+        /* After a watchdog trip or a reset nothing heats until the host has cleared the fault and asks again. */
+        if (c->wd_tripped || c->reset_seen)
+            break;
+        memcpy(c->req_duty, d, sizeof(d));
+        c->last_heat_ms = now_ms; /* only the control loop's own, fresh duty command renews the permission to heat */
         break;
     }
     case SMA_T_SET_CONFIG:
@@ -164,11 +206,15 @@ static void handle(sma_core *c, const sma_frame *f, uint32_t now_ms) {
         r = set_config(c, f->payload[0], (int32_t)sma_get_u32(f->payload + 1), now_ms);
         break;
     case SMA_T_CLEAR_FAULT:
-        if (f->len != 0) {
+        if (f->len > 1) {
             r = SMA_R_BAD_LENGTH;
             break;
         }
-        clear_faults(c, now_ms);
+        if (f->len == 1 && (f->payload[0] & ~SMA_CLEAR_TEMP_LATCHES)) {
+            r = SMA_R_BAD_VALUE;
+            break;
+        }
+        clear_faults(c, f->len ? f->payload[0] : 0, now_ms);
         break;
     default: r = SMA_R_UNKNOWN_TYPE; break;
     }
@@ -219,6 +265,35 @@ uint32_t sma_core_ms_to_telemetry(const sma_core *c, uint32_t now_ms) {
     return d > 0 ? (uint32_t)d : 0;
 }
 
+/* The uncommanded-heat watch of one wire (see SMA_UH_* in sma_core.h), from the duty applied in the last pass. */
+static void watch_uncommanded(sma_core *c, uint8_t w, uint32_t now_ms) {
+    if (c->applied_duty[w]) {
+        c->quiet_armed[w] = 0;
+        c->quiet_since_ms[w] = now_ms;
+        return;
+    }
+    if (!c->have_temp[w] || c->sensor_bits[w] || c->uncommanded_latched[w])
+        return; /* no usable reading to judge by (the sensor rules turn that wire off anyway) */
+    int16_t t = c->temp_c16[w];
+    if (!c->quiet_armed[w]) {
+        if ((uint32_t)(now_ms - c->quiet_since_ms[w]) < SMA_UH_SETTLE_MS)
+            return;
+        c->quiet_armed[w] = 1;
+        c->quiet_ref_c16[w] = t;
+        c->quiet_since_ms[w] = now_ms;
+        return;
+    }
+    if (t < c->quiet_ref_c16[w]) {
+        c->quiet_ref_c16[w] = t;
+        c->quiet_since_ms[w] = now_ms;
+    } else if (t > c->quiet_ref_c16[w] && (uint32_t)(now_ms - c->quiet_since_ms[w]) >= SMA_UH_TRACK_MS) {
+        c->quiet_ref_c16[w]++;
+        c->quiet_since_ms[w] = now_ms;
+    }
+    if ((int32_t)t - c->quiet_ref_c16[w] > SMA_UH_RISE_C16)
+        c->uncommanded_latched[w] = 1;
+}
+
 void sma_core_protect(sma_core *c, uint32_t now_ms) {
     if (!c->wd_tripped && (uint32_t)(now_ms - c->last_cmd_ms) > c->cfg.watchdog_ms) {
         c->wd_tripped = 1;
@@ -235,22 +310,32 @@ void sma_core_protect(sma_core *c, uint32_t now_ms) {
             memset(c->req_duty, 0, sizeof(c->req_duty));
         }
     }
+    /* First the latches, then the outputs: a latch on one wire cuts the supply of all of them. */
+    uint8_t supply_ok = !c->wd_tripped && !c->reset_seen;
+    for (uint8_t w = 0; w < SMA_MAX_WIRES; w++) {
+        watch_uncommanded(c, w, now_ms);
+        if (c->have_temp[w] && c->temp_c16[w] >= c->cfg.cutoff_c16)
+            c->overtemp_latched[w] = 1;
+        if (c->overtemp_latched[w] || c->uncommanded_latched[w])
+            supply_ok = 0; /* the wire's own MOSFET may be what failed: only the supply switch can stop it */
+    }
     for (uint8_t w = 0; w < SMA_MAX_WIRES; w++) {
         uint8_t bits = c->sensor_bits[w];
         if (!c->have_temp[w] || (uint32_t)(now_ms - c->temp_t_ms[w]) > c->cfg.stale_ms)
             bits |= SMA_CH_STALE;
-        if (c->have_temp[w] && c->temp_c16[w] >= c->cfg.cutoff_c16)
-            c->overtemp_latched[w] = 1;
         if (c->overtemp_latched[w])
             bits |= SMA_CH_OVERTEMP;
-        uint8_t off = c->wd_tripped || w >= c->cfg.n_wires ||
+        if (c->uncommanded_latched[w])
+            bits |= SMA_CH_UNCOMMANDED;
+        uint8_t off = !supply_ok || w >= c->cfg.n_wires ||
                       (bits & (SMA_CH_TC_OPEN | SMA_CH_TC_SHORT | SMA_CH_TC_RANGE | SMA_CH_SENSOR_MISSING | SMA_CH_STALE |
-                               SMA_CH_OVERTEMP));
+                               SMA_CH_OVERTEMP | SMA_CH_UNCOMMANDED));
         if (off)
             bits |= SMA_CH_HEATER_DISABLED;
         c->applied_duty[w] = off ? 0 : c->req_duty[w];
         c->ch_status[w] = bits;
     }
+    c->master_enable = supply_ok;
     uint8_t st = 0;
     if (!c->have_hx || (uint32_t)(now_ms - c->hx_t_ms) > SMA_HX_MISSING_MS)
         st |= SMA_ST_FORCE_MISSING;
@@ -264,6 +349,8 @@ void sma_core_protect(sma_core *c, uint32_t now_ms) {
         st |= SMA_ST_HEAT_EXPIRED;
     if (c->hx_check.flags & (SMA_HX_STUCK_LOW | SMA_HX_STUCK_VALUE))
         st |= SMA_ST_FORCE_STUCK;
+    if (!c->master_enable)
+        st |= SMA_ST_SUPPLY_OFF;
     c->status = st;
 }
 

@@ -13,7 +13,7 @@
 extern "C" {
 #endif
 
-#define SMA_FW_VERSION "smatui-fw 0.2.0"
+#define SMA_FW_VERSION "smatui-fw 0.3.0"
 #define SMA_MAX_WIRES 4
 
 /* Per-wire status bits (same values as smatui.rig.base.ChannelStatus). */
@@ -24,6 +24,7 @@ extern "C" {
 #define SMA_CH_OVERTEMP 0x10
 #define SMA_CH_HEATER_DISABLED 0x20
 #define SMA_CH_TC_RANGE 0x40 /* MCP9600 "input range": the EMF is outside the type's range */
+#define SMA_CH_UNCOMMANDED 0x80 /* the wire heated with its duty at 0 (a MOSFET stuck on): latched */
 /* Rig status bits (same values as smatui.rig.base.RigStatus). */
 #define SMA_ST_FORCE_SATURATED 0x01
 #define SMA_ST_FORCE_MISSING 0x02
@@ -31,19 +32,36 @@ extern "C" {
 #define SMA_ST_RESET_SEEN 0x10
 #define SMA_ST_HEAT_EXPIRED 0x20 /* heaters were on and no SET_DUTY came within the watchdog time (latched) */
 #define SMA_ST_FORCE_STUCK 0x40  /* HX711 data line stuck low, or the same count again and again */
+#define SMA_ST_SUPPLY_OFF 0x80   /* the master-enable output is low: the heater supply is cut */
 
 /* Bits in the HELLO "sensors found" byte. */
 #define SMA_FOUND_HX711 0x80
 
-/* Limits on what the host may configure (the firmware refuses anything outside). */
+/* Limits on what the host may configure (the firmware refuses anything outside). The cut-off and the link
+ * watchdog have compile-time ceilings that SET_CONFIG can only stay under: a host (or a corrupt EEPROM) can make
+ * the board stricter, never laxer than this build. */
 #define SMA_TELEM_MIN_MS 20
 #define SMA_TELEM_MAX_MS 1000
 #define SMA_WATCHDOG_MIN_MS 100
-#define SMA_WATCHDOG_MAX_MS 5000
-#define SMA_CUTOFF_MAX_C16 (300 * 16)
+#define SMA_WATCHDOG_MAX_MS 1000
+#define SMA_CUTOFF_MAX_C16 (250 * 16)
 #define SMA_STALE_MIN_MS 50
 #define SMA_STALE_MAX_MS 5000
 #define SMA_HX_MISSING_MS 500 /* no HX711 conversion for this long: force missing */
+
+/* Uncommanded heating (a MOSFET stuck on, a shorted gate driver): a wire whose duty has been 0 for
+ * SMA_UH_SETTLE_MS is watched; its reading may not rise more than SMA_UH_RISE_C16 over the lowest reading seen
+ * since. The settle time covers the heat still on its way when the duty went to 0 (thermocouple lag and the
+ * wires' input dead time, up to about 2.5 s on the lab's wires); 5 degC is far above the MCP9600's noise
+ * (1/16 degC steps, a few tenths of noise) and far below what a wire at full power gains in a second
+ * (tens of degC). The reference follows a warming room slowly (1/16 degC per SMA_UH_TRACK_MS, under
+ * 0.5 degC a minute): heat from a switched-on wire comes within its time constant of 13-31 s, much faster. */
+#define SMA_UH_SETTLE_MS 4000
+#define SMA_UH_RISE_C16 (5 * 16)
+#define SMA_UH_TRACK_MS 7500
+
+/* CLEAR_FAULT's optional payload byte: which latches to release. */
+#define SMA_CLEAR_TEMP_LATCHES 0x01 /* also over-temperature and uncommanded heat, on wires that have cooled */
 
 /* Telemetry payload length for n wires: the v1 part (16 + 7n) and the v2 extension (6 + 2n). */
 #define SMA_TELEM_LEN(n) (22 + 9 * (n))
@@ -87,6 +105,10 @@ typedef struct {
     uint8_t have_temp[SMA_MAX_WIRES];
     uint8_t sensor_bits[SMA_MAX_WIRES];   /* TC_OPEN / TC_SHORT / SENSOR_MISSING from the driver */
     uint8_t overtemp_latched[SMA_MAX_WIRES];
+    uint8_t uncommanded_latched[SMA_MAX_WIRES];
+    uint8_t quiet_armed[SMA_MAX_WIRES];   /* duty 0 long enough: the uncommanded-heat watch is on */
+    int16_t quiet_ref_c16[SMA_MAX_WIRES]; /* lowest reading since (rising slowly with the room) */
+    uint32_t quiet_since_ms[SMA_MAX_WIRES]; /* applied duty 0 since; or the reference's last rise when armed */
     uint8_t chip_id[SMA_MAX_WIRES];       /* 0 none, SMA_MCP_ID_9600 or SMA_MCP_ID_9601 (set by the sketch) */
     uint8_t chip_resets[SMA_MAX_WIRES];   /* times the chip was found reset and re-configured (wraps) */
     uint8_t i2c_recoveries;               /* bus recoveries since boot (wraps) */
@@ -98,7 +120,10 @@ typedef struct {
     sma_hx_check hx_check;
 
     uint32_t last_cmd_ms;   /* any valid command: keeps the link */
-    uint32_t last_heat_ms;  /* SET_DUTY only: the permission to heat */
+    uint32_t last_heat_ms;  /* a fresh SET_DUTY only: the permission to heat */
+    uint8_t last_duty_seq;  /* SEQ of the last SET_DUTY taken: a replayed or older frame renews nothing */
+    uint8_t have_duty_seq;  /* 0 after boot and CLEAR_FAULT: the next SET_DUTY may carry any SEQ */
+    uint8_t master_enable;  /* drive the heater supply's series switch with this (1 = supply on) */
     uint8_t wd_tripped;
     uint8_t heat_expired;
     uint8_t reset_seen;

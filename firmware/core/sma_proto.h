@@ -14,7 +14,7 @@
 extern "C" {
 #endif
 
-#define SMA_PROTO_VERSION 2
+#define SMA_PROTO_VERSION 3
 #define SMA_SYNC0 0xA5
 #define SMA_SYNC1 0x5A
 #define SMA_HEADER_LEN 5 /* sync0 sync1 type seq len */
@@ -40,6 +40,7 @@ extern "C" {
 #define SMA_R_BAD_VALUE 2
 #define SMA_R_UNKNOWN_TYPE 3
 #define SMA_R_UNKNOWN_PARAM 4
+#define SMA_R_OLD_SEQ 5 /* SET_DUTY with the SEQ of an earlier one (a replay): nothing changed */
 
 /* SET_CONFIG parameters */
 #define SMA_P_TELEM_PERIOD_MS 1

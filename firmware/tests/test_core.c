@@ -66,12 +66,26 @@ static void send_cmd(sma_core *c, uint8_t type, uint8_t seq, const uint8_t *payl
     feed(c, fr, n, now);
 }
 
-static void send_duty(sma_core *c, uint16_t d0, uint16_t d1, uint16_t d2, uint16_t d3, uint32_t now) {
+static uint8_t duty_seq; /* a host numbers its frames: each SET_DUTY here carries a new SEQ */
+
+static void send_duty_seq(sma_core *c, uint8_t seq, uint16_t d0, uint16_t d1, uint16_t d2, uint16_t d3, uint32_t now) {
     uint8_t p[9] = {4};
     uint16_t d[4] = {d0, d1, d2, d3};
     for (int i = 0; i < 4; i++)
         sma_put_u16(p + 1 + 2 * i, d[i]);
-    send_cmd(c, SMA_T_SET_DUTY, 0, p, 9, now);
+    send_cmd(c, SMA_T_SET_DUTY, seq, p, 9, now);
+}
+
+static void send_duty(sma_core *c, uint16_t d0, uint16_t d1, uint16_t d2, uint16_t d3, uint32_t now) {
+    send_duty_seq(c, ++duty_seq, d0, d1, d2, d3, now);
+}
+
+static void clear_fault(sma_core *c, uint32_t now) { send_cmd(c, SMA_T_CLEAR_FAULT, 0, NULL, 0, now); }
+
+/* CLEAR_FAULT with the operator's release of the temperature latches. */
+static void release_latches(sma_core *c, uint32_t now) {
+    uint8_t flags = SMA_CLEAR_TEMP_LATCHES;
+    send_cmd(c, SMA_T_CLEAR_FAULT, 0, &flags, 1, now);
 }
 
 static uint8_t last_ack_result(const txbuf *t) {
@@ -242,6 +256,7 @@ static void check_command(const char *line, const char *name, uint8_t type, cons
     txbuf t = {.n = 0};
     sma_core c;
     sma_core_init(&c, NULL, 0, tx_capture, &t);
+    clear_fault(&c, 0); /* a connected host has cleared the boot flag: SET_DUTY is taken */
     t.n = 0;
     feed(&c, fr, n, 5);
     int result = (int)num(line, "result");
@@ -482,6 +497,12 @@ static void test_boot_state(void) {
     CHECK(c.applied_duty[0] == 0 && (c.ch_status[0] & SMA_CH_STALE), "heats without a temperature");
     temps(&c, 40 * 16, 20);
     send_duty(&c, 5000, 5000, 5000, 5000, 20);
+    /* After a reset nothing heats before CLEAR_FAULT, and the supply's master enable stays low. */
+    CHECK(c.applied_duty[0] == 0 && c.req_duty[0] == 0 && !c.master_enable && (c.status & SMA_ST_SUPPLY_OFF),
+          "heats after a reset without CLEAR_FAULT");
+    clear_fault(&c, 20);
+    CHECK(c.applied_duty[0] == 0 && c.master_enable, "CLEAR_FAULT alone heats, or leaves the supply off");
+    send_duty(&c, 5000, 5000, 5000, 5000, 20);
     CHECK(c.applied_duty[0] == 5000 && c.ch_status[0] == 0, "duty not applied: %u status %02x", c.applied_duty[0], c.ch_status[0]);
     /* Config from EEPROM that is corrupt falls back to the defaults. */
     sma_config bad;
@@ -537,26 +558,32 @@ static void test_cutoff(void) {
     txbuf t = {.n = 0};
     sma_core c;
     sma_core_init(&c, NULL, 0, tx_capture, &t);
+    clear_fault(&c, 0);
     temps(&c, 100 * 16, 0);
     send_duty(&c, 8000, 8000, 8000, 8000, 0);
-    CHECK(c.applied_duty[2] == 8000, "no heat");
+    CHECK(c.applied_duty[2] == 8000 && c.master_enable, "no heat");
     sma_core_set_temp(&c, 2, 0, 1, 250 * 16, 10);
     send_duty(&c, 8000, 8000, 8000, 8000, 10);
     CHECK(c.applied_duty[2] == 0 && (c.ch_status[2] & SMA_CH_OVERTEMP) && (c.ch_status[2] & SMA_CH_HEATER_DISABLED),
           "wire at the cut-off still heats");
-    CHECK(c.applied_duty[1] == 8000, "the other wires must keep heating");
+    /* The cut-off drops the supply's master enable: every wire stops (its own MOSFET may be what failed). */
+    CHECK(c.applied_duty[1] == 0 && !c.master_enable && (c.status & SMA_ST_SUPPLY_OFF), "supply kept on at the cut-off");
     /* Cooling below the cut-off does not release the latch by itself, nor does clearing while still hot. */
     sma_core_set_temp(&c, 2, 0, 1, 200 * 16, 20);
     send_duty(&c, 8000, 8000, 8000, 8000, 20);
     CHECK(c.applied_duty[2] == 0, "latch released without the host");
     sma_core_set_temp(&c, 2, 0, 1, 260 * 16, 30);
-    send_cmd(&c, SMA_T_CLEAR_FAULT, 0, NULL, 0, 30);
+    release_latches(&c, 30);
     send_duty(&c, 8000, 8000, 8000, 8000, 30);
     CHECK(c.applied_duty[2] == 0, "cleared while above the cut-off");
+    /* A plain CLEAR_FAULT (what a host sends at connect) never releases a temperature latch, cooled or not. */
     sma_core_set_temp(&c, 2, 0, 1, 100 * 16, 40);
-    send_cmd(&c, SMA_T_CLEAR_FAULT, 0, NULL, 0, 40);
+    clear_fault(&c, 40);
     send_duty(&c, 8000, 8000, 8000, 8000, 40);
-    CHECK(c.applied_duty[2] == 8000, "not released after cooling and clearing");
+    CHECK(c.applied_duty[2] == 0 && (c.ch_status[2] & SMA_CH_OVERTEMP), "a plain CLEAR_FAULT released the cut-off latch");
+    release_latches(&c, 40);
+    send_duty(&c, 8000, 8000, 8000, 8000, 40);
+    CHECK(c.applied_duty[2] == 8000 && c.master_enable, "not released after cooling and the operator's release");
     /* Host-set cut-off. */
     uint8_t p[5] = {SMA_P_CUTOFF_C16};
     sma_put_u32(p + 1, 120 * 16);
@@ -570,6 +597,7 @@ static void test_sensor_faults(void) {
     txbuf t = {.n = 0};
     sma_core c;
     sma_core_init(&c, NULL, 0, tx_capture, &t);
+    clear_fault(&c, 0);
     temps(&c, 60 * 16, 0);
     send_duty(&c, 4000, 4000, 4000, 4000, 0);
     sma_core_set_temp(&c, 1, SMA_CH_TC_OPEN, 0, 0, 10);
@@ -706,6 +734,7 @@ static void test_mcp_rules(void) {
     txbuf t = {.n = 0};
     sma_core c;
     sma_core_init(&c, NULL, 0, tx_capture, &t);
+    clear_fault(&c, 0);
     temps(&c, 60 * 16, 0);
     send_duty(&c, 4000, 4000, 0, 0, 0);
     sma_core_set_temp(&c, 1, SMA_CH_TC_RANGE, 1, 60 * 16, 10);
@@ -797,6 +826,185 @@ static void test_tx_admission(void) {
     CHECK(sma_core_ms_to_telemetry(&c, 30) == 70 && sma_core_ms_to_telemetry(&c, 130) == 0, "time to telemetry");
 }
 
+
+/* Only a fresh SET_DUTY renews the permission to heat: not CLEAR_FAULT, not a replayed frame, not an older SEQ. */
+static void test_fresh_duty_only(void) {
+    txbuf t = {.n = 0};
+    sma_core c;
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    clear_fault(&c, 0);
+    temps(&c, 40 * 16, 0);
+    send_duty_seq(&c, 10, 3000, 0, 0, 0, 0);
+    CHECK(c.applied_duty[0] == 3000, "no heat from a fresh SET_DUTY");
+    /* The same frame byte for byte every 100 ms: refused as a replay, so the permission runs out. */
+    uint32_t off_at = 0;
+    for (uint32_t now = 10; now <= 1500; now += 10) {
+        temps(&c, 40 * 16, now);
+        if (now % 100 == 0) {
+            send_duty_seq(&c, 10, 3000, 0, 0, 0, now);
+            CHECK(last_ack_result(&t) == SMA_R_OLD_SEQ, "replay at %lu ms not refused", (unsigned long)now);
+        }
+        sma_core_update(&c, now);
+        if (!off_at && c.applied_duty[0] == 0)
+            off_at = now;
+    }
+    CHECK(off_at > 500 && off_at <= 510, "a replayed SET_DUTY kept the heater on until %lu ms", (unsigned long)off_at);
+    /* CLEAR_FAULT every 100 ms: it drops the request at once and renews nothing. */
+    clear_fault(&c, 1500);
+    send_duty_seq(&c, 11, 3000, 0, 0, 0, 1500);
+    CHECK(c.applied_duty[0] == 3000, "no heat after clear + fresh duty");
+    int heated_after_clear = 0;
+    for (uint32_t now = 1510; now <= 4500; now += 10) {
+        temps(&c, 40 * 16, now);
+        if (now % 100 == 0)
+            clear_fault(&c, now);
+        sma_core_update(&c, now);
+        if (now >= 1600 && c.applied_duty[0])
+            heated_after_clear = 1;
+    }
+    CHECK(!heated_after_clear, "CLEAR_FAULT kept a heater on");
+    /* Older SEQs are refused, newer ones (across the wrap) taken; after CLEAR_FAULT any SEQ starts a new count. */
+    clear_fault(&c, 4500);
+    send_duty_seq(&c, 250, 1000, 0, 0, 0, 4500);
+    send_duty_seq(&c, 249, 2000, 0, 0, 0, 4510);
+    CHECK(c.req_duty[0] == 1000 && last_ack_result(&t) == SMA_R_OLD_SEQ, "an older SEQ was taken");
+    send_duty_seq(&c, 3, 2500, 0, 0, 0, 4520);
+    CHECK(c.req_duty[0] == 2500 && last_ack_result(&t) == SMA_R_OK, "a SEQ past the wrap was refused");
+    clear_fault(&c, 4530);
+    send_duty_seq(&c, 0, 1500, 0, 0, 0, 4540);
+    CHECK(c.req_duty[0] == 1500, "a reconnected host's first SET_DUTY refused");
+    /* A refused (replayed) SET_DUTY does not feed the link watchdog either. */
+    uint32_t fed = c.last_cmd_ms;
+    send_duty_seq(&c, 0, 1500, 0, 0, 0, 4600);
+    CHECK(c.last_cmd_ms == fed, "a replay fed the link watchdog");
+}
+
+/* The configuration can only be made stricter than the build's ceilings; every type checks its payload length. */
+static void test_ceilings_and_lengths(void) {
+    txbuf t = {.n = 0};
+    sma_core c;
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    uint8_t p[5] = {SMA_P_CUTOFF_C16};
+    sma_put_u32(p + 1, 250 * 16 + 1);
+    send_cmd(&c, SMA_T_SET_CONFIG, 1, p, 5, 0);
+    CHECK(last_ack_result(&t) == SMA_R_BAD_VALUE && c.cfg.cutoff_c16 == 250 * 16, "a cut-off above 250 degC taken");
+    sma_put_u32(p + 1, 200 * 16);
+    send_cmd(&c, SMA_T_SET_CONFIG, 2, p, 5, 0);
+    CHECK(last_ack_result(&t) == SMA_R_OK && c.cfg.cutoff_c16 == 200 * 16, "a lower cut-off refused");
+    p[0] = SMA_P_WATCHDOG_MS;
+    sma_put_u32(p + 1, 1001);
+    send_cmd(&c, SMA_T_SET_CONFIG, 3, p, 5, 0);
+    CHECK(last_ack_result(&t) == SMA_R_BAD_VALUE && c.cfg.watchdog_ms == 500, "a link watchdog above 1 s taken");
+    sma_put_u32(p + 1, 1000);
+    send_cmd(&c, SMA_T_SET_CONFIG, 4, p, 5, 0);
+    CHECK(last_ack_result(&t) == SMA_R_OK && c.cfg.watchdog_ms == 1000, "a 1 s link watchdog refused");
+    /* A config kept by an older firmware (300 degC, 5 s) is not used: the defaults are. */
+    sma_config old;
+    sma_config_defaults(&old);
+    old.cutoff_c16 = 300 * 16;
+    CHECK(!sma_config_valid(&old), "a 300 degC cut-off passes as valid");
+    old.cutoff_c16 = 250 * 16;
+    old.watchdog_ms = 5000;
+    CHECK(!sma_config_valid(&old), "a 5 s watchdog passes as valid");
+    sma_core_init(&c, &old, 0, tx_capture, &t);
+    CHECK(c.cfg.watchdog_ms == 500, "an out-of-ceiling EEPROM config was used");
+    /* PING, HELLO_REQ and GET_CONFIG take no payload: anything else is refused and feeds nothing. */
+    uint8_t junk[2] = {1, 2};
+    const uint8_t types[3] = {SMA_T_PING, SMA_T_HELLO_REQ, SMA_T_GET_CONFIG};
+    for (int i = 0; i < 3; i++) {
+        sma_core_init(&c, NULL, 0, tx_capture, &t);
+        t.n = 0;
+        send_cmd(&c, types[i], 7, junk, (uint8_t)(1 + i % 2), 100);
+        sma_frame out[4];
+        int k = tx_frames(&t, out, 4);
+        CHECK(k == 1 && out[0].type == SMA_T_ACK && out[0].payload[0] == types[i] && out[0].payload[2] == SMA_R_BAD_LENGTH,
+              "type %02x with a payload not refused", types[i]);
+        CHECK(c.last_cmd_ms == 0, "type %02x with a payload fed the link watchdog", types[i]);
+    }
+    /* CLEAR_FAULT: no payload, or one byte of known flags. */
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    send_cmd(&c, SMA_T_CLEAR_FAULT, 1, junk, 2, 0);
+    CHECK(last_ack_result(&t) == SMA_R_BAD_LENGTH && c.reset_seen, "CLEAR_FAULT with two bytes taken");
+    uint8_t bad = 0x02;
+    send_cmd(&c, SMA_T_CLEAR_FAULT, 2, &bad, 1, 0);
+    CHECK(last_ack_result(&t) == SMA_R_BAD_VALUE && c.reset_seen, "CLEAR_FAULT with an unknown flag taken");
+}
+
+/* Uncommanded heating: a wire that heats with its duty at 0 latches, cuts the supply, and is released only by the
+ * operator once it has cooled. */
+/* What an idle host does: a PING (keeps the link, not the heaters), then the firmware's pass. */
+static void tick(sma_core *c, uint32_t now) {
+    send_cmd(c, SMA_T_PING, 1, NULL, 0, now);
+    sma_core_update(c, now);
+}
+
+static void test_uncommanded_heat(void) {
+    txbuf t = {.n = 0};
+    sma_core c;
+    sma_core_init(&c, NULL, 0, tx_capture, &t);
+    clear_fault(&c, 0);
+    uint32_t now = 0;
+    for (; now <= 5000; now += 100) {
+        temps(&c, 30 * 16, now);
+        tick(&c, now);
+    }
+    CHECK(c.quiet_armed[1] && c.master_enable, "the watch did not arm after the settle time");
+    /* Noise and a 4 degC rise: no fault. */
+    sma_core_set_temp(&c, 1, 0, 1, 34 * 16, now);
+    tick(&c, now);
+    CHECK(!c.uncommanded_latched[1], "a 4 degC rise latched");
+    /* A wire heated after a pulse keeps rising for a while after its duty went to 0: no fault during the settle. */
+    send_duty(&c, 5000, 0, 0, 0, now);
+    for (int i = 0; i < 20; i++, now += 100) {
+        sma_core_set_temp(&c, 0, 0, 1, (int16_t)((30 + i) * 16), now);
+        send_duty(&c, 5000, 0, 0, 0, now);
+    }
+    send_duty(&c, 0, 0, 0, 0, now);
+    for (int i = 0; i < 30; i++, now += 100) {
+        sma_core_set_temp(&c, 0, 0, 1, (int16_t)((50 + (i < 25 ? i / 2 : 12)) * 16), now); /* coasts up 12 degC */
+        tick(&c, now);
+    }
+    CHECK(!c.uncommanded_latched[0], "heat still on its way after the pulse latched");
+    /* A room that warms 0.4 degC a minute for half an hour: no fault. */
+    for (int i = 0; i < 1800; i++, now += 1000) {
+        temps(&c, (int16_t)(30 * 16 + i * 16 * 0.4 / 60), now);
+        tick(&c, now);
+    }
+    CHECK(!c.uncommanded_latched[0] && !c.uncommanded_latched[2], "a warming room latched");
+    int16_t room = (int16_t)(30 * 16 + 1800 * 16 * 0.4 / 60);
+    /* A MOSFET stuck on wire 2: its reading climbs with its duty at 0. */
+    int32_t detected_rise = -1;
+    for (int i = 1; i <= 100 && detected_rise < 0; i++, now += 100) {
+        temps(&c, room, now);
+        sma_core_set_temp(&c, 2, 0, 1, (int16_t)(room + i * 16), now); /* 10 degC/s */
+        tick(&c, now);
+        if (c.uncommanded_latched[2])
+            detected_rise = i;
+    }
+    CHECK(detected_rise > 0 && detected_rise <= 6, "a stuck MOSFET caught after %ld degC", (long)detected_rise);
+    CHECK((c.ch_status[2] & SMA_CH_UNCOMMANDED) && (c.ch_status[2] & SMA_CH_HEATER_DISABLED) && !c.master_enable &&
+              (c.status & SMA_ST_SUPPLY_OFF),
+          "uncommanded heat not reported or the supply kept on: ch %02x st %02x", c.ch_status[2], c.status);
+    send_duty(&c, 3000, 0, 0, 0, now);
+    CHECK(c.applied_duty[0] == 0, "another wire heats with the supply cut");
+    /* Released only by the operator's flag, and only once the wire is back near where it started. */
+    clear_fault(&c, now);
+    CHECK(c.uncommanded_latched[2], "a plain CLEAR_FAULT released uncommanded heat");
+    release_latches(&c, now);
+    CHECK(c.uncommanded_latched[2], "released while still hot");
+    sma_core_set_temp(&c, 2, 0, 1, (int16_t)(room + 16), now);
+    release_latches(&c, now);
+    CHECK(!c.uncommanded_latched[2] && c.master_enable, "not released after cooling and the operator's release");
+    send_duty(&c, 3000, 0, 0, 0, now);
+    CHECK(c.applied_duty[0] == 3000, "no heat after the release");
+    /* The link watchdog drops the master enable too. */
+    for (uint32_t end = now + 600; now <= end; now += 10) {
+        temps(&c, room, now);
+        sma_core_update(&c, now);
+    }
+    CHECK(c.wd_tripped && !c.master_enable, "the watchdog left the supply on");
+}
+
 int main(int argc, char **argv) {
     const char *vectors = argc > 1 ? argv[1] : "test_vectors.json";
     test_vectors(vectors);
@@ -811,6 +1019,9 @@ int main(int argc, char **argv) {
     test_mcp_rules();
     test_hx711_checks();
     test_tx_admission();
+    test_fresh_duty_only();
+    test_ceilings_and_lengths();
+    test_uncommanded_heat();
     printf("%d checks, %d failures\n", checks, failures);
     return failures ? 1 : 0;
 }

@@ -18,7 +18,7 @@ sys.path.insert(0, str(ROOT))
 
 from smatui.rig import protocol as p  # noqa: E402
 
-FW_VERSION = "smatui-fw 0.2.0"
+FW_VERSION = "smatui-fw 0.3.0"
 
 
 def frame_vec(name, type_, seq, payload, fields, **extra):
@@ -54,6 +54,17 @@ def main() -> None:
     v.append(frame_vec("ping", p.T_PING, 7, b"", {}, result=p.R_OK))
     v.append(frame_vec("clear_fault", p.T_CLEAR_FAULT, 8, b"", {}, result=p.R_OK))
     v.append(frame_vec("get_config", p.T_GET_CONFIG, 9, b"", {}, result=-1))
+    # Protocol 3: every type checks its payload length; CLEAR_FAULT takes an optional flags byte.
+    v.append(frame_vec("hello_req_with_payload_refused", p.T_HELLO_REQ, 20, b"\x00", {}, result=p.R_BAD_LENGTH))
+    v.append(frame_vec("ping_with_payload_refused", p.T_PING, 21, b"\x01\x02", {}, result=p.R_BAD_LENGTH))
+    v.append(frame_vec("get_config_with_payload_refused", p.T_GET_CONFIG, 22, b"\x06", {}, result=p.R_BAD_LENGTH))
+    v.append(
+        frame_vec(
+            "clear_fault_release_latches", p.T_CLEAR_FAULT, 23, bytes([p.CLEAR_TEMP_LATCHES]), {}, result=p.R_OK
+        )
+    )
+    v.append(frame_vec("clear_fault_unknown_flag_refused", p.T_CLEAR_FAULT, 24, b"\x02", {}, result=p.R_BAD_VALUE))
+    v.append(frame_vec("clear_fault_two_bytes_refused", p.T_CLEAR_FAULT, 25, b"\x01\x00", {}, result=p.R_BAD_LENGTH))
     duties = [2500, 5000, 10000, 0]
     v.append(
         frame_vec(
@@ -140,6 +151,26 @@ def main() -> None:
             result=p.R_OK,
         )
     )
+    v.append(
+        frame_vec(
+            "set_config_cutoff_above_250c_refused",
+            p.T_SET_CONFIG,
+            17,
+            p.set_config_payload(p.P_CUTOFF_C16, 250 * 16 + 1),
+            {"param": p.P_CUTOFF_C16, "value": 4001},
+            result=p.R_BAD_VALUE,
+        )
+    )
+    v.append(
+        frame_vec(
+            "set_config_watchdog_above_1s_refused",
+            p.T_SET_CONFIG,
+            18,
+            p.set_config_payload(p.P_WATCHDOG_MS, 1001),
+            {"param": p.P_WATCHDOG_MS, "value": 1001},
+            result=p.R_BAD_VALUE,
+        )
+    )
     v.append(frame_vec("unknown_param", p.T_SET_CONFIG, 16, struct.pack("<Bi", 99, 1), {"param": 99, "value": 1}, result=p.R_UNKNOWN_PARAM))
 
     hello = p.Hello(p.PROTO_VERSION, 4, 4, 0x8F, 0x02, FW_VERSION)
@@ -200,6 +231,25 @@ def main() -> None:
                 "hx_raw": -8388608, "force_mn": -419430, "hx_tare": 0, "hx_scale_n": 5e-5,
                 "force_age_ms": 65535, "force_flags": p.HX_STUCK_LOW | p.HX_STUCK_VALUE, "i2c_recoveries": 255,
                 "tx_dropped": 65535, "w0_chip": p.CHIP_MCP9601, "w0_chip_resets": 7,
+            },
+        )
+    )
+
+    v.append(
+        telemetry_vec(
+            "telemetry_2_wires_uncommanded_heat_supply_off",
+            17,
+            {
+                "t_ms": 123456,
+                "status": 0x80,
+                "n_wires": 2,
+                "mcu_crc_errors": 0,
+                "w0_temp_c16": 24 * 16, "w0_age_ms": 40, "w0_duty": 0, "w0_status": 0x20,
+                "w1_temp_c16": 61 * 16, "w1_age_ms": 20, "w1_duty": 0, "w1_status": 0x80 | 0x20,
+                "hx_raw": 84000, "force_mn": 0, "hx_tare": 84000, "hx_scale_n": 5e-5,
+                "force_age_ms": 12, "force_flags": 0, "i2c_recoveries": 0,
+                "tx_dropped": 0, "w0_chip": p.CHIP_MCP9600, "w0_chip_resets": 0,
+                "w1_chip": p.CHIP_MCP9600, "w1_chip_resets": 0,
             },
         )
     )

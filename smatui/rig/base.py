@@ -27,6 +27,7 @@ class ChannelStatus(enum.IntFlag):
     OVERTEMP_CUTOFF = 0x10  # firmware hard cut-off has turned this wire off
     HEATER_DISABLED = 0x20  # wire switched off by the firmware for any reason
     TC_RANGE = 0x40  # MCP9600 "input range": the thermocouple EMF is outside the type's range
+    UNCOMMANDED_HEAT = 0x80  # the firmware saw this wire heat with its duty at 0 (a MOSFET stuck on): latched
 
 
 class RigStatus(enum.IntFlag):
@@ -40,6 +41,7 @@ class RigStatus(enum.IntFlag):
     RESET_SEEN = 0x10  # board rebooted since the last sample
     HEAT_EXPIRED = 0x20  # heaters were on and no duty command came in time (latched with WATCHDOG_TRIPPED)
     FORCE_STUCK = 0x40  # load cell's data line stuck low, or the same count again and again
+    SUPPLY_OFF = 0x80  # the firmware's master-enable output is low: the heater supply is cut
 
 
 #: Channel bits that mean the temperature cannot be trusted for control.

@@ -1,4 +1,4 @@
-"""Frame codec and messages of the smatui serial link, protocol version 2 (firmware/PROTOCOL.md).
+"""Frame codec and messages of the smatui serial link, protocol version 3 (firmware/PROTOCOL.md).
 
 Frame: ``A5 5A TYPE SEQ LEN PAYLOAD[LEN] CRC16``; CRC-16/CCITT-FALSE (``binascii.crc_hqx`` with init
 0xFFFF) over TYPE..PAYLOAD, stored little-endian like every other field. Each side numbers its frames
@@ -13,7 +13,7 @@ import math
 import struct
 from dataclasses import dataclass, field
 
-PROTO_VERSION = 2
+PROTO_VERSION = 3
 SYNC = b"\xa5\x5a"
 HEADER_LEN = 5
 MAX_PAYLOAD = 64
@@ -33,8 +33,19 @@ T_CONFIG = 0x83
 T_TELEMETRY = 0x84
 
 # ACK results
-R_OK, R_BAD_LENGTH, R_BAD_VALUE, R_UNKNOWN_TYPE, R_UNKNOWN_PARAM = range(5)
-RESULT_NAMES = {0: "ok", 1: "bad length", 2: "bad value", 3: "unknown type", 4: "unknown parameter"}
+R_OK, R_BAD_LENGTH, R_BAD_VALUE, R_UNKNOWN_TYPE, R_UNKNOWN_PARAM, R_OLD_SEQ = range(6)
+RESULT_NAMES = {
+    0: "ok",
+    1: "bad length",
+    2: "bad value",
+    3: "unknown type",
+    4: "unknown parameter",
+    5: "old sequence number (a replayed SET_DUTY)",
+}
+
+# CLEAR_FAULT's optional flags byte: also release the over-temperature and uncommanded-heat latches of wires that
+# have cooled. Sent only on the operator's acknowledgement, never by itself.
+CLEAR_TEMP_LATCHES = 0x01
 
 # SET_CONFIG parameters
 P_TELEM_PERIOD_MS = 1

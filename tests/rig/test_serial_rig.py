@@ -37,7 +37,7 @@ class FakeBoard:
         self,
         *,
         proto=p.PROTO_VERSION,
-        fw="smatui-fw 0.2.0",
+        fw="smatui-fw 0.3.0",
         n_wires=4,
         answer=True,
         boot_after_s=None,
@@ -182,7 +182,7 @@ def test_handshake_configures_the_firmware_and_streams(board):
         assert p.T_CLEAR_FAULT in board.types_received()
         info = rig.info
         assert info.backend == "serial" and info.port == board.port
-        assert info.firmware_version == "smatui-fw 0.2.0" and info.n_channels == 4
+        assert info.firmware_version == "smatui-fw 0.3.0" and info.n_channels == 4
         assert info.details["thermocouple_chips"] == ["MCP9600", "MCP9601", "MCP9600", None]
         assert info.details["protocol_version"] == p.PROTO_VERSION
         assert info.details["status_at_connect"] & RigStatus.RESET_SEEN
@@ -308,12 +308,13 @@ def test_refused_configuration_says_so(board):
         rig.close()
 
 
-@pytest.mark.parametrize("proto", [1, 3])
+@pytest.mark.parametrize("proto", [1, 2, 4])
 def test_wrong_protocol_version_is_refused(proto):
-    # v1 firmware renews heat permission on PING: an old board must be reflashed, not used.
+    # v1 firmware renews heat permission on PING, v2 on CLEAR_FAULT and on a replayed SET_DUTY: an old board must
+    # be reflashed, not used.
     b = FakeBoard(proto=proto, fw="smatui-fw 0.1.0")
     try:
-        with pytest.raises(RigError, match=rf"protocol v{proto}.*needs.*protocol v2.*flash"):
+        with pytest.raises(RigError, match=rf"protocol v{proto}.*needs.*protocol v3.*flash"):
             open_rig(b)
     finally:
         b.close()
@@ -344,7 +345,7 @@ def test_waits_for_the_boot_hello_before_talking():
         rig = open_rig(b, boot_wait_s=2.0)
         try:
             assert b.bytes_before_boot == 0
-            assert rig.info.firmware_version == "smatui-fw 0.2.0"
+            assert rig.info.firmware_version == "smatui-fw 0.3.0"
         finally:
             rig.close()
     finally:
