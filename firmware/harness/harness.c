@@ -12,11 +12,12 @@
  * It can lie like the hardware (faults, see firmware/README.md): a detached thermocouple, MCP9600 vs MCP9601 ids and
  * status bits, a chip reset to its defaults, SDA held low by a stuck slave, an HX711 whose DOUT is stuck low or whose
  * count is stuck, a board reset (with --dtr-reset: on every open of the pty, with the bootloader's window), serial
- * overrun.
+ * overrun, a heater MOSFET stuck on, a weak heater supply. The heater supply runs through a series switch on the
+ * firmware's master-enable pin (D9, PH6): while that pin is low no wire heats, not even one whose MOSFET is stuck.
  * Commands on stdin, one per line (each answered "OK ..." or "ERR ..."; "stats" answers "STATS {json}"):
  *   open W 0|1   short W 0|1   missing W 0|1   hold W <degC>|off   temp W <degC>   detach W 0|1
  *   chip W 9600|9601   chip_reset W 1   sda_stuck 0 0|1   hx_stuck_low 0 0|1   hx_stuck_value 0 0|1
- *   hx_rate 0 10|80   board_reset 0 1   overrun 0 <ms>   stats   quit
+ *   hx_rate 0 10|80   board_reset 0 1   overrun 0 <ms>   mosfet_stuck W 0|1   supply_scale 0 <0..1>   stats   quit
  * EOF on stdin also quits, so the harness never outlives the program that started it.
  */
 #define _GNU_SOURCE
@@ -63,6 +64,7 @@
 #define A_OCR4C 0xAC
 #define A_DDRH 0x101
 #define A_PORTH 0x102
+#define MASTER_EN_BIT (1 << 6) /* PH6 = D9: the series switch in the heater supply */
 #define A_MCUSR 0x54
 #define MCUSR_EXTRF 0x02
 
@@ -102,6 +104,9 @@ static int quit;
 /* ---- model state ---- */
 static double temp_c[NW];
 static double duty[NW];
+static int mosfet_stuck[NW];     /* the wire's MOSFET conducts whatever its gate says */
+static double supply_scale = 1.0; /* heater supply strength (1 = nominal): a weak supply heats less */
+static int supply_on = -1;       /* the master-enable pin as last seen (-1 before the first step) */
 static double force_n;
 
 /* ---- MCP9600 ---- */
@@ -425,16 +430,28 @@ static double smoothstep(double x) {
     return x * x * (3 - 2 * x);
 }
 
+/* The master-enable output: high (and an output) lets the supply through the series switch. */
+static int master_enabled(void) {
+    return (avr->data[A_DDRH] & MASTER_EN_BIT) && (avr->data[A_PORTH] & MASTER_EN_BIT);
+}
+
 static void model_step(double dt) {
     double s = 0;
+    int on = master_enabled();
+    if (on != supply_on) {
+        supply_on = on;
+        tracef("supply %s", on ? "on" : "off");
+    }
     for (int w = 0; w < NW; w++) {
         double d = pwm_duty(w);
         if (fabs(d - duty[w]) > 1e-9) {
             duty[w] = d;
             tracef("duty %d %.6f", w, d);
         }
+        /* The power the wire really gets: a stuck MOSFET conducts fully, the supply switch cuts everything. */
+        double u = (mosfet_stuck[w] ? 1.0 : d) * (on ? supply_scale : 0.0);
         /* Exact step of dT/dt = alpha1 (T - T_amb) + alpha2 u: the paper's discrete model at any dt. */
-        double t_inf = opt.t_amb - opt.alpha2 * d / opt.alpha1;
+        double t_inf = opt.t_amb - opt.alpha2 * u / opt.alpha1;
         temp_c[w] = t_inf + (temp_c[w] - t_inf) * exp(opt.alpha1 * dt);
         double act = smoothstep((temp_c[w] - opt.t_force_lo) / (opt.t_force_hi - opt.t_force_lo));
         if (act > s)
@@ -644,7 +661,10 @@ static void print_stats(void) {
     for (int i = 0; i < NW; i++) printf("%s%lu", i ? ", " : "", mcp[i].conversions);
     printf("], \"lost_conversions\": [");
     for (int i = 0; i < NW; i++) printf("%s%lu", i ? ", " : "", mcp[i].lost_conversions);
-    printf("], \"sda_releases\": %lu, \"hx_rate_hz\": %d, \"hx_conversions\": %lu, \"board_resets\": %lu, "
+    printf("], \"mosfet_stuck\": [");
+    for (int i = 0; i < NW; i++) printf("%s%d", i ? ", " : "", mosfet_stuck[i]);
+    printf("], \"supply_on\": %d, \"supply_scale\": %.4f", master_enabled(), supply_scale);
+    printf(", \"sda_releases\": %lu, \"hx_rate_hz\": %d, \"hx_conversions\": %lu, \"board_resets\": %lu, "
            "\"in_bootloader\": %d, \"boot_bytes_swallowed\": %lu, \"overrun_dropped\": %lu, \"mcu_telemetry_frames\": %lu}\n",
            sda_releases, opt.hx_rate_hz, hx_conversions, board_resets, emu_s() < boot_until_s, boot_bytes_swallowed,
            overrun_dropped, mcu_telemetry);
@@ -694,7 +714,12 @@ static int fault_cmd(const char *kind, int w, const char *arg) {
         if (!strcmp(arg, "off")) m->held = 0;
         else { m->held = 1; m->hold_c = atof(arg); }
     } else if (!strcmp(kind, "temp")) temp_c[w] = atof(arg);
-    else return -1;
+    else if (!strcmp(kind, "mosfet_stuck")) mosfet_stuck[w] = on;
+    else if (!strcmp(kind, "supply_scale")) {
+        double x = atof(arg);
+        if (!(x >= 0.0 && x <= 1.0)) return -1;
+        supply_scale = x;
+    } else return -1;
     tracef("inject %s %d %s", kind, w, arg);
     return 0;
 }

@@ -7,7 +7,10 @@
 // Pins: wire 0..3 heaters on D2 (OC3B), D3 (OC3C), D7 (OC4B), D8 (OC4C), 1 kHz PWM;
 //       MCP9600 or MCP9601 of wire i at I2C address 0x60+i (SDA D20 = PD1, SCL D21 = PD0); HX711 DOUT D22 (PA0),
 //       SCK D23 (PA1);
-//       D13 (PB7) is high while the main loop works (a scope, or the emulator, measures the loop time with it).
+//       D13 (PB7) is high while the main loop works (a scope, or the emulator, measures the loop time with it);
+//       D9 (PH6) is the master enable: high only while heating is allowed. Wire it to a relay or a second MOSFET
+//       in series with the heater supply (firmware/README.md): it drops on uncommanded heat, the cut-off, the
+//       watchdog and after every reset, so a wire whose own MOSFET failed short still loses its supply.
 #include <Arduino.h>
 #include <Wire.h>
 #include <avr/eeprom.h>
@@ -31,11 +34,18 @@ void early_init(void) __attribute__((naked, used, section(".init3")));
 void early_init(void) {
     mcusr_at_boot = MCUSR;
     MCUSR = 0;
-    wdt_disable();  // a watchdog reset leaves the watchdog running: stop it before the (slow) startup
+    wdt_disable();  // a watchdog reset leaves it running at 15 ms: stop it for the core's start-up; setup() re-arms it
     PORTE &= ~(_BV(PE4) | _BV(PE5));
     DDRE |= _BV(PE4) | _BV(PE5);
-    PORTH &= ~(_BV(PH4) | _BV(PH5));
-    DDRH |= _BV(PH4) | _BV(PH5);
+    PORTH &= ~(_BV(PH4) | _BV(PH5) | _BV(PH6));  // PH6: the master enable, supply off
+    DDRH |= _BV(PH4) | _BV(PH5) | _BV(PH6);
+}
+
+static void master_enable_write(uint8_t on) {
+    if (on)
+        PORTH |= _BV(PH6);
+    else
+        PORTH &= ~_BV(PH6);
 }
 
 // ---- PWM -----------------------------------------------------------------------------------------------------
@@ -294,6 +304,9 @@ static void serial_tx(const uint8_t *frame, uint8_t len, void *) {
 
 void setup() {
     pwm_setup();
+    // The watchdog is armed before anything that talks to a sensor: a bus that hangs during set-up resets the
+    // board (every PWM and the master enable low) instead of leaving it stuck.
+    wdt_enable(WDTO_250MS);
     DDRB |= _BV(PB7);  // busy pin
     PORTB |= _BV(PB7);
     hx_setup();
@@ -305,8 +318,10 @@ void setup() {
     DDRD &= ~(_BV(PD0) | _BV(PD1));
     PORTD |= _BV(PD0) | _BV(PD1);
     delayMicroseconds(10);
+    wdt_reset();
     i2c_recover(i2c_sda_low());  // always free the bus at boot; counted only when a slave was holding SDA
     for (uint8_t w = 0; w < SMA_MAX_WIRES; w++) {
+        wdt_reset();  // each probe is bounded by the I2C timeout (a few ms)
         core.chip_id[w] = mcp_probe(w);
         mcp_present[w] = core.chip_id[w] != 0;
         if (mcp_present[w]) core.sensors_found |= 1 << w;
@@ -314,7 +329,7 @@ void setup() {
     mcp_last_probe = mcp_last_recheck = millis();
     mcp_next_ms = millis();
     sma_core_send_hello(&core);
-    wdt_enable(WDTO_250MS);  // a hang anywhere resets the board, and a reset leaves every PWM at 0
+    wdt_reset();
 }
 
 void loop() {
@@ -338,6 +353,7 @@ void loop() {
     hx_poll(&core, now);
     sma_core_update(&core, now);
     for (uint8_t w = 0; w < SMA_MAX_WIRES; w++) pwm_write(w, core.applied_duty[w]);
+    master_enable_write(core.master_enable);
     if (core.cfg_dirty) {
         core.cfg_dirty = 0;
         ee_save(&core.cfg);

@@ -31,9 +31,13 @@ class SimulatedBundle(Protocol):
 
 @runtime_checkable
 class ClearsFaults(Protocol):
-    """A rig with a latched fault (the link watchdog) that the host can clear, as the board's CLEAR_FAULT."""
+    """A rig with a latched fault (the link watchdog) that the host can clear, as the board's CLEAR_FAULT.
 
-    def clear_faults(self) -> None: ...
+    ``release_temperature_latches`` also releases the over-temperature and uncommanded-heat latches of wires that
+    have cooled; only an operator's acknowledgement may ask for it.
+    """
+
+    def clear_faults(self, release_temperature_latches: bool = False) -> None: ...
 
 
 @runtime_checkable

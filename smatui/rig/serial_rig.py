@@ -671,9 +671,14 @@ class SerialRig:
                 values.append(tel.hx_raw)
         return values
 
-    def clear_faults(self) -> None:
-        """Clear the firmware's latched faults (watchdog trip; over-temperature once cooled)."""
-        self._request(p.T_CLEAR_FAULT, what="clearing faults")
+    def clear_faults(self, release_temperature_latches: bool = False) -> None:
+        """Clear the firmware's latched link faults (watchdog trip, heat expiry, reboot flag).
+
+        The over-temperature and uncommanded-heat latches of cooled wires go too only with
+        ``release_temperature_latches``: that is the operator's word, never the program's own decision.
+        """
+        payload = bytes([p.CLEAR_TEMP_LATCHES]) if release_temperature_latches else b""
+        self._request(p.T_CLEAR_FAULT, payload, what="clearing faults")
 
     @property
     def config(self) -> p.Config | None:

@@ -408,8 +408,11 @@ class SimulatedRig:
     def inject(self, fault: Fault) -> None:
         self.faults.append(fault)
 
-    def clear_faults(self) -> None:
-        """Like the board's CLEAR_FAULT: reset the latched watchdog trip. Injected faults stay."""
+    def clear_faults(self, release_temperature_latches: bool = False) -> None:
+        """Like the board's CLEAR_FAULT: reset the latched watchdog trip. Injected faults stay.
+
+        The simulated board keeps no temperature latch of its own, so ``release_temperature_latches`` changes nothing.
+        """
         self._watchdog_tripped = False
 
     def remove_injected_faults(self) -> None:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from smatui.rig.base import ChannelStatus, Rig, RigStatus
+from smatui.rig.base import ChannelStatus, Rig, RigError, RigStatus
 from smatui.rig.emulated import APT_PACKAGES, EmulatedRig, Harness, ensure_built, open_emulated_rig, toolchain_problem
 from smatui.rig.factory import open_rig
 from smatui.rig.serial_rig import SerialRig
@@ -70,8 +70,8 @@ def test_handshake_and_info(tmp_path):
         assert isinstance(rig, Rig) and isinstance(rig, EmulatedRig)
         info = rig.info
         assert info.backend == "emulated" and info.n_channels == 4
-        assert info.firmware_version == "smatui-fw 0.2.0"
-        assert info.details["protocol_version"] == 2
+        assert info.firmware_version == "smatui-fw 0.3.0"
+        assert info.details["protocol_version"] == 3
         assert info.details["thermocouple_chips"] == ["MCP9600"] * 4
         assert info.details["mcp9600_found"] == [True, True, True, True]
         assert info.details["config"]["telem_period_ms"] == 100
@@ -216,13 +216,25 @@ def test_wire_above_the_cutoff_is_turned_off_while_the_host_asks_for_heat():
             rig.set_duties([1.0, 0.2, 0.2, 0.2])
             time.sleep(0.1)
         st = rig.harness.stats()
-        assert st["duty"][0] == 0 and st["duty"][1] == pytest.approx(0.2, abs=1e-3)
+        # The cut-off drops the master enable: every wire stops and the supply is cut.
+        assert st["duty"][0] == 0 and st["duty"][1] == 0 and st["supply_on"] == 0
+        assert rig.last_telemetry().status & RigStatus.SUPPLY_OFF
         assert st["temp_c"][0] < 45.0 + 6.0  # switched off within a conversion or two of crossing
         assert rig.last_telemetry().wires[0].duty == 0
-        # The latch holds until the host clears it after the wire has cooled.
-        rig.set_config(3, 300 * 16)
+        # A cut-off above the build's ceiling (250 degC) is refused.
+        with pytest.raises(RigError, match="refused"):
+            rig.set_config(3, 300 * 16)
+        # A plain CLEAR_FAULT (what the program sends at connect and run start) does not release the latch ...
+        rig.set_config(3, 250 * 16)
         rig.clear_faults()
+        time.sleep(0.3)
+        rig.set_duties([0.1, 0.2, 0.2, 0.2])
+        time.sleep(0.3)
+        assert rig.harness.stats()["duty"][0] == 0
+        # ... the operator's release does, once the wire is below the cut-off.
+        rig.clear_faults(release_temperature_latches=True)
         heat_until(rig, [0.1, 0.2, 0.2, 0.2], lambda s: rig.harness.stats()["duty"][0] > 0.09)
+        assert rig.harness.stats()["supply_on"] == 1
     finally:
         rig.close()
 
@@ -235,7 +247,8 @@ def test_forced_overtemperature_at_the_default_cutoff():
         s = heat_until(rig, [0.3] * 4, lambda s: s.channel_status[2] & ChannelStatus.OVERTEMP_CUTOFF)
         assert s.temps_c[2] == pytest.approx(260.0, abs=0.1)
         assert wait_until(lambda: rig.harness.stats()["duty"][2] == 0)
-        assert rig.harness.stats()["duty"][1] == pytest.approx(0.3, abs=1e-3)
+        # Every wire stops with it: the master enable cuts the supply, as for a MOSFET stuck on.
+        assert wait_until(lambda: rig.harness.stats()["duty"][1] == 0 and rig.harness.stats()["supply_on"] == 0)
     finally:
         rig.close()
 
