@@ -239,6 +239,20 @@ class Harness:
         """10 or 80 samples/s (the RATE pin); the module settles again."""
         self.command(f"hx_rate 0 {int(rate_hz)}")
 
+    def set_mosfet_stuck(self, wire: int, on: bool = True) -> None:
+        """The wire's MOSFET conducts whatever its gate says (failed short): only the supply switch can stop it."""
+        self.command(f"mosfet_stuck {wire} {int(on)}")
+
+    def set_supply_scale(self, scale: float) -> None:
+        """The heater supply's strength, 1 nominal: a weak supply heats every wire less for the same duty."""
+        if not 0.0 <= scale <= 1.0:
+            raise ValueError(f"supply scale {scale} is outside 0..1")
+        self.command(f"supply_scale 0 {scale:.4f}")
+
+    def supply_on(self) -> bool:
+        """Whether the supply's series switch (the firmware's master-enable pin) lets power through now."""
+        return bool(self.stats()["supply_on"])
+
     def reset_board(self) -> None:
         """Reset the MCU now (every PWM off); with dtr_reset the bootloader window comes first."""
         self.command("board_reset 0 1")

@@ -271,3 +271,32 @@ def test_serial_overrun_is_counted_and_the_link_survives():
         assert rig.link_ok
     finally:
         rig.close()
+
+
+def test_a_stuck_mosfet_is_caught_by_the_firmware_and_its_supply_cut():
+    """Wire 1's MOSFET fails short while every duty is 0. With no fault the firmware latches nothing over the same
+    idle time; with it, the wire's own reading shows the rise, the firmware latches uncommanded heat, drops the
+    master enable (the harness's supply switch opens) and the true temperature falls again."""
+    rig = open_emulated_rig()
+    try:
+        time.sleep(4.6)  # every duty 0 since connect: past the firmware's 4 s settle time, the watch is armed
+        s = rig.read_sample()
+        assert not any(c & ChannelStatus.UNCOMMANDED_HEAT for c in s.channel_status), s
+        assert rig.harness.supply_on() and not s.status & RigStatus.SUPPLY_OFF
+        room = rig.harness.true_temps_c()[1]
+        rig.harness.set_mosfet_stuck(1)
+        assert wait_until(lambda: rig.read_sample().channel_status[1] & ChannelStatus.UNCOMMANDED_HEAT, timeout_s=5.0)
+        caught_at = rig.harness.true_temps_c()[1]
+        s = rig.read_sample()
+        assert s.channel_status[1] & ChannelStatus.HEATER_DISABLED and s.status & RigStatus.SUPPLY_OFF
+        assert not rig.harness.supply_on()
+        assert caught_at - room < 15.0, (room, caught_at)  # 5 degC over the reference, plus a conversion or two
+        time.sleep(1.0)
+        assert rig.harness.true_temps_c()[1] < caught_at  # the supply is cut: the stuck wire cools
+        # Still latched after a plain CLEAR_FAULT: only the operator's release, on a cooled wire, lets go.
+        rig.clear_faults()
+        assert rig.read_sample().channel_status[1] & ChannelStatus.UNCOMMANDED_HEAT or wait_until(
+            lambda: rig.read_sample().channel_status[1] & ChannelStatus.UNCOMMANDED_HEAT, timeout_s=0.5
+        )
+    finally:
+        rig.close()
