@@ -108,12 +108,8 @@ def open_rig(
         raise BenchError(str(exc)) from None
 
 
-def load_model_file(path: str | Path) -> ThermalModel:
-    """A model JSON as ``smatui calibrate --json`` or ``--save-model`` writes it."""
-    return _read_model_file(path)[0]
-
-
 def _read_model_file(path: str | Path) -> tuple[ThermalModel, dict]:
+    """A model JSON as ``smatui calibrate --json`` or ``--save-model`` writes it, and the JSON itself."""
     try:
         doc = json.loads(Path(path).read_text())
         model = ThermalModel.from_dict(doc)
