@@ -129,7 +129,7 @@ def hold_bundle(registry, bundle_id: str):
     except bench.BenchError as exc:
         raise UsageError(f"{exc}") from None
     with held:
-        yield
+        yield held
 
 
 def check_folder(sessions, need_bytes: int = 0) -> None:

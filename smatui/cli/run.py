@@ -5,12 +5,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..control.planning import planned_cycle_s
 from ..core.clock import HasSpeed
 from ..core.status import RunStatus
 from .common import (
     EXIT_OK,
     EXIT_RUN_FAILED,
+    Interlock,
     LoopHolder,
     UsageError,
     add_override_arg,
@@ -18,7 +18,6 @@ from .common import (
     announce,
     arg,
     check_folder,
-    heating_interlock,
     hold_bundle,
     print_json,
     stop_on_signals,
@@ -76,72 +75,68 @@ def add_parser(sub) -> None:
     run.set_defaults(handler=cmd_run)
 
 
-def _open(args, lift: bool = False):
-    """Clock, rig, the bundle's record, the model choice and the interlock's session note; the rig is closed again
-    if a later step fails. The interlock is decided before the rig is opened."""
-    from ..procedures import bench
+def _prepare(args, spec, resume=None):
+    """The run service's questions, answered from the flags: an interlock refusal or bad input is one line
+    (exit 2) before any port is opened."""
+    from ..procedures.fatigue import TrialError
+    from ..procedures.interlocks import InterlockError, parse_override
+    from ..procedures.run_service import prepare_run
     from ..store.bundles import BundleRegistry
     from ..store.session import SessionError
 
     registry = BundleRegistry(Path(args.sessions))
-    with_usage = (bench.BenchError, SessionError)  # SessionError: an unreadable bundle registry
-    try:
-        record = registry.get(args.bundle)
-    except with_usage as exc:
+    try:  # SessionError: an unreadable bundle registry
+        override = parse_override(args.override) if args.override else None
+        plan = prepare_run(spec, registry, rig_kind=args.rig, override=override, resume=resume)
+    except (TrialError, InterlockError, SessionError) as exc:
         raise UsageError(str(exc)) from None
-    interlock = heating_interlock(args, record, "the lift" if lift else "a fatigue run")
+    if plan.refusal is not None:
+        raise UsageError(plan.refusal)
+    return registry, plan
+
+
+def _open(args, registry, plan, lift: bool = False):
+    """Clock, rig and the plan on it (the model chosen); the rig is closed again if a later step fails."""
+    from ..procedures import bench
+    from ..procedures.fatigue import TrialError
+    from ..store.session import SessionError
+
+    with_usage = (bench.BenchError, SessionError, TrialError)
     try:
+        plan = plan.reread(registry)  # under the bundle's run lock now
         clock = bench.make_clock(args.rig, args.speed)
         rig = bench.open_rig(args.rig, clock, seed=args.seed, port=args.port, bundle=args.bundle, lift=lift)
     except with_usage as exc:
         raise UsageError(str(exc)) from None
     try:
-        choice = bench.choose_model(rig, record, channel=args.channel, model_file=args.model)
-        bench.restore_bundle(rig, record)
+        plan = plan.on_rig(rig, model_file=args.model)
     except BaseException as exc:
         rig.close()
         if isinstance(exc, with_usage):
             raise UsageError(str(exc)) from None
         raise
-    _warn_if_extrapolated(choice, args.t_set)
-    return registry, clock, rig, record, choice, interlock
+    if plan.extrapolation:  # T_SET far above the hottest temperature the model's calibration saw
+        warn(f"{plan.extrapolation} (smatui calibrate --ceiling-c {plan.spec.t_set_c:g})")
+    return clock, rig, plan
 
 
-def _warn_if_extrapolated(choice, t_set_c: float) -> None:
-    """T_SET far above the hottest temperature the model's calibration saw: the model is extrapolated there."""
-    if (choice.doc or {}).get("t_max_seen_c") is None:
-        return  # no calibrated range to compare with (nominal or paper model): spare the scipy import
-    from ..control.calibration import extrapolation_warning
+def _announce(args, session) -> None:
+    """The interlock's warning and the heating summary, after every input check."""
+    from ..procedures.run_service import RunPlan
 
-    message = extrapolation_warning(choice.doc, t_set_c)
-    if message:
-        warn(f"{message} (smatui calibrate --ceiling-c {t_set_c:g})")
-
-
-def _announce(args, spec, choice, interlock) -> None:
-    from ..procedures.fatigue import expected_duration_s
-    from ..procedures.interlocks import heating_summary
-
+    plan: RunPlan = session.plan
+    for note in plan.notes:
+        warn(note)
     announce(
-        heating_summary(
-            bundle=spec.bundle,
-            controller=spec.controller,
-            t_set_c=spec.t_set_c,
-            cycles=spec.cycles,
-            expected_s=expected_duration_s(spec),
-            model_source=choice.source,
-            rig_kind=args.rig,
-        ),
-        interlock,
+        plan.summary(),
+        Interlock(plan.session_metadata, plan.interlock_warning),
         quiet=vars(args).get("quiet", False),
     )
 
 
-def cmd_run(args) -> int:
-    from ..procedures.fatigue import TrialError, TrialSpec, resolve_session_path
+def _spec_from_args(args):
+    from ..procedures.fatigue import TrialSpec
 
-    if args.resume:
-        return _run_resumed(args)
     missing = [
         flag
         for flag, value in (("--controller", args.controller), ("--t-set", args.t_set), ("--bundle", args.bundle))
@@ -153,7 +148,7 @@ def cmd_run(args) -> int:
         raise UsageError("--stop-when-settled applies to fatigue trials, not the lift")
     if args.cycles is None:
         args.cycles = 50 if args.protocol == "lift" else 100
-    spec = TrialSpec(
+    return TrialSpec(
         controller=args.controller,
         t_set_c=args.t_set,
         cycles=args.cycles,
@@ -164,21 +159,23 @@ def cmd_run(args) -> int:
         protocol=args.protocol,
         hard_limit_c=args.hard_limit,
     )
-    try:
-        spec.validate()
-    except TrialError as exc:
-        raise UsageError(f"{exc}") from None
+
+
+def cmd_run(args) -> int:
+    from ..procedures.fatigue import TrialError, resolve_session_path
+
+    if args.resume:
+        return _run_resumed(args)
+    registry, plan = _prepare(args, _spec_from_args(args))  # the spec validated, once
     check_folder(args.sessions)  # a file or read-only: one line before anything is opened
     try:
-        path = resolve_session_path(Path(args.sessions), args.session, spec)
+        path = resolve_session_path(Path(args.sessions), args.session, plan.spec)
     except TrialError as exc:
         raise UsageError(f"{exc}") from None
-    from ..store.bundles import BundleRegistry
-
-    with hold_bundle(BundleRegistry(Path(args.sessions)), args.bundle):  # one trial per bundle at a time
+    with hold_bundle(registry, args.bundle) as held:  # one trial per bundle at a time
         if args.protocol == "lift":
-            return cmd_run_lift(args, spec, path)
-        return _run_fatigue(args, spec, path)
+            return cmd_run_lift(args, registry, plan, path, held)
+        return _run_fatigue(args, registry, plan, path, held)
 
 
 def _check_space(args, spec, rig) -> None:
@@ -190,58 +187,61 @@ def _check_space(args, spec, rig) -> None:
     check_folder(args.sessions, expected_session_bytes(rows, rig.info.n_channels))
 
 
-def _registry_problem(problem: str, result) -> str:
+def _registry_problem(outcome) -> str:
     """The registry warning, unless a full disk was already the run's one line."""
-    if any(kind in ("disk_full", "write_failed") for _, kind, _ in result.events):
+    if any(kind in ("disk_full", "write_failed") for _, kind, _ in outcome.result.events):
         return ""
-    return problem
+    return outcome.registry_problem
 
 
-def _listener(args, spec, clock, choice):
+def _listener(args, clock, plan):
     """Progress on stderr unless --quiet; either way the listener keeps the loop for the signal handler."""
     if args.quiet:
         return LoopHolder()
     simulated = clock.is_virtual or (isinstance(clock, HasSpeed) and clock.speed != 1.0)
-    return ProgressPrinter(
-        spec.cycles, planned_cycle_s(spec.controller, spec.t_set_c, choice.model), simulated=simulated
-    )
+    return ProgressPrinter(plan.spec.cycles, plan.per_cycle_s, simulated=simulated)
 
 
-def _run_fatigue(args, spec, path: Path) -> int:
-    from ..procedures import bench
-    from ..procedures.fatigue import TrialError, TrialOptions, result_json, run_trial
+def _session(args, registry, plan, path: Path, held, lift: bool = False, extras=None):
+    """Rig, clock and the run service's session on them (the rig is closed by the caller's ``finally``)."""
+    from ..procedures.run_service import RunSession
+
+    clock, rig, plan = _open(args, registry, plan, lift=lift)
+    try:
+        return RunSession(plan, registry, rig, clock, path, hold=held, extras=extras)
+    except BaseException:
+        rig.close()
+        raise
+
+
+def _run_session(session, holder, refused=()) -> object:
+    """The run under the signal handler; the errors in ``refused`` (nothing heated) are one line, exit 2."""
     from ..store.session import SessionError
 
-    registry, clock, rig, record, choice, interlock = _open(args)
-    holder = _listener(args, spec, clock, choice)
-    try:
+    with stop_on_signals(holder):
         try:
-            spec.validate(rig.info.n_channels)
-        except TrialError as exc:
+            return session.run(holder)
+        except (SessionError, *refused) as exc:  # the session could not be created (e.g. a name race)
             raise UsageError(f"{exc}") from None
-        _check_space(args, spec, rig)
-        _announce(args, spec, choice, interlock)
-        with stop_on_signals(holder):
-            options = TrialOptions(
-                model_source=choice.source,
-                bundle_record=record.to_dict() if record else None,
-                extra_metadata=interlock.metadata or None,
-                loop_options=choice.loop_options(),
-                stop_rule=_stop_rule(args),
-            )
-            try:
-                result, path = run_trial(spec, rig, clock, choice.model, path, options=options, listener=holder)
-            except SessionError as exc:  # the session could not be created (e.g. the loser of a name race)
-                raise UsageError(f"{exc}") from None
+
+
+def _run_fatigue(args, registry, plan, path: Path, held) -> int:
+    from ..procedures.fatigue import result_json
+    from ..procedures.run_service import RunExtras
+
+    session = _session(args, registry, plan, path, held, extras=RunExtras(stop_rule=_stop_rule(args)))
+    holder = _listener(args, session.clock, session.plan)
+    try:
+        _check_space(args, session.spec, session.rig)
+        _announce(args, session)
+        outcome = _run_session(session, holder)
     finally:
-        rig.close()
-    problem = _registry_problem(
-        bench.record_outcome(registry, args.bundle, path, result.cycles_completed, spec.t_set_c, spec.protocol, rig),
-        result,
-    )
+        session.rig.close()
+    problem = _registry_problem(outcome)
     if problem:
         warn(problem)
-    doc = result_json(result, path, spec)
+    result, path = outcome.result, outcome.path
+    doc = result_json(result, path, session.spec)
     if args.json:
         print_json(doc)
     else:
@@ -282,54 +282,36 @@ def _run_resumed(args) -> int:
         raise UsageError(str(exc)) from None
     spec = point.spec
     args.bundle, args.seed, args.channel, args.t_set = spec.bundle, spec.seed, spec.channel, spec.t_set_c
+    registry, plan = _prepare(args, point.resumed_spec(), resume=point)
     check_folder(args.sessions)
-    from ..store.bundles import BundleRegistry
-
-    with hold_bundle(BundleRegistry(Path(args.sessions)), spec.bundle):  # one trial per bundle at a time
-        return _run_resumed_held(args, point, path)
+    with hold_bundle(registry, spec.bundle) as held:  # one trial per bundle at a time
+        return _run_resumed_held(args, registry, plan, path, held)
 
 
-def _run_resumed_held(args, point, path: Path) -> int:
-    from ..procedures import bench
-    from ..procedures.fatigue import TrialOptions, result_json
-    from ..procedures.resume import run_resumed_trial
-    from ..store.session import SessionError
+def _run_resumed_held(args, registry, plan, path: Path, held) -> int:
+    from ..procedures.fatigue import result_json
+    from ..procedures.run_service import RunExtras
 
-    spec = point.spec
-    registry, clock, rig, record, choice, interlock = _open(args)
-    holder = LoopHolder()
+    point = plan.resume
+    extras = RunExtras(stop_rule=_stop_rule(args) or point.stop_rule())  # the trial keeps the rule it ran with
+    session = _session(args, registry, plan, path, held, extras=extras)
+    rig, holder = session.rig, LoopHolder()
     try:
         if point.metadata.get("rig", {}).get("backend") != rig.info.backend:
             raise UsageError(
                 f"{args.resume} ran on the {point.metadata.get('rig', {}).get('backend')} rig: resume it "
                 f"there (--rig), not on the {rig.info.backend} rig"
             )
-        # The dead run never reached the registry: its completed cycles go in now, so each counts once.
-        problem = bench.record_outcome(
-            registry, spec.bundle, point.path, point.cycles_done_here, spec.t_set_c, "fatigue"
-        )
+        problem = session.record_dead_run()  # the dead run's completed cycles go in now, so each counts once
         if problem:
             warn(problem)
-        _announce(args, point.resumed_spec(), choice, interlock)
-        with stop_on_signals(holder):
-            options = TrialOptions(
-                model_source=choice.source,
-                bundle_record=record.to_dict() if record else None,
-                extra_metadata=interlock.metadata or None,
-                loop_options=choice.loop_options(),
-                stop_rule=_stop_rule(args) or point.stop_rule(),  # the trial keeps the rule it ran with
-            )
-            try:
-                result, path = run_resumed_trial(
-                    point, rig, clock, choice.model, path, options=options, listener=holder
-                )
-            except SessionError as exc:
-                raise UsageError(f"{exc}") from None
+        _announce(args, session)
+        outcome = _run_session(session, holder)
     finally:
         rig.close()
-    problem = bench.record_outcome(registry, spec.bundle, path, result.cycles_completed, spec.t_set_c, "fatigue", rig)
-    if problem:
-        warn(problem)
+    if outcome.registry_problem:
+        warn(outcome.registry_problem)
+    result, path, spec = outcome.result, outcome.path, point.spec
     doc = result_json(result, path, point.resumed_spec())
     doc.update(
         {
@@ -349,66 +331,50 @@ def _run_resumed_held(args, point, path: Path) -> int:
     return EXIT_OK if result.status == RunStatus.COMPLETED else EXIT_RUN_FAILED
 
 
-def cmd_run_lift(args, spec, path: Path) -> int:
+def cmd_run_lift(args, registry, plan, path: Path, held) -> int:
     """`smatui run --protocol lift ...` (called after the parameters were validated)."""
-    import numpy as np
+    from ..procedures.lift import LiftOptions
+    from ..procedures.run_service import RunExtras
 
-    from ..procedures import bench
-    from ..procedures.fatigue import TrialOptions, result_json
-    from ..procedures.lift import LiftOptions, run_lift
-    from ..store.session import SessionError
-
-    registry, clock, rig, record, choice, interlock = _open(args, lift=True)
-    holder = _listener(args, spec, clock, choice)
+    extras = RunExtras(lift=LiftOptions(camera=args.camera, camera_calib=args.camera_calib))
+    session = _session(args, registry, plan, path, held, lift=True, extras=extras)
+    holder = _listener(args, session.clock, session.plan)
     try:
-        _check_space(args, spec, rig)
-        _announce(args, spec, choice, interlock)
-        if record is None or not record.sessions:
-            warn(f"bundle {args.bundle} has no fatigue history here; the lift compares fatigued bundles")
-        with stop_on_signals(holder):
-            try:
-                result, path, outcome = run_lift(
-                    spec,
-                    rig,
-                    clock,
-                    choice.model,
-                    path,
-                    lift=LiftOptions(camera=args.camera, camera_calib=args.camera_calib),
-                    options=TrialOptions(
-                        model_source=choice.source,
-                        bundle_record=record.to_dict() if record else None,
-                        extra_metadata=interlock.metadata or None,
-                        loop_options=choice.loop_options(),
-                    ),
-                    listener=holder,
-                )
-            except (ValueError, SessionError) as exc:
-                raise UsageError(str(exc)) from None
+        _check_space(args, session.spec, session.rig)
+        _announce(args, session)
+        outcome = _run_session(session, holder, refused=(ValueError,))
     finally:
-        rig.close()
-    problem = _registry_problem(
-        bench.record_outcome(registry, args.bundle, path, result.cycles_completed, spec.t_set_c, "lift", rig), result
-    )
+        session.rig.close()
+    problem = _registry_problem(outcome)
     if problem:
         warn(problem)
+    return _report_lift(args, session.spec, outcome)
+
+
+def _report_lift(args, spec, outcome) -> int:
+    import numpy as np
+
+    from ..procedures.fatigue import result_json
+
+    result, path, lifted = outcome.result, outcome.path, outcome.lift
     doc = result_json(result, path, spec)
     doc["protocol"] = "lift"
     doc["tracking"] = {
-        "frames": outcome.points,
-        "detected": outcome.detected,
-        "error": outcome.tracker_error,
-        "intrinsics_warning": outcome.intrinsics_warning,
+        "frames": lifted.points,
+        "detected": lifted.detected,
+        "error": lifted.tracker_error,
+        "intrinsics_warning": lifted.intrinsics_warning,
     }
-    doc["peaks"] = outcome.peaks
-    if outcome.intrinsics_warning and not args.json:
-        print(f"warning: {outcome.intrinsics_warning}", file=sys.stderr)
+    doc["peaks"] = lifted.peaks
+    if lifted.intrinsics_warning and not args.json:
+        print(f"warning: {lifted.intrinsics_warning}", file=sys.stderr)
     if args.json:
         print_json(doc)
     else:
-        finite = [p["peak_mm"] for p in outcome.peaks if p["peak_mm"] is not None]
+        finite = [p["peak_mm"] for p in lifted.peaks if p["peak_mm"] is not None]
         mean = f"{np.mean(finite):.1f} mm" if finite else "n/a"
         print(
             f"{result.status}: {result.reason}; {result.cycles_completed} lift cycles, mean peak displacement {mean}, "
-            f"{outcome.detected}/{outcome.points} frames detected -> {path}"
+            f"{lifted.detected}/{lifted.points} frames detected -> {path}"
         )
     return EXIT_OK if result.status == RunStatus.COMPLETED else EXIT_RUN_FAILED

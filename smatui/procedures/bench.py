@@ -210,14 +210,19 @@ def bundle_on_rig(rig: Rig, registry: BundleRegistry, bundle_id: str | None) -> 
     try:
         yield
     finally:
-        state = rig.export_bundle_state()
+        keep_aging(rig, registry, bundle_id)
 
-        def keep_aging(record):  # under the registry lock: a concurrent writer's changes are kept
-            if record is not None:
-                record.sim_state = state
-            return record
 
-        registry.update(bundle_id, keep_aging)
+def keep_aging(rig: SimulatedBundle, registry: BundleRegistry, bundle_id: str) -> None:
+    """The simulated wires' fatigue now, kept in the bundle's registered record (no session is recorded)."""
+    state = rig.export_bundle_state()
+
+    def keep(record):  # under the registry lock: a concurrent writer's changes are kept
+        if record is not None:
+            record.sim_state = state
+        return record
+
+    registry.update(bundle_id, keep)
 
 
 @contextmanager

@@ -90,7 +90,12 @@ class TrialSpec:
             check_plain_name(self.bundle)
         except SessionError as exc:
             raise TrialError(str(exc)) from None
-        if n_channels is not None and not 0 <= self.channel < n_channels:
+        if n_channels is not None:
+            self.check_channel(n_channels)
+
+    def check_channel(self, n_channels: int) -> None:
+        """The channel exists on a rig with ``n_channels`` (the rest of ``validate`` needs no rig)."""
+        if not 0 <= self.channel < n_channels:
             raise TrialError(f"channel {self.channel} does not exist: this rig has channels 0-{n_channels - 1}")
 
 
@@ -189,6 +194,7 @@ class TrialOptions:
     loop_options: dict | None = None  # more LoopConfig fields (a drill turns the host's loop watchdog off)
     stop_rule: StopRule | None = None  # end the trial, completed, once F_inf has settled (analysis.stopping)
     stop_history: StopHistory | None = None  # a resumed piece: the trial's earlier cycles the rule goes on from
+    spec_validated: bool = False  # the run service validated the spec against this rig already (validated once)
 
 
 def run_trial(
@@ -208,7 +214,8 @@ def run_trial(
     at the first cycle end where F_inf has settled; a ``settled`` event says so, in the session and the result.
     """
     opt = options if options is not None else TrialOptions()
-    spec.validate(rig.info.n_channels)
+    if not opt.spec_validated:
+        spec.validate(rig.info.n_channels)
     generator = make_generator(spec.controller, spec.t_set_c, spec.cycles, **spec.generator_params)
     supervisor = Supervisor(model, spec.t_set_c, spec.gamma)
     extra_metadata = opt.extra_metadata
