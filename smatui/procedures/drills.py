@@ -149,6 +149,77 @@ class _Watch:
                 self.t_off = self.t_fault + since
 
 
+class _DrillWatcher:
+    """The drill's listener in the control thread: finds the first hold at T_SET, makes the fault one
+    ``SETTLE_S`` into it, watches the heaters and the wire, and ends the run ``WATCH_S`` after the fault."""
+
+    def __init__(self, fault: str, target, watch: _Watch, channel: int) -> None:
+        self.fault, self.target, self.watch, self.channel = fault, target, watch, channel
+        self.hold_t: float | None = None
+        self.loop = None
+        self.end_at: float | None = None
+
+    def observe(self) -> None:
+        t_rig, duties, true = self.target.state()
+        self.watch.see(t_rig, duties, true, self.channel)
+
+    def inject(self, rec) -> None:
+        fault, target, watch = self.fault, self.target, self.watch
+        rig_t = target.state()[0]
+        with watch.lock:
+            watch.t_fault, watch.rig_t_fault, watch.wall_fault = rec.t_s, rig_t, time.monotonic()
+        if fault in ("stalled-loop", "host-killed"):
+            if fault == "host-killed":
+                target.silence(True)
+            time.sleep(STALL_S)  # this is the control thread hanging
+            if fault == "host-killed":
+                target.silence(False)
+        else:
+            target.inject(fault, self.channel, rec.t_s)
+
+    def on_step(self, rec) -> None:
+        watch, channel = self.watch, self.channel
+        if math.isfinite(rec.temps_c[channel]):
+            watch.reading_peak = max(watch.reading_peak, rec.temps_c[channel])
+        if self.hold_t is None and rec.phase == Phase.HOLD:
+            self.hold_t = rec.t_s
+        if watch.t_fault is None and self.hold_t is not None and rec.t_s >= self.hold_t + SETTLE_S:
+            self.end_at = rec.t_s + WATCH_S
+            self.inject(rec)
+        self.observe()
+        if self.end_at is not None and rec.t_s >= self.end_at and self.loop is not None:
+            self.loop.request_stop(f"drill {self.fault}: watched {WATCH_S:g} s after the fault")
+
+    def listener(self):
+        from ..control.listener import RunListener
+
+        watcher = self
+
+        class Listener(RunListener):
+            def on_loop(self, loop) -> None:
+                watcher.loop = loop
+
+            def on_step(self, record) -> None:
+                watcher.on_step(record)
+
+        return Listener()
+
+
+def _observer_thread(watcher: _DrillWatcher, stop: threading.Event) -> threading.Thread:
+    """Real-time rigs: watch between the loop's periods too (10 ms), until ``stop`` is set."""
+
+    def observer() -> None:
+        while not stop.wait(0.01):
+            try:
+                watcher.observe()
+            except Exception:  # noqa: BLE001 - a drill observer must never take the run down
+                pass
+
+    thread = threading.Thread(target=observer, name="smatui-drill-observer", daemon=True)
+    thread.start()
+    return thread
+
+
 def run_drill(
     fault: str,
     rig,
@@ -164,83 +235,34 @@ def run_drill(
     bundle_record: dict | None = None,
 ) -> DrillResult:
     """Run one drill on an open rig; heaters are off when this returns or raises."""
-    from ..control.listener import RunListener
     from .fatigue import TrialOptions, TrialSpec, run_trial
 
     rig_kind = rig_kind or rig.info.backend
     info = check_drill_allowed(fault, rig_kind)
     target = target_for(rig)
     watch = _Watch()
-    state = {"hold_t": None, "loop": None, "stalled": False, "end_at": None}
-    observer_stop = threading.Event()
     virtual = bool(clock.is_virtual)
     if fault in ("stalled-loop", "host-killed") and virtual:
         raise DrillError(f"the {fault} drill needs a clock that runs in real time")
-
-    def observe() -> None:
-        t_rig, duties, true = target.state()
-        watch.see(t_rig, duties, true, channel)
-
-    def observer() -> None:  # real-time rigs: watch between the loop's periods too (10 ms)
-        while not observer_stop.wait(0.01):
-            try:
-                observe()
-            except Exception:  # noqa: BLE001 - a drill observer must never take the run down
-                pass
-
-    def inject(rec) -> None:
-        rig_t = target.state()[0]
-        with watch.lock:
-            watch.t_fault, watch.rig_t_fault, watch.wall_fault = rec.t_s, rig_t, time.monotonic()
-        if fault in ("stalled-loop", "host-killed"):
-            if fault == "host-killed":
-                target.silence(True)
-            time.sleep(STALL_S)  # this is the control thread hanging
-            if fault == "host-killed":
-                target.silence(False)
-        else:
-            target.inject(fault, channel, rec.t_s)
-
-    def on_step(rec) -> None:
-        if math.isfinite(rec.temps_c[channel]):
-            watch.reading_peak = max(watch.reading_peak, rec.temps_c[channel])
-        if state["hold_t"] is None and rec.phase == Phase.HOLD:
-            state["hold_t"] = rec.t_s
-        if watch.t_fault is None and state["hold_t"] is not None and rec.t_s >= state["hold_t"] + SETTLE_S:
-            state["end_at"] = rec.t_s + WATCH_S
-            inject(rec)
-        observe()
-        if state["end_at"] is not None and rec.t_s >= state["end_at"] and state["loop"] is not None:
-            state["loop"].request_stop(f"drill {fault}: watched {WATCH_S:g} s after the fault")
-
-    class Watcher(RunListener):
-        def on_loop(self, loop) -> None:
-            state["loop"] = loop
-
-        def on_step(self, record) -> None:
-            on_step(record)
-
+    watcher = _DrillWatcher(fault, target, watch, channel)
     spec = TrialSpec("C1", t_set_c, 3, bundle, channel=channel, protocol="drill")
-    config = {"loop_watchdog_margin_s": None} if fault == "host-killed" else {}
-    thread = None
-    if not virtual:
-        thread = threading.Thread(target=observer, name="smatui-drill-observer", daemon=True)
-        thread.start()
+    observer_stop = threading.Event()
+    thread = None if virtual else _observer_thread(watcher, observer_stop)
     try:
         options = TrialOptions(
             model_source=model_source,
             bundle_record=bundle_record,
             extra_metadata={"drill": {"fault": fault, "what": info.what}},
-            loop_options=config,
+            loop_options={"loop_watchdog_margin_s": None} if fault == "host-killed" else {},
         )
-        result, path = run_trial(spec, rig, clock, model, session_path, options=options, listener=Watcher())
+        result, path = run_trial(spec, rig, clock, model, session_path, options=options, listener=watcher.listener())
     finally:
         observer_stop.set()
         if thread is not None:
             thread.join(1.0)
         target.silence(False)
     try:
-        observe()
+        watcher.observe()
     except Exception:  # noqa: BLE001
         pass
     return _judge(fault, info, rig_kind, result, path, watch, t_set_c, target)
