@@ -9,6 +9,7 @@ from pathlib import Path
 from .common import (
     EXIT_OK,
     EXIT_RUN_FAILED,
+    Interlock,
     LoopHolder,
     UsageError,
     add_override_arg,
@@ -17,7 +18,6 @@ from .common import (
     arg,
     check_folder,
     check_save_model,
-    heating_interlock,
     hold_bundle,
     print_json,
     stop_on_signals,
@@ -65,18 +65,34 @@ def add_parser(sub) -> None:
 
 
 def cmd_calibrate(args) -> int:
-    from ..control.generators import RandomPWMGenerator, RandomPWMParams
-    from ..core.errors import CalibrationError
-    from ..procedures import bench
-    from ..procedures.calibration import run_calibration
-    from ..rig.base import RigError
     from ..store.bundles import BundleRegistry
-    from ..store.folder import expected_session_bytes
-    from ..store.session import SessionError, check_plain_name, default_session_name
 
     check_save_model(args.save_model)  # before a run of many minutes, not after it
     if args.from_csv:
         return _calibrate_from_csv(args)
+    params, path = _run_params(args)
+    registry = BundleRegistry(args.sessions)
+    with hold_bundle(registry, args.bundle):
+        plan, clock, rig = _open(args, registry)
+        try:
+            ran = _record_run(args, plan, rig, clock, params, path)
+        finally:
+            rig.close()
+        if ran is None:  # the fit failed: said on stderr, the run is recorded
+            return EXIT_RUN_FAILED
+        fit, status, path = ran
+        if fit is None:
+            print(f"smatui: calibration run ended '{status}' before it finished; see {path}", file=sys.stderr)
+            return EXIT_RUN_FAILED
+        _store_fit(args, registry, plan, fit, path)
+    return _report_fit(args, fit, path)
+
+
+def _run_params(args):
+    """The random-PWM run's parameters and its session path, checked before anything is opened."""
+    from ..control.generators import RandomPWMGenerator, RandomPWMParams
+    from ..store.session import SessionError, check_plain_name, default_session_name
+
     try:
         params = RandomPWMParams(
             duration_s=args.minutes * 60.0,
@@ -95,59 +111,82 @@ def cmd_calibrate(args) -> int:
     path = Path(args.sessions) / f"{name}.h5"
     if path.exists():
         raise UsageError(f"session {path} already exists: choose another --session name")
-    registry = BundleRegistry(args.sessions)
-    with hold_bundle(registry, args.bundle):
-        try:
-            record = registry.get(args.bundle)
-            known = record is not None  # a corrupt registry is refused before the wire is heated
-            interlock = heating_interlock(args, record, "a calibration")
-            clock = bench.make_clock(args.rig, args.speed)
-            rig = bench.open_rig(args.rig, clock, seed=args.seed, port=args.port, bundle=args.bundle)
-        except (bench.BenchError, SessionError) as exc:
-            raise UsageError(str(exc)) from None
-        holder = LoopHolder()
-        try:
-            if not 0 <= args.channel < rig.info.n_channels:
-                raise UsageError(
-                    f"channel {args.channel} does not exist: this rig has channels 0-{rig.info.n_channels - 1}"
-                )
-            check_folder(args.sessions, expected_session_bytes(int(params.duration_s / 0.2) + 1, rig.info.n_channels))
-            announce(
-                f"calibration of bundle {args.bundle} on channel {args.channel}: random duty up to "
-                f"{args.duty_max:g} for {args.minutes:g} min, held under {args.temp_limit:g} degC, "
-                f"on the {args.rig} rig",
-                interlock,
+    return params, path
+
+
+def _open(args, registry):
+    """The run service's interlock (refused: exit 2 before any port is opened), then clock and rig."""
+    from ..procedures import bench
+    from ..procedures.interlocks import InterlockError, parse_override
+    from ..procedures.run_service import prepare_heating
+    from ..store.session import SessionError
+
+    try:  # a corrupt registry is refused before the wire is heated
+        override = parse_override(args.override) if args.override else None
+        plan = prepare_heating(args.bundle, registry, rig_kind=args.rig, override=override)
+        if plan.refusal is not None:
+            raise InterlockError(plan.refusal)
+        clock = bench.make_clock(args.rig, args.speed)
+        rig = bench.open_rig(args.rig, clock, seed=args.seed, port=args.port, bundle=args.bundle)
+    except (bench.BenchError, SessionError, InterlockError) as exc:
+        raise UsageError(str(exc)) from None
+    return plan, clock, rig
+
+
+def _record_run(args, plan, rig, clock, params, path):
+    """The random-PWM run on the open rig, announced first: (fit or None, run status, session path), or None
+    when the fit failed (said on stderr; the run is recorded)."""
+    from ..core.errors import CalibrationError
+    from ..procedures.calibration import run_calibration
+    from ..rig.base import RigError
+    from ..store.folder import expected_session_bytes
+    from ..store.session import SessionError
+
+    holder = LoopHolder()
+    try:
+        if not 0 <= args.channel < rig.info.n_channels:
+            raise UsageError(
+                f"channel {args.channel} does not exist: this rig has channels 0-{rig.info.n_channels - 1}"
             )
-            with stop_on_signals(holder):
-                fit, status, path = run_calibration(
-                    rig,
-                    clock,
-                    path,
-                    channel=args.channel,
-                    params=params,
-                    seed=args.seed,
-                    bundle=args.bundle,
-                    method=args.method,
-                    listener=holder,
-                    room_temp_c=args.room_temp_c,
-                    extra_metadata=interlock.metadata or None,
-                )
-        except (RigError, SessionError) as exc:  # refused before the loop heated anything
-            raise UsageError(str(exc)) from None
-        except CalibrationError as exc:
-            print(f"smatui: error: {exc} (run recorded in {path})", file=sys.stderr)
-            return EXIT_RUN_FAILED
-        finally:
-            rig.close()
-        if fit is None:
-            print(f"smatui: calibration run ended '{status}' before it finished; see {path}", file=sys.stderr)
-            return EXIT_RUN_FAILED
-        if known and fit.accepted:  # a refused model is kept in the session only
-            try:
-                bench.accept_calibration(registry, args.bundle, fit, path, args.channel)
-            except (CalibrationError, SessionError) as exc:
-                warn(f"not stored with bundle {args.bundle}: {exc}")
-    return _report_fit(args, fit, path)
+        check_folder(args.sessions, expected_session_bytes(int(params.duration_s / 0.2) + 1, rig.info.n_channels))
+        announce(
+            f"calibration of bundle {args.bundle} on channel {args.channel}: random duty up to "
+            f"{args.duty_max:g} for {args.minutes:g} min, held under {args.temp_limit:g} degC, "
+            f"on the {args.rig} rig",
+            Interlock(plan.session_metadata, plan.interlock_warning),
+        )
+        with stop_on_signals(holder):
+            return run_calibration(
+                rig,
+                clock,
+                path,
+                channel=args.channel,
+                params=params,
+                seed=args.seed,
+                bundle=args.bundle,
+                method=args.method,
+                listener=holder,
+                room_temp_c=args.room_temp_c,
+                extra_metadata=plan.session_metadata or None,
+            )
+    except (RigError, SessionError) as exc:  # refused before the loop heated anything
+        raise UsageError(str(exc)) from None
+    except CalibrationError as exc:
+        print(f"smatui: error: {exc} (run recorded in {path})", file=sys.stderr)
+        return None
+
+
+def _store_fit(args, registry, plan, fit, path) -> None:
+    """An accepted fit becomes a registered bundle's model; a refused one is kept in the session only."""
+    from ..core.errors import CalibrationError
+    from ..procedures import bench
+    from ..store.session import SessionError
+
+    if plan.record is not None and fit.accepted:
+        try:
+            bench.accept_calibration(registry, args.bundle, fit, path, args.channel)
+        except (CalibrationError, SessionError) as exc:
+            warn(f"not stored with bundle {args.bundle}: {exc}")
 
 
 def _calibrate_from_csv(args) -> int:

@@ -194,23 +194,11 @@ def add_override_arg(p: argparse.ArgumentParser) -> None:
 
 @dataclass(frozen=True)
 class Interlock:
-    """The interlock's answer for one run: the session note (an override) and the warning to say before heating."""
+    """The interlock's answer for one run (the run service's plan): the session note (an override) and the warning
+    to say before heating."""
 
     metadata: dict
     warning: str | None = None
-
-
-def heating_interlock(args, record, what: str) -> Interlock:
-    """The bench's interlock for the CLI: refuse now (exit 2, before any port is opened), or allow."""
-    from ..procedures.interlocks import InterlockError, parse_override
-    from ..procedures.interlocks import heating_interlock as check
-
-    try:
-        override = parse_override(args.override) if args.override else None
-        warning, stored = check(record, args.bundle, args.rig, what, override)
-    except InterlockError as exc:
-        raise UsageError(str(exc)) from None
-    return Interlock({"override": stored} if stored else {}, warning)
 
 
 def announce(summary: str, interlock: Interlock | None = None, quiet: bool = False) -> None:

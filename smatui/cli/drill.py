@@ -60,7 +60,7 @@ def cmd_drill(args) -> int:
         record = registry.get(args.bundle)
         choice = bench.choose_model(rig, record, channel=args.channel)
         try:
-            spec.validate(rig.info.n_channels)
+            spec.check_channel(rig.info.n_channels)  # the rest was validated before the rig was opened
         except TrialError as exc:
             raise UsageError(str(exc)) from None
         result = run_drill(

@@ -327,3 +327,34 @@ class RunSession:
             return result, path, lifted
         result, path = run_trial(plan.spec, self.rig, self.clock, model, self.path, options=options, listener=listener)
         return result, path, None
+
+
+@dataclass
+class HeatingPlan:
+    """The questions before a calibration heats a bundle (a run's are a ``RunPlan``): the interlock's refusal
+    or warning, and the override's record for the session."""
+
+    bundle_id: str
+    record: BundleRecord | None
+    rig_kind: str
+    what: str = "a calibration"
+    refusal: str | None = None
+    interlock_warning: str | None = None
+    override: dict | None = None
+
+    @property
+    def session_metadata(self) -> dict:
+        return {"override": self.override} if self.override else {}
+
+
+def prepare_heating(
+    bundle_id: str, registry: BundleRegistry, *, rig_kind: str, what: str = "a calibration", override=None
+) -> HeatingPlan:
+    """The bundle's record (SessionError: the registry is unreadable) and the interlock's answer, as data."""
+    record = registry.get(bundle_id)
+    plan = HeatingPlan(bundle_id, record, rig_kind, what)
+    try:
+        plan.interlock_warning, plan.override = heating_interlock(record, bundle_id, rig_kind, what, override)
+    except InterlockError as refusal:
+        plan.refusal = str(refusal)
+    return plan
