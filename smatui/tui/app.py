@@ -106,7 +106,8 @@ class SmaApp(App):
     def open_step(self, step: str, bundle_id: str | None = None) -> None:
         from .screens.calibration import CalibrationScreen
         from .screens.checklist import ChecklistScreen
-        from .screens.fatigue import FatigueScreen, LiftScreen
+        from .screens.fatigue import FatigueScreen
+        from .screens.lift import LiftScreen
         from .screens.register import RegisterScreen
         from .screens.report import ReportScreen
 
@@ -217,7 +218,7 @@ class SmaApp(App):
 
             self.push_screen(CampaignScreen(select=run.campaign, autorun=True))
             return
-        from .screens.fatigue import ResumeScreen
+        from .screens.resume import ResumeScreen
 
         self.push_screen(ResumeScreen(run.point, autostart=True))
 

@@ -6,7 +6,7 @@ from textual.content import Content
 
 from smatui.tui.app import SmaApp
 from smatui.tui.screens.checklist import ChecklistScreen
-from smatui.tui.screens.fatigue import LiftScreen
+from smatui.tui.screens.lift import LiftScreen
 
 from .conftest import RigBox, make_settings, register
 

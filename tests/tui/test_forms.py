@@ -7,7 +7,8 @@ import pytest
 from smatui.tui.app import SmaApp
 from smatui.tui.fields import FieldError, whole_number
 from smatui.tui.screens.calibration import CalibrationScreen
-from smatui.tui.screens.fatigue import FatigueScreen, LiftScreen
+from smatui.tui.screens.fatigue import FatigueScreen
+from smatui.tui.screens.lift import LiftScreen
 
 from .conftest import RigBox, make_settings, register, text
 

@@ -7,7 +7,7 @@ import math
 from smatui.store.bundles import BundleRecord
 from smatui.store.session import read_session
 from smatui.tui.app import SmaApp
-from smatui.tui.screens.fatigue import LIFT_STEPS, LiftScreen
+from smatui.tui.screens.lift import LIFT_STEPS, LiftScreen
 
 from .conftest import RigBox, make_settings, text, wait_for
 

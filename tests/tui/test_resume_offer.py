@@ -23,7 +23,7 @@ from smatui.store.session import read_session
 from smatui.tui.app import SmaApp
 from smatui.tui.screens.campaign import CampaignScreen
 from smatui.tui.screens.dialogs import ConfirmDialog
-from smatui.tui.screens.fatigue import ResumeScreen
+from smatui.tui.screens.resume import ResumeScreen
 from smatui.tui.stopped_runs import find_stopped_runs
 
 from .conftest import RigBox, make_settings, text, wait_for

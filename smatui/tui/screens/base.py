@@ -45,8 +45,9 @@ class StepScreen(Screen):
         return self.settings.now().isoformat(timespec="seconds")
 
     # --- the procedure thread -----------------------------------------------------------------------
-    def start_runner(self, name: str, fn, hold=None) -> ProcedureRunner:
-        """Run ``fn`` in a procedure thread; ``hold`` (``bench.hold_bundle``) is released when the thread ends."""
+    def start_runner(self, name: str, fn, hold=None, swap: bool = True) -> ProcedureRunner:
+        """Run ``fn`` in a procedure thread; ``hold`` (``bench.hold_bundle``) is released when the thread ends.
+        ``swap=False``: ``fn`` puts the bundle's wires on the rig itself (a ``run_service.RunSession`` does)."""
         app = self.app
         bundle_id = getattr(self, "bundle_id", None)
         registry = self.registry
@@ -56,7 +57,7 @@ class StepScreen(Screen):
             with bundle_on_rig(app.rig, registry, bundle_id):
                 return fn(runner)
 
-        runner = ProcedureRunner(app.rig, app.rig_lock, self, name, with_bundle, hold=hold)
+        runner = ProcedureRunner(app.rig, app.rig_lock, self, name, with_bundle if swap else fn, hold=hold)
         self.runner = runner
         app.runners.append(runner)
         runner.start()
