@@ -11,9 +11,10 @@ A front end builds a ``TrialSpec`` from its form or its flags, then:
    chooses the model once the rig is open.
 2. ``RunSession(plan, registry, rig, clock, path, hold=...)`` owns the rest: the bundle's run lock (``hold``,
    released by ``close``), the model choice, the session's options, the listener wiring and the one
-   bundle-aging lifecycle of a simulated bundle: ``start`` puts the bundle's wires on the rig with the fatigue
-   they had, ``finish`` records the outcome in the registry with the same rig (its aging with it); on the TUI's
-   shared rig a run that raised keeps its aging all the same. ``run(listener)`` does it around the procedure.
+   bundle-aging lifecycle of a simulated bundle (``BundleSession``, which a calibration uses too): ``start``
+   puts the bundle's wires on the rig with the fatigue they had, ``finish`` records the outcome in the registry
+   with the same rig (its aging with it); on the TUI's shared rig a run that raised keeps its aging all the
+   same. ``run(listener)`` does it around the procedure.
 
 Nothing here prints or asks: the front ends show the plan's questions and the outcome.
 """
@@ -21,6 +22,8 @@ Nothing here prints or asks: the front ends show the plan's questions and the ou
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -189,10 +192,77 @@ class RunExtras:
     lift: LiftOptions | None = None
 
 
-class RunSession:
-    """One run of a plan on an open rig (see the module's docstring). ``shared_rig``: the rig stays open between
-    bundles (the TUI's), so the bundle's wires are swapped in; otherwise it was opened for this bundle
-    (``bench.open_rig(bundle=...)``) and only their fatigue is restored."""
+class BundleSession:
+    """A bundle held for one procedure on a rig: its run lock (``hold``, let go by ``close``) and its simulated
+    wires' one aging lifecycle. ``shared_rig``: the rig stays open between bundles (the TUI's), so the bundle's
+    wires are swapped in; otherwise it was opened for this bundle (``bench.open_rig(bundle=...)``) and only their
+    fatigue is restored. ``on_rig()`` holds the wires on the rig for the procedure; ``record_outcome`` records
+    its session with the rig's aging, and a procedure that ended without one keeps the aging all the same."""
+
+    def __init__(
+        self,
+        registry: BundleRegistry,
+        rig: Rig,
+        bundle_id: str,
+        *,
+        record: BundleRecord | None = None,
+        hold: BundleHold | None = None,
+        shared_rig: bool = False,
+    ) -> None:
+        self.registry, self.rig, self.bundle_id, self.record = registry, rig, bundle_id, record
+        self.hold = hold
+        self.shared_rig = shared_rig
+        self._aging_kept = False
+
+    def close(self) -> None:
+        """Let the bundle go (its run lock); safe to call more than once."""
+        if self.hold is not None:
+            self.hold.release()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def start(self) -> None:
+        """The bundle's simulated wires on the rig with the fatigue they had (a real rig is left alone)."""
+        rig = self.rig
+        if not isinstance(rig, SimulatedBundle):
+            return
+        if self.shared_rig:
+            record = self.registry.get(self.bundle_id)
+            rig.swap_bundle(self.bundle_id, record.sim_state if record else None)
+        else:
+            bench.restore_bundle(rig, self.record)
+
+    @contextmanager
+    def on_rig(self) -> Iterator[BundleSession]:
+        """``start``, then the procedure; on every way out the aging is kept (once: with the recorded outcome,
+        else by itself)."""
+        self.start()
+        try:
+            yield self
+        finally:
+            self.keep_aging()
+
+    def record_outcome(self, path: Path, cycles: int, t_set_c: float | None, protocol: str) -> str:
+        """The finished session in the bundle's history, with the rig's simulated aging: '' or a one-line warning
+        (the session file is safe whatever happens to the registry)."""
+        problem = bench.record_outcome(self.registry, self.bundle_id, path, cycles, t_set_c, protocol, self.rig)
+        self._aging_kept = True
+        return problem
+
+    def keep_aging(self) -> None:
+        """A procedure that recorded no outcome: its simulated wires' aging is kept all the same."""
+        if self._aging_kept or not self.shared_rig or not isinstance(self.rig, SimulatedBundle):
+            return  # a rig opened for one run is closed with it; the registry keeps the aging of recorded runs
+        bench.keep_aging(self.rig, self.registry, self.bundle_id)
+        self._aging_kept = True
+
+
+class RunSession(BundleSession):
+    """One run of a plan on an open rig (see the module's docstring)."""
 
     def __init__(
         self,
@@ -210,63 +280,28 @@ class RunSession:
             plan = plan.on_rig(rig, strict=not shared_rig)
         if plan.refusal is not None:
             raise InterlockError(plan.refusal)  # a front end asks for the override before it starts a run
-        self.plan, self.registry, self.rig, self.clock, self.path = plan, registry, rig, clock, Path(path)
-        self.hold = hold
-        self.shared_rig = shared_rig
+        super().__init__(registry, rig, plan.spec.bundle, record=plan.record, hold=hold, shared_rig=shared_rig)
+        self.plan, self.clock, self.path = plan, clock, Path(path)
         self.extras = extras or RunExtras()
         self.outcome: RunOutcome | None = None
-        self._aging_kept = False
 
     @property
     def spec(self) -> TrialSpec:
-        return self.plan.spec if self.plan.resume is None else self.plan.resume.resumed_spec()
+        """The trial this session runs (a resumed trial's: the cycles it has left)."""
+        return self.plan.spec
 
     @property
     def choice(self) -> ModelChoice:
         assert self.plan.choice is not None
         return self.plan.choice
 
-    # --- the bundle's lock and wires ----------------------------------------------------------------
-    def close(self) -> None:
-        """Let the bundle go (its run lock); safe to call more than once."""
-        if self.hold is not None:
-            self.hold.release()
-
-    def __enter__(self) -> RunSession:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    def start(self) -> None:
-        """The bundle's simulated wires on the rig with the fatigue they had (a real rig is left alone)."""
-        rig, bundle_id = self.rig, self.plan.spec.bundle
-        if not isinstance(rig, SimulatedBundle):
-            return
-        if self.shared_rig:
-            record = self.registry.get(bundle_id)
-            rig.swap_bundle(bundle_id, record.sim_state if record else None)
-        else:
-            bench.restore_bundle(rig, self.plan.record)
-
     def finish(self, result: RunResult, path: Path, lift: LiftOutcome | None = None) -> RunOutcome:
         """Record the finished session in the bundle's history, with the rig's simulated aging."""
         self.path = path
         spec = self.spec
-        problem = bench.record_outcome(
-            self.registry, spec.bundle, path, result.cycles_completed, spec.t_set_c, spec.protocol, self.rig
-        )
-        self._aging_kept = True
+        problem = self.record_outcome(path, result.cycles_completed, spec.t_set_c, spec.protocol)
         self.outcome = RunOutcome(result, path, lift, problem)
         return self.outcome
-
-    def keep_aging(self) -> None:
-        """A run that did not finish: its simulated wires' aging is kept all the same (no session recorded)."""
-        rig, bundle_id = self.rig, self.plan.spec.bundle
-        if self._aging_kept or not self.shared_rig or not isinstance(rig, SimulatedBundle):
-            return  # a rig opened for one run is closed with it; the registry keeps the aging of finished runs
-        bench.keep_aging(rig, self.registry, bundle_id)
-        self._aging_kept = True
 
     def record_dead_run(self) -> str:
         """A resumed trial: the dead run never reached the registry, so its completed cycles go in now, once."""
@@ -293,13 +328,9 @@ class RunSession:
     def run(self, listener: RunListener | None = None) -> RunOutcome:
         """Start, run the plan's procedure with ``listener`` and finish; heaters are off when this returns or
         raises (the procedures see to it). Runs in the thread that drives the rig."""
-        self.start()
-        try:
+        with self.on_rig():
             result, path, lift = self._procedure(listener)
-        except BaseException:
-            self.keep_aging()
-            raise
-        return self.finish(result, path, lift)
+            return self.finish(result, path, lift)
 
     def _procedure(self, listener: RunListener | None):
         plan, model, options = self.plan, self.choice.model, self.options()

@@ -21,6 +21,7 @@ from ...core.limits import LimitError, parse
 from ...core.status import RunStatus
 from ...procedures import bench
 from ...procedures.calibration import room_temperature_c, run_calibration, wait_for_room_temperature
+from ...procedures.run_service import BundleSession
 from ...store.session import SessionError, default_session_name, read_session
 from ..messages import ProcedureFinished
 from ..widgets.rig_bar import RigBar
@@ -54,6 +55,7 @@ class CalibrationScreen(StepScreen):
         self.duration_s = 0.0
         self.channel = 0
         self.plot_data = None
+        self.registry_problem = ""  # why the registry did not take the finished run ('' when it did)
 
     def compose(self) -> ComposeResult:
         yield Header(show_clock=False)
@@ -141,7 +143,7 @@ class CalibrationScreen(StepScreen):
         app = self.app
         seed = self.settings.seed
 
-        def work(runner):
+        def calibrate(runner):
             # The fit needs the wire to start at room temperature: wait for it, heaters off, showing the reading.
             cool = wait_for_room_temperature(
                 app.rig, app.clock, channel, on_sample=runner.on_step, stop=runner.stop_requested
@@ -174,6 +176,17 @@ class CalibrationScreen(StepScreen):
         except bench.BenchError as exc:
             status.update(f"[$error]Cannot start: {escape(str(exc))}[/]")
             return
+        session = BundleSession(self.registry, app.rig, self.bundle_id, hold=hold, shared_rig=True)
+        self.registry_problem = ""
+
+        def work(runner):
+            # The bundle's own simulated wires for the run; a finished run is recorded with their aging.
+            with session.on_rig():
+                fit, run_status, plot = calibrate(runner)
+                if fit is not None:
+                    self.registry_problem = session.record_outcome(path, 0, None, "calibration")
+                return fit, run_status, plot
+
         bar = self.query_one("#cal-progress", ProgressBar)
         bar.update(total=self.duration_s, progress=0)
         self.query_one("#cal-temp", Trace).clear()
@@ -185,7 +198,7 @@ class CalibrationScreen(StepScreen):
             "(escape aborts; heaters off at once)"
         )
         try:
-            self.start_runner("calibration", work, hold=hold)
+            self.start_runner("calibration", work, hold=hold, swap=False)
         except BaseException:
             hold.release()
             raise
@@ -251,9 +264,9 @@ class CalibrationScreen(StepScreen):
         self.show_fit(fit, plot)
 
     def record_session(self) -> None:
-        problem = bench.record_outcome(self.registry, self.bundle_id, self.session_path, 0, None, "calibration")
-        if problem:  # the session file is safe; only the registry entry is missing
-            self.notify(problem, severity="error")
+        """The registry's word on the recorded session (recorded in the procedure thread, with the rig's aging)."""
+        if self.registry_problem:  # the session file is safe; only the registry entry is missing
+            self.notify(self.registry_problem, severity="error")
 
     def show_fit(self, fit, plot) -> None:
         self.fit, self.plot_data = fit, plot
