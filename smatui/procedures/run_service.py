@@ -51,6 +51,17 @@ def what_heats(protocol: str) -> str:
     return "the lift" if protocol == "lift" else "a fatigue run"
 
 
+def ask_interlock(
+    record: BundleRecord | None, bundle_id: str, rig_kind: str, what: str, override: Override | None = None
+) -> tuple[str | None, str | None, dict | None]:
+    """The interlock's answer as data: (refusal or None, warning or None, the override's record or None)."""
+    try:
+        warning, stored = heating_interlock(record, bundle_id, rig_kind, what, override)
+    except InterlockError as refusal:
+        return str(refusal), None, None
+    return None, warning, stored
+
+
 @dataclass
 class RunPlan:
     """A run's questions before heating, answered by the front end. ``refusal`` set: ask for an override."""
@@ -157,7 +168,7 @@ def prepare_run(
 ) -> RunPlan:
     """Validate ``spec`` (TrialError) and gather what to ask before heating. The bundle's record comes from the
     registry (SessionError: it is unreadable); with ``rig`` the model is chosen too (``RunPlan.on_rig``).
-    A malformed ``override`` raises InterlockError; a refusal is returned as ``plan.refusal``."""
+    The interlock's refusal is returned as ``plan.refusal``, never raised (``override``: one given up front)."""
     spec.validate()
     record = registry.get(spec.bundle)
     plan = RunPlan(spec, record, rig_kind, resume=resume)
@@ -165,10 +176,9 @@ def prepare_run(
         plan.reuse_warning = reuse_warning(spec, record)
     if spec.protocol == "lift" and (record is None or not record.sessions):
         plan.notes.append(f"bundle {spec.bundle} has no fatigue history here; the lift compares fatigued bundles")
-    try:
-        plan.interlock_warning, plan.override = heating_interlock(record, spec.bundle, rig_kind, plan.what, override)
-    except InterlockError as refusal:
-        plan.refusal = str(refusal)
+    plan.refusal, plan.interlock_warning, plan.override = ask_interlock(
+        record, spec.bundle, rig_kind, plan.what, override
+    )
     if rig is not None:
         plan = plan.on_rig(rig, model_file=model_file, strict=strict)
     return plan
@@ -384,8 +394,5 @@ def prepare_heating(
     """The bundle's record (SessionError: the registry is unreadable) and the interlock's answer, as data."""
     record = registry.get(bundle_id)
     plan = HeatingPlan(bundle_id, record, rig_kind, what)
-    try:
-        plan.interlock_warning, plan.override = heating_interlock(record, bundle_id, rig_kind, what, override)
-    except InterlockError as refusal:
-        plan.refusal = str(refusal)
+    plan.refusal, plan.interlock_warning, plan.override = ask_interlock(record, bundle_id, rig_kind, what, override)
     return plan

@@ -141,36 +141,6 @@ class CalibrationScreen(StepScreen):
             return
         self.session_path = path
         app = self.app
-        seed = self.settings.seed
-
-        def calibrate(runner):
-            # The fit needs the wire to start at room temperature: wait for it, heaters off, showing the reading.
-            cool = wait_for_room_temperature(
-                app.rig, app.clock, channel, on_sample=runner.on_step, stop=runner.stop_requested
-            )
-            if not cool.ready:
-                return (
-                    None,
-                    (
-                        "stopped while waiting for the wire to cool"
-                        if runner.stop_requested()
-                        else f"the wire was still at {cool.temp_c:.1f} degC after {fmt_duration(cool.t_s)}"
-                    ),
-                    None,
-                )
-            fit, run_status, p = run_calibration(
-                app.rig,
-                app.clock,
-                path,
-                channel=channel,
-                params=params,
-                seed=seed,
-                bundle=self.bundle_id,
-                listener=runner,
-            )
-            plot = measured_vs_predicted(p, fit.model, channel) if fit is not None else None
-            return fit, run_status, plot
-
         try:  # one run per bundle, as `smatui calibrate`: the runner lets the lock go when its thread ends
             hold = bench.hold_bundle(self.registry, self.bundle_id)
         except bench.BenchError as exc:
@@ -182,7 +152,7 @@ class CalibrationScreen(StepScreen):
         def work(runner):
             # The bundle's own simulated wires for the run; a finished run is recorded with their aging.
             with session.on_rig():
-                fit, run_status, plot = calibrate(runner)
+                fit, run_status, plot = self.run_and_fit(runner, path, params, channel)
                 if fit is not None:
                     self.registry_problem = session.record_outcome(path, 0, None, "calibration")
                 return fit, run_status, plot
@@ -202,6 +172,37 @@ class CalibrationScreen(StepScreen):
         except BaseException:
             hold.release()
             raise
+
+    def run_and_fit(self, runner, path, params: RandomPWMParams, channel: int):
+        """In the procedure thread: wait for the wire to cool, then the run and its fit (fit or None, run status
+        or why it never started, the plot's data)."""
+        app = self.app
+        # The fit needs the wire to start at room temperature: wait for it, heaters off, showing the reading.
+        cool = wait_for_room_temperature(
+            app.rig, app.clock, channel, on_sample=runner.on_step, stop=runner.stop_requested
+        )
+        if not cool.ready:
+            return (
+                None,
+                (
+                    "stopped while waiting for the wire to cool"
+                    if runner.stop_requested()
+                    else f"the wire was still at {cool.temp_c:.1f} degC after {fmt_duration(cool.t_s)}"
+                ),
+                None,
+            )
+        fit, run_status, p = run_calibration(
+            app.rig,
+            app.clock,
+            path,
+            channel=channel,
+            params=params,
+            seed=self.settings.seed,
+            bundle=self.bundle_id,
+            listener=runner,
+        )
+        plot = measured_vs_predicted(p, fit.model, channel) if fit is not None else None
+        return fit, run_status, plot
 
     def pull_live(self) -> None:
         recs = self.runner.drain() if self.runner else []
