@@ -21,6 +21,7 @@ from ...core.limits import LimitError, parse
 from ...core.status import RunStatus
 from ...procedures import bench
 from ...procedures.calibration import room_temperature_c, run_calibration, wait_for_room_temperature
+from ...procedures.run_service import BundleSession
 from ...store.session import SessionError, default_session_name, read_session
 from ..messages import ProcedureFinished
 from ..widgets.rig_bar import RigBar
@@ -54,6 +55,7 @@ class CalibrationScreen(StepScreen):
         self.duration_s = 0.0
         self.channel = 0
         self.plot_data = None
+        self.registry_problem = ""  # why the registry did not take the finished run ('' when it did)
 
     def compose(self) -> ComposeResult:
         yield Header(show_clock=False)
@@ -139,41 +141,22 @@ class CalibrationScreen(StepScreen):
             return
         self.session_path = path
         app = self.app
-        seed = self.settings.seed
-
-        def work(runner):
-            # The fit needs the wire to start at room temperature: wait for it, heaters off, showing the reading.
-            cool = wait_for_room_temperature(
-                app.rig, app.clock, channel, on_sample=runner.on_step, stop=runner.stop_requested
-            )
-            if not cool.ready:
-                return (
-                    None,
-                    (
-                        "stopped while waiting for the wire to cool"
-                        if runner.stop_requested()
-                        else f"the wire was still at {cool.temp_c:.1f} degC after {fmt_duration(cool.t_s)}"
-                    ),
-                    None,
-                )
-            fit, run_status, p = run_calibration(
-                app.rig,
-                app.clock,
-                path,
-                channel=channel,
-                params=params,
-                seed=seed,
-                bundle=self.bundle_id,
-                listener=runner,
-            )
-            plot = measured_vs_predicted(p, fit.model, channel) if fit is not None else None
-            return fit, run_status, plot
-
         try:  # one run per bundle, as `smatui calibrate`: the runner lets the lock go when its thread ends
             hold = bench.hold_bundle(self.registry, self.bundle_id)
         except bench.BenchError as exc:
             status.update(f"[$error]Cannot start: {escape(str(exc))}[/]")
             return
+        session = BundleSession(self.registry, app.rig, self.bundle_id, hold=hold, shared_rig=True)
+        self.registry_problem = ""
+
+        def work(runner):
+            # The bundle's own simulated wires for the run; a finished run is recorded with their aging.
+            with session.on_rig():
+                fit, run_status, plot = self.run_and_fit(runner, path, params, channel)
+                if fit is not None:
+                    self.registry_problem = session.record_outcome(path, 0, None, "calibration")
+                return fit, run_status, plot
+
         bar = self.query_one("#cal-progress", ProgressBar)
         bar.update(total=self.duration_s, progress=0)
         self.query_one("#cal-temp", Trace).clear()
@@ -185,10 +168,41 @@ class CalibrationScreen(StepScreen):
             "(escape aborts; heaters off at once)"
         )
         try:
-            self.start_runner("calibration", work, hold=hold)
+            self.start_runner("calibration", work, hold=hold, swap=False)
         except BaseException:
             hold.release()
             raise
+
+    def run_and_fit(self, runner, path, params: RandomPWMParams, channel: int):
+        """In the procedure thread: wait for the wire to cool, then the run and its fit (fit or None, run status
+        or why it never started, the plot's data)."""
+        app = self.app
+        # The fit needs the wire to start at room temperature: wait for it, heaters off, showing the reading.
+        cool = wait_for_room_temperature(
+            app.rig, app.clock, channel, on_sample=runner.on_step, stop=runner.stop_requested
+        )
+        if not cool.ready:
+            return (
+                None,
+                (
+                    "stopped while waiting for the wire to cool"
+                    if runner.stop_requested()
+                    else f"the wire was still at {cool.temp_c:.1f} degC after {fmt_duration(cool.t_s)}"
+                ),
+                None,
+            )
+        fit, run_status, p = run_calibration(
+            app.rig,
+            app.clock,
+            path,
+            channel=channel,
+            params=params,
+            seed=self.settings.seed,
+            bundle=self.bundle_id,
+            listener=runner,
+        )
+        plot = measured_vs_predicted(p, fit.model, channel) if fit is not None else None
+        return fit, run_status, plot
 
     def pull_live(self) -> None:
         recs = self.runner.drain() if self.runner else []
@@ -251,9 +265,9 @@ class CalibrationScreen(StepScreen):
         self.show_fit(fit, plot)
 
     def record_session(self) -> None:
-        problem = bench.record_outcome(self.registry, self.bundle_id, self.session_path, 0, None, "calibration")
-        if problem:  # the session file is safe; only the registry entry is missing
-            self.notify(problem, severity="error")
+        """The registry's word on the recorded session (recorded in the procedure thread, with the rig's aging)."""
+        if self.registry_problem:  # the session file is safe; only the registry entry is missing
+            self.notify(self.registry_problem, severity="error")
 
     def show_fit(self, fit, plot) -> None:
         self.fit, self.plot_data = fit, plot
