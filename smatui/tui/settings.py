@@ -12,6 +12,7 @@ from datetime import datetime
 from pathlib import Path
 
 from ..core.clock import Clock
+from ..core.limits import LIMITS
 from ..procedures import bench
 from ..procedures.checks import CheckParams
 from ..rig.base import Rig
@@ -24,16 +25,17 @@ class TuiSettings:
     sessions_dir: Path = Path("sessions")
     reports_dir: Path | None = None  # None: a "reports" folder beside the sessions folder
     speed: float | str | None = None  # simulated rig only: None or "max" = as fast as the CPU allows
-    seed: int = 0
+    seed: int = LIMITS["seed"].default
     now: Callable[[], datetime] = datetime.now  # wall-clock time shown on screen and used in names
     animations: bool = True
     ui_hz: float = 8.0  # how often live views pull from the run's buffer
     rig_poll_hz: float = 2.0  # home screen's live rig reading; 0 = read once
-    calibration_minutes: float = 10.0
-    default_cycles: int = 100
-    default_t_set_c: float = 140.0
+    # The form's defaults are the command line's (core.limits).
+    calibration_minutes: float = LIMITS["minutes"].default
+    default_cycles: int = LIMITS["cycles"].default
+    default_t_set_c: float = LIMITS["t_set_c"].default
     check_params: CheckParams = field(default_factory=CheckParams)
-    lift_cycles: int = 50  # the paper's validation ran 50 cycles
+    lift_cycles: int = LIMITS["lift_cycles"].default  # the paper's validation ran 50 cycles
     camera: str | None = None  # validation lift: device index or video file; None = synthetic camera (simulated rig)
     offer_resume: bool = True  # at start-up, offer to resume runs whose session reads 'running' (a crash, a kill)
     confirm_heating: bool = True  # a summary of what will heat is confirmed before every run (tests may skip it)

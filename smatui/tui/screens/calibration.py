@@ -17,11 +17,11 @@ from textual_plotext import PlotextPlot
 from ...control.generators import RandomPWMParams
 from ...control.records import StepRecord
 from ...core.errors import CalibrationError
-from ...core.limits import LimitError, parse
 from ...core.status import RunStatus
 from ...procedures import bench
 from ...procedures.calibration import room_temperature_c, run_calibration, wait_for_room_temperature
 from ...store.session import SessionError, default_session_name, read_session
+from ..fields import FieldError, initial, read
 from ..messages import ProcedureFinished
 from ..widgets.rig_bar import RigBar
 from ..widgets.trace import Trace
@@ -68,9 +68,9 @@ class CalibrationScreen(StepScreen):
                 yield Label("Minutes", classes="field-label")
                 yield Input(str(self.settings.calibration_minutes), id="minutes", type="number")
                 yield Label("Channel", classes="field-label")
-                yield Input("0", id="channel")  # not type="integer": that drops a typed "."
+                yield Input(initial("channel"), id="channel")  # not type="integer": that drops a typed "."
                 yield Label("Ceiling degC", classes="field-label")
-                yield Input(f"{RandomPWMParams().temp_limit_c:g}", id="ceiling", type="number")
+                yield Input(initial("temp_limit_c"), id="ceiling", type="number")
             yield Static(
                 "Start with the wire at room temperature. Press [b]ctrl+s[/b] to start.",
                 id="cal-status",
@@ -117,10 +117,10 @@ class CalibrationScreen(StepScreen):
             return
         status = self.query_one("#cal-status", Static)
         try:  # the same ranges as the command line (core.limits), then the screen's own shorter choice
-            minutes = parse("minutes", self.query_one("#minutes", Input).value, "Minutes")
-            channel = parse("channel", self.query_one("#channel", Input).value, "Channel")
-            ceiling_c = parse("temp_limit_c", self.query_one("#ceiling", Input).value, "Ceiling")
-        except LimitError as exc:
+            minutes = read("minutes", self.query_one("#minutes", Input).value, "Minutes")
+            channel = read("channel", self.query_one("#channel", Input).value, "Channel")
+            ceiling_c = read("temp_limit_c", self.query_one("#ceiling", Input).value, "Ceiling")
+        except FieldError as exc:
             status.update(f"[$error]{exc}[/]")
             return
         n = self.app.rig.info.n_channels

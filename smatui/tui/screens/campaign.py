@@ -24,11 +24,11 @@ from textual.widgets.data_table import CellDoesNotExist, ColumnDoesNotExist, Row
 
 from ...core.errors import SmatuiError
 from ...core.faults import FaultRecord
-from ...core.limits import LimitError, parse
+from ...core.limits import LIMITS, LimitError
 from ...core.status import RunStatus
 from ...procedures import campaign as cp
 from ..faults import word_fault
-from ..fields import FieldError, whole_number
+from ..fields import FieldError, initial, read
 from ..messages import (
     CampaignStatusReady,
     CampaignTrialDone,
@@ -172,7 +172,7 @@ class NewCampaignDialog(ModalScreen[str | None]):
                 ("camp-name", "Name", "", "a plain name, e.g. paper14"),
                 ("camp-grid", "Grid", "paper", "'paper' (14 trials) or temperatures 100,140,180 degC"),
                 ("camp-cycles", "Cycles per trial", str(self.default_cycles), "100 in the paper"),
-                ("camp-seed", "Seed", "0", "the simulated bundles' draws (0 to 4294967295)"),
+                ("camp-seed", "Seed", initial("seed"), f"the simulated bundles' draws ({LIMITS['seed'].describe()})"),
             ):
                 with Horizontal(classes="field"):
                     yield Label(label, classes="field-label")
@@ -213,10 +213,8 @@ class NewCampaignDialog(ModalScreen[str | None]):
 
     def action_create(self) -> None:
         try:
-            cycles = parse(
-                "cycles", str(whole_number(self.value("camp-cycles"), "Cycles per trial")), "Cycles per trial"
-            )
-            seed = parse("seed", str(whole_number(self.value("camp-seed"), "Seed")), "Seed")
+            cycles = read("cycles", self.value("camp-cycles"), "Cycles per trial")
+            seed = read("seed", self.value("camp-seed"), "Seed")
             if not self.value("camp-name"):
                 raise FieldError("Name is empty: type a plain name such as paper14")
             plan = cp.new_campaign(

@@ -25,7 +25,7 @@ from ...control.listener import ForwardingListener
 from ...control.planning import planned_cycle_s
 from ...core.clock import HasSpeed
 from ...core.faults import FaultRecord
-from ...core.limits import LimitError, parse
+from ...core.limits import LimitError
 from ...core.status import RunStatus
 from ...procedures import bench
 from ...procedures.bench import ModelChoice
@@ -36,7 +36,7 @@ from ...procedures.resume import ResumePoint, resumed_session_path, run_resumed_
 from ...rig.capabilities import applied_duties
 from ...store.session import default_session_name
 from ..faults import word_fault
-from ..fields import FieldError, number, whole_number
+from ..fields import FieldError, initial, read
 from ..messages import CycleDone, FitUpdated, LoopEvent, ProcedureFinished
 from ..widgets.rig_bar import RigBar
 from ..widgets.run_panel import RunPanel, fmt_duration
@@ -476,7 +476,7 @@ class FatigueScreen(RunScreen):
                     yield Input(str(s.default_cycles), id="cycles")  # not type="integer": that drops a typed "."
                 with Horizontal(classes="field"):
                     yield Label("Channel", classes="field-label")
-                    yield Input("0", id="channel")
+                    yield Input(initial("channel"), id="channel")
                 yield Static(id="setup-error", classes="line")
                 yield Static(id="bundle-line", classes="line")
                 yield Static(id="estimate", classes="hint")
@@ -487,10 +487,10 @@ class FatigueScreen(RunScreen):
 
     def form_values(self) -> tuple[str, float, int, int]:
         """(controller, T_SET degC, cycles, channel) as typed; FieldError says what to fix."""
-        t_set = number(self.query_one("#t-set", Input).value, "T_SET", "140")
-        # Strict whole numbers first (core.limits reads "1e2" as 100), then the command line's ranges.
-        cycles = parse("cycles", str(whole_number(self.query_one("#cycles", Input).value, "Cycles")), "Cycles")
-        channel = parse("channel", str(whole_number(self.query_one("#channel", Input).value, "Channel")), "Channel")
+        t_set = read("t_set_c", self.query_one("#t-set", Input).value, "T_SET")
+        # Strict whole numbers (core.limits reads "1e2" as 100), then the command line's ranges.
+        cycles = read("cycles", self.query_one("#cycles", Input).value, "Cycles")
+        channel = read("channel", self.query_one("#channel", Input).value, "Channel")
         return str(self.query_one("#controller", Select).value), t_set, cycles, channel
 
     def run_procedure(self, runner, rig, clock, spec, model, source, path, rec):
@@ -691,7 +691,7 @@ class LiftScreen(RunScreen):
                 )
                 with Horizontal(classes="field"):
                     yield Label("Channel", classes="field-label")
-                    yield Input("0", id="channel")
+                    yield Input(initial("channel"), id="channel")
                 yield Static(id="setup-error", classes="line")
                 yield Static(id="bundle-line", classes="line")
                 yield Static(id="estimate", classes="hint")
@@ -709,7 +709,7 @@ class LiftScreen(RunScreen):
         yield Footer()
 
     def form_values(self) -> tuple[str, float, int, int]:
-        channel = whole_number(self.query_one("#channel", Input).value, "Channel")
+        channel = read("channel", self.query_one("#channel", Input).value, "Channel")
         return "C1", self.LIFT_T_SET_C, self.settings.lift_cycles, channel
 
     def bundle_warning(self) -> tuple[str, str]:
