@@ -27,6 +27,7 @@ try:
         EXIT_USAGE,
         OneLineParser,
         UsageError,
+        add_param,
         import_native_modules,
         needs_scipy,
         parse_speed,
@@ -50,7 +51,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rig", choices=RIG_KINDS, default="sim", help="rig backend for the TUI (default: sim)")
     parser.add_argument("--port", help="serial port for --rig serial")
     parser.add_argument("--sessions", default=DEFAULT_SESSIONS, help="session folder for the TUI")
-    parser.add_argument("--speed", type=parse_speed, default=None, help="simulated rig speed for the TUI ('max' or N)")
+    add_param(
+        parser,
+        "--speed",
+        "speed",
+        type=parse_speed,
+        default=None,
+        default_text="max",
+        help="simulated rig speed for the TUI: 'max' or N times real time",
+    )
     parser.add_argument("--camera", help="camera for the TUI's validation lift: device index or video file")
     sub = parser.add_subparsers(dest="command", parser_class=OneLineParser)
     for module in SUBCOMMANDS:

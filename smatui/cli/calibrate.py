@@ -12,9 +12,9 @@ from .common import (
     LoopHolder,
     UsageError,
     add_override_arg,
+    add_param,
     add_rig_args,
     announce,
-    arg,
     check_folder,
     check_save_model,
     heating_interlock,
@@ -29,29 +29,19 @@ def add_parser(sub) -> None:
     cal = sub.add_parser("calibrate", help="fit the thermal model from a random-PWM run or a CSV log")
     add_rig_args(cal)
     add_override_arg(cal)
-    cal.add_argument("--minutes", type=arg("minutes"), default=10.0, help="length of the random-PWM run (default 10)")
-    cal.add_argument("--duty-max", type=arg("duty_max"), default=0.6, help="highest random duty (default 0.6)")
-    cal.add_argument(
-        "--switch-min", type=arg("switch_s"), default=1.0, help="shortest hold of one duty level, s (default 1)"
-    )
-    cal.add_argument(
-        "--switch-max", type=arg("switch_s"), default=8.0, help="longest hold of one duty level, s (default 8)"
-    )
-    cal.add_argument(
-        "--temp-limit",
-        "--ceiling-c",
+    add_param(cal, "--minutes", "minutes")
+    add_param(cal, "--duty-max", "duty_max")
+    add_param(cal, "--switch-min", "switch_s", help="shortest hold of one duty level")
+    add_param(cal, "--switch-max", "switch_s", default=8.0, help="longest hold of one duty level")
+    add_param(
+        cal,
+        ("--temp-limit", "--ceiling-c"),
+        "temp_limit_c",
         dest="temp_limit",
-        type=arg("temp_limit_c"),
-        default=110.0,
-        help="ceiling the calibration run holds the wire under, degC (default 110); calibrate up to about "
-        "the T_SET you will run, or the model is extrapolated there",
+        help="ceiling the calibration run holds the wire under; calibrate up to about the T_SET you will run, "
+        "or the model is extrapolated there",
     )
-    cal.add_argument(
-        "--room-temp-c",
-        type=float,
-        default=None,
-        help="room temperature to check the fitted T_amb against (default: the samples before heating)",
-    )
+    add_param(cal, "--room-temp-c", "room_temp_c", default_text="the samples before heating")
     cal.add_argument("--method", choices=("output_error", "equation_error"), default="output_error")
     cal.add_argument("--from-csv", help="fit from a CSV log instead (t_s,temp_c,duty or the ezloophw logger format)")
     cal.add_argument(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from .common import EXIT_OK, usage_errors
+from .common import EXIT_OK, add_param, usage_errors
 
 
 def add_parser(sub) -> None:
@@ -21,9 +21,9 @@ def add_parser(sub) -> None:
         metavar="COLSxROWS",
         help="inner corners of the checkerboard, e.g. 9x6 for a board of 10x7 squares",
     )
-    p.add_argument("--square-mm", type=float, required=True, metavar="S", help="edge of one square in mm")
+    add_param(p, "--square-mm", "square_mm", required=True, metavar="S")
     p.add_argument("--out", required=True, metavar="FILE", help="where to save the calibration (JSON)")
-    p.add_argument("--every", type=int, default=10, metavar="N", help="videos: use every Nth frame (default 10)")
+    add_param(p, "--every", "every", metavar="N")
     p.add_argument("--json", action="store_true", help="print the saved calibration as JSON")
     p.set_defaults(handler=cmd_camera_calib)
 

@@ -12,8 +12,8 @@ from .common import (
     Interlock,
     UsageError,
     add_override_arg,
+    add_param,
     announce,
-    arg,
     parse_speed,
     print_json,
 )
@@ -28,13 +28,13 @@ def add_parser(sub) -> None:
     new.add_argument("name", help="campaign name (a plain name such as paper14)")
     new.add_argument("--grid", default="paper", help="'paper' (the paper's 14 trials) or temperatures T1,T2,... degC")
     new.add_argument("--controllers", default="C1,C2", help="input generators, e.g. C1,C2 (default) or C2")
-    new.add_argument("--cycles", type=arg("cycles"), default=100, help="cycles per trial (default 100)")
+    add_param(new, "--cycles", "cycles", help="cycles per trial")
     new.add_argument(
         "--adaptive",
         action="store_true",
         help="choose each next T_SET from the data (docs/campaigns.md); stops trials once F_inf settles",
     )
-    new.add_argument("--seed", type=arg("seed"), default=0, help="seed of the simulated bundles' draws (default 0)")
+    add_param(new, "--seed", "seed", help="seed of the simulated bundles' draws")
     new.add_argument("--sessions", default=DEFAULT_SESSIONS, help="sessions folder (default: sessions/)")
     new.add_argument("--json", action="store_true", help="print the plan as JSON")
     st = verbs.add_parser("status", help="done, running, next, rig time and the current recommendation")
@@ -45,15 +45,8 @@ def add_parser(sub) -> None:
     run.add_argument("name")
     run.add_argument("--rig", choices=RIG_KINDS, default="sim", help="rig backend (default: sim)")
     run.add_argument("--port", help="serial port of the board (--rig serial)")
-    run.add_argument(
-        "--speed", type=parse_speed, default=None, help="simulated rig only: 'max' (default) or N times real time"
-    )
-    run.add_argument(
-        "--workers",
-        type=int,
-        default=2,
-        help="simulated grid campaigns: trials run at once in worker processes (default 2)",
-    )
+    add_param(run, "--speed", "speed", type=parse_speed, default=None, default_text="max")
+    add_param(run, "--workers", "jobs", help="simulated grid campaigns: trials run at once in worker processes")
     run.add_argument("--sessions", default=DEFAULT_SESSIONS)
     run.add_argument("--json", action="store_true", help="print one JSON object with the outcome")
     add_override_arg(run)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from ..control.listener import RunListener
 from ..core.errors import SmatuiError
-from ..core.limits import LimitError, parse
+from ..core.limits import LIMITS, LimitError, parse
 
 DEFAULT_SESSIONS = "sessions"
 EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE = 0, 1, 2
@@ -44,6 +44,7 @@ def arg(name: str):
             raise argparse.ArgumentTypeError(str(exc)) from None
 
     convert.__name__ = name  # argparse names the type in some messages
+    convert.parameter = name  # type: ignore[attr-defined]  # the table's entry (tests/cli/test_params_cli.py)
     return convert
 
 
@@ -56,21 +57,49 @@ def parse_speed(value: str):
         raise argparse.ArgumentTypeError(f"{exc} (or 'max')") from None
 
 
+parse_speed.parameter = "speed"  # type: ignore[attr-defined]
+
+_FROM_TABLE = object()
+
+
+def add_param(
+    p: argparse.ArgumentParser,
+    flags: str | tuple[str, ...],
+    name: str,
+    *,
+    default=_FROM_TABLE,
+    help: str | None = None,
+    default_text: str | None = None,
+    type=None,
+    **kw,
+) -> argparse.Action:
+    """A number flag for the named parameter of ``core.limits``: its type (the range checked), default and help.
+
+    ``default`` is the table's unless given (None: the flag has none); ``help`` is the table's phrase unless
+    given; the range and the default (or ``default_text``) follow it. ``type`` replaces ``arg(name)`` for a
+    flag that also takes a word (``parse_speed``); other keywords go to ``add_argument``.
+    """
+    param = LIMITS[name]
+    value = param.default if default is _FROM_TABLE else default
+    if default_text is None and value is not None:
+        default_text = param.format_value(value)
+    said = param.describe() + (f"; default {default_text}" if default_text else "")
+    text = f"{help or param.help} ({said})".replace("%", "%%")  # argparse %-formats help
+    flags = (flags,) if isinstance(flags, str) else flags
+    return p.add_argument(*flags, type=type or arg(name), default=value, help=text, **kw)
+
+
 def add_rig_args(p: argparse.ArgumentParser) -> None:
     from ..rig.factory import RIG_KINDS
 
     p.add_argument("--rig", choices=RIG_KINDS, default="sim", help="rig backend (default: sim)")
     p.add_argument("--port", help="serial port of the board (--rig serial); found automatically when omitted")
-    p.add_argument(
-        "--speed", type=parse_speed, default=None, help="simulated rig only: 'max' (default) or N times real time"
-    )
-    p.add_argument(
-        "--seed", type=arg("seed"), default=0, help="seed of the simulated rig and the random PWM (default 0)"
-    )
+    add_param(p, "--speed", "speed", type=parse_speed, default=None, default_text="max")
+    add_param(p, "--seed", "seed", help="seed of the simulated rig and the random PWM")
     p.add_argument(
         "--sessions", default=DEFAULT_SESSIONS, help=f"folder for session files (default: {DEFAULT_SESSIONS}/)"
     )
-    p.add_argument("--channel", type=arg("channel"), default=0, help="wire (channel) to drive (default 0)")
+    add_param(p, "--channel", "channel")
 
 
 @contextmanager

@@ -7,7 +7,7 @@ import contextlib
 import sys
 import time
 
-from .common import EXIT_OK, arg, print_json, usage_errors
+from .common import EXIT_OK, add_param, print_json, usage_errors
 
 
 def add_parser(sub) -> None:
@@ -17,22 +17,24 @@ def add_parser(sub) -> None:
     demo.add_argument(
         "--sessions", default="sessions/demo", help="folder for the demo sessions (default sessions/demo)"
     )
-    demo.add_argument("--cycles", type=arg("cycles"), default=100)
-    demo.add_argument(
-        "--jobs",
-        type=arg("jobs"),
-        default=2,
-        help="trials run side by side (default 2; more than the cores are capped at the core count)",
-    )
-    demo.add_argument(
+    add_param(demo, "--cycles", "cycles", help="heating cycles of each trial")
+    add_param(demo, "--jobs", "jobs", help="trials run side by side; more than the cores are capped at the core count")
+    add_param(
+        demo,
         "--lift-cycles",
-        type=arg("lift_cycles"),
+        "lift_cycles",
         default=20,
-        help="cycles of each validation lift (default 20 to keep the demo short; the paper ran 50; 0 skips it)",
+        default_text="20 to keep the demo short, the paper ran 50",
+        help="cycles of each validation lift; 0 skips it",
     )
     demo.add_argument("--no-lift", action="store_true", help="skip the validation lift")
-    demo.add_argument(
-        "--seed", type=int, help="draw the campaign's bundles and noise from this seed (default: the historical draws)"
+    add_param(
+        demo,
+        "--seed",
+        "seed",
+        default=None,
+        default_text="the historical draws",
+        help="draw the campaign's bundles and noise from this seed",
     )
     demo.add_argument(
         "--json",
@@ -46,11 +48,7 @@ def cmd_demo(args) -> int:
     from ..core.errors import InputError
     from ..procedures.demo import demo_folder, demo_workers
 
-    with usage_errors(InputError):
-        if args.cycles < 1:
-            raise InputError("--cycles must be a positive whole number")
-        if args.seed is not None and args.seed < 0:
-            raise InputError("--seed must be a whole number >= 0")
+    with usage_errors(InputError):  # --cycles, --seed: their ranges are checked by the parser (core.limits)
         folder = demo_folder(args.sessions)
     workers = demo_workers(args.jobs)
     if workers < args.jobs:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .common import EXIT_OK, EXIT_RUN_FAILED, UsageError, print_json, warn
+from .common import EXIT_OK, EXIT_RUN_FAILED, UsageError, add_param, print_json, warn
 
 
 def add_parser(sub) -> None:
@@ -25,10 +25,10 @@ def add_parser(sub) -> None:
         + ", ".join(k for k, v in DRILLS.items() if v.safe_on_board)
         + ")",
     )
-    p.add_argument("--t-set", type=float, default=140.0, help="T_SET of the drill's C1 run, degC (default 140)")
-    p.add_argument("--channel", type=int, default=0, help="wire (channel) to drive (default 0)")
+    add_param(p, "--t-set", "t_set_c", help="T_SET of the drill's C1 run")
+    add_param(p, "--channel", "channel")
     p.add_argument("--bundle", default="drill", help="bundle in the rig (default: drill)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated rig (default 0)")
+    add_param(p, "--seed", "seed", help="seed of the simulated rig")
     p.add_argument("--sessions", default="sessions", help="folder for the drill's session file (default: sessions/)")
     p.add_argument("--json", action="store_true", help="print one JSON object with the outcome")
     p.set_defaults(handler=cmd_drill)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from .common import EXIT_OK, arg, usage_errors
+from .common import EXIT_OK, add_param, usage_errors
 
 
 def add_parser(sub) -> None:
@@ -13,7 +13,7 @@ def add_parser(sub) -> None:
     ts = kinds.add_parser("timeseries", help="CSV t_s,temp_c,force_n,duty[,duty_nominal,cycle]")
     ts.add_argument("file")
     ts.add_argument("--controller", required=True, choices=("C1", "C2"))
-    ts.add_argument("--t-set", type=arg("t_set_c"), required=True)
+    add_param(ts, "--t-set", "t_set_c", default=None, required=True, help="T_SET of the log")
     ts.add_argument("--bundle", required=True)
     ts.add_argument("--sessions", default="sessions")
     ts.add_argument("--session", help="session name (default: bundle, controller, T_SET and time)")
@@ -24,7 +24,7 @@ def add_parser(sub) -> None:
         "--map", default="", help="override the detected thermocouples, e.g. limb0_fwd=MCPtemp_1,limb1_fwd=2"
     )
     ez.add_argument("--controller", default="imported", help="generator that drove the log, if it was C1 or C2")
-    ez.add_argument("--t-set", type=arg("t_set_c"), help="T_SET of the log (default: its temp_limit column)")
+    add_param(ez, "--t-set", "t_set_c", default=None, default_text="its temp_limit column", help="T_SET of the log")
     ez.add_argument("--bundle", help="bundle id prefix (default: the file name)")
     ez.add_argument("--sessions", default="sessions")
     ez.set_defaults(handler=cmd_import_ezloophw)

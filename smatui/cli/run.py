@@ -14,9 +14,9 @@ from .common import (
     LoopHolder,
     UsageError,
     add_override_arg,
+    add_param,
     add_rig_args,
     announce,
-    arg,
     check_folder,
     heating_interlock,
     hold_bundle,
@@ -32,21 +32,16 @@ def add_parser(sub) -> None:
     add_rig_args(run)
     run.add_argument("--protocol", choices=("fatigue", "lift"), default="fatigue")
     run.add_argument("--controller", help="input generator: C1 (setpoint) or C2 (fixed time); required unless --resume")
-    run.add_argument("--t-set", type=arg("t_set_c"), help="temperature limit T_SET in degC; required unless --resume")
-    run.add_argument("--cycles", type=arg("cycles"), default=None, help="heating cycles (default 100; 50 for the lift)")
+    add_param(run, "--t-set", "t_set_c", default=None, help="temperature limit T_SET; required unless --resume")
+    add_param(run, "--cycles", "cycles", default=None, default_text="100, 50 for the lift")
     run.add_argument("--bundle", help="bundle id (a plain name such as B01); required unless --resume")
-    run.add_argument("--gamma", type=arg("gamma"), default=0.15, help="supervisor discount gamma (default 0.15)")
+    add_param(run, "--gamma", "gamma")
     run.add_argument(
         "--model",
         help="thermal model JSON (as printed by 'smatui calibrate --json'); default: the bundle's accepted model, "
         "else the rig's nominal model",
     )
-    run.add_argument(
-        "--hard-limit",
-        type=arg("hard_limit_c"),
-        default=250.0,
-        help="highest T_SET accepted, degC (default and highest: 250, the firmware cut-off)",
-    )
+    add_param(run, "--hard-limit", "hard_limit_c", default_text="and highest: 250, the firmware cut-off")
     run.add_argument("--session", help="session name (default: bundle, protocol, T_SET and time)")
     run.add_argument(
         "--camera",

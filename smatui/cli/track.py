@@ -10,7 +10,7 @@ import json
 import math
 import sys
 
-from .common import EXIT_OK, usage_errors, warn
+from .common import EXIT_OK, add_param, usage_errors, warn
 
 
 def add_parser(sub) -> None:
@@ -21,21 +21,15 @@ def add_parser(sub) -> None:
         "frame where the tag is seen, along the tag's own axes (dy towards the tag's top).",
     )
     p.add_argument("video", metavar="VIDEO", help="video file (.avi, .mp4)")
-    p.add_argument("--tag-size-mm", type=float, required=True, metavar="S", help="edge of the tag's black square in mm")
+    add_param(p, "--tag-size-mm", "tag_size_mm", required=True, metavar="S")
     p.add_argument(
         "--camera-calib",
         metavar="FILE",
         help="camera calibration JSON (without it default intrinsics are used, with a warning)",
     )
-    p.add_argument("--tag-id", type=int, metavar="N", help="track this tag id (default: the first tag seen)")
+    add_param(p, "--tag-id", "tag_id", default_text="the first tag seen", metavar="N")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-    p.add_argument(
-        "--quad-decimate",
-        type=float,
-        default=2.0,
-        metavar="F",
-        help="detector decimation: 1.0 is slower and finds smaller tags (default 2.0)",
-    )
+    add_param(p, "--quad-decimate", "quad_decimate", metavar="F")
     p.set_defaults(handler=cmd_track)
 
 

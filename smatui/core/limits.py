@@ -162,7 +162,7 @@ _TABLE = (
         0.01,
         1_000_000.0,
         "simulated rig speed: a positive multiple of real time",
-        help="simulated rig only: N times real time",
+        help="simulated rig only: 'max' or N times real time",
     ),
     Parameter(
         "jobs",

@@ -74,7 +74,7 @@ def test_other_tag_id_is_never_seen(video, vh):
     "argv,message",
     [
         (["track", "MISSING.avi", "--tag-size-mm", "25"], "not found"),
-        (["track", "VIDEO", "--tag-size-mm", "0"], "--tag-size-mm must be a positive size"),
+        (["track", "VIDEO", "--tag-size-mm", "0"], "--tag-size-mm: 0 mm is out of range: use 1 to 1000 mm"),
         (["track", "VIDEO", "--tag-size-mm", "25", "--camera-calib", "MISSING.json"], "calibration file"),
         (["track", "CALIB", "--tag-size-mm", "25"], "OpenCV cannot read it"),
     ],
