@@ -21,6 +21,7 @@ from .common import (
     hold_bundle,
     print_json,
     stop_on_signals,
+    usage_errors,
     warn,
 )
 
@@ -54,20 +55,12 @@ def add_parser(sub) -> None:
     cal.set_defaults(handler=cmd_calibrate)
 
 
-def cmd_calibrate(args) -> int:
+def _plan(args):
+    """The random-PWM parameters and the session path, every input checked before anything is opened."""
     from ..control.generators import RandomPWMGenerator, RandomPWMParams
-    from ..core.errors import CalibrationError
-    from ..procedures import bench
-    from ..procedures.calibration import run_calibration
-    from ..rig.base import RigError
-    from ..store.bundles import BundleRegistry
-    from ..store.folder import expected_session_bytes
     from ..store.session import SessionError, check_plain_name, default_session_name
 
-    check_save_model(args.save_model)  # before a run of many minutes, not after it
-    if args.from_csv:
-        return _calibrate_from_csv(args)
-    try:
+    with usage_errors(ValueError, SessionError):
         params = RandomPWMParams(
             duration_s=args.minutes * 60.0,
             duty_max=args.duty_max,
@@ -79,51 +72,64 @@ def cmd_calibrate(args) -> int:
         check_plain_name(args.bundle)
         name = args.session or default_session_name(args.bundle, "calibration", None)
         check_plain_name(name, "session name")
-    except (ValueError, SessionError) as exc:
-        raise UsageError(f"{exc}") from None
     check_folder(args.sessions)
     path = Path(args.sessions) / f"{name}.h5"
     if path.exists():
         raise UsageError(f"session {path} already exists: choose another --session name")
+    return params, path
+
+
+def cmd_calibrate(args) -> int:
+    from ..core.errors import CalibrationError
+    from ..procedures import bench
+    from ..procedures.calibration import run_calibration
+    from ..rig.base import RigError
+    from ..store.bundles import BundleRegistry
+    from ..store.folder import expected_session_bytes
+    from ..store.session import SessionError
+
+    check_save_model(args.save_model)  # before a run of many minutes, not after it
+    if args.from_csv:
+        return _calibrate_from_csv(args)
+    params, path = _plan(args)
     registry = BundleRegistry(args.sessions)
     with hold_bundle(registry, args.bundle):
-        try:
+        with usage_errors(bench.BenchError, SessionError):
             record = registry.get(args.bundle)
             known = record is not None  # a corrupt registry is refused before the wire is heated
             interlock = heating_interlock(args, record, "a calibration")
             clock = bench.make_clock(args.rig, args.speed)
             rig = bench.open_rig(args.rig, clock, seed=args.seed, port=args.port, bundle=args.bundle)
-        except (bench.BenchError, SessionError) as exc:
-            raise UsageError(str(exc)) from None
         holder = LoopHolder()
         try:
-            if not 0 <= args.channel < rig.info.n_channels:
-                raise UsageError(
-                    f"channel {args.channel} does not exist: this rig has channels 0-{rig.info.n_channels - 1}"
+            with usage_errors(RigError, SessionError):  # refused before the loop heated anything
+                if not 0 <= args.channel < rig.info.n_channels:
+                    raise UsageError(
+                        f"channel {args.channel} does not exist: this rig has channels 0-{rig.info.n_channels - 1}"
+                    )
+                check_folder(
+                    args.sessions, expected_session_bytes(int(params.duration_s / 0.2) + 1, rig.info.n_channels)
                 )
-            check_folder(args.sessions, expected_session_bytes(int(params.duration_s / 0.2) + 1, rig.info.n_channels))
-            announce(
-                f"calibration of bundle {args.bundle} on channel {args.channel}: random duty up to "
-                f"{args.duty_max:g} for {args.minutes:g} min, held under {args.temp_limit:g} degC, "
-                f"on the {args.rig} rig",
-                interlock,
-            )
-            with stop_on_signals(holder):
-                fit, status, path = run_calibration(
-                    rig,
-                    clock,
-                    path,
-                    channel=args.channel,
-                    params=params,
-                    seed=args.seed,
-                    bundle=args.bundle,
-                    method=args.method,
-                    listener=holder,
-                    room_temp_c=args.room_temp_c,
-                    extra_metadata=interlock.metadata or None,
+                announce(
+                    f"calibration of bundle {args.bundle} on channel {args.channel}: random duty up to "
+                    f"{args.duty_max:g} for {args.minutes:g} min, held under {args.temp_limit:g} degC, "
+                    f"on the {args.rig} rig",
+                    interlock,
                 )
-        except (RigError, SessionError) as exc:  # refused before the loop heated anything
-            raise UsageError(str(exc)) from None
+                with stop_on_signals(holder):
+                    fit, status, path = run_calibration(
+                        rig,
+                        clock,
+                        path,
+                        channel=args.channel,
+                        params=params,
+                        seed=args.seed,
+                        bundle=args.bundle,
+                        method=args.method,
+                        listener=holder,
+                        room_temp_c=args.room_temp_c,
+                        extra_metadata=interlock.metadata or None,
+                    )
         except CalibrationError as exc:
             print(f"smatui: error: {exc} (run recorded in {path})", file=sys.stderr)
             return EXIT_RUN_FAILED
@@ -147,12 +153,10 @@ def _calibrate_from_csv(args) -> int:
     from ..control.calibration import calibrate
     from ..core.errors import CalibrationError
 
-    try:
+    with usage_errors(CalibrationError, ImportFormatError, WireMappingError, ValueError, OSError):
         data = read_calibration(args.from_csv, wire=args.wire)
         dt = round(float(np.median(np.diff(data.t_s))), 3)
         fit = calibrate(data.temp_c, data.duty, dt_s=dt, method=args.method, room_temp_c=args.room_temp_c)
-    except (CalibrationError, ImportFormatError, WireMappingError, ValueError, OSError) as exc:
-        raise UsageError(f"{exc}") from None
     return _report_fit(args, fit, None, source=data)
 
 

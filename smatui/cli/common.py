@@ -153,10 +153,8 @@ def hold_bundle(registry, bundle_id: str):
     before anything is opened."""
     from ..procedures import bench
 
-    try:
+    with usage_errors(bench.BenchError):
         held = bench.hold_bundle(registry, bundle_id)
-    except bench.BenchError as exc:
-        raise UsageError(f"{exc}") from None
     with held:
         yield
 
@@ -166,10 +164,8 @@ def check_folder(sessions, need_bytes: int = 0) -> None:
     from ..store.folder import check_sessions_folder
     from ..store.session import SessionError
 
-    try:
+    with usage_errors(SessionError):
         check_sessions_folder(sessions, need_bytes)
-    except SessionError as exc:
-        raise UsageError(f"{exc}") from None
 
 
 def check_save_model(target: str | None) -> None:
@@ -234,11 +230,9 @@ def heating_interlock(args, record, what: str) -> Interlock:
     from ..procedures.interlocks import InterlockError, parse_override
     from ..procedures.interlocks import heating_interlock as check
 
-    try:
+    with usage_errors(InterlockError):
         override = parse_override(args.override) if args.override else None
         warning, stored = check(record, args.bundle, args.rig, what, override)
-    except InterlockError as exc:
-        raise UsageError(str(exc)) from None
     return Interlock({"override": stored} if stored else {}, warning)
 
 

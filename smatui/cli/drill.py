@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .common import EXIT_OK, EXIT_RUN_FAILED, UsageError, add_param, print_json, warn
+from .common import EXIT_OK, EXIT_RUN_FAILED, add_param, print_json, usage_errors, warn
 
 
 def add_parser(sub) -> None:
@@ -42,42 +42,35 @@ def cmd_drill(args) -> int:
     from ..store.bundles import BundleRegistry
     from ..store.session import SessionError
 
-    try:
+    with usage_errors(DrillError, TrialError):
         check_drill_allowed(args.fault, args.rig)
         spec = TrialSpec("C1", args.t_set, 3, args.bundle, channel=args.channel, protocol="drill")
         spec.validate()
         path = resolve_session_path(Path(args.sessions), None, spec)
-    except (DrillError, TrialError) as exc:
-        raise UsageError(str(exc)) from None
     real_time = args.rig != "sim" or args.fault in ("stalled-loop", "host-killed")
     clock = RealClock() if real_time else VirtualClock()
     registry = BundleRegistry(Path(args.sessions))
-    try:
+    with usage_errors(bench.BenchError):
         rig = bench.open_rig(args.rig, clock, seed=args.seed, port=args.port, bundle=args.bundle)
-    except bench.BenchError as exc:
-        raise UsageError(str(exc)) from None
     try:
-        record = registry.get(args.bundle)
-        choice = bench.choose_model(rig, record, channel=args.channel)
-        try:
-            spec.validate(rig.info.n_channels)
-        except TrialError as exc:
-            raise UsageError(str(exc)) from None
-        result = run_drill(
-            args.fault,
-            rig,
-            clock,
-            choice.model,
-            path,
-            t_set_c=args.t_set,
-            channel=args.channel,
-            bundle=args.bundle,
-            rig_kind=args.rig,
-            model_source=choice.source,
-            bundle_record=record.to_dict() if record else None,
-        )
-    except (DrillError, SessionError, bench.BenchError) as exc:
-        raise UsageError(str(exc)) from None
+        with usage_errors(DrillError, SessionError, bench.BenchError):
+            record = registry.get(args.bundle)
+            choice = bench.choose_model(rig, record, channel=args.channel)
+            with usage_errors(TrialError):
+                spec.validate(rig.info.n_channels)
+            result = run_drill(
+                args.fault,
+                rig,
+                clock,
+                choice.model,
+                path,
+                t_set_c=args.t_set,
+                channel=args.channel,
+                bundle=args.bundle,
+                rig_kind=args.rig,
+                model_source=choice.source,
+                bundle_record=record.to_dict() if record else None,
+            )
     finally:
         rig.close()
     if record is not None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import sys
 
-from .common import EXIT_SOME_SKIPPED, UsageError
+from .common import EXIT_SOME_SKIPPED, UsageError, usage_errors
 
 
 def add_parser(sub) -> None:
@@ -27,9 +27,8 @@ def cmd_sessions_reindex(args) -> int:
     from ..store.session import SessionError
 
     try:
-        result = reindex(args.sessions)
-    except SessionError as exc:
-        raise UsageError(str(exc)) from None
+        with usage_errors(SessionError):
+            result = reindex(args.sessions)
     except OSError as exc:
         raise UsageError(f"cannot rebuild the registry in {args.sessions}: {exc.strerror or exc}") from None
     if args.json:
