@@ -45,3 +45,22 @@ def test_the_forms_defaults_are_the_tables():
     # The calibration generator keeps its own defaults (compiled hot path): they must agree with the table's.
     pwm = RandomPWMParams()
     assert pwm.temp_limit_c == LIMITS["temp_limit_c"].default and pwm.duty_max == LIMITS["duty_max"].default
+
+
+async def test_the_fatigue_form_says_so_for_a_non_ascii_digit(tmp_path):
+    from smatui.tui.app import SmaApp
+
+    from .conftest import RigBox, make_settings, register, text
+
+    register(tmp_path)
+    app = SmaApp(make_settings(tmp_path, RigBox()))
+    async with app.run_test(size=(120, 50)) as pilot:
+        app.open_step("fatigue", "B01")
+        await pilot.pause()
+        screen = app.screen
+        screen.query_one("#cycles").value = "٣"  # int("٣") is 3: refused all the same
+        await pilot.pause()
+        await pilot.press("ctrl+s")
+        await pilot.pause()
+        assert "Cycles must be written with the digits 0-9" in text(screen.query_one("#setup-error"))
+        assert screen.phase == "setup" and not screen.running

@@ -21,7 +21,7 @@ from ...core.status import RunStatus
 from ...procedures import bench
 from ...procedures.calibration import room_temperature_c, run_calibration, wait_for_room_temperature
 from ...store.session import SessionError, default_session_name, read_session
-from ..fields import FieldError, initial, read
+from ..fields import FieldError, hint, initial, read
 from ..messages import ProcedureFinished
 from ..widgets.rig_bar import RigBar
 from ..widgets.trace import Trace
@@ -66,11 +66,14 @@ class CalibrationScreen(StepScreen):
             )
             with Horizontal(classes="field", id="cal-setup"):
                 yield Label("Minutes", classes="field-label")
-                yield Input(str(self.settings.calibration_minutes), id="minutes", type="number")
+                yield Input(
+                    str(self.settings.calibration_minutes), id="minutes", type="number", placeholder=hint("minutes")
+                )
                 yield Label("Channel", classes="field-label")
-                yield Input(initial("channel"), id="channel")  # not type="integer": that drops a typed "."
+                # not type="integer": that drops a typed "."
+                yield Input(initial("channel"), id="channel", placeholder=hint("channel"))
                 yield Label("Ceiling degC", classes="field-label")
-                yield Input(initial("temp_limit_c"), id="ceiling", type="number")
+                yield Input(initial("temp_limit_c"), id="ceiling", type="number", placeholder=hint("temp_limit_c"))
             yield Static(
                 "Start with the wire at room temperature. Press [b]ctrl+s[/b] to start.",
                 id="cal-status",

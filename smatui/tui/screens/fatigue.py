@@ -36,7 +36,7 @@ from ...procedures.resume import ResumePoint, resumed_session_path, run_resumed_
 from ...rig.capabilities import applied_duties
 from ...store.session import default_session_name
 from ..faults import word_fault
-from ..fields import FieldError, initial, read
+from ..fields import FieldError, hint, initial, number, read
 from ..messages import CycleDone, FitUpdated, LoopEvent, ProcedureFinished
 from ..widgets.rig_bar import RigBar
 from ..widgets.run_panel import RunPanel, fmt_duration
@@ -470,13 +470,14 @@ class FatigueScreen(RunScreen):
                     )
                 with Horizontal(classes="field"):
                     yield Label("T_SET (degC)", classes="field-label")
-                    yield Input(f"{s.default_t_set_c:g}", id="t-set", type="number")
+                    yield Input(f"{s.default_t_set_c:g}", id="t-set", type="number", placeholder=hint("t_set_c"))
                 with Horizontal(classes="field"):
                     yield Label("Cycles", classes="field-label")
-                    yield Input(str(s.default_cycles), id="cycles")  # not type="integer": that drops a typed "."
+                    # not type="integer": that drops a typed "."
+                    yield Input(str(s.default_cycles), id="cycles", placeholder=hint("cycles"))
                 with Horizontal(classes="field"):
                     yield Label("Channel", classes="field-label")
-                    yield Input(initial("channel"), id="channel")
+                    yield Input(initial("channel"), id="channel", placeholder=hint("channel"))
                 yield Static(id="setup-error", classes="line")
                 yield Static(id="bundle-line", classes="line")
                 yield Static(id="estimate", classes="hint")
@@ -487,7 +488,8 @@ class FatigueScreen(RunScreen):
 
     def form_values(self) -> tuple[str, float, int, int]:
         """(controller, T_SET degC, cycles, channel) as typed; FieldError says what to fix."""
-        t_set = read("t_set_c", self.query_one("#t-set", Input).value, "T_SET")
+        # T_SET's range is the trial's (TrialSpec.validate: above 40 degC, at most the run's hard limit).
+        t_set = number(self.query_one("#t-set", Input).value, "T_SET", initial("t_set_c"))
         # Strict whole numbers (core.limits reads "1e2" as 100), then the command line's ranges.
         cycles = read("cycles", self.query_one("#cycles", Input).value, "Cycles")
         channel = read("channel", self.query_one("#channel", Input).value, "Channel")
@@ -691,7 +693,7 @@ class LiftScreen(RunScreen):
                 )
                 with Horizontal(classes="field"):
                     yield Label("Channel", classes="field-label")
-                    yield Input(initial("channel"), id="channel")
+                    yield Input(initial("channel"), id="channel", placeholder=hint("channel"))
                 yield Static(id="setup-error", classes="line")
                 yield Static(id="bundle-line", classes="line")
                 yield Static(id="estimate", classes="hint")
