@@ -13,14 +13,15 @@ from .common import (
     LoopHolder,
     UsageError,
     add_override_arg,
+    add_param,
     add_rig_args,
     announce,
-    arg,
     check_folder,
     check_save_model,
     hold_bundle,
     print_json,
     stop_on_signals,
+    usage_errors,
     warn,
 )
 
@@ -29,29 +30,19 @@ def add_parser(sub) -> None:
     cal = sub.add_parser("calibrate", help="fit the thermal model from a random-PWM run or a CSV log")
     add_rig_args(cal)
     add_override_arg(cal)
-    cal.add_argument("--minutes", type=arg("minutes"), default=10.0, help="length of the random-PWM run (default 10)")
-    cal.add_argument("--duty-max", type=arg("duty_max"), default=0.6, help="highest random duty (default 0.6)")
-    cal.add_argument(
-        "--switch-min", type=arg("switch_s"), default=1.0, help="shortest hold of one duty level, s (default 1)"
-    )
-    cal.add_argument(
-        "--switch-max", type=arg("switch_s"), default=8.0, help="longest hold of one duty level, s (default 8)"
-    )
-    cal.add_argument(
-        "--temp-limit",
-        "--ceiling-c",
+    add_param(cal, "--minutes", "minutes")
+    add_param(cal, "--duty-max", "duty_max")
+    add_param(cal, "--switch-min", "switch_s", help="shortest hold of one duty level")
+    add_param(cal, "--switch-max", "switch_s", default=8.0, help="longest hold of one duty level")
+    add_param(
+        cal,
+        ("--temp-limit", "--ceiling-c"),
+        "temp_limit_c",
         dest="temp_limit",
-        type=arg("temp_limit_c"),
-        default=110.0,
-        help="ceiling the calibration run holds the wire under, degC (default 110); calibrate up to about "
-        "the T_SET you will run, or the model is extrapolated there",
+        help="ceiling the calibration run holds the wire under; calibrate up to about the T_SET you will run, "
+        "or the model is extrapolated there",
     )
-    cal.add_argument(
-        "--room-temp-c",
-        type=float,
-        default=None,
-        help="room temperature to check the fitted T_amb against (default: the samples before heating)",
-    )
+    add_param(cal, "--room-temp-c", "room_temp_c", default_text="the samples before heating")
     cal.add_argument("--method", choices=("output_error", "equation_error"), default="output_error")
     cal.add_argument("--from-csv", help="fit from a CSV log instead (t_s,temp_c,duty or the ezloophw logger format)")
     cal.add_argument(
@@ -93,7 +84,7 @@ def _run_params(args):
     from ..control.generators import RandomPWMGenerator, RandomPWMParams
     from ..store.session import SessionError, check_plain_name, default_session_name
 
-    try:
+    with usage_errors(ValueError, SessionError):
         params = RandomPWMParams(
             duration_s=args.minutes * 60.0,
             duty_max=args.duty_max,
@@ -105,8 +96,6 @@ def _run_params(args):
         check_plain_name(args.bundle)
         name = args.session or default_session_name(args.bundle, "calibration", None)
         check_plain_name(name, "session name")
-    except (ValueError, SessionError) as exc:
-        raise UsageError(f"{exc}") from None
     check_folder(args.sessions)
     path = Path(args.sessions) / f"{name}.h5"
     if path.exists():
@@ -121,15 +110,13 @@ def _open(args, registry):
     from ..procedures.run_service import prepare_heating
     from ..store.session import SessionError
 
-    try:  # a corrupt registry is refused before the wire is heated
+    with usage_errors(bench.BenchError, SessionError, InterlockError):  # a corrupt registry: before any heat
         override = parse_override(args.override) if args.override else None
         plan = prepare_heating(args.bundle, registry, rig_kind=args.rig, override=override)
         if plan.refusal is not None:
             raise InterlockError(plan.refusal)
         clock = bench.make_clock(args.rig, args.speed)
         rig = bench.open_rig(args.rig, clock, seed=args.seed, port=args.port, bundle=args.bundle)
-    except (bench.BenchError, SessionError, InterlockError) as exc:
-        raise UsageError(str(exc)) from None
     return plan, clock, rig
 
 
@@ -196,12 +183,10 @@ def _calibrate_from_csv(args) -> int:
     from ..control.calibration import calibrate
     from ..core.errors import CalibrationError
 
-    try:
+    with usage_errors(CalibrationError, ImportFormatError, WireMappingError, ValueError, OSError):
         data = read_calibration(args.from_csv, wire=args.wire)
         dt = round(float(np.median(np.diff(data.t_s))), 3)
         fit = calibrate(data.temp_c, data.duty, dt_s=dt, method=args.method, room_temp_c=args.room_temp_c)
-    except (CalibrationError, ImportFormatError, WireMappingError, ValueError, OSError) as exc:
-        raise UsageError(f"{exc}") from None
     return _report_fit(args, fit, None, source=data)
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .common import EXIT_OK, EXIT_RUN_FAILED, UsageError, print_json, warn
+from .common import EXIT_OK, EXIT_RUN_FAILED, add_param, print_json, usage_errors, warn
 
 
 def add_parser(sub) -> None:
@@ -25,10 +25,10 @@ def add_parser(sub) -> None:
         + ", ".join(k for k, v in DRILLS.items() if v.safe_on_board)
         + ")",
     )
-    p.add_argument("--t-set", type=float, default=140.0, help="T_SET of the drill's C1 run, degC (default 140)")
-    p.add_argument("--channel", type=int, default=0, help="wire (channel) to drive (default 0)")
+    add_param(p, "--t-set", "t_set_c", help="T_SET of the drill's C1 run")
+    add_param(p, "--channel", "channel")
     p.add_argument("--bundle", default="drill", help="bundle in the rig (default: drill)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated rig (default 0)")
+    add_param(p, "--seed", "seed", help="seed of the simulated rig")
     p.add_argument("--sessions", default="sessions", help="folder for the drill's session file (default: sessions/)")
     p.add_argument("--json", action="store_true", help="print one JSON object with the outcome")
     p.set_defaults(handler=cmd_drill)
@@ -42,42 +42,35 @@ def cmd_drill(args) -> int:
     from ..store.bundles import BundleRegistry
     from ..store.session import SessionError
 
-    try:
+    with usage_errors(DrillError, TrialError):
         check_drill_allowed(args.fault, args.rig)
         spec = TrialSpec("C1", args.t_set, 3, args.bundle, channel=args.channel, protocol="drill")
         spec.validate()
         path = resolve_session_path(Path(args.sessions), None, spec)
-    except (DrillError, TrialError) as exc:
-        raise UsageError(str(exc)) from None
     real_time = args.rig != "sim" or args.fault in ("stalled-loop", "host-killed")
     clock = RealClock() if real_time else VirtualClock()
     registry = BundleRegistry(Path(args.sessions))
-    try:
+    with usage_errors(bench.BenchError):
         rig = bench.open_rig(args.rig, clock, seed=args.seed, port=args.port, bundle=args.bundle)
-    except bench.BenchError as exc:
-        raise UsageError(str(exc)) from None
     try:
-        record = registry.get(args.bundle)
-        choice = bench.choose_model(rig, record, channel=args.channel)
-        try:
-            spec.check_channel(rig.info.n_channels)  # the rest was validated before the rig was opened
-        except TrialError as exc:
-            raise UsageError(str(exc)) from None
-        result = run_drill(
-            args.fault,
-            rig,
-            clock,
-            choice.model,
-            path,
-            t_set_c=args.t_set,
-            channel=args.channel,
-            bundle=args.bundle,
-            rig_kind=args.rig,
-            model_source=choice.source,
-            bundle_record=record.to_dict() if record else None,
-        )
-    except (DrillError, SessionError, bench.BenchError) as exc:
-        raise UsageError(str(exc)) from None
+        with usage_errors(DrillError, SessionError, bench.BenchError):
+            record = registry.get(args.bundle)
+            choice = bench.choose_model(rig, record, channel=args.channel)
+            with usage_errors(TrialError):
+                spec.check_channel(rig.info.n_channels)  # the rest was validated before the rig was opened
+            result = run_drill(
+                args.fault,
+                rig,
+                clock,
+                choice.model,
+                path,
+                t_set_c=args.t_set,
+                channel=args.channel,
+                bundle=args.bundle,
+                rig_kind=args.rig,
+                model_source=choice.source,
+                bundle_record=record.to_dict() if record else None,
+            )
     finally:
         rig.close()
     if record is not None:

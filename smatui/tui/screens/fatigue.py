@@ -14,8 +14,7 @@ from textual.markup import escape
 from textual.widgets import Footer, Header, Input, Label, Select, Static
 
 from ...analysis.fits import MIN_CYCLES, fit_decay
-from ...core.limits import parse
-from ..fields import number, whole_number
+from ..fields import hint, initial, number, read
 from ..messages import FitUpdated
 from ..widgets.rig_bar import RigBar
 from ..widgets.run_panel import RunPanel
@@ -52,13 +51,14 @@ class FatigueScreen(RunScreen):
                     )
                 with Horizontal(classes="field"):
                     yield Label("T_SET (degC)", classes="field-label")
-                    yield Input(f"{s.default_t_set_c:g}", id="t-set", type="number")
+                    yield Input(f"{s.default_t_set_c:g}", id="t-set", type="number", placeholder=hint("t_set_c"))
                 with Horizontal(classes="field"):
                     yield Label("Cycles", classes="field-label")
-                    yield Input(str(s.default_cycles), id="cycles")  # not type="integer": that drops a typed "."
+                    # not type="integer": that drops a typed "."
+                    yield Input(str(s.default_cycles), id="cycles", placeholder=hint("cycles"))
                 with Horizontal(classes="field"):
                     yield Label("Channel", classes="field-label")
-                    yield Input("0", id="channel")
+                    yield Input(initial("channel"), id="channel", placeholder=hint("channel"))
                 yield Static(id="setup-error", classes="line")
                 yield Static(id="bundle-line", classes="line")
                 yield Static(id="estimate", classes="hint")
@@ -69,10 +69,11 @@ class FatigueScreen(RunScreen):
 
     def form_values(self) -> tuple[str, float, int, int]:
         """(controller, T_SET degC, cycles, channel) as typed; FieldError says what to fix."""
-        t_set = number(self.query_one("#t-set", Input).value, "T_SET", "140")
-        # Strict whole numbers first (core.limits reads "1e2" as 100), then the command line's ranges.
-        cycles = parse("cycles", str(whole_number(self.query_one("#cycles", Input).value, "Cycles")), "Cycles")
-        channel = parse("channel", str(whole_number(self.query_one("#channel", Input).value, "Channel")), "Channel")
+        # T_SET's range is the trial's (TrialSpec.validate: above 40 degC, at most the run's hard limit).
+        t_set = number(self.query_one("#t-set", Input).value, "T_SET", initial("t_set_c"))
+        # Strict whole numbers (core.limits reads "1e2" as 100), then the command line's ranges.
+        cycles = read("cycles", self.query_one("#cycles", Input).value, "Cycles")
+        channel = read("channel", self.query_one("#channel", Input).value, "Channel")
         return str(self.query_one("#controller", Select).value), t_set, cycles, channel
 
     # --- the decay fit beside the cycle table -------------------------------------------------------

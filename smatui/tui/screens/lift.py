@@ -14,7 +14,7 @@ from textual.widgets import Footer, Header, Input, Label, Static
 from ...control.listener import ForwardingListener
 from ...procedures.lift import LiftListener, LiftOptions
 from ...procedures.run_service import RunExtras, RunSession
-from ..fields import whole_number
+from ..fields import hint, initial, read
 from ..widgets.rig_bar import RigBar
 from ..widgets.run_panel import RunPanel
 from ..widgets.trace import Trace
@@ -83,7 +83,7 @@ class LiftScreen(RunScreen):
                 )
                 with Horizontal(classes="field"):
                     yield Label("Channel", classes="field-label")
-                    yield Input("0", id="channel")
+                    yield Input(initial("channel"), id="channel", placeholder=hint("channel"))
                 yield Static(id="setup-error", classes="line")
                 yield Static(id="bundle-line", classes="line")
                 yield Static(id="estimate", classes="hint")
@@ -101,7 +101,7 @@ class LiftScreen(RunScreen):
         yield Footer()
 
     def form_values(self) -> tuple[str, float, int, int]:
-        channel = whole_number(self.query_one("#channel", Input).value, "Channel")
+        channel = read("channel", self.query_one("#channel", Input).value, "Channel")
         return "C1", self.LIFT_T_SET_C, self.settings.lift_cycles, channel
 
     def on_mount(self) -> None:
