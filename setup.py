@@ -1,12 +1,10 @@
-"""The compiled parts. Everything else about the package is in pyproject.toml.
+"""The compiled part. Everything else about the package is in pyproject.toml.
 
-1. The simulated rig's numeric core (smatui/rig/_simcore.c): the wire plant's Euler substeps and the thermocouple
-   readings, in C with Python reference versions beside it.
-2. The hot path (smatui/core/hot_path.py lists it: the control loop, supervisor, generators, plausibility checks,
-   records, the clock and the simulated rig) compiled by mypyc from its own Python source.
+The hot path (smatui/core/hot_path.py lists it: the control loop, supervisor, generators, plausibility checks,
+records, the clock, the simulated rig and its plant) compiled by mypyc from its own Python source.
 
-Both are optional: without a C compiler (or mypy, for 2.) the install goes on and the Python versions run, with
-the same results, slower. The build records each hot module's source digest so that a later edit of the source is
+It is optional: without a C compiler or mypy the install goes on and the Python source runs, with the same
+results, slower. The build records each hot module's source digest so that a later edit of the source is
 never shadowed by an older build (smatui/core/hot_path.py explains).
 """
 
@@ -67,9 +65,6 @@ class BuildExt(build_ext):
 
 
 setup(
-    ext_modules=[
-        Extension("smatui.rig._simcore", ["smatui/rig/_simcore.c"], extra_compile_args=FP_FLAGS, optional=True),
-        *hot_path_extensions(),
-    ],
+    ext_modules=hot_path_extensions(),
     cmdclass={"build_ext": BuildExt},
 )

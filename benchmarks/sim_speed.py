@@ -15,7 +15,6 @@ from pathlib import Path
 import smatui
 from smatui.core.clock import VirtualClock
 from smatui.procedures.fatigue import TrialSpec, run_trial
-from smatui.rig import plant
 from smatui.rig.sim import SimulatedRig
 
 TARGET = 20000
@@ -39,13 +38,11 @@ def main() -> None:
     ap.add_argument("--cycles", type=int, default=100)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    compiled = plant._substeps is not plant._substeps_py
-    print(
-        "simulated rig core: "
-        + ("compiled (smatui/rig/_simcore.c)" if compiled else "Python (the C module is not built)")
-    )
     why = smatui.HOT_PATH_NOT_COMPILED
-    print("hot path (loop, supervisor, simulated rig): " + ("compiled by mypyc" if why is None else f"Python ({why})"))
+    print(
+        "hot path (loop, supervisor, simulated rig and plant): "
+        + ("compiled by mypyc" if why is None else f"Python ({why})")
+    )
     with tempfile.TemporaryDirectory() as d:
         per_wall, per_cpu = [], []
         for k in range(args.repeat):

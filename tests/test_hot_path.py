@@ -17,7 +17,7 @@ from smatui.core import hot_path
 from smatui.core.hot_path import HOT_MODULES, PURE_PYTHON_ENV
 
 # Set where the install had no C compiler: the Python source is all there is, and tests of the build skip.
-NO_COMPILER_ENVS = (PURE_PYTHON_ENV, "SMATUI_PURE_PYTHON_PLANT")
+NO_COMPILER_ENVS = (PURE_PYTHON_ENV,)
 PACKAGE = Path(smatui.__file__).resolve().parent
 
 
@@ -128,12 +128,12 @@ def test_an_edited_source_is_run_instead_of_the_older_build(tmp_path):
 
 def test_pure_python_is_asked_for(tmp_path):
     root = _copy_package(tmp_path)
-    run = _python(_WHICH + "; import smatui.rig.plant as p; print(p._substeps is p._substeps_py)",
+    run = _python(_WHICH + "; import smatui.rig.plant as p; print(p.__file__)",
                   env={PURE_PYTHON_ENV: "1"}, path=root, cwd=tmp_path)  # fmt: skip
     assert run.returncode == 0, run.stderr
-    reason, loop_file, sim_file, plant_core_is_python = run.stdout.splitlines()
+    reason, loop_file, sim_file, plant_file = run.stdout.splitlines()
     assert reason == f"{PURE_PYTHON_ENV}=1" and loop_file.endswith("loop.py") and sim_file.endswith("sim.py")
-    assert plant_core_is_python == "True"  # the simulated rig's C core is left out too
+    assert plant_file.endswith("plant.py")
     assert run.stderr == ""
 
 

@@ -27,10 +27,9 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import dataclass, replace
+from math import exp
 
 from mypy_extensions import mypyc_attr
-
-from ..core.hot_path import pure_python_requested
 
 
 @dataclass(frozen=True)
@@ -103,64 +102,25 @@ def draw_bundle(params: PlantParams, rng: random.Random) -> Bundle:
 _STEP_CACHE_MAX = 64
 
 
-def _substeps_py(
-    cache: tuple,
-    q: float,
-    n: int,
-    temp: float,
-    xi: float,
-    tc: float,
-    peak: float,
-    xi_peak: float,
-    hot_s: float,
-    was_hot: bool,
-) -> tuple[float, float, float, float, float, float, bool, int]:
-    """Up to ``n`` Euler substeps of one wire at heating rate ``q``; stops right after a substep that ends a cycle.
+@dataclass(slots=True)
+class StepConstants:
+    """What the Euler substeps of one control step read: the step length's own values, then the (frozen) plant
+    parameters of the inner loop, so that a step reads each as a field (native, compiled) instead of a look-up
+    through the parameters."""
 
-    Returns the new state and the substeps still to run after that cycle's end (-1: all ran, no cycle ended).
-    The reference version: _simcore.c does the same arithmetic in the same order, and is used when built.
-    """
-    _, h, tc_gain, t50_h, t50_c, _, r_drop, k_conv, k_nl, latent, w_heat, w_cool, t_room = cache
-    exp = math.exp
-    for i in range(n):
-        dtr = temp - t_room
-        power = q / (1.0 - r_drop * xi)
-        cooling = k_conv * dtr * (1.0 + k_nl * (dtr if dtr > 0.0 else 0.0))
-        new_temp = temp + h * (power - cooling)
-        # Transformation with hysteresis: xi only rises along the heating curve, falls along the cooling one.
-        x = (new_temp - t50_h) / w_heat
-        xi_heat = 0.0 if x < -40.0 else 1.0 if x > 40.0 else 1.0 / (1.0 + exp(-x))
-        if xi_heat > xi:
-            new_xi = xi_heat
-        else:  # the cooling curve matters only when the heating one does not raise xi
-            x = (new_temp - t50_c) / w_cool
-            xi_cool = 0.0 if x < -40.0 else 1.0 if x > 40.0 else 1.0 / (1.0 + exp(-x))
-            new_xi = xi_cool if xi_cool < xi else xi
-        new_temp -= latent * (new_xi - xi)
-        xi = new_xi
-        temp = new_temp
-        tc += (temp - tc) * tc_gain
-        if temp > peak:
-            peak = temp
-        if xi > xi_peak:
-            xi_peak = xi
-        hot_s += xi * h  # time spent transformed, weighted by how much
-        # A cycle ends when the wire has transformed noticeably and gone back to martensite.
-        if xi > 0.15:
-            was_hot = True
-        elif was_hot and xi < 0.05:
-            return temp, xi, tc, peak, xi_peak, hot_s, was_hot, n - i - 1
-    return temp, xi, tc, peak, xi_peak, hot_s, was_hot, -1
-
-
-try:  # the compiled substeps: setup.py builds them where a C compiler is found (rebuild after editing the C)
-    if pure_python_requested():
-        raise ImportError("SMATUI_PURE_PYTHON=1")
-    from ._simcore import substeps as _substeps  # type: ignore  # (no stubs; the fallback has the same type)
-except ImportError:  # an install without a C compiler runs the reference version: the same numbers, slower
-    _substeps = _substeps_py
-
-_Q_HEAT = 5  # index of the heating rate at u = 1 in the step cache
+    n: int  # substeps
+    h: float  # substep length, s
+    tc_gain: float  # the thermocouple's lag over one substep
+    t50_heat_c: float  # the bundle's transformation temperatures
+    t50_cool_c: float
+    q_heat: float
+    r_drop: float
+    k_conv: float
+    k_nl: float
+    latent: float
+    w_heat: float
+    w_cool: float
+    t_room: float
 
 
 def _logistic(x: float) -> float:
@@ -188,68 +148,87 @@ class WirePlant:
         self._cycle_factor = 1.0
         self.cycles_seen = 0
         self.at_rest = False  # True once undriven at room temperature: advancing it with no duty changes nothing
-        # Per step length: (substeps, h, thermocouple gain, t50 heat, t50 cool, then the plant parameters the
-        # substeps read), in the order _simcore.c expects. The loop's steps differ from 0.2 s only in float
-        # rounding, a handful of distinct values per run, so a small dict catches them all.
-        self._step_cache: dict[float, tuple] = {}
+        # Per step length. The loop's steps differ from 0.2 s only in float rounding, a handful of distinct values
+        # per run, so a small dict catches them all.
+        self._steps: dict[float, StepConstants] = {}
 
     @property
     def health(self) -> float:
         return self._h
 
     def advance(self, duty: float, dt_s: float) -> None:
-        # Hot path (every wire, every period): the Euler substeps run in _substeps (compiled when built), which
-        # stops at a cycle's end so that the fatigue step runs here between two substeps, as in one plain loop.
-        p, s = self.p, self.state
-        t_room = p.t_room_c
+        # Hot path (every wire, every period): the Euler substeps with the state in locals. A substep that ends a
+        # cycle runs the fatigue step (_end_cycle) right there, before the next substep.
+        s = self.state
         temp, xi, tc = s.temp_c, s.xi, s.tc_c
+        k = self._steps.get(dt_s)
+        if k is None:
+            k = self._make_steps(dt_s)
+        t_room = k.t_room
         if duty == 0.0 and xi == 0.0 and abs(temp - t_room) < 1e-6 and abs(tc - temp) < 1e-6:
             self.at_rest = True  # an idle wire at room temperature stays there (keeps undriven channels cheap)
             return
         self.at_rest = False
-        cached = self._step_cache.get(dt_s)
-        if cached is None:
-            cached = self._make_step_cache(dt_s)
-        q = cached[_Q_HEAT] * duty
-        n = cached[0]
+        h, tc_gain, t50_h, t50_c = k.h, k.tc_gain, k.t50_heat_c, k.t50_cool_c
+        r_drop, k_conv, k_nl, latent, w_heat, w_cool = k.r_drop, k.k_conv, k.k_nl, k.latent, k.w_heat, k.w_cool
+        q = k.q_heat * duty
         peak, xi_peak, hot_s, was_hot = s.peak_c, s.xi_peak, s.hot_s, s.was_hot
-        while True:
-            temp, xi, tc, peak, xi_peak, hot_s, was_hot, left = _substeps(
-                cached, q, n, temp, xi, tc, peak, xi_peak, hot_s, was_hot
-            )
-            if left < 0:
-                break
-            s.temp_c, s.xi, s.tc_c, s.peak_c, s.xi_peak, s.hot_s = temp, xi, tc, peak, xi_peak, hot_s
-            self._end_cycle()
-            peak, xi_peak, hot_s = s.peak_c, s.xi_peak, s.hot_s
-            was_hot = False
-            n = left
+        for _ in range(k.n):
+            dtr = temp - t_room
+            power = q / (1.0 - r_drop * xi)
+            cooling = k_conv * dtr * (1.0 + k_nl * (dtr if dtr > 0.0 else 0.0))
+            new_temp = temp + h * (power - cooling)
+            # Transformation with hysteresis: xi only rises along the heating curve, falls along the cooling one.
+            x = (new_temp - t50_h) / w_heat
+            xi_heat = 0.0 if x < -40.0 else 1.0 if x > 40.0 else 1.0 / (1.0 + exp(-x))
+            if xi_heat > xi:
+                new_xi = xi_heat
+            else:  # the cooling curve matters only when the heating one does not raise xi
+                x = (new_temp - t50_c) / w_cool
+                xi_cool = 0.0 if x < -40.0 else 1.0 if x > 40.0 else 1.0 / (1.0 + exp(-x))
+                new_xi = xi_cool if xi_cool < xi else xi
+            new_temp -= latent * (new_xi - xi)
+            xi = new_xi
+            temp = new_temp
+            tc += (temp - tc) * tc_gain
+            if temp > peak:
+                peak = temp
+            if xi > xi_peak:
+                xi_peak = xi
+            hot_s += xi * h  # time spent transformed, weighted by how much
+            # A cycle ends when the wire has transformed noticeably and gone back to martensite.
+            if xi > 0.15:
+                was_hot = True
+            elif was_hot and xi < 0.05:
+                s.temp_c, s.xi, s.tc_c, s.peak_c, s.xi_peak, s.hot_s = temp, xi, tc, peak, xi_peak, hot_s
+                self._end_cycle()
+                peak, xi_peak, hot_s = s.peak_c, s.xi_peak, s.hot_s
+                was_hot = False
         s.temp_c, s.xi, s.tc_c, s.peak_c, s.xi_peak, s.hot_s, s.was_hot = temp, xi, tc, peak, xi_peak, hot_s, was_hot
 
-    def _make_step_cache(self, dt_s: float) -> tuple:
+    def _make_steps(self, dt_s: float) -> StepConstants:
         p = self.p
         n = max(1, int(round(p.substeps * dt_s / p.dt_s)))
         h = dt_s / n
-        cached = (
-            n,
-            h,
-            1.0 - math.exp(-h / p.tc_tau_s),
-            p.xi_t50_heat_c + self.bundle.t50_shift_c,
-            p.xi_t50_cool_c + self.bundle.t50_shift_c,
-            # The (frozen) plant parameters of the inner loop: one unpacking instead of a look-up each.
-            p.q_heat_c_per_s,
-            p.r_drop,
-            p.k_conv_per_s,
-            p.k_nl_per_c,
-            p.latent_c,
-            p.xi_width_heat_c,
-            p.xi_width_cool_c,
-            p.t_room_c,
+        k = StepConstants(
+            n=n,
+            h=h,
+            tc_gain=1.0 - math.exp(-h / p.tc_tau_s),
+            t50_heat_c=p.xi_t50_heat_c + self.bundle.t50_shift_c,
+            t50_cool_c=p.xi_t50_cool_c + self.bundle.t50_shift_c,
+            q_heat=p.q_heat_c_per_s,
+            r_drop=p.r_drop,
+            k_conv=p.k_conv_per_s,
+            k_nl=p.k_nl_per_c,
+            latent=p.latent_c,
+            w_heat=p.xi_width_heat_c,
+            w_cool=p.xi_width_cool_c,
+            t_room=p.t_room_c,
         )
-        if len(self._step_cache) >= _STEP_CACHE_MAX:  # odd gaps (a stalled loop, a drill) must not grow it
-            self._step_cache.clear()
-        self._step_cache[dt_s] = cached
-        return cached
+        if len(self._steps) >= _STEP_CACHE_MAX:  # odd gaps (a stalled loop, a drill) must not grow it
+            self._steps.clear()
+        self._steps[dt_s] = k
+        return k
 
     def _end_cycle(self) -> None:
         """Functional fatigue from the cycle just finished (its peak temperature and time spent hot)."""

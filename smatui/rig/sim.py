@@ -31,7 +31,6 @@ import numpy as np
 from mypy_extensions import mypyc_attr
 
 from ..core.clock import Clock, VirtualClock
-from ..core.hot_path import pure_python_requested
 from ..core.model import ThermalModel
 from .base import ChannelStatus, LinkLost, RigInfo, RigStatus, Sample, clamp_duty
 from .plant import LiftLoad, LiftParams, PlantParams, WirePlant, draw_bundle
@@ -62,9 +61,9 @@ _WATCHDOG_HEAT_EXPIRED = int(RigStatus.WATCHDOG_TRIPPED | RigStatus.HEAT_EXPIRED
 ROUND_MAGIC = 6755399441055744.0
 
 
-def _readings_py(values: list[float], z: list[float], noise: float, step: float) -> tuple[float, ...]:
+def _readings(values: list[float], z: list[float], noise: float, step: float) -> tuple[float, ...]:
     """Each value plus ``noise`` times its normal, quantised to ``step`` (round half to even): the thermocouple
-    amplifiers' readings. The reference version: _simcore.c's readings() does the same, and is used when built."""
+    amplifiers' readings."""
     magic = ROUND_MAGIC
     return tuple([((v + zi * noise) / step + magic - magic) * step for v, zi in zip(values, z)])
 
@@ -92,13 +91,6 @@ def new_sample(
     set_seq(s, seq)
     return s
 
-
-try:  # compiled where setup.py found a C compiler; the same numbers either way
-    if pure_python_requested():
-        raise ImportError("SMATUI_PURE_PYTHON=1")
-    from ._simcore import readings as _readings  # type: ignore  # (no stubs; the fallback has the same type)
-except ImportError:
-    _readings = _readings_py
 
 #: The linear model fitted to the default plant by ``smatui calibrate --rig sim --json`` (10 min, seed 0,
 #: output-error fit: T_amb 31.2 degC, alpha1 -0.0634 /s, alpha2 41.4 degC/s). The supervisor uses it on the

@@ -89,7 +89,7 @@ def test_fault_path_gives_the_fast_paths_samples_until_a_fault_acts():
     [{}, {"heater_map": [1, 0, 2, 3]}, {"lift": LiftParams()}],
     ids=["blocked", "miswired", "lift"],
 )
-def test_fast_read_gives_the_full_paths_samples_over_odd_schedules(rig_kwargs, simcore):
+def test_fast_read_gives_the_full_paths_samples_over_odd_schedules(rig_kwargs):
     # The fast read advances, reads and weighs each wire in one pass and hands the lift, a miswired bundle and a
     # lapsed heat permission to _advance_plain. Against the fault path (always _advance_plain, then the readings)
     # over uneven steps, reads with no time between them, duties set between reads, and silences long enough for
@@ -156,7 +156,7 @@ def _reference_advance(w: WirePlant, duty: float, dt_s: float) -> None:
             s.was_hot = False
 
 
-def test_fast_plant_step_matches_the_reference_bit_for_bit(simcore):
+def test_fast_plant_step_matches_the_reference_bit_for_bit():
     params = PlantParams()
     bundle = Bundle(f_cap_n=2.2, t50_shift_c=1.5, h_floor=0.7, hot_spread=0.1)
     fast, ref = WirePlant(params, bundle, random.Random(1)), WirePlant(params, bundle, random.Random(1))
@@ -172,7 +172,7 @@ def test_fast_plant_step_matches_the_reference_bit_for_bit(simcore):
     assert fast.force_n() == ref.force_n()
 
 
-def test_same_seed_gives_the_same_session_as_recorded(tmp_path, simcore):
+def test_same_seed_gives_the_same_session_as_recorded(tmp_path):
     # Fingerprint first recorded with the code before the speed work (commit 2ed498b); re-recorded when the sensor
     # noise moved to numpy blocks (SensorNoise: another realisation of the same noise, the plant unchanged). If
     # the physics or the noise stream is changed on purpose, record the new fingerprint here and say so in the commit.
