@@ -1,7 +1,7 @@
 """The hot path (the control loop and the simulated rig), compiled by mypyc from its own Python source.
 
 ``setup.py`` compiles ``HOT_MODULES`` with mypyc where the install can (a C compiler, and mypy at build time),
-which makes a simulated trial 1.4-1.9 times faster (benchmarks/sim_speed.py). The code is the same either way:
+which makes a simulated trial about three times faster (benchmarks/sim_speed.py). The code is the same either way:
 the compiled module is built from the ``.py`` beside it, and without a compiler the install goes on with the
 Python source alone.
 
@@ -11,7 +11,7 @@ by an older build. The build therefore records each source's SHA-256 (``BUILD_RE
 them no longer matches; ``smatui.HOT_PATH_NOT_COMPILED`` then says why, and tests/test_hot_path.py fails with it.
 All or none: compiled modules check the classes they are handed against their own compiled ones, so a compiled
 loop cannot take a Supervisor built from source.
-``SMATUI_PURE_PYTHON=1`` runs the source (and the simulated rig's Python core) on purpose, e.g. to debug.
+``SMATUI_PURE_PYTHON=1`` runs the source on purpose, e.g. to debug or profile it.
 
 Only the standard library here: setup.py reads this file before smatui is installed.
 """
@@ -112,5 +112,5 @@ def use_source_if_stale() -> str | None:
 
 
 def pure_python_requested() -> bool:
-    """SMATUI_PURE_PYTHON=1: the Python source and the simulated rig's Python core, whatever is built."""
+    """SMATUI_PURE_PYTHON=1: every hot module from its Python source, whatever is built."""
     return os.environ.get(PURE_PYTHON_ENV) == "1"
