@@ -18,7 +18,7 @@ from types import SimpleNamespace
 import pytest
 
 from smatui.rig import protocol as p
-from smatui.rig import serial_rig
+from smatui.rig import usb_boards
 from smatui.rig.base import LinkLost, Rig, RigError, RigStatus
 from smatui.rig.serial_rig import SerialRig
 
@@ -353,23 +353,23 @@ def test_waits_for_the_boot_hello_before_talking():
 
 def test_discovery_by_usb_id(monkeypatch):
     ports = []
-    monkeypatch.setattr(serial_rig.list_ports, "comports", lambda: ports)
+    monkeypatch.setattr(usb_boards.list_ports, "comports", lambda: ports)
     with pytest.raises(RigError, match="2341:0042.*--port"):
-        serial_rig.discover_port()
+        usb_boards.discover_port()
     ports.append(SimpleNamespace(device="/dev/ttyUSB7", vid=0x0403, pid=0x6001))  # an FTDI cable: not ours
     ports.append(SimpleNamespace(device="/dev/ttyS0", vid=None, pid=None))
     with pytest.raises(RigError, match="no Arduino Mega"):
-        serial_rig.discover_port()
+        usb_boards.discover_port()
     ports.append(SimpleNamespace(device="/dev/ttyACM0", vid=0x2341, pid=0x0042))
-    assert serial_rig.discover_port() == "/dev/ttyACM0"
+    assert usb_boards.discover_port() == "/dev/ttyACM0"
     ports.append(SimpleNamespace(device="/dev/ttyUSB0", vid=0x1A86, pid=0x7523))
     with pytest.raises(RigError, match="several boards.*ttyACM0.*ttyUSB0"):
-        serial_rig.discover_port()
+        usb_boards.discover_port()
 
 
 def test_open_without_port_uses_discovery(monkeypatch, board):
     monkeypatch.setattr(
-        serial_rig.list_ports, "comports", lambda: [SimpleNamespace(device=board.port, vid=0x2341, pid=0x0010)]
+        usb_boards.list_ports, "comports", lambda: [SimpleNamespace(device=board.port, vid=0x2341, pid=0x0010)]
     )
     rig = SerialRig.open(boot_wait_s=0, telemetry_period_ms=50)
     try:
@@ -427,7 +427,7 @@ def test_reconnect_finds_the_board_under_a_new_device_name(monkeypatch):
     first = FakeBoard()
     second = None
     ports = [SimpleNamespace(device=first.port, vid=0x2341, pid=0x0042, serial_number="7543")]
-    monkeypatch.setattr(serial_rig.list_ports, "comports", lambda: ports)
+    monkeypatch.setattr(usb_boards.list_ports, "comports", lambda: ports)
     try:
         rig = open_rig(first)
         try:
