@@ -15,12 +15,15 @@ from pathlib import Path
 
 import h5py
 
+from ..core.errors import SmatuiError
+
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 _UNDEFINED = 0xFFFFFFFFFFFFFFFF
 
 
-class DamagedFileError(OSError):
-    """A file that is not a whole HDF5 file; ``str()`` names the file and the reason."""
+class DamagedFileError(SmatuiError, OSError):
+    """A file that is not a whole HDF5 file; ``str()`` names the file and the reason. Still an OSError, as the
+    failed open it stands for would be."""
 
     def __init__(self, path, reason: str):
         self.path = Path(path)

@@ -574,9 +574,5 @@ def read_session(path: str | os.PathLike) -> Session:
     return Session(path, attrs, samples, cycles, events, status, series, zero_filled_from(samples))
 
 
-def is_session_file(path: Path) -> bool:
-    return path.suffix == ".h5" and path.is_file()
-
-
 def nan_to_none(x: float) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)

@@ -17,6 +17,7 @@ from smatui.core.status import RunStatus
 from smatui.core.windows import paper_window, window_c1, window_c2
 from smatui.procedures.fatigue import TrialError
 from smatui.rig.base import LinkLost, RigError
+from smatui.store.safe_open import DamagedFileError
 from smatui.store.session import RUN_STATUSES, SessionError
 from smatui.vision import calibration as camera_calibration
 from smatui.vision.cameras import CameraError
@@ -34,10 +35,15 @@ from smatui.vision.cameras import CameraError
         WireMappingError,
         CalibrationError,
         CameraError,
+        DamagedFileError,
     ],
 )
 def test_every_error_derives_from_the_package_base(cls):
     assert issubclass(cls, SmatuiError)
+
+
+def test_a_damaged_file_is_still_the_os_error_its_failed_open_would_be():
+    assert issubclass(DamagedFileError, OSError)
 
 
 def test_import_errors_are_not_module_import_errors():
