@@ -1,7 +1,9 @@
 """Input generators: the nominal duty u_hat for every control period, as small state machines.
 
 C1 (temperature setpoint, the paper's Algorithm 1): heat at u_hat until |T - T_SET| < band, hold there for
-``hold_s`` under the supervisor, then u_hat = 0 until T < T_cool; that ends the cycle.
+``hold_s`` under the supervisor, then u_hat = 0 until T < T_cool; that ends the cycle. T_cool is the paper's
+``t_cool_c`` (35 degC), raised to the measured room plus ``room_margin_c`` when the room is that warm
+(``room_c``, measured by ``control.room`` before the run): a wire cannot cool below its room.
 C2 (fixed time, Algorithm 2): u_hat for ``heat_s``, then 0 for ``cool_s``.
 RandomPWM: the calibration excitation, piecewise-constant random duties with its own safety limit.
 
@@ -12,7 +14,7 @@ that is never reached or a cool-down that never ends produces a timeout event an
 from __future__ import annotations
 
 import random
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 from ..core.phases import Phase
 
@@ -35,6 +37,14 @@ class C1Params:
     t_cool_c: float = 35.0
     heat_timeout_s: float = 300.0
     cool_timeout_s: float = 900.0
+    room_c: float | None = None  # the room measured before the run (None: not measured, t_cool_c as it is)
+    room_margin_c: float = 3.0  # the cool-down target is never below room_c + this (see control/room.py)
+
+    def cool_target_c(self) -> float:
+        """The temperature below which a cool-down ends: max(t_cool_c, room_c + room_margin_c)."""
+        if self.room_c is None:
+            return self.t_cool_c
+        return max(self.t_cool_c, self.room_c + self.room_margin_c)
 
 
 @dataclass(frozen=True)
@@ -87,6 +97,7 @@ class C1Generator:
     def __init__(self, t_set_c: float, cycles: int, params: C1Params = C1Params()) -> None:
         self.t_set_c = float(t_set_c)
         self.params = params
+        self.t_cool_target_c = params.cool_target_c()  # the effective cool-down target of every cycle
         self._count = _CycleCounter(cycles)
         self._phase = Phase.HEAT
         self._phase_start: float | None = None
@@ -95,6 +106,12 @@ class C1Generator:
     @property
     def cycles_total(self) -> int:
         return self._count.total
+
+    def set_room(self, room_c: float | None) -> None:
+        """The room measured at the start of the run (control/room.py): the cool-down target becomes
+        max(t_cool_c, room_c + room_margin_c). Called before the first cool-down."""
+        self.params = replace(self.params, room_c=room_c)
+        self.t_cool_target_c = self.params.cool_target_c()
 
     def expected_cycle_s(self) -> float:
         """Rough cycle duration for planning (heat-up and cool-down depend on the wire)."""
@@ -126,7 +143,7 @@ class C1Generator:
     def _cool_step(self, t_s: float, temp_c: float, elapsed: float) -> GeneratorStep:
         p = self.params
         cycle = self._count.cycle
-        if temp_c < p.t_cool_c:
+        if temp_c < self.t_cool_target_c:
             if cycle >= self._count.total:
                 return GeneratorStep(0.0, cycle, Phase.COOL, completed_cycle=cycle, done=True)
             self._count.cycle += 1

@@ -53,3 +53,5 @@ class RunResult:
     events: list[tuple[float, str, str]] = field(default_factory=list)
     duration_s: float = 0.0
     lateness_s: list[float] = field(default_factory=list)
+    room_c: float | None = None  # the room measured before the run (control/room.py), set by the run's set-up
+    t_cool_target_c: float | None = None  # C1's effective cool-down target: max(t_cool_c, room + margin)

@@ -11,10 +11,11 @@ from pathlib import Path
 
 from .. import __version__
 from ..analysis.stopping import StopHistory, StopRule
-from ..control.generators import CONTROLLERS, make_generator
+from ..control.generators import CONTROLLERS, C1Generator, make_generator
 from ..control.listener import RunListener
 from ..control.loop import ControlLoop, LoopConfig
 from ..control.records import RunResult
+from ..control.room import RoomWatch
 from ..control.supervisor import Supervisor
 from ..core.clock import Clock, HasSpeed
 from ..core.errors import SmatuiError
@@ -227,6 +228,7 @@ def run_trial(
         rig.all_off()
         raise
     settled_events: list[tuple[float, str, str]] = []
+    c1_generator = generator
     try:
         if spec.protocol == "fatigue" and isinstance(rig, SimulatedBundle):
             listener = CheckpointListener(rig, writer, listener)
@@ -243,6 +245,8 @@ def run_trial(
             watcher.on_settled = on_settled
             generator = watcher.wrap(generator)
             listener = watcher
+        room_watch = RoomWatch(c1_generator, listener)  # the room at the first period: C1's cool-down target
+        listener = room_watch
         loop = ControlLoop(
             rig,
             clock,
@@ -258,6 +262,7 @@ def run_trial(
             writer=writer,
             listener=listener,
         )
+        room_watch.attach(loop)
         if isinstance(rig, ClearsFaults):
             rig.clear_faults()  # a watchdog trip latched while the rig sat idle is not this run's fault
     except BaseException:  # e.g. Ctrl+C before the loop started: the file must not stay 'running'
@@ -268,8 +273,28 @@ def run_trial(
         result = loop.run()
     finally:
         _store_final_rig_details(rig, session_path)
+        _store_room(room_watch, session_path)
     result.events.extend(settled_events)
+    if room_watch.room is not None:
+        result.room_c = room_watch.room.room_c
+    if isinstance(c1_generator, C1Generator):
+        result.t_cool_target_c = c1_generator.t_cool_target_c
     return result, session_path
+
+
+def _store_room(room_watch: RoomWatch, session_path: Path) -> None:
+    """The room taken at the run's first period and C1's cool-down target from it (docs/session-format.md)."""
+    room = room_watch.room
+    generator = room_watch.generator
+    attrs = {
+        "room_c": None if room is None or room.room_c is None else round(room.room_c, 3),
+        "room": None if room is None else room.to_dict(),
+        "t_cool_target_c": round(generator.t_cool_target_c, 3) if isinstance(generator, C1Generator) else None,
+    }
+    try:
+        add_session_attrs(session_path, attrs)
+    except (OSError, RuntimeError):
+        pass  # the samples are safe; only this summary is missing
 
 
 def _store_final_rig_details(rig: Rig, session_path: Path) -> None:
@@ -297,6 +322,8 @@ def result_json(result: RunResult, session_path: Path, spec: TrialSpec) -> dict:
         "max_temp_c": None if not math.isfinite(result.max_temp_c) else round(result.max_temp_c, 3),
         "duration_s": round(result.duration_s, 3),
         "stopped_early": any(e[1] == "settled" for e in result.events),  # the end-of-test rule ended it
+        "room_c": None if result.room_c is None else round(result.room_c, 3),  # taken before any heat
+        "t_cool_target_c": None if result.t_cool_target_c is None else round(result.t_cool_target_c, 3),
         "cycles": [
             {
                 "cycle": c.cycle,
