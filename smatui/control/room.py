@@ -11,8 +11,10 @@ the run is what it was without it. The room is the coolest wire that reads: at r
 above its room (heat left from an earlier run, a neighbour's heat), never below it, so the coolest wire is
 the best estimate; the driven wire alone would take a wire still warm from the last run for a warm room,
 and back-to-back runs would raise the target each time. Wires with a sensor fault are left out; with no
-usable reading the room is unknown (None) and the target stays at ``t_cool_c``. One reading's noise (SD
-0.05-0.1 degC) puts the coolest of four about one SD low: nothing against the margin.
+usable reading (a board just connected flags its first frames stale) the next periods' readings are taken,
+without the driven wire, which is heating by then, for up to 2 s; then the room is unknown (None) and the
+target stays at ``t_cool_c``. One reading's noise (SD 0.05-0.1 degC) puts the coolest of four about one SD
+low: nothing against the margin.
 
 The margin, 3 degC: the wire approaches the room exponentially, with a time constant of 13-31 s on the
 rigs, so reaching room + m from T_SET takes tau * ln((T_SET - room) / m). Each halving of the margin costs
@@ -38,6 +40,7 @@ from .records import StepRecord
 ROOM_MARGIN_C = 3.0  # the cool-down target is at least the room plus this (see above)
 ROOM_MAX_C = 45.0  # no lab is warmer: above it the coolest wire is still warm, and the room estimate is capped
 ROOM_MIN_C = -20.0  # below it a reading is not a room (a misreading amplifier): left out
+ROOM_WAIT_PERIODS = 10  # periods (2 s) to wait for a usable reading; then the room is unknown (the target 35 degC)
 _SENSOR_FAULT = int(SENSOR_FAULT_BITS)
 
 
@@ -82,10 +85,12 @@ class RoomWatch(ForwardingListener):
     room is taken the loop (``attach``) is handed the inner listener again: the rest of the run costs nothing.
     """
 
-    def __init__(self, generator, inner: RunListener | None = None) -> None:
+    def __init__(self, generator, inner: RunListener | None = None, channel: int = 0) -> None:
         super().__init__(inner)
         self.generator = generator  # a C1Generator (set_room), or any other generator (the room is only kept)
+        self.channel = channel  # the driven wire: after the first period it has been heated
         self.room: RoomReading | None = None
+        self._periods = 0
         self._loop = None
 
     def attach(self, loop) -> None:
@@ -97,9 +102,20 @@ class RoomWatch(ForwardingListener):
 
     def on_step(self, record: StepRecord) -> None:
         if self.room is None:
-            self.room = room_from_readings(record.temps_c, record.channel_status)
-            if isinstance(self.generator, C1Generator):
-                self.generator.set_room(self.room.room_c)
-            if self._loop is not None:
-                self._loop.listener = self.inner
+            self._take(record)
         self.inner.on_step(record)
+
+    def _take(self, record: StepRecord) -> None:
+        self._periods += 1
+        temps, status = record.temps_c, record.channel_status
+        if self._periods > 1 and self.channel < len(temps):
+            # The driven wire has been heated since the first period: only the others still read the room.
+            temps = tuple(math.nan if ch == self.channel else t for ch, t in enumerate(temps))
+        room = room_from_readings(temps, status)
+        if room.room_c is None and self._periods < ROOM_WAIT_PERIODS:
+            return  # e.g. a board just connected: its first frames are flagged stale; wait for a usable one
+        self.room = room
+        if isinstance(self.generator, C1Generator):
+            self.generator.set_room(room.room_c)
+        if self._loop is not None:
+            self._loop.listener = self.inner

@@ -245,7 +245,9 @@ def run_trial(
             watcher.on_settled = on_settled
             generator = watcher.wrap(generator)
             listener = watcher
-        room_watch = RoomWatch(c1_generator, listener)  # the room at the first period: C1's cool-down target
+        room_watch = RoomWatch(
+            c1_generator, listener, spec.channel
+        )  # the room at the first period: C1's cool-down target
         listener = room_watch
         loop = ControlLoop(
             rig,

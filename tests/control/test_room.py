@@ -91,3 +91,22 @@ def test_a_c2_trial_keeps_the_room_but_has_no_cool_down_target(tmp_path):
     result, path = run_trial(spec, rig, clock, ThermalModel.paper(), tmp_path / "c2.h5")
     assert result.status == "completed" and result.room_c == pytest.approx(24.0, abs=0.5)
     assert result.t_cool_target_c is None and result_json(result, path, spec)["t_cool_target_c"] is None
+
+
+def test_stale_first_frames_wait_for_a_usable_reading_without_the_heated_wire():
+    """A board just connected flags its first frames stale: the room comes from the next usable period, from
+    the wires that are not driven (the driven one has been heating since the first period)."""
+    from smatui.control.records import StepRecord
+    from smatui.control.room import RoomWatch
+
+    gen = C1Generator(60.0, 1)
+    watch = RoomWatch(gen, channel=0)
+    stale = int(ChannelStatus.STALE | ChannelStatus.HEATER_DISABLED)
+
+    def record(temps, flags):
+        return StepRecord(0.0, temps, 0.0, 0.5, 0.5, False, 1, int(Phase.HEAT), 0.0, flags, 0, 0)
+
+    watch.on_step(record((math.nan,) * 3, (stale,) * 3))
+    assert watch.room is None and gen.t_cool_target_c == 35.0
+    watch.on_step(record((39.0, 36.2, 36.0), (0, 0, 0)))  # wire 0 already warmed by the first duty
+    assert watch.room.room_c == 36.0 and gen.t_cool_target_c == 36.0 + ROOM_MARGIN_C
