@@ -19,7 +19,7 @@ INTERRUPTED_MESSAGE = "smatui: interrupted (Ctrl+C): heaters off, nothing more w
 # interpreter to kill itself with SIGINT at exit (see console_main).
 try:
     from .. import __version__
-    from . import calibrate, camera_calib, campaign, demo, drill, export, import_, report, run, sessions, track
+    from . import calibrate, camera_calib, campaign, demo, drill, export, import_, report, run, sessions, tare, track
     from .common import (
         DEFAULT_SESSIONS,
         EXIT_OK,
@@ -39,7 +39,7 @@ except KeyboardInterrupt:
 
 __all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_RUN_FAILED", "EXIT_USAGE"]
 
-SUBCOMMANDS = (run, calibrate, report, export, import_, demo, track, camera_calib, sessions, drill, campaign)
+SUBCOMMANDS = (run, calibrate, report, export, import_, demo, track, camera_calib, sessions, drill, campaign, tare)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -76,6 +76,16 @@ class HasTrueTemperature(Protocol):
     def true_temp_c(self, channel: int) -> float: ...
 
 
+@runtime_checkable
+class Tares(Protocol):
+    """A rig whose load-cell zero the host can set from fresh readings with the limb unloaded
+    (``procedures/tare.py``). Returns the stored tare: raw HX711 counts (an int) on the board, which keeps it in
+    its EEPROM (SET_CONFIG tare) for every later run; newtons (a float) on the simulated rig, which keeps it
+    for the life of the rig object (the TUI's session; a new process starts untared)."""
+
+    def tare(self, n_samples: int = 32, timeout_s: float | None = None) -> int | float: ...
+
+
 def applied_duties(rig) -> tuple[float, ...] | None:
     """The heaters' actual duties when the rig can say, else None (the screens show "heaters off" then)."""
     return tuple(rig.applied_duties) if isinstance(rig, ReportsAppliedDuties) else None

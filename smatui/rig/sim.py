@@ -33,7 +33,7 @@ from mypy_extensions import mypyc_attr
 from ..core.clock import Clock, VirtualClock
 from ..core.hot_path import pure_python_requested
 from ..core.model import ThermalModel
-from .base import ChannelStatus, LinkLost, RigInfo, RigStatus, Sample, clamp_duty
+from .base import ChannelStatus, LinkLost, RigError, RigInfo, RigStatus, Sample, clamp_duty
 from .plant import LiftLoad, LiftParams, PlantParams, WirePlant, draw_bundle
 
 FAULT_KINDS = (
@@ -181,6 +181,7 @@ class SimulatedRig:
         bundle_key: str | None = None,
         lift: LiftParams | None = None,
         draw_seed: int | None = None,
+        load_offset_n: float = 0.0,
     ) -> None:
         self.clock = clock if clock is not None else VirtualClock()
         self.params = params or PlantParams()
@@ -216,6 +217,11 @@ class SimulatedRig:
         self._reset_handled: set[int] = set()  # id() of board_reset faults already applied
         self._rebooted = False  # a board reset happened: LinkLost until reconnect()
         self._seq = 0
+        # The load cell's zero: what it reads with the limb unloaded before a tare (drift, the foot's preload), and
+        # the tare that takes it away again (``tare``), kept for the life of this object as the board keeps its own.
+        self.load_offset_n = float(load_offset_n)
+        self.tare_n = 0.0
+        self._force_zero_n = self.load_offset_n
         self.closed = False
         # The host's loop watchdog may call all_off from its own thread: one thread at a time moves the plant.
         self._lock = threading.RLock()
@@ -269,6 +275,8 @@ class SimulatedRig:
                 self._t = now
             temps = _readings(tcs, z, noise, step)
             force += z[-1] * p.force_noise_n
+            if self._force_zero_n != 0.0:  # untared offset (0.0 adds nothing: leaving it out keeps every bit)
+                force += self._force_zero_n
             noise_src.reads_to_spike -= 1
             if not noise_src.reads_to_spike:
                 force += noise_src.spike(p.spike_n)
@@ -312,6 +320,8 @@ class SimulatedRig:
         (z,) = noise_src.normals(1)
         force = self._wire_force() if self.lift is None else 0.0
         force += z * p.force_noise_n
+        if self._force_zero_n != 0.0:
+            force += self._force_zero_n
         noise_src.reads_to_spike -= 1
         if not noise_src.reads_to_spike:
             force += noise_src.spike(p.spike_n)
@@ -404,6 +414,36 @@ class SimulatedRig:
             self._advance_to(self.clock.now())
             temps = tuple(self.wires[self.heater_map[c]].state.temp_c for c in range(len(self.wires)))
             return self._t, tuple(self._wire_duties_applied()), temps
+
+    def set_load_offset(self, offset_n: float) -> None:
+        """What the untared load cell reads with nothing on it (a drifted zero, a new bundle's preload)."""
+        self.load_offset_n = float(offset_n)
+        self._force_zero_n = self.load_offset_n - self.tare_n
+
+    def tare(self, n_samples: int = 32, timeout_s: float | None = None) -> float:
+        """Zero the load cell at the mean of ``n_samples`` fresh readings, as ``SerialRig.tare`` does on the board;
+        returns the tare in newtons (what the untared cell read). Kept for the life of this rig object.
+
+        Saturated or missing readings do not count; fewer than ``n_samples`` usable ones raise RigError.
+        ``timeout_s`` is accepted for the same call as the board's (the simulation never waits).
+        """
+        if n_samples < 1:
+            raise ValueError("n_samples must be at least 1")
+        raw: list[float] = []
+        for _ in range(3 * n_samples):
+            s = self.read_sample()
+            if math.isfinite(s.force_n) and not s.status & (_FORCE_SATURATED | _FORCE_STUCK_MISSING):
+                raw.append(s.force_n + self.tare_n)  # what the cell reads without the present tare
+                if len(raw) == n_samples:
+                    break
+        if len(raw) < n_samples:
+            raise RigError(
+                f"the load cell gave {len(raw)} of {n_samples} usable readings: check the HX711 wiring and that "
+                "nothing touches the cell"
+            )
+        self.tare_n = sum(raw) / len(raw)
+        self._force_zero_n = self.load_offset_n - self.tare_n
+        return self.tare_n
 
     def inject(self, fault: Fault) -> None:
         self.faults.append(fault)
