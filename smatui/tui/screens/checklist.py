@@ -2,7 +2,8 @@
 
 Steps go in order. A manual step is confirmed with Enter; a rig check runs with Enter in a procedure
 thread. A failed check blocks the next step and says why and what to do; r retries it. Every outcome,
-manual or measured, is stored in the bundle's record.
+manual or measured, is stored in the bundle's record. On the load-cell step, t tares the load cell first
+(``procedures.tare``, as ``smatui tare``); what it measured is shown on the step.
 """
 
 from __future__ import annotations
@@ -10,9 +11,11 @@ from __future__ import annotations
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, VerticalScroll
+from textual.markup import escape
 from textual.widgets import Button, Footer, Header, Static
 
 from ...procedures.checks import CheckResult, check_heat_pulse, check_load_cell, check_thermocouples
+from ...procedures.tare import TareError, TareResult, tare_load_cell
 from ..messages import CheckDone, ProcedureFinished
 from ..widgets.rig_bar import RigBar
 from .base import StepScreen
@@ -43,6 +46,9 @@ RIG_HINT = {
     "the heaters must be off within 0.6 s. About a minute; keep hands clear.",
 }
 
+#: On the load-cell step, before its check: the tare (procedures/tare.py, as `smatui tare`).
+TARE_HINT = "Press [b]t[/b] to tare it first (limb unloaded, wires cold)."
+
 # The marks are escaped: "[x]" unescaped is a markup tag and would vanish.
 MARK = {
     "pending": r"[dim]\[ ][/dim]",
@@ -58,6 +64,7 @@ class ChecklistScreen(StepScreen):
         Binding("enter", "confirm", "Done / run check"),
         Binding("r", "retry", "Retry check"),
         Binding("k", "calibrate", "Calibrate"),
+        Binding("t", "tare", "Tare load cell"),
         Binding("escape", "back", "Back"),
     ]
 
@@ -68,6 +75,8 @@ class ChecklistScreen(StepScreen):
         self.index = 0
         self.results: list[str] = []
         self.failure: CheckResult | None = None
+        self.taring = False
+        self.tare_note = ""  # the last tare's outcome, shown on the load-cell step
 
     @property
     def steps(self) -> list:
@@ -132,9 +141,17 @@ class ChecklistScreen(StepScreen):
         elif self.failure is not None:
             f = self.failure
             cur.add_class("failed")
+            tare = ""
+            if self.on_load_cell_step:  # the tare's outcome, or how to tare
+                tare = f"{self.tare_note}\n" if self.tare_note else "Press [b]t[/b] to tare the load cell first.\n"
             cur.update(
-                f"[$error][b]Check failed: {f.step}[/b][/]: {f.detail}\n[b]What to do:[/b] {f.what_to_do}\n"
+                f"[$error][b]Check failed: {f.step}[/b][/]: {f.detail}\n[b]What to do:[/b] {f.what_to_do}\n{tare}"
                 "The next step stays blocked until this check passes. Press [b]r[/b] to run it again."
+            )
+        elif self.taring:
+            cur.update(
+                "[$warning]Taring the load cell[/]: heaters off, a few seconds of readings. Do not touch the limb "
+                "or the plate."
             )
         elif self.status[self.index] == "running":
             cur.update(
@@ -145,9 +162,11 @@ class ChecklistScreen(StepScreen):
             key, text, rig = self.steps[self.index]
             if rig:
                 confirm.label = "Run check (enter)"
+                hint = RIG_HINT[key]
+                if key == "rig_lc":  # the tare's outcome first, where it is seen at 80x24
+                    hint = f"{self.tare_note}\n{hint}\n{TARE_HINT}" if self.tare_note else f"{hint}\n{TARE_HINT}"
                 cur.update(
-                    f"Step {self.index + 1} (rig check): [b]{text}[/b]\n{RIG_HINT[key]}\nPress [b]enter[/b] to run "
-                    "the check."
+                    f"Step {self.index + 1} (rig check): [b]{text}[/b]\n{hint}\nPress [b]enter[/b] to run the check."
                 )
             else:
                 confirm.label = "Done (enter)"
@@ -165,7 +184,14 @@ class ChecklistScreen(StepScreen):
             return self.complete
         if action == "confirm":
             return not self.complete and self.failure is None
+        if action == "tare":
+            return self.on_load_cell_step and not self.running
         return True
+
+    @property
+    def on_load_cell_step(self) -> bool:
+        """The current step is the load-cell check (passed or not yet): the tare belongs there."""
+        return not self.complete and self.steps[self.index][0] == "rig_lc"
 
     @property
     def complete(self) -> bool:
@@ -197,6 +223,29 @@ class ChecklistScreen(StepScreen):
             return
         self.failure = None
         self.start_check(self.steps[self.index][0])
+
+    def action_tare(self) -> None:
+        """Tare the load cell (the limb unloaded), in a procedure thread like the checks; the step stays current."""
+        if self.running or not self.on_load_cell_step:
+            return
+        app = self.app
+        self.taring = True
+        self.start_runner("tare", lambda runner: tare_load_cell(app.rig))
+        self.redraw()
+
+    def _tare_finished(self, message: ProcedureFinished) -> None:
+        self.taring = False
+        result = message.result
+        if isinstance(result, TareResult):
+            self.tare_note = f"[$success]Tared.[/] {escape(result.line())}"
+            self.results.append(f"  [$success]tare[/]  load cell: {escape(result.line())}")
+            self.store([CheckResult("load cell tare", True, result.line(), "", result.to_json())])
+        else:
+            error = message.error
+            why = escape(str(error) if isinstance(error, TareError) else f"the tare stopped: {error}")
+            self.tare_note = f"[$error]Not tared:[/] {why}"
+            self.results.append(f"  [$error]tare refused[/]  load cell: {why}")
+        self.redraw()
 
     def action_calibrate(self) -> None:
         if self.complete:
@@ -306,6 +355,9 @@ class ChecklistScreen(StepScreen):
         self.query_one("#current", Static).update("[$warning]Stopping the check: heaters off...[/]")
 
     def procedure_finished(self, message: ProcedureFinished) -> None:
+        if self.taring:
+            self._tare_finished(message)
+            return
         key = self.steps[self.index][0]
         if message.error is not None:
             results = [
