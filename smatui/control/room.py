@@ -56,7 +56,7 @@ class RoomReading:
             "measured_c": _round(self.measured_c),
             "per_wire_c": [_round(v) for v in self.per_wire_c],
             "margin_c": ROOM_MARGIN_C,
-            "rule": "coolest wire at the first period, before any heat",
+            "rule": "coolest wire at the first usable period (the driven wire only in the first, before any heat)",
         }
 
 
