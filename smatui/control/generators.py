@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import random
 from dataclasses import asdict, dataclass
+from typing import Protocol, runtime_checkable
 
 from ..core.phases import Phase
 
@@ -25,6 +26,25 @@ class GeneratorStep:
     completed_cycle: int | None = None  # a cycle that ended just before this step (this step starts the next)
     done: bool = False  # every cycle is finished (or a timeout ended the run): apply no heat
     timeout: str | None = None  # "heat_timeout" or "cool_timeout" when a phase took too long
+
+
+@runtime_checkable
+class InputGenerator(Protocol):
+    """What the control loop asks of a generator: C1Generator, C2Generator and RandomPWMGenerator have it, and so
+    does a wrapper around one (procedures/early_stop.py's StoppableGenerator)."""
+
+    @property
+    def name(self) -> str:
+        """The controller's name ("C1", "C2", "RANDOM"): the run's start event, and which force window applies."""
+        ...
+
+    def step(self, t_s: float, temp_c: float) -> GeneratorStep:
+        """The nominal duty, cycle and phase for the period at ``t_s`` with the reading ``temp_c``."""
+        ...
+
+    def restart_cycle(self) -> None:
+        """Start the current cycle afresh at the next step (after a pause or a held heat)."""
+        ...
 
 
 @dataclass(frozen=True)

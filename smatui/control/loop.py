@@ -2,7 +2,8 @@
 
 The TUI and the CLI drive the same object. It keeps absolute deadlines on its clock (no drift; lateness
 is recorded per sample), protects the wire on the host side (temperature far above T_SET, sensor fault,
-stuck reading, lost link: the run ends as a fault), and on every way out (completion, abort, exception,
+stuck reading, lost link: the run ends as a fault; each rule is a small check in control/fault_rules.py, applied
+in a fixed order), and on every way out (completion, abort, exception,
 signal) turns every heater off in ``finally`` before the session is closed.
 """
 
@@ -20,25 +21,17 @@ from ..core.limits import DEFAULT_HARD_LIMIT_C, FIRMWARE_CUTOFF_C
 from ..core.phases import Phase
 from ..core.status import RunStatus
 from ..core.windows import paper_window
-from ..rig.base import SENSOR_FAULT_BITS, ChannelStatus, LinkLost, Rig, RigError, RigStatus, Sample
+from ..rig.base import LinkLost, Rig, RigError, Sample
 from ..rig.capabilities import applied_duties
 from ..store.session import SessionWriteError, SessionWriter
-from .generators import GeneratorStep
+from .fault_rules import FaultRule, LoopStalled, PeriodFacts, check_channel_count, generator_timeout, period_rules
+from .generators import GeneratorStep, InputGenerator
 from .listener import RunListener
 from .loop_watchdog import DEFAULT_MARGIN_S, LoopWatchdog
 from .plausibility import CycleModelError, ResponseCheck, ResponseMonitor
 from .realtime import prepare_process, raise_thread_priority, restore_thread_priority
 from .records import CycleSummary, RunResult, StepRecord
 from .supervisor import Supervisor
-
-# Status bits as plain ints: IntFlag arithmetic costs microseconds, and this runs every period.
-_FIRMWARE_OFF = int(ChannelStatus.OVERTEMP_CUTOFF | ChannelStatus.HEATER_DISABLED)
-_WATCHDOG = int(RigStatus.WATCHDOG_TRIPPED)
-_STALE = int(RigStatus.STALE)
-_SATURATED = int(RigStatus.FORCE_SATURATED)
-_FORCE_LOST = int(RigStatus.FORCE_STUCK | RigStatus.FORCE_MISSING)
-_SENSOR_FAULT = int(SENSOR_FAULT_BITS)
-_INF, _NEG_INF = math.inf, -math.inf
 
 
 @dataclass(frozen=True)
@@ -91,7 +84,7 @@ class ControlLoop:
         self,
         rig: Rig,
         clock: Clock,
-        generator,
+        generator: InputGenerator,
         supervisor: Supervisor | None,
         config: LoopConfig = LoopConfig(),
         writer=None,
@@ -131,11 +124,6 @@ class ControlLoop:
         self._result = RunResult(RunStatus.RUNNING, "", 0, 0, -math.inf)
         self._cycle_buf = _CycleBuffer()
         self._cycle_start_t = 0.0
-        self._stuck_value = math.nan
-        self._stuck_since = 0.0
-        self._saturated_since: float | None = None
-        self._force_lost_since: float | None = None
-        self._stale_since: float | None = None
         self._t0 = 0.0
         self._k = 0
         self._cycle = 1
@@ -148,6 +136,17 @@ class ControlLoop:
         )
         self._model_error = CycleModelError(model) if model is not None else None
         self._watchdog: LoopWatchdog | None = None
+        # The fault rules (control/fault_rules.py), applied in this order every period; run() adds the stall rule.
+        self._facts = PeriodFacts(config.channel, config.period_s)
+        self._rules: list[FaultRule] = period_rules(
+            stale_after_s=config.stale_after_s,
+            response=self._response,
+            overtemp_limit_c=self.overtemp_limit_c,
+            stuck_after_s=config.stuck_after_s,
+            force_saturated_after_s=config.force_saturated_after_s,
+            warn=self._event,
+            force_lost_after_s=config.force_lost_after_s if config.force_required else None,
+        )
         # A session writer's row buffer takes each period's row directly (a compiled call, see store/rows.py);
         # any other writer gets append_sample.
         self._sample_rows = writer.sample_rows if isinstance(writer, SessionWriter) else None
@@ -210,6 +209,7 @@ class ControlLoop:
             self._watchdog = LoopWatchdog(
                 self.rig.all_off, self.config.period_s / speed, self.config.loop_watchdog_margin_s
             ).start()
+            self._rules.append(LoopStalled(self._watchdog))
         self._t0 = self.clock.now()
         self._cycle_start_t = 0.0
         # On a virtual clock the run is pure computation, and the collector's passes over the rows it keeps
@@ -219,9 +219,7 @@ class ControlLoop:
             gc.disable()
         try:
             try:
-                self._event(
-                    0.0, "start", f"{getattr(self.generator, 'name', '?')} on channel {self.config.channel}; {priority}"
-                )
+                self._event(0.0, "start", f"{self.generator.name} on channel {self.config.channel}; {priority}")
             except SessionWriteError as exc:
                 self._finish(RunStatus.FAULT, str(exc))
                 return res
@@ -316,25 +314,14 @@ class ControlLoop:
         lateness = now - deadline
         t = deadline - t0
         sample = self.rig.read_sample()
-        temps = sample.temps_c
         n = self.n_channels
-        if len(temps) != n or len(sample.channel_status) != n:
-            raise LinkLost(
-                f"the rig sent {len(temps)} channels, the run started with {n}: "
-                "check the board's configuration, then reconnect"
-            )
-        temp = temps[ch]
+        check_channel_count(sample, n)
+        temp = sample.temps_c[ch]
         wd = self._watchdog
         if wd is not None:
             wd.feed()
 
         fault = self._check_sample(sample, t, temp)
-        if fault is None and wd is not None and wd.tripped:
-            fault = FaultRecord(
-                "loop_stalled",
-                f"the control loop stalled for {wd.late_by_s:.2f} s and the host switched every heater off",
-                "check what else loads the host computer, then restart the run",
-            )
         if fault is not None:
             self._safe_off()
             self._record(sample, t, 0.0, 0.0, False, self._cycle, Phase.IDLE, lateness)
@@ -371,18 +358,7 @@ class ControlLoop:
             self._safe_off()
             self._record(sample, t, 0.0, 0.0, False, step.cycle, step.phase, lateness)
             if step.timeout:
-                what = (
-                    "the setpoint was never reached" if step.timeout == "heat_timeout" else "the wire never cooled down"
-                )
-                self._fault(
-                    t,
-                    FaultRecord(
-                        step.timeout,
-                        f"cycle {step.cycle}: {what}",
-                        "check the heater, thermocouple and airflow",
-                        sep="; ",
-                    ),
-                )
+                self._fault(t, generator_timeout(step))
                 return RunStatus.FAULT, f"{step.timeout} in cycle {step.cycle}"
             return RunStatus.COMPLETED, f"{self._result.cycles_completed} cycles"
 
@@ -401,106 +377,13 @@ class ControlLoop:
         return None
 
     def _check_sample(self, sample: Sample, t: float, temp: float) -> FaultRecord | None:
-        # Once a period. A clean sample (no status bit, no channel bit, a finite reading: chained comparisons,
-        # no call) skips the bit tests as a block; the checks still run in the same order.
-        cfg = self.config
-        ch = self._ch
-        channel_bits = sample.channel_status[ch]
-        status = sample.status
-        finite = _NEG_INF < temp < _INF
-        if channel_bits or not finite:
-            # sensor_fault() says which bits; asked only when a bit is set or the reading is no number.
-            bits = sample.sensor_fault(ch) if channel_bits & _SENSOR_FAULT or not finite else 0
-            if bits:
-                return FaultRecord(
-                    "sensor_fault",
-                    f"thermocouple on channel {ch} reports {bits!r}",
-                    "check its connection, then restart the run",
-                )
-            firmware_off = channel_bits & _FIRMWARE_OFF
-            if firmware_off:
-                return FaultRecord(
-                    "firmware_cutoff",
-                    f"the board switched channel {ch} off ({ChannelStatus(firmware_off)!r})",
-                    "check the wire and thermocouple, then clear the fault",
-                )
-        if not status:
-            self._stale_since = None
-        else:
-            if status & _WATCHDOG and self._k > 1:
-                return FaultRecord(
-                    "watchdog",
-                    "the board's link watchdog switched every heater off (commands arrived too late)",
-                    "check the USB link and host load",
-                )
-            if status & _STALE:
-                if self._stale_since is None:
-                    self._stale_since = t
-                elif t - self._stale_since >= cfg.stale_after_s:
-                    return FaultRecord(
-                        "stale_data",
-                        f"no fresh telemetry for {cfg.stale_after_s:.0f} s",
-                        "check the USB cable and the board",
-                    )
-            else:
-                self._stale_since = None
-        if temp != self._stuck_value:
-            self._stuck_value, self._stuck_since = temp, t
-        response = self._response
-        if response is not None and response.detached_now(temp):
-            if t - self._stuck_since >= response.check.window_steps * cfg.period_s:
-                return FaultRecord(
-                    "sensor_stuck",
-                    f"channel {ch} has read exactly {temp:.2f} degC for {t - self._stuck_since:.1f} s while heating",
-                    "check the thermocouple amplifier",
-                )
-            return FaultRecord(
-                "tc_detached",
-                f"channel {ch} reads {temp:.1f} degC, {response.deficit_c:.0f} degC below what the heat put in must "
-                f"give (bound {response.check.bound_c:.0f} degC): the thermocouple has probably come off "
-                "the wire",
-                "check its bond, then restart the run",
-                sep="; ",
-            )
-        if temp > self.overtemp_limit_c:
-            return FaultRecord(
-                "overtemp",
-                f"channel {ch} at {temp:.1f} degC, above the {self.overtemp_limit_c:.0f} degC limit: heaters off",
-                "check the model and the thermocouple bond",
-                sep="; ",
-            )
-        # A reading that never changes while heating: a frozen sensor would let the wire run away.
-        if t - self._stuck_since >= cfg.stuck_after_s and temp == self._stuck_value and self._last_u > 0.05:
-            return FaultRecord(
-                "sensor_stuck",
-                f"channel {ch} has read exactly {temp:.2f} degC for {cfg.stuck_after_s:.0f} s while heating",
-                "check the thermocouple amplifier",
-            )
-        if status & _SATURATED:
-            if self._saturated_since is None:
-                self._saturated_since = t
-                self._event(t, "force_saturated", "load cell at full scale: check the foot and the load-cell zero")
-            elif t - self._saturated_since >= cfg.force_saturated_after_s:
-                return FaultRecord(
-                    "force_fault",
-                    "load cell saturated for over a second",
-                    "check the foot and the load-cell zero, then restart",
-                )
-        else:
-            self._saturated_since = None
-        if cfg.force_required and (status & _FORCE_LOST or not _NEG_INF < sample.force_n < _INF):
-            if self._force_lost_since is None:
-                self._force_lost_since = t
-            elif t - self._force_lost_since >= cfg.force_lost_after_s:
-                stuck = status & RigStatus.FORCE_STUCK
-                what = "stuck (its data line reads the same value every time)" if stuck else "not answering"
-                return FaultRecord(
-                    "force_fault",
-                    f"the load cell has been {what} for {cfg.force_lost_after_s:g} s, so no force is being measured",
-                    "check the HX711's wiring and supply, then restart",
-                )
-        else:
-            self._force_lost_since = None
+        """The first fault of this period by the rules of control/fault_rules.py, in their order; None: none."""
+        facts = self._facts
+        facts.observe(sample, t, temp, self._k, self._last_u)
+        for rule in self._rules:
+            fault = rule.check(facts, sample)
+            if fault is not None:
+                return fault
         return None
 
     def _safe_off(self) -> None:
@@ -557,7 +440,7 @@ class ControlLoop:
     def _end_cycle(self, cycle: int, t_end: float) -> None:
         buf = self._cycle_buf
         buf_t, buf_temp, buf_force, buf_phase = buf.columns()
-        controller = getattr(self.generator, "name", "")
+        controller = self.generator.name
         start, end = paper_window(controller, self.config.t_set_c, buf_temp, buf_phase)
         if end > start:
             i_max = max(range(start, end), key=buf_force.__getitem__)

@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..analysis.stopping import Settled, SettleTracker, StopHistory, StopRule
-from ..control.generators import GeneratorStep
+from ..control.generators import GeneratorStep, InputGenerator
 from ..control.listener import ForwardingListener, RunListener
 from ..core.phases import Phase
 
@@ -103,16 +103,23 @@ class EarlyStop(ForwardingListener):
         """The ``settled`` event's text: the trial's cycles, and this session's share of them when resumed."""
         return settled.message(self.cycle_offset)
 
-    def wrap(self, generator) -> StoppableGenerator:
+    def wrap(self, generator: InputGenerator) -> StoppableGenerator:
         return StoppableGenerator(generator, self)
 
 
 class StoppableGenerator:
     """A generator that ends the run at the first cycle end where the stop rule is met."""
 
-    def __init__(self, inner, watcher: EarlyStop) -> None:
+    def __init__(self, inner: InputGenerator, watcher: EarlyStop) -> None:
         self._inner = inner
         self._watcher = watcher
+
+    @property
+    def name(self) -> str:
+        return self._inner.name
+
+    def restart_cycle(self) -> None:
+        self._inner.restart_cycle()
 
     def step(self, t_s: float, temp_c: float) -> GeneratorStep:
         step = self._inner.step(t_s, temp_c)
@@ -123,5 +130,5 @@ class StoppableGenerator:
                 )
         return step
 
-    def __getattr__(self, name):  # name, to_dict, cycles_total, expected_cycle_s, restart_cycle
+    def __getattr__(self, name):  # to_dict, cycles_total, expected_cycle_s
         return getattr(self._inner, name)

@@ -1,0 +1,345 @@
+"""The control loop's fault rules: one small check per rule, applied once a period, in a fixed order.
+
+Every period the loop reads the rig, refreshes one ``PeriodFacts`` with what the rules judge (no object is built
+per period), and asks each rule of ``period_rules`` in turn; the first rule that returns a ``FaultRecord`` ends
+the run as a fault (heaters off, the record in the session's event log). The order is part of the behaviour:
+when two rules hold at once, the earlier one is the fault reported.
+
+    SensorFault         sensor_fault     the thermocouple reports a fault bit, or its reading is no number
+    FirmwareCutoff      firmware_cutoff  the board switched the channel off
+    BoardWatchdog       watchdog         the board's link watchdog switched every heater off
+    StaleTelemetry      stale_data       no fresh telemetry for ``stale_after_s``
+    ReadingIgnoresHeat  tc_detached      the reading does not respond to the heat (sensor_stuck when it is frozen)
+    OverTemperature     overtemp         above the loop's limit (the hard limit, or T_SET plus the margin)
+    FrozenReading       sensor_stuck     the same reading for ``stuck_after_s`` while heating
+    ForceSaturated      force_fault      the load cell at full scale for ``force_saturated_after_s``
+    ForceLost           force_fault      no force measured for ``force_lost_after_s`` (when the run needs force)
+    LoopStalled         loop_stalled     the host's loop watchdog switched every heater off (real clocks only)
+
+Two more ways a run ends as a fault sit outside the list, where the loop meets them: ``check_channel_count``
+(a sample with the wrong number of channels is a lost link) and ``generator_timeout`` (the generator gave up on
+a phase). Rules that keep state (how long a condition has lasted) keep it on themselves; after a fault the run
+ends, so a rule later in the list never needs to have seen the faulting period.
+
+Compiled with the hot path (smatui/core/hot_path.py): the rules are native classes and the calls native ones.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Final
+
+from ..core.faults import FaultRecord
+from ..rig.base import SENSOR_FAULT_BITS, ChannelStatus, LinkLost, RigStatus, Sample
+from .generators import GeneratorStep
+from .loop_watchdog import LoopWatchdog
+from .plausibility import ResponseMonitor
+
+# Status bits as plain ints: IntFlag arithmetic costs microseconds, and this runs every period. Final: compiled,
+# they are constants in the code instead of a look-up in the module's namespace.
+_FIRMWARE_OFF: Final = int(ChannelStatus.OVERTEMP_CUTOFF | ChannelStatus.HEATER_DISABLED)
+_WATCHDOG: Final = int(RigStatus.WATCHDOG_TRIPPED)
+_STALE: Final = int(RigStatus.STALE)
+_SATURATED: Final = int(RigStatus.FORCE_SATURATED)
+_FORCE_LOST: Final = int(RigStatus.FORCE_STUCK | RigStatus.FORCE_MISSING)
+_SENSOR_FAULT: Final = int(SENSOR_FAULT_BITS)
+_INF: Final = math.inf
+_NEG_INF: Final = -math.inf
+
+#: The loop's event call, for a rule that warns before it faults: (t_s, kind, message).
+Warn = Callable[[float, str, str], None]
+
+
+class PeriodFacts:
+    """What the rules judge in one period, refreshed by the loop with ``observe`` (one object per loop)."""
+
+    def __init__(self, channel: int, period_s: float) -> None:
+        self.channel = channel
+        self.period_s = period_s
+        self.t = 0.0  # the period's time since the run's start (s)
+        self.temp = math.nan  # the channel's reading (degC)
+        self.finite = False  # the reading is a number
+        self.channel_bits = 0  # the channel's status bits
+        self.status = 0  # the rig's status bits
+        self.k = 0  # the period's number, from 1
+        self.last_u = 0.0  # the duty applied in the previous period
+        # Since when the reading has not changed (a NaN reading never equals the one before).
+        self.unchanged_value = math.nan
+        self.unchanged_since = 0.0
+
+    def observe(self, sample: Sample, t: float, temp: float, k: int, last_u: float) -> None:
+        self.t = t
+        self.temp = temp
+        self.finite = _NEG_INF < temp < _INF  # chained comparisons: no call
+        self.channel_bits = sample.channel_status[self.channel]
+        self.status = sample.status
+        self.k = k
+        self.last_u = last_u
+        if temp != self.unchanged_value:
+            self.unchanged_value, self.unchanged_since = temp, t
+
+
+class FaultRule:
+    """One rule of the loop: ``check`` returns the fault that ends the run, or None."""
+
+    def check(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
+        raise NotImplementedError
+
+
+class SensorFault(FaultRule):
+    """The thermocouple reports a fault bit (open, shorted, missing), or its reading is no number: ``sensor_fault``."""
+
+    def check(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
+        if p.finite and not p.channel_bits & _SENSOR_FAULT:
+            return None
+        ch = p.channel
+        bits = sample.sensor_fault(ch)  # which bits: asked only when a bit is set or the reading is no number
+        if bits:
+            return FaultRecord(
+                "sensor_fault",
+                f"thermocouple on channel {ch} reports {bits!r}",
+                "check its connection, then restart the run",
+            )
+        return None
+
+
+class FirmwareCutoff(FaultRule):
+    """The board switched the channel off (its over-temperature cut-off, or the heater disabled):
+    ``firmware_cutoff``."""
+
+    def check(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
+        firmware_off = p.channel_bits & _FIRMWARE_OFF
+        if not firmware_off:
+            return None
+        return FaultRecord(
+            "firmware_cutoff",
+            f"the board switched channel {p.channel} off ({ChannelStatus(firmware_off)!r})",
+            "check the wire and thermocouple, then clear the fault",
+        )
+
+
+class BoardWatchdog(FaultRule):
+    """The board's link watchdog switched every heater off (commands came too late), after the first period:
+    ``watchdog``. The first sample may still carry a trip from before the run."""
+
+    def check(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
+        if not (p.status & _WATCHDOG and p.k > 1):
+            return None
+        return FaultRecord(
+            "watchdog",
+            "the board's link watchdog switched every heater off (commands arrived too late)",
+            "check the USB link and host load",
+        )
+
+
+class StaleTelemetry(FaultRule):
+    """The rig has flagged its telemetry stale for ``after_s`` in a row: ``stale_data``."""
+
+    def __init__(self, after_s: float) -> None:
+        self.after_s = after_s
+        self.since: float | None = None  # when the stale flag was first seen, None while it is clear
+
+    def check(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
+        if not p.status & _STALE:
+            self.since = None
+            return None
+        since = self.since
+        if since is None:
+            self.since = p.t
+        elif p.t - since >= self.after_s:
+            return FaultRecord(
+                "stale_data",
+                f"no fresh telemetry for {self.after_s:.0f} s",
+                "check the USB cable and the board",
+            )
+        return None
+
+
+class ReadingIgnoresHeat(FaultRule):
+    """The reading does not respond to the heat put in (control/plausibility.py's ResponseMonitor): ``tc_detached``,
+    the thermocouple has probably come off the wire; ``sensor_stuck`` when the reading has not changed at all
+    over the monitor's window."""
+
+    def __init__(self, response: ResponseMonitor) -> None:
+        self.response = response
+
+    def check(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
+        response = self.response
+        temp = p.temp
+        if not response.detached_now(temp):
+            return None
+        ch = p.channel
+        frozen_s = p.t - p.unchanged_since
+        if frozen_s >= response.check.window_steps * p.period_s:
+            return FaultRecord(
+                "sensor_stuck",
+                f"channel {ch} has read exactly {temp:.2f} degC for {frozen_s:.1f} s while heating",
+                "check the thermocouple amplifier",
+            )
+        return FaultRecord(
+            "tc_detached",
+            f"channel {ch} reads {temp:.1f} degC, {response.deficit_c:.0f} degC below what the heat put in must "
+            f"give (bound {response.check.bound_c:.0f} degC): the thermocouple has probably come off "
+            "the wire",
+            "check its bond, then restart the run",
+            sep="; ",
+        )
+
+
+class OverTemperature(FaultRule):
+    """The reading is above ``limit_c`` (the hard limit, or T_SET plus the margin when lower): ``overtemp``."""
+
+    def __init__(self, limit_c: float) -> None:
+        self.limit_c = limit_c
+
+    def check(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
+        temp = p.temp
+        if not temp > self.limit_c:
+            return None
+        return FaultRecord(
+            "overtemp",
+            f"channel {p.channel} at {temp:.1f} degC, above the {self.limit_c:.0f} degC limit: heaters off",
+            "check the model and the thermocouple bond",
+            sep="; ",
+        )
+
+
+class FrozenReading(FaultRule):
+    """The reading has not changed for ``after_s`` while heating (duty above 5 %): ``sensor_stuck``. A frozen
+    sensor would let the wire run away."""
+
+    def __init__(self, after_s: float) -> None:
+        self.after_s = after_s
+
+    def check(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
+        temp = p.temp
+        if not (p.t - p.unchanged_since >= self.after_s and temp == p.unchanged_value and p.last_u > 0.05):
+            return None
+        return FaultRecord(
+            "sensor_stuck",
+            f"channel {p.channel} has read exactly {temp:.2f} degC for {self.after_s:.0f} s while heating",
+            "check the thermocouple amplifier",
+        )
+
+
+class ForceSaturated(FaultRule):
+    """The load cell has read full scale for ``after_s``: ``force_fault``. Its first saturated period is a
+    ``force_saturated`` event (a warning, the run goes on)."""
+
+    def __init__(self, after_s: float, warn: Warn) -> None:
+        self.after_s = after_s
+        self.warn = warn
+        self.since: float | None = None
+
+    def check(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
+        if not p.status & _SATURATED:
+            self.since = None
+            return None
+        since = self.since
+        if since is None:
+            self.since = p.t
+            self.warn(p.t, "force_saturated", "load cell at full scale: check the foot and the load-cell zero")
+        elif p.t - since >= self.after_s:
+            return FaultRecord(
+                "force_fault",
+                "load cell saturated for over a second",
+                "check the foot and the load-cell zero, then restart",
+            )
+        return None
+
+
+class ForceLost(FaultRule):
+    """The load cell has been stuck or missing, or its force no number, for ``after_s``: ``force_fault``.
+    Applied only to a run that measures force (``LoopConfig.force_required``)."""
+
+    def __init__(self, after_s: float) -> None:
+        self.after_s = after_s
+        self.since: float | None = None
+
+    def check(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
+        status = p.status
+        if not (status & _FORCE_LOST or not _NEG_INF < sample.force_n < _INF):
+            self.since = None
+            return None
+        since = self.since
+        if since is None:
+            self.since = p.t
+        elif p.t - since >= self.after_s:
+            stuck = status & RigStatus.FORCE_STUCK
+            what = "stuck (its data line reads the same value every time)" if stuck else "not answering"
+            return FaultRecord(
+                "force_fault",
+                f"the load cell has been {what} for {self.after_s:g} s, so no force is being measured",
+                "check the HX711's wiring and supply, then restart",
+            )
+        return None
+
+
+class LoopStalled(FaultRule):
+    """The host's loop watchdog (control/loop_watchdog.py) switched every heater off while the loop stalled:
+    ``loop_stalled``. Applied on real clocks, where the loop starts that watchdog."""
+
+    def __init__(self, watchdog: LoopWatchdog) -> None:
+        self.watchdog = watchdog
+
+    def check(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
+        wd = self.watchdog
+        if not wd.tripped:
+            return None
+        return FaultRecord(
+            "loop_stalled",
+            f"the control loop stalled for {wd.late_by_s:.2f} s and the host switched every heater off",
+            "check what else loads the host computer, then restart the run",
+        )
+
+
+def period_rules(
+    *,
+    stale_after_s: float,
+    response: ResponseMonitor | None,
+    overtemp_limit_c: float,
+    stuck_after_s: float,
+    force_saturated_after_s: float,
+    warn: Warn,
+    force_lost_after_s: float | None,
+) -> list[FaultRule]:
+    """The rules of one run, in the order the loop applies them (the module docstring lists them).
+
+    The numbers are the loop's (``LoopConfig``). ``ReadingIgnoresHeat`` only with a response monitor,
+    ``ForceLost`` only for a run that needs force (``force_lost_after_s`` not None); the loop appends
+    ``LoopStalled`` when it starts its watchdog.
+    """
+    rules: list[FaultRule] = [SensorFault(), FirmwareCutoff(), BoardWatchdog(), StaleTelemetry(stale_after_s)]
+    if response is not None:
+        rules.append(ReadingIgnoresHeat(response))
+    rules.append(OverTemperature(overtemp_limit_c))
+    rules.append(FrozenReading(stuck_after_s))
+    rules.append(ForceSaturated(force_saturated_after_s, warn))
+    if force_lost_after_s is not None:
+        rules.append(ForceLost(force_lost_after_s))
+    return rules
+
+
+def check_channel_count(sample: Sample, n_channels: int) -> None:
+    """A sample with another number of channels than the run started with: ``LinkLost`` (the run ends as a
+    ``lost_link`` fault)."""
+    n_temps = len(sample.temps_c)
+    if n_temps != n_channels or len(sample.channel_status) != n_channels:
+        raise LinkLost(
+            f"the rig sent {n_temps} channels, the run started with {n_channels}: "
+            "check the board's configuration, then reconnect"
+        )
+
+
+def generator_timeout(step: GeneratorStep) -> FaultRecord:
+    """The generator gave up on a phase (``step.timeout``): ``heat_timeout``, the setpoint was never reached, or
+    ``cool_timeout``, the wire never cooled down."""
+    timeout = step.timeout or ""
+    what = "the setpoint was never reached" if timeout == "heat_timeout" else "the wire never cooled down"
+    return FaultRecord(
+        timeout,
+        f"cycle {step.cycle}: {what}",
+        "check the heater, thermocouple and airflow",
+        sep="; ",
+    )
