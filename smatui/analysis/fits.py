@@ -31,7 +31,7 @@ Uncertainty of F_inf: 95 % interval c +- t * SE(c) with an AR(1)-aware sandwich 
 effective degrees of freedom (``fit_noise``; ``ci='covariance'``, default), or a seeded
 parametric AR(1) bootstrap (``ci='bootstrap'``, about 100x slower).
 
-Status (``_assess``): 'ok' means settled, and only then should F_inf feed the temperature rule
+Status (``fit_status.assess``): 'ok' means settled, and only then should F_inf feed the temperature rule
 (``DecayFit.settled``). Otherwise, with a message and ``cycles_needed``:
 
 * 'unfinished': a rate at its lower bound; or the fitted decay still to come after the last cycle is
@@ -55,18 +55,24 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import OptimizeWarning, curve_fit
 
-from .fit_noise import NoiseModel, ar1_covariance, noise_model, tail_slope
+from .fit_noise import NoiseModel, ar1_covariance, noise_model
 from .fit_outliers import CycleOutlierRule, find_cycle_outliers
+from .fit_status import PRECISION_REL, SETTLE_HI_REL, SETTLE_REL, assess
+
+__all__ = [  # the status rule's numbers live with it (fit_status.py) and are part of this module's interface
+    "PRECISION_REL",
+    "SETTLE_HI_REL",
+    "SETTLE_REL",
+    "DecayFit",
+    "ModelFit",
+    "decay_curve",
+    "fit_decay",
+    "fit_model",
+]
 
 MIN_CYCLES = 8
 MIN_AMPLITUDE_SE = 2.0  # a double fit's two amplitudes must each be at least this many SEs from zero
 MIN_TERM_CYCLES = 3  # a double fit's terms must each stay above 10 % of their start on this many cycles
-SETTLE_REL = 0.02  # settled: the fitted decay still to come after the last cycle is at most 2 % of c ...
-SETTLE_HI_REL = 0.05  # ... and its 95 % upper bound at most 5 % of c (the precision F_inf is promised to)
-PRECISION_REL = 0.05  # ok needs the 95 % half-width of c within 5 % of c
-TAIL_FRACTION = 1 / 3  # the last third of the trial is tested for a remaining slope
-TAIL_MIN_CYCLES = 6
-TAIL_T = 3.0  # |slope / SE| beyond which the tail slope is distinguishable from zero
 RATE_MAX_PER_CYCLE = 2.0
 SELECTIONS = ("rmse", "aicc")
 PARAM_NAMES = {"single": ("a", "b", "c"), "double": ("a", "b", "d", "g", "c")}
@@ -329,154 +335,6 @@ def _bootstrap_ci(model, v, y, params, noise: NoiseModel, n_boot: int, seed: int
     return params["c"] - half, params["c"] + half
 
 
-def _settle_cycle(model: str, params: dict[str, float], tol_n: float) -> float:
-    """First cycle number at which the decay terms together are within ``tol_n`` of c (from the fit)."""
-    terms = [("a", "b")] if model == "single" else [("a", "b"), ("d", "g")]
-    needed = [
-        math.log(len(terms) * abs(params[a]) / tol_n) / params[r]
-        for a, r in terms
-        if abs(params[a]) * len(terms) > tol_n
-    ]
-    return max(needed, default=-math.inf)
-
-
-def _cycles(n: int) -> str:
-    return f"{n} more cycle" + ("" if n == 1 else "s")
-
-
-def _thirds(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Masks of the first and last third of the trial's cycle span (they never overlap)."""
-    span = max(float(np.ptp(v)), 1.0)
-    return v < v[0] + TAIL_FRACTION * span, v > v[-1] - TAIL_FRACTION * span
-
-
-def _flattening_t(v, y, noise: NoiseModel) -> float:
-    """How clearly the last third is flatter than the first: (head slope - tail slope) / SE, signed so that
-    a curve levelling off is positive. 0 when a third has fewer than ``TAIL_MIN_CYCLES`` cycles: over 3 cycles
-    noise alone gave t > 3 on a 10-cycle trial, which then passed as settled 26 % high."""
-    head, tail = _thirds(v)
-    if head.sum() < TAIL_MIN_CYCLES or tail.sum() < TAIL_MIN_CYCLES:
-        return 0.0
-    h, t = tail_slope(v[head], y[head], noise), tail_slope(v[tail], y[tail], noise)
-    return float(
-        (h.slope_per_cycle - t.slope_per_cycle) * np.sign(h.slope_per_cycle) / max(math.hypot(h.se, t.se), 1e-12)
-    )
-
-
-def _assess(
-    model: str,
-    params: dict[str, float],
-    rate_min: float,
-    v: np.ndarray,
-    y: np.ndarray,
-    half_n: float,
-    cov: np.ndarray,
-    noise: NoiseModel,
-) -> tuple[str, list[str], int | None, dict[str, float]]:
-    """Status of a fit that converged: has the decay visibly finished, and is c pinned to 5 %?
-
-    In order: the rate at its lower bound; the fitted decay still to come after the last cycle, and
-    its 95 % upper bound (delta method); a plateau at all: when the trial has a trend, its slope over
-    the last third must be clearly smaller than over the first (a straight line has no plateau to
-    extrapolate to); the last third drifting away from the fit; the width of the interval."""
-    c = params["c"]
-    tol = SETTLE_REL * max(abs(c), 1e-9)
-    v_last, span = float(v[-1]), max(float(np.ptp(v)), 1.0)
-    pvec = [params[k] for k in PARAM_NAMES[model]]
-    remaining = float(abs(decay_curve(model, params, [v_last])[0] - c))
-    grad = _FUNCS[model][1](np.array([v_last]), *pvec)[0]
-    grad[-1] = 0.0  # F(v_last) - c does not depend on c
-    remaining_hi = remaining + noise.t95() * math.sqrt(max(float(grad @ cov @ grad), 0.0))
-    settle_v = _settle_cycle(model, params, tol)
-    need_model = max(1, math.ceil(settle_v - v_last)) if settle_v > v_last else None
-    trend = tail_slope(v, y, noise)
-    flatten_t = _flattening_t(v, y, noise)
-    tail = v >= v_last - TAIL_FRACTION * span
-    if tail.sum() < TAIL_MIN_CYCLES:
-        tail = np.arange(v.size) >= v.size - TAIL_MIN_CYCLES
-    # the slope the fitted decay does not explain: residuals, not data (a finishing decay still slopes a little)
-    drift = tail_slope(v[tail], (y - decay_curve(model, params, v))[tail], noise)
-    checks = {
-        "remaining_n": remaining,
-        "remaining_hi_n": remaining_hi,
-        "trend_t": trend.t,
-        "flatten_t": flatten_t,
-        "tail_drift_n_per_cycle": drift.slope_per_cycle,
-        "tail_drift_t": drift.t,
-        "half_width_n": half_n,
-    }
-    rates = ("b",) if model == "single" else ("b", "g")
-    if any(params[r] <= rate_min * 1.001 for r in rates):
-        need = need_model or math.ceil(span)
-        return (
-            "unfinished",
-            [
-                f"decay not finished: its rate is at the lower bound (time constant >= the {span:.0f}-cycle "
-                f"trial), so F_inf is an extrapolation; at least {_cycles(need)} needed"
-            ],
-            need,
-            checks,
-        )
-    if remaining > tol:
-        return (
-            "unfinished",
-            [
-                f"decay not finished: the fit still changes by {remaining:.3f} N after cycle {v_last:.0f} "
-                f"(more than {SETTLE_REL:.0%} of F_inf); about {_cycles(need_model)} needed"
-            ],
-            need_model,
-            checks,
-        )
-    if remaining_hi > SETTLE_HI_REL * max(abs(c), 1e-9):
-        need = need_model or max(1, math.ceil(span / 2))
-        return (
-            "unfinished",
-            [
-                f"plateau not shown: up to {remaining_hi:.3f} N of decay may still follow cycle "
-                f"{v_last:.0f} (95 % bound; more than {SETTLE_HI_REL:.0%} of F_inf), so F_inf is an "
-                f"extrapolation; about {_cycles(need)} needed"
-            ],
-            need,
-            checks,
-        )
-    if abs(trend.t) > TAIL_T and flatten_t < TAIL_T:
-        need = math.ceil(span)
-        return (
-            "no_plateau",
-            [
-                f"no plateau: the force changes by {trend.slope_per_cycle:+.4f} N per cycle and the last "
-                f"third does not flatten out (t = {flatten_t:.1f}); a decay's end cannot be extrapolated "
-                f"from a trend; record at least {_cycles(need)}"
-            ],
-            need,
-            checks,
-        )
-    if abs(drift.t) > TAIL_T and abs(drift.slope_per_cycle) * drift.span > tol:
-        need = max(need_model or 0, math.ceil(span))
-        return (
-            "unfinished",
-            [
-                f"not settled: the last {int(tail.sum())} cycles drift by "
-                f"{drift.slope_per_cycle * drift.span:+.3f} N away from the fitted decay "
-                f"(slope t = {drift.t:.1f}); record at least {_cycles(need)}"
-            ],
-            need,
-            checks,
-        )
-    if half_n > PRECISION_REL * abs(c):
-        need = math.ceil(v.size * ((half_n / (PRECISION_REL * abs(c))) ** 2 - 1.0))
-        return (
-            "imprecise",
-            [
-                f"F_inf too uncertain: 95 % half-width {half_n:.3f} N is more than {PRECISION_REL:.0%} of "
-                f"F_inf; about {_cycles(need)} needed"
-            ],
-            need,
-            checks,
-        )
-    return "ok", [], None, checks
-
-
 def fit_decay(
     cycles,
     f_max_n,
@@ -496,12 +354,7 @@ def fit_decay(
         raise ValueError(f"selection must be one of {SELECTIONS}, not {selection!r}")
     if ci not in ("covariance", "bootstrap"):
         raise ValueError(f"ci must be 'covariance' or 'bootstrap', not {ci!r}")
-    v = np.asarray(cycles, dtype=float).ravel()
-    y = np.asarray(f_max_n, dtype=float).ravel()
-    if v.size != y.size:
-        raise ValueError("cycles and f_max_n must have the same length")
-    ok = np.isfinite(v) & np.isfinite(y)
-    v, y = v[ok], y[ok]
+    v, y = _finite_sorted(cycles, f_max_n)
     n = int(v.size)
     if n < min_cycles:
         return DecayFit(
@@ -512,27 +365,13 @@ def fit_decay(
             ci_method=ci,
             cycles_needed=min_cycles - n,
         )
-    order = np.argsort(v)
-    v, y = v[order], y[order]
-    found = find_cycle_outliers(v, y, outliers)
-    off_decay = None
-    if found.too_many:
-        off_decay = (
-            f"{found.count} of {n} cycles lie more than {outliers.k:g} robust SDs off the best decay "
-            "curve: the series does not follow an exponential decay (a step or a drift?)"
-        )
-        keep = np.ones(n, dtype=bool)
-    else:
-        keep = ~found.mask
-    out_cycles = tuple(int(c) for c in v[~keep])
-    out_forces = tuple(float(f) for f in y[~keep])
-    v, y = v[keep], y[keep]
-    extra = dict(outlier_cycles=out_cycles, outlier_f_max_n=out_forces, ci_method=ci)
-    out_note = [f"{len(out_cycles)} outlier cycle(s) left out: {', '.join(map(str, out_cycles))}"] if out_cycles else []
+    kept = _leave_out_outliers(v, y, outliers)
+    v, y = kept.v, kept.y
+    extra = dict(outlier_cycles=kept.cycles, outlier_f_max_n=kept.forces, ci_method=ci)
     if v.size < min_cycles:
         return DecayFit(
             "too_few_cycles",
-            f"{v.size} valid cycles after leaving out {len(out_cycles)} outliers, "
+            f"{v.size} valid cycles after leaving out {len(kept.cycles)} outliers, "
             f"at least {min_cycles} needed for a decay fit",
             selection,
             int(v.size),
@@ -547,34 +386,46 @@ def fit_decay(
         return DecayFit("no_convergence", "no model converged (" + msg + ")", selection, n, candidates=cands, **extra)
     key = (lambda c: c.rmse_n) if selection == "rmse" else (lambda c: c.aicc)
     chosen = min(eligible, key=key)  # ties go to 'single' (listed first)
+    return _chosen_fit(chosen, cands, v, y, kept, selection, ci, n_boot, seed)
+
+
+def _chosen_fit(
+    chosen: ModelFit,
+    cands: dict[str, ModelFit],
+    v: np.ndarray,
+    y: np.ndarray,
+    kept: _Kept,
+    selection: str,
+    ci: str,
+    n_boot: int,
+    seed: int,
+) -> DecayFit:
+    """The chosen model's fit with its interval for c and its status."""
+    n = int(v.size)
+    extra = dict(outlier_cycles=kept.cycles, outlier_f_max_n=kept.forces, ci_method=ci)
     model, params = chosen.model, dict(chosen.params)
     c = params["c"]
-    k = len(PARAM_NAMES[model])
     func, jac = _FUNCS[model]
     pvec = [params[name] for name in PARAM_NAMES[model]]
-    noise = noise_model(v, y - func(v, *pvec), k)
+    noise = noise_model(v, y - func(v, *pvec), len(pvec))
     cov = ar1_covariance(v, jac(v, *pvec), noise)
-    if ci == "covariance":
-        half = noise.t95() * math.sqrt(max(float(cov[-1, -1]), 0.0))
-        interval = (c - half, c + half)
-    else:
-        interval = _bootstrap_ci(model, v, y, params, noise, n_boot, seed)
-        if interval is None:
-            return DecayFit(
-                "no_convergence", "bootstrap refits failed for most resamples", selection, n, candidates=cands, **extra
-            )
-        half = 0.5 * (interval[1] - interval[0])
+    interval = _interval(ci, model, v, y, params, cov, noise, n_boot, seed)
+    if interval is None:
+        return DecayFit(
+            "no_convergence", "bootstrap refits failed for most resamples", selection, n, candidates=cands, **extra
+        )
+    half = interval[2]
     rate_min = 1.0 / max(float(np.ptp(v)), 1.0)
-    status, msgs, need, checks = _assess(model, params, rate_min, v, y, half, cov, noise)
-    if off_decay is not None:
-        status, msgs, need = "not_a_decay", [off_decay] + msgs, None
-    checks["outlier_scale_n"] = found.scale_n
-    others = [f"{m.model}: {m.message}" for m in cands.values() if m.status != "ok"]
-    notes = [m for m in [chosen.message] if m and "lower bound (time" not in m]  # the rate bound is in msgs
-    msg = "; ".join(filter(None, msgs + out_note + notes + others))
+    grad_last = jac(np.array([v[-1]]), *pvec)[0]
+    status, msgs, need, checks = assess(
+        model, params, rate_min, v, y, half, cov, noise, lambda at: decay_curve(model, params, at), grad_last
+    )
+    if kept.off_decay is not None:
+        status, msgs, need = "not_a_decay", [kept.off_decay] + msgs, None
+    checks["outlier_scale_n"] = kept.scale_n
     return DecayFit(
         status,
-        msg,
+        _fit_message(msgs, kept, chosen, cands),
         selection,
         n,
         model,
@@ -588,3 +439,66 @@ def fit_decay(
         checks=checks,
         **extra,
     )
+
+
+def _interval(
+    ci: str, model: str, v, y, params: dict[str, float], cov, noise: NoiseModel, n_boot: int, seed: int
+) -> tuple[float, float, float] | None:
+    """The 95 % interval of c (low, high, half-width), or None when the bootstrap's refits failed."""
+    c = params["c"]
+    if ci == "covariance":
+        half = noise.t95() * math.sqrt(max(float(cov[-1, -1]), 0.0))
+        return c - half, c + half, half
+    boot = _bootstrap_ci(model, v, y, params, noise, n_boot, seed)
+    return None if boot is None else (boot[0], boot[1], 0.5 * (boot[1] - boot[0]))
+
+
+def _finite_sorted(cycles, f_max_n) -> tuple[np.ndarray, np.ndarray]:
+    """The finite (cycle, force) pairs, in cycle order."""
+    v = np.asarray(cycles, dtype=float).ravel()
+    y = np.asarray(f_max_n, dtype=float).ravel()
+    if v.size != y.size:
+        raise ValueError("cycles and f_max_n must have the same length")
+    ok = np.isfinite(v) & np.isfinite(y)
+    v, y = v[ok], y[ok]
+    order = np.argsort(v)
+    return v[order], y[order]
+
+
+@dataclass(frozen=True)
+class _Kept:
+    """The cycles a decay fit uses, after the outlier rule; those left out and why."""
+
+    v: np.ndarray
+    y: np.ndarray
+    cycles: tuple[int, ...]  # left out
+    forces: tuple[float, ...]
+    scale_n: float  # the outlier rule's robust scale
+    off_decay: str | None  # too many outliers: the series is not a decay (none is then left out)
+
+
+def _leave_out_outliers(v: np.ndarray, y: np.ndarray, outliers: CycleOutlierRule) -> _Kept:
+    n = int(v.size)
+    found = find_cycle_outliers(v, y, outliers)
+    off_decay = None
+    if found.too_many:
+        off_decay = (
+            f"{found.count} of {n} cycles lie more than {outliers.k:g} robust SDs off the best decay "
+            "curve: the series does not follow an exponential decay (a step or a drift?)"
+        )
+        keep = np.ones(n, dtype=bool)
+    else:
+        keep = ~found.mask
+    out_cycles = tuple(int(c) for c in v[~keep])
+    out_forces = tuple(float(f) for f in y[~keep])
+    return _Kept(v[keep], y[keep], out_cycles, out_forces, found.scale_n, off_decay)
+
+
+def _fit_message(msgs: list[str], kept: _Kept, chosen: ModelFit, cands: dict[str, ModelFit]) -> str:
+    """The status' messages, the outliers left out, the chosen model's notes, the other candidates' failures."""
+    out_note = (
+        [f"{len(kept.cycles)} outlier cycle(s) left out: {', '.join(map(str, kept.cycles))}"] if kept.cycles else []
+    )
+    others = [f"{m.model}: {m.message}" for m in cands.values() if m.status != "ok"]
+    notes = [m for m in [chosen.message] if m and "lower bound (time" not in m]  # the rate bound is in msgs
+    return "; ".join(filter(None, msgs + out_note + notes + others))
