@@ -255,29 +255,10 @@ def fit_curve(
     grid = np.arange(temps[0], temps[-1] + GRID_STEP_C / 2, GRID_STEP_C)
     f_grid = curve(grid, *p)
     onset, tol, rising = plateau_onset(grid, f_grid, tol_abs_n=tol_abs_n, tol_rel=tol_rel)
-    # Suspects: residuals beyond SUSPECT_Z robust sigmas.
-    z = (f - curve(t, *p)) / sigma
-    spread = 1.4826 * float(np.median(np.abs(z - np.median(z))))  # robust scale of the scaled residuals
-    scale = max(1.0, spread)
-    suspects = tuple(
-        Suspect(tr.session, tr.controller, tr.t_set_c, tr.f_inf_n, float(curve(tr.t_set_c, *p)), float(zi))
-        for tr, zi in zip(trials, z)
-        if abs(zi) > SUSPECT_Z * scale
+    suspects, spread = _suspects(trials, t, f, sigma, p)
+    onsets, curves = _bootstrap(
+        t, sigma * max(1.0, spread), sigma, p, grid, (lower, upper), n_boot, seed, tol_abs_n, tol_rel
     )
-    # Parametric bootstrap: each trial keeps its T_SET and gets noise of its own sigma; refitted, same rule.
-    fitted = curve(t, *p)
-    noise_sd = sigma * max(1.0, spread)
-    rng = np.random.default_rng(seed)
-    onsets, curves = [], []
-    for _ in range(n_boot):
-        fb_data = fitted + noise_sd * rng.standard_normal(len(t))
-        b = _fit(t, fb_data, sigma, [p], lower, upper, max_nfev=60)
-        if b is None:
-            continue
-        fb = curve(grid, *b[0])
-        ob, _tol, rb = plateau_onset(grid, fb, tol_abs_n=tol_abs_n, tol_rel=tol_rel)
-        onsets.append(grid[-1] if rb else ob)  # still rising in this resample: at or above the top
-        curves.append(fb)
     params = dict(zip(PARAM_NAMES, map(float, p)))
     common = dict(
         tol_n=tol,
@@ -291,6 +272,54 @@ def fit_curve(
     )
     names = ", ".join(s.session for s in suspects)
     notes = (f"suspect trials (worth repeating with a fresh bundle): {names}",) if suspects else ()
+    return _verdict(onset, rising, onsets, curves, spread, temps, trials, tol, n_boot, notes, common)
+
+
+def _suspects(trials, t: np.ndarray, f: np.ndarray, sigma: np.ndarray, p) -> tuple[tuple[Suspect, ...], float]:
+    """Trials whose residual lies beyond SUSPECT_Z robust sigmas, and that robust scale of the scaled residuals."""
+    z = (f - curve(t, *p)) / sigma
+    spread = 1.4826 * float(np.median(np.abs(z - np.median(z))))  # robust scale of the scaled residuals
+    scale = max(1.0, spread)
+    suspects = tuple(
+        Suspect(tr.session, tr.controller, tr.t_set_c, tr.f_inf_n, float(curve(tr.t_set_c, *p)), float(zi))
+        for tr, zi in zip(trials, z)
+        if abs(zi) > SUSPECT_Z * scale
+    )
+    return suspects, spread
+
+
+def _bootstrap(
+    t: np.ndarray,
+    noise_sd: np.ndarray,
+    sigma: np.ndarray,
+    p,
+    grid: np.ndarray,
+    bounds,
+    n_boot: int,
+    seed: int,
+    tol_abs_n: float,
+    tol_rel: float,
+) -> tuple[list[float], list[np.ndarray]]:
+    """Parametric bootstrap: each trial keeps its T_SET and gets noise of ``noise_sd``; refitted, same rule.
+    The plateau onset and the curve on ``grid`` of every resample that could be refitted."""
+    fitted = curve(t, *p)
+    lower, upper = bounds
+    rng = np.random.default_rng(seed)
+    onsets, curves = [], []
+    for _ in range(n_boot):
+        fb_data = fitted + noise_sd * rng.standard_normal(len(t))
+        b = _fit(t, fb_data, sigma, [p], lower, upper, max_nfev=60)
+        if b is None:
+            continue
+        fb = curve(grid, *b[0])
+        ob, _tol, rb = plateau_onset(grid, fb, tol_abs_n=tol_abs_n, tol_rel=tol_rel)
+        onsets.append(grid[-1] if rb else ob)  # still rising in this resample: at or above the top
+        curves.append(fb)
+    return onsets, curves
+
+
+def _verdict(onset, rising, onsets, curves, spread, temps, trials, tol, n_boot, notes, common) -> CurveResult:
+    """The rule's result: the recommended temperature with its bootstrap interval, or why there is none."""
     if n_boot <= 0:  # no interval asked for (per-generator curves): the rule's reading only
         status = "still_rising" if rising else "ok"
         return CurveResult(
