@@ -108,91 +108,84 @@ def check_thermocouples(
         samples = _collect(rig, clock, params.tc_duration_s, on_sample, stop)
     finally:
         rig.all_off()
-    results = []
-    for ch in channels:
-        step = f"thermocouple ch{ch}"
-        faults = [s.sensor_fault(ch) for s in samples if s.sensor_fault(ch)]
-        temps = [s.temps_c[ch] for s in samples if math.isfinite(s.temps_c[ch])]
-        if not samples:
-            results.append(CheckResult(step, False, "no samples were read", "check the rig connection, then retry"))
-            continue
-        if faults or not temps:
-            results.append(
-                CheckResult(
-                    step,
-                    False,
-                    f"channel {ch} reports {_fault_text(faults[0])}" if faults else f"channel {ch} gives no reading",
-                    f"check that thermocouple ch{ch} is plugged into its amplifier and not broken, then retry",
-                    {"fault_samples": len(faults), "samples": len(samples)},
-                )
-            )
-            continue
-        mean = statistics.fmean(temps)
-        ptp = max(temps) - min(temps)
-        rate = _slope_c_per_s(samples, ch)
-        reference = _reference_c(samples, ch, params)
-        data = {
-            "mean_c": round(mean, 3),
-            "ptp_c": round(ptp, 3),
-            "samples": len(temps),
-            "rate_c_per_s": round(rate, 4),
-            "reference_c": None if reference is None else round(reference, 3),
-        }
-        others = f" (the other thermocouples read {reference:.1f} degC)" if reference is not None else ""
-        warm = mean > (reference if reference is not None else params.room_max_c) + params.tc_level_c
-        if rate <= -params.tc_cooling_c_per_s and (warm or ptp > params.tc_steady_c):
-            results.append(
-                CheckResult(
-                    step,
-                    False,
-                    f"still cooling: {mean:.1f} degC and falling {-rate:.2f} degC/s{others}",
-                    "wait a minute or two for the wire to reach room temperature, then retry",
-                    data,
-                )
-            )
-        elif not params.room_min_c <= mean <= params.room_max_c:
-            results.append(
-                CheckResult(
-                    step,
-                    False,
-                    f"reads {mean:.1f} degC, not a room temperature ({params.room_min_c:g}-{params.room_max_c:g})",
-                    f"let the wire cool, and check thermocouple ch{ch}'s type (K) and polarity, then retry",
-                    data,
-                )
-            )
-        elif ptp > params.tc_steady_c:
-            results.append(
-                CheckResult(
-                    step,
-                    False,
-                    f"reading wanders by {ptp:.2f} degC in {params.tc_duration_s:g} s (limit {params.tc_steady_c:g})",
-                    f"check thermocouple ch{ch}'s bond and its connector for a loose contact, then retry",
-                    data,
-                )
-            )
-        elif reference is not None and abs(mean - reference) > params.tc_level_c:
-            results.append(
-                CheckResult(
-                    step,
-                    False,
-                    f"reads {mean:.1f} degC, {mean - reference:+.1f} degC from the others{others}",
-                    f"check thermocouple ch{ch}'s type (K), polarity and bond, and that no heat source is near it, "
-                    "then retry",
-                    data,
-                )
-            )
-        else:
-            results.append(
-                CheckResult(
-                    step,
-                    True,
-                    f"{mean:.1f} degC, steady within {ptp:.2f} degC"
-                    + (f", level with the others ({mean - reference:+.1f} degC)" if reference is not None else ""),
-                    "",
-                    data,
-                )
-            )
-    return results
+    return [_check_thermocouple(samples, ch, params) for ch in channels]
+
+
+def _check_thermocouple(samples: list[Sample], ch: int, params: CheckParams) -> CheckResult:
+    """One channel's result over the samples read with every heater off."""
+    step = f"thermocouple ch{ch}"
+    faults = [s.sensor_fault(ch) for s in samples if s.sensor_fault(ch)]
+    temps = [s.temps_c[ch] for s in samples if math.isfinite(s.temps_c[ch])]
+    if not samples:
+        return CheckResult(step, False, "no samples were read", "check the rig connection, then retry")
+    if faults or not temps:
+        return CheckResult(
+            step,
+            False,
+            f"channel {ch} reports {_fault_text(faults[0])}" if faults else f"channel {ch} gives no reading",
+            f"check that thermocouple ch{ch} is plugged into its amplifier and not broken, then retry",
+            {"fault_samples": len(faults), "samples": len(samples)},
+        )
+    mean = statistics.fmean(temps)
+    ptp = max(temps) - min(temps)
+    rate = _slope_c_per_s(samples, ch)
+    reference = _reference_c(samples, ch, params)
+    data = {
+        "mean_c": round(mean, 3),
+        "ptp_c": round(ptp, 3),
+        "samples": len(temps),
+        "rate_c_per_s": round(rate, 4),
+        "reference_c": None if reference is None else round(reference, 3),
+    }
+    return _thermocouple_verdict(step, ch, mean, ptp, rate, reference, params, data)
+
+
+def _thermocouple_verdict(
+    step: str, ch: int, mean: float, ptp: float, rate: float, reference: float | None, params: CheckParams, data: dict
+) -> CheckResult:
+    """In order: still cooling, not a room temperature, not steady, not level with the others; else ok."""
+    others = f" (the other thermocouples read {reference:.1f} degC)" if reference is not None else ""
+    warm = mean > (reference if reference is not None else params.room_max_c) + params.tc_level_c
+    if rate <= -params.tc_cooling_c_per_s and (warm or ptp > params.tc_steady_c):
+        return CheckResult(
+            step,
+            False,
+            f"still cooling: {mean:.1f} degC and falling {-rate:.2f} degC/s{others}",
+            "wait a minute or two for the wire to reach room temperature, then retry",
+            data,
+        )
+    if not params.room_min_c <= mean <= params.room_max_c:
+        return CheckResult(
+            step,
+            False,
+            f"reads {mean:.1f} degC, not a room temperature ({params.room_min_c:g}-{params.room_max_c:g})",
+            f"let the wire cool, and check thermocouple ch{ch}'s type (K) and polarity, then retry",
+            data,
+        )
+    if ptp > params.tc_steady_c:
+        return CheckResult(
+            step,
+            False,
+            f"reading wanders by {ptp:.2f} degC in {params.tc_duration_s:g} s (limit {params.tc_steady_c:g})",
+            f"check thermocouple ch{ch}'s bond and its connector for a loose contact, then retry",
+            data,
+        )
+    if reference is not None and abs(mean - reference) > params.tc_level_c:
+        return CheckResult(
+            step,
+            False,
+            f"reads {mean:.1f} degC, {mean - reference:+.1f} degC from the others{others}",
+            f"check thermocouple ch{ch}'s type (K), polarity and bond, and that no heat source is near it, then retry",
+            data,
+        )
+    return CheckResult(
+        step,
+        True,
+        f"{mean:.1f} degC, steady within {ptp:.2f} degC"
+        + (f", level with the others ({mean - reference:+.1f} degC)" if reference is not None else ""),
+        "",
+        data,
+    )
 
 
 def _slope_c_per_s(samples: list[Sample], ch: int) -> float:
@@ -285,12 +278,43 @@ def check_heat_pulse(
     """Heat one wire briefly; only its own thermocouple may warm. Reports the rises and the force."""
     step = f"heat pulse ch{channel}"
     n = rig.info.n_channels
+    base, samples, stopped_early = _pulse(rig, clock, channel, n, params, on_sample, stop)
+    baseline = list(base.temps_c)
+    if not samples:
+        return CheckResult(step, False, "no samples were read", "check the rig connection, then retry")
+    if any(s.sensor_fault(channel) for s in samples) or not math.isfinite(baseline[channel]):
+        return CheckResult(
+            step,
+            False,
+            f"thermocouple ch{channel} faulted during the pulse",
+            f"check thermocouple ch{channel}'s connection, then retry",
+        )
+    rises = []
+    for ch in range(n):
+        vals = [s.temps_c[ch] for s in samples if math.isfinite(s.temps_c[ch])]
+        rises.append(max(vals) - baseline[ch] if vals and math.isfinite(baseline[ch]) else math.nan)
+    f0 = base.force_n
+    peak_force = max(s.force_n for s in samples)
+    data = {
+        "rise_c": [None if not math.isfinite(r) else round(r, 2) for r in rises],
+        "peak_force_n": round(peak_force, 4),
+        "force_rise_n": round(peak_force - f0, 4),
+        "duty": params.pulse_duty,
+        "stopped_early": stopped_early,
+    }
+    return _pulse_verdict(step, channel, rises, peak_force, params, data)
+
+
+def _pulse(
+    rig: Rig, clock: Clock, channel: int, n: int, params: CheckParams, on_sample, stop
+) -> tuple[Sample, list[Sample], str]:
+    """The pulse itself: the reading before it, every period's reading, and why heating stopped early ("" if it
+    did not). Heating stops at a sensor fault or above ``pulse_max_c``; every heater is off on every way out."""
     samples: list[Sample] = []
     stopped_early = ""
     try:
         rig.all_off()
         base = rig.read_sample()
-        baseline = list(base.temps_c)
         t0 = clock.now()
         k = 0
         heating = True
@@ -316,28 +340,13 @@ def check_heat_pulse(
             rig.set_duties(duties)  # sent every period: the board's watchdog expects it
     finally:
         rig.all_off()
-    if not samples:
-        return CheckResult(step, False, "no samples were read", "check the rig connection, then retry")
-    if any(s.sensor_fault(channel) for s in samples) or not math.isfinite(baseline[channel]):
-        return CheckResult(
-            step,
-            False,
-            f"thermocouple ch{channel} faulted during the pulse",
-            f"check thermocouple ch{channel}'s connection, then retry",
-        )
-    rises = []
-    for ch in range(n):
-        vals = [s.temps_c[ch] for s in samples if math.isfinite(s.temps_c[ch])]
-        rises.append(max(vals) - baseline[ch] if vals and math.isfinite(baseline[ch]) else math.nan)
-    f0 = base.force_n
-    peak_force = max(s.force_n for s in samples)
-    data = {
-        "rise_c": [None if not math.isfinite(r) else round(r, 2) for r in rises],
-        "peak_force_n": round(peak_force, 4),
-        "force_rise_n": round(peak_force - f0, 4),
-        "duty": params.pulse_duty,
-        "stopped_early": stopped_early,
-    }
+    return base, samples, stopped_early
+
+
+def _pulse_verdict(
+    step: str, channel: int, rises: list[float], peak_force: float, params: CheckParams, data: dict
+) -> CheckResult:
+    """Only the pulsed wire's thermocouple may warm, by at least ``pulse_min_rise_c``."""
     own = rises[channel]
     others = [(ch, r) for ch, r in enumerate(rises) if ch != channel and math.isfinite(r)]
     warmed = [ch for ch, r in others if r > max(params.pulse_other_max_rise_c, 0.25 * max(own, 0.0))]
