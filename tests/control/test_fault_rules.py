@@ -6,6 +6,7 @@ import math
 import re
 from pathlib import Path
 
+import smatui
 from smatui.control import fault_rules
 from smatui.control.fault_rules import (
     FaultRule,
@@ -25,7 +26,7 @@ from smatui.procedures.early_stop import StoppableGenerator
 from smatui.rig.base import ChannelStatus, RigStatus, Sample
 from smatui.rig.sim import SIM_NOMINAL_MODEL, SimulatedRig
 
-CONTROL = Path(fault_rules.__file__).parent
+CONTROL = Path(smatui.__file__).resolve().parent / "control"  # a compiled module's __file__ is the extension's
 # Docstrings from the source: the compiled hot path keeps none.
 RULES_TREE = ast.parse((CONTROL / "fault_rules.py").read_text())
 
