@@ -2,9 +2,9 @@
 
 The TUI and the CLI drive the same object. It keeps absolute deadlines on its clock (no drift; lateness
 is recorded per sample), protects the wire on the host side (temperature far above T_SET, sensor fault,
-stuck reading, lost link: the run ends as a fault; each rule is a small check in control/fault_rules.py, applied
-in a fixed order), and on every way out (completion, abort, exception,
-signal) turns every heater off in ``finally`` before the session is closed.
+stuck reading, lost link: the run ends as a fault; each rule is a small check of control/fault_rules.py,
+applied in a fixed order), and on every way out (completion, abort, exception, signal) turns every heater
+off in ``finally`` before the session is closed.
 """
 
 from __future__ import annotations
