@@ -219,42 +219,12 @@ def run_trial(
         spec.validate(rig.info.n_channels)
     generator = make_generator(spec.controller, spec.t_set_c, spec.cycles, **spec.generator_params)
     supervisor = Supervisor(model, spec.t_set_c, spec.gamma)
-    extra_metadata = opt.extra_metadata
-    if opt.stop_rule is not None:
-        extra_metadata = {**(extra_metadata or {}), "stop_rule": opt.stop_rule.to_dict()}
-    meta = trial_metadata(
-        spec, rig, model, opt.model_source, supervisor, generator, clock, opt.bundle_record, extra_metadata
-    )
-    series = opt.extra_series
-    if spec.protocol == "fatigue":
-        series = {**rig_state_series(rig), **(series or {})}
-    try:
-        check_room(spec, session_path, rig.info.n_channels)  # before anything is written or heated
-        writer = SessionWriter(session_path, n_channels=rig.info.n_channels, metadata=meta, extra_series=series)
-    except BaseException:
-        rig.all_off()
-        raise
+    writer = _open_session(spec, rig, clock, model, session_path, opt, supervisor, generator)
     settled_events: list[tuple[float, str, str]] = []
     c1_generator = generator
     try:
-        if spec.protocol == "fatigue" and isinstance(rig, SimulatedBundle):
-            listener = CheckpointListener(rig, writer, listener)
-        if opt.stop_rule is not None:
-            from .early_stop import EarlyStop  # the rule's fits need scipy: loaded only when asked for
-
-            def on_settled(t_s: float, settled) -> None:
-                settled_events.append((t_s, "settled", watcher.message(settled)))
-                writer.event(t_s, "settled", watcher.message(settled))
-
-            watcher = EarlyStop(
-                opt.stop_rule, spec.controller, spec.t_set_c, spec.channel, listener, history=opt.stop_history
-            )
-            watcher.on_settled = on_settled
-            generator = watcher.wrap(generator)
-            listener = watcher
-        room_watch = RoomWatch(
-            c1_generator, listener, spec.channel
-        )  # the room at the first period: C1's cool-down target
+        generator, listener = _watchers(spec, rig, writer, opt, generator, listener, settled_events)
+        room_watch = RoomWatch(c1_generator, listener, spec.channel)  # the room at the first period: C1's target
         listener = room_watch
         loop = ControlLoop(
             rig,
@@ -289,6 +259,44 @@ def run_trial(
     if isinstance(c1_generator, C1Generator):
         result.t_cool_target_c = c1_generator.t_cool_target_c
     return result, session_path
+
+
+def _open_session(spec, rig, clock, model, session_path, opt, supervisor, generator) -> SessionWriter:
+    """The trial's session, opened with every parameter that shapes the run; heaters off if that fails."""
+    extra_metadata = opt.extra_metadata
+    if opt.stop_rule is not None:
+        extra_metadata = {**(extra_metadata or {}), "stop_rule": opt.stop_rule.to_dict()}
+    meta = trial_metadata(
+        spec, rig, model, opt.model_source, supervisor, generator, clock, opt.bundle_record, extra_metadata
+    )
+    series = opt.extra_series
+    if spec.protocol == "fatigue":
+        series = {**rig_state_series(rig), **(series or {})}
+    try:
+        check_room(spec, session_path, rig.info.n_channels)  # before anything is written or heated
+        return SessionWriter(session_path, n_channels=rig.info.n_channels, metadata=meta, extra_series=series)
+    except BaseException:
+        rig.all_off()
+        raise
+
+
+def _watchers(spec, rig, writer, opt, generator, listener, settled_events):
+    """The listeners a trial adds around the caller's: the simulated bundle's checkpoints, the early stop (which
+    also wraps the generator). Returns (generator, listener)."""
+    if spec.protocol == "fatigue" and isinstance(rig, SimulatedBundle):
+        listener = CheckpointListener(rig, writer, listener)
+    if opt.stop_rule is None:
+        return generator, listener
+    from .early_stop import EarlyStop  # the rule's fits need scipy: loaded only when asked for
+
+    watcher = EarlyStop(opt.stop_rule, spec.controller, spec.t_set_c, spec.channel, listener, history=opt.stop_history)
+
+    def on_settled(t_s: float, settled) -> None:
+        settled_events.append((t_s, "settled", watcher.message(settled)))
+        writer.event(t_s, "settled", watcher.message(settled))
+
+    watcher.on_settled = on_settled
+    return watcher.wrap(generator), watcher
 
 
 def _store_room(room_watch: RoomWatch, session_path: Path) -> None:
