@@ -128,29 +128,33 @@ def _status(args) -> int:
     return EXIT_OK
 
 
-def _next_trial_interlock(args) -> Interlock:
+def _next_trial_interlock(args):
     """On a real rig the next trial heats only a bundle whose hot-swap checks passed (or with --override), as
-    `smatui run`; decided, and the heating summary said, before the port is opened."""
-    from ..procedures.campaign import campaign_status, expected_trial_s, load_plan
-    from ..procedures.interlocks import InterlockError, heating_interlock, heating_summary, parse_override
+    `smatui run`; decided (the run service's ``prepare_heating``), and the heating summary said, before the port
+    is opened. Returns the override (None: none given), which each trial's run service session asks again."""
+    from ..procedures.campaign import TRIAL_HEATS, campaign_status, expected_trial_s, load_plan
+    from ..procedures.interlocks import InterlockError, heating_summary, parse_override
+    from ..procedures.run_service import prepare_heating
     from ..store.bundles import BundleRegistry
+    from ..store.session import SessionError
 
     if args.rig == "sim":
         if args.override:
             raise UsageError("--override is for a real rig (--rig serial or emulated): the simulated rig needs none")
-        return Interlock({})
+        return None
     st = campaign_status(args.sessions, load_plan(args.sessions, args.name), analyse=False)
     nxt = st.next_trial
     if nxt is None:
-        return Interlock({})
+        return None
     try:
         override = parse_override(args.override) if args.override else None
-        warning, stored = heating_interlock(
-            BundleRegistry(args.sessions).get(nxt.bundle), nxt.bundle, args.rig, "a campaign trial", override
+        plan = prepare_heating(
+            nxt.bundle, BundleRegistry(args.sessions), rig_kind=args.rig, what=TRIAL_HEATS, override=override
         )
-    except InterlockError as exc:
+    except (InterlockError, SessionError) as exc:
         raise UsageError(str(exc)) from None
-    interlock = Interlock({"override": stored} if stored else {}, warning)
+    if plan.refusal is not None:
+        raise UsageError(plan.refusal)
     done = st.trials[nxt.index - 1].cycles_completed if nxt.index <= len(st.trials) else 0
     cycles = nxt.planned_cycles(st.plan.cycles) - done
     summary = heating_summary(
@@ -162,8 +166,8 @@ def _next_trial_interlock(args) -> Interlock:
         model_source="the bundle's accepted calibration, else the rig's nominal model",
         rig_kind=args.rig,
     )
-    announce(f"campaign {st.plan.name} trial {nxt.index}: {summary}", interlock)
-    return interlock
+    announce(f"campaign {st.plan.name} trial {nxt.index}: {summary}", Interlock({}, plan.interlock_warning))
+    return override
 
 
 def run_json(run, rig: str) -> dict:
@@ -205,12 +209,12 @@ def _run(args) -> int:
     if args.workers < 1:
         raise ValueError("--workers must be at least 1")
 
-    interlock = _next_trial_interlock(args)
+    override = _next_trial_interlock(args)
 
-    def one(job):
+    def one(job):  # a real rig's trial, in this process (looked up when it runs)
         from ..procedures.campaign import run_job
 
-        return run_job(job, extra_metadata=interlock.metadata or None)
+        return run_job(job)
 
     def progress(out: dict) -> None:
         if not args.json:
@@ -228,6 +232,7 @@ def _run(args) -> int:
         workers=args.workers,
         on_trial=progress,
         run_one=None if args.rig == "sim" else one,
+        override=override,
     )
     failed = any(o["status"] == "fault" for o in run.ran) or any(t.state == "damaged" for t in run.status.trials)
     if args.json:

@@ -77,10 +77,11 @@ class RunPlan:
     choice: ModelChoice | None = None  # the model (``on_rig``)
     extrapolation: str = ""  # the model is used above the hottest temperature its calibration saw
     resume: ResumePoint | None = None  # a resumed trial: the dead session it goes on from
+    heats: str = ""  # what heats, in the interlock's words ('' : ``what_heats(protocol)``; 'a campaign trial')
 
     @property
     def what(self) -> str:
-        return what_heats(self.spec.protocol)
+        return self.heats or what_heats(self.spec.protocol)
 
     @property
     def session_metadata(self) -> dict:
@@ -165,13 +166,15 @@ def prepare_run(
     model_file: str | None = None,
     strict: bool = True,
     resume: ResumePoint | None = None,
+    what: str = "",
 ) -> RunPlan:
     """Validate ``spec`` (TrialError) and gather what to ask before heating. The bundle's record comes from the
     registry (SessionError: it is unreadable); with ``rig`` the model is chosen too (``RunPlan.on_rig``).
-    The interlock's refusal is returned as ``plan.refusal``, never raised (``override``: one given up front)."""
+    The interlock's refusal is returned as ``plan.refusal``, never raised (``override``: one given up front;
+    ``what``: the interlock's name for the run, by default the protocol's)."""
     spec.validate()
     record = registry.get(spec.bundle)
-    plan = RunPlan(spec, record, rig_kind, resume=resume)
+    plan = RunPlan(spec, record, rig_kind, resume=resume, heats=what)
     if resume is None:
         plan.reuse_warning = reuse_warning(spec, record)
     if spec.protocol == "lift" and (record is None or not record.sessions):
@@ -196,10 +199,12 @@ class RunOutcome:
 
 @dataclass
 class RunExtras:
-    """What a front end adds to a run beyond the plan: the end-of-test rule, the lift's camera."""
+    """What a front end adds to a run beyond the plan: the end-of-test rule, the lift's camera, the session's
+    own metadata (a campaign's name and trial)."""
 
     stop_rule: StopRule | None = None
     lift: LiftOptions | None = None
+    metadata: dict = field(default_factory=dict)
 
 
 class BundleSession:
@@ -329,7 +334,7 @@ class RunSession(BundleSession):
         return TrialOptions(
             model_source=choice.source,
             bundle_record=plan.record.to_dict() if plan.record else None,
-            extra_metadata=plan.session_metadata or None,
+            extra_metadata={**self.extras.metadata, **plan.session_metadata} or None,
             loop_options=choice.loop_options(),
             stop_rule=self.extras.stop_rule,
             spec_validated=True,
@@ -386,6 +391,11 @@ class HeatingPlan:
     @property
     def session_metadata(self) -> dict:
         return {"override": self.override} if self.override else {}
+
+    def allow(self, override: Override) -> HeatingPlan:
+        """The interlock asked again with the technician's override; InterlockError when it still refuses."""
+        warning, stored = heating_interlock(self.record, self.bundle_id, self.rig_kind, self.what, override)
+        return dataclasses.replace(self, refusal=None, interlock_warning=warning, override=stored)
 
 
 def prepare_heating(

@@ -68,7 +68,9 @@ def test_errors_are_one_line_with_exit_2(tmp_path, capsys):
 def test_a_real_rig_campaign_trial_needs_passed_checks_or_an_override(tmp_path, monkeypatch, capsys):
     """As `smatui run`: on the serial rig a trial heats only a bundle whose hot-swap checks passed, else it is
     refused before the port is opened, unless overridden (who and why go into the session)."""
+    from smatui.core.clock import VirtualClock
     from smatui.procedures import campaign as cp
+    from smatui.rig.sim import SimulatedRig
     from smatui.store.session import read_session
 
     d = str(tmp_path)
@@ -80,10 +82,17 @@ def test_a_real_rig_campaign_trial_needs_passed_checks_or_an_override(tmp_path, 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "a campaign trial on the real rig is refused" in err and "--override" in err
     assert not list(tmp_path.rglob("*.h5"))
-    real_run_job = cp.run_job  # no board here: the trial itself runs on the simulated rig
-    monkeypatch.setattr(
-        cp, "run_job", lambda job, **kw: real_run_job(cp.TrialJob(**{**job.__dict__, "rig": "sim"}), **kw)
-    )
+    real_run_job = cp.run_job  # no board here: a simulated rig stands in for it; the trial's rig kind stays serial
+
+    def on_a_stand_in(job, **kw):
+        clock = VirtualClock()
+        rig = SimulatedRig(clock)
+        try:
+            return real_run_job(job, rig=rig, clock=clock, **kw)
+        finally:
+            rig.close()
+
+    monkeypatch.setattr(cp, "run_job", on_a_stand_in)
     argv = ["campaign", "run", "swap", "--rig", "serial", "--sessions", d, "--override", "J. Smith: checks by hand"]
     assert main(argv) == 0
     err = capsys.readouterr().err

@@ -43,3 +43,36 @@ def test_a_listener_passed_through_run_one_stops_the_trial_and_the_next_run_resu
     run = cp.run_campaign(tmp_path, "ab")
     assert run.ran[0]["cycles"] == 4 and run.status.finished
     assert len(run.status.trials[0].sessions) == 2  # the first piece and the resumed one
+
+
+def test_a_real_rig_trial_is_a_run_service_session_that_asks_the_interlock_under_its_bundle_lock(tmp_path):
+    """Each trial asks the interlock again in its own session (the real rig heats only a checked bundle, else
+    with who and why), records the override in the session and its outcome in the bundle's history."""
+    import pytest
+
+    from smatui.core.clock import VirtualClock
+    from smatui.procedures.interlocks import Override
+    from smatui.rig.sim import SimulatedRig
+    from smatui.store.bundles import BundleRegistry
+    from smatui.store.session import read_session
+
+    cp.new_campaign("real", tmp_path, grid="120", controllers=["C2"], cycles=2, seed=1)
+    clock = VirtualClock()
+    rig = SimulatedRig(clock)  # stands in for the board: the trial's rig kind is serial
+
+    def on_the_stand_in(job):
+        return cp.run_job(job, rig=rig, clock=clock)
+
+    with pytest.raises(cp.CampaignError, match="trial 1: a campaign trial on the real rig is refused"):
+        cp.run_campaign(tmp_path, "real", rig="serial", run_one=on_the_stand_in)
+    assert not list(tmp_path.rglob("*.h5"))  # refused before heating
+    run = cp.run_campaign(
+        tmp_path, "real", rig="serial", run_one=on_the_stand_in, override=Override("J. Smith", "checks by hand")
+    )
+    rig.close()
+    (out,) = run.ran
+    assert out["status"] == "completed" and out["cycles"] == 2 and "warning" not in out
+    session = read_session(out["session"])
+    assert session.meta("override")["who"] == "J. Smith" and session.meta("campaign") == "real"
+    record = BundleRegistry(tmp_path).get(run.status.trials[0].trial.bundle)
+    assert out["session"] in record.sessions and record.cycles_done == 2

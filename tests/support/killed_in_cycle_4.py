@@ -37,9 +37,10 @@ REAL_RUN_TRIAL = fatigue.run_trial
 def main(argv: list[str]) -> None:
     mode, sessions, *rest = argv
     if mode == "campaign":
+        from smatui.procedures import run_service
         from smatui.procedures.campaign import runner
 
-        runner.run_trial = killed_run_trial  # where the campaign's trials look it up
+        run_service.run_trial = killed_run_trial  # where the campaign's trials (run service sessions) look it up
         runner.run_campaign(sessions, rest[0])
     elif mode == "run":
         from smatui.cli import main as smatui

@@ -18,10 +18,11 @@ The package, one job a module:
 - ``plan``: the plan's dataclasses and its TOML file (``new_campaign``, ``save_plan``, ``load_plan``);
 - ``status``: each trial's status read from its session files, and the ``CampaignStatus`` dataclass;
 - ``choose``: the analysis, the next trial (the adaptive choice) and the simulated plant's own answer;
-- ``runner``: one trial as a job, and ``run_campaign`` with its pool of worker processes.
+- ``runner``: one trial as a job (a run service session), and ``run_campaign`` with its pool of worker processes.
 
-The names the front ends use are imported here. A test that replaces one replaces it in the module that
-looks it up (``runner.run_job`` and ``runner.run_trial`` for ``run_campaign``).
+Each trial is a run service session (``procedures.run_service``), as ``smatui run``'s. The names the front ends
+use are imported here. A test that replaces one replaces it in the module that looks it up (``runner.run_job``
+for ``run_campaign``, ``run_service.run_trial`` for a trial).
 """
 
 from .choose import (
@@ -46,7 +47,7 @@ from .plan import (
     save_plan,
     trial_dir,
 )
-from .runner import CampaignRun, TrialJob, run_campaign, run_job, sim_bundle_key
+from .runner import TRIAL_HEATS, CampaignRun, TrialJob, run_campaign, run_job, sim_bundle_key
 from .status import CampaignStatus, TrialStatus, expected_trial_s, next_piece_path, trial_status
 
 __all__ = [
@@ -56,6 +57,7 @@ __all__ = [
     "PLAN_SUFFIX",
     "PLAN_VERSION",
     "ROUGH_FIT_STATUSES",
+    "TRIAL_HEATS",
     "CampaignError",
     "CampaignPlan",
     "CampaignRun",

@@ -25,6 +25,8 @@ from ...core.errors import SmatuiError
 from ...core.faults import FaultRecord
 from ...core.status import RunStatus
 from ...procedures import campaign as cp
+from ...procedures.interlocks import InterlockError, Override, parse_override
+from ...procedures.run_service import prepare_heating
 from ..faults import word_fault
 from ..messages import (
     CampaignStatusReady,
@@ -349,35 +351,33 @@ class CampaignScreen(StepScreen):
         if nxt is None:
             return
         if self.settings.rig_kind == "sim":
-            self.confirm_run(status, None, None)
+            self.confirm_run(status, None)
             return
-        from ...procedures.interlocks import InterlockError, heating_interlock, parse_override
-
-        rec = self.registry.get(nxt.bundle)
-        try:
-            warning, stored = heating_interlock(rec, nxt.bundle, self.settings.rig_kind, "a campaign trial")
-        except InterlockError as refusal:
-
-            def overridden(text: str | None) -> None:
-                if text is None or self.running:
-                    return
-                try:
-                    again = heating_interlock(
-                        rec, nxt.bundle, self.settings.rig_kind, "a campaign trial", parse_override(text)
-                    )
-                except InterlockError as exc:
-                    self.set_line("#run-line", f"Cannot start: {exc}", "error")
-                    return
-                self.confirm_run(status, *again)
-
-            self.app.push_screen(OverrideDialog(str(refusal)), overridden)
+        try:  # the run service's interlock for the next trial; each trial's session asks it again
+            plan = prepare_heating(nxt.bundle, self.registry, rig_kind=self.settings.rig_kind, what=cp.TRIAL_HEATS)
+        except SmatuiError as exc:  # an unreadable registry
+            self.set_line("#run-line", f"Cannot start: {exc}", "error")
             return
-        self.confirm_run(status, warning, stored)
+        if plan.refusal is None:
+            self.confirm_run(status, plan.interlock_warning)
+            return
 
-    def confirm_run(self, status: cp.CampaignStatus, warning: str | None, override: dict | None) -> None:
-        meta = {"override": override} if override else {}
+        def overridden(text: str | None) -> None:
+            if text is None or self.running:
+                return
+            try:
+                override = parse_override(text)
+                allowed = plan.allow(override)
+            except InterlockError as exc:
+                self.set_line("#run-line", f"Cannot start: {exc}", "error")
+                return
+            self.confirm_run(status, allowed.interlock_warning, override)
+
+        self.app.push_screen(OverrideDialog(plan.refusal), overridden)
+
+    def confirm_run(self, status: cp.CampaignStatus, warning: str | None, override: Override | None = None) -> None:
         if not self.settings.confirm_heating:
-            self.begin(meta)
+            self.begin(override)
             return
         nxt = status.next_trial
         left = len([s for s in status.trials if s.state != "done"])
@@ -398,11 +398,13 @@ class CampaignScreen(StepScreen):
 
         def answer(yes: bool | None) -> None:
             if yes and not self.running:
-                self.begin(meta)
+                self.begin(override)
 
         self.app.push_screen(ConfirmDialog(what + note, "Run", "Cancel", danger=False), answer)
 
-    def begin(self, meta: dict) -> None:
+    def begin(self, override: Override | None = None) -> None:
+        """The campaign in a procedure thread; each trial is a run service session (``cp.run_job``) under its
+        bundle's lock, ``override`` answering a real rig's interlock."""
         app, settings, name = self.app, self.settings, self.selected
         rig_kind, folder = settings.rig_kind, settings.sessions_dir
         self.last_fault, self.last_run, self.ran = None, None, []
@@ -414,7 +416,7 @@ class CampaignScreen(StepScreen):
                 try:
                     if rig_kind == "sim":  # each trial draws its campaign bundle on a rig of its own, as the CLI
                         return cp.run_job(job, listener=runner)
-                    return cp.run_job(job, rig=app.rig, clock=app.clock, listener=runner, extra_metadata=meta or None)
+                    return cp.run_job(job, rig=app.rig, clock=app.clock, listener=runner)
                 finally:
                     loop, runner.loop = runner.loop, None  # F2 between trials stops the campaign, never holds
                     if loop is not None and loop.heat_held:
@@ -430,6 +432,7 @@ class CampaignScreen(StepScreen):
                 on_trial=lambda out: runner.target.post_message(CampaignTrialDone(out)),
                 run_one=one,
                 should_stop=lambda: runner.stop_requested() or bool(held),
+                override=override,
             )
 
         self.set_line("#next-line", "")
