@@ -21,12 +21,14 @@ from ...core.limits import LimitError, parse
 from ...core.status import RunStatus
 from ...procedures import bench
 from ...procedures.calibration import room_temperature_c, run_calibration, wait_for_room_temperature
-from ...procedures.run_service import BundleSession
+from ...procedures.interlocks import InterlockError, parse_override
+from ...procedures.run_service import BundleSession, HeatingPlan, prepare_heating
 from ...store.session import SessionError, default_session_name, read_session
 from ..messages import ProcedureFinished
 from ..widgets.rig_bar import RigBar
 from ..widgets.trace import Trace
 from .base import StepScreen, fmt_duration
+from .dialogs import OverrideDialog
 
 PLOT_POINTS = 240
 
@@ -139,6 +141,39 @@ class CalibrationScreen(StepScreen):
         if path.exists():
             status.update(f"[$error]Session {path} already exists: wait a second and start again.[/]")
             return
+        self.gate(params, channel, path)
+
+    def gate(self, params: RandomPWMParams, channel: int, path) -> None:
+        """The run service's interlock, as ``smatui calibrate`` asks it: on the real rig an unchecked bundle is
+        refused unless overridden with who and why (kept in the session); elsewhere it is a warning."""
+        status = self.query_one("#cal-status", Static)
+        try:
+            plan = prepare_heating(self.bundle_id, self.registry, rig_kind=self.settings.rig_kind)
+        except SessionError as exc:  # an unreadable registry: nothing is heated
+            status.update(f"[$error]Cannot start: {escape(str(exc))}[/]")
+            return
+        if plan.refusal is None:
+            self.begin(params, channel, path, plan)
+            return
+
+        def overridden(text: str | None) -> None:
+            if self.phase != "setup":
+                return
+            if text is None:
+                status.update(f"[$error]Cannot start: {escape(plan.refusal)}.[/]")
+                return
+            try:
+                allowed = plan.allow(parse_override(text))
+            except InterlockError as exc:
+                status.update(f"[$error]Cannot start: {escape(str(exc))}[/]")
+                return
+            self.begin(params, channel, path, allowed)
+
+        self.app.push_screen(OverrideDialog(plan.refusal), overridden)
+
+    def begin(self, params: RandomPWMParams, channel: int, path, plan: HeatingPlan) -> None:
+        """The calibration in a procedure thread, in a ``BundleSession`` under the bundle's run lock."""
+        status = self.query_one("#cal-status", Static)
         self.session_path = path
         app = self.app
         try:  # one run per bundle, as `smatui calibrate`: the runner lets the lock go when its thread ends
@@ -152,11 +187,13 @@ class CalibrationScreen(StepScreen):
         def work(runner):
             # The bundle's own simulated wires for the run; a finished run is recorded with their aging.
             with session.on_rig():
-                fit, run_status, plot = self.run_and_fit(runner, path, params, channel)
+                fit, run_status, plot = self.run_and_fit(runner, path, params, channel, plan.session_metadata)
                 if fit is not None:
                     self.registry_problem = session.record_outcome(path, 0, None, "calibration")
                 return fit, run_status, plot
 
+        if plan.interlock_warning:
+            self.notify(plan.interlock_warning, severity="warning")
         bar = self.query_one("#cal-progress", ProgressBar)
         bar.update(total=self.duration_s, progress=0)
         self.query_one("#cal-temp", Trace).clear()
@@ -173,7 +210,7 @@ class CalibrationScreen(StepScreen):
             hold.release()
             raise
 
-    def run_and_fit(self, runner, path, params: RandomPWMParams, channel: int):
+    def run_and_fit(self, runner, path, params: RandomPWMParams, channel: int, metadata: dict | None = None):
         """In the procedure thread: wait for the wire to cool, then the run and its fit (fit or None, run status
         or why it never started, the plot's data)."""
         app = self.app
@@ -200,6 +237,7 @@ class CalibrationScreen(StepScreen):
             seed=self.settings.seed,
             bundle=self.bundle_id,
             listener=runner,
+            extra_metadata=metadata or None,  # an override of the interlock: who and why
         )
         plot = measured_vs_predicted(p, fit.model, channel) if fit is not None else None
         return fit, run_status, plot
