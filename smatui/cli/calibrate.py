@@ -72,10 +72,10 @@ def cmd_calibrate(args) -> int:
         return _calibrate_from_csv(args)
     params, path = _run_params(args)
     registry = BundleRegistry(args.sessions)
-    with hold_bundle(registry, args.bundle):
+    with hold_bundle(registry, args.bundle) as held:
         plan, clock, rig = _open(args, registry)
         try:
-            ran = _record_run(args, plan, rig, clock, params, path)
+            ran = _session_run(args, registry, plan, rig, clock, params, path, held)
         finally:
             rig.close()
         if ran is None:  # the fit failed: said on stderr, the run is recorded
@@ -131,6 +131,20 @@ def _open(args, registry):
     except (bench.BenchError, SessionError, InterlockError) as exc:
         raise UsageError(str(exc)) from None
     return plan, clock, rig
+
+
+def _session_run(args, registry, plan, rig, clock, params, path, held):
+    """The run in the run service's ``BundleSession``, as the TUI's: the bundle's simulated wires go on with the
+    fatigue they had, and a run that finished is recorded in a registered bundle's history with their aging."""
+    from ..procedures.run_service import BundleSession
+
+    session = BundleSession(registry, rig, args.bundle, record=plan.record, hold=held)
+    with session.on_rig():
+        ran = _record_run(args, plan, rig, clock, params, path)
+        problem = session.record_calibration(path) if ran is not None and ran[0] is not None else ""
+    if problem:  # the session file is safe; only the registry entry is missing
+        warn(problem)
+    return ran
 
 
 def _record_run(args, plan, rig, clock, params, path):

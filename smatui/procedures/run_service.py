@@ -35,6 +35,7 @@ from ..core.clock import Clock
 from ..rig.base import Rig
 from ..rig.capabilities import SimulatedBundle
 from ..store.bundles import BundleRecord, BundleRegistry
+from ..store.session import SessionError
 from . import bench
 from .bench import BundleHold, ModelChoice
 from .fatigue import TrialOptions, TrialSpec, expected_duration_s, run_trial
@@ -267,6 +268,16 @@ class BundleSession:
         problem = bench.record_outcome(self.registry, self.bundle_id, path, cycles, t_set_c, protocol, self.rig)
         self._aging_kept = True
         return problem
+
+    def record_calibration(self, path: Path) -> str:
+        """A calibration run that finished (its fit stored in the session) in the bundle's history, with the rig's
+        aging, as ``record_outcome``; a bundle that is not registered gets no record (its run stays a session
+        file). Both front ends call it."""
+        try:
+            registered = self.registry.get(self.bundle_id) is not None
+        except SessionError as exc:
+            return f"bundle registry not updated: {exc}"
+        return self.record_outcome(path, 0, None, "calibration") if registered else ""
 
     def keep_aging(self) -> None:
         """A procedure that recorded no outcome: its simulated wires' aging is kept all the same."""

@@ -189,7 +189,7 @@ class CalibrationScreen(StepScreen):
             with session.on_rig():
                 fit, run_status, plot = self.run_and_fit(runner, path, params, channel, plan.session_metadata)
                 if fit is not None:
-                    self.registry_problem = session.record_outcome(path, 0, None, "calibration")
+                    self.registry_problem = session.record_calibration(path)
                 return fit, run_status, plot
 
         if plan.interlock_warning:
