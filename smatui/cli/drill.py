@@ -1,10 +1,13 @@
-"""``smatui drill``: one supervised fault drill, and how the rig and the host reacted (procedures/drills.py)."""
+"""``smatui drill``: one supervised fault drill, and how the rig and the host reacted (procedures/drills.py).
+
+Set up through the run service: the drill holds its bundle's run lock, and on the real rig it heats only a
+bundle whose rig checks before the drills passed (``run_service.prepare_drill``), unless overridden."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from .common import EXIT_OK, EXIT_RUN_FAILED, UsageError, print_json, warn
+from .common import EXIT_OK, EXIT_RUN_FAILED, UsageError, add_override_arg, hold_bundle, print_json, warn
 
 
 def add_parser(sub) -> None:
@@ -31,38 +34,72 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated rig (default 0)")
     p.add_argument("--sessions", default="sessions", help="folder for the drill's session file (default: sessions/)")
     p.add_argument("--json", action="store_true", help="print one JSON object with the outcome")
+    add_override_arg(p)
     p.set_defaults(handler=cmd_drill)
 
 
 def cmd_drill(args) -> int:
-    from ..core.clock import RealClock, VirtualClock
-    from ..procedures import bench
-    from ..procedures.drills import DrillError, check_drill_allowed, run_drill
-    from ..procedures.fatigue import TrialError, TrialSpec, resolve_session_path
     from ..store.bundles import BundleRegistry
+
+    registry = BundleRegistry(Path(args.sessions))
+    plan, spec, path = _prepare(args, registry)
+    with hold_bundle(registry, args.bundle):  # one run per bundle at a time, as `smatui run`
+        result = _drill(args, registry, plan, spec, path)
+    if args.json:
+        print_json(result.to_json())
+    else:
+        print(f"drill {args.fault} on the {args.rig} rig: {result.why} -> {result.session}")
+    return EXIT_OK if result.passed else EXIT_RUN_FAILED
+
+
+def _prepare(args, registry):
+    """The run service's questions for the drill, answered from the flags before anything is opened: a drill
+    that may not run on this rig, bad input or the interlock's refusal is one line (exit 2)."""
+    from ..procedures.drills import DrillError
+    from ..procedures.fatigue import TrialError, TrialSpec, resolve_session_path
+    from ..procedures.interlocks import InterlockError, parse_override
+    from ..procedures.run_service import prepare_drill
     from ..store.session import SessionError
 
     try:
-        check_drill_allowed(args.fault, args.rig)
+        override = parse_override(args.override) if args.override else None
+        plan = prepare_drill(
+            args.fault, args.bundle, registry, rig_kind=args.rig, channel=args.channel, override=override
+        )
         spec = TrialSpec("C1", args.t_set, 3, args.bundle, channel=args.channel, protocol="drill")
         spec.validate()
         path = resolve_session_path(Path(args.sessions), None, spec)
-    except (DrillError, TrialError) as exc:
+    except (DrillError, TrialError, InterlockError, SessionError) as exc:
         raise UsageError(str(exc)) from None
+    if plan.refusal is not None:
+        raise UsageError(plan.refusal)
+    return plan, spec, path
+
+
+def _drill(args, registry, plan, spec, path):
+    """Under the bundle's run lock: the rig, the model, the drill, and its outcome kept with the bundle."""
+    from ..core.clock import RealClock, VirtualClock
+    from ..procedures import bench
+    from ..procedures.drills import DrillError, run_drill
+    from ..procedures.fatigue import TrialError
+    from ..procedures.run_service import record_check
+    from ..store.session import SessionError
+
     real_time = args.rig != "sim" or args.fault in ("stalled-loop", "host-killed")
     clock = RealClock() if real_time else VirtualClock()
-    registry = BundleRegistry(Path(args.sessions))
     try:
+        record = registry.get(args.bundle)  # read again under the lock
         rig = bench.open_rig(args.rig, clock, seed=args.seed, port=args.port, bundle=args.bundle)
-    except bench.BenchError as exc:
+    except (bench.BenchError, SessionError) as exc:
         raise UsageError(str(exc)) from None
     try:
-        record = registry.get(args.bundle)
         choice = bench.choose_model(rig, record, channel=args.channel)
         try:
             spec.check_channel(rig.info.n_channels)  # the rest was validated before the rig was opened
         except TrialError as exc:
             raise UsageError(str(exc)) from None
+        if plan.interlock_warning:
+            warn(plan.interlock_warning)  # said before heating, as `smatui run` and `smatui calibrate` say it
         result = run_drill(
             args.fault,
             rig,
@@ -75,31 +112,24 @@ def cmd_drill(args) -> int:
             rig_kind=args.rig,
             model_source=choice.source,
             bundle_record=record.to_dict() if record else None,
+            extra_metadata=plan.session_metadata or None,
         )
     except (DrillError, SessionError, bench.BenchError) as exc:
         raise UsageError(str(exc)) from None
     finally:
         rig.close()
-    if record is not None:
-        record.checks.append(
-            {
-                "step": f"drill {args.fault}",
-                "ok": result.passed,
-                "detail": result.why,
-                "what_to_do": "" if result.passed else "do not run unattended until this drill passes",
-                "data": result.to_json(),
-                "at": _now(),
-            }
-        )
-        try:
-            registry.save(record)
-        except (SessionError, OSError) as exc:
-            warn(f"bundle registry not updated: {exc}")
-    if args.json:
-        print_json(result.to_json())
-    else:
-        print(f"drill {args.fault} on the {args.rig} rig: {result.why} -> {result.session}")
-    return EXIT_OK if result.passed else EXIT_RUN_FAILED
+    check = {
+        "step": f"drill {args.fault}",
+        "ok": result.passed,
+        "detail": result.why,
+        "what_to_do": "" if result.passed else "do not run unattended until this drill passes",
+        "data": result.to_json(),
+        "at": _now(),
+    }
+    problem = record_check(registry, args.bundle, check) if record is not None else ""
+    if problem:
+        warn(problem)
+    return result
 
 
 def _now() -> str:

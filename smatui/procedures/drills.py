@@ -233,8 +233,10 @@ def run_drill(
     rig_kind: str | None = None,
     model_source: str = "given",
     bundle_record: dict | None = None,
+    extra_metadata: dict | None = None,
 ) -> DrillResult:
-    """Run one drill on an open rig; heaters are off when this returns or raises."""
+    """Run one drill on an open rig; heaters are off when this returns or raises. ``extra_metadata`` goes into
+    the session (an override of the interlock: who and why)."""
     from .fatigue import TrialOptions, TrialSpec, run_trial
 
     rig_kind = rig_kind or rig.info.backend
@@ -252,7 +254,7 @@ def run_drill(
         options = TrialOptions(
             model_source=model_source,
             bundle_record=bundle_record,
-            extra_metadata={"drill": {"fault": fault, "what": info.what}},
+            extra_metadata={**(extra_metadata or {}), "drill": {"fault": fault, "what": info.what}},
             loop_options={"loop_watchdog_margin_s": None} if fault == "host-killed" else {},
         )
         result, path = run_trial(spec, rig, clock, model, session_path, options=options, listener=watcher.listener())

@@ -2,8 +2,11 @@
 
 On the serial rig (a real board, a real wire) a fatigue run, a calibration or a lift is refused for a bundle
 whose checks have not passed, unless the technician overrides it; the override (who and why) is recorded in
-the session. On the simulated and emulated rigs nothing can burn, so the same finding is only a warning.
-Both front ends call ``heating_interlock`` and show its one-line answer; neither decides for itself.
+the session. A fault drill heats too, but the safe drills are themselves the checklist's last step on the
+board: a drill needs the rig checks before them (``drill_checks_state``: none failed, the heat pulse on its
+wire passed), under the same rule. On the simulated and emulated rigs nothing can burn, so the same finding is
+only a warning. Both front ends call ``heating_interlock`` and show its one-line answer; neither decides for
+itself.
 """
 
 from __future__ import annotations
@@ -55,15 +58,41 @@ def checks_state(record, bundle_id: str = "") -> tuple[bool, str]:
     return True, ""
 
 
+def drill_checks_state(record, bundle_id: str = "", channel: int = 0) -> tuple[bool, str]:
+    """(passed, what is missing) for a fault drill on ``channel``: every check passed, or at least the rig checks
+    the checklist runs before its drills (none failed, the heat pulse on that wire passed); a drill that failed
+    before may be run again."""
+    passed, missing = checks_state(record, bundle_id)
+    if passed or record is None:
+        return passed, missing
+    latest: dict[str, dict] = {}
+    for check in record.checks:
+        step = check.get("step", "?")
+        if not step.startswith("drill "):
+            latest[step] = check
+    failed = [step for step, check in latest.items() if not check.get("ok", False)]
+    if failed:
+        return False, f"bundle {record.id}'s latest checks failed: {', '.join(sorted(failed))}"
+    if not latest.get(f"heat pulse ch{channel}", {}).get("ok", False):
+        return False, f"bundle {record.id}'s heat pulse on ch{channel} has not passed yet (the step before the drills)"
+    return True, ""
+
+
 def heating_interlock(
-    record, bundle_id: str, rig_kind: str, what: str, override: Override | None = None
+    record,
+    bundle_id: str,
+    rig_kind: str,
+    what: str,
+    override: Override | None = None,
+    checks: tuple[bool, str] | None = None,
 ) -> tuple[str | None, dict | None]:
-    """Decide whether ``what`` ('a fatigue run', 'a calibration', 'the lift') may heat bundle ``bundle_id``.
+    """Decide whether ``what`` ('a fatigue run', 'a calibration', 'the lift', 'a drill') may heat bundle
+    ``bundle_id``; ``checks`` is the (passed, missing) that applies (default ``checks_state``).
 
     Returns (warning or None, the override record to store in the session or None). Raises InterlockError
     when the rig is real, the checks have not passed and there is no override.
     """
-    passed, missing = checks_state(record, bundle_id)
+    passed, missing = checks if checks is not None else checks_state(record, bundle_id)
     if passed:
         return None, None
     if rig_kind not in ENFORCING_RIGS:

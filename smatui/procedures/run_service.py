@@ -39,7 +39,7 @@ from ..store.session import SessionError
 from . import bench
 from .bench import BundleHold, ModelChoice
 from .fatigue import TrialOptions, TrialSpec, expected_duration_s, run_trial
-from .interlocks import InterlockError, Override, heating_interlock, heating_summary
+from .interlocks import InterlockError, Override, drill_checks_state, heating_interlock, heating_summary
 
 if TYPE_CHECKING:
     from ..analysis.stopping import StopRule
@@ -53,11 +53,17 @@ def what_heats(protocol: str) -> str:
 
 
 def ask_interlock(
-    record: BundleRecord | None, bundle_id: str, rig_kind: str, what: str, override: Override | None = None
+    record: BundleRecord | None,
+    bundle_id: str,
+    rig_kind: str,
+    what: str,
+    override: Override | None = None,
+    checks: tuple[bool, str] | None = None,
 ) -> tuple[str | None, str | None, dict | None]:
-    """The interlock's answer as data: (refusal or None, warning or None, the override's record or None)."""
+    """The interlock's answer as data: (refusal or None, warning or None, the override's record or None);
+    ``checks``: the (passed, missing) that applies when not the bundle's whole checklist (a drill's)."""
     try:
-        warning, stored = heating_interlock(record, bundle_id, rig_kind, what, override)
+        warning, stored = heating_interlock(record, bundle_id, rig_kind, what, override, checks)
     except InterlockError as refusal:
         return str(refusal), None, None
     return None, warning, stored
@@ -388,8 +394,8 @@ class RunSession(BundleSession):
 
 @dataclass
 class HeatingPlan:
-    """The questions before a calibration heats a bundle (a run's are a ``RunPlan``): the interlock's refusal
-    or warning, and the override's record for the session."""
+    """The questions before a calibration or a fault drill heats a bundle (a run's are a ``RunPlan``): the
+    interlock's refusal or warning, and the override's record for the session."""
 
     bundle_id: str
     record: BundleRecord | None
@@ -398,6 +404,7 @@ class HeatingPlan:
     refusal: str | None = None
     interlock_warning: str | None = None
     override: dict | None = None
+    checks: tuple[bool, str] | None = None  # the checks that apply when not the whole checklist (a drill's)
 
     @property
     def session_metadata(self) -> dict:
@@ -405,7 +412,9 @@ class HeatingPlan:
 
     def allow(self, override: Override) -> HeatingPlan:
         """The interlock asked again with the technician's override; InterlockError when it still refuses."""
-        warning, stored = heating_interlock(self.record, self.bundle_id, self.rig_kind, self.what, override)
+        warning, stored = heating_interlock(
+            self.record, self.bundle_id, self.rig_kind, self.what, override, self.checks
+        )
         return dataclasses.replace(self, refusal=None, interlock_warning=warning, override=stored)
 
 
@@ -417,3 +426,37 @@ def prepare_heating(
     plan = HeatingPlan(bundle_id, record, rig_kind, what)
     plan.refusal, plan.interlock_warning, plan.override = ask_interlock(record, bundle_id, rig_kind, what, override)
     return plan
+
+
+def prepare_drill(
+    fault: str, bundle_id: str, registry: BundleRegistry, *, rig_kind: str, channel: int = 0, override=None
+) -> HeatingPlan:
+    """A fault drill's questions before heating: DrillError when the drill may not run on this rig (an unsafe
+    one on the board), else the interlock's answer for the checks a drill needs (``drill_checks_state``: the
+    drills are the checklist's last step), as data; SessionError: the registry is unreadable."""
+    from .drills import check_drill_allowed
+
+    check_drill_allowed(fault, rig_kind)
+    record = registry.get(bundle_id)
+    checks = drill_checks_state(record, bundle_id, channel)
+    plan = HeatingPlan(bundle_id, record, rig_kind, "a drill", checks=checks)
+    plan.refusal, plan.interlock_warning, plan.override = ask_interlock(
+        record, bundle_id, rig_kind, plan.what, override, checks
+    )
+    return plan
+
+
+def record_check(registry: BundleRegistry, bundle_id: str, check: dict) -> str:
+    """A check's outcome (a drill's) kept with a registered bundle's checks, under the registry's lock: '' or a
+    one-line warning (the session file is safe); an id that is not registered gets no record."""
+
+    def add(record):
+        if record is not None:
+            record.checks.append(check)
+        return record
+
+    try:
+        registry.update(bundle_id, add)
+    except (SessionError, OSError) as exc:
+        return f"bundle registry not updated: {exc}"
+    return ""

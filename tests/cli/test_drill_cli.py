@@ -38,3 +38,26 @@ def test_unsafe_drill_is_refused_on_the_real_board(tmp_path, capsys):
 def test_unknown_fault_is_one_line(tmp_path, capsys):
     rc = main(["drill", "--fault", "meltdown", "--sessions", str(tmp_path)])
     assert rc == 2 and capsys.readouterr().err.startswith("smatui: error:")
+
+
+def test_a_drill_on_the_real_board_needs_the_checks_before_the_drills(tmp_path, capsys):
+    """Refused before the port is touched (the port does not exist), one line that says what to do."""
+    BundleRegistry(tmp_path).save(BundleRecord(id="B01", state="registered"))
+    argv = ["drill", "--rig", "serial", "--port", "/dev/null-smatui", "--fault", "stalled-loop", "--bundle", "B01"]
+    rc = main([*argv, "--sessions", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "a drill on the real rig is refused" in err and "--override" in err
+    assert not list(tmp_path.glob("*.h5"))
+
+
+def test_a_drill_holds_its_bundle_and_warns_on_the_simulated_rig(tmp_path, capsys):
+    registry = BundleRegistry(tmp_path)
+    registry.save(BundleRecord(id="B01", state="registered"))
+    with registry.bundle_in_use("B01"):  # another run of the bundle, from either front end
+        rc = main(["drill", "--fault", "tc-open", "--bundle", "B01", "--sessions", str(tmp_path)])
+        err = capsys.readouterr().err
+        assert rc == 2 and "B01 is in use by another run" in err and not list(tmp_path.glob("*.h5"))
+    rc = main(["drill", "--fault", "tc-open", "--bundle", "B01", "--sessions", str(tmp_path), "--json"])
+    err = capsys.readouterr().err
+    assert rc == 0 and "on the real rig a drill would be refused" in err
+    assert registry.get("B01").checks[-1]["step"] == "drill tc-open"

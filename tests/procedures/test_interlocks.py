@@ -72,3 +72,28 @@ def test_summary_names_everything_that_shapes_the_run():
     assert (
         s == "bundle B01, generator C1, T_SET 140 degC, 100 cycles, about 1:52:00 on the serial rig, model bundle:B01"
     )
+
+
+def _check(step, ok=True):
+    return {"step": step, "ok": ok, "detail": "", "what_to_do": "", "data": {}, "at": "2025-03-14T09:00:00"}
+
+
+def test_a_drill_needs_the_rig_checks_before_the_drills_and_may_be_run_again_after_failing():
+    from smatui.procedures.interlocks import drill_checks_state
+
+    before = [_check("thermocouple ch0"), _check("load cell"), _check("heat pulse ch0")]
+    assert drill_checks_state(_rec("registered", before), "B01") == (True, "")  # mid-checklist: the drills' turn
+    again = before + [_check("drill stalled-loop", ok=False)]
+    assert drill_checks_state(_rec("registered", again), "B01") == (True, "")  # a failed drill is run again
+    passed, missing = drill_checks_state(_rec("registered", before[:2]), "B01")
+    assert not passed and "heat pulse on ch0 has not passed" in missing
+    passed, missing = drill_checks_state(_rec("registered", before), "B01", channel=1)
+    assert not passed and "ch1" in missing
+    passed, missing = drill_checks_state(_rec("registered", [*before, _check("load cell", ok=False)]), "B01")
+    assert not passed and "latest checks failed: load cell" in missing
+    assert not drill_checks_state(None, "B09")[0]
+    assert drill_checks_state(_rec("checked"), "B01") == (True, "")
+    with pytest.raises(InterlockError, match="a drill on the real rig is refused"):
+        heating_interlock(
+            _rec("registered"), "B01", "serial", "a drill", checks=drill_checks_state(_rec("registered"), "B01")
+        )
