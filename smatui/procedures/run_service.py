@@ -16,6 +16,11 @@ A front end builds a ``TrialSpec`` from its form or its flags, then:
    with the same rig (its aging with it); on the TUI's shared rig a run that raised keeps its aging all the
    same. ``run(listener)`` does it around the procedure.
 
+A campaign's trial (``campaign.runner.run_job``) is a ``RunSession`` as well, asked with ``what='a campaign
+trial'`` and the front end's override. A calibration asks ``prepare_heating`` and runs in a ``BundleSession``
+(``record_calibration``); a fault drill asks ``prepare_drill`` (the checks before the checklist's drills) and
+keeps its outcome with ``record_check``.
+
 Nothing here prints or asks: the front ends show the plan's questions and the outcome.
 """
 
