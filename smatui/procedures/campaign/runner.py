@@ -105,13 +105,12 @@ def run_job(
                 shared_rig=not own_rig,
                 extras=extras,
             )
-            if plan.resume is not None:
-                session.record_dead_run()  # a killed piece's cycles count once, as `smatui run --resume`
+            dead = session.record_dead_run()  # a killed piece's cycles count once, as `smatui run --resume`
             outcome = session.run(listener)
         finally:
             if own_rig:
                 rig.close()
-    return _outcome(job, plan, outcome)
+    return _outcome(job, plan, outcome, dead)
 
 
 def _plan(job: TrialJob, registry) -> RunPlan:
@@ -128,7 +127,7 @@ def _plan(job: TrialJob, registry) -> RunPlan:
     return plan
 
 
-def _outcome(job: TrialJob, plan: RunPlan, outcome: RunOutcome) -> dict:
+def _outcome(job: TrialJob, plan: RunPlan, outcome: RunOutcome, dead_problem: str = "") -> dict:
     result = outcome.result
     before = plan.resume.cycles_done if plan.resume is not None else 0
     out = {
@@ -139,8 +138,9 @@ def _outcome(job: TrialJob, plan: RunPlan, outcome: RunOutcome) -> dict:
         "cycles_new": result.cycles_completed,
         "cycles": before + result.cycles_completed,
     }
-    if outcome.registry_problem:
-        out["warning"] = outcome.registry_problem  # the session file is safe; the history is not
+    problem = outcome.registry_problem or dead_problem
+    if problem:
+        out["warning"] = problem  # the session file is safe; the history is not
     return out
 
 
