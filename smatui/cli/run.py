@@ -121,12 +121,12 @@ def _open(args, registry, plan, lift: bool = False):
 
 
 def _announce(args, session) -> None:
-    """The interlock's warning and the heating summary, after every input check."""
+    """The plan's warnings, the interlock's and the heating summary, after every input check."""
     from ..procedures.run_service import RunPlan
 
     plan: RunPlan = session.plan
-    for note in plan.notes:
-        warn(note)
+    for warning in plan.warnings:  # the TUI shows the same ones on its bundle line
+        warn(warning)
     announce(
         plan.summary(),
         Interlock(plan.session_metadata, plan.interlock_warning),

@@ -5,10 +5,10 @@ A front end builds a ``TrialSpec`` from its form or its flags, then:
 1. ``prepare_run(spec, registry, rig_kind=..., rig=...)`` validates the spec (once) and returns a ``RunPlan``:
    the questions to ask before heating, as data. ``plan.refusal`` is the interlock's refusal (the real rig heats
    only a checked bundle; ``plan.allow(override)`` answers it with who and why), ``plan.interlock_warning`` the
-   interlock's warning, ``plan.reuse_warning`` a bundle that already ran, ``plan.notes`` what is said before
-   heating, ``plan.extrapolation`` a model used above its calibration, ``plan.summary`` what will heat.
-   Without a rig yet (the command line decides the interlock before it opens a port) ``plan.on_rig(rig)``
-   chooses the model once the rig is open.
+   interlock's warning, ``plan.reuse_warning`` a bundle that already ran, ``plan.warnings`` what both front ends
+   say before heating (that and ``plan.notes``, one wording), ``plan.extrapolation`` a model used above its
+   calibration, ``plan.summary`` what will heat. Without a rig yet (the command line decides the interlock
+   before it opens a port) ``plan.on_rig(rig)`` chooses the model once the rig is open.
 2. ``RunSession(plan, registry, rig, clock, path, hold=...)`` owns the rest: the bundle's run lock (``hold``,
    released by ``close``), the model choice, the session's options, the listener wiring and the one
    bundle-aging lifecycle of a simulated bundle (``BundleSession``, which a calibration uses too): ``start``
@@ -84,8 +84,8 @@ class RunPlan:
     refusal: str | None = None  # the interlock refused: heat only with an override (``allow``)
     interlock_warning: str | None = None  # the interlock allowed, with this said before heating
     override: dict | None = None  # the override's record, stored in the session
-    reuse_warning: str = ""  # the bundle has run before: the TUI asks "run it anyway?"
-    notes: list[str] = field(default_factory=list)  # said before heating (the CLI's warnings)
+    reuse_warning: str = ""  # the bundle has run before: said by both (``warnings``), the TUI asks "run it anyway?"
+    notes: list[str] = field(default_factory=list)  # more to say before heating (``warnings``)
     choice: ModelChoice | None = None  # the model (``on_rig``)
     extrapolation: str = ""  # the model is used above the hottest temperature its calibration saw
     resume: ResumePoint | None = None  # a resumed trial: the dead session it goes on from
@@ -94,6 +94,12 @@ class RunPlan:
     @property
     def what(self) -> str:
         return self.heats or what_heats(self.spec.protocol)
+
+    @property
+    def warnings(self) -> list[str]:
+        """What both front ends say before heating, in one wording (the CLI's ``smatui: warning:`` lines, the
+        TUI's bundle line as sentences): a bundle that ran before, then the notes."""
+        return [w for w in (self.reuse_warning, *self.notes) if w]
 
     @property
     def session_metadata(self) -> dict:
@@ -158,13 +164,13 @@ def reuse_warning(spec: TrialSpec, record: BundleRecord | None) -> str:
         return ""
     if spec.protocol == "lift":
         if any("_lift_" in str(p) for p in record.sessions):
-            return f"Bundle {spec.bundle} has already been lifted: a second lift ages it further."
+            return f"bundle {spec.bundle} has already been lifted: a second lift ages it further"
         return ""
     if record.cycles_done == 0:
         return ""
     return (
-        f"Bundle {spec.bundle} has already run {record.cycles_done} cycles ({record.state}): the method uses a "
-        "fresh bundle per trial, so this run will not be comparable with a fresh one."
+        f"bundle {spec.bundle} has already run {record.cycles_done} cycles ({record.state}): the method uses a "
+        "fresh bundle per trial, so this run will not be comparable with a fresh one"
     )
 
 

@@ -324,3 +324,25 @@ def test_an_unreadable_registry_is_one_line_exit_2(tmp_path, capsys):
     )
     err = capsys.readouterr().err
     assert rc == 2 and err.startswith("smatui: error: bundle registry") and len(err.strip().splitlines()) == 1
+
+
+def test_a_bundle_that_ran_before_is_said_as_the_tui_says_it(tmp_path, capsys):
+    """The run service's one wording: the TUI's bundle line asks about it, the CLI says it on stderr."""
+    argv = [
+        "run",
+        "--controller",
+        "C2",
+        "--t-set",
+        "120",
+        "--cycles",
+        "1",
+        "--bundle",
+        "R1",
+        "--sessions",
+        str(tmp_path),
+    ]
+    assert main([*argv, "--quiet", "--session", "first"]) == 0
+    assert "already run" not in capsys.readouterr().err
+    assert main([*argv, "--quiet", "--session", "second"]) == 0
+    err = capsys.readouterr().err
+    assert "smatui: warning: bundle R1 has already run 1 cycles" in err and "fresh bundle per trial" in err

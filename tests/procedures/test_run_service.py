@@ -52,6 +52,8 @@ def test_the_questions_a_front_end_asks(tmp_path):
     )
     lift = prepare_run(TrialSpec("C1", 140.0, 3, "B01", protocol="lift"), registry, rig_kind="sim", rig=rig)
     assert lift.reuse_warning == "" and "no fatigue history" in lift.notes[0]
+    # One wording, said by both front ends: the CLI's warning lines, the TUI's bundle line.
+    assert plan.warnings == [plan.reuse_warning] and lift.warnings == lift.notes
 
 
 def _session(registry, tmp_path, name, hold=None):

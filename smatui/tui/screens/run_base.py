@@ -37,6 +37,11 @@ from .dialogs import ConfirmDialog, FaultDialog, OverrideDialog
 BENIGN_EVENTS = {"start", "end", "heaters_off", "paused", "resumed", "force_saturated", "heat_held", "heat_released"}
 
 
+def sentence(text: str) -> str:
+    """A warning of the plan (worded as the CLI says it) as the screen shows it: capitalised, with a full stop."""
+    return text[:1].upper() + text[1:] + ("" if text.endswith(".") else ".") if text else ""
+
+
 class RunScreen(StepScreen):
     """A trial on one bundle. Subclasses give ``form_values`` (their form) and compose their set-up; the run
     service (``procedures.run_service``) gives the questions before heating and runs the trial."""
@@ -209,7 +214,8 @@ class RunScreen(StepScreen):
         if plan.extrapolation:
             model_text, model_kind = f"{model_text}\nWarning: {plan.extrapolation}.", "warning"
         self.set_line("#model-line", model_text, model_kind)
-        self.set_line("#bundle-line", plan.reuse_warning, "warning" if plan.reuse_warning else "")
+        said = " ".join(sentence(w) for w in plan.warnings)  # the CLI's warning lines, as sentences
+        self.set_line("#bundle-line", said, "warning" if said else "")
 
     # --- running ------------------------------------------------------------------------------------
     def action_start(self) -> None:
@@ -231,7 +237,8 @@ class RunScreen(StepScreen):
                 self.gate(plan, path)
 
         self.app.push_screen(
-            ConfirmDialog(f"{plan.reuse_warning} Run it anyway?", "Run anyway", "Cancel", danger=False), answer
+            ConfirmDialog(f"{sentence(plan.reuse_warning)} Run it anyway?", "Run anyway", "Cancel", danger=False),
+            answer,
         )
 
     def session_path_for(self, spec: TrialSpec):
