@@ -5,16 +5,21 @@ A front end builds a ``TrialSpec`` from its form or its flags, then:
 1. ``prepare_run(spec, registry, rig_kind=..., rig=...)`` validates the spec (once) and returns a ``RunPlan``:
    the questions to ask before heating, as data. ``plan.refusal`` is the interlock's refusal (the real rig heats
    only a checked bundle; ``plan.allow(override)`` answers it with who and why), ``plan.interlock_warning`` the
-   interlock's warning, ``plan.reuse_warning`` a bundle that already ran, ``plan.notes`` what is said before
-   heating, ``plan.extrapolation`` a model used above its calibration, ``plan.summary`` what will heat.
-   Without a rig yet (the command line decides the interlock before it opens a port) ``plan.on_rig(rig)``
-   chooses the model once the rig is open.
+   interlock's warning, ``plan.reuse_warning`` a bundle that already ran, ``plan.warnings`` what both front ends
+   say before heating (that and ``plan.notes``, one wording), ``plan.extrapolation`` a model used above its
+   calibration, ``plan.summary`` what will heat. Without a rig yet (the command line decides the interlock
+   before it opens a port) ``plan.on_rig(rig)`` chooses the model once the rig is open.
 2. ``RunSession(plan, registry, rig, clock, path, hold=...)`` owns the rest: the bundle's run lock (``hold``,
    released by ``close``), the model choice, the session's options, the listener wiring and the one
    bundle-aging lifecycle of a simulated bundle (``BundleSession``, which a calibration uses too): ``start``
    puts the bundle's wires on the rig with the fatigue they had, ``finish`` records the outcome in the registry
    with the same rig (its aging with it); on the TUI's shared rig a run that raised keeps its aging all the
    same. ``run(listener)`` does it around the procedure.
+
+A campaign's trial (``campaign.runner.run_job``) is a ``RunSession`` as well, asked with ``what='a campaign
+trial'`` and the front end's override. A calibration asks ``prepare_heating`` and runs in a ``BundleSession``
+(``record_calibration``); a fault drill asks ``prepare_drill`` (the checks before the checklist's drills) and
+keeps its outcome with ``record_check``.
 
 Nothing here prints or asks: the front ends show the plan's questions and the outcome.
 """
@@ -35,10 +40,11 @@ from ..core.clock import Clock
 from ..rig.base import Rig
 from ..rig.capabilities import SimulatedBundle
 from ..store.bundles import BundleRecord, BundleRegistry
+from ..store.session import SessionError
 from . import bench
 from .bench import BundleHold, ModelChoice
 from .fatigue import TrialOptions, TrialSpec, expected_duration_s, run_trial
-from .interlocks import InterlockError, Override, heating_interlock, heating_summary
+from .interlocks import InterlockError, Override, drill_checks_state, heating_interlock, heating_summary
 
 if TYPE_CHECKING:
     from ..analysis.stopping import StopRule
@@ -52,11 +58,17 @@ def what_heats(protocol: str) -> str:
 
 
 def ask_interlock(
-    record: BundleRecord | None, bundle_id: str, rig_kind: str, what: str, override: Override | None = None
+    record: BundleRecord | None,
+    bundle_id: str,
+    rig_kind: str,
+    what: str,
+    override: Override | None = None,
+    checks: tuple[bool, str] | None = None,
 ) -> tuple[str | None, str | None, dict | None]:
-    """The interlock's answer as data: (refusal or None, warning or None, the override's record or None)."""
+    """The interlock's answer as data: (refusal or None, warning or None, the override's record or None);
+    ``checks``: the (passed, missing) that applies when not the bundle's whole checklist (a drill's)."""
     try:
-        warning, stored = heating_interlock(record, bundle_id, rig_kind, what, override)
+        warning, stored = heating_interlock(record, bundle_id, rig_kind, what, override, checks)
     except InterlockError as refusal:
         return str(refusal), None, None
     return None, warning, stored
@@ -72,15 +84,22 @@ class RunPlan:
     refusal: str | None = None  # the interlock refused: heat only with an override (``allow``)
     interlock_warning: str | None = None  # the interlock allowed, with this said before heating
     override: dict | None = None  # the override's record, stored in the session
-    reuse_warning: str = ""  # the bundle has run before: the TUI asks "run it anyway?"
-    notes: list[str] = field(default_factory=list)  # said before heating (the CLI's warnings)
+    reuse_warning: str = ""  # the bundle has run before: said by both (``warnings``), the TUI asks "run it anyway?"
+    notes: list[str] = field(default_factory=list)  # more to say before heating (``warnings``)
     choice: ModelChoice | None = None  # the model (``on_rig``)
     extrapolation: str = ""  # the model is used above the hottest temperature its calibration saw
     resume: ResumePoint | None = None  # a resumed trial: the dead session it goes on from
+    heats: str = ""  # what heats, in the interlock's words ('' : ``what_heats(protocol)``; 'a campaign trial')
 
     @property
     def what(self) -> str:
-        return what_heats(self.spec.protocol)
+        return self.heats or what_heats(self.spec.protocol)
+
+    @property
+    def warnings(self) -> list[str]:
+        """What both front ends say before heating, in one wording (the CLI's ``smatui: warning:`` lines, the
+        TUI's bundle line as sentences): a bundle that ran before, then the notes."""
+        return [w for w in (self.reuse_warning, *self.notes) if w]
 
     @property
     def session_metadata(self) -> dict:
@@ -145,13 +164,13 @@ def reuse_warning(spec: TrialSpec, record: BundleRecord | None) -> str:
         return ""
     if spec.protocol == "lift":
         if any("_lift_" in str(p) for p in record.sessions):
-            return f"Bundle {spec.bundle} has already been lifted: a second lift ages it further."
+            return f"bundle {spec.bundle} has already been lifted: a second lift ages it further"
         return ""
     if record.cycles_done == 0:
         return ""
     return (
-        f"Bundle {spec.bundle} has already run {record.cycles_done} cycles ({record.state}): the method uses a "
-        "fresh bundle per trial, so this run will not be comparable with a fresh one."
+        f"bundle {spec.bundle} has already run {record.cycles_done} cycles ({record.state}): the method uses a "
+        "fresh bundle per trial, so this run will not be comparable with a fresh one"
     )
 
 
@@ -165,13 +184,15 @@ def prepare_run(
     model_file: str | None = None,
     strict: bool = True,
     resume: ResumePoint | None = None,
+    what: str = "",
 ) -> RunPlan:
     """Validate ``spec`` (TrialError) and gather what to ask before heating. The bundle's record comes from the
     registry (SessionError: it is unreadable); with ``rig`` the model is chosen too (``RunPlan.on_rig``).
-    The interlock's refusal is returned as ``plan.refusal``, never raised (``override``: one given up front)."""
+    The interlock's refusal is returned as ``plan.refusal``, never raised (``override``: one given up front;
+    ``what``: the interlock's name for the run, by default the protocol's)."""
     spec.validate()
     record = registry.get(spec.bundle)
-    plan = RunPlan(spec, record, rig_kind, resume=resume)
+    plan = RunPlan(spec, record, rig_kind, resume=resume, heats=what)
     if resume is None:
         plan.reuse_warning = reuse_warning(spec, record)
     if spec.protocol == "lift" and (record is None or not record.sessions):
@@ -196,10 +217,12 @@ class RunOutcome:
 
 @dataclass
 class RunExtras:
-    """What a front end adds to a run beyond the plan: the end-of-test rule, the lift's camera."""
+    """What a front end adds to a run beyond the plan: the end-of-test rule, the lift's camera, the session's
+    own metadata (a campaign's name and trial)."""
 
     stop_rule: StopRule | None = None
     lift: LiftOptions | None = None
+    metadata: dict = field(default_factory=dict)
 
 
 class BundleSession:
@@ -262,6 +285,16 @@ class BundleSession:
         problem = bench.record_outcome(self.registry, self.bundle_id, path, cycles, t_set_c, protocol, self.rig)
         self._aging_kept = True
         return problem
+
+    def record_calibration(self, path: Path) -> str:
+        """A calibration run that finished (its fit stored in the session) in the bundle's history, with the rig's
+        aging, as ``record_outcome``; a bundle that is not registered gets no record (its run stays a session
+        file). Both front ends call it."""
+        try:
+            registered = self.registry.get(self.bundle_id) is not None
+        except SessionError as exc:
+            return f"bundle registry not updated: {exc}"
+        return self.record_outcome(path, 0, None, "calibration") if registered else ""
 
     def keep_aging(self) -> None:
         """A procedure that recorded no outcome: its simulated wires' aging is kept all the same."""
@@ -329,7 +362,7 @@ class RunSession(BundleSession):
         return TrialOptions(
             model_source=choice.source,
             bundle_record=plan.record.to_dict() if plan.record else None,
-            extra_metadata=plan.session_metadata or None,
+            extra_metadata={**self.extras.metadata, **plan.session_metadata} or None,
             loop_options=choice.loop_options(),
             stop_rule=self.extras.stop_rule,
             spec_validated=True,
@@ -372,8 +405,8 @@ class RunSession(BundleSession):
 
 @dataclass
 class HeatingPlan:
-    """The questions before a calibration heats a bundle (a run's are a ``RunPlan``): the interlock's refusal
-    or warning, and the override's record for the session."""
+    """The questions before a calibration or a fault drill heats a bundle (a run's are a ``RunPlan``): the
+    interlock's refusal or warning, and the override's record for the session."""
 
     bundle_id: str
     record: BundleRecord | None
@@ -382,10 +415,18 @@ class HeatingPlan:
     refusal: str | None = None
     interlock_warning: str | None = None
     override: dict | None = None
+    checks: tuple[bool, str] | None = None  # the checks that apply when not the whole checklist (a drill's)
 
     @property
     def session_metadata(self) -> dict:
         return {"override": self.override} if self.override else {}
+
+    def allow(self, override: Override) -> HeatingPlan:
+        """The interlock asked again with the technician's override; InterlockError when it still refuses."""
+        warning, stored = heating_interlock(
+            self.record, self.bundle_id, self.rig_kind, self.what, override, self.checks
+        )
+        return dataclasses.replace(self, refusal=None, interlock_warning=warning, override=stored)
 
 
 def prepare_heating(
@@ -396,3 +437,37 @@ def prepare_heating(
     plan = HeatingPlan(bundle_id, record, rig_kind, what)
     plan.refusal, plan.interlock_warning, plan.override = ask_interlock(record, bundle_id, rig_kind, what, override)
     return plan
+
+
+def prepare_drill(
+    fault: str, bundle_id: str, registry: BundleRegistry, *, rig_kind: str, channel: int = 0, override=None
+) -> HeatingPlan:
+    """A fault drill's questions before heating: DrillError when the drill may not run on this rig (an unsafe
+    one on the board), else the interlock's answer for the checks a drill needs (``drill_checks_state``: the
+    drills are the checklist's last step), as data; SessionError: the registry is unreadable."""
+    from .drills import check_drill_allowed
+
+    check_drill_allowed(fault, rig_kind)
+    record = registry.get(bundle_id)
+    checks = drill_checks_state(record, bundle_id, channel)
+    plan = HeatingPlan(bundle_id, record, rig_kind, "a drill", checks=checks)
+    plan.refusal, plan.interlock_warning, plan.override = ask_interlock(
+        record, bundle_id, rig_kind, plan.what, override, checks
+    )
+    return plan
+
+
+def record_check(registry: BundleRegistry, bundle_id: str, check: dict) -> str:
+    """A check's outcome (a drill's) kept with a registered bundle's checks, under the registry's lock: '' or a
+    one-line warning (the session file is safe); an id that is not registered gets no record."""
+
+    def add(record):
+        if record is not None:
+            record.checks.append(check)
+        return record
+
+    try:
+        registry.update(bundle_id, add)
+    except (SessionError, OSError) as exc:
+        return f"bundle registry not updated: {exc}"
+    return ""
