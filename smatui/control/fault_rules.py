@@ -6,6 +6,8 @@ the run as a fault (heaters off, the record in the session's event log). The ord
 when two rules hold at once, the earlier one is the fault reported.
 
     SensorFault         sensor_fault     the thermocouple reports a fault bit, or its reading is no number
+    UncommandedHeat     uncommanded_heat any wire heats with its duty at 0 (control/heat_watch.py), or the board
+                                         latched UNCOMMANDED_HEAT on a wire: cut the heater supply now
     FirmwareCutoff      firmware_cutoff  the board switched the channel off
     BoardWatchdog       watchdog         the board's link watchdog switched every heater off
     StaleTelemetry      stale_data       no fresh telemetry for ``stale_after_s``
@@ -33,6 +35,7 @@ from typing import Final
 from ..core.faults import FaultRecord
 from ..rig.base import SENSOR_FAULT_BITS, ChannelStatus, LinkLost, RigStatus, Sample
 from .generators import GeneratorStep
+from .heat_watch import CUT_SUPPLY, UNCOMMANDED_HEAT, UncommandedHeatWatch
 from .loop_watchdog import LoopWatchdog
 from .plausibility import ResponseMonitor
 
@@ -44,6 +47,9 @@ _STALE: Final = int(RigStatus.STALE)
 _SATURATED: Final = int(RigStatus.FORCE_SATURATED)
 _FORCE_LOST: Final = int(RigStatus.FORCE_STUCK | RigStatus.FORCE_MISSING)
 _SENSOR_FAULT: Final = int(SENSOR_FAULT_BITS)
+_UNCOMMANDED: Final = int(ChannelStatus.UNCOMMANDED_HEAT)
+_SUPPLY_OFF: Final = int(RigStatus.SUPPLY_OFF)
+_NOT_OURS: Final = int(RigStatus.WATCHDOG_TRIPPED | RigStatus.RESET_SEEN)
 _INF: Final = math.inf
 _NEG_INF: Final = -math.inf
 
@@ -102,6 +108,51 @@ class SensorFault(FaultRule):
                 "check its connection, then restart the run",
             )
         return None
+
+
+class UncommandedHeat(FaultRule):
+    """A wire heats with its duty at 0, whichever wire, the run's own included (its cool-down, its off phase):
+    ``uncommanded_heat``, a MOSFET stuck on; the technician must cut the heater supply. The watch
+    (control/heat_watch.py) is fed every period with the duties the loop applied (the run's wire's, 0 for the
+    others) and every reading. The board's own latch (UNCOMMANDED_HEAT on any wire) is the same fault; the supply
+    cut without it (SUPPLY_OFF after the first period, no watchdog trip) is a ``firmware_cutoff``: nothing heats."""
+
+    def __init__(self, n_wires: int, channel: int) -> None:
+        self.watch = UncommandedHeatWatch(n_wires)
+        self.channel = channel
+        self.duties = [0.0] * n_wires
+
+    def check(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
+        duties = self.duties
+        duties[self.channel] = p.last_u
+        fault = self.watch.update(p.t, duties, sample.temps_c)
+        if fault is not None:
+            return fault
+        status = p.status
+        if status & _SUPPLY_OFF:
+            return self._board_says(p, sample)
+        for bits in sample.channel_status:
+            if bits & _UNCOMMANDED:
+                return self._board_says(p, sample)
+        return None
+
+    def _board_says(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
+        wires = [i for i, bits in enumerate(sample.channel_status) if bits & _UNCOMMANDED]
+        if wires:
+            temps = ", ".join(f"wire {i + 1} reads {sample.temps_c[i]:.1f} degC" for i in wires)
+            return FaultRecord(
+                UNCOMMANDED_HEAT, f"the board saw uncommanded heat and cut the heater supply ({temps})", CUT_SUPPLY
+            )
+        if p.k <= 1 or p.status & _NOT_OURS or p.channel_bits & _FIRMWARE_OFF:
+            # The first sample may carry a cut from before the run; a watchdog trip, a reboot or the run's own
+            # wire's cut-off is another rule's to report.
+            return None
+        cut = [i + 1 for i, bits in enumerate(sample.channel_status) if bits & _FIRMWARE_OFF]
+        return FaultRecord(
+            "firmware_cutoff",
+            f"the board cut the heater supply (its master enable is low; wires switched off: {cut or 'none said'})",
+            "check the wires and thermocouples, then clear the fault",
+        )
 
 
 class FirmwareCutoff(FaultRule):
@@ -303,14 +354,20 @@ def period_rules(
     force_saturated_after_s: float,
     warn: Warn,
     force_lost_after_s: float | None,
+    n_wires: int = 0,
+    channel: int = 0,
 ) -> list[FaultRule]:
     """The rules of one run, in the order the loop applies them (the module docstring lists them).
 
     The numbers are the loop's (``LoopConfig``). ``ReadingIgnoresHeat`` only with a response monitor,
     ``ForceLost`` only for a run that needs force (``force_lost_after_s`` not None); the loop appends
-    ``LoopStalled`` when it starts its watchdog.
+    ``LoopStalled`` when it starts its watchdog. ``UncommandedHeat`` watches ``n_wires`` wires (the rig's), the
+    run's on ``channel``; 0 wires: the rule is left out (a test of the other rules).
     """
-    rules: list[FaultRule] = [SensorFault(), FirmwareCutoff(), BoardWatchdog(), StaleTelemetry(stale_after_s)]
+    rules: list[FaultRule] = [SensorFault()]
+    if n_wires:
+        rules.append(UncommandedHeat(n_wires, channel))
+    rules += [FirmwareCutoff(), BoardWatchdog(), StaleTelemetry(stale_after_s)]
     if response is not None:
         rules.append(ReadingIgnoresHeat(response))
     rules.append(OverTemperature(overtemp_limit_c))

@@ -46,8 +46,6 @@ class HeatWatchBounds:
 
 
 class _WireWatch:
-    __slots__ = ("off_since_s", "armed", "ref_c", "ref_t_s", "rise_c", "latched_rise_c")
-
     def __init__(self, t_s: float) -> None:
         self.off_since_s = t_s
         self.armed = False

@@ -146,6 +146,8 @@ class ControlLoop:
             force_saturated_after_s=config.force_saturated_after_s,
             warn=self._event,
             force_lost_after_s=config.force_lost_after_s if config.force_required else None,
+            n_wires=self.n_channels,
+            channel=config.channel,
         )
         # A session writer's row buffer takes each period's row directly (a compiled call, see store/rows.py);
         # any other writer gets append_sample.

@@ -16,6 +16,7 @@ from smatui.control.fault_rules import (
     PeriodFacts,
     SensorFault,
     StaleTelemetry,
+    UncommandedHeat,
     period_rules,
 )
 from smatui.control.generators import InputGenerator, RandomPWMGenerator, make_generator
@@ -50,10 +51,12 @@ def test_the_loop_applies_the_rules_in_their_documented_order():
         force_saturated_after_s=1.0,
         warn=lambda t, kind, message: None,
         force_lost_after_s=1.0,
+        n_wires=2,
     )
     names = [type(r).__name__ for r in rules]
     assert names == [
         "SensorFault",
+        "UncommandedHeat",
         "FirmwareCutoff",
         "BoardWatchdog",
         "StaleTelemetry",
@@ -73,12 +76,12 @@ def test_the_loop_applies_the_rules_in_their_documented_order():
         Supervisor(SIM_NOMINAL_MODEL, 140.0),
         LoopConfig(t_set_c=140.0, force_required=False),
     )
-    assert [type(r).__name__ for r in loop._rules] == [*names[:4], "ReadingIgnoresHeat", *names[4:-1]]
+    assert [type(r).__name__ for r in loop._rules] == [*names[:5], "ReadingIgnoresHeat", *names[5:-1]]
 
 
 def test_every_rule_says_its_rule_and_the_fault_it_raises():
     rules = [c.__name__ for c in vars(fault_rules).values() if isinstance(c, type) and issubclass(c, FaultRule)]
-    assert len(rules) == 11  # the base and ten rules
+    assert len(rules) == 12  # the base and eleven rules
     docs = {node.name: ast.get_docstring(node) for node in RULES_TREE.body if isinstance(node, ast.ClassDef)}
     for rule in rules:
         if rule != "FaultRule":
@@ -121,3 +124,21 @@ def test_generators_are_asked_through_their_protocol_not_probed():
         assert isinstance(g, InputGenerator), type(g).__name__
     assert StoppableGenerator(gen, None).name == "C1"
     assert not re.search(r"(getattr|hasattr)\([^,()]*generator", (CONTROL / "loop.py").read_text())
+
+
+def test_uncommanded_heat_on_any_wire_from_the_board_or_the_watch():
+    rule = UncommandedHeat(2, 0)
+    latched = Sample(0.0, (80.0, 90.0), 1.0, (0, int(ChannelStatus.UNCOMMANDED_HEAT)), int(RigStatus.SUPPLY_OFF), 0)
+    fault = rule.check(_facts(latched, k=1), latched)
+    assert fault.kind == "uncommanded_heat" and "wire 2 reads 90.0 degC" in fault.text
+    assert "cut the heater supply now" in fault.text
+    cut = _sample(status=int(RigStatus.SUPPLY_OFF))
+    assert rule.check(_facts(cut, k=1), cut) is None  # a cut from before the run
+    assert rule.check(_facts(cut, k=5), cut).kind == "firmware_cutoff"
+    tripped = _sample(status=int(RigStatus.SUPPLY_OFF | RigStatus.WATCHDOG_TRIPPED))
+    assert rule.check(_facts(tripped, k=5), tripped) is None  # BoardWatchdog's to say
+    watch = UncommandedHeat(2, 0)  # wire 2 (duty 0 all along) warms by itself after the settle time
+    for k, temp in enumerate([25.0] * 30 + [31.0]):
+        s = Sample(0.0, (80.0, temp), 1.0, (0, 0), 0, 0)
+        fault = watch.check(_facts(s, t=0.2 * k, k=k + 1), s)
+    assert fault.kind == "uncommanded_heat" and fault.text.startswith("wire 2 heating with duty 0")
