@@ -11,10 +11,11 @@ does not). Faults can be injected, the same set the emulator has where a simulat
 - ``i2c_stuck``: the bus hangs: every wire SENSOR_MISSING and off for ``duration_s`` (the board clocks it free);
 - ``load_cell_stuck``: the HX711 data line is stuck: force NaN, FORCE_STUCK;
 - ``force_saturation``, ``lost_link``;
-- ``board_reset``: every heater off, RESET_SEEN, and LinkLost on every call until ``reconnect()``.
+- ``board_reset``: every heater off, RESET_SEEN, and LinkLost on every call until ``reconnect()``;
+- ``mosfet_stuck``: full power whatever the duty, until the board latches UNCOMMANDED_HEAT and cuts the supply
+  (protocol v3: every wire off, SUPPLY_OFF) until ``clear_faults(release_temperature_latches=True)``, cooled.
 
-A serial flood has no meaning without a serial link; it is drilled on the emulated rig. ``true_temp_c``
-gives the plant's real wire temperature (what a detached thermocouple no longer shows).
+A serial flood is drilled on the emulated rig. ``true_temp_c`` is the plant's real wire temperature.
 """
 
 from __future__ import annotations
@@ -30,7 +31,9 @@ from typing import ClassVar, cast
 import numpy as np
 from mypy_extensions import mypyc_attr
 
+from ..control.heat_watch import HeatWatchBounds, UncommandedHeatWatch
 from ..core.clock import Clock, VirtualClock
+from ..core.limits import FIRMWARE_CUTOFF_C
 from ..core.model import ThermalModel
 from .base import ChannelStatus, LinkLost, RigError, RigInfo, RigStatus, Sample, clamp_duty
 from .plant import LiftLoad, LiftParams, PlantParams, WirePlant, draw_bundle
@@ -45,6 +48,7 @@ FAULT_KINDS = (
     "force_saturation",
     "lost_link",
     "board_reset",
+    "mosfet_stuck",
 )
 _OPEN_KINDS = ("open_tc", "tc_open")
 DETACHED_NOISE_C = 0.25  # what a loose junction reads around room temperature
@@ -55,6 +59,11 @@ _SENSOR_MISSING_OFF = int(ChannelStatus.SENSOR_MISSING | ChannelStatus.HEATER_DI
 _FORCE_SATURATED = int(RigStatus.FORCE_SATURATED)
 _FORCE_STUCK_MISSING = int(RigStatus.FORCE_STUCK | RigStatus.FORCE_MISSING)
 _WATCHDOG_HEAT_EXPIRED = int(RigStatus.WATCHDOG_TRIPPED | RigStatus.HEAT_EXPIRED)
+_UNCOMMANDED_OFF = int(ChannelStatus.UNCOMMANDED_HEAT | ChannelStatus.HEATER_DISABLED)
+_SUPPLY_OFF = int(RigStatus.SUPPLY_OFF)
+_OVERTEMP_OFF = int(ChannelStatus.OVERTEMP_CUTOFF | ChannelStatus.HEATER_DISABLED)
+#: The firmware's uncommanded-heat watch (firmware/PROTOCOL.md): 4 s settle, 5 degC, 1/16 degC per 7.5 s.
+BOARD_HEAT_WATCH = HeatWatchBounds(settle_s=4.0, rise_c=5.0, track_c_per_s=1 / 16 / 7.5)
 # Quantising a reading to the converter's step, as round(x / step) * step does, without a call: adding and
 # taking away 1.5 * 2**52 leaves x rounded half-to-even to an integer (the float grid there is 1 apart), exactly
 # for |x| < 2**51 steps (a reading of 1e14 degC); tests/rig/test_sim_speed_paths.py holds it to round().
@@ -126,8 +135,7 @@ class SensorNoise:
     BLOCK: ClassVar[int] = 4096
 
     def __init__(self, seed_material: str, spike_prob: float) -> None:
-        # A string seed (the bundle's name in it) hashed to the generator's entropy: the same material gives the
-        # same stream in every run, different material an independent one.
+        # A string seed (the bundle's name in it) hashed to the generator's entropy: the same stream for it.
         entropy = int.from_bytes(hashlib.sha256(seed_material.encode()).digest(), "big")
         self._gen = np.random.Generator(np.random.PCG64(entropy))
         self._buf: list[float] = []
@@ -206,6 +214,10 @@ class SimulatedRig:
         # In the lift the limb moves freely: no force plate, the tip travels instead.
         self.lift = LiftLoad(lift) if lift is not None else None
         self._stuck: dict[int, float] = {}
+        # The board's uncommanded-heat watch and supply cut (only while a MOSFET fault is injected, or it is cut).
+        self._board_watch = UncommandedHeatWatch(n_channels, self._t, BOARD_HEAT_WATCH)
+        self._supply_cut = False
+        self._last_temps: tuple[float, ...] = ()
         self._reset_handled: set[int] = set()  # id() of board_reset faults already applied
         self._rebooted = False  # a board reset happened: LinkLost until reconnect()
         self._seq = 0
@@ -231,7 +243,6 @@ class SimulatedRig:
             },
         )
 
-    # --- Rig protocol -------------------------------------------------------------------------------
     @property
     def info(self) -> RigInfo:
         return self._info
@@ -308,7 +319,7 @@ class SimulatedRig:
                 reading = self._stuck.setdefault(i, reading)
             temps_l.append(reading)
             flags_l.append(flag)
-        temps, flags = tuple(temps_l), tuple(flags_l)
+        temps, flags = tuple(temps_l), self._watch_uncommanded(tuple(temps_l), flags_l)
         (z,) = noise_src.normals(1)
         force = self._wire_force() if self.lift is None else 0.0
         force += z * p.force_noise_n
@@ -327,8 +338,23 @@ class SimulatedRig:
             status |= _FORCE_SATURATED
         if self._watchdog_tripped:
             status |= _WATCHDOG_HEAT_EXPIRED
+        if self._supply_cut:
+            status |= _SUPPLY_OFF
         self._seq += 1
         return Sample(self._t, temps, force, flags, status, self._seq)
+
+    def _watch_uncommanded(self, temps: tuple[float, ...], flags: list[int]) -> tuple[int, ...]:
+        """The board's watch (a MOSFET fault): heat with the duty at 0, or a wire at the cut-off, cuts the supply."""
+        if self._active("mosfet_stuck") is not None or self._supply_cut:
+            self._last_temps, watch = temps, self._board_watch
+            hot = [i for i, t in enumerate(temps) if t >= FIRMWARE_CUTOFF_C]
+            if watch.update(self._t, self._commanded_applied(), temps) is not None or hot:
+                self._supply_cut = True
+            for i in hot:
+                flags[i] |= _OVERTEMP_OFF
+            for i in watch.latched():
+                flags[i] |= _UNCOMMANDED_OFF
+        return tuple(flags)
 
     def set_duties(self, duties: Sequence[float]) -> None:
         with self._lock:  # every period: one frame, and no comprehension unless a duty needs clamping
@@ -373,7 +399,6 @@ class SimulatedRig:
         self.all_off()
         self.closed = True
 
-    # --- simulation extras ---------------------------------------------------------------------------
     @property
     def applied_duties(self) -> tuple[float, ...]:
         """What the heaters are actually doing (after the watchdog and the sensor rules), for tests and the
@@ -443,11 +468,19 @@ class SimulatedRig:
     def clear_faults(self, release_temperature_latches: bool = False) -> None:
         """Like the board's CLEAR_FAULT: reset the latched watchdog trip. Injected faults stay.
 
-        The simulated board keeps no temperature latch of its own, so ``release_temperature_latches`` changes nothing.
+        With ``release_temperature_latches`` (the operator's acknowledgement) the uncommanded-heat latches of the
+        wires back near their reading before the rise are released, and the supply with the last of them.
         """
         self._watchdog_tripped = False
+        if release_temperature_latches and self._supply_cut:
+            watch = self._board_watch
+            for i in watch.latched():
+                if i < len(self._last_temps) and watch.back_near_reference(i, self._last_temps[i]):
+                    watch.release(i, self._t)
+            self._supply_cut = bool(watch.latched())
 
     def remove_injected_faults(self) -> None:
+        self._board_watch, self._supply_cut = UncommandedHeatWatch(len(self.wires), self._t, BOARD_HEAT_WATCH), False
         self.faults.clear()
         self._stuck.clear()
         self._reset_handled.clear()
@@ -524,7 +557,6 @@ class SimulatedRig:
                 dt = t_s - self._t
             self._duties = [0.0] * len(self.wires)
             self._watchdog_tripped = True
-        # Without faults and with straight wiring the wires get the commanded duties as they are.
         duties = self._duties if self._identity_map and not self.faults else self._wire_duties()
         for w, u in zip(self.wires, duties):
             if u != 0.0 or not w.at_rest:
@@ -534,6 +566,15 @@ class SimulatedRig:
         self._t = t_s
 
     def _wire_duties_applied(self) -> list[float]:
+        """Per channel what the heater does: a stuck MOSFET at full power until the supply is cut."""
+        duties = self._commanded_applied()
+        if self._supply_cut:
+            return [0.0] * len(duties)
+        if self.faults and self._active("mosfet_stuck") is not None:
+            return [1.0 if self._active("mosfet_stuck", i) is not None else d for i, d in enumerate(duties)]
+        return duties
+
+    def _commanded_applied(self) -> list[float]:
         """Per channel: the firmware switches off a wire whose sensor is open or missing, and every wire on reset."""
         if not self.faults:
             return self._duties
