@@ -20,6 +20,7 @@ INTERRUPTED_MESSAGE = "smatui: interrupted (Ctrl+C): heaters off, nothing more w
 try:
     from .. import __version__
     from . import calibrate, camera_calib, campaign, demo, drill, export, import_, report, run, sessions, tare, track
+    from .alarm import add_parser as _clear_faults  # smatui clear-faults
     from .common import (
         DEFAULT_SESSIONS,
         EXIT_OK,
@@ -64,6 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", parser_class=OneLineParser)
     for module in SUBCOMMANDS:
         module.add_parser(sub)
+    _clear_faults(sub)
     return parser
 
 

@@ -6,6 +6,7 @@ import json
 import sys
 from pathlib import Path
 
+from .alarm import alarm_after_run
 from .common import (
     EXIT_OK,
     EXIT_RUN_FAILED,
@@ -143,7 +144,7 @@ def _record_run(args, plan, rig, clock, params, path):
             Interlock(plan.session_metadata, plan.interlock_warning),
         )
         with stop_on_signals(holder):
-            return run_calibration(
+            ran = run_calibration(
                 rig,
                 clock,
                 path,
@@ -156,6 +157,9 @@ def _record_run(args, plan, rig, clock, params, path):
                 room_temp_c=args.room_temp_c,
                 extra_metadata=plan.session_metadata or None,
             )
+        if holder.loop is not None:
+            alarm_after_run(rig, clock, holder.loop.result)
+        return ran
     except (RigError, SessionError) as exc:  # refused before the loop heated anything
         raise UsageError(str(exc)) from None
     except CalibrationError as exc:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ..core.clock import HasSpeed
 from ..core.status import RunStatus
+from .alarm import alarm_after_run
 from .common import (
     EXIT_OK,
     EXIT_RUN_FAILED,
@@ -230,6 +231,7 @@ def _run_fatigue(args, registry, plan, path: Path, held) -> int:
         _check_space(args, session.spec, session.rig)
         _announce(args, session)
         outcome = _run_session(session, holder)
+        alarm_after_run(session.rig, session.clock, outcome.result)
     finally:
         session.rig.close()
     problem = _registry_problem(outcome)
@@ -302,6 +304,7 @@ def _run_resumed_held(args, registry, plan, path: Path, held) -> int:
             warn(problem)
         _announce(args, session)
         outcome = _run_session(session, holder)
+        alarm_after_run(rig, session.clock, outcome.result)
     finally:
         rig.close()
     if outcome.registry_problem:
@@ -338,6 +341,7 @@ def cmd_run_lift(args, registry, plan, path: Path, held) -> int:
         _check_space(args, session.spec, session.rig)
         _announce(args, session)
         outcome = _run_session(session, holder, refused=(ValueError,))
+        alarm_after_run(session.rig, session.clock, outcome.result)
     finally:
         session.rig.close()
     problem = _registry_problem(outcome)
