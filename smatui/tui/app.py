@@ -19,6 +19,7 @@ from textual.command import DiscoveryHit, Hit, Provider
 
 from ..core.errors import SmatuiError
 from ..store.bundles import BundleRegistry
+from .alarm import AlarmBanner, HeatAlarm
 from .layout import HORIZONTAL_BREAKPOINTS, VERTICAL_BREAKPOINTS
 from .screens.dialogs import ConfirmDialog
 from .screens.help import HelpScreen
@@ -74,6 +75,8 @@ class SmaApp(App):
         Binding("f2", "heat_off", "HEAT OFF", priority=True),
         Binding("f1,question_mark", "help", "Help"),
         Binding("ctrl+q", "quit", "Quit", priority=True),
+        # The uncommanded-heat banner's one key (tui/alarm.py); the banner says it, the footer keeps its room.
+        Binding("f3", "acknowledge_alarm", "Acknowledge alarm", show=False, priority=True),
     ]
 
     def __init__(self, settings: TuiSettings | None = None) -> None:
@@ -88,11 +91,13 @@ class SmaApp(App):
         self.runners: list = []
         self.selected_bundle: str | None = None
         self._rig_closed = False
+        self.heat_alarm = HeatAlarm()
 
     def on_mount(self) -> None:
         from .screens.home import HomeScreen
 
         self.push_screen(HomeScreen())
+        self.set_interval(0.5, self.refresh_alarm)
         if self.settings.offer_resume:
             self.look_for_stopped_runs(asked=False)
         # Import the step screens (scipy, plotext) in the background so the first key press is quick; wait a
@@ -280,6 +285,37 @@ class SmaApp(App):
             ),
             answer,
         )
+
+    # --- the uncommanded-heat alarm (tui/alarm.py) -----------------------------------------------------
+    def raise_heat_alarm(self, message: str) -> None:
+        """A wire heats with its duty at 0: every heater off, and the banner on the screen now."""
+        if not self.heat_alarm.active:
+            self.stop_heating("uncommanded heat: " + message)
+        self.heat_alarm.raise_alarm(message)
+        self.refresh_alarm()
+
+    def action_acknowledge_alarm(self) -> None:
+        self.heat_alarm.acknowledge()
+        self.refresh_alarm()
+
+    def refresh_alarm(self) -> None:
+        """The banner on the active screen while the alarm lasts; gone once acknowledged and cool (the latches
+        released, with the rig free)."""
+        alarm = self.heat_alarm
+        if alarm.active and alarm.acknowledged and alarm.cool and self.rig_lock.acquire(blocking=False):
+            try:
+                alarm.try_release(self.rig)
+            finally:
+                self.rig_lock.release()
+        if not alarm.active:
+            for screen in self.screen_stack:
+                screen.query(AlarmBanner).remove()
+            return
+        banners = self.screen.query(AlarmBanner)
+        if banners:
+            banners.first().update(alarm.text())
+        else:
+            self.screen.mount(AlarmBanner(alarm.text()))
 
     def stop_heating(self, reason: str) -> None:
         """Every heater off now, from any screen: running procedures stop (heaters off at their next period)

@@ -9,7 +9,9 @@ from __future__ import annotations
 from textual.binding import Binding
 from textual.screen import Screen
 
+from ...control.heat_alarm import uncommanded_fault
 from ...procedures.bench import bundle_on_rig
+from ..alarm import events_of
 from ..layout import fit_to_terminal
 from ..messages import ProcedureFinished
 from ..runner import ProcedureRunner
@@ -79,6 +81,9 @@ class StepScreen(Screen):
         if self._tick is not None:
             self._tick.stop()
             self._tick = None
+        message_text = uncommanded_fault(events_of(message.result))
+        if message_text is not None:
+            self.app.raise_heat_alarm(message_text)
         for bar in self.query(RigBar):
             bar.poll()  # the rig is free again: live readings from the rig itself (a wire cooling after an abort)
         self.procedure_finished(message)

@@ -17,6 +17,7 @@ from ...rig.base import LinkLost, RigError
 from ...rig.capabilities import Reconnects, applied_duties
 from ...store.catalog import recent_sessions
 from ...store.session import SessionError
+from ..alarm import MeasuredHeat
 from ..layout import fit_to_terminal
 
 NEXT_STEP = {
@@ -83,6 +84,7 @@ class HomeScreen(Screen):
         yield Footer(compact=True)  # compact: every key, HEAT OFF included, fits at 80 columns
 
     def on_mount(self) -> None:
+        self._measured = MeasuredHeat()
         t = self.query_one("#bundles", DataTable)
         t.add_columns("Bundle", "State", "Cycles done", "Highest T_SET", "Sessions", "Checks", "Model", "Registered")
         s = self.query_one("#sessions", DataTable)
@@ -116,6 +118,7 @@ class HomeScreen(Screen):
             )
             return
         if not app.rig_lock.acquire(blocking=False):
+            self._measured.reset()
             self.query_one("#rig-status", Static).update(head + "\n[$warning]a procedure is using the rig[/]")
             return
         try:
@@ -128,6 +131,10 @@ class HomeScreen(Screen):
             )
             duties = applied_duties(app.rig)
             heat = "heaters off" if duties is None or not any(duties) else "[$error]heating[/]"
+            uncommanded = self._measured.observe(app, app.clock.now(), s)  # nobody commands heat here
+            if uncommanded:
+                wires = ", ".join(str(i + 1) for i in uncommanded)
+                heat = f"[$error]wire {wires} heating with duty 0[/] (commanded: heaters off)"
             line = f"{temps}   force {s.force_n:+.3f} N   {heat}"
         except LinkLost as exc:
             line = f"[$error]link lost: {exc}[/]"
@@ -147,6 +154,7 @@ class HomeScreen(Screen):
 
     _reconnecting = False
     _link_error = ""
+    _measured = MeasuredHeat()  # replaced per screen in on_mount
 
     def _reconnect(self, reconnect) -> None:
         """In a thread: a handshake can take seconds, the screen keeps drawing. The live view resumes after."""

@@ -3,6 +3,8 @@
 While no procedure holds the rig it reads the rig itself at the settings' poll rate (and lets an idle
 simulated clock move on, so a wire seen cooling keeps cooling). While a procedure runs, the screen
 hands it the run's latest control step instead, so the line never freezes on an old value.
+The heater state is the measured one too: reading the rig itself (nobody commands heat then) it watches every
+wire (tui/alarm.py's MeasuredHeat), and a wire that warms by itself reads "wire 2 heating with duty 0".
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from ...control.records import StepRecord
 from ...procedures import bench
 from ...rig.base import RigError
 from ...rig.capabilities import applied_duties
+from ..alarm import MeasuredHeat
 
 
 @dataclass(frozen=True)
@@ -25,6 +28,7 @@ class RigReading:
     force_n: float
     heating: bool
     source: str  # "rig" (read now) or "run" (the running procedure's latest step)
+    uncommanded: tuple[int, ...] = ()  # wires (0-based) heating with duty 0, as measured
 
 
 def advance_idle_clock(clock, poll_hz: float) -> None:
@@ -46,6 +50,7 @@ class RigBar(Static):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(markup=False, **kwargs)  # an error text may hold brackets
+        self.measured = MeasuredHeat()
 
     def on_mount(self) -> None:
         self.poll()
@@ -56,6 +61,7 @@ class RigBar(Static):
     def poll(self) -> None:
         app = self.app
         if not app.rig_lock.acquire(blocking=False):
+            self.measured.reset()  # someone else drives the rig: its duties are not 0
             return  # a procedure holds the rig: its screen calls show_step
         try:
             advance_idle_clock(app.clock, app.settings.rig_poll_hz)
@@ -63,7 +69,8 @@ class RigBar(Static):
             duties = applied_duties(app.rig)
             heating = bool(duties) and any(duties)
             self.error = ""
-            self.reading = RigReading(tuple(s.temps_c), s.force_n, heating, "rig")
+            uncommanded = tuple(self.measured.observe(app, app.clock.now(), s))
+            self.reading = RigReading(tuple(s.temps_c), s.force_n, heating, "rig", uncommanded)
         except RigError as exc:
             self.error = str(exc)
         finally:
@@ -71,6 +78,7 @@ class RigBar(Static):
 
     def show_step(self, record) -> None:
         """The running procedure's latest step: a control step (with its duty u) or a bare rig sample."""
+        self.measured.reset()
         if isinstance(record, StepRecord):
             heating = record.u > 0
         else:  # a check's rig sample carries no duty
@@ -87,7 +95,7 @@ class RigBar(Static):
 
     def _draw(self) -> None:
         r = self.reading
-        self.set_class(bool(self.error), "-error")
+        self.set_class(bool(self.error) or (r is not None and bool(r.uncommanded)), "-error")
         self.set_class(r is not None and r.heating and not self.error, "-heating")
         if self.error:
             self.update(f"rig: not answering ({self.error})")
@@ -96,4 +104,8 @@ class RigBar(Static):
             self.update("rig: -")
             return
         temps = "  ".join(f"ch{i} {t:5.1f}" if math.isfinite(t) else f"ch{i} fault" for i, t in enumerate(r.temps_c))
+        if r.uncommanded:  # measured next to commanded: every duty is 0 here
+            wires = ", ".join(str(i + 1) for i in r.uncommanded)
+            self.update(f"rig: {temps} degC   wire {wires} heating with duty 0 (commanded: heaters off)")
+            return
         self.update(f"rig: {temps} degC   force {r.force_n:+.3f} N   {'HEATING' if r.heating else 'heaters off'}")
