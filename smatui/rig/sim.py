@@ -31,11 +31,11 @@ from typing import ClassVar, cast
 import numpy as np
 from mypy_extensions import mypyc_attr
 
-from ..control.heat_watch import HeatWatchBounds, UncommandedHeatWatch
 from ..core.clock import Clock, VirtualClock
 from ..core.limits import FIRMWARE_CUTOFF_C
 from ..core.model import ThermalModel
 from .base import ChannelStatus, LinkLost, RigError, RigInfo, RigStatus, Sample, clamp_duty
+from .board_watch import BoardHeatWatch
 from .plant import LiftLoad, LiftParams, PlantParams, WirePlant, draw_bundle
 
 FAULT_KINDS = (
@@ -62,8 +62,6 @@ _WATCHDOG_HEAT_EXPIRED = int(RigStatus.WATCHDOG_TRIPPED | RigStatus.HEAT_EXPIRED
 _UNCOMMANDED_OFF = int(ChannelStatus.UNCOMMANDED_HEAT | ChannelStatus.HEATER_DISABLED)
 _SUPPLY_OFF = int(RigStatus.SUPPLY_OFF)
 _OVERTEMP_OFF = int(ChannelStatus.OVERTEMP_CUTOFF | ChannelStatus.HEATER_DISABLED)
-#: The firmware's uncommanded-heat watch (firmware/PROTOCOL.md): 4 s settle, 5 degC, 1/16 degC per 7.5 s.
-BOARD_HEAT_WATCH = HeatWatchBounds(settle_s=4.0, rise_c=5.0, track_c_per_s=1 / 16 / 7.5)
 # Quantising a reading to the converter's step, as round(x / step) * step does, without a call: adding and
 # taking away 1.5 * 2**52 leaves x rounded half-to-even to an integer (the float grid there is 1 apart), exactly
 # for |x| < 2**51 steps (a reading of 1e14 degC); tests/rig/test_sim_speed_paths.py holds it to round().
@@ -215,7 +213,7 @@ class SimulatedRig:
         self.lift = LiftLoad(lift) if lift is not None else None
         self._stuck: dict[int, float] = {}
         # The board's uncommanded-heat watch and supply cut (only while a MOSFET fault is injected, or it is cut).
-        self._board_watch = UncommandedHeatWatch(n_channels, self._t, BOARD_HEAT_WATCH)
+        self._board_watch = BoardHeatWatch(n_channels, self._t)
         self._supply_cut = False
         self._last_temps: tuple[float, ...] = ()
         self._reset_handled: set[int] = set()  # id() of board_reset faults already applied
@@ -348,12 +346,13 @@ class SimulatedRig:
         if self._active("mosfet_stuck") is not None or self._supply_cut:
             self._last_temps, watch = temps, self._board_watch
             hot = [i for i, t in enumerate(temps) if t >= FIRMWARE_CUTOFF_C]
-            if watch.update(self._t, self._commanded_applied(), temps) is not None or hot:
+            if watch.update(self._t, self._commanded_applied(), temps) or hot:
                 self._supply_cut = True
             for i in hot:
                 flags[i] |= _OVERTEMP_OFF
-            for i in watch.latched():
-                flags[i] |= _UNCOMMANDED_OFF
+            for i, latched in enumerate(watch.latched):
+                if latched:
+                    flags[i] |= _UNCOMMANDED_OFF
         return tuple(flags)
 
     def set_duties(self, duties: Sequence[float]) -> None:
@@ -473,14 +472,11 @@ class SimulatedRig:
         """
         self._watchdog_tripped = False
         if release_temperature_latches and self._supply_cut:
-            watch = self._board_watch
-            for i in watch.latched():
-                if i < len(self._last_temps) and watch.back_near_reference(i, self._last_temps[i]):
-                    watch.release(i, self._t)
-            self._supply_cut = bool(watch.latched())
+            self._board_watch.release(self._t, self._last_temps)
+            self._supply_cut = any(self._board_watch.latched)
 
     def remove_injected_faults(self) -> None:
-        self._board_watch, self._supply_cut = UncommandedHeatWatch(len(self.wires), self._t, BOARD_HEAT_WATCH), False
+        self._board_watch, self._supply_cut = BoardHeatWatch(len(self.wires), self._t), False
         self.faults.clear()
         self._stuck.clear()
         self._reset_handled.clear()
