@@ -376,4 +376,6 @@ def run_app(
         app.shutdown_rig("the program is closing")
         for s, h in old.items():
             signal.signal(s, h)
+        if app.heat_alarm.active:  # the screen is gone: the alarm stays on stderr
+            print(f"smatui: {app.heat_alarm.text().splitlines()[0]} ({app.heat_alarm.message})", file=sys.stderr)
     return int(status or 0)
