@@ -13,7 +13,7 @@ from smatui.tui.app import SmaApp
 from smatui.tui.screens.dialogs import ConfirmDialog
 from smatui.tui.widgets.rig_bar import RigBar
 
-from .conftest import RigBox, make_settings, register, text
+from .conftest import RigBox, make_settings, register, text, wait_for
 
 STUCK = [Fault("mosfet_stuck", channel=1, at_s=1.0)]
 
@@ -85,3 +85,19 @@ async def test_no_alarm_without_the_fault(tmp_path):
             bar.poll()
         await pilot.pause()
         assert "heaters off" in text(bar) and not app.heat_alarm.active and not app.screen.query(AlarmBanner)
+
+
+async def test_a_run_that_ends_with_uncommanded_heat_raises_the_banner(tmp_path):
+    register(tmp_path)
+    box = RigBox(faults=[Fault("mosfet_stuck", channel=2, at_s=20.0)])
+    app = SmaApp(make_settings(tmp_path, box))
+    async with app.run_test(size=(80, 24)) as pilot:
+        app.open_step("fatigue", "B01")
+        await pilot.pause()
+        screen = app.screen
+        screen.query_one("#controller").value = "C2"
+        screen.query_one("#cycles").value = "2"
+        await pilot.pause()
+        await pilot.press("ctrl+s")
+        await wait_for(pilot, lambda: app.heat_alarm.active, what="the alarm")
+        assert "wire 3 heating with duty 0" in text(_banner(app))
