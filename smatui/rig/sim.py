@@ -11,6 +11,9 @@ does not). Faults can be injected, the same set the emulator has where a simulat
 - ``i2c_stuck``: the bus hangs: every wire SENSOR_MISSING and off for ``duration_s`` (the board clocks it free);
 - ``load_cell_stuck``: the HX711 data line is stuck: force NaN, FORCE_STUCK;
 - ``force_saturation``, ``lost_link``;
+- ``weak_supply``: every wire gets ``scale`` of its heating power (a sagging supply, a bad connector);
+- ``tc_swapped``: the thermocouples of ``channel`` and ``other`` (default the next channel) sit on each other's wire;
+- ``tc_reversed``: the thermocouple's leads are reversed: it reads 2 * room - wire, falling as the wire heats;
 - ``board_reset``: every heater off, RESET_SEEN, and LinkLost on every call until ``reconnect()``.
 
 A serial flood has no meaning without a serial link; it is drilled on the emulated rig. ``true_temp_c``
@@ -45,6 +48,9 @@ FAULT_KINDS = (
     "force_saturation",
     "lost_link",
     "board_reset",
+    "weak_supply",
+    "tc_swapped",
+    "tc_reversed",
 )
 _OPEN_KINDS = ("open_tc", "tc_open")
 DETACHED_NOISE_C = 0.25  # what a loose junction reads around room temperature
@@ -104,10 +110,14 @@ class Fault:
     channel: int = 0
     at_s: float = 0.0  # rig time at which the fault starts
     duration_s: float | None = None  # None: until removed
+    scale: float = 1.0  # weak_supply: the share of the heating power left
+    other: int | None = None  # tc_swapped: the channel whose thermocouple changes place (None: the next one)
 
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
             raise ValueError(f"unknown fault '{self.kind}': use one of {', '.join(FAULT_KINDS)}")
+        if not 0.0 <= self.scale <= 1.0:
+            raise ValueError(f"fault scale {self.scale} is outside 0..1")
         if self.duration_s is not None and not self.duration_s > 0:
             raise ValueError(f"fault duration {self.duration_s} s must be positive (or None for until removed)")
 
@@ -291,13 +301,16 @@ class SimulatedRig:
         temps_l, flags_l = [], []
         bus_stuck = self._active("i2c_stuck") is not None
         noise_src = self._noise
-        for i, wire in enumerate(wires):
+        for i in range(len(wires)):
             # One normal per thermocouple whatever it reads: without an active fault, the fast path's numbers.
             (z,) = noise_src.normals(1)
             if self._active("detached_tc", i) is not None:
                 reading = p.t_room_c + z * DETACHED_NOISE_C
             else:
-                reading = wire.state.tc_c + z * p.tc_noise_c
+                tc = wires[self._tc_wire(i)].state.tc_c
+                if self._active("tc_reversed", i) is not None:
+                    tc = 2.0 * p.t_room_c - tc
+                reading = tc + z * p.tc_noise_c
             reading = round(reading / p.tc_step_c) * p.tc_step_c
             flag = 0
             if bus_stuck:
@@ -541,8 +554,20 @@ class SimulatedRig:
             return [0.0] * len(self._duties)
         return [0.0 if self._open(i) else d for i, d in enumerate(self._duties)]
 
+    def _tc_wire(self, channel: int) -> int:
+        """The wire whose temperature thermocouple ``channel`` reads (another one when they are swapped)."""
+        for f in self.faults:
+            if f.kind == "tc_swapped" and self._active("tc_swapped", f.channel) is f:
+                other = f.other if f.other is not None else (f.channel + 1) % len(self.wires)
+                if channel in (f.channel, other):
+                    return other if channel == f.channel else f.channel
+        return channel
+
     def _wire_duties(self) -> list[float]:
         duties = self._wire_duties_applied()
+        weak = self._active("weak_supply")
+        if weak is not None:  # the heating power, not the PWM: the board still switches the duty it was sent
+            duties = [d * weak.scale for d in duties]
         if self._identity_map:
             return duties
         wire_duty = [0.0] * len(self.wires)

@@ -105,3 +105,29 @@ def test_fault_kinds_and_bad_values():
         Fault("serial_flood")
     with pytest.raises(ValueError, match="duration"):
         Fault("i2c_stuck", duration_s=0)
+
+
+def test_weak_supply_heats_with_a_share_of_the_power():
+    clock, rig = make()
+    run(clock, rig, 2.0, duties=[0.5, 0, 0, 0])
+    full = rig.true_temp_c(0) - rig.params.t_room_c
+    clock, rig = make(faults=[Fault("weak_supply", scale=0.5)])
+    run(clock, rig, 2.0, duties=[0.5, 0, 0, 0])
+    assert rig.true_temp_c(0) - rig.params.t_room_c == pytest.approx(full / 2, rel=0.1)
+    assert rig.applied_duties[0] == 0.5  # the board still switches the duty it was sent
+    with pytest.raises(ValueError):
+        Fault("weak_supply", scale=1.5)
+
+
+def test_swapped_thermocouples_read_each_others_wire():
+    clock, rig = make(faults=[Fault("tc_swapped", 0, other=2)])
+    s = run(clock, rig, 3.0, duties=[0.5, 0, 0, 0])[-1]
+    assert abs(s.temps_c[0] - rig.params.t_room_c) < 1.5
+    assert s.temps_c[2] > rig.params.t_room_c + 40 and abs(s.temps_c[1] - rig.params.t_room_c) < 1.5
+
+
+def test_a_reversed_thermocouple_falls_as_its_wire_heats():
+    clock, rig = make(faults=[Fault("tc_reversed", 0)])
+    s = run(clock, rig, 3.0, duties=[0.5, 0, 0, 0])[-1]
+    assert s.temps_c[0] == pytest.approx(2 * rig.params.t_room_c - rig.wires[0].state.tc_c, abs=1.0)
+    assert s.temps_c[0] < rig.params.t_room_c - 40
