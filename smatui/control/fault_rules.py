@@ -9,7 +9,10 @@ when two rules hold at once, the earlier one is the fault reported.
     FirmwareCutoff      firmware_cutoff  the board switched the channel off
     BoardWatchdog       watchdog         the board's link watchdog switched every heater off
     StaleTelemetry      stale_data       no fresh telemetry for ``stale_after_s``
-    ReadingIgnoresHeat  tc_detached      the reading does not respond to the heat (sensor_stuck when it is frozen)
+    ReadingIgnoresHeat  tc_detached      the reading does not respond to the heat (sensor_stuck when it is frozen;
+                        weak_heating, tc_swapped, tc_reversed when the readings name the cause: control/heat_rise.py)
+    NoRiseUnderHeat     tc_detached      without a model (calibration): heat in, no rise (control/heat_rise.py;
+                        the same causes named)
     OverTemperature     overtemp         above the loop's limit (the hard limit, or T_SET plus the margin)
     FrozenReading       sensor_stuck     the same reading for ``stuck_after_s`` while heating
     ForceSaturated      force_fault      the load cell at full scale for ``force_saturated_after_s``
@@ -33,6 +36,7 @@ from typing import Final
 from ..core.faults import FaultRecord
 from ..rig.base import SENSOR_FAULT_BITS, ChannelStatus, LinkLost, RigStatus, Sample
 from .generators import GeneratorStep
+from .heat_rise import WEAK_HEATING, HeatRiseWatch, cause_record, name_cause, weak_heating_text
 from .loop_watchdog import LoopWatchdog
 from .plausibility import ResponseMonitor
 
@@ -163,10 +167,13 @@ class ReadingIgnoresHeat(FaultRule):
 
     def __init__(self, response: ResponseMonitor) -> None:
         self.response = response
+        self.first: tuple[float, ...] | None = None  # the run's first readings, for the cause
 
     def check(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
         response = self.response
         temp = p.temp
+        if self.first is None:
+            self.first = sample.temps_c
         if not response.detached_now(temp):
             return None
         ch = p.channel
@@ -177,14 +184,31 @@ class ReadingIgnoresHeat(FaultRule):
                 f"channel {ch} has read exactly {temp:.2f} degC for {frozen_s:.1f} s while heating",
                 "check the thermocouple amplifier",
             )
-        return FaultRecord(
-            "tc_detached",
-            f"channel {ch} reads {temp:.1f} degC, {response.deficit_c:.0f} degC below what the heat put in must "
-            f"give (bound {response.check.bound_c:.0f} degC): the thermocouple has probably come off "
-            "the wire",
-            "check its bond, then restart the run",
-            sep="; ",
-        )
+        deficit, heating = response.deficit_c, response.heating_c
+        responded = deficit <= (1.0 - 0.2) * heating  # it rose by a fifth of the heater's part or more
+        cause = name_cause(ch, sample.temps_c, self.first, responded)
+        share = f"{100 * (heating - deficit) / heating:.0f} % of " if responded else ""
+        why = f"{deficit:.0f} degC below {share}what the model says (bound {response.check.bound_c:.0f} degC)"
+        return cause_record(cause, ch, sample.temps_c, self.first, why)
+
+
+class NoRiseUnderHeat(FaultRule):
+    """Without a model (calibration, a run before one exists): heat in must raise the reading
+    (control/heat_rise.py's bound). ``tc_detached``, or the cause the readings name."""
+
+    def __init__(self, period_s: float) -> None:
+        self.watch = HeatRiseWatch(period_s)
+        self.first: tuple[float, ...] | None = None
+
+    def check(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
+        w = self.watch
+        if self.first is None:
+            self.first = sample.temps_c
+        if not w.update(p.temp, p.last_u):
+            return None
+        why = f"risen {w.rise_c:.1f} degC, the heat must give at least {w.bound_c:.0f} degC"
+        cause = name_cause(p.channel, sample.temps_c, self.first, w.responded)
+        return cause_record(cause, p.channel, sample.temps_c, self.first, why)
 
 
 class OverTemperature(FaultRule):
@@ -303,16 +327,20 @@ def period_rules(
     force_saturated_after_s: float,
     warn: Warn,
     force_lost_after_s: float | None,
+    rise_period_s: float | None = None,
 ) -> list[FaultRule]:
     """The rules of one run, in the order the loop applies them (the module docstring lists them).
 
     The numbers are the loop's (``LoopConfig``). ``ReadingIgnoresHeat`` only with a response monitor,
+    ``NoRiseUnderHeat`` with ``rise_period_s`` (the loop's period, for a run without a response monitor),
     ``ForceLost`` only for a run that needs force (``force_lost_after_s`` not None); the loop appends
     ``LoopStalled`` when it starts its watchdog.
     """
     rules: list[FaultRule] = [SensorFault(), FirmwareCutoff(), BoardWatchdog(), StaleTelemetry(stale_after_s)]
     if response is not None:
         rules.append(ReadingIgnoresHeat(response))
+    if rise_period_s is not None:
+        rules.append(NoRiseUnderHeat(rise_period_s))
     rules.append(OverTemperature(overtemp_limit_c))
     rules.append(FrozenReading(stuck_after_s))
     rules.append(ForceSaturated(force_saturated_after_s, warn))
@@ -332,10 +360,18 @@ def check_channel_count(sample: Sample, n_channels: int) -> None:
         )
 
 
-def generator_timeout(step: GeneratorStep) -> FaultRecord:
+def generator_timeout(step: GeneratorStep, weak_gain: float = math.nan) -> FaultRecord:
     """The generator gave up on a phase (``step.timeout``): ``heat_timeout``, the setpoint was never reached, or
-    ``cool_timeout``, the wire never cooled down."""
+    ``cool_timeout``, the wire never cooled down. A heat timeout with the readings showing only ``weak_gain`` of
+    the model's heating (a number: the loop passes it when below its bound) is ``weak_heating``."""
     timeout = step.timeout or ""
+    if timeout == "heat_timeout" and weak_gain == weak_gain:
+        return FaultRecord(
+            WEAK_HEATING,
+            f"cycle {step.cycle}: the setpoint was never reached; " + weak_heating_text(-1, 0, weak_gain),
+            "restart the run once the heater heats as calibrated",
+            sep="; ",
+        )
     what = "the setpoint was never reached" if timeout == "heat_timeout" else "the wire never cooled down"
     return FaultRecord(
         timeout,

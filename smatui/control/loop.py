@@ -26,6 +26,7 @@ from ..rig.capabilities import applied_duties
 from ..store.session import SessionWriteError, SessionWriter
 from .fault_rules import FaultRule, LoopStalled, PeriodFacts, check_channel_count, generator_timeout, period_rules
 from .generators import GeneratorStep, InputGenerator
+from .heat_rise import WEAK_GAIN, weak_heating_text
 from .listener import RunListener
 from .loop_watchdog import DEFAULT_MARGIN_S, LoopWatchdog
 from .plausibility import CycleModelError, ResponseCheck, ResponseMonitor
@@ -50,6 +51,13 @@ class LoopConfig:
     # A thread switches every heater off when a period is late by more than this (wall seconds; real clocks only).
     loop_watchdog_margin_s: float | None = DEFAULT_MARGIN_S
     check_response: bool = True  # fault when the reading does not respond to the heat (see control/plausibility.py)
+    # Without a response monitor (no model, as in calibration): heat in must raise the reading (control/heat_rise.py).
+    check_rise: bool = True
+    # A cycle whose hold's highest reading stays this far below T_SET is flagged (CycleSummary.hold_below_set).
+    hold_reach_c: float = 2.0
+    # A cycle whose readings show less than this share of the model's heating warns ``weak_heating`` (once a run),
+    # and a setpoint never reached is reported as weak heating (control/heat_rise.py).
+    weak_gain: float = WEAK_GAIN
     free_run_rmse_c: float | None = None  # the model's measured free-run error, which sets the response bound
     keep_lateness: bool = False  # keep every period's lateness in RunResult (benchmarks)
 
@@ -135,6 +143,7 @@ class ControlLoop:
             else None
         )
         self._model_error = CycleModelError(model) if model is not None else None
+        self._weak_warned = False
         self._watchdog: LoopWatchdog | None = None
         # The fault rules (control/fault_rules.py), applied in this order every period; run() adds the stall rule.
         self._facts = PeriodFacts(config.channel, config.period_s)
@@ -146,6 +155,7 @@ class ControlLoop:
             force_saturated_after_s=config.force_saturated_after_s,
             warn=self._event,
             force_lost_after_s=config.force_lost_after_s if config.force_required else None,
+            rise_period_s=config.period_s if self._response is None and config.check_rise else None,
         )
         # A session writer's row buffer takes each period's row directly (a compiled call, see store/rows.py);
         # any other writer gets append_sample.
@@ -358,8 +368,10 @@ class ControlLoop:
             self._safe_off()
             self._record(sample, t, 0.0, 0.0, False, step.cycle, step.phase, lateness)
             if step.timeout:
-                self._fault(t, generator_timeout(step))
-                return RunStatus.FAULT, f"{step.timeout} in cycle {step.cycle}"
+                gain = self._model_error.heating_gain() if self._model_error is not None else math.nan
+                timeout = generator_timeout(step, gain if gain < self.config.weak_gain else math.nan)
+                self._fault(t, timeout)
+                return RunStatus.FAULT, f"{timeout.kind} in cycle {step.cycle}"
             return RunStatus.COMPLETED, f"{self._result.cycles_completed} cycles"
 
         if self.supervisor is not None:
@@ -449,6 +461,8 @@ class ControlLoop:
         else:
             f_max = t_f_max = w0 = w1 = math.nan
         model_rmse, model_max = self._model_error.take() if self._model_error is not None else (math.nan, math.nan)
+        hold_max, short = self._hold_verdict(buf_temp, buf_phase)
+        gain = self._model_error.take_gain() if self._model_error is not None else math.nan
         summary = CycleSummary(
             cycle=cycle,
             t_start_s=buf_t[0] if buf_t else t_end,
@@ -462,10 +476,40 @@ class ControlLoop:
             limited_fraction=buf.limited / len(buf_t) if buf_t else 0.0,
             model_rmse_c=model_rmse,
             model_max_err_c=model_max,
+            hold_max_c=hold_max,
+            hold_below_set=short,
+            heating_gain=gain,
         )
+        if gain < self.config.weak_gain and not self._weak_warned:
+            self._weak_warned = True
+            self._event(t_end, "weak_heating", weak_heating_text(self._ch, cycle, gain))
+        if short:
+            self._result.holds_below_set += 1
+            t_set = self.config.t_set_c or 0.0
+            self._event(
+                t_end,
+                "hold_below_set",
+                f"cycle {cycle}: the hold peaked at {hold_max:.1f} degC, {t_set - hold_max:.1f} degC short of T_SET "
+                f"{t_set:g} degC; check the heater supply and its connection, or recalibrate the wire",
+            )
         self._result.cycles.append(summary)
         self._result.cycles_completed += 1
         if self.writer is not None:
             self.writer.add_cycle(**asdict(summary))  # a compiled dataclass has no __dict__
         self.listener.on_cycle(summary)
         self._cycle_buf = _CycleBuffer()
+
+    def _hold_verdict(self, temps: list[float], phases: list[int]) -> tuple[float, bool]:
+        """(the hold's highest reading, whether it stayed ``hold_reach_c`` short of T_SET) of a cycle: C1's HOLD
+        phase, or the heating of a cycle that has none (C2). (NaN, False) without a T_SET or a reading."""
+        t_set = self.config.t_set_c
+        if t_set is None:
+            return math.nan, False
+        hold, heat = int(Phase.HOLD), int(Phase.HEAT)
+        vals = [t for t, ph in zip(temps, phases) if ph == hold and t == t]
+        if not vals:
+            vals = [t for t, ph in zip(temps, phases) if ph == heat and t == t]
+        if not vals:
+            return math.nan, False
+        top = max(vals)
+        return top, top < t_set - self.config.hold_reach_c

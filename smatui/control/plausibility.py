@@ -161,6 +161,9 @@ class CycleModelError:
         self._sq = 0.0
         self._n = 0
         self._max_abs = 0.0
+        # The heater's share: sum of error * the model's heating term, and of that term squared (heating periods).
+        self._eh = 0.0
+        self._hh = 0.0
 
     def update(self, temp_c: float, duty: float) -> None:
         # Once a period: the finiteness test made once, the model read once.
@@ -173,6 +176,10 @@ class CycleModelError:
                 self._n += 1
                 if abs(err) > self._max_abs:
                     self._max_abs = abs(err)
+                if self._prev_duty > 0.05:
+                    heat = a2 * self._prev_duty
+                    self._eh += err * heat
+                    self._hh += heat * heat
             self._prev_temp, self._prev_duty = temp_c, duty
         else:
             self._prev_temp = math.nan
@@ -182,3 +189,13 @@ class CycleModelError:
         out = (math.sqrt(self._sq / self._n), self._max_abs) if self._n else (math.nan, math.nan)
         self._sq, self._n, self._max_abs = 0.0, 0, 0.0
         return out
+
+    def heating_gain(self) -> float:
+        """How much of the model's heating the readings showed since the last ``take_gain`` (least squares of the
+        one-step error on the model's heating term: 1 as modelled, 0.5 for half the heat); NaN without heating."""
+        return 1.0 - self._eh / self._hh if self._hh > 0.0 else math.nan
+
+    def take_gain(self) -> float:
+        gain = self.heating_gain()
+        self._eh = self._hh = 0.0
+        return gain

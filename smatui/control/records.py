@@ -40,6 +40,9 @@ class CycleSummary:
     limited_fraction: float
     model_rmse_c: float = math.nan  # one-step error of the thermal model over the cycle (model-drift watchdog)
     model_max_err_c: float = math.nan
+    hold_max_c: float = math.nan  # the highest reading of the hold (C1's HOLD, C2's heating); NaN without a T_SET
+    hold_below_set: bool = False  # the hold never came within LoopConfig.hold_reach_c of T_SET
+    heating_gain: float = math.nan  # the share of the model's heating the readings showed (1 as modelled)
 
 
 @dataclass
@@ -55,3 +58,4 @@ class RunResult:
     lateness_s: list[float] = field(default_factory=list)
     room_c: float | None = None  # the room measured before the run (control/room.py), set by the run's set-up
     t_cool_target_c: float | None = None  # C1's effective cool-down target: max(t_cool_c, room + margin)
+    holds_below_set: int = 0  # cycles whose hold never reached T_SET (CycleSummary.hold_below_set)

@@ -34,6 +34,7 @@ HOT_MODULES = (
     "smatui.control.supervisor",
     "smatui.control.generators",
     "smatui.control.plausibility",
+    "smatui.control.heat_rise",
     "smatui.control.fault_rules",
     "smatui.control.loop",
     "smatui.rig.plant",

@@ -57,8 +57,12 @@ CYCLE_DTYPE = np.dtype(
         ("limited_fraction", "<f4"),
         ("model_rmse_c", "<f4"),  # one-step error of the thermal model over the cycle (model-drift watchdog)
         ("model_max_err_c", "<f4"),
+        ("hold_max_c", "<f4"),  # the hold's highest reading, and whether it stayed short of T_SET
+        ("hold_below_set", "u1"),
+        ("heating_gain", "<f4"),  # the share of the model's heating the readings showed over the cycle
     ]
 )
+_CYCLE_DEFAULTS = {"hold_below_set": 0}  # fields a caller may leave out that cannot be NaN
 
 
 class SessionError(SmatuiError, RuntimeError):
@@ -286,7 +290,7 @@ class SessionWriter:
         self._extra_bufs[name].append(row)
 
     def add_cycle(self, **fields) -> None:
-        self._cycles.append(tuple(fields.get(name, np.nan) for name in CYCLE_DTYPE.names))
+        self._cycles.append(tuple(fields.get(name, _CYCLE_DEFAULTS.get(name, np.nan)) for name in CYCLE_DTYPE.names))
 
     def event(self, t_s: float, kind: str, message: str = "") -> None:
         self._events.append((t_s, kind.encode()[:24], message.encode("utf-8")[:232]))

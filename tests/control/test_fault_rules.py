@@ -62,10 +62,11 @@ def test_the_loop_applies_the_rules_in_their_documented_order():
         "ForceSaturated",
         "ForceLost",
     ]
-    # The module's table lists every rule, in the same order (ReadingIgnoresHeat and LoopStalled where they apply).
+    # The module's table lists every rule, in the same order (ReadingIgnoresHeat, NoRiseUnderHeat and LoopStalled
+    # where they apply).
     doc = ast.get_docstring(RULES_TREE)
     table = [line.split()[0] for line in doc.splitlines() if re.match(r"^    [A-Z]\w+\s{2,}", line)]
-    assert [n for n in table if n not in ("ReadingIgnoresHeat", "LoopStalled")] == names
+    assert [n for n in table if n not in ("ReadingIgnoresHeat", "NoRiseUnderHeat", "LoopStalled")] == names
     loop = ControlLoop(
         SimulatedRig(VirtualClock()),
         VirtualClock(),
@@ -78,7 +79,7 @@ def test_the_loop_applies_the_rules_in_their_documented_order():
 
 def test_every_rule_says_its_rule_and_the_fault_it_raises():
     rules = [c.__name__ for c in vars(fault_rules).values() if isinstance(c, type) and issubclass(c, FaultRule)]
-    assert len(rules) == 11  # the base and ten rules
+    assert len(rules) == 12  # the base and eleven rules
     docs = {node.name: ast.get_docstring(node) for node in RULES_TREE.body if isinstance(node, ast.ClassDef)}
     for rule in rules:
         if rule != "FaultRule":
