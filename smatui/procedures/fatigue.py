@@ -333,11 +333,15 @@ def result_json(result: RunResult, session_path: Path, spec: TrialSpec) -> dict:
         "stopped_early": any(e[1] == "settled" for e in result.events),  # the end-of-test rule ended it
         "room_c": None if result.room_c is None else round(result.room_c, 3),  # taken before any heat
         "t_cool_target_c": None if result.t_cool_target_c is None else round(result.t_cool_target_c, 3),
+        "holds_below_set": result.holds_below_set,  # cycles whose hold never reached T_SET
         "cycles": [
             {
                 "cycle": c.cycle,
                 "f_max_n": None if not math.isfinite(c.f_max_n) else round(c.f_max_n, 4),
                 "max_temp_c": round(c.max_temp_c, 3),
+                "hold_max_c": None if not math.isfinite(c.hold_max_c) else round(c.hold_max_c, 3),
+                "hold_below_set": c.hold_below_set,
+                "heating_gain": None if not math.isfinite(c.heating_gain) else round(c.heating_gain, 4),
             }
             for c in result.cycles
         ],
