@@ -143,7 +143,7 @@ def _record_run(args, plan, rig, clock, params, path):
             Interlock(plan.session_metadata, plan.interlock_warning),
         )
         with stop_on_signals(holder):
-            return run_calibration(
+            ran = run_calibration(
                 rig,
                 clock,
                 path,
@@ -156,6 +156,9 @@ def _record_run(args, plan, rig, clock, params, path):
                 room_temp_c=args.room_temp_c,
                 extra_metadata=plan.session_metadata or None,
             )
+        if ran[0] is None and holder.loop is not None and holder.loop.result.reason:  # what ended it, and what to do
+            print(f"smatui: {holder.loop.result.reason}", file=sys.stderr)
+        return ran
     except (RigError, SessionError) as exc:  # refused before the loop heated anything
         raise UsageError(str(exc)) from None
     except CalibrationError as exc:

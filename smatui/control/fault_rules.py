@@ -36,7 +36,7 @@ from typing import Final
 from ..core.faults import FaultRecord
 from ..rig.base import SENSOR_FAULT_BITS, ChannelStatus, LinkLost, RigStatus, Sample
 from .generators import GeneratorStep
-from .heat_rise import WEAK_HEATING, HeatRiseWatch, cause_record, name_cause, weak_heating_text
+from .heat_rise import RESPONSE_WEAK_SHARE, WEAK_HEATING, HeatRiseWatch, cause_record, name_cause, weak_heating_text
 from .loop_watchdog import LoopWatchdog
 from .plausibility import ResponseMonitor
 
@@ -185,7 +185,7 @@ class ReadingIgnoresHeat(FaultRule):
                 "check the thermocouple amplifier",
             )
         deficit, heating = response.deficit_c, response.heating_c
-        responded = deficit <= (1.0 - 0.2) * heating  # it rose by a fifth of the heater's part or more
+        responded = heating - deficit >= RESPONSE_WEAK_SHARE * heating  # the reading followed part of the heat
         cause = name_cause(ch, sample.temps_c, self.first, responded)
         share = f"{100 * (heating - deficit) / heating:.0f} % of " if responded else ""
         why = f"{deficit:.0f} degC below {share}what the model says (bound {response.check.bound_c:.0f} degC)"

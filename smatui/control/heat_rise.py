@@ -16,9 +16,10 @@ stays high, and is caught within ``CONSECUTIVE`` periods.
 The bounds
 ----------
 - ``ALPHA2_MIN_C_PER_S`` 29 degC/s at full duty: the lab's wires heat at 29-62 degC/s (the simulated plant at 46,
-  its fitted model 41).
-- ``TAU_MIN_S`` 13 s: the lab's cooling time constants are 13-31 s (the simulated plant 19 s near the room,
-  14 s at 110 degC where convection is stronger); the bound cools at least as fast as any wire.
+  its fitted model 41; the emulator's plant is the paper's 29.2, fitted 28.6 through its 18-bit conversions).
+- ``TAU_MIN_S`` 12.5 s: the lab's cooling time constants are 13-31 s, the paper's wire (the emulator's plant)
+  12.7 s, the simulated plant 19 s near the room and 14 s at 110 degC where convection is stronger; the bound
+  cools at least as fast as any of them.
 - ``DEAD_TIME_S`` 2.5 s: the longest input dead time measured on the lab's wires (the simulated thermocouple lags
   0.35 s); heat counts only after it.
 - ``RISE_SHARE`` 0.5: the reading must rise by half the bound; the other half covers what the linear bound does
@@ -55,7 +56,7 @@ TC_REVERSED: Final = "tc_reversed"
 CAUSES: Final = (TC_DETACHED, WEAK_HEATING, TC_SWAPPED, TC_REVERSED)
 
 ALPHA2_MIN_C_PER_S: Final = 29.0
-TAU_MIN_S: Final = 13.0
+TAU_MIN_S: Final = 12.5
 DEAD_TIME_S: Final = 2.5
 RISE_SHARE: Final = 0.5
 ARM_RISE_C: Final = 15.0
@@ -64,6 +65,10 @@ CONSECUTIVE: Final = 3
 #: falling. Below it the reading ignores the heat.
 WEAK_SHARE: Final = 0.2
 WEAK_MIN_RISE_C: Final = 3.0
+#: The model-based net's: the reading's response over the window (the reading minus the model's run without heat)
+#: is at least this share of the heater's part. A detached thermocouple's is about 0 from the room and far below
+#: 0 off a hot wire; 20 % of the supply's power mid-hold on the simulated rig still shows about 0.2.
+RESPONSE_WEAK_SHARE: Final = 0.1
 #: Below its start by this much while heating: a reversed thermocouple (a detached one never reads below the room).
 REVERSED_DROP_C: Final = 5.0
 #: Another channel risen by this much above its start while only this one heats: the thermocouples are swapped.

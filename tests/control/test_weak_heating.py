@@ -55,3 +55,12 @@ def test_a_normal_run_reaches_t_set_and_warns_nothing(tmp_path, controller):
     assert res.holds_below_set == 0
     assert all(abs(c.hold_max_c - 140.0) < 1.0 and c.heating_gain > 0.95 for c in res.cycles)
     assert list(read_session(path).cycles["hold_below_set"]) == [0, 0]
+
+
+@pytest.mark.parametrize("scale", [0.2, 0.3, 0.45])
+def test_a_supply_that_weakens_mid_run_is_weak_heating(tmp_path, scale):
+    clock = VirtualClock()
+    rig = SimulatedRig(clock, seed=0, faults=[Fault("weak_supply", scale=scale, at_s=30.0)])
+    res, _ = run_trial(TrialSpec("C1", 140.0, 2, "B"), rig, clock, rig.nominal_model(), tmp_path / "t.h5")
+    kinds = [k for _, k, _ in res.events if k not in ("start", "heaters_off", "end")]
+    assert res.status == "fault" and kinds == ["weak_heating"]
