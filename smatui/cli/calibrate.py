@@ -171,6 +171,8 @@ def _record_run(args, plan, rig, clock, params, path):
                 room_temp_c=args.room_temp_c,
                 extra_metadata=plan.session_metadata or None,
             )
+        if ran[0] is None and holder.loop is not None and holder.loop.result.reason:  # what ended it, and what to do
+            print(f"smatui: {holder.loop.result.reason}", file=sys.stderr)
         if holder.loop is not None:
             alarm_after_run(rig, clock, holder.loop.result)
         return ran

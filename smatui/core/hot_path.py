@@ -35,6 +35,7 @@ HOT_MODULES = (
     "smatui.control.generators",
     "smatui.control.plausibility",
     "smatui.control.heat_watch",
+    "smatui.control.heat_rise",
     "smatui.control.fault_rules",
     "smatui.control.loop",
     "smatui.rig.plant",

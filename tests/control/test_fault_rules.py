@@ -65,10 +65,11 @@ def test_the_loop_applies_the_rules_in_their_documented_order():
         "ForceSaturated",
         "ForceLost",
     ]
-    # The module's table lists every rule, in the same order (ReadingIgnoresHeat and LoopStalled where they apply).
+    # The module's table lists every rule, in the same order (ReadingIgnoresHeat, NoRiseUnderHeat and LoopStalled
+    # where they apply).
     doc = ast.get_docstring(RULES_TREE)
     table = [line.split()[0] for line in doc.splitlines() if re.match(r"^    [A-Z]\w+\s{2,}", line)]
-    assert [n for n in table if n not in ("ReadingIgnoresHeat", "LoopStalled")] == names
+    assert [n for n in table if n not in ("ReadingIgnoresHeat", "NoRiseUnderHeat", "LoopStalled")] == names
     loop = ControlLoop(
         SimulatedRig(VirtualClock()),
         VirtualClock(),
