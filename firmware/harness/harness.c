@@ -18,6 +18,7 @@
  *   open W 0|1   short W 0|1   missing W 0|1   hold W <degC>|off   temp W <degC>   detach W 0|1
  *   chip W 9600|9601   chip_reset W 1   sda_stuck 0 0|1   hx_stuck_low 0 0|1   hx_stuck_value 0 0|1
  *   hx_rate 0 10|80   board_reset 0 1   overrun 0 <ms>   mosfet_stuck W 0|1   supply_scale 0 <0..1>   stats   quit
+ *   tc_swap W <other> (thermocouples W and <other> read each other's wire; tc_swap W W undoes it)
  * EOF on stdin also quits, so the harness never outlives the program that started it.
  */
 #define _GNU_SOURCE
@@ -105,6 +106,7 @@ static int quit;
 static double temp_c[NW];
 static double duty[NW];
 static int mosfet_stuck[NW];     /* the wire's MOSFET conducts whatever its gate says */
+static int tc_swap[NW] = {0, 1, 2, 3}; /* the wire whose temperature each thermocouple really sits on */
 static double supply_scale = 1.0; /* heater supply strength (1 = nominal): a weak supply heats less */
 static int supply_on = -1;       /* the master-enable pin as last seen (-1 before the first step) */
 static double force_n;
@@ -296,7 +298,7 @@ static void mcp_step(double t) {
         /* Detached from the wire (or shorted on an MCP9600): the junction sits at room temperature. */
         double reported = m->held ? m->hold_c
                           : (m->detached || (m->shorted && m->id_hi != 0x41)) ? opt.t_amb + 0.25 * gauss()
-                                                                             : temp_c[w] + opt.tc_noise * gauss();
+                                                                             : temp_c[tc_swap[w]] + opt.tc_noise * gauss();
         /* An open input reads as the ADC rail; the firmware must ignore it because of the status bit. */
         m->th_reg = m->open ? 0x7FF0 : (int16_t)lround(reported * 16.0);
         m->conversions++;
@@ -715,6 +717,15 @@ static int fault_cmd(const char *kind, int w, const char *arg) {
         else { m->held = 1; m->hold_c = atof(arg); }
     } else if (!strcmp(kind, "temp")) temp_c[w] = atof(arg);
     else if (!strcmp(kind, "mosfet_stuck")) mosfet_stuck[w] = on;
+    else if (!strcmp(kind, "tc_swap")) {
+        /* Two thermocouples on each other's wires: W reads wire <other> and <other> reads W (W W undoes it). */
+        int o = atoi(arg);
+        if (o < 0 || o >= NW) return -1;
+        tc_swap[tc_swap[w]] = tc_swap[w]; /* undo the pairs either was in */
+        tc_swap[tc_swap[o]] = tc_swap[o];
+        tc_swap[w] = o;
+        tc_swap[o] = w;
+    }
     else if (!strcmp(kind, "supply_scale")) {
         double x = atof(arg);
         if (!(x >= 0.0 && x <= 1.0)) return -1;

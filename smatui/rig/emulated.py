@@ -249,6 +249,10 @@ class Harness:
             raise ValueError(f"supply scale {scale} is outside 0..1")
         self.command(f"supply_scale 0 {scale:.4f}")
 
+    def set_tc_swap(self, wire: int, other: int | None = None) -> None:
+        """Thermocouples ``wire`` and ``other`` read each other's wire (None: each its own again)."""
+        self.command(f"tc_swap {wire} {wire if other is None else other}")
+
     def supply_on(self) -> bool:
         """Whether the supply's series switch (the firmware's master-enable pin) lets power through now."""
         return bool(self.stats()["supply_on"])

@@ -11,7 +11,10 @@ does not). Faults can be injected, the same set the emulator has where a simulat
 - ``i2c_stuck``: the bus hangs: every wire SENSOR_MISSING and off for ``duration_s`` (the board clocks it free);
 - ``load_cell_stuck``: the HX711 data line is stuck: force NaN, FORCE_STUCK;
 - ``force_saturation``, ``lost_link``;
-- ``board_reset``: every heater off, RESET_SEEN, and LinkLost on every call until ``reconnect()``.
+- ``board_reset``: every heater off, RESET_SEEN, and LinkLost on every call until ``reconnect()``;
+- ``mosfet_stuck``: the wire's MOSFET conducts whatever its duty (full heat); ``weak_supply``: the wire gets
+  ``scale`` of the heat its duty asks for; ``tc_swapped``: the thermocouples of ``channel`` and ``other`` (default
+  the next channel) sit on each other's wires.
 
 A serial flood has no meaning without a serial link; it is drilled on the emulated rig. ``true_temp_c``
 gives the plant's real wire temperature (what a detached thermocouple no longer shows).
@@ -45,6 +48,9 @@ FAULT_KINDS = (
     "force_saturation",
     "lost_link",
     "board_reset",
+    "mosfet_stuck",
+    "weak_supply",
+    "tc_swapped",
 )
 _OPEN_KINDS = ("open_tc", "tc_open")
 DETACHED_NOISE_C = 0.25  # what a loose junction reads around room temperature
@@ -104,6 +110,8 @@ class Fault:
     channel: int = 0
     at_s: float = 0.0  # rig time at which the fault starts
     duration_s: float | None = None  # None: until removed
+    scale: float = 1.0  # weak_supply: the share of the heat that reaches the wire
+    other: int | None = None  # tc_swapped: the other thermocouple (None: the next channel)
 
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
@@ -291,9 +299,11 @@ class SimulatedRig:
         temps_l, flags_l = [], []
         bus_stuck = self._active("i2c_stuck") is not None
         noise_src = self._noise
-        for i, wire in enumerate(wires):
+        swapped = self._swapped_wires()
+        for i in range(len(wires)):
             # One normal per thermocouple whatever it reads: without an active fault, the fast path's numbers.
             (z,) = noise_src.normals(1)
+            wire = wires[swapped.get(i, i)]  # the wire under this thermocouple (another one when swapped)
             if self._active("detached_tc", i) is not None:
                 reading = p.t_room_c + z * DETACHED_NOISE_C
             else:
@@ -538,11 +548,25 @@ class SimulatedRig:
         if not self.faults:
             return self._duties
         if self._active("i2c_stuck") is not None:
-            return [0.0] * len(self._duties)
-        return [0.0 if self._open(i) else d for i, d in enumerate(self._duties)]
+            duties = [0.0] * len(self._duties)
+        else:
+            duties = [0.0 if self._open(i) else d for i, d in enumerate(self._duties)]
+        return [1.0 if self._active("mosfet_stuck", i) is not None else d for i, d in enumerate(duties)]
+
+    def _swapped_wires(self) -> dict[int, int]:
+        """Thermocouple -> the wire it really sits on, for the active ``tc_swapped`` faults."""
+        out: dict[int, int] = {}
+        for f in self.faults:
+            if f.kind == "tc_swapped" and self._active("tc_swapped", f.channel) is f:
+                other = (f.channel + 1) % len(self.wires) if f.other is None else f.other
+                out[f.channel], out[other] = other, f.channel
+        return out
 
     def _wire_duties(self) -> list[float]:
         duties = self._wire_duties_applied()
+        weak = self._active("weak_supply")
+        if weak is not None:
+            duties = [d * weak.scale for d in duties]
         if self._identity_map:
             return duties
         wire_duty = [0.0] * len(self.wires)
