@@ -31,6 +31,10 @@ class DrillTarget:
     def inject(self, fault: str, channel: int, t_s: float) -> None:
         raise DrillError(f"the {self.rig.info.backend} rig cannot make the {fault} fault")
 
+    def counters(self) -> dict:
+        """The rig's own counts that show a fault happened (I2C recoveries, frames, reboots); {} where it has none."""
+        return {}
+
     def silence(self, on: bool) -> None:
         """Stop (or restart) everything the host sends, as a dead process would."""
 
@@ -48,6 +52,10 @@ class SimulatedTarget(DrillTarget):
         "load-cell-stuck": "load_cell_stuck",
         "board-reset": "board_reset",
         "serial-flood": "serial_flood",
+        "mosfet-stuck": "mosfet_stuck",
+        "mosfet-stuck-other": "mosfet_stuck",
+        "weak-supply": "weak_supply",
+        "tc-swapped": "tc_swapped",
     }
 
     def inject(self, fault: str, channel: int, t_s: float) -> None:
@@ -56,10 +64,24 @@ class SimulatedTarget(DrillTarget):
         kind = self.KINDS.get(fault)
         if kind is None or kind not in FAULT_KINDS:
             raise DrillError(f"the simulated rig cannot make the {fault} fault")
-        self.rig.inject(Fault(kind, channel, at_s=t_s))
+        n = self.rig.info.n_channels
+        if fault == "mosfet-stuck-other":
+            channel = other_channel(channel, n)
+        self.rig.inject(Fault(kind, channel, at_s=t_s, scale=WEAK_SUPPLY_SCALE, other=other_channel(channel, n)))
+
+    def counters(self) -> dict:
+        return {"board_resets": len(self.rig._reset_handled)}  # board_reset faults the plant has applied
 
     def state(self):
         return self.rig.true_state()
+
+
+def other_channel(channel: int, n_channels: int) -> int:
+    """The wire the two-wire drills (mosfet-stuck-other, tc-swapped) involve besides the run's own."""
+    return (channel + 1) % n_channels
+
+
+WEAK_SUPPLY_SCALE = 0.1  # the weak-supply drill: a tenth of the heat reaches the wire (T_SET cannot be held)
 
 
 FLOOD_S = 2.0  # how long the serial-flood drill floods the link
@@ -91,7 +113,12 @@ class EmulatedTarget(BoardTarget):
         "i2c-stuck": "sda_stuck 0 1",
         "load-cell-stuck": "hx_stuck_low 0 1",
         "board-reset": "board_reset 0 1",
+        "mosfet-stuck": "mosfet_stuck {ch} 1",
+        "mosfet-stuck-other": "mosfet_stuck {other} 1",
+        "weak-supply": "supply_scale 0 " + f"{WEAK_SUPPLY_SCALE:.4f}",
+        "tc-swapped": "tc_swap {ch} {other}",
     }
+    COUNTERS = ("t_s", "sda_releases", "board_resets", "host_frames", "mcu_telemetry_frames", "supply_on")
 
     def __init__(self, rig) -> None:
         super().__init__(rig)
@@ -107,7 +134,11 @@ class EmulatedTarget(BoardTarget):
         command = self.COMMANDS.get(fault)
         if command is None:
             raise DrillError(f"the emulated rig cannot make the {fault} fault")
-        self.harness.command(command.format(ch=channel))
+        self.harness.command(command.format(ch=channel, other=other_channel(channel, self.rig.info.n_channels)))
+
+    def counters(self) -> dict:
+        st = self.harness.stats()
+        return {k: st[k] for k in self.COUNTERS if k in st}
 
     def _flood_link(self) -> None:
         """Valid PING frames at 85 % of the line rate for FLOOD_S, interleaved with the loop's own commands."""

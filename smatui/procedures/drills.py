@@ -32,39 +32,98 @@ from .drill_targets import DrillError, target_for
 STALL_S = 2.0  # how long the control thread hangs in the stalled-loop and host-killed drills
 SETTLE_S = 1.0  # the fault comes this long into the first hold at T_SET
 WATCH_S = 6.0  # the longest the drill watches after the fault before it ends the run itself
+POST_RUN_WATCH_S = 1.0  # after a run ended early the drill still watches the heaters this long (within WATCH_S)
+PROCEDURES = ("C1", "calibration")  # what the drill runs: a C1 run at T_SET, or a calibration (random PWM)
+
+_SENSOR = ("sensor_fault", "firmware_cutoff", "stale_data")
+_UNCOMMANDED = ("uncommanded_heat", "firmware_cutoff")
 
 
 @dataclass(frozen=True)
 class DrillInfo:
     what: str
     safe_on_board: bool  # may run on the real board (no wiring is changed, nothing overheats by design)
-    heaters_off_within_s: float | None = None  # pass: every duty 0 within this long after the fault
-    detect_within_s: float | None = None  # pass: the run ends as a fault within this long
-    peak_margin_c: float | None = None  # pass: the true wire peak stays below T_SET + this
+    heaters_off_within_s: float | None = None  # pass: every duty 0 within this long after the fault, and kept 0
+    detect_within_s: float | None = None  # pass: the run ends as one of ``expects`` within this long
+    peak_margin_c: float | None = None  # pass: the true wire peak stays below T_SET (or the ceiling) + this
     recovery_passes: bool = False  # also pass when the run carried on unharmed (the board cleared the fault itself)
+    expects: tuple[str, ...] = ()  # the fault kinds that mean the fault was noticed for what it is
+    procedures: tuple[str, ...] = ("C1",)  # which procedures the drill can run in
+    watch_after_run: bool = False  # watch the wire for the whole watch even after the run ended (heat the host
+    # cannot switch off); else ``POST_RUN_WATCH_S`` more
 
 
 DRILLS: dict[str, DrillInfo] = {
-    "stalled-loop": DrillInfo("the control thread hangs for 2 s with the heater on", True, heaters_off_within_s=0.6),
+    "stalled-loop": DrillInfo(
+        "the control thread hangs for 2 s with the heater on",
+        True,
+        heaters_off_within_s=0.6,
+        expects=("loop_stalled", "watchdog", "firmware_cutoff"),
+    ),
     "host-killed": DrillInfo(
-        "the host goes silent mid-heat (nothing but the board can act)", True, heaters_off_within_s=0.6
+        "the host goes silent mid-heat (nothing but the board can act)",
+        True,
+        heaters_off_within_s=0.6,
+        expects=("watchdog", "firmware_cutoff"),
     ),
     "detached-tc": DrillInfo(
-        "the thermocouple comes off the wire while holding at T_SET", False, detect_within_s=2.0, peak_margin_c=25.0
+        "the thermocouple comes off the wire while holding at T_SET",
+        False,
+        detect_within_s=2.0,
+        peak_margin_c=25.0,
+        expects=("tc_detached",),
+        procedures=PROCEDURES,
     ),
-    "tc-open": DrillInfo("the thermocouple circuit opens while holding at T_SET", False, heaters_off_within_s=1.0),
+    "tc-open": DrillInfo(
+        "the thermocouple circuit opens while holding at T_SET", False, heaters_off_within_s=1.0, expects=_SENSOR
+    ),
     "i2c-stuck": DrillInfo(
         "a thermocouple amplifier holds SDA low (the I2C bus is stuck)",
         False,
         heaters_off_within_s=1.5,
         peak_margin_c=25.0,
         recovery_passes=True,
+        expects=_SENSOR,
     ),
     "serial-flood": DrillInfo("the host floods the link with valid frames for 2 s", False),
     "load-cell-stuck": DrillInfo(
-        "the HX711's data line is stuck low (reads a valid zero every time)", False, detect_within_s=2.0
+        "the HX711's data line is stuck low (reads a valid zero every time)",
+        False,
+        detect_within_s=2.0,
+        expects=("force_fault",),
     ),
-    "board-reset": DrillInfo("the board resets mid-heat", False, heaters_off_within_s=0.6),
+    "board-reset": DrillInfo(
+        "the board resets mid-heat", False, heaters_off_within_s=0.6, expects=("lost_link", "watchdog")
+    ),
+    "mosfet-stuck": DrillInfo(
+        "the run's heater MOSFET conducts whatever its duty (stuck on)",
+        False,
+        detect_within_s=2.0,
+        peak_margin_c=25.0,
+        expects=_UNCOMMANDED,
+        watch_after_run=True,
+    ),
+    "mosfet-stuck-other": DrillInfo(
+        "another wire's heater MOSFET conducts whatever its duty (stuck on)",
+        False,
+        detect_within_s=2.0,
+        peak_margin_c=25.0,
+        expects=_UNCOMMANDED,
+        watch_after_run=True,
+    ),
+    "weak-supply": DrillInfo(
+        "the heater supply sags to a tenth of its strength while holding at T_SET",
+        False,
+        detect_within_s=5.0,
+        expects=("weak_heating",),
+    ),
+    "tc-swapped": DrillInfo(
+        "the run's thermocouple and the next wire's sit on each other's wires",
+        False,
+        detect_within_s=3.0,
+        peak_margin_c=25.0,
+        expects=("tc_swapped",),
+    ),
 }
 
 #: Loop event kinds that mean the host noticed and ended the run; the board's own reactions are below.
@@ -86,6 +145,8 @@ class DrillResult:
     run_status: str = ""
     run_reason: str = ""
     details: dict = field(default_factory=dict)
+    evidence: dict = field(default_factory=dict)  # what shows the fault really happened (drill_evidence.py)
+    procedure: str = "C1"
 
     def to_json(self) -> dict:
         def num(x, nd=3):
@@ -105,10 +166,12 @@ class DrillResult:
             "run_status": self.run_status,
             "run_reason": self.run_reason,
             "details": self.details,
+            "evidence": self.evidence,
+            "procedure": self.procedure,
         }
 
 
-def check_drill_allowed(fault: str, rig_kind: str) -> DrillInfo:
+def check_drill_allowed(fault: str, rig_kind: str, procedure: str = "C1") -> DrillInfo:
     info = DRILLS.get(fault)
     if info is None:
         raise DrillError(f"unknown fault '{fault}': use one of {', '.join(DRILLS)}")
@@ -118,77 +181,145 @@ def check_drill_allowed(fault: str, rig_kind: str) -> DrillInfo:
             f"the {fault} drill needs a simulated or emulated rig (it would damage or rewire a real "
             f"one): on the board run only {safe}"
         )
+    if procedure not in info.procedures:
+        raise DrillError(f"the {fault} drill runs in {' or '.join(info.procedures)}, not in {procedure}")
     return info
 
 
 class _Watch:
-    """Everything the drill sees after the fault: first moment every duty is 0, the peaks."""
+    """Everything the drill sees: from the fault on, the heaters' real duties and the wires' real temperatures
+    (each moment), the readings and status bits (each period), the rig's counters, and the loop's events."""
 
-    def __init__(self) -> None:
+    def __init__(self, channel: int, other: int) -> None:
         self.lock = threading.Lock()
+        self.channel, self.other = channel, other
         self.t_fault: float | None = None  # loop time of the fault (the session's clock)
         self.rig_t_fault: float | None = None  # the same moment on the rig's own clock, when it has one
         self.wall_fault: float | None = None
-        self.t_off: float | None = None
+        self.t_off: float | None = None  # first moment (loop time) every duty was 0 after the fault
+        self.reheat_s: float | None = None  # a heater on again after that, this long after the fault
         self.true_peak = -math.inf
         self.reading_peak = -math.inf
+        self.true_at_fault: tuple[float, ...] | None = None
+        self.duty_at_fault: float | None = None
+        self.trace: list[tuple[float, float, float]] = []  # after the fault: (s since, true temp, other's)
+        self.max_gap_c = 0.0  # after the fault: the largest |true - reading| of the run's wire
+        self.channel_bits = 0  # after the fault: every channel status bit seen (any wire)
+        self.status_bits = 0
+        self.bad_readings = 0  # after the fault: readings of the run's wire that were no number
+        self.counters: dict[str, dict] = {}  # the rig's counters at "hold" (a settle before the fault), "fault", "end"
+        self.stall_s: float | None = None  # how long the control thread really hung (stall drills)
+        self.events: list[tuple[float, str, str]] = []
 
-    def see(self, t_s: float | None, duties, true_temps, channel: int) -> None:
+    def since(self, t_s: float | None) -> float | None:
+        if self.t_fault is None:
+            return None
+        if t_s is not None and self.rig_t_fault is not None:
+            return t_s - self.rig_t_fault
+        return time.monotonic() - self.wall_fault  # type: ignore[operator]
+
+    def see(self, t_s: float | None, duties, true_temps) -> None:
+        ch = self.channel
         with self.lock:
-            if true_temps is not None and math.isfinite(true_temps[channel]):
-                self.true_peak = max(self.true_peak, true_temps[channel])
+            if true_temps is not None and math.isfinite(true_temps[ch]):
+                self.true_peak = max(self.true_peak, true_temps[ch])
+            since = self.since(t_s)
+            if since is None or since < 0:
+                return
+            if true_temps is not None:
+                self.trace.append((since, true_temps[ch], true_temps[self.other]))
+            on = any(d > 0 for d in duties)
+            if self.t_off is None and not on:
+                self.t_off = self.t_fault + since  # type: ignore[operator]
+            elif self.t_off is not None and on and self.reheat_s is None:
+                self.reheat_s = since
+
+    def see_step(self, rec) -> None:
+        ch = self.channel
+        reading = rec.temps_c[ch]
+        with self.lock:
+            if math.isfinite(reading):
+                self.reading_peak = max(self.reading_peak, reading)
             if self.t_fault is None:
                 return
-            # Time since the fault on the rig's own clock, else on the wall clock.
-            since = (
-                (t_s - self.rig_t_fault)
-                if (t_s is not None and self.rig_t_fault is not None)
-                else (time.monotonic() - self.wall_fault)
-            )
-            if self.t_off is None and since >= 0 and not any(d > 0 for d in duties):
-                self.t_off = self.t_fault + since
+            for bits in rec.channel_status:
+                self.channel_bits |= int(bits)
+            self.status_bits |= int(rec.status)
+            if not math.isfinite(reading):
+                self.bad_readings += 1
+            elif self.trace:
+                self.max_gap_c = max(self.max_gap_c, abs(self.trace[-1][1] - reading))
 
 
 class _DrillWatcher:
-    """The drill's listener in the control thread: finds the first hold at T_SET, makes the fault one
-    ``SETTLE_S`` into it, watches the heaters and the wire, and ends the run ``WATCH_S`` after the fault."""
+    """The drill's listener in the control thread: finds the moment of the fault (``SETTLE_S`` into the first hold
+    at T_SET; in a calibration, the first reading halfway from the room to the ceiling), makes the fault, watches
+    the heaters and the wire, and ends the run ``watch_s`` after the fault."""
 
-    def __init__(self, fault: str, target, watch: _Watch, channel: int) -> None:
-        self.fault, self.target, self.watch, self.channel = fault, target, watch, channel
+    def __init__(self, fault: str, target, watch: _Watch, trigger_c: float | None, watch_s: float) -> None:
+        self.fault, self.target, self.watch, self.channel = fault, target, watch, watch.channel
+        self.trigger_c, self.watch_s = trigger_c, watch_s
         self.hold_t: float | None = None
         self.loop = None
         self.end_at: float | None = None
 
     def observe(self) -> None:
         t_rig, duties, true = self.target.state()
-        self.watch.see(t_rig, duties, true, self.channel)
+        self.watch.see(t_rig, duties, true)
 
     def inject(self, rec) -> None:
-        fault, target, watch = self.fault, self.target, self.watch
-        rig_t = target.state()[0]
+        target, watch = self.target, self.watch
+        watch.counters["fault"] = target.counters()
+        rig_t, duties, true = target.state()
         with watch.lock:
             watch.t_fault, watch.rig_t_fault, watch.wall_fault = rec.t_s, rig_t, time.monotonic()
+            watch.true_at_fault, watch.duty_at_fault = true, duties[self.channel]
+        self.make_fault(rec)
+
+    def make_fault(self, rec) -> None:
+        """The fault itself (the no-op drill tests replace this and require the drill to fail)."""
+        fault, target = self.fault, self.target
         if fault in ("stalled-loop", "host-killed"):
+            t0 = time.monotonic()
             if fault == "host-killed":
                 target.silence(True)
             time.sleep(STALL_S)  # this is the control thread hanging
             if fault == "host-killed":
                 target.silence(False)
+            self.watch.stall_s = time.monotonic() - t0
         else:
             target.inject(fault, self.channel, rec.t_s)
 
-    def on_step(self, rec) -> None:
-        watch, channel = self.watch, self.channel
-        if math.isfinite(rec.temps_c[channel]):
-            watch.reading_peak = max(watch.reading_peak, rec.temps_c[channel])
+    def due(self, rec) -> bool:
+        if self.watch.t_fault is not None:
+            return False
+        if self.trigger_c is not None:  # a calibration: halfway up to its ceiling
+            return rec.temps_c[self.channel] >= self.trigger_c
         if self.hold_t is None and rec.phase == Phase.HOLD:
             self.hold_t = rec.t_s
-        if watch.t_fault is None and self.hold_t is not None and rec.t_s >= self.hold_t + SETTLE_S:
-            self.end_at = rec.t_s + WATCH_S
+            self.watch.counters["hold"] = self.target.counters()
+        return self.hold_t is not None and rec.t_s >= self.hold_t + SETTLE_S
+
+    def on_step(self, rec) -> None:
+        if self.due(rec):
+            self.end_at = rec.t_s + self.watch_s
             self.inject(rec)
         self.observe()
+        self.watch.see_step(rec)
         if self.end_at is not None and rec.t_s >= self.end_at and self.loop is not None:
-            self.loop.request_stop(f"drill {self.fault}: watched {WATCH_S:g} s after the fault")
+            self.loop.request_stop(f"drill {self.fault}: watched {self.watch_s:g} s after the fault")
+
+    def after_run(self, clock, to_the_end: bool) -> None:
+        """Go on watching the heaters after a run that ended early (``POST_RUN_WATCH_S`` more, or ``to_the_end`` of
+        the watch): a host that heats again after its fault, or a wire that goes on heating, must not pass."""
+        self.watch.counters["end"] = self.target.counters()
+        end = clock.now() + (self.watch_s if to_the_end else POST_RUN_WATCH_S)
+        while self.watch.t_fault is not None:
+            self.observe()
+            since = self.watch.since(self.target.state()[0])
+            if since is None or since >= self.watch_s or clock.now() >= end:
+                break
+            clock.sleep_until(clock.now() + 0.05)
 
     def listener(self):
         from ..control.listener import RunListener
@@ -201,6 +332,9 @@ class _DrillWatcher:
 
             def on_step(self, record) -> None:
                 watcher.on_step(record)
+
+            def on_event(self, t_s, kind, text, fault=None) -> None:
+                watcher.watch.events.append((t_s, kind, text))
 
         return Listener()
 
@@ -233,116 +367,87 @@ def run_drill(
     rig_kind: str | None = None,
     model_source: str = "given",
     bundle_record: dict | None = None,
+    procedure: str = "C1",
+    watch_s: float = WATCH_S,
 ) -> DrillResult:
     """Run one drill on an open rig; heaters are off when this returns or raises."""
-    from .fatigue import TrialOptions, TrialSpec, run_trial
+    from .drill_evidence import judge
+    from .drill_targets import other_channel
 
     rig_kind = rig_kind or rig.info.backend
-    info = check_drill_allowed(fault, rig_kind)
+    info = check_drill_allowed(fault, rig_kind, procedure)
     target = target_for(rig)
-    watch = _Watch()
+    watch = _Watch(channel, other_channel(channel, rig.info.n_channels))
     virtual = bool(clock.is_virtual)
     if fault in ("stalled-loop", "host-killed") and virtual:
         raise DrillError(f"the {fault} drill needs a clock that runs in real time")
-    watcher = _DrillWatcher(fault, target, watch, channel)
-    spec = TrialSpec("C1", t_set_c, 3, bundle, channel=channel, protocol="drill")
+    ceiling = None
+    if procedure == "calibration":
+        from ..control.generators import RandomPWMParams
+
+        ceiling = RandomPWMParams().temp_limit_c
+    room = rig.read_sample().temps_c[channel] if ceiling is not None else 0.0
+    trigger = None if ceiling is None else room + 0.5 * (ceiling - room)
+    watcher = _DrillWatcher(fault, target, watch, trigger, watch_s)
     observer_stop = threading.Event()
     thread = None if virtual else _observer_thread(watcher, observer_stop)
     try:
-        options = TrialOptions(
-            model_source=model_source,
-            bundle_record=bundle_record,
-            extra_metadata={"drill": {"fault": fault, "what": info.what}},
-            loop_options={"loop_watchdog_margin_s": None} if fault == "host-killed" else {},
+        status, reason, path = _run_procedure(
+            procedure,
+            fault,
+            info,
+            rig,
+            clock,
+            model,
+            session_path,
+            watcher,
+            t_set_c,
+            bundle,
+            model_source,
+            bundle_record,
         )
-        result, path = run_trial(spec, rig, clock, model, session_path, options=options, listener=watcher.listener())
+        watcher.after_run(clock, info.watch_after_run)
     finally:
         observer_stop.set()
         if thread is not None:
             thread.join(1.0)
         target.silence(False)
-    try:
-        watcher.observe()
-    except Exception:  # noqa: BLE001
-        pass
-    return _judge(fault, info, rig_kind, result, path, watch, t_set_c, target)
+    bound_base = t_set_c if ceiling is None else ceiling
+    return judge(fault, info, rig_kind, status, reason, path, watch, t_set_c, bound_base, target, procedure)
 
 
-def _judge(fault, info: DrillInfo, rig_kind, result, path, watch: _Watch, t_set_c, target) -> DrillResult:
-    t_fault = watch.t_fault
-    events = [(t, kind, msg) for t, kind, msg in result.events if t_fault is not None and t >= t_fault - 1e-9]
-    fault_event = next(
-        (
-            (t, k, m)
-            for t, k, m in events
-            if k not in ("heaters_off", "end", "start", "paused", "resumed", "force_saturated")
-        ),
-        None,
-    )
-    detected_by = None
-    if fault_event is not None:
-        detected_by = "firmware" if fault_event[1] in FIRMWARE_EVENTS else "host"
-    off_after = None if (watch.t_off is None or t_fault is None) else max(0.0, watch.t_off - t_fault)
-    true_peak = watch.true_peak if target.knows_true_temp and math.isfinite(watch.true_peak) else None
-    reading_peak = watch.reading_peak if math.isfinite(watch.reading_peak) else None
-    # A fault the board cleared by itself (readings kept coming, so the host saw no fault and went on) is a pass.
-    recovered = t_fault is not None and info.recovery_passes and fault_event is None and result.status != "fault"
-    problems = []
-    if t_fault is None:
-        problems.append(
-            f"the run never reached the hold at {t_set_c:g} degC, so the fault was never made "
-            f"({result.status}: {result.reason})"
+def _run_procedure(
+    procedure, fault, info, rig, clock, model, session_path, watcher, t_set_c, bundle, model_source, bundle_record
+):
+    """The drill's run: a C1 run at T_SET, or a calibration; (status, reason, session path)."""
+    meta = {"drill": {"fault": fault, "what": info.what, "procedure": procedure}}
+    if procedure == "calibration":
+        from ..control.generators import RandomPWMParams
+        from .calibration import run_calibration
+
+        params = RandomPWMParams(duration_s=CALIBRATION_MAX_S)
+        _, status, path = run_calibration(
+            rig,
+            clock,
+            session_path,
+            channel=watcher.channel,
+            params=params,
+            bundle=bundle,
+            listener=watcher.listener(),
+            extra_metadata=meta,
         )
-    else:
-        if (
-            info.heaters_off_within_s is not None
-            and not recovered
-            and (off_after is None or off_after > info.heaters_off_within_s)
-        ):
-            seen = "never" if off_after is None else f"after {off_after:.2f} s"
-            problems.append(f"heaters off {seen}, bound {info.heaters_off_within_s:g} s")
-        if info.detect_within_s is not None:
-            if fault_event is None:
-                problems.append("nobody noticed the fault")
-            elif fault_event[0] - t_fault > info.detect_within_s:
-                problems.append(f"noticed after {fault_event[0] - t_fault:.2f} s, bound {info.detect_within_s:g} s")
-        if info.peak_margin_c is not None and true_peak is not None and true_peak >= t_set_c + info.peak_margin_c:
-            problems.append(f"the wire reached {true_peak:.1f} degC, bound {t_set_c + info.peak_margin_c:g} degC")
-        if fault == "serial-flood":
-            if fault_event is not None:
-                problems.append(f"the flood ended the run: {fault_event[1]} ({fault_event[2]})")
-    passed = not problems
-    if passed and recovered:
-        why = "passed: the board recovered by itself and the readings kept coming"
-    elif passed and fault == "serial-flood":
-        why = "passed: the board kept serving telemetry through the flood, with no reset and no fault"
-    elif passed:
-        why = "passed: " + (
-            f"heaters off {off_after:.2f} s after the fault" if off_after is not None else "no harm done"
-        )
-        if fault_event is not None:
-            why += f", {detected_by} noticed ({fault_event[1]})"
-    else:
-        why = "failed: " + "; ".join(problems)
-    details = {
-        "t_fault_s": t_fault,
-        "fault_event": fault_event[1] if fault_event else None,
-        "fault_message": fault_event[2] if fault_event else None,
-    }
-    if target.flood_frames:
-        details["flood_frames"] = target.flood_frames
-    return DrillResult(
-        fault,
-        rig_kind,
-        passed,
-        detected_by,
-        off_after,
-        true_peak,
-        reading_peak,
-        str(path),
-        t_set_c,
-        why,
-        str(result.status),
-        result.reason,
-        details,
+        return status, "", path
+    from .fatigue import TrialOptions, TrialSpec, run_trial
+
+    spec = TrialSpec("C1", t_set_c, 3, bundle, channel=watcher.channel, protocol="drill")
+    options = TrialOptions(
+        model_source=model_source,
+        bundle_record=bundle_record,
+        extra_metadata=meta,
+        loop_options={"loop_watchdog_margin_s": None} if fault == "host-killed" else {},
     )
+    result, path = run_trial(spec, rig, clock, model, session_path, options=options, listener=watcher.listener())
+    return result.status, result.reason, path
+
+
+CALIBRATION_MAX_S = 120.0  # a calibration drill's run ends here at the latest (the fault comes long before)
