@@ -8,7 +8,7 @@ from .common import EXIT_OK, EXIT_RUN_FAILED, add_param, print_json, usage_error
 
 
 def add_parser(sub) -> None:
-    from ..procedures.drills import DRILLS
+    from ..procedures.drills import DRILLS, PROCEDURES
     from ..rig.factory import RIG_KINDS
 
     p = sub.add_parser("drill", help="make one fault happen on purpose during a supervised run and report the reaction")
@@ -24,6 +24,13 @@ def add_parser(sub) -> None:
         + " (on --rig serial only the safe ones: "
         + ", ".join(k for k, v in DRILLS.items() if v.safe_on_board)
         + ")",
+    )
+    p.add_argument(
+        "--procedure",
+        choices=PROCEDURES,
+        default="C1",
+        help="what the drill runs: a C1 run at T_SET (default), or a calibration (random PWM under its ceiling; "
+        "detached-tc only)",
     )
     add_param(p, "--t-set", "t_set_c", help="T_SET of the drill's C1 run")
     add_param(p, "--channel", "channel")
@@ -43,7 +50,7 @@ def cmd_drill(args) -> int:
     from ..store.session import SessionError
 
     with usage_errors(DrillError, TrialError):
-        check_drill_allowed(args.fault, args.rig)
+        check_drill_allowed(args.fault, args.rig, args.procedure)
         spec = TrialSpec("C1", args.t_set, 3, args.bundle, channel=args.channel, protocol="drill")
         spec.validate()
         path = resolve_session_path(Path(args.sessions), None, spec)
@@ -70,13 +77,14 @@ def cmd_drill(args) -> int:
                 rig_kind=args.rig,
                 model_source=choice.source,
                 bundle_record=record.to_dict() if record else None,
+                procedure=args.procedure,
             )
     finally:
         rig.close()
     if record is not None:
         record.checks.append(
             {
-                "step": f"drill {args.fault}",
+                "step": f"drill {args.fault}" + ("" if args.procedure == "C1" else f" ({args.procedure})"),
                 "ok": result.passed,
                 "detail": result.why,
                 "what_to_do": "" if result.passed else "do not run unattended until this drill passes",

@@ -20,6 +20,8 @@ def test_drill_json_contract_and_exit_status(tmp_path, capsys):
         "true_peak_temp_c",
         "reading_peak_c",
         "session",
+        "evidence",
+        "procedure",
     ):
         assert key in doc
     assert doc["fault"] == "tc-open" and doc["rig"] == "sim" and doc["detected_by"] in ("host", "firmware")
@@ -38,3 +40,20 @@ def test_unsafe_drill_is_refused_on_the_real_board(tmp_path, capsys):
 def test_unknown_fault_is_one_line(tmp_path, capsys):
     rc = main(["drill", "--fault", "meltdown", "--sessions", str(tmp_path)])
     assert rc == 2 and capsys.readouterr().err.startswith("smatui: error:")
+
+
+def test_a_drill_in_a_calibration_is_named_so(tmp_path, capsys):
+    BundleRegistry(tmp_path).save(BundleRecord(id="B07", state="checked"))
+    rc = main(
+        ["drill", "--fault", "detached-tc", "--procedure", "calibration", "--bundle", "B07"]
+        + ["--sessions", str(tmp_path), "--json"]
+    )
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["procedure"] == "calibration" and doc["details"]["ceiling_c"] == 110.0
+    assert rc == (0 if doc["passed"] else 1)  # passes once the calibration's detached-TC watch lands
+    assert BundleRegistry(tmp_path).get("B07").checks[-1]["step"] == "drill detached-tc (calibration)"
+
+
+def test_a_drill_that_has_no_calibration_form_is_refused(tmp_path, capsys):
+    rc = main(["drill", "--fault", "tc-open", "--procedure", "calibration", "--sessions", str(tmp_path)])
+    assert rc == 2 and "runs in C1" in capsys.readouterr().err
