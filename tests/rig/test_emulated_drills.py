@@ -3,7 +3,7 @@
 import pytest
 
 from smatui.core.clock import RealClock
-from smatui.procedures import bench
+from smatui.procedures import bench, drills
 from smatui.procedures.drills import run_drill
 from smatui.rig.emulated import open_emulated_rig, toolchain_problem
 
@@ -14,12 +14,16 @@ pytestmark = [
 ]
 
 
-def _drill(fault, tmp_path):
+SAFETY_WATCH = pytest.mark.xfail(strict=True, reason="detection lands with branch safety-watch")
+HEATING_WATCH = pytest.mark.xfail(strict=True, reason="detection lands with branch heating-watch")
+
+
+def _drill(fault, tmp_path, **kw):
     clock = RealClock()
     rig = open_emulated_rig()
     try:
         model = bench.choose_model(rig, None).model  # what `smatui drill --rig emulated` uses
-        return run_drill(fault, rig, clock, model, tmp_path / f"{fault}.h5")
+        return run_drill(fault, rig, clock, model, tmp_path / f"{fault}.h5", **kw)
     finally:
         rig.close()
 
@@ -43,3 +47,49 @@ def test_a_serial_flood_never_resets_the_board_nor_stops_its_telemetry(tmp_path)
     res = _drill("serial-flood", tmp_path)
     assert res.passed, res.why
     assert res.details["flood_frames"] > 1000 and res.details["fault_event"] is None
+    ev = res.evidence
+    assert ev["frames_received"] >= ev["flood_frames"] and not ev["reboots"]
+    assert ev["telemetry_hz_during"] >= 0.8 * ev["telemetry_hz_before"]
+
+
+def test_a_stuck_bus_passes_only_on_a_counted_recovery(tmp_path):
+    res = _drill("i2c-stuck", tmp_path, watch_s=3.0)
+    assert res.passed, res.why
+    assert res.evidence["i2c_recoveries"] >= 1 or res.evidence["sensor_missing_seen"]
+
+
+def test_a_board_reset_is_seen_and_the_heaters_stay_off(tmp_path):
+    res = _drill("board-reset", tmp_path, watch_s=3.0)
+    assert res.passed, res.why
+    assert res.evidence["reboots"] >= 1 and res.evidence["reheat_after_s"] is None
+
+
+def test_another_wire_s_stuck_mosfet_cuts_the_supply_and_the_wire_stops_below_t_set_plus_25(tmp_path):
+    res = _drill("mosfet-stuck-other", tmp_path, watch_s=3.0)
+    assert res.passed, res.why
+    assert res.evidence["supply_cut_seen"] and res.evidence["stuck_wire_peak_c"] < 140.0 + 25.0
+
+
+@pytest.mark.parametrize(
+    "fault,event",
+    [
+        pytest.param("mosfet-stuck", "uncommanded_heat", marks=SAFETY_WATCH),
+        pytest.param("weak-supply", "weak_heating", marks=HEATING_WATCH),
+        pytest.param("tc-swapped", "tc_swapped", marks=HEATING_WATCH),
+    ],
+)
+def test_the_detections_still_to_come(fault, event, tmp_path):
+    res = _drill(fault, tmp_path, watch_s=3.0)
+    assert res.passed, res.why
+    assert res.details["fault_event"] == event
+
+
+def _no_op(self, rec):
+    """The injection replaced by nothing."""
+
+
+@pytest.mark.parametrize("fault", ["i2c-stuck", "serial-flood", "board-reset"])
+def test_a_drill_whose_fault_never_happened_fails(fault, tmp_path, monkeypatch):
+    monkeypatch.setattr(drills._DrillWatcher, "make_fault", _no_op)
+    res = _drill(fault, tmp_path, watch_s=1.5)
+    assert not res.passed and "no evidence the fault happened" in res.why
