@@ -256,9 +256,10 @@ class _DrillWatcher:
     at T_SET; in a calibration, the first reading halfway from the room to the ceiling), makes the fault, watches
     the heaters and the wire, and ends the run ``watch_s`` after the fault."""
 
-    def __init__(self, fault: str, target, watch: _Watch, trigger_c: float | None, watch_s: float) -> None:
+    def __init__(self, fault: str, target, watch: _Watch, ceiling_c: float | None, watch_s: float) -> None:
         self.fault, self.target, self.watch, self.channel = fault, target, watch, watch.channel
-        self.trigger_c, self.watch_s = trigger_c, watch_s
+        self.ceiling_c, self.watch_s = ceiling_c, watch_s
+        self.room_c: float | None = None
         self.hold_t: float | None = None
         self.loop = None
         self.end_at: float | None = None
@@ -293,8 +294,11 @@ class _DrillWatcher:
     def due(self, rec) -> bool:
         if self.watch.t_fault is not None:
             return False
-        if self.trigger_c is not None:  # a calibration: halfway up to its ceiling
-            return rec.temps_c[self.channel] >= self.trigger_c
+        if self.ceiling_c is not None:  # a calibration: halfway from the room (its first reading) up to its ceiling
+            reading = rec.temps_c[self.channel]
+            if self.room_c is None and math.isfinite(reading) and not rec.channel_status[self.channel]:
+                self.room_c = reading
+            return self.room_c is not None and reading >= self.room_c + 0.5 * (self.ceiling_c - self.room_c)
         if self.hold_t is None and rec.phase == Phase.HOLD:
             self.hold_t = rec.t_s
             self.watch.counters["hold"] = self.target.counters()
@@ -386,9 +390,7 @@ def run_drill(
         from ..control.generators import RandomPWMParams
 
         ceiling = RandomPWMParams().temp_limit_c
-    room = rig.read_sample().temps_c[channel] if ceiling is not None else 0.0
-    trigger = None if ceiling is None else room + 0.5 * (ceiling - room)
-    watcher = _DrillWatcher(fault, target, watch, trigger, watch_s)
+    watcher = _DrillWatcher(fault, target, watch, ceiling, watch_s)
     observer_stop = threading.Event()
     thread = None if virtual else _observer_thread(watcher, observer_stop)
     try:
@@ -436,7 +438,8 @@ def _run_procedure(
             listener=watcher.listener(),
             extra_metadata=meta,
         )
-        return status, "", path
+        reason = next((m for _, k, m in watcher.watch.events if k not in ("heaters_off", "end", "start")), "")
+        return status, reason, path
     from .fatigue import TrialOptions, TrialSpec, run_trial
 
     spec = TrialSpec("C1", t_set_c, 3, bundle, channel=watcher.channel, protocol="drill")

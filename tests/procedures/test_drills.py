@@ -130,7 +130,7 @@ def test_the_calibration_drill_fails_when_its_fault_is_never_made(tmp_path, monk
 @pytest.mark.parametrize("fault", ["stalled-loop", "host-killed"])
 def test_the_real_time_drills_fail_when_their_fault_is_never_made(fault, tmp_path, monkeypatch):
     monkeypatch.setattr(drills._DrillWatcher, "make_fault", _no_op)
-    res, _ = _drill(fault, tmp_path, clock=RealClock(), watch_s=1.0)
+    res, _ = _drill(fault, tmp_path, clock=RealClock(), t_set_c=80.0, watch_s=1.0)  # short: a few s of real time
     assert not res.passed and "the control thread never hung" in res.why
 
 

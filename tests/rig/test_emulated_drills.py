@@ -84,12 +84,29 @@ def test_the_detections_still_to_come(fault, event, tmp_path):
     assert res.details["fault_event"] == event
 
 
-def _no_op(self, rec):
-    """The injection replaced by nothing."""
+@HEATING_WATCH
+def test_a_detached_thermocouple_in_a_calibration_is_caught_below_the_ceiling_plus_25(tmp_path):
+    res = _drill("detached-tc", tmp_path, procedure="calibration", watch_s=3.0)
+    assert res.evidence["reading_gap_c"] >= 20.0  # the fault happened; the detection is what is still to come
+    assert res.passed, res.why
+    assert res.details["fault_event"] == "tc_detached" and res.true_peak_temp_c < 110.0 + 25.0
 
 
-@pytest.mark.parametrize("fault", ["i2c-stuck", "serial-flood", "board-reset"])
-def test_a_drill_whose_fault_never_happened_fails(fault, tmp_path, monkeypatch):
-    monkeypatch.setattr(drills._DrillWatcher, "make_fault", _no_op)
-    res = _drill(fault, tmp_path, watch_s=1.5)
+@pytest.fixture(scope="module")
+def one_emulator():
+    """One emulator for the no-op drills: nothing is injected, so nothing needs undoing between them."""
+    rig = open_emulated_rig()
+    try:
+        yield rig, bench.choose_model(rig, None).model
+    finally:
+        rig.close()
+
+
+@pytest.mark.parametrize("fault", list(drills.DRILLS))
+def test_every_drill_fails_when_its_fault_is_never_made(fault, one_emulator, tmp_path, monkeypatch):
+    """The injection replaced by nothing: each drill must fail on its missing evidence. T_SET 80 degC and a 1 s
+    watch keep each under a few seconds of real time (the evidence does not depend on either)."""
+    rig, model = one_emulator
+    monkeypatch.setattr(drills._DrillWatcher, "make_fault", lambda self, rec: None)
+    res = run_drill(fault, rig, RealClock(), model, tmp_path / f"{fault}.h5", t_set_c=80.0, watch_s=1.0)
     assert not res.passed and "no evidence the fault happened" in res.why
