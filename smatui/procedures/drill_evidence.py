@@ -16,7 +16,8 @@ what it needs (``EVIDENCE``), measured by the drill itself, never taken from the
   that it stopped: over the watch's last second it rose less than 0.5 degC/s (``end_slope_c_per_s``);
 - ``weak-supply``: ``true_drop_c``, how far the wire fell below its temperature at the fault (3 degC).
 
-Besides: heaters that must go off must stay off for the rest of the watch (``reheat_after_s`` is when one came on
+Besides: heaters that must go off must stay off for the rest of the watch: ``heaters_off_after_s`` is where their
+last all-off stretch began (a heater on again starts the count anew; ``reheat_after_s`` is when one last came on
 again), and ``detect_within_s`` counts only the drill's expected fault kinds.
 """
 
@@ -205,10 +206,9 @@ def _bounds(info: DrillInfo, fault_event, expected, t_fault, off_after, w: _Watc
     problems = []
     if info.heaters_off_within_s is not None and not recovered:
         if off_after is None or off_after > info.heaters_off_within_s:
-            seen = "never" if off_after is None else f"after {off_after:.2f} s"
-            problems.append(f"heaters off {seen}, bound {info.heaters_off_within_s:g} s")
-        if w.reheat_s is not None:
-            problems.append(f"a heater came on again {w.reheat_s:.2f} s after the fault")
+            seen = "never for good" if off_after is None else f"for good after {off_after:.2f} s"
+            again = "" if w.reheat_s is None else f" (a heater came on again {w.reheat_s:.2f} s after the fault)"
+            problems.append(f"heaters off {seen}, bound {info.heaters_off_within_s:g} s{again}")
     if info.detect_within_s is not None:
         want = " or ".join(info.expects)
         if expected is None:

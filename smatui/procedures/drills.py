@@ -1,11 +1,14 @@
 """Fault drills: one supervised heating run, one fault made to happen on purpose, and how rig and host reacted.
 
-A drill is an ordinary C1 run at T_SET on the bundle in the rig. One second into the first hold at T_SET
-the fault is made to happen (``DRILLS`` says what each one does); from then on the drill watches what the
-heaters really do and how hot the wire really gets (the plant's or the emulator's own temperature where the
-rig can tell it), until every heater is off or the drill's time is up. The outcome says who noticed
-(``firmware``, ``host`` or nobody), how long after the fault every duty was 0, and whether that is within the
-drill's bound. Nothing here prints: the front ends show the ``DrillResult``.
+A drill is an ordinary C1 run at T_SET on the bundle in the rig (``detached-tc`` can run a calibration instead:
+``procedure="calibration"``, the fault at the first reading halfway from the room to the calibration's ceiling).
+One second into the first hold at T_SET the fault is made to happen (``DRILLS`` says what each one does); from
+then on the drill watches what the heaters really do and how hot the wires really get (the plant's or the
+emulator's own temperatures where the rig can tell them), the readings, status bits and the rig's counters, for
+``watch_s`` or until the run ends (then a little longer). The outcome says who noticed (``firmware``, ``host`` or
+nobody), when every duty went 0 for good, whether that is within the drill's bound, and the ``evidence`` that
+the fault really happened: without it no drill passes (procedures/drill_evidence.py). Nothing here prints: the
+front ends show the ``DrillResult``.
 
 How each fault is made (``DrillTarget`` per backend):
 
@@ -14,8 +17,10 @@ How each fault is made (``DrillTarget`` per backend):
   switch the heaters off.
 - ``host-killed``: as if the host process died mid-heat: the control thread hangs, the host's own watchdog is
   off, and nothing more is sent to the rig. Only the board can switch the heaters off.
-- ``detached-tc``, ``tc-open``, ``i2c-stuck``, ``load-cell-stuck``, ``board-reset``, ``serial-flood``: the rig's own
-  fault injection (the simulated plant's ``Fault`` kinds, the emulator's harness commands).
+- ``detached-tc``, ``tc-open``, ``i2c-stuck``, ``load-cell-stuck``, ``board-reset``, ``serial-flood``, ``mosfet-stuck``
+  (the run's wire), ``mosfet-stuck-other`` (the next wire), ``weak-supply``, ``tc-swapped`` (the run's thermocouple
+  and the next wire's): the rig's own fault injection (the simulated plant's ``Fault`` kinds, the emulator's
+  harness commands).
 """
 
 from __future__ import annotations
@@ -196,8 +201,8 @@ class _Watch:
         self.t_fault: float | None = None  # loop time of the fault (the session's clock)
         self.rig_t_fault: float | None = None  # the same moment on the rig's own clock, when it has one
         self.wall_fault: float | None = None
-        self.t_off: float | None = None  # first moment (loop time) every duty was 0 after the fault
-        self.reheat_s: float | None = None  # a heater on again after that, this long after the fault
+        self.t_off: float | None = None  # loop time every duty went 0 after the fault, for good (None: a heater on)
+        self.reheat_s: float | None = None  # the last time a heater came on again after an all-off, since the fault
         self.true_peak = -math.inf
         self.reading_peak = -math.inf
         self.true_at_fault: tuple[float, ...] | None = None
@@ -228,11 +233,13 @@ class _Watch:
                 return
             if true_temps is not None:
                 self.trace.append((since, true_temps[ch], true_temps[self.other]))
-            on = any(d > 0 for d in duties)
-            if self.t_off is None and not on:
+            # t_off is where the heaters' last all-off stretch began: a heater on again starts the count anew.
+            if any(d > 0 for d in duties):
+                if self.t_off is not None:
+                    self.reheat_s = since
+                self.t_off = None
+            elif self.t_off is None:
                 self.t_off = self.t_fault + since  # type: ignore[operator]
-            elif self.t_off is not None and on and self.reheat_s is None:
-                self.reheat_s = since
 
     def see_step(self, rec) -> None:
         ch = self.channel

@@ -98,11 +98,15 @@ def test_heaters_must_stay_off_for_the_rest_of_the_watch():
     """A host that switches off once and heats again later fails, however fast the first off was."""
     watch = drills._Watch(0, 1)
     watch.t_fault, watch.rig_t_fault = 5.0, 100.0
-    for t, duty in ((100.0, 0.3), (100.1, 0.0), (100.264, 0.4), (100.5, 0.0)):
+    for t, duty in ((100.0, 0.3), (100.1, 0.0), (100.264, 0.4), (100.9, 0.0), (101.5, 0.0)):
         watch.see(t, (duty, 0.0, 0.0, 0.0), (140.0,) * 4)
-    assert watch.t_off == pytest.approx(5.1) and watch.reheat_s == pytest.approx(0.264)
-    problems = drill_evidence._bounds(DRILLS["board-reset"], None, None, 5.0, 0.1, watch, recovered=False)
-    assert problems == ["a heater came on again 0.26 s after the fault"]
+    assert watch.t_off == pytest.approx(5.9) and watch.reheat_s == pytest.approx(0.264)
+    problems = drill_evidence._bounds(DRILLS["board-reset"], None, None, 5.0, 0.9, watch, recovered=False)
+    assert problems == [
+        "heaters off for good after 0.90 s, bound 0.6 s (a heater came on again 0.26 s after the fault)"
+    ]
+    watch.see(101.6, (0.0, 0.2, 0.0, 0.0), (140.0,) * 4)  # on again at the end of the watch: never off for good
+    assert watch.t_off is None
 
 
 def _no_op(self, rec):
