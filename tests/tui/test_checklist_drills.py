@@ -46,4 +46,5 @@ async def test_the_board_checklist_runs_the_safe_drills_and_keeps_their_outcome(
         assert set(drills) == {"drill stalled-loop", "drill host-killed"}
         for c in drills.values():
             assert c["ok"] and c["data"]["heaters_off_after_s"] <= 0.6
+            assert c["data"]["evidence"]["stall_s"] >= 1.8  # the stall really happened: what the pass rests on
         assert box.rig.applied_duties == (0.0,) * 4
