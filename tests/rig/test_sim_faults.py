@@ -105,3 +105,29 @@ def test_fault_kinds_and_bad_values():
         Fault("serial_flood")
     with pytest.raises(ValueError, match="duration"):
         Fault("i2c_stuck", duration_s=0)
+
+
+def test_a_stuck_mosfet_heats_its_wire_with_every_duty_at_0():
+    clock, rig = make(faults=[Fault("mosfet_stuck", 2, at_s=0.0)])
+    run(clock, rig, 3.0, duties=[0, 0, 0, 0])
+    assert rig.applied_duties == (0.0, 0.0, 1.0, 0.0)  # what the heater really does
+    temps = rig.true_state()[2]
+    assert temps[2] > rig.params.t_room_c + 40 and abs(temps[0] - rig.params.t_room_c) < 5
+
+
+def test_a_weak_supply_heats_its_share_for_the_same_duty():
+    clock, rig = make()
+    run(clock, rig, 5.0, duties=[0.3, 0, 0, 0])
+    clock_w, weak = make(faults=[Fault("weak_supply", at_s=0.0, scale=0.25)])
+    run(clock_w, weak, 5.0, duties=[0.3, 0, 0, 0])
+    room = rig.params.t_room_c
+    assert weak.applied_duties[0] == 0.3  # the PWM is the same, the heat is not
+    assert 0.15 < (weak.true_temp_c(0) - room) / (rig.true_temp_c(0) - room) < 0.4
+
+
+def test_swapped_thermocouples_read_each_other_s_wire():
+    clock, rig = make(faults=[Fault("tc_swapped", 0, at_s=0.0)])  # with the next channel, 1
+    s = run(clock, rig, 5.0, duties=[0.5, 0, 0, 0])[-1]
+    tc = [w.state.tc_c for w in rig.wires]  # what each wire's junction is at (it lags the wire while heating)
+    assert abs(s.temps_c[1] - tc[0]) < 1 and abs(s.temps_c[0] - tc[1]) < 1
+    assert s.temps_c[1] > rig.params.t_room_c + 40 and s.channel_status == (0, 0, 0, 0)
