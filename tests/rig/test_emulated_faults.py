@@ -300,3 +300,18 @@ def test_a_stuck_mosfet_is_caught_by_the_firmware_and_its_supply_cut():
         )
     finally:
         rig.close()
+
+
+def test_swapped_thermocouples_read_each_other_s_wire_until_undone():
+    rig = open_emulated_rig()
+    try:
+        heat_until(rig, [0] * 4, lambda s: all(math.isfinite(t) and t < 40 for t in s.temps_c))
+        rig.harness.set_tc_swap(0, 1)
+        rig.harness.set_temperature(0, 90.0)
+        s = heat_until(rig, [0] * 4, lambda s: s.temps_c[1] > 80)
+        assert s.temps_c[0] < 40 and rig.harness.true_temps_c()[0] > 80
+        rig.harness.set_tc_swap(0)  # each on its own wire again
+        s = heat_until(rig, [0] * 4, lambda s: s.temps_c[0] > 70)
+        assert s.temps_c[1] < 40
+    finally:
+        rig.close()
