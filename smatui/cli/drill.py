@@ -21,7 +21,7 @@ from .common import (
 
 
 def add_parser(sub) -> None:
-    from ..procedures.drills import DRILLS
+    from ..procedures.drills import DRILLS, PROCEDURES
     from ..rig.factory import RIG_KINDS
 
     p = sub.add_parser("drill", help="make one fault happen on purpose during a supervised run and report the reaction")
@@ -37,6 +37,13 @@ def add_parser(sub) -> None:
         + " (on --rig serial only the safe ones: "
         + ", ".join(k for k, v in DRILLS.items() if v.safe_on_board)
         + ")",
+    )
+    p.add_argument(
+        "--procedure",
+        choices=PROCEDURES,
+        default="C1",
+        help="what the drill runs: a C1 run at T_SET (default), or a calibration (random PWM under its ceiling; "
+        "detached-tc only)",
     )
     add_param(p, "--t-set", "t_set_c", help="T_SET of the drill's C1 run")
     add_param(p, "--channel", "channel")
@@ -74,7 +81,13 @@ def _prepare(args, registry):
     with usage_errors(DrillError, TrialError, InterlockError, SessionError):
         override = parse_override(args.override) if args.override else None
         plan = prepare_drill(
-            args.fault, args.bundle, registry, rig_kind=args.rig, channel=args.channel, override=override
+            args.fault,
+            args.bundle,
+            registry,
+            rig_kind=args.rig,
+            channel=args.channel,
+            override=override,
+            procedure=args.procedure,
         )
         spec = TrialSpec("C1", args.t_set, 3, args.bundle, channel=args.channel, protocol="drill")
         spec.validate()
@@ -118,11 +131,12 @@ def _drill(args, registry, plan, spec, path):
                 model_source=choice.source,
                 bundle_record=record.to_dict() if record else None,
                 extra_metadata=plan.session_metadata or None,
+                procedure=args.procedure,
             )
     finally:
         rig.close()
     check = {
-        "step": f"drill {args.fault}",
+        "step": f"drill {args.fault}" + ("" if args.procedure == "C1" else f" ({args.procedure})"),
         "ok": result.passed,
         "detail": result.why,
         "what_to_do": "" if result.passed else "do not run unattended until this drill passes",

@@ -38,8 +38,8 @@ from typing import Final
 from ..core.faults import FaultRecord
 from ..rig.base import SENSOR_FAULT_BITS, ChannelStatus, LinkLost, RigStatus, Sample
 from .generators import GeneratorStep
-from .heat_watch import CUT_SUPPLY, UNCOMMANDED_HEAT, UncommandedHeatWatch
 from .heat_rise import RESPONSE_WEAK_SHARE, WEAK_HEATING, HeatRiseWatch, cause_record, name_cause, weak_heating_text
+from .heat_watch import CUT_SUPPLY, UNCOMMANDED_HEAT, UncommandedHeatWatch
 from .loop_watchdog import LoopWatchdog
 from .plausibility import ResponseMonitor
 

@@ -440,14 +440,21 @@ def prepare_heating(
 
 
 def prepare_drill(
-    fault: str, bundle_id: str, registry: BundleRegistry, *, rig_kind: str, channel: int = 0, override=None
+    fault: str,
+    bundle_id: str,
+    registry: BundleRegistry,
+    *,
+    rig_kind: str,
+    channel: int = 0,
+    override=None,
+    procedure: str = "C1",
 ) -> HeatingPlan:
     """A fault drill's questions before heating: DrillError when the drill may not run on this rig (an unsafe
     one on the board), else the interlock's answer for the checks a drill needs (``drill_checks_state``: the
     drills are the checklist's last step), as data; SessionError: the registry is unreadable."""
     from .drills import check_drill_allowed
 
-    check_drill_allowed(fault, rig_kind)
+    check_drill_allowed(fault, rig_kind, procedure)
     record = registry.get(bundle_id)
     checks = drill_checks_state(record, bundle_id, channel)
     plan = HeatingPlan(bundle_id, record, rig_kind, "a drill", checks=checks)
