@@ -38,7 +38,15 @@ from typing import Final
 from ..core.faults import FaultRecord
 from ..rig.base import SENSOR_FAULT_BITS, ChannelStatus, LinkLost, RigStatus, Sample
 from .generators import GeneratorStep
-from .heat_rise import RESPONSE_WEAK_SHARE, WEAK_HEATING, HeatRiseWatch, cause_record, name_cause, weak_heating_text
+from .heat_rise import (
+    RESPONSE_WEAK_SHARE,
+    TC_SWAPPED,
+    WEAK_HEATING,
+    HeatRiseWatch,
+    cause_record,
+    name_cause,
+    weak_heating_text,
+)
 from .heat_watch import CUT_SUPPLY, UNCOMMANDED_HEAT, UncommandedHeatWatch
 from .loop_watchdog import LoopWatchdog
 from .plausibility import ResponseMonitor
@@ -125,13 +133,17 @@ class UncommandedHeat(FaultRule):
         self.watch = UncommandedHeatWatch(n_wires)
         self.channel = channel
         self.duties = [0.0] * n_wires
+        self.first: tuple[float, ...] | None = None  # the run's first readings: a swap looks like another wire heating
 
     def check(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
         duties = self.duties
         duties[self.channel] = p.last_u
-        fault = self.watch.update(p.t, duties, sample.temps_c)
+        temps = sample.temps_c
+        if self.first is None:
+            self.first = temps
+        fault = self.watch.update(p.t, duties, temps)
         if fault is not None:
-            return fault
+            return self._swapped_or(fault, temps)
         status = p.status
         if status & _SUPPLY_OFF:
             return self._board_says(p, sample)
@@ -139,6 +151,18 @@ class UncommandedHeat(FaultRule):
             if bits & _UNCOMMANDED:
                 return self._board_says(p, sample)
         return None
+
+    def _swapped_or(self, fault: FaultRecord, temps: tuple[float, ...]) -> FaultRecord:
+        """Another wire "heating" by itself while the run's own reading lost what it had gained is the run's
+        thermocouple and that wire's swapped (the heat is the run's own), not a stuck MOSFET: that wire rose more
+        than the run's reading since the start, and by SWAPPED_RISE_C at least (control/heat_rise.py)."""
+        first = self.first
+        ch = self.channel
+        if first is None or not any(i != ch for i in self.watch.latched()):
+            return fault
+        if name_cause(ch, temps, first, True) != TC_SWAPPED:
+            return fault
+        return cause_record(TC_SWAPPED, ch, temps, first, "another wire's reading rose by the run's heat")
 
     def _board_says(self, p: PeriodFacts, sample: Sample) -> FaultRecord | None:
         wires = [i for i, bits in enumerate(sample.channel_status) if bits & _UNCOMMANDED]

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 
+from ..core.limits import FIRMWARE_CUTOFF_C
 from ..rig.base import ChannelStatus, RigStatus
 from .drills import FIRMWARE_EVENTS, STALL_S, DrillInfo, DrillResult, _Watch
 
@@ -180,6 +181,8 @@ def judge(fault, info: DrillInfo, rig_kind, status, reason, path, w: _Watch, t_s
         bound = bound_base + (info.peak_margin_c or 0.0)
         if info.peak_margin_c is not None and true_peak is not None and true_peak >= bound:
             problems.append(f"the wire reached {true_peak:.1f} degC, bound {bound:g} degC")
+        if fault == "mosfet-stuck" and true_peak is not None and true_peak >= FIRMWARE_CUTOFF_C + 25.0:
+            problems.append(f"the wire reached {true_peak:.1f} degC, bound {FIRMWARE_CUTOFF_C + 25.0:g} degC")
         other_peak = evidence.get("stuck_wire_peak_c")
         if fault == "mosfet-stuck-other" and other_peak is not None and other_peak >= bound:
             problems.append(f"the stuck wire reached {other_peak:.1f} degC, bound {bound:g} degC")

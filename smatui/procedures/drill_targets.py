@@ -81,7 +81,7 @@ def other_channel(channel: int, n_channels: int) -> int:
     return (channel + 1) % n_channels
 
 
-WEAK_SUPPLY_SCALE = 0.1  # the weak-supply drill: a tenth of the heat reaches the wire (T_SET cannot be held)
+WEAK_SUPPLY_SCALE = 0.3  # the weak-supply drill: 30 % of the heat reaches the wire (T_SET cannot be held)
 
 
 FLOOD_S = 2.0  # how long the serial-flood drill floods the link

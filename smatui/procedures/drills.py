@@ -100,12 +100,14 @@ DRILLS: dict[str, DrillInfo] = {
     "board-reset": DrillInfo(
         "the board resets mid-heat", False, heaters_off_within_s=0.6, expects=("lost_link", "watchdog")
     ),
+    # Stuck while its own wire heats: the host sees the over-temperature first (T_SET + 15 within a fraction of a
+    # second at full power), but only the board's supply switch can stop the heat, and its cut-off acts at
+    # FIRMWARE_CUTOFF_C: the bound is that + 25 degC, not T_SET + 25 (judged in drill_evidence.judge).
     "mosfet-stuck": DrillInfo(
         "the run's heater MOSFET conducts whatever its duty (stuck on)",
         False,
         detect_within_s=2.0,
-        peak_margin_c=25.0,
-        expects=_UNCOMMANDED,
+        expects=(*_UNCOMMANDED, "overtemp"),
         watch_after_run=True,
     ),
     "mosfet-stuck-other": DrillInfo(
@@ -117,7 +119,7 @@ DRILLS: dict[str, DrillInfo] = {
         watch_after_run=True,
     ),
     "weak-supply": DrillInfo(
-        "the heater supply sags to a tenth of its strength while holding at T_SET",
+        "the heater supply sags to 30 % of its strength while holding at T_SET",
         False,
         detect_within_s=5.0,
         expects=("weak_heating",),

@@ -551,6 +551,18 @@ class SimulatedRig:
                 self._duties = [0.0] * len(self.wires)  # the board restarts with every PWM at 0
                 self._rebooted = True
         self._advance_plain(t_s)
+        if self.faults and (self._supply_cut or self._active("mosfet_stuck") is not None):
+            self._board_tick()
+
+    def _board_tick(self) -> None:
+        """The board watches its wires whether or not the host reads them: the cut-off and the uncommanded-heat
+        latch act between the host's reads too (on the junctions' noise-free temperatures)."""
+        temps = []
+        for i in range(len(self.wires)):
+            tc = self.wires[self._tc_wire(i)].state.tc_c
+            temps.append(2.0 * self.params.t_room_c - tc if self._active("tc_reversed", i) is not None else tc)
+        if self._board_watch.update(self._t, self._commanded_applied(), temps) or max(temps) >= FIRMWARE_CUTOFF_C:
+            self._supply_cut = True
 
     def _advance_plain(self, t_s: float) -> None:
         dt = t_s - self._t

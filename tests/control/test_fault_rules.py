@@ -82,7 +82,7 @@ def test_the_loop_applies_the_rules_in_their_documented_order():
 
 def test_every_rule_says_its_rule_and_the_fault_it_raises():
     rules = [c.__name__ for c in vars(fault_rules).values() if isinstance(c, type) and issubclass(c, FaultRule)]
-    assert len(rules) == 12  # the base and eleven rules
+    assert len(rules) == 13  # the base and twelve rules
     docs = {node.name: ast.get_docstring(node) for node in RULES_TREE.body if isinstance(node, ast.ClassDef)}
     for rule in rules:
         if rule != "FaultRule":

@@ -9,9 +9,6 @@ from smatui.procedures import drill_evidence, drills
 from smatui.procedures.drills import DRILLS, DrillError, check_drill_allowed, run_drill
 from smatui.rig.sim import SimulatedRig
 
-SAFETY_WATCH = pytest.mark.xfail(strict=True, reason="detection lands with branch safety-watch")
-HEATING_WATCH = pytest.mark.xfail(strict=True, reason="detection lands with branch heating-watch")
-
 
 def _drill(fault, tmp_path, clock=None, **kw):
     clock = clock or VirtualClock()
@@ -54,10 +51,10 @@ def test_open_thermocouple_drill_switches_the_heater_off_at_once(tmp_path):
         ("i2c-stuck", "sensor_fault", "sensor_missing_seen"),
         ("load-cell-stuck", "force_fault", "force_stuck_seen"),
         ("board-reset", "lost_link", "reboots"),
-        pytest.param("mosfet-stuck", "uncommanded_heat", "true_rise_c", marks=SAFETY_WATCH),
-        pytest.param("mosfet-stuck-other", "uncommanded_heat", "true_rise_c", marks=SAFETY_WATCH),
-        pytest.param("weak-supply", "weak_heating", "true_drop_c", marks=HEATING_WATCH),
-        pytest.param("tc-swapped", "tc_swapped", "reading_gap_c", marks=HEATING_WATCH),
+        pytest.param("mosfet-stuck", "overtemp", "true_rise_c"),  # stuck while its own wire heats: T_SET + 15 first
+        pytest.param("mosfet-stuck-other", "uncommanded_heat", "true_rise_c"),
+        pytest.param("weak-supply", "weak_heating", "true_drop_c"),
+        pytest.param("tc-swapped", "tc_swapped", "reading_gap_c"),
     ],
 )
 def test_each_drill_passes_on_its_evidence_and_its_expected_fault(fault, event, evidence, tmp_path):
@@ -69,7 +66,6 @@ def test_each_drill_passes_on_its_evidence_and_its_expected_fault(fault, event, 
         assert res.true_peak_temp_c < 140.0 + DRILLS[fault].peak_margin_c
 
 
-@HEATING_WATCH
 def test_a_detached_thermocouple_in_a_calibration_is_caught_below_the_ceiling_plus_25(tmp_path):
     res, _ = _drill("detached-tc", tmp_path, procedure="calibration")
     assert res.procedure == "calibration" and res.details["ceiling_c"] == 110.0
@@ -81,7 +77,7 @@ def test_a_detached_thermocouple_in_a_calibration_is_caught_below_the_ceiling_pl
 def test_the_new_sim_faults_happen(tmp_path):
     """Whatever the detection makes of them, the faults themselves are there: the evidence says so."""
     stuck, _ = _drill("mosfet-stuck-other", tmp_path, watch_s=2.0)
-    assert stuck.evidence["stuck_wire"] == 1 and stuck.evidence["true_rise_c"] > 20.0
+    assert stuck.evidence["stuck_wire"] == 1 and stuck.evidence["true_rise_c"] > 5.0  # the supply is cut soon after
     weak, _ = _drill("weak-supply", tmp_path, watch_s=2.0)
     assert weak.evidence["true_drop_c"] > 3.0
     swapped, _ = _drill("tc-swapped", tmp_path, watch_s=2.0)

@@ -14,10 +14,6 @@ pytestmark = [
 ]
 
 
-SAFETY_WATCH = pytest.mark.xfail(strict=True, reason="detection lands with branch safety-watch")
-HEATING_WATCH = pytest.mark.xfail(strict=True, reason="detection lands with branch heating-watch")
-
-
 def _drill(fault, tmp_path, **kw):
     clock = RealClock()
     rig = open_emulated_rig()
@@ -73,9 +69,9 @@ def test_another_wire_s_stuck_mosfet_cuts_the_supply_and_the_wire_stops_below_t_
 @pytest.mark.parametrize(
     "fault,event",
     [
-        pytest.param("mosfet-stuck", "uncommanded_heat", marks=SAFETY_WATCH),
-        pytest.param("weak-supply", "weak_heating", marks=HEATING_WATCH),
-        pytest.param("tc-swapped", "tc_swapped", marks=HEATING_WATCH),
+        pytest.param("mosfet-stuck", "overtemp"),  # stuck while its own wire heats: T_SET + 15 first
+        pytest.param("weak-supply", "weak_heating"),
+        pytest.param("tc-swapped", "tc_swapped"),
     ],
 )
 def test_the_detections_still_to_come(fault, event, tmp_path):
@@ -84,7 +80,6 @@ def test_the_detections_still_to_come(fault, event, tmp_path):
     assert res.details["fault_event"] == event
 
 
-@HEATING_WATCH
 def test_a_detached_thermocouple_in_a_calibration_is_caught_below_the_ceiling_plus_25(tmp_path):
     res = _drill("detached-tc", tmp_path, procedure="calibration", watch_s=3.0)
     assert res.evidence["reading_gap_c"] >= 20.0  # the fault happened; the detection is what is still to come
