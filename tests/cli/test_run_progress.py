@@ -35,7 +35,8 @@ def summary(cycle, t0, t1):
     return CycleSummary(cycle, t0, t1, 141.0, 1.25, t1 - 5, t0, t1, 300, 0.2)
 
 
-def test_a_terminal_gets_a_bar_redrawn_in_place():
+def test_a_terminal_gets_a_bar_redrawn_in_place(monkeypatch):
+    monkeypatch.setenv("COLUMNS", "120")  # the bar is cut to the terminal's width: not the one pytest runs in
     out = io.StringIO()
     p = ProgressPrinter(4, 100.0, stream=out, bar=True)
     p.on_cycle(summary(1, 0.0, 60.0))
