@@ -60,10 +60,14 @@ def coverage(name, repeats, seed):
     return hits / ok, ok / repeats
 
 
-@pytest.mark.parametrize("name", ["white", "ar1"])
-def test_monte_carlo_coverage_of_the_95_percent_interval(name):
-    # the ordinary covariance covered the truth 51 % of the time at AR(1) rho 0.8
-    cover, ok_rate = coverage(name, 150, seed=2026)
+# Repeats: enough that the bound still tells a broken interval from this one. The ordinary covariance covered the
+# truth 51 % of the time at AR(1) rho 0.8: with p = 0.51, reaching 85 % by chance has binomial probability 7e-6 over
+# 40 ok trials (white) and 2e-11 over the ~88 ok of 100 (ar1). The interval itself covers 96.5 % (white) and 91.5 %
+# (ar1, 88 % ok) over 600 draws of this seed, so it falls below the 85 % (or 80 % ok) bound by chance with
+# probability 0.04 % (white) and 1.6 % (ar1): ar1 needs its 100, white does not.
+@pytest.mark.parametrize("name,repeats", [("white", 40), ("ar1", 100)])
+def test_monte_carlo_coverage_of_the_95_percent_interval(name, repeats):
+    cover, ok_rate = coverage(name, repeats, seed=2026)
     assert cover >= 0.85, f"{name}: coverage {cover:.2f}"
     assert ok_rate >= 0.8  # not bought by refusing the hard trials
 
