@@ -35,7 +35,9 @@ def built():
     return ensure_built()
 
 
-def wait_until(cond, timeout_s=5.0, every_s=0.02):
+# The waits return as soon as their condition holds; their bound is wall-clock time, generous for an emulator
+# that a loaded machine slows below real time (the firmware's own timing is checked in emulated time).
+def wait_until(cond, timeout_s=15.0, every_s=0.02):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if cond():
@@ -44,7 +46,7 @@ def wait_until(cond, timeout_s=5.0, every_s=0.02):
     return cond()
 
 
-def heat_until(rig, duties, cond, timeout_s=5.0):
+def heat_until(rig, duties, cond, timeout_s=15.0):
     """Keep asking for `duties` (as the control loop would, every 100 ms) until cond(sample) holds."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:

@@ -31,7 +31,9 @@ def built():
     return ensure_built()
 
 
-def wait_until(cond, timeout_s=5.0, every_s=0.02):
+# The waits return as soon as their condition holds; their bound is wall-clock time, generous for an emulator
+# that a loaded machine slows below real time (the firmware's own timing is checked in emulated time).
+def wait_until(cond, timeout_s=15.0, every_s=0.02):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if cond():
@@ -40,7 +42,7 @@ def wait_until(cond, timeout_s=5.0, every_s=0.02):
     return cond()
 
 
-def heat_until(rig, duties, cond, timeout_s=5.0):
+def heat_until(rig, duties, cond, timeout_s=15.0):
     """Ask for `duties` every 100 ms, as the control loop does, until cond(sample) holds."""
     deadline = time.monotonic() + timeout_s
     s = None
@@ -225,7 +227,7 @@ def test_detached_thermocouple_reads_room_temperature_while_the_wire_heats():
     try:
         heat_until(rig, [0.0] * 4, lambda s: True)
         rig.harness.detach_thermocouple(0)
-        s = heat_until(rig, [0.3, 0, 0, 0], lambda s: rig.true_temp_c(0) > 80, timeout_s=8.0)
+        s = heat_until(rig, [1.0, 0, 0, 0], lambda s: rig.true_temp_c(0) > 80)  # full duty: there in about a second
         assert s.channel_status[0] == 0 and abs(s.temps_c[0] - 35.16) < 2.0
         assert rig.harness.true_temps_c()[0] > 80
     finally:
