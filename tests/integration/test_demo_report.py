@@ -7,6 +7,9 @@ import pytest
 
 from smatui.cli import main
 
+# The whole paper campaign: 14 trials of 100 cycles and two lifts, about 80 s of CPU before the first test.
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
