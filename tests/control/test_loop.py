@@ -220,7 +220,6 @@ def test_channel_that_does_not_exist_is_refused():
         ControlLoop(SimulatedRig(clock), clock, short_c2(), None, LoopConfig(channel=7))
 
 
-@pytest.mark.slow
 def test_100_cycle_c2_trial_at_140_stays_within_3_degrees(tmp_path):
     from smatui.procedures.fatigue import TrialSpec, run_trial
 
