@@ -6,6 +6,8 @@ screen or quitting while it runs asks first and stops it (heaters off) before an
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from textual.binding import Binding
 from textual.screen import Screen
 
@@ -17,9 +19,17 @@ from ..widgets.rig_bar import RigBar
 from ..widgets.run_panel import fmt_duration  # noqa: F401  (the screens' one duration format)
 from .dialogs import ConfirmDialog
 
+if TYPE_CHECKING:
+    from textual import getters
+
+    from ..app import SmaApp
+
 
 class StepScreen(Screen):
     BINDINGS = [Binding("escape", "back", "Back")]
+
+    if TYPE_CHECKING:
+        app = getters.app(SmaApp)  # the screens run in SmaApp: its rig, clock, settings, registry, runners
 
     def __init__(self, bundle_id: str | None = None, **kwargs) -> None:
         super().__init__(**kwargs)

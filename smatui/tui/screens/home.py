@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from typing import TYPE_CHECKING
 
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -18,6 +19,11 @@ from ...rig.capabilities import Reconnects, applied_duties
 from ...store.catalog import recent_sessions
 from ...store.session import SessionError
 from ..layout import fit_to_terminal
+
+if TYPE_CHECKING:
+    from textual import getters
+
+    from ..app import SmaApp
 
 NEXT_STEP = {
     "registered": ("the hot-swap checklist", "c"),
@@ -70,6 +76,9 @@ class HomeScreen(Screen):
         Binding("r", "step('report')", "Report"),
         Binding("m", "step('campaign')", "Campaigns", show=False),  # no room left at 80 columns: help and palette
     ]
+
+    if TYPE_CHECKING:
+        app = getters.app(SmaApp)
 
     def compose(self) -> ComposeResult:
         yield Header(show_clock=False)

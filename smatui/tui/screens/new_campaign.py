@@ -5,6 +5,8 @@ The dialog dismisses the new campaign's name, or None; bad input stays on the fo
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, VerticalScroll
@@ -17,6 +19,11 @@ from ...core.limits import LIMITS, LimitError
 from ...procedures import campaign as cp
 from ..fields import FieldError, initial, read
 
+if TYPE_CHECKING:
+    from textual import getters
+
+    from ..app import SmaApp
+
 
 def friendly(exc: BaseException) -> str:
     """The procedures' one-line message, in the form's words (the CLI's flag names become field names)."""
@@ -27,6 +34,9 @@ class NewCampaignDialog(ModalScreen[str | None]):
     """The campaign form; dismisses the new campaign's name, or None. Bad input: one line saying what to do."""
 
     BINDINGS = [Binding("ctrl+s", "create", "Create"), Binding("escape", "cancel", "Cancel")]
+
+    if TYPE_CHECKING:
+        app = getters.app(SmaApp)
 
     def __init__(self, sessions_dir, default_cycles: int = 100) -> None:
         super().__init__()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from textual.reactive import reactive
 from textual.widgets import Static
@@ -17,6 +18,11 @@ from ...control.records import StepRecord
 from ...procedures import bench
 from ...rig.base import RigError
 from ...rig.capabilities import applied_duties
+
+if TYPE_CHECKING:
+    from textual import getters
+
+    from ..app import SmaApp
 
 
 @dataclass(frozen=True)
@@ -43,6 +49,9 @@ class RigBar(Static):
 
     reading: reactive[RigReading | None] = reactive(None)
     error: reactive[str] = reactive("")
+
+    if TYPE_CHECKING:
+        app = getters.app(SmaApp)
 
     def __init__(self, **kwargs) -> None:
         super().__init__(markup=False, **kwargs)  # an error text may hold brackets
