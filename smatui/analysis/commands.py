@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -16,13 +17,17 @@ from ..core.limits import LimitError, check
 from ..store.folder import check_sessions_folder
 from ..store.session import SessionError, SessionWriter, check_plain_name, default_session_name
 
+if TYPE_CHECKING:
+    from .lift import LiftComparison
+    from .report import Report
+
 
 # --- report -------------------------------------------------------------------------------------------
 @dataclass
 class ReportOutcome:
-    report: object  # analysis.report.Report
+    report: Report
     doc: dict  # the `smatui report --json` contract
-    lift: object | None = None  # analysis.lift comparison, when lift sessions were given
+    lift: LiftComparison | None = None  # when lift sessions were given
     skipped: list = field(default_factory=list)  # analysis.sessions.Skipped: files left out, with the reason
     written: list[Path] = field(default_factory=list)
     flagged: list = field(default_factory=list)  # analysis.sessions.Skipped: reported, with a warning
@@ -51,7 +56,7 @@ def build_report(
     trials, skipped, others = loaded.trials, loaded.skipped, loaded.others
     if not trials and not any(s.meta("protocol") == "lift" for s in others):
         why = f" ({len(skipped)} skipped; first: {skipped[0].path}: {skipped[0].why})" if skipped else ""
-        raise InputError("no fatigue sessions found in " + ", ".join(paths or [csv]) + why)
+        raise InputError("no fatigue sessions found in " + ", ".join(paths or [str(csv)]) + why)
     report = analyse(trials, selection=selection, rule=rule)
     lift = _lift_comparison(others, report)
     doc = to_json(report)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..core.clock import HasSpeed
 from ..core.status import RunStatus
@@ -24,6 +25,9 @@ from .common import (
     warn,
 )
 from .progress import ProgressPrinter  # imported up front: a Ctrl+C must not land inside an import mid-run
+
+if TYPE_CHECKING:
+    from ..procedures.run_service import RunOutcome, RunSession
 
 
 def add_parser(sub) -> None:
@@ -209,7 +213,7 @@ def _session(args, registry, plan, path: Path, held, lift: bool = False, extras=
         raise
 
 
-def _run_session(session, holder, refused=()) -> object:
+def _run_session(session: RunSession, holder, refused=()) -> RunOutcome:
     """The run under the signal handler; the errors in ``refused`` (nothing heated) are one line, exit 2."""
     from ..store.session import SessionError
 

@@ -107,7 +107,7 @@ class ProcedureRunner(RunListener):
 
     def drain(self, limit: int | None = None) -> list:
         """Everything the thread has handed over since the last call (oldest first)."""
-        out = []
+        out: list = []
         feed = self.feed
         while feed and (limit is None or len(out) < limit):
             out.append(feed.popleft())

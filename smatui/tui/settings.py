@@ -10,6 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
+from typing import cast
 
 from ..core.clock import Clock
 from ..core.limits import LIMITS
@@ -25,17 +26,17 @@ class TuiSettings:
     sessions_dir: Path = Path("sessions")
     reports_dir: Path | None = None  # None: a "reports" folder beside the sessions folder
     speed: float | str | None = None  # simulated rig only: None or "max" = as fast as the CPU allows
-    seed: int = LIMITS["seed"].default
+    seed: int = cast(int, LIMITS["seed"].default)
     now: Callable[[], datetime] = datetime.now  # wall-clock time shown on screen and used in names
     animations: bool = True
     ui_hz: float = 8.0  # how often live views pull from the run's buffer
     rig_poll_hz: float = 2.0  # home screen's live rig reading; 0 = read once
     # The form's defaults are the command line's (core.limits).
-    calibration_minutes: float = LIMITS["minutes"].default
-    default_cycles: int = LIMITS["cycles"].default
-    default_t_set_c: float = LIMITS["t_set_c"].default
+    calibration_minutes: float = cast(float, LIMITS["minutes"].default)
+    default_cycles: int = cast(int, LIMITS["cycles"].default)
+    default_t_set_c: float = cast(float, LIMITS["t_set_c"].default)
     check_params: CheckParams = field(default_factory=CheckParams)
-    lift_cycles: int = LIMITS["lift_cycles"].default  # the paper's validation ran 50 cycles
+    lift_cycles: int = cast(int, LIMITS["lift_cycles"].default)  # the paper's validation ran 50 cycles
     camera: str | None = None  # validation lift: device index or video file; None = synthetic camera (simulated rig)
     offer_resume: bool = True  # at start-up, offer to resume runs whose session reads 'running' (a crash, a kill)
     confirm_heating: bool = True  # a summary of what will heat is confirmed before every run (tests may skip it)

@@ -21,6 +21,7 @@ from .dialogs import ConfirmDialog
 
 if TYPE_CHECKING:
     from textual import getters
+    from textual.timer import Timer
 
     from ..app import SmaApp
 
@@ -35,7 +36,7 @@ class StepScreen(Screen):
         super().__init__(**kwargs)
         self.bundle_id = bundle_id
         self.runner: ProcedureRunner | None = None
-        self._tick = None
+        self._tick: Timer | None = None
 
     @property
     def settings(self):

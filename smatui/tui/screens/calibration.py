@@ -41,6 +41,7 @@ def measured_vs_predicted(session_path, model, channel: int) -> tuple[np.ndarray
 
 
 class CalibrationScreen(StepScreen):
+    bundle_id: str  # opened on a bundle: SmaApp.open_step needs one
     BINDINGS = [
         Binding("ctrl+s", "start", "Start"),
         Binding("a", "accept", "Accept model"),
@@ -114,6 +115,7 @@ class CalibrationScreen(StepScreen):
             self.query_one(wid).display = live
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
+        assert event.button.id is not None  # every button here has an id
         {"start": self.action_start, "accept": self.action_accept, "repeat": self.action_repeat}[event.button.id]()
 
     # --- running ------------------------------------------------------------------------------------
@@ -123,7 +125,7 @@ class CalibrationScreen(StepScreen):
         status = self.query_one("#cal-status", Static)
         try:  # the same ranges as the command line (core.limits), then the screen's own shorter choice
             minutes = read("minutes", self.query_one("#minutes", Input).value, "Minutes")
-            channel = read("channel", self.query_one("#channel", Input).value, "Channel")
+            channel = int(read("channel", self.query_one("#channel", Input).value, "Channel"))
             ceiling_c = read("temp_limit_c", self.query_one("#ceiling", Input).value, "Ceiling")
         except FieldError as exc:
             status.update(f"[$error]{exc}[/]")

@@ -49,7 +49,7 @@ BENIGN_EVENTS |= {"settled"}
 # --- what the screen says, as pure functions of a CampaignStatus (tested without a terminal) ------------------
 def plan_rows(status: cp.CampaignStatus, running_index: int | None = None) -> list[tuple[str, ...]]:
     """One row per trial: index, generator, T_SET, bundle, state, cycles, stopped early, rig time."""
-    rows = []
+    rows: list[tuple[str, ...]] = []
     for t in status.trials:
         state = t.state
         if state == "running" and t.trial.index != running_index:
@@ -247,6 +247,7 @@ class CampaignScreen(StepScreen):
     def select(self, name: str) -> None:
         self.selected = name
         plan = self.plans.get(name)
+        assert plan is not None  # the name is a row of the table built from self.plans
         if isinstance(plan, str):
             self.status = None
             self.show_nothing(f"Campaign {name} cannot be read: {plan}")
@@ -380,6 +381,7 @@ class CampaignScreen(StepScreen):
             self.begin(meta)
             return
         nxt = status.next_trial
+        assert nxt is not None  # action_run asked
         left = len([s for s in status.trials if s.state != "done"])
         if self.settings.rig_kind == "sim":
             what = (

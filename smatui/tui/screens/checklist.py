@@ -60,6 +60,7 @@ MARK = {
 
 
 class ChecklistScreen(StepScreen):
+    bundle_id: str  # opened on a bundle: SmaApp.open_step needs one
     BINDINGS = [
         Binding("enter", "confirm", "Done / run check"),
         Binding("r", "retry", "Retry check"),
@@ -199,6 +200,7 @@ class ChecklistScreen(StepScreen):
 
     # --- actions ------------------------------------------------------------------------------------
     def on_button_pressed(self, event: Button.Pressed) -> None:
+        assert event.button.id is not None  # every button here has an id
         {"confirm": self.action_confirm, "retry": self.action_retry, "calibrate": self.action_calibrate}[
             event.button.id
         ]()

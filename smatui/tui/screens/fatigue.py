@@ -72,8 +72,8 @@ class FatigueScreen(RunScreen):
         # T_SET's range is the trial's (TrialSpec.validate: above 40 degC, at most the run's hard limit).
         t_set = number(self.query_one("#t-set", Input).value, "T_SET", initial("t_set_c"))
         # Strict whole numbers (core.limits reads "1e2" as 100), then the command line's ranges.
-        cycles = read("cycles", self.query_one("#cycles", Input).value, "Cycles")
-        channel = read("channel", self.query_one("#channel", Input).value, "Channel")
+        cycles = int(read("cycles", self.query_one("#cycles", Input).value, "Cycles"))
+        channel = int(read("channel", self.query_one("#channel", Input).value, "Channel"))
         return str(self.query_one("#controller", Select).value), t_set, cycles, channel
 
     # --- the decay fit beside the cycle table -------------------------------------------------------

@@ -220,6 +220,7 @@ class HomeScreen(Screen):
             hint.update("No bundle registered yet. Press [b]n[/b] to register the bundle you are fitting.")
             return
         rec = app.registry.get(app.selected_bundle)
+        assert rec is not None  # the selection is a row of the registry's table
         what, key = NEXT_STEP.get(rec.state, ("", ""))
         checked = checks_sentence(rec.checks)
         hint.update(

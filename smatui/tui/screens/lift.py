@@ -12,7 +12,7 @@ from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import Footer, Header, Input, Label, Static
 
 from ...control.listener import ForwardingListener
-from ...procedures.lift import LiftListener, LiftOptions
+from ...procedures.lift import LiftListener, LiftOptions, LiftOutcome
 from ...procedures.run_service import RunExtras, RunSession
 from ..fields import hint, initial, read
 from ..widgets.rig_bar import RigBar
@@ -62,7 +62,7 @@ class LiftScreen(RunScreen):
         self.displacement: deque[tuple] = deque(maxlen=2048)
         self.tracker_seen = False
         self.peaks: dict[int, float] = {}  # cycle -> largest tracked displacement so far (mm)
-        self.lift_outcome = None
+        self.lift_outcome: LiftOutcome | None = None
 
     def compose(self) -> ComposeResult:
         yield Header(show_clock=False)
@@ -101,7 +101,7 @@ class LiftScreen(RunScreen):
         yield Footer()
 
     def form_values(self) -> tuple[str, float, int, int]:
-        channel = read("channel", self.query_one("#channel", Input).value, "Channel")
+        channel = int(read("channel", self.query_one("#channel", Input).value, "Channel"))
         return "C1", self.LIFT_T_SET_C, self.settings.lift_cycles, channel
 
     def on_mount(self) -> None:

@@ -91,8 +91,8 @@ class NewCampaignDialog(ModalScreen[str | None]):
 
     def action_create(self) -> None:
         try:
-            cycles = read("cycles", self.value("camp-cycles"), "Cycles per trial")
-            seed = read("seed", self.value("camp-seed"), "Seed")
+            cycles = int(read("cycles", self.value("camp-cycles"), "Cycles per trial"))
+            seed = int(read("seed", self.value("camp-seed"), "Seed"))
             if not self.value("camp-name"):
                 raise FieldError("Name is empty: type a plain name such as paper14")
             plan = cp.new_campaign(

@@ -114,6 +114,7 @@ class ReportScreen(StepScreen):
             line.set_class(k == kind, f"-{k}")
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
+        assert event.button.id is not None  # every button here has an id
         {"analyse": self.action_analyse, "export": self.action_export}[event.button.id]()
 
     # --- analysis in a worker thread (fits can take a moment) ------------------------------------------

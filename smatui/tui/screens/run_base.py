@@ -41,6 +41,8 @@ class RunScreen(StepScreen):
     """A trial on one bundle. Subclasses give ``form_values`` (their form) and compose their set-up; the run
     service (``procedures.run_service``) gives the questions before heating and runs the trial."""
 
+    bundle_id: str  # opened on a bundle: SmaApp.open_step needs one
+
     protocol = "fatigue"
     BINDINGS = [
         Binding("ctrl+s", "start", "Start"),
@@ -112,6 +114,7 @@ class RunScreen(StepScreen):
         return True
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
+        assert event.button.id is not None  # every button here has an id
         {"start": self.action_start, "pause": self.action_pause, "abort": self.action_abort}[event.button.id]()
 
     # --- set-up -------------------------------------------------------------------------------------
@@ -399,14 +402,14 @@ class RunScreen(StepScreen):
             if result.status == RunStatus.COMPLETED
             else f"{result.reason}; {result.cycles_completed} cycles done"
         )
-        outcome = {
+        said = {
             RunStatus.COMPLETED: "Run completed",
             RunStatus.ABORTED: "Run aborted",
             RunStatus.FAULT: "Run stopped by a fault",
         }.get(result.status, str(result.status))
         self.panel.finish(
             str(result.status),
-            f"{outcome}: {what}, {off}. Saved to {self.session_path}.\nPress r for the report or escape for home.",
+            f"{said}: {what}, {off}. Saved to {self.session_path}.\nPress r for the report or escape for home.",
         )
         if result.status == RunStatus.FAULT:
             fault = self.last_fault or FaultRecord("", result.reason, "")

@@ -70,7 +70,7 @@ class RigBar(Static):
             advance_idle_clock(app.clock, app.settings.rig_poll_hz)
             s = app.rig.read_sample()
             duties = applied_duties(app.rig)
-            heating = bool(duties) and any(duties)
+            heating = duties is not None and any(duties)
             self.error = ""
             self.reading = RigReading(tuple(s.temps_c), s.force_n, heating, "rig")
         except RigError as exc:
@@ -84,7 +84,7 @@ class RigBar(Static):
             heating = record.u > 0
         else:  # a check's rig sample carries no duty
             duties = applied_duties(self.app.rig)
-            heating = bool(duties) and any(duties)
+            heating = duties is not None and any(duties)
         self.error = ""
         self.reading = RigReading(tuple(record.temps_c), record.force_n, heating, "run")
 

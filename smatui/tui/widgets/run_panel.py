@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
@@ -23,6 +24,9 @@ from textual.widgets import DataTable, ProgressBar, Static
 from ...core.phases import Phase
 from ...procedures.progress import RunProgress
 from .trace import Trace
+
+if TYPE_CHECKING:
+    from ...control.records import StepRecord
 
 STATE_WORDS = {
     "idle": "-",
@@ -61,7 +65,7 @@ class RunPanel(Vertical):
         self.session_name = "-"
         self.progress: RunProgress | None = None
         self.simulated = False
-        self.last_record = None
+        self.last_record: StepRecord | None = None
         self.outcome_text = ""
 
     def compose(self) -> ComposeResult:
