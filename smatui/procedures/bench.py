@@ -50,8 +50,8 @@ class ModelChoice:
         """The calibration's held-out free-run error (the larger of overall and over the heating), when known."""
         doc = self.doc or {}
         errors = [doc.get(k) for k in ("free_run_rmse_c", "free_run_rmse_heating_c")]
-        errors = [float(e) for e in errors if isinstance(e, (int, float)) and math.isfinite(e) and e > 0]
-        return max(errors) if errors else None
+        known = [float(e) for e in errors if isinstance(e, (int, float)) and math.isfinite(e) and e > 0]
+        return max(known) if known else None
 
     def loop_options(self) -> dict:
         """What the loop takes from the choice: the measured model error sets the response check's bound
@@ -292,4 +292,6 @@ def accept_calibration(
             record.state = "calibrated"
         return record
 
-    return registry.update(bundle_id, accept)
+    accepted = registry.update(bundle_id, accept)
+    assert accepted is not None  # accept returns the record or raises
+    return accepted

@@ -85,7 +85,7 @@ def _collect(
     stop: Callable[[], bool] | None = None,
 ) -> list[Sample]:
     """Samples every period for ``duration_s`` with every heater off."""
-    out = []
+    out: list[Sample] = []
     t0 = clock.now()
     k = 0
     while True:

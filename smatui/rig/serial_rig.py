@@ -50,7 +50,10 @@ class SerialRig(SerialLink):
         discovered: bool = False,
     ) -> None:
         super().__init__(port, baudrate, telemetry_period_ms / 1000.0, link_timeout_s, keepalive_s)
-        self._wanted_config = [(p.P_TELEM_PERIOD_MS, int(telemetry_period_ms)), (p.P_WATCHDOG_MS, int(watchdog_ms))]
+        self._wanted_config: list[tuple[int, int | float]] = [
+            (p.P_TELEM_PERIOD_MS, int(telemetry_period_ms)),
+            (p.P_WATCHDOG_MS, int(watchdog_ms)),
+        ]
         self._wanted_config.append((p.P_CUTOFF_C16, int(round(cutoff_c * 16))))
         if stale_ms is not None:
             self._wanted_config.append((p.P_STALE_MS, int(stale_ms)))
@@ -157,6 +160,7 @@ class SerialRig(SerialLink):
                 raise LinkLost(
                     f"the board on {self.port} did not send its configuration: check the cable and reconnect"
                 )
+            assert self._config is not None  # wait_for saw it, and the link was not lost
             return self._config
 
     # ---- the Rig protocol ----------------------------------------------------------------------------

@@ -12,6 +12,7 @@ import os
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
+from typing import Any
 
 from .bundles import BundleRecord, BundleRegistry, _add_history
 from .catalog import session_info
@@ -61,8 +62,9 @@ def reindex(sessions_dir: str | os.PathLike) -> ReindexResult:
             os.replace(registry.path, aside)
             result.moved_aside = str(aside)
         rebuilt: dict[str, BundleRecord] = {}
-        for bid, rec in old.items():  # keep what only the registry knows; recount the history
-            kept = BundleRecord(**{**rec.to_dict(), "sessions": [], "cycles_done": 0, "highest_t_set_c": None})
+        for bid, old_rec in old.items():  # keep what only the registry knows; recount the history
+            kept_doc: dict[str, Any] = {**old_rec.to_dict(), "sessions": [], "cycles_done": 0, "highest_t_set_c": None}
+            kept = BundleRecord(**kept_doc)
             if kept.state == "fatigued":
                 kept.state = "calibrated" if kept.model else "registered"
             rebuilt[bid] = kept

@@ -263,7 +263,7 @@ class SessionWriter:
         n = len(rows)
         dtype = self._dtype
         block = np.empty(n, dtype=dtype)
-        for name, column in zip(dtype.names, zip(*rows)):
+        for name, column in zip(dtype.names or (), zip(*rows)):  # a structured dtype: names is set
             field = dtype[name]
             base = field.base
             first = column[0]
@@ -286,7 +286,7 @@ class SessionWriter:
         self._extra_bufs[name].append(row)
 
     def add_cycle(self, **fields) -> None:
-        self._cycles.append(tuple(fields.get(name, np.nan) for name in CYCLE_DTYPE.names))
+        self._cycles.append(tuple(fields.get(name, np.nan) for name in CYCLE_DTYPE.names or ()))
 
     def event(self, t_s: float, kind: str, message: str = "") -> None:
         self._events.append((t_s, kind.encode()[:24], message.encode("utf-8")[:232]))
@@ -519,7 +519,7 @@ def zero_filled_from(samples: np.ndarray) -> int | None:
     if len(samples) < 2:
         return None
     raw = np.ascontiguousarray(samples).view(np.uint8).reshape(len(samples), samples.dtype.itemsize)
-    nonzero = raw.any(axis=1)
+    nonzero = np.asarray(raw.any(axis=1))
     nonzero[0] = True
     last = int(np.flatnonzero(nonzero)[-1])
     zeros_inside = not nonzero[: last + 1].all()

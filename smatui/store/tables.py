@@ -20,8 +20,8 @@ from .session import Session, SessionError, read_session
 TABLES = ("samples", "cycles", "events")
 
 
-def _flatten(data: np.ndarray) -> dict[str, np.ndarray]:
-    out: dict[str, np.ndarray] = {}
+def _flatten(data: np.ndarray) -> dict[str, np.ndarray | list]:
+    out: dict[str, np.ndarray | list] = {}
     for name in data.dtype.names or ():
         col = data[name]
         if col.ndim == 1:

@@ -27,6 +27,7 @@ import signal
 import sys
 import time
 from dataclasses import dataclass, field
+from multiprocessing.process import BaseProcess
 from typing import Any
 
 from ..core.errors import SmatuiError
@@ -93,7 +94,8 @@ def _worker(spec, cfg: _Config, intr: CameraIntrinsics | None, cmd_q, out_q, tip
     # Ctrl+C reaches the whole process group: the parent decides when tracking ends (stop()).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     clock = _EpochClock(cfg.epoch_perf_s)
-    source = detector = None
+    source: VideoSource | SyntheticCamera | None = None
+    detector = None
     try:
         try:
             if isinstance(spec, VideoSpec):
@@ -264,7 +266,7 @@ class TrackerRunner:
             self._tip = self._ctx.Array("d", [0.0, 0.0, 0.0, 0.0])  # hidden flag, dx, dy, rot
             self._stop = self._ctx.Event()
         self._paused = self._ctx.Event()
-        self._proc = None
+        self._proc: BaseProcess | None = None
         self.error: str | None = None
         self.ended = False  # a video file reached its end
         self.width = self.height = None

@@ -93,7 +93,7 @@ def phases_for_cycles(cycle, duty, duty_nominal=None) -> np.ndarray:
 def read_timeseries_csv(path, *, merge_gap_s: float = MERGE_GAP_S) -> TimeSeries:
     """Parse a raw time-series CSV; malformed content raises ImportFormatError naming the line."""
     rows, hline, hcells, idx = open_table(path, REQUIRED, OPTIONAL)
-    cols = {name: [] for name in idx}
+    cols: dict[str, list] = {name: [] for name in idx}
     ncol = len(hcells)
     prev_t = None
     for lineno, cells in rows:

@@ -159,6 +159,7 @@ class CampaignStatus:
 
     def damaged_line(self) -> str:
         n = self.next_trial
+        assert n is not None  # asked when next_is_damaged
         return f"next: restore trial {n.index}'s session, or move it aside ({self.next_why})"
 
     @property
