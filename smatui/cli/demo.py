@@ -96,10 +96,10 @@ def _run(args, folder):
             f"{', '.join(DEMO_LIFT_BUNDLES)} ...",
             flush=True,
         )
-        for r in run_demo_lifts(folder, args.lift_cycles, seed=args.seed):
+        for lift in run_demo_lifts(folder, args.lift_cycles, seed=args.seed):
             print(
-                f"  {r.bundle:>10}: {r.status}, mean peak {r.mean_peak_mm:.1f} mm, "
-                f"{r.detected}/{r.frames} frames detected"
+                f"  {lift.bundle:>10}: {lift.status}, mean peak {lift.mean_peak_mm:.1f} mm, "
+                f"{lift.detected}/{lift.frames} frames detected"
             )
         print(f"validation lifts done in {time.perf_counter() - t0:.1f} s")
     print(f"next: smatui report {folder} --out {folder}/report")

@@ -12,6 +12,7 @@ import sys
 import threading
 from functools import partial
 from pathlib import Path
+from typing import cast
 
 from textual.app import App
 from textual.binding import Binding
@@ -36,7 +37,7 @@ class StepCommands(Provider):
     """Command palette entries: every step by name."""
 
     def _commands(self):
-        app = self.app
+        app = cast("SmaApp", self.app)
         yield "Register a new bundle", "bundle form, then the hot-swap checklist", partial(app.open_step, "register")
         for key, title in BUNDLE_STEPS.items():
             yield title, "for the bundle selected on the home screen", partial(app.open_step, key)

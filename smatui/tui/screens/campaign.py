@@ -406,6 +406,7 @@ class CampaignScreen(StepScreen):
 
     def begin(self, meta: dict) -> None:
         app, settings, name = self.app, self.settings, self.selected
+        assert name is not None  # action_run asked
         rig_kind, folder = settings.rig_kind, settings.sessions_dir
         self.last_fault, self.last_run, self.ran = None, None, []
         held: list[bool] = []
