@@ -234,7 +234,8 @@ def fit_output_error(segments: Segments, start: tuple[float, float, float]) -> t
     )
     if not sol.success:
         raise CalibrationError(f"output-error fit did not converge ({sol.message}); record a longer run")
-    return tuple(float(v) for v in sol.x)
+    a1, a2, a3 = (float(v) for v in sol.x)
+    return a1, a2, a3
 
 
 def choose_holdout(duty: np.ndarray, n_test: int) -> int:
