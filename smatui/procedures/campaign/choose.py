@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 from ...analysis import maxlife
 from ...analysis.adaptive import Answer, extension_cycles, next_temperature
@@ -17,13 +18,16 @@ from ...control.generators import make_generator
 from .plan import CampaignPlan, PlannedTrial
 from .status import CampaignStatus, TrialStatus, expected_trial_s, trial_status
 
+if TYPE_CHECKING:
+    from ...analysis.report import Report
+
 ROUGH_FIT_STATUSES = ("ok", "unfinished", "imprecise")  # a converged decay fit: good enough to choose where to look
 EXTENDABLE_FIT_STATUSES = ("unfinished", "imprecise")  # more cycles of the same bundle can settle these
 
 
 @dataclass(frozen=True)
 class _Analysis:
-    report: object | None  # analysis.report.Report over the done trials
+    report: Report | None  # over the done trials
     points: dict  # controller -> [(T_SET, F_inf, half-width)] of the settled trials (the report's points)
     rough: dict  # the same for every trial whose decay fit converged, settled or not (adaptive choices)
     fits: dict = field(default_factory=dict)  # the trial's first session (str) -> its DecayFit
@@ -39,7 +43,8 @@ def _analysis(sessions_dir, plan: CampaignPlan, statuses: list[TrialStatus]) -> 
         return _Analysis(None, {}, {})
     trials, _skipped, _others = load_trials(paths)
     report = analyse(trials)
-    points, rough = {}, {}
+    points: dict[str, list[tuple[float, float, float]]] = {}
+    rough: dict[str, list[tuple[float, float, float]]] = {}
     fits = {str(ta.record.session): ta.fit for ta in report.trials}
     for ta in report.trials:
         fit = ta.fit
@@ -79,7 +84,7 @@ def campaign_status(
         ci = report.recommended_ci_c
         answer = Answer(
             report.max_life.recommended_c,
-            tuple(float(x) for x in ci) if ci else None,
+            (float(ci[0]), float(ci[1])) if ci else None,
             report.max_life.message,
             report.curve.status if report.curve is not None else "",
         )

@@ -220,8 +220,8 @@ def new_campaign(
     if not adaptive:
         for controller, t in parse_grid(grid, controllers):
             plan.add_trial(controller, t)
-    for t in plan.trials:
-        TrialSpec(t.controller, t.t_set_c, cycles, t.bundle).validate()
+    for trial in plan.trials:
+        TrialSpec(trial.controller, trial.t_set_c, cycles, trial.bundle).validate()
     save_plan(plan, sessions_dir)
     return plan
 
