@@ -14,6 +14,7 @@ by the same rule (``cycle_f_max``).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from ..analysis.stopping import Settled, SettleTracker, StopHistory, StopRule
@@ -63,7 +64,7 @@ class EarlyStop(ForwardingListener):
         self.t_set_c = t_set_c
         self.channel = channel
         self._buf: dict[int, _CycleSamples] = {}
-        self.on_settled = None  # called once with (t_s, Settled) when the rule is met
+        self.on_settled: Callable[[float, Settled], None] | None = None  # once, when the rule is met
 
     @property
     def settled(self) -> Settled | None:

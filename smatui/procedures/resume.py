@@ -31,7 +31,7 @@ from ..core.model import ThermalModel
 from ..rig.base import Rig
 from ..rig.capabilities import SimulatedBundle
 from ..store.catalog import continuation_of, session_info
-from ..store.session import SessionError, earlier_piece_paths, read_session
+from ..store.session import Session, SessionError, earlier_piece_paths, read_session
 from .checkpoints import RIG_STATE_SERIES
 from .early_stop import cycle_f_max
 from .fatigue import TrialError, TrialOptions, TrialSpec, named_session_path, run_trial
@@ -179,7 +179,7 @@ def stop_history(point: ResumePoint) -> StopHistory:
     early-stop wrapper's rule, each cycle once (a piece owns its cycles up to the next piece's ``cycle_offset``;
     the dead piece up to ``point.cycles_done``), numbered by the trial. An earlier piece that cannot be found or
     read ends the walk: the history then starts after it, and its note says so."""
-    pieces: list[tuple[int, Path, object]] = []  # (cycle_offset, path, session), newest first
+    pieces: list[tuple[int, Path, Session]] = []  # (cycle_offset, path, session), newest first
     missing = ""
     path: Path | None = point.path
     seen: set[Path] = set()

@@ -118,7 +118,7 @@ class TagDetector:
             refine_edges=int(refine_edges),
         )
         self._maps: tuple | None = None
-        self._maps_key = None
+        self._maps_key: tuple | None = None
         _LIVE.add(self)
 
     def detect(self, image: np.ndarray, intrinsics: CameraIntrinsics, tag_size_mm: float) -> list[TagObservation]:
@@ -168,6 +168,7 @@ class TagDetector:
                 K, intr.dist_array, None, K, (gray.shape[1], gray.shape[0]), cv2.CV_16SC2
             )
             self._maps_key = key
+        assert self._maps is not None  # made with its key above
         return cv2.remap(gray, self._maps[0], self._maps[1], cv2.INTER_LINEAR)
 
     def close(self) -> None:
