@@ -26,6 +26,7 @@ import subprocess
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 from .base import RigError, RigInfo
 from .serial_rig import SerialRig
@@ -142,8 +143,10 @@ class Harness:
             bufsize=1,
             start_new_session=True,
         )
+        assert self.proc.stdin is not None and self.proc.stdout is not None and self.proc.stderr is not None  # PIPEs
+        self._stdin, self._stdout, self._stderr_pipe = self.proc.stdin, self.proc.stdout, self.proc.stderr
         threading.Thread(target=self._read_stderr, daemon=True).start()
-        first = self.proc.stdout.readline()
+        first = self._stdout.readline()
         if not first.startswith("PTY "):
             self.proc.kill()
             self.proc.wait()
@@ -154,7 +157,7 @@ class Harness:
         self._stdout_thread.start()
 
     def _read_stdout(self) -> None:
-        for line in self.proc.stdout:
+        for line in self._stdout:
             line = line.rstrip("\n")
             if line.startswith("STATS "):
                 self._last_stats = line[6:]
@@ -162,7 +165,7 @@ class Harness:
                 self._replies.put(line)
 
     def _read_stderr(self) -> None:
-        for line in self.proc.stderr:
+        for line in self._stderr_pipe:
             self._stderr.append(line.rstrip())
 
     @property
@@ -174,8 +177,8 @@ class Harness:
             if not self.running:
                 raise RigError("the firmware emulator has stopped: open the emulated rig again")
             try:
-                self.proc.stdin.write(line + "\n")
-                self.proc.stdin.flush()
+                self._stdin.write(line + "\n")
+                self._stdin.flush()
                 reply = self._replies.get(timeout=timeout_s)
             except (BrokenPipeError, OSError, queue.Empty) as exc:
                 raise RigError(f"the firmware emulator did not answer '{line}': open the emulated rig again") from exc
@@ -265,8 +268,8 @@ class Harness:
         if self.proc.poll() is None:
             try:
                 with self._lock:
-                    self.proc.stdin.write("quit\n")
-                    self.proc.stdin.flush()
+                    self._stdin.write("quit\n")
+                    self._stdin.flush()
             except (BrokenPipeError, OSError):
                 pass
             try:
@@ -282,7 +285,7 @@ class Harness:
         if self._last_stats and self.final_stats is None:
             self.final_stats = json.loads(self._last_stats)
         try:
-            self.proc.stdin.close()
+            self._stdin.close()
         except Exception:  # noqa: BLE001
             pass
 
@@ -298,6 +301,7 @@ class EmulatedRig(SerialRig):
 
     @classmethod
     def open_on(cls, harness: Harness, **options) -> EmulatedRig:
+        assert harness.pty is not None  # a started harness has its pty
         rig = cls(harness.pty, harness=harness, **options)
         rig._start()
         return rig
@@ -380,7 +384,7 @@ def open_emulated_rig(
         dtr_reset=dtr_reset,
         boot_ms=boot_ms,
     )
-    options = {
+    options: dict[str, Any] = {
         "boot_wait_s": 2.0 if dtr_reset else 0.0,
         "handshake_timeout_s": 5.0 + (boot_ms / 1000 if dtr_reset else 0),
     }
