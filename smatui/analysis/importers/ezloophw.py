@@ -118,7 +118,7 @@ class EzloopLog:
     def tags(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         ids = sorted({int(m[2]) for c in self.columns if (m := _TAG.match(c))})
         return {
-            i: (self.data.get(f"tagid_x_{i}"), self.data.get(f"tagid_y_{i}"))
+            i: (self.data[f"tagid_x_{i}"], self.data[f"tagid_y_{i}"])
             for i in ids
             if f"tagid_x_{i}" in self.data and f"tagid_y_{i}" in self.data
         }
