@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from typing import TYPE_CHECKING
 
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -19,6 +20,11 @@ from ...store.catalog import recent_sessions
 from ...store.session import SessionError
 from ..alarm import MeasuredHeat
 from ..layout import fit_to_terminal
+
+if TYPE_CHECKING:
+    from textual import getters
+
+    from ..app import SmaApp
 
 NEXT_STEP = {
     "registered": ("the hot-swap checklist", "c"),
@@ -71,6 +77,9 @@ class HomeScreen(Screen):
         Binding("r", "step('report')", "Report"),
         Binding("m", "step('campaign')", "Campaigns", show=False),  # no room left at 80 columns: help and palette
     ]
+
+    if TYPE_CHECKING:
+        app = getters.app(SmaApp)
 
     def compose(self) -> ComposeResult:
         yield Header(show_clock=False)
@@ -219,6 +228,7 @@ class HomeScreen(Screen):
             hint.update("No bundle registered yet. Press [b]n[/b] to register the bundle you are fitting.")
             return
         rec = app.registry.get(app.selected_bundle)
+        assert rec is not None  # the selection is a row of the registry's table
         what, key = NEXT_STEP.get(rec.state, ("", ""))
         checked = checks_sentence(rec.checks)
         hint.update(

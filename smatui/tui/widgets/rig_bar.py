@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from textual.reactive import reactive
 from textual.widgets import Static
@@ -20,6 +21,11 @@ from ...procedures import bench
 from ...rig.base import RigError
 from ...rig.capabilities import applied_duties
 from ..alarm import MeasuredHeat
+
+if TYPE_CHECKING:
+    from textual import getters
+
+    from ..app import SmaApp
 
 
 @dataclass(frozen=True)
@@ -48,6 +54,9 @@ class RigBar(Static):
     reading: reactive[RigReading | None] = reactive(None)
     error: reactive[str] = reactive("")
 
+    if TYPE_CHECKING:
+        app = getters.app(SmaApp)
+
     def __init__(self, **kwargs) -> None:
         super().__init__(markup=False, **kwargs)  # an error text may hold brackets
         self.measured = MeasuredHeat()
@@ -67,7 +76,7 @@ class RigBar(Static):
             advance_idle_clock(app.clock, app.settings.rig_poll_hz)
             s = app.rig.read_sample()
             duties = applied_duties(app.rig)
-            heating = bool(duties) and any(duties)
+            heating = duties is not None and any(duties)
             self.error = ""
             uncommanded = tuple(self.measured.observe(app, app.clock.now(), s))
             self.reading = RigReading(tuple(s.temps_c), s.force_n, heating, "rig", uncommanded)
@@ -83,7 +92,7 @@ class RigBar(Static):
             heating = record.u > 0
         else:  # a check's rig sample carries no duty
             duties = applied_duties(self.app.rig)
-            heating = bool(duties) and any(duties)
+            heating = duties is not None and any(duties)
         self.error = ""
         self.reading = RigReading(tuple(record.temps_c), record.force_n, heating, "run")
 
