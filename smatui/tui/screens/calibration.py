@@ -157,7 +157,8 @@ class CalibrationScreen(StepScreen):
         except SessionError as exc:  # an unreadable registry: nothing is heated
             status.update(f"[$error]Cannot start: {escape(str(exc))}[/]")
             return
-        if plan.refusal is None:
+        refusal = plan.refusal
+        if refusal is None:
             self.begin(params, channel, path, plan)
             return
 
@@ -165,7 +166,7 @@ class CalibrationScreen(StepScreen):
             if self.phase != "setup":
                 return
             if text is None:
-                status.update(f"[$error]Cannot start: {escape(plan.refusal)}.[/]")
+                status.update(f"[$error]Cannot start: {escape(refusal)}.[/]")
                 return
             try:
                 allowed = plan.allow(parse_override(text))
@@ -174,7 +175,7 @@ class CalibrationScreen(StepScreen):
                 return
             self.begin(params, channel, path, allowed)
 
-        self.app.push_screen(OverrideDialog(plan.refusal), overridden)
+        self.app.push_screen(OverrideDialog(refusal), overridden)
 
     def begin(self, params: RandomPWMParams, channel: int, path, plan: HeatingPlan) -> None:
         """The calibration in a procedure thread, in a ``BundleSession`` under the bundle's run lock."""
