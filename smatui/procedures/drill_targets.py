@@ -59,7 +59,7 @@ class SimulatedTarget(DrillTarget):
     }
 
     def inject(self, fault: str, channel: int, t_s: float) -> None:
-        from ..rig.sim import FAULT_KINDS, Fault
+        from ..rig.sim_faults import FAULT_KINDS, Fault
 
         kind = self.KINDS.get(fault)
         if kind is None or kind not in FAULT_KINDS:

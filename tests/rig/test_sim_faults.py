@@ -8,7 +8,8 @@ import pytest
 
 from smatui.core.clock import VirtualClock
 from smatui.rig.base import ChannelStatus, LinkLost, RigStatus
-from smatui.rig.sim import FAULT_KINDS, Fault, SimulatedRig
+from smatui.rig.sim import SimulatedRig
+from smatui.rig.sim_faults import FAULT_KINDS, Fault
 
 
 def make(**kw):
