@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 
-from .common import EXIT_OK, EXIT_RUN_FAILED, UsageError, add_rig_args
+from .common import EXIT_OK, EXIT_RUN_FAILED, add_rig_args, usage_errors
 
 
 def say(line: str) -> None:
@@ -56,11 +56,9 @@ def cmd_clear_faults(args) -> int:
     from ..procedures import bench
     from ..rig.base import RigError
 
-    try:
+    with usage_errors(bench.BenchError, RigError):
         clock = bench.make_clock(args.rig, args.speed)
         rig = bench.open_rig(args.rig, clock, seed=args.seed, port=args.port)
-    except (bench.BenchError, RigError) as exc:
-        raise UsageError(str(exc)) from None
     try:
         if args.release_temperature_latches:
             refusal = release_latches(rig)

@@ -16,6 +16,7 @@ from .common import (
     announce,
     parse_speed,
     print_json,
+    usage_errors,
 )
 
 
@@ -60,10 +61,8 @@ def cmd_campaign(args) -> int:
     verbs = {"new": _new, "status": _status, "run": _run}
     if args.campaign_command not in verbs:
         raise UsageError("campaign needs a verb: new, status or run (see 'smatui campaign --help')")
-    try:
+    with usage_errors(CampaignError, BenchError, ValueError):
         return verbs[args.campaign_command](args)
-    except (CampaignError, BenchError, ValueError) as exc:
-        raise UsageError(str(exc)) from None
 
 
 def _new(args) -> int:
@@ -139,13 +138,11 @@ def _next_trial_interlock(args):
     nxt = st.next_trial
     if nxt is None:
         return None
-    try:
+    with usage_errors(InterlockError, SessionError):
         override = parse_override(args.override) if args.override else None
         plan = prepare_heating(
             nxt.bundle, BundleRegistry(args.sessions), rig_kind=args.rig, what=TRIAL_HEATS, override=override
         )
-    except (InterlockError, SessionError) as exc:
-        raise UsageError(str(exc)) from None
     if plan.refusal is not None:
         raise UsageError(plan.refusal)
     done = st.trials[nxt.index - 1].cycles_completed if nxt.index <= len(st.trials) else 0

@@ -23,6 +23,7 @@ from .common import (
     hold_bundle,
     print_json,
     stop_on_signals,
+    usage_errors,
     warn,
 )
 from .progress import ProgressPrinter  # imported up front: a Ctrl+C must not land inside an import mid-run
@@ -85,11 +86,9 @@ def _prepare(args, spec, resume=None):
     from ..store.session import SessionError
 
     registry = BundleRegistry(Path(args.sessions))
-    try:  # SessionError: an unreadable bundle registry
+    with usage_errors(TrialError, InterlockError, SessionError):  # SessionError: an unreadable bundle registry
         override = parse_override(args.override) if args.override else None
         plan = prepare_run(spec, registry, rig_kind=args.rig, override=override, resume=resume)
-    except (TrialError, InterlockError, SessionError) as exc:
-        raise UsageError(str(exc)) from None
     if plan.refusal is not None:
         raise UsageError(plan.refusal)
     return registry, plan
@@ -102,18 +101,15 @@ def _open(args, registry, plan, lift: bool = False):
     from ..store.session import SessionError
 
     with_usage = (bench.BenchError, SessionError, TrialError)
-    try:
+    with usage_errors(*with_usage):
         plan = plan.reread(registry)  # under the bundle's run lock now
         clock = bench.make_clock(args.rig, args.speed)
         rig = bench.open_rig(args.rig, clock, seed=args.seed, port=args.port, bundle=args.bundle, lift=lift)
-    except with_usage as exc:
-        raise UsageError(str(exc)) from None
     try:
-        plan = plan.on_rig(rig, model_file=args.model)
-    except BaseException as exc:
+        with usage_errors(*with_usage):
+            plan = plan.on_rig(rig, model_file=args.model)
+    except BaseException:
         rig.close()
-        if isinstance(exc, with_usage):
-            raise UsageError(str(exc)) from None
         raise
     if plan.extrapolation:  # T_SET far above the hottest temperature the model's calibration saw
         warn(f"{plan.extrapolation} (smatui calibrate --ceiling-c {plan.spec.t_set_c:g})")
@@ -168,10 +164,8 @@ def cmd_run(args) -> int:
         return _run_resumed(args)
     registry, plan = _prepare(args, _spec_from_args(args))  # the spec validated, once
     check_folder(args.sessions)  # a file or read-only: one line before anything is opened
-    try:
+    with usage_errors(TrialError):
         path = resolve_session_path(Path(args.sessions), args.session, plan.spec)
-    except TrialError as exc:
-        raise UsageError(f"{exc}") from None
     with hold_bundle(registry, args.bundle) as held:  # one trial per bundle at a time
         if args.protocol == "lift":
             return cmd_run_lift(args, registry, plan, path, held)
@@ -218,11 +212,8 @@ def _run_session(session: RunSession, holder, refused=()) -> RunOutcome:
     """The run under the signal handler; the errors in ``refused`` (nothing heated) are one line, exit 2."""
     from ..store.session import SessionError
 
-    with stop_on_signals(holder):
-        try:
-            return session.run(holder)
-        except (SessionError, *refused) as exc:  # the session could not be created (e.g. a name race)
-            raise UsageError(f"{exc}") from None
+    with stop_on_signals(holder), usage_errors(SessionError, *refused):  # e.g. a name race: no session made
+        return session.run(holder)
 
 
 def _run_fatigue(args, registry, plan, path: Path, held) -> int:
@@ -276,11 +267,9 @@ def _run_resumed(args) -> int:
     ]
     if given:
         raise UsageError(f"--resume takes the trial's parameters from the session: drop {', '.join(given)}")
-    try:
+    with usage_errors(TrialError):
         point = resume_point(args.resume)
         path = resumed_session_path(point, Path(args.sessions), args.session)
-    except TrialError as exc:
-        raise UsageError(str(exc)) from None
     spec = point.spec
     args.bundle, args.seed, args.channel, args.t_set = spec.bundle, spec.seed, spec.channel, spec.t_set_c
     registry, plan = _prepare(args, point.resumed_spec(), resume=point)

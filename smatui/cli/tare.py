@@ -6,7 +6,7 @@ stderr saying what to do, nothing changed, nothing heated.
 
 from __future__ import annotations
 
-from .common import EXIT_OK, UsageError, add_rig_args, print_json, warn
+from .common import EXIT_OK, add_rig_args, print_json, usage_errors, warn
 
 
 def add_parser(sub) -> None:
@@ -26,15 +26,12 @@ def cmd_tare(args) -> int:
     from ..procedures.tare import TareError, tare_load_cell
     from ..rig.base import RigError
 
-    try:
+    with usage_errors(bench.BenchError):
         clock = bench.make_clock(args.rig, args.speed)
         rig = bench.open_rig(args.rig, clock, seed=args.seed, port=args.port)
-    except bench.BenchError as exc:
-        raise UsageError(str(exc)) from None
     try:
-        result = tare_load_cell(rig)
-    except (TareError, RigError) as exc:
-        raise UsageError(str(exc)) from None
+        with usage_errors(TareError, RigError):
+            result = tare_load_cell(rig)
     finally:
         rig.close()
     if result.warning:
