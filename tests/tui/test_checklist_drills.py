@@ -48,3 +48,28 @@ async def test_the_board_checklist_runs_the_safe_drills_and_keeps_their_outcome(
             assert c["ok"] and c["data"]["heaters_off_after_s"] <= 0.6
             assert c["data"]["evidence"]["stall_s"] >= 1.8  # the stall really happened: what the pass rests on
         assert box.rig.applied_duties == (0.0,) * 4
+
+
+async def test_the_heat_pulse_waits_for_a_bundle_another_run_holds(tmp_path):
+    """The checklist's heating checks hold the bundle as a run does: with another run of it going, one line and
+    nothing heats; once that run is over the check starts."""
+    register(tmp_path)
+    box = RigBox()
+    app = SmaApp(make_settings(tmp_path, box))
+    async with app.run_test(size=(80, 24)) as pilot:
+        app.open_step("checklist", "B01")
+        await pilot.pause()
+        screen = app.screen
+        pulse = next(i for i, step in enumerate(screen.steps) if step[0] == "rig_pulse")
+        for i in range(pulse):
+            screen.status[i] = "done"
+        screen.index = pulse
+        screen.status[pulse] = "current"
+        with BundleRegistry(tmp_path / "sessions").bundle_in_use("B01"):
+            screen.start_check("rig_pulse")
+            await pilot.pause()
+            assert not screen.running and "Cannot start" in screen.results[-1] and "in use" in screen.results[-1]
+            assert box.rig.applied_duties == (0.0,) * 4
+        screen.start_check("rig_pulse")
+        await wait_for(pilot, lambda: not screen.running, what="heat pulse", timeout_s=60)
+        assert any("pass" in line for line in screen.results)

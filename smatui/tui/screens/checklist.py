@@ -274,9 +274,19 @@ class ChecklistScreen(StepScreen):
 
     # --- rig checks in a procedure thread ----------------------------------------------------------
     def start_check(self, key: str) -> None:
+        from ...procedures import bench
+
         app = self.app
         params = self.settings.check_params
         channels = list(range(len(self.registry.get(self.bundle_id).thermocouples)))
+        hold = None
+        if key not in ("rig_tc", "rig_lc"):  # the heat pulse and the drills heat the bundle: one run at a time
+            try:
+                hold = bench.hold_bundle(self.registry, self.bundle_id)
+            except bench.BenchError as exc:
+                self.results.append(f"  [$error]Cannot start: {escape(str(exc))}[/]")
+                self.redraw()
+                return
         self.status[self.index] = "running"
         self.results.append(f"[b]{self.steps[self.index][1]}[/b]")
 
@@ -299,7 +309,12 @@ class ChecklistScreen(StepScreen):
                     break
             return out
 
-        self.start_runner(f"check-{key}", work)
+        try:
+            self.start_runner(f"check-{key}", work, hold=hold)  # the runner lets the hold go when its thread ends
+        except BaseException:
+            if hold is not None:
+                hold.release()
+            raise
         self.redraw()
 
     def _drills(self, runner) -> list[CheckResult]:
