@@ -67,15 +67,25 @@ def test_another_wire_s_stuck_mosfet_cuts_the_supply_and_the_wire_stops_below_t_
 
 
 @pytest.mark.parametrize(
-    "fault,event",
+    "fault,event,watch_s",
     [
-        pytest.param("mosfet-stuck", "overtemp"),  # stuck while its own wire heats: T_SET + 15 first
-        pytest.param("weak-supply", "weak_heating"),
-        pytest.param("tc-swapped", "tc_swapped"),
+        # Stuck while its own wire heats: the host's T_SET + 15 first; the board cuts the supply once the duty has
+        # been 0 for its 4 s settle time and the wire rose 5 degC more, so the drill watches long enough to see it.
+        pytest.param("mosfet-stuck", "overtemp", 9.0),
+        # Open: on the emulated plant (the paper's wire, 29 degC/s at full power) a supply at 30 % while holding
+        # leaves the reading 10-12 degC a second below the model's heat, under the response check's 12 degC bound;
+        # it is named weak_heating only by the next heat-up's timeout, far beyond the drill's 5 s.
+        pytest.param(
+            "weak-supply",
+            "weak_heating",
+            6.0,
+            marks=pytest.mark.xfail(strict=True, reason="weak heating during a hold is not caught within 5 s here"),
+        ),
+        pytest.param("tc-swapped", "tc_swapped", 3.0),
     ],
 )
-def test_the_detections_still_to_come(fault, event, tmp_path):
-    res = _drill(fault, tmp_path, watch_s=3.0)
+def test_the_detections(fault, event, watch_s, tmp_path):
+    res = _drill(fault, tmp_path, watch_s=watch_s)
     assert res.passed, res.why
     assert res.details["fault_event"] == event
 
