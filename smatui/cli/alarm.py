@@ -55,6 +55,7 @@ def cmd_clear_faults(args) -> int:
     from ..control.heat_alarm import release_latches
     from ..procedures import bench
     from ..rig.base import RigError
+    from ..rig.capabilities import ClearsFaults
 
     with usage_errors(bench.BenchError, RigError):
         clock = bench.make_clock(args.rig, args.speed)
@@ -67,9 +68,8 @@ def cmd_clear_faults(args) -> int:
                 return EXIT_RUN_FAILED
             print("latches released: the board may heat again after the next command")
         else:
-            clear = getattr(rig, "clear_faults", None)
-            if clear is not None:
-                clear()
+            if isinstance(rig, ClearsFaults):
+                rig.clear_faults()
             print("link faults cleared (the temperature latches stay: --release-temperature-latches)")
     except RigError as exc:
         say(f"error: {exc}")

@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 from ..core.faults import FaultRecord
 from ..core.limits import FIRMWARE_CUTOFF_C
 from ..rig.base import ChannelStatus, RigError, Sample
+from ..rig.capabilities import ClearsFaults
 from .heat_watch import CUT_SUPPLY, UNCOMMANDED_HEAT, UncommandedHeatWatch
 
 NEAR_ROOM_C = 5.0  # a wire within this of the room is cool again
@@ -134,8 +135,7 @@ def release_latches(rig) -> str | None:
     if hot:
         state = ", ".join(f"wire {i + 1} at {temps[i]:.1f} degC" for i in hot)
         return f"not released: {state}, more than {NEAR_ROOM_C:g} degC above the room ({room:.1f} degC): let it cool"
-    clear = getattr(rig, "clear_faults", None)
-    if clear is None:
+    if not isinstance(rig, ClearsFaults):
         return "this rig keeps no latches to release"
-    clear(release_temperature_latches=True)
+    rig.clear_faults(release_temperature_latches=True)
     return None
