@@ -325,7 +325,6 @@ class _DrillWatcher:
     def after_run(self, clock, to_the_end: bool) -> None:
         """Go on watching the heaters after a run that ended early (``POST_RUN_WATCH_S`` more, or ``to_the_end`` of
         the watch): a host that heats again after its fault, or a wire that goes on heating, must not pass."""
-        self.watch.counters["end"] = self.target.counters()
         end = clock.now() + (self.watch_s if to_the_end else POST_RUN_WATCH_S)
         while self.watch.t_fault is not None:
             self.observe()
@@ -333,6 +332,9 @@ class _DrillWatcher:
             if since is None or since >= self.watch_s or clock.now() >= end:
                 break
             clock.sleep_until(clock.now() + 0.05)
+        # The rig's counters at the end of the watch, not of the run: the board may act just after the host ended
+        # the run (its uncommanded-heat bound is 1 degC above the host's), and that is what the evidence is about.
+        self.watch.counters["end"] = self.target.counters()
 
     def listener(self):
         from ..control.listener import RunListener

@@ -63,7 +63,7 @@ def test_a_board_reset_is_seen_and_the_heaters_stay_off(tmp_path):
 def test_another_wire_s_stuck_mosfet_cuts_the_supply_and_the_wire_stops_below_t_set_plus_25(tmp_path):
     res = _drill("mosfet-stuck-other", tmp_path, watch_s=3.0)
     assert res.passed, res.why
-    assert res.evidence["supply_cut_seen"] and res.evidence["stuck_wire_peak_c"] < 140.0 + 25.0
+    assert res.evidence["supply_cut_seen"] and res.evidence["stuck_wire_peak_c"] < 140.0 + 25.0, res.evidence
 
 
 @pytest.mark.parametrize(
