@@ -65,35 +65,43 @@ class UncommandedHeatWatch:
 
     def __init__(self, n_wires: int, t_s: float = 0.0, bounds: HeatWatchBounds = HeatWatchBounds()) -> None:
         self.bounds = bounds
+        # The bounds as plain floats: update runs every period for every wire.
+        self._settle_s, self._rise_c, self._track = bounds.settle_s, bounds.rise_c, bounds.track_c_per_s
         self._wires = [_WireWatch(t_s) for _ in range(n_wires)]
 
     def update(self, t_s: float, duties: Sequence[float], temps_c: Sequence[float]) -> FaultRecord | None:
         fault = None
-        for i, (watch, duty, temp) in enumerate(zip(self._wires, duties, temps_c)):
-            record = self._update_wire(i, watch, t_s, duty, temp)
-            if record is not None and fault is None:
-                fault = record
+        settle, bound, track = self._settle_s, self._rise_c, self._track
+        wires = self._wires
+        for i in range(min(len(wires), len(duties), len(temps_c))):
+            w = wires[i]
+            if not (duties[i] == 0.0):  # a duty that is not exactly 0 (NaN included) heats on purpose
+                w.off_since_s, w.armed, w.rise_c = t_s, False, 0.0
+                continue
+            temp = temps_c[i]
+            # No number to judge by, or already reported (latched_rise_c is a number once latched, else NaN).
+            if not (-math.inf < temp < math.inf) or w.latched_rise_c == w.latched_rise_c:
+                continue
+            if not w.armed:
+                if t_s - w.off_since_s >= settle:
+                    w.armed, w.ref_c, w.ref_t_s = True, temp, t_s
+                continue
+            ref = w.ref_c
+            if temp < ref:
+                ref = temp
+            else:  # the reference follows a warming room, slowly
+                dt = t_s - w.ref_t_s
+                up = ref + track * (dt if dt > 0.0 else 0.0)
+                ref = temp if temp < up else up
+            w.ref_c, w.ref_t_s = ref, t_s
+            rise = w.rise_c = temp - ref
+            if rise > bound:
+                record = self._latch(i, w, t_s, temp, rise)
+                if fault is None:
+                    fault = record
         return fault
 
-    def _update_wire(self, i: int, w: _WireWatch, t_s: float, duty: float, temp: float) -> FaultRecord | None:
-        if not (duty == 0.0):  # a duty that is not exactly 0 (NaN included) heats on purpose
-            w.off_since_s, w.armed, w.rise_c = t_s, False, 0.0
-            return None
-        if not math.isfinite(temp) or not math.isnan(w.latched_rise_c):
-            return None
-        b = self.bounds
-        if not w.armed:
-            if t_s - w.off_since_s >= b.settle_s:
-                w.armed, w.ref_c, w.ref_t_s = True, temp, t_s
-            return None
-        if temp < w.ref_c:
-            w.ref_c = temp
-        else:
-            w.ref_c = min(temp, w.ref_c + b.track_c_per_s * max(0.0, t_s - w.ref_t_s))
-        w.ref_t_s = t_s
-        rise = w.rise_c = temp - w.ref_c
-        if rise <= b.rise_c:
-            return None
+    def _latch(self, i: int, w: _WireWatch, t_s: float, temp: float, rise: float) -> FaultRecord:
         w.latched_rise_c = rise
         return FaultRecord(
             UNCOMMANDED_HEAT,
