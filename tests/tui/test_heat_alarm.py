@@ -99,5 +99,7 @@ async def test_a_run_that_ends_with_uncommanded_heat_raises_the_banner(tmp_path)
         screen.query_one("#cycles").value = "2"
         await pilot.pause()
         await pilot.press("ctrl+s")
-        await wait_for(pilot, lambda: app.heat_alarm.active, what="the alarm")
+        # The banner goes on whichever screen is active, a fault dialog that the run's end pushes included (the app
+        # re-checks every 0.5 s, so a dialog pushed just after the alarm gets it then).
+        await wait_for(pilot, lambda: app.heat_alarm.active and bool(app.screen.query(AlarmBanner)), what="the alarm")
         assert "wire 3 heating with duty 0" in text(_banner(app))
